@@ -1,0 +1,19 @@
+"""forgepath: trajectory planning and hybrid position/force control for forging and casting cells.
+
+Public API::
+
+    import forgepath as fp
+    robot = fp.robots.load("smec6", payload=fp.robots.Payload(mass=20.0, com=(0, 0, 0.12)))
+    dyn = robot.dynamics()          # casadi.Functions generated from Pinocchio's algorithms
+"""
+
+from importlib import metadata
+
+from . import robots
+
+try:
+    __version__ = metadata.version("forgepath")
+except metadata.PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
+
+__all__ = ["robots", "__version__"]

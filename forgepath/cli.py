@@ -1,0 +1,83 @@
+"""The `forgepath` command line: a thin layer over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from . import __version__
+from .robots import RobotError, builtin_names, load
+from .robots.errors import DynamicsBuildError
+
+
+def _table(rows: list[list[str]], header: list[str]) -> str:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    line = "  ".join(h.rjust(w) for h, w in zip(header, widths))
+    out = [line, "  ".join("-" * w for w in widths)]
+    out += ["  ".join(str(c).rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(out)
+
+
+def _fmt(x: float, digits: int = 1) -> str:
+    return "inf" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    names = args.names or builtin_names()
+    for name in names:
+        robot = load(name)
+        lim = robot.limits
+        print(f"{robot.name}: {robot.nq} joints, tool frame '{robot.tool_frame}'")
+        if robot.source is not None:
+            print(f"  from {robot.source}")
+        rows = []
+        for i, joint in enumerate(robot.joint_names):
+            row = [
+                joint,
+                f"{np.rad2deg(lim.position_min[i]):.0f} .. {np.rad2deg(lim.position_max[i]):.0f}",
+                _fmt(np.rad2deg(lim.velocity_max[i]), 0),
+                _fmt(lim.acceleration_max[i], 1),
+                _fmt(lim.torque_rated[i], 0),
+                _fmt(lim.torque_max[i], 0),
+            ]
+            if robot.drives is not None:
+                d = robot.drives[i]
+                row += [f"{d.gear_ratio:g}", f"{d.efficiency:g}", f"{d.armature:.2f}"]
+            rows.append(row)
+        header = ["joint", "range deg", "max deg/s", "max rad/s2", "rated Nm", "max Nm"]
+        if robot.drives is not None:
+            header += ["gear N", "eta", "armature kgm2"]
+        print(_table(rows, header))
+        print()
+    if robot.drives is not None:
+        print("Joint-side limits from Table 1: max speed = motor max speed / N; torque = N * eta * motor torque;")
+        print("acceleration = motor max torque / ((J_rotor + allowable load inertia) * N); armature = N^2 J_rotor.")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="forgepath",
+        description="Trajectory planning and hybrid position/force control for robots in forging and casting cells.",
+    )
+    parser.add_argument("--version", action="version", version=f"forgepath {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("robots", help="list the built-in robots and their joint limits")
+    p.add_argument("names", nargs="*", help="robot names or URDF/MJCF files (default: all built-in robots)")
+    p.set_defaults(func=cmd_robots)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (RobotError, DynamicsBuildError) as exc:
+        print(f"forgepath: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""`load`: built-in robots by name, parameter files, and any URDF or MJCF arm."""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .description import RobotSpec, load_spec
+from .errors import RobotError
+from .limits import JointLimits
+from .mjcf import build_mjcf
+from .payload import Payload
+from .robot import Robot
+from .urdf import TOOL_FRAME, build_urdf
+
+DATA_DIR = Path(__file__).parent / "data"
+
+
+def builtin_names() -> list[str]:
+    """Names of the robots shipped with forgepath."""
+    return sorted(p.stem for p in DATA_DIR.glob("*.yaml"))
+
+
+def load(source: str | Path, payload: Payload | None = None, tool_frame: str | None = None) -> Robot:
+    """Load a robot.
+
+    Args:
+        source: a built-in name (see :func:`builtin_names`), a forgepath parameter file
+            (``.yaml``), a URDF (``.urdf``) or an MJCF (``.xml``, ``.mjcf``) file.
+        payload: payload carried at the tool frame by default (none if omitted).
+        tool_frame: for URDF/MJCF files, the frame used as tool; default is the last frame
+            of the kinematic chain.
+
+    Raises:
+        RobotError: naming the file and the reason when it cannot be used.
+    """
+    text = str(source)
+    if text in builtin_names():
+        robot = from_spec(load_spec(DATA_DIR / f"{text}.yaml"), DATA_DIR / f"{text}.yaml")
+    else:
+        path = Path(source)
+        if not path.exists():
+            known = ", ".join(builtin_names())
+            raise RobotError(f"{path}: no such robot file (built-in robots: {known})")
+        suffix = path.suffix.lower()
+        if suffix in (".yaml", ".yml"):
+            robot = from_spec(load_spec(path), path)
+        elif suffix == ".urdf":
+            robot = from_urdf(path, tool_frame)
+        elif suffix in (".xml", ".mjcf"):
+            robot = from_mjcf(path, tool_frame)
+        else:
+            raise RobotError(f"{path}: unknown robot file type '{suffix}' (expected .urdf, .xml/.mjcf or .yaml)")
+    return robot if payload is None else robot.with_payload(payload)
+
+
+def from_spec(spec: RobotSpec, path: Path | None = None) -> Robot:
+    """Build a Robot from a parameter file: URDF for Pinocchio, MJCF for MuJoCo."""
+    urdf = build_urdf(spec)
+    model = pin.buildModelFromXML(urdf)
+    drives = spec.drive_list()
+    model.armature = np.array([d.armature for d in drives])
+    # Pinocchio keeps these for reference; forgepath's friction model is Dynamics.friction.
+    model.friction = np.array(spec.friction.coulomb_Nm, dtype=float)
+    model.damping = np.array(spec.friction.viscous_Nms_per_rad, dtype=float)
+    model.gravity = pin.Motion(np.array(spec.gravity), np.zeros(3))
+    return Robot(
+        name=spec.name,
+        model=model,
+        tool_frame=TOOL_FRAME,
+        limits=spec.limits(),
+        mjcf=build_mjcf(spec),
+        drives=tuple(drives),
+        friction_coulomb=np.array(spec.friction.coulomb_Nm, dtype=float),
+        friction_viscous=np.array(spec.friction.viscous_Nms_per_rad, dtype=float),
+        source=path,
+        urdf=urdf,
+    )
+
+
+def _parse_xml(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RobotError(f"{path}: malformed XML ({exc})") from None
+    except OSError as exc:
+        raise RobotError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _check_movable(path: Path, model: pin.Model) -> None:
+    if model.nv == 0:
+        raise RobotError(f"{path}: the robot has no movable joint")
+
+
+def _default_tool_frame(model: pin.Model) -> str:
+    """The last body or operational frame attached to the last joint."""
+    last_joint = model.njoints - 1
+    for frame in reversed(model.frames):
+        if frame.parentJoint == last_joint and frame.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME):
+            return frame.name
+    return model.names[last_joint]
+
+
+def _resolve_tool_frame(path: Path, model: pin.Model, tool_frame: str | None) -> str:
+    name = tool_frame or _default_tool_frame(model)
+    if not model.existFrame(name):
+        raise RobotError(f"{path}: no frame named '{name}' for the tool")
+    return name
+
+
+def _limits_from_model(model: pin.Model) -> JointLimits:
+    """Limits as written in the file; what a URDF or MJCF does not say is unbounded."""
+    inf = np.full(model.nv, np.inf)
+
+    def finite_or_inf(values: np.ndarray) -> np.ndarray:
+        values = np.asarray(values, dtype=float).copy()
+        values[(values <= 0) | (values >= 1e10)] = np.inf  # parsers use 0 or a huge number for "none"
+        return values
+
+    torque = finite_or_inf(model.effortLimit)
+    return JointLimits(
+        position_min=np.asarray(model.lowerPositionLimit, dtype=float),
+        position_max=np.asarray(model.upperPositionLimit, dtype=float),
+        velocity_max=finite_or_inf(model.velocityLimit),
+        acceleration_max=inf,  # neither URDF nor MJCF has joint acceleration limits
+        torque_rated=torque,
+        torque_max=torque,
+    )
+
+
+def _urdf_for_mujoco(root: ET.Element, path: Path) -> str:
+    """The URDF stripped of geometry (meshes need ROS package paths) for MuJoCo's importer."""
+    root = ET.fromstring(ET.tostring(root))
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for child in link.findall(tag):
+                link.remove(child)
+    extension = ET.SubElement(root, "mujoco")
+    # fusestatic=false keeps fixed links as bodies so the tool site can sit on its own link.
+    ET.SubElement(extension, "compiler", discardvisual="true", fusestatic="false", balanceinertia="false")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _add_tool_site(mjcf: str, body: str, placement: pin.SE3) -> str:
+    root = ET.fromstring(mjcf)
+    for element in root.iter("body"):
+        if element.get("name") == body:
+            q = pin.Quaternion(placement.rotation)
+            ET.SubElement(
+                element,
+                "site",
+                name=TOOL_FRAME,
+                pos=" ".join(repr(float(x)) for x in placement.translation),
+                quat=f"{q.w!r} {q.x!r} {q.y!r} {q.z!r}",
+                size="0.01",
+            )
+            return ET.tostring(root, encoding="unicode")
+    raise RobotError(f"MuJoCo model has no body '{body}' for the tool site")
+
+
+def _tool_site_location(model: pin.Model, tool_frame: str) -> tuple[str, pin.SE3]:
+    """The body (link of the tool's parent joint) and the tool placement within it."""
+    frame = model.frames[model.getFrameId(tool_frame)]
+    for candidate in model.frames:
+        if candidate.parentJoint == frame.parentJoint and candidate.type == pin.FrameType.BODY:
+            return candidate.name, candidate.placement.inverse() * frame.placement
+    raise RobotError(f"no link frame for joint '{model.names[frame.parentJoint]}'")
+
+
+def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
+    """A Robot from a URDF: Pinocchio parses it; MuJoCo's own URDF importer makes the MJCF."""
+    import mujoco
+
+    root = _parse_xml(path)
+    if root.tag != "robot":
+        raise RobotError(f"{path}: not a URDF (root element is <{root.tag}>, expected <robot>)")
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise RobotError(f"{path}: Pinocchio cannot read it as URDF ({exc})") from None
+    _check_movable(path, model)
+    tool = _resolve_tool_frame(path, model, tool_frame)
+    try:
+        mj = mujoco.MjModel.from_xml_string(_urdf_for_mujoco(root, path))
+    except ValueError as exc:
+        raise RobotError(f"{path}: MuJoCo cannot import it ({exc})") from None
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "robot.xml"
+        mujoco.mj_saveLastXML(str(out), mj)
+        mjcf = out.read_text()
+    body, placement = _tool_site_location(model, tool)
+    return Robot(
+        name=root.get("name") or path.stem,
+        model=model,
+        tool_frame=tool,
+        limits=_limits_from_model(model),
+        mjcf=_add_tool_site(mjcf, body, placement),
+        friction_coulomb=np.asarray(model.friction, dtype=float).copy(),
+        friction_viscous=np.asarray(model.damping, dtype=float).copy(),
+        source=path,
+        urdf=path.read_text(),
+    )
+
+
+def from_mjcf(path: Path, tool_frame: str | None = None) -> Robot:
+    """A Robot from an MJCF: Pinocchio's MJCF parser for the model, the file itself for MuJoCo."""
+    import mujoco
+
+    root = _parse_xml(path)
+    if root.tag != "mujoco":
+        raise RobotError(f"{path}: not an MJCF (root element is <{root.tag}>, expected <mujoco>)")
+    try:
+        mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise RobotError(f"{path}: MuJoCo cannot load it ({exc})") from None
+    try:
+        model = pin.buildModelFromMJCF(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise RobotError(f"{path}: Pinocchio cannot read it as MJCF ({exc})") from None
+    _check_movable(path, model)
+    tool = _resolve_tool_frame(path, model, tool_frame)
+    body, placement = _tool_site_location(model, tool)
+    mjcf = path.read_text()
+    if not re.search(rf'<site[^>]*name="{TOOL_FRAME}"', mjcf):
+        mjcf = _add_tool_site(mjcf, body, placement)
+    return Robot(
+        name=root.get("model") or path.stem,
+        model=model,
+        tool_frame=tool,
+        limits=_limits_from_model(model),
+        mjcf=mjcf,
+        friction_coulomb=np.asarray(model.friction, dtype=float).copy(),
+        friction_viscous=np.asarray(model.damping, dtype=float).copy(),
+        source=path,
+    )

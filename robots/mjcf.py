@@ -1,0 +1,99 @@
+"""Generate an MJCF from a robot parameter file (what MuJoCo loads).
+
+Written independently of ``urdf.py`` from the same parameter file, so that comparing
+Pinocchio on the URDF with MuJoCo on the MJCF cross-checks both generators.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+
+from .description import RobotSpec
+from .urdf import FLANGE_FRAME, TOOL_FRAME
+
+
+def _fmt(values) -> str:
+    return " ".join(repr(float(v)) for v in np.asarray(values, dtype=float).reshape(-1))
+
+
+def _quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    q = pin.Quaternion(rotation)
+    return np.array([q.w, q.x, q.y, q.z])
+
+
+def _place(element: ET.Element, placement: pin.SE3) -> None:
+    element.set("pos", _fmt(placement.translation))
+    element.set("quat", _fmt(_quat_wxyz(placement.rotation)))
+
+
+def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
+    """MJCF text for `spec`.
+
+    Each joint is a hinge with the reflected rotor inertia as ``armature``, viscous friction
+    as ``damping`` and Coulomb friction as ``frictionloss``. Each actuator is a torque motor
+    whose control is the motor torque (``ctrlrange`` = Table 1 maximum torque) and whose gear
+    is N * eta, so the joint receives the reducer's output torque. Sites ``flange`` and ``tool``
+    mark those frames; robot geoms are visual only (no contacts), the cell adds its own.
+    """
+    drives = spec.drive_list()
+    limits = spec.limits()
+    root = ET.Element("mujoco", model=spec.name)
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    ET.SubElement(root, "option", timestep=repr(timestep), gravity=_fmt(spec.gravity), integrator="implicitfast")
+    default = ET.SubElement(root, "default")
+    ET.SubElement(default, "geom", contype="0", conaffinity="0", group="1", rgba="0.93 0.55 0.1 1")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "light", pos="0 -2 4", dir="0 0.4 -1", directional="true")
+    base = ET.SubElement(world, "body", name="base_link")
+    first = spec.links[0].joint.origin.xyz
+    ET.SubElement(base, "geom", type="cylinder", fromto=_fmt([0, 0, 0, *first]), size="0.22", rgba="0.3 0.3 0.3 1")
+
+    parent = base
+    for i, link in enumerate(spec.links):
+        body = ET.SubElement(parent, "body", name=link.name)
+        _place(body, link.joint.origin.se3())
+        ixx, iyy, izz = link.inertia_diag
+        ET.SubElement(body, "inertial", pos=_fmt(link.com), mass=repr(float(link.mass)), fullinertia=_fmt([ixx, iyy, izz, 0, 0, 0]))
+        axis = np.asarray(link.joint.axis, dtype=float)
+        ET.SubElement(
+            body,
+            "joint",
+            name=link.joint.name,
+            type="hinge",
+            axis=_fmt(axis / np.linalg.norm(axis)),
+            range=_fmt([limits.position_min[i], limits.position_max[i]]),
+            armature=repr(drives[i].armature),
+            damping=repr(spec.friction.viscous_Nms_per_rad[i]),
+            frictionloss=repr(spec.friction.coulomb_Nm[i]),
+        )
+        end = spec.links[i + 1].joint.origin.xyz if i + 1 < len(spec.links) else spec.flange.origin.xyz
+        ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *end]), size=repr(link.visual["radius"]))
+        parent = body
+
+    flange = ET.SubElement(parent, "site", name=FLANGE_FRAME, size="0.02")
+    _place(flange, spec.flange.origin.se3())
+    tool = ET.SubElement(parent, "site", name=TOOL_FRAME, size="0.02", rgba="1 0 0 1")
+    _place(tool, spec.tool_in_last_link())
+    tcp = spec.tool.origin.xyz
+    if np.linalg.norm(tcp) > 0:
+        # The tool body's shape is drawn on the flange so that it moves with it.
+        tool_geom = ET.SubElement(parent, "geom", type="capsule", size="0.03", rgba="0.5 0.5 0.55 1")
+        start = spec.flange.origin.se3().translation
+        tool_geom.set("fromto", _fmt([*start, *spec.tool_in_last_link().translation]))
+
+    actuators = ET.SubElement(root, "actuator")
+    for i, link in enumerate(spec.links):
+        motor = drives[i].motor
+        ET.SubElement(
+            actuators,
+            "motor",
+            name=f"{link.joint.name}_motor",
+            joint=link.joint.name,
+            gear=repr(drives[i].torque_gain),
+            ctrlrange=_fmt([-motor.max_torque, motor.max_torque]),
+        )
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
