@@ -146,6 +146,37 @@ def _urdf_for_mujoco(root: ET.Element, path: Path) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _full_precision_mjcf(mjcf: str, mj) -> str:
+    """Rewrite the numbers that mj_saveLastXML rounds to 6 digits from the compiled model.
+
+    MuJoCo's XML writer prints %g; a 1e-6 relative rounding of inertias and joint ranges
+    would make the MJCF a slightly different robot from the URDF it was imported from.
+    """
+    import mujoco
+
+    def numbers(values) -> str:
+        return " ".join(repr(float(v)) for v in np.asarray(values).reshape(-1))
+
+    root = ET.fromstring(mjcf)
+    for element in root.iter("body"):
+        b = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, element.get("name"))
+        element.set("pos", numbers(mj.body_pos[b]))
+        element.set("quat", numbers(mj.body_quat[b]))
+        inertial = element.find("inertial")
+        if inertial is not None:
+            inertial.attrib.clear()
+            inertial.set("pos", numbers(mj.body_ipos[b]))
+            inertial.set("quat", numbers(mj.body_iquat[b]))
+            inertial.set("mass", numbers([mj.body_mass[b]]))
+            inertial.set("diaginertia", numbers(mj.body_inertia[b]))
+        for joint in element.findall("joint"):
+            j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, joint.get("name"))
+            joint.set("axis", numbers(mj.jnt_axis[j]))
+            if mj.jnt_limited[j]:
+                joint.set("range", numbers(mj.jnt_range[j]))
+    return ET.tostring(root, encoding="unicode")
+
+
 def _add_tool_site(mjcf: str, body: str, placement: pin.SE3) -> str:
     root = ET.fromstring(mjcf)
     for element in root.iter("body"):
@@ -192,7 +223,7 @@ def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "robot.xml"
         mujoco.mj_saveLastXML(str(out), mj)
-        mjcf = out.read_text()
+        mjcf = _full_precision_mjcf(out.read_text(), mj)
     body, placement = _tool_site_location(model, tool)
     return Robot(
         name=root.get("name") or path.stem,

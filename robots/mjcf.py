@@ -97,3 +97,28 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
         )
     ET.indent(root)
     return ET.tostring(root, encoding="unicode")
+
+
+def attach_payload(mjcf: str, payload, name: str = "payload", site: str = TOOL_FRAME) -> str:
+    """MJCF with `payload` (a forgepath.robots.Payload) welded to the tool site.
+
+    The payload becomes a body named `name` under the body that holds the tool site, placed
+    at the site, with the payload's mass, centre of mass and rotational inertia (tool frame).
+    """
+    root = ET.fromstring(mjcf)
+    for body in root.iter("body"):
+        for element in body.findall("site"):
+            if element.get("name") == site:
+                child = ET.SubElement(body, "body", name=name, pos=element.get("pos", "0 0 0"))
+                if element.get("quat"):
+                    child.set("quat", element.get("quat"))
+                I = np.asarray(payload.inertia)
+                ET.SubElement(
+                    child,
+                    "inertial",
+                    pos=_fmt(payload.com),
+                    mass=repr(float(payload.mass)),
+                    fullinertia=_fmt([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]),
+                )
+                return ET.tostring(root, encoding="unicode")
+    raise ValueError(f"MJCF has no site '{site}' to attach the payload to")

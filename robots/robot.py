@@ -84,11 +84,15 @@ class Robot:
 
         return load_dynamics(generate(self.model, self.tool_frame), self.friction_coulomb, self.friction_viscous)
 
-    def mujoco_model(self):
-        """A compiled ``mujoco.MjModel`` of the arm."""
+    def mujoco_model(self, payload: Payload | None = None):
+        """A compiled ``mujoco.MjModel`` of the arm, with `payload` (default: the robot's)."""
         import mujoco
 
-        return mujoco.MjModel.from_xml_string(self.mjcf)
+        from .mjcf import attach_payload
+
+        payload = self.payload if payload is None else payload
+        xml = self.mjcf if payload.mass == 0 else attach_payload(self.mjcf, payload)
+        return mujoco.MjModel.from_xml_string(xml)
 
     def motor_speed(self, joint_speed: np.ndarray) -> np.ndarray:
         """Motor speeds (rad/s) for joint speeds (rad/s), per joint (last axis)."""

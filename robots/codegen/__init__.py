@@ -96,34 +96,33 @@ def _compiler_version(cxx: str) -> str:
     return subprocess.run([cxx, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
 
 
-def generator_key(cxx: str) -> str:
-    """Identifies one build of the generator: sources, library versions, compiler."""
-    h = hashlib.sha256()
-    for name in SOURCES + HEADERS:
-        h.update((SOURCE_DIR / name).read_bytes())
+def _versions(cxx: str) -> str:
+    parts = []
     for dist in ("forgepath", "pin", "casadi"):
         try:
-            h.update(f"{dist}={metadata.version(dist)}".encode())
+            parts.append(f"{dist}={metadata.version(dist)}")
         except metadata.PackageNotFoundError:
-            h.update(f"{dist}=?".encode())
-    h.update(_compiler_version(cxx).encode())
+            parts.append(f"{dist}=?")
+    parts.append(_compiler_version(cxx))
+    return "\n".join(parts)
+
+
+def _unit_key(source: str, versions: str) -> str:
+    """One compiled unit: its source, the shared header, library and compiler versions."""
+    h = hashlib.sha256(versions.encode())
+    for name in (source, *HEADERS):
+        h.update((SOURCE_DIR / name).read_bytes())
     return h.hexdigest()[:16]
 
 
-def _compile_commands(cxx: str, build_dir: Path) -> tuple[list[list[str]], list[str]]:
+def _flags() -> tuple[list[str], list[str]]:
     casadi_dir, prefix = _site_dirs()
     flags = ["-std=c++17", "-O0", "-w"] + [f"-D{d}" for d in DEFINES]
-    includes = [f"-I{casadi_dir / 'include'}", f"-I{casadi_dir / 'include' / 'eigen3'}", f"-I{prefix / 'include'}"]
-    compiles = [
-        [cxx, *flags, *includes, "-c", str(SOURCE_DIR / src), "-o", str(build_dir / f"{Path(src).stem}.o")]
-        for src in SOURCES
-    ]
-    libdirs = [casadi_dir, prefix / "lib"]
-    link = [cxx, *(str(build_dir / f"{Path(s).stem}.o") for s in SOURCES), "-o", str(build_dir / EXECUTABLE)]
-    for d in libdirs:
+    flags += [f"-I{casadi_dir / 'include'}", f"-I{casadi_dir / 'include' / 'eigen3'}", f"-I{prefix / 'include'}"]
+    link = []
+    for d in (casadi_dir, prefix / "lib"):
         link += [f"-L{d}", f"-Wl,-rpath,{d}"]
-    link += ["-lcasadi", "-lpinocchio_default"]
-    return compiles, link
+    return flags, link + ["-lcasadi", "-lpinocchio_default"]
 
 
 def _parallel_jobs() -> int:
@@ -135,55 +134,66 @@ def _parallel_jobs() -> int:
 
 
 def generator_executable() -> Path:
-    """Path of the compiled generator, building it first if needed (minutes, once)."""
+    """Path of the compiled generator, building what is missing first (minutes, once).
+
+    Object files are cached per unit, so a change to one unit recompiles only that unit. A
+    file lock serialises concurrent builds; results are written to temporary names and
+    renamed into place, so an interrupted build never leaves a corrupt cache entry.
+    """
     cxx = find_compiler()
-    key = generator_key(cxx)
-    final = cache_dir() / f"generator-{key}"
-    exe = final / EXECUTABLE
+    versions = _versions(cxx)
+    units = {src: _unit_key(src, versions) for src in SOURCES}
+    key = hashlib.sha256("".join(units.values()).encode()).hexdigest()[:16]
+    root = cache_dir()
+    exe = root / f"generator-{key}" / EXECUTABLE
     if exe.exists():
         return exe
-    with FileLock(str(final) + ".lock"):
+    objects = root / "objects"
+    objects.mkdir(exist_ok=True)
+    with FileLock(str(root / "generator.lock")):
         if exe.exists():  # another process built it while we waited
             return exe
-        build_dir = Path(tempfile.mkdtemp(prefix=f"generator-{key}-", dir=cache_dir()))
-        try:
-            _build(cxx, build_dir)
-            if final.exists():
-                shutil.rmtree(final)
-            os.replace(build_dir, final)
-        finally:
-            if build_dir.exists():
-                shutil.rmtree(build_dir, ignore_errors=True)
+        _build(cxx, units, objects, exe)
     return exe
 
 
-def _build(cxx: str, build_dir: Path) -> None:
-    compiles, link = _compile_commands(cxx, build_dir)
+def _build(cxx: str, units: dict[str, str], objects: Path, exe: Path) -> None:
+    flags, link_flags = _flags()
+    todo = [(src, objects / f"{Path(src).stem}-{k}.o") for src, k in units.items()]
+    missing = [(src, obj) for src, obj in todo if not obj.exists()]
     jobs = _parallel_jobs()
-    print(
-        f"forgepath: compiling the dynamics generator once ({len(compiles)} units, {jobs} at a time; "
-        "Pinocchio's templates on casadi::SX take a few minutes and ~3 GB per unit) ...",
-        file=sys.stderr,
-    )
+    if missing:
+        print(
+            f"forgepath: compiling the dynamics generator once ({len(missing)} units, {jobs} at a time; "
+            "Pinocchio's templates on casadi::SX take a few minutes and ~3 GB per unit) ...",
+            file=sys.stderr,
+        )
     start = time.monotonic()
 
-    def run(cmd: list[str]) -> tuple[list[str], subprocess.CompletedProcess]:
-        return cmd, subprocess.run(cmd, capture_output=True, text=True)
+    def compile_unit(item: tuple[str, Path]) -> tuple[str, subprocess.CompletedProcess]:
+        src, obj = item
+        tmp = obj.with_suffix(f".{os.getpid()}.tmp")
+        result = subprocess.run([cxx, *flags, "-c", str(SOURCE_DIR / src), "-o", str(tmp)], capture_output=True, text=True)
+        if result.returncode == 0:
+            os.replace(tmp, obj)
+        return src, result
 
     with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
-        total=len(compiles) + 1, desc="dynamics generator", unit="unit", file=sys.stderr, disable=None
+        total=len(missing), desc="dynamics generator", unit="unit", file=sys.stderr, disable=None if missing else True
     ) as bar:
-        for cmd, result in pool.map(run, compiles):
+        for src, result in pool.map(compile_unit, missing):
             if result.returncode != 0:
-                raise DynamicsBuildError(
-                    f"compiling {cmd[-3]} failed (exit {result.returncode}):\n{result.stderr[-4000:]}"
-                )
+                raise DynamicsBuildError(f"compiling {src} failed (exit {result.returncode}):\n{result.stderr[-4000:]}")
+            bar.set_postfix_str(src)
             bar.update(1)
-        _, result = run(link)
-        if result.returncode != 0:
-            raise DynamicsBuildError(f"linking the dynamics generator failed:\n{result.stderr[-4000:]}")
-        bar.update(1)
-    print(f"forgepath: dynamics generator built in {time.monotonic() - start:.0f} s", file=sys.stderr)
+    exe.parent.mkdir(parents=True, exist_ok=True)
+    tmp = exe.with_suffix(f".{os.getpid()}.tmp")
+    result = subprocess.run([cxx, *(str(o) for _, o in todo), "-o", str(tmp), *link_flags], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise DynamicsBuildError(f"linking the dynamics generator failed:\n{result.stderr[-4000:]}")
+    os.replace(tmp, exe)
+    if missing:
+        print(f"forgepath: dynamics generator built in {time.monotonic() - start:.0f} s", file=sys.stderr)
 
 
 _JOINT_TYPES = {

@@ -21,6 +21,9 @@
 
 namespace forgepath
 {
+  // Defined in regressor.cpp (declared here to keep generator.hpp, and so every unit, unchanged).
+  Eigen::Matrix<double, 10, 10> parameter_transform(const pinocchio::SE3 & placement);
+
   SX to_casadi(const MatrixSX & m)
   {
     SX out(m.rows(), m.cols());
@@ -161,11 +164,18 @@ namespace
 
     // The payload is a rigid body fixed to the tool frame: its inertia, given in the tool frame
     // as Pinocchio dynamic parameters, is moved to the parent joint's frame and added there.
+    // The sum is taken on dynamic parameters, which are linear, so the only division left is
+    // by the total mass (link + payload): a zero payload stays exact instead of 0/0.
     p.model_sx_payload = p.model_sx;
-    const auto & frame = p.model_sx.frames[p.tool_frame];
+    const auto & frame = p.model.frames[p.tool_frame];
+    const pinocchio::JointIndex parent = frame.parentJoint;
+    if (!(p.model.inertias[parent].mass() > 0))
+      throw std::runtime_error("the tool's parent link has no mass; a payload cannot be added to it");
+    const Eigen::Matrix<SX, 10, 1> link = p.model_sx.inertias[parent].toDynamicParameters();
+    const Eigen::Matrix<SX, 10, 10> A = parameter_transform(frame.placement).cast<SX>();
     const Eigen::Matrix<SX, 10, 1> pi = s.payload_e;
-    const pinocchio::InertiaTpl<SX> payload = pinocchio::InertiaTpl<SX>::FromDynamicParameters(pi);
-    p.model_sx_payload.inertias[frame.parentJoint] += frame.placement.act(payload);
+    const Eigen::Matrix<SX, 10, 1> total = link + A * pi;
+    p.model_sx_payload.inertias[parent] = pinocchio::InertiaTpl<SX>::FromDynamicParameters(total);
     return p;
   }
 } // namespace

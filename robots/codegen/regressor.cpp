@@ -10,13 +10,11 @@
 
 namespace forgepath
 {
-  namespace
-  {
-    // The 10x10 matrix A with pi_joint = A * pi_tool for a body fixed at `placement`.
+  // The 10x10 matrix A with pi_joint = A * pi_tool for a body fixed at `placement`.
     // The map is linear, so it is read off column by column from differences around a
     // physically valid body (unit point mass), which keeps Inertia's mass division finite.
-    Eigen::Matrix<double, 10, 10> parameter_transform(const pinocchio::SE3 & placement)
-    {
+  Eigen::Matrix<double, 10, 10> parameter_transform(const pinocchio::SE3 & placement)
+  {
       using Params = Eigen::Matrix<double, 10, 1>;
       auto moved = [&](const Params & pi) {
         return placement.act(pinocchio::Inertia::FromDynamicParameters(pi)).toDynamicParameters();
@@ -32,8 +30,7 @@ namespace forgepath
         A.col(k) = moved(pi) - moved_base;
       }
       return A;
-    }
-  } // namespace
+  }
 
   std::vector<::casadi::Function> regressor_functions(const Problem & p)
   {
