@@ -1,0 +1,450 @@
+"""Path constraints for TOPP-RA: joint velocity, joint acceleration, joint torque with payload,
+and tool speed caps, as toppra constraint objects that forgepath can tighten per grid interval.
+
+toppra imposes a constraint only at its grid points, so the time-parametrized trajectory
+overshoots its limits between them (see ``forgepath.planning.topp``). Every constraint here
+therefore carries, besides the nominal limit, a *tightening* on the grid it is solved on:
+
+- speed-type constraints (joint velocity, tool speed) bound the squared path speed
+  x = sdot^2 from above; their tightening is an extra cap on x per grid point;
+- row-type constraints (joint acceleration, joint torque) are toppra's own constraint objects
+  (rows ``+-value_j <= limit_j``) whose limit is lowered per grid interval and joint.
+
+Units: the path parameter s is whatever the path uses (m of tool arc length for forgepath's
+Cartesian paths), sdot in s per second; limits in rad/s, rad/s^2, N m, m/s and rad/s.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+import toppra.constraint as tc
+from toppra.constants import JVEL_MAXSD
+
+import forgepath.robots as fr
+
+from .inverse_dynamics import InverseDynamics, payload_parameters
+
+# Families of limits, as forgepath.planning.verify names them.
+VELOCITY = "velocity"
+ACCELERATION = "acceleration"
+TORQUE = "torque"
+JERK = "jerk"
+TOOL_LINEAR_SPEED = "tool_linear_speed"
+TOOL_ANGULAR_SPEED = "tool_angular_speed"
+TOOL_SPEED = "tool_speed"  # the constraint that enforces both tool speed families
+
+_X_CEILING = JVEL_MAXSD**2  # toppra's own ceiling on sdot^2 where nothing bounds it
+
+
+@dataclass(frozen=True)
+class ToolSpeedCap:
+    """Speed limits of the tool centre point on one path segment.
+
+    Attributes:
+        linear: largest linear speed of the tool point, m/s (inf: no cap).
+        angular: largest angular speed of the tool, rad/s (inf: no cap).
+    """
+
+    linear: float = np.inf
+    angular: float = np.inf
+
+    def __post_init__(self) -> None:
+        if not (self.linear > 0 and self.angular > 0):
+            raise ValueError(f"tool speed caps must be positive, got {self.linear} m/s, {self.angular} rad/s")
+
+    @property
+    def is_capped(self) -> bool:
+        return bool(np.isfinite(self.linear) or np.isfinite(self.angular))
+
+
+SpeedPerPathUnit = Callable[[np.ndarray], np.ndarray]  # s (m,) -> (m,) non-negative
+
+
+@dataclass(frozen=True)
+class ToolTangent:
+    """How fast the tool moves per unit of path parameter, as functions of s.
+
+    Attributes:
+        linear: s -> |dp/ds|, tool point speed per unit s (1 where s is the tool arc length).
+        angular: s -> |omega_s|, tool angular speed per unit s (rad per unit s).
+
+    With these, a tool speed cap v reads |dp/ds| sdot <= v, and an angular cap w reads
+    |omega_s| sdot <= w. forgepath's Cartesian paths give both analytically.
+    """
+
+    linear: SpeedPerPathUnit
+    angular: SpeedPerPathUnit
+
+    @classmethod
+    def from_samples(cls, s: np.ndarray, linear: np.ndarray, angular: np.ndarray) -> "ToolTangent":
+        """From values at path positions `s` (increasing), linearly interpolated in between."""
+        s, linear, angular = (np.asarray(x, dtype=float) for x in (s, linear, angular))
+        return cls(linear=lambda x: np.interp(x, s, linear), angular=lambda x: np.interp(x, s, angular))
+
+    @classmethod
+    def from_kinematics(cls, robot: fr.Robot, path) -> "ToolTangent":
+        """Exact for a joint path: the tool twist per unit s is J(q(s)) q'(s) (LOCAL_WORLD_ALIGNED)."""
+        model = robot.model
+        data = model.createData()
+        frame = robot.tool_frame_id
+
+        def twist(s: np.ndarray) -> np.ndarray:
+            s = np.atleast_1d(np.asarray(s, dtype=float))
+            q, dq = path(s), path(s, 1)
+            return np.array(
+                [pin.computeFrameJacobian(model, data, a, frame, pin.LOCAL_WORLD_ALIGNED) @ b for a, b in zip(q, dq)]
+            )
+
+        return cls(
+            linear=lambda s: np.linalg.norm(twist(s)[:, :3], axis=1),
+            angular=lambda s: np.linalg.norm(twist(s)[:, 3:], axis=1),
+        )
+
+
+class LimitConstraint(tc.LinearConstraint):
+    """A toppra linear constraint that enforces one family of limits and can be tightened.
+
+    Subclasses implement ``_nominal_params`` (toppra's constraint parameters without
+    tightening), ``_apply`` (add the tightening) and ``tighten`` (the update rule).
+    """
+
+    family: str  # name for reports: velocity, acceleration, torque, tool_speed
+    evidence_families: tuple[str, ...]  # verify families whose columns make up the evidence
+
+    def __init__(self, family: str, dof: int, evidence_families: tuple[str, ...]):
+        super().__init__()
+        self.family = family
+        self.evidence_families = evidence_families
+        self.dof = dof
+        self.tightening: np.ndarray | None = None
+        self._format_string = f"    forgepath {family} limit\n"
+
+    def with_tightening(self, tightening: np.ndarray | None) -> "LimitConstraint":
+        """A copy of this constraint with `tightening` (its shape depends on the subclass)."""
+        out = copy.copy(self)
+        out.tightening = None if tightening is None else np.array(tightening, dtype=float)
+        return out
+
+    def initial_tightening(self, n_gridpoints: int, margin: float) -> np.ndarray:
+        """The tightening that solves for limits lowered by the fraction `margin`."""
+        raise NotImplementedError
+
+    def tighten(self, tightening: np.ndarray, evidence: "IntervalEvidence", margin: float) -> np.ndarray:
+        """A tighter `tightening` that brings every interval whose peak exceeds 1 - margin / 2
+        down to 1 - margin (peaks and margin are fractions of the nominal limit)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class IntervalEvidence:
+    """What dense sampling found on each grid interval of one solution, per family component.
+
+    Attributes:
+        peak: (N, m) largest |value| / limit inside interval i (ends included).
+        ends: (N, m) largest |value| / limit at the two ends of interval i.
+        x: (N + 1,) the solution's sdot^2 at the grid points.
+    """
+
+    peak: np.ndarray
+    ends: np.ndarray
+    x: np.ndarray
+
+
+class SpeedConstraint(LimitConstraint):
+    """Bounds on quantities proportional to the path speed: rate_k(s) * sdot <= limit_k.
+
+    In toppra's terms an upper bound on x = sdot^2 at each grid point:
+    x <= min_k (limit_k / rate_k(s))^2, and x <= cap_i, the tightening.
+
+    Args:
+        family: name of the limit family.
+        rates: (path, s (m,)) -> (m, k) non-negative rates, the quantity per unit sdot.
+        limits: (k,) limits, in the quantity's unit.
+    """
+
+    def __init__(
+        self,
+        family: str,
+        dof: int,
+        evidence_families: tuple[str, ...],
+        rates: Callable[[object, np.ndarray], np.ndarray],
+        limits: np.ndarray,
+    ):
+        super().__init__(family, dof, evidence_families)
+        self.rates = rates
+        self.limits = np.asarray(limits, dtype=float).reshape(-1)
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        rate = np.abs(np.asarray(self.rates(path, gridpoints), dtype=float)).reshape(len(gridpoints), -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_max = np.min(np.where(rate > 0, (self.limits / rate) ** 2, np.inf), axis=1)
+        if self.tightening is not None:
+            factor, caps = self.tightening[0], self.tightening[1:]
+            x_max = np.minimum(x_max * factor**2, caps)
+        xbound = np.zeros((len(gridpoints), 2))
+        xbound[:, 1] = np.minimum(x_max, _X_CEILING)
+        return None, None, None, None, None, None, xbound
+
+    def initial_tightening(self, n_gridpoints: int, margin: float) -> np.ndarray:
+        # [limit factor, cap on x at each grid point]
+        return np.concatenate([[1.0 - margin], np.full(n_gridpoints, np.inf)])
+
+    def tighten(self, tightening, evidence, margin):
+        # On interval i the quantity is rate(s) sqrt(x(s)) with x linear between x_i and x_i+1:
+        # capping both ends at x / peak^2 scales it down by exactly the overshoot.
+        peak = np.max(evidence.peak, axis=1)
+        out = np.array(tightening, dtype=float)
+        caps = out[1:]
+        for i in np.flatnonzero(peak > 1.0 - margin / 2):
+            factor = ((1.0 - margin) / peak[i]) ** 2
+            caps[i] = min(caps[i], evidence.x[i] * factor)
+            caps[i + 1] = min(caps[i + 1], evidence.x[i + 1] * factor)
+        return out
+
+
+class PerIntervalRowsConstraint(LimitConstraint):
+    """Base of constraints whose rows are +-value_j <= limit_j (toppra's row layout: per grid
+    point [+joint 1..n, -joint 1..n], and with the interpolation discretization the same again
+    for the interval's far end). The tightening (N + 1, dof) lowers the limit of joint j on
+    grid interval i, as a fraction of the nominal limit, at both ends of the interval."""
+
+    def _tightened_g(self, g: np.ndarray, n_gridpoints: int) -> np.ndarray:
+        g = np.broadcast_to(g, (n_gridpoints, g.shape[-1]))
+        if self.tightening is None:
+            return np.ascontiguousarray(g)
+        joint = np.arange(g.shape[1]) % self.dof
+        return g * self.tightening[:, joint]
+
+    def initial_tightening(self, n_gridpoints: int, margin: float) -> np.ndarray:
+        return np.full((n_gridpoints, self.dof), 1.0 - margin)
+
+    def tighten(self, tightening, evidence, margin):
+        # Lower the limit at both ends of interval i by the overshoot found inside it, measured
+        # from what the solution actually uses there (so the change bites even where another
+        # constraint was the binding one at the grid points).
+        out = np.array(tightening, dtype=float)
+        over = evidence.peak > 1.0 - margin / 2
+        target = np.minimum(out[:-1], evidence.ends) - (evidence.peak - (1.0 - margin))
+        out[:-1] = np.where(over, np.minimum(out[:-1], target), out[:-1])
+        out[-1] = out[-2]  # toppra's last stage repeats the last point
+        return np.maximum(out, 0.0)
+
+
+class RowConstraint(PerIntervalRowsConstraint):
+    """One of toppra's constraints (rows +-value_j <= limit_j), made tightenable.
+
+    Rows with an infinite limit are dropped (toppra's solver wants finite bounds), so a robot
+    without acceleration limits simply has no acceleration rows.
+    """
+
+    def __init__(self, family: str, inner: tc.LinearConstraint, limits: np.ndarray):
+        super().__init__(family, inner.dof, (family,))
+        self.inner = inner
+        self.limits = np.asarray(limits, dtype=float)
+        self.discretization_type = inner.discretization_type
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        a, b, c, F, g, ubound, xbound = self.inner.compute_constraint_params(path, gridpoints)
+        n = len(gridpoints)
+        if F.ndim == 2:  # toppra's "identical" form: the same F, g at every grid point
+            F = np.broadcast_to(F, (n, *F.shape))
+        g = self._tightened_g(g, n)
+        keep = np.isfinite(g[0])
+        return a, b, c, np.ascontiguousarray(F[:, keep]), np.ascontiguousarray(g[:, keep]), ubound, xbound
+
+
+def joint_velocity_constraint(velocity_max: np.ndarray) -> SpeedConstraint:
+    """|q'_j(s)| sdot <= velocity_max_j (rad/s)."""
+    velocity_max = np.asarray(velocity_max, dtype=float)
+    return SpeedConstraint(VELOCITY, len(velocity_max), (VELOCITY,), lambda path, s: path(s, 1), velocity_max)
+
+
+def joint_acceleration_constraint(acceleration_max: np.ndarray) -> RowConstraint | None:
+    """|q'(s) sddot + q''(s) sdot^2|_j <= acceleration_max_j (rad/s^2); None if all are inf.
+
+    Uses toppra's interpolation discretization, which imposes the limit at both ends of each
+    interval with that interval's path acceleration.
+    """
+    acceleration_max = np.asarray(acceleration_max, dtype=float)
+    if not np.any(np.isfinite(acceleration_max)):
+        return None
+    inner = tc.JointAccelerationConstraint(acceleration_max, tc.DiscretizationType.Interpolation)
+    return RowConstraint(ACCELERATION, inner, acceleration_max)
+
+
+class TorqueConstraint(PerIntervalRowsConstraint):
+    """|tau_j| <= torque_max_j along the path, tau = RNEA(q, qd, qdd; payload) + friction(qd).
+
+    With qd = q' sdot and qdd = q' sddot + q'' sdot^2, RNEA is a u + b x + c in toppra's terms
+    (u = sddot, x = sdot^2). Friction is not: viscous friction fv q' sdot = fv q' sqrt(x) is
+    concave in x. It is replaced by linear bounds that hold for every x, so the constraint is
+    never optimistic about friction: for the row where friction adds to |tau|, the tangent of
+    sqrt at the reference speed x_ref (sqrt(x) <= (x + x_ref) / (2 sqrt(x_ref))), exact at
+    x_ref; for the row where it subtracts, the chord over [0, x_cap] (sqrt(x) >= x /
+    sqrt(x_cap)), x_cap the joint velocity limit's bound on x. Coulomb friction fc tanh(qd/eps)
+    is bounded by fc where it adds to |tau| and counted as -fc where it subtracts (exact except
+    below a few hundredths of a rad/s, which the dense check covers).
+
+    The reference x_ref (``reference_x``, one value per grid point) is set by the caller, e.g.
+    to the previous solution (forgepath.planning.topp does); by default x_cap.
+    """
+
+    def __init__(
+        self,
+        robot: fr.Robot,
+        payload: fr.Payload | np.ndarray | None = None,
+        torque_max: np.ndarray | None = None,
+        dynamics: InverseDynamics | None = None,
+    ):
+        self.torque_max = robot.limits.torque_max if torque_max is None else np.asarray(torque_max, dtype=float)
+        self.dynamics = InverseDynamics(robot) if dynamics is None else dynamics
+        self.velocity_max = np.asarray(robot.limits.velocity_max, dtype=float)
+        self.payload = payload_parameters(payload)
+        self.reference_x: np.ndarray | None = None
+        super().__init__(TORQUE, robot.nq, (TORQUE,))
+        self.discretization_type = tc.DiscretizationType.Interpolation
+        if self.dynamics.friction:
+            self.coulomb = np.asarray(robot.friction_coulomb, dtype=float)
+            self.viscous = np.asarray(robot.friction_viscous, dtype=float)
+        else:
+            self.coulomb = self.viscous = np.zeros(robot.nq)
+
+    def with_reference(self, reference_x: np.ndarray | None) -> "TorqueConstraint":
+        """A copy whose friction bound is exact at path speeds sqrt(reference_x)."""
+        out = copy.copy(self)
+        out.reference_x = None if reference_x is None else np.asarray(reference_x, dtype=float)
+        return out
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        n, dof = len(gridpoints), self.dof
+        rnea = self.dynamics.rnea_function(self.payload)
+        q, dq, ddq = path(gridpoints), path(gridpoints, 1), path(gridpoints, 2)
+        zero = np.zeros(dof)
+        c = np.array([rnea(a, zero, zero) for a in q])
+        a = np.array([rnea(p, zero, v) for p, v in zip(q, dq)]) - c
+        b = np.array([rnea(p, v, w) for p, v, w in zip(q, dq, ddq)]) - c
+        with np.errstate(divide="ignore"):
+            x_cap = np.min(np.where(dq != 0, (self.velocity_max / np.abs(dq)) ** 2, np.inf), axis=1)
+        x_cap = np.minimum(x_cap, _X_CEILING)[:, None]
+        x_ref = x_cap if self.reference_x is None else np.asarray(self.reference_x, dtype=float).reshape(-1, 1)
+        x_ref = np.clip(x_ref, 1e-6 * x_cap, x_cap)
+        viscous = self.viscous * dq  # friction per unit sdot, N m s
+        tangent_b, tangent_c = viscous / (2 * np.sqrt(x_ref)), viscous * np.sqrt(x_ref) / 2
+        chord_b = viscous / np.sqrt(x_cap)
+        adds = np.sign(dq)  # the sign friction has: +1 where it adds to +tau
+        coulomb = self.coulomb * adds
+        # Upper model of tau (for tau <= tau_max) and lower model (for -tau <= tau_max).
+        b_up = b + np.where(adds > 0, tangent_b, chord_b)
+        c_up = c + np.where(adds > 0, tangent_c, 0.0) + coulomb
+        b_lo = b + np.where(adds < 0, tangent_b, chord_b)
+        c_lo = c + np.where(adds < 0, tangent_c, 0.0) + coulomb
+        F = np.zeros((2 * dof, 2 * dof))
+        F[:dof, :dof] = np.eye(dof)
+        F[dof:, dof:] = -np.eye(dof)
+        g = np.concatenate([self.torque_max, self.torque_max])
+        a_i, b_i, c_i, F_i, g_i, _, _ = tc.canlinear_colloc_to_interpolate(
+            np.hstack([a, a]), np.hstack([b_up, b_lo]), np.hstack([c_up, c_lo]), F, g, None, None,
+            gridpoints, identical=True,
+        )  # fmt: skip
+        # Per grid point form (F repeated) so that both ends of interval i get its tightening.
+        F_i = np.ascontiguousarray(np.broadcast_to(F_i, (n, *F_i.shape)))
+        return a_i, b_i, c_i, F_i, self._tightened_g(g_i, n), None, None
+
+
+def joint_torque_constraint(
+    robot: fr.Robot,
+    payload: fr.Payload | np.ndarray | None = None,
+    torque_max: np.ndarray | None = None,
+    dynamics: InverseDynamics | None = None,
+) -> TorqueConstraint:
+    """|tau_j| <= torque_max_j (N m, default Table 1 peak torque, joint side), tau from the
+    robot's dynamics with `payload` and its friction (see TorqueConstraint)."""
+    return TorqueConstraint(robot, payload, torque_max, dynamics)
+
+
+def tool_speed_constraint(cap: ToolSpeedCap, tangent: ToolTangent, dof: int) -> SpeedConstraint | None:
+    """|dp/ds| sdot <= cap.linear and |omega_s| sdot <= cap.angular; None if uncapped."""
+    if not cap.is_capped:
+        return None
+    limits = np.array([cap.linear, cap.angular])
+
+    def rates(path, s):
+        return np.column_stack([tangent.linear(s), tangent.angular(s)])
+
+    return SpeedConstraint(TOOL_SPEED, dof, (TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED), rates, limits)
+
+
+def plain_toppra_constraints(
+    robot: fr.Robot,
+    payload: fr.Payload | np.ndarray | None = None,
+    tool_speed_cap: ToolSpeedCap | None = None,
+    tool_tangent: ToolTangent | None = None,
+    acceleration_max: np.ndarray | None = None,
+    dynamics: InverseDynamics | None = None,
+) -> list:
+    """The same limits with toppra's own constraint classes, as a user of toppra would write
+    them (velocity; acceleration, interpolation scheme; torque with Coulomb friction, toppra's
+    default collocation scheme): the reference that forgepath's result is compared with.
+    Tool speed caps, which toppra has no class for, use the untightened SpeedConstraint."""
+    dynamics = InverseDynamics(robot) if dynamics is None else dynamics
+    accel = np.asarray(robot.limits.acceleration_max if acceleration_max is None else acceleration_max, dtype=float)
+    torque_max = robot.limits.torque_max
+    constraints = [
+        tc.JointVelocityConstraint(robot.limits.velocity_max),
+        tc.JointTorqueConstraint(
+            dynamics.rnea_function(payload_parameters(payload)),
+            np.column_stack([-torque_max, torque_max]),
+            robot.friction_coulomb if dynamics.friction else np.zeros(robot.nq),
+        ),
+    ]
+    if np.all(np.isfinite(accel)):
+        constraints.append(tc.JointAccelerationConstraint(accel, tc.DiscretizationType.Interpolation))
+    elif np.any(np.isfinite(accel)):
+        constraints.append(joint_acceleration_constraint(accel))
+    if tool_speed_cap is not None and tool_speed_cap.is_capped:
+        constraints.append(tool_speed_constraint(tool_speed_cap, tool_tangent, robot.nq))
+    return constraints
+
+
+def path_constraints(
+    robot: fr.Robot,
+    payload_start: fr.Payload | np.ndarray | None = None,
+    payload_end: fr.Payload | np.ndarray | None = None,
+    tool_speed_cap: ToolSpeedCap | None = None,
+    tool_tangent: ToolTangent | None = None,
+    acceleration_max: np.ndarray | None = None,
+    dynamics: InverseDynamics | None = None,
+) -> list[LimitConstraint]:
+    """Every constraint of one path segment: Table 1 joint limits, torque with the payload, and
+    the segment's tool speed caps.
+
+    A payload that changes along the segment (a pouring ladle) is bounded by a torque
+    constraint for each end payload: torque is linear in the payload parameters, so keeping
+    both keeps every payload in between.
+
+    Args:
+        acceleration_max: joint acceleration limits, rad/s^2 (default: the robot's, inf skipped).
+        tool_tangent: |dp/ds| and |omega_s|; default: exact, from the robot's Jacobian along
+            the path (needs `path` at solve time, see ToolTangent.from_kinematics).
+    """
+    dynamics = InverseDynamics(robot) if dynamics is None else dynamics
+    start = payload_parameters(payload_start)
+    end = start if payload_end is None else payload_parameters(payload_end)
+    accel = robot.limits.acceleration_max if acceleration_max is None else acceleration_max
+    constraints: list[LimitConstraint | None] = [
+        joint_velocity_constraint(robot.limits.velocity_max),
+        joint_acceleration_constraint(accel),
+        joint_torque_constraint(robot, start, dynamics=dynamics),
+    ]
+    if not np.array_equal(start, end):
+        constraints.append(joint_torque_constraint(robot, end, dynamics=dynamics))
+    if tool_speed_cap is not None and tool_speed_cap.is_capped:
+        if tool_tangent is None:
+            raise ValueError("a tool speed cap needs the tool tangent (ToolTangent.from_kinematics(robot, path))")
+        constraints.append(tool_speed_constraint(tool_speed_cap, tool_tangent, robot.nq))
+    return [c for c in constraints if c is not None]

@@ -1,0 +1,99 @@
+"""Joint torques a trajectory needs: numeric Pinocchio RNEA with the payload, plus friction.
+
+Planning checks torques far more often than control does (thousands of samples per check), so
+this stays numeric (``pin.rnea``) instead of calling the robot's generated CasADi functions,
+whose first use compiles C++ for minutes. It is the same model: Pinocchio's RNEA on
+``robot.model`` (armature included), the payload added at the tool frame, and the friction
+law of ``forgepath.robots.dynamics`` (viscous + tanh-smoothed Coulomb, joint side).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+import forgepath.robots as fr
+from forgepath.robots.dynamics import FRICTION_SMOOTHING
+
+PAYLOAD_SIZE = 10  # Pinocchio dynamic parameters [m, m c, I_origin(6)]
+
+
+def payload_parameters(payload: fr.Payload | np.ndarray | None) -> np.ndarray:
+    """The 10 dynamic parameters of `payload` (a Payload, a 10-vector, or None for none)."""
+    if payload is None:
+        return np.zeros(PAYLOAD_SIZE)
+    if isinstance(payload, fr.Payload):
+        return payload.dynamic_parameters()
+    params = np.asarray(payload, dtype=float).reshape(-1)
+    if params.shape != (PAYLOAD_SIZE,):
+        raise ValueError(f"payload parameters must be a 10-vector, got shape {params.shape}")
+    return params
+
+
+class InverseDynamics:
+    """tau = RNEA(q, qd, qdd; payload) + friction(qd) for one robot, N m joint side.
+
+    Holds one numeric Pinocchio model per payload seen (models are cached by their 10
+    parameters), so evaluating the same payload again costs no model copy.
+    """
+
+    def __init__(self, robot: fr.Robot, friction: bool = True):
+        self.robot = robot
+        self.friction = friction
+        self._models: dict[bytes, tuple[pin.Model, pin.Data]] = {}
+
+    def _model(self, params: np.ndarray) -> tuple[pin.Model, pin.Data]:
+        key = np.round(params, 12).tobytes()
+        if key not in self._models:
+            payload = fr.Payload.none() if params[0] == 0.0 else fr.Payload.from_dynamic_parameters(params)
+            model = self.robot.model_with_payload(payload)
+            self._models[key] = (model, model.createData())
+        return self._models[key]
+
+    def rnea_function(self, payload: fr.Payload | np.ndarray | None):
+        """(q, qd, qdd) -> rigid-body torque with `payload`, no friction (toppra's inv_dyn)."""
+        model, data = self._model(payload_parameters(payload))
+        return lambda q, qd, qdd: pin.rnea(model, data, q, qd, qdd).copy()
+
+    def friction_torque(self, qd: np.ndarray) -> np.ndarray:
+        """Viscous + smoothed Coulomb friction torque for joint velocities qd (..., n), N m."""
+        if not self.friction:
+            return np.zeros_like(qd)
+        return self.robot.friction_viscous * qd + self.robot.friction_coulomb * np.tanh(qd / FRICTION_SMOOTHING)
+
+    def torque(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        qdd: np.ndarray,
+        payload: fr.Payload | np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Joint torques (m, n) for samples q, qd, qdd (m, n) carrying one payload."""
+        model, data = self._model(payload_parameters(payload))
+        q, qd, qdd = (np.atleast_2d(x) for x in (q, qd, qdd))
+        tau = np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd)])
+        return tau + self.friction_torque(qd)
+
+    def torque_varying_payload(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        qdd: np.ndarray,
+        payload_start: np.ndarray,
+        payload_end: np.ndarray,
+        fraction: np.ndarray,
+    ) -> np.ndarray:
+        """Joint torques (m, n) while the payload goes linearly from `payload_start` to
+        `payload_end` (10-vectors); sample k carries start + fraction[k] (end - start).
+
+        Exact, not an approximation: RNEA is linear in the dynamic parameters, so the torque
+        with the blended payload is the same blend of the torques with the two end payloads.
+        """
+        start = payload_parameters(payload_start)
+        end = payload_parameters(payload_end)
+        tau_start = self.torque(q, qd, qdd, start)
+        if np.array_equal(start, end):
+            return tau_start
+        tau_end = self.torque(q, qd, qdd, end)
+        fraction = np.asarray(fraction, dtype=float).reshape(-1, 1)
+        return tau_start + fraction * (tau_end - tau_start)

@@ -1,0 +1,104 @@
+"""Kinematic joint limits for planning: velocity, a finite acceleration, and jerk.
+
+Table 1 gives no jerk limit, and URDF robots often give no acceleration limit (inf), but Ruckig
+and the jerk-limited re-timing need finite values of both. This module derives them.
+
+Jerk: ``jerk_max = acceleration_max / JERK_RISE_TIME``, i.e. the full acceleration is built up in
+0.05 s. Why 0.05 s: the lowest structural mode of a heavy 1.6 m arm on RV reducers is around
+10 Hz; an acceleration step that rises faster than about half its period (0.05 s) excites it,
+while a much slower rise wastes cycle time on every start and stop. It is a default: pass
+``rise_time`` for a stiffer or softer arm.
+
+Acceleration where the robot has none (inf): what the peak torque gives each joint alone,
+``(torque_max - |gravity|) / M_jj`` at the worst of a fixed set of configurations, with the
+payload. Torques of the resulting trajectories are still checked afterwards (the coupling
+between joints and the velocity terms are not in this estimate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+import forgepath.robots as fr
+
+from .inverse_dynamics import payload_parameters
+
+JERK_RISE_TIME = 0.05  # s, time to build up the full acceleration
+_CONFIGURATION_SAMPLES = 256  # configurations for the torque-based acceleration estimate
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Symmetric joint-side kinematic limits, one entry per joint.
+
+    Attributes:
+        velocity_max: rad/s.
+        acceleration_max: rad/s^2, finite.
+        jerk_max: rad/s^3, finite.
+    """
+
+    velocity_max: np.ndarray
+    acceleration_max: np.ndarray
+    jerk_max: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_max", "acceleration_max", "jerk_max"):
+            value = np.array(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(value) & (value > 0)):
+                raise ValueError(f"{name} must be finite and positive, got {value}")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    def scaled(self, velocity: float = 1.0, acceleration: float = 1.0, jerk: float = 1.0) -> "MotionLimits":
+        """The same limits times the given factors."""
+        return replace(
+            self,
+            velocity_max=self.velocity_max * velocity,
+            acceleration_max=self.acceleration_max * acceleration,
+            jerk_max=self.jerk_max * jerk,
+        )
+
+
+def torque_based_acceleration_max(
+    robot: fr.Robot, payload: fr.Payload | np.ndarray | None = None, samples: int = _CONFIGURATION_SAMPLES
+) -> np.ndarray:
+    """Per joint, the smallest over sampled configurations of (torque_max - |g|) / M_jj, rad/s^2.
+
+    The configurations are a fixed pseudo-random sample of the joint range (clipped to +-pi,
+    which covers every distinct pose of a revolute joint), so the result is reproducible.
+    """
+    params = payload_parameters(payload)
+    model = robot.model_with_payload(
+        fr.Payload.none() if params[0] == 0.0 else fr.Payload.from_dynamic_parameters(params)
+    )
+    data = model.createData()
+    lo = np.maximum(robot.limits.position_min, -np.pi)
+    hi = np.minimum(robot.limits.position_max, np.pi)
+    rng = np.random.default_rng(0)
+    best = np.full(robot.nq, np.inf)
+    for q in rng.uniform(lo, hi, size=(samples, robot.nq)):
+        inertia = np.diag(pin.crba(model, data, q))
+        gravity = np.abs(pin.computeGeneralizedGravity(model, data, q))
+        best = np.minimum(best, (robot.limits.torque_max - gravity) / inertia)
+    if np.any(best <= 0):
+        raise ValueError(f"robot '{robot.name}' cannot hold its payload against gravity (margins {best})")
+    return best
+
+
+def default_motion_limits(
+    robot: fr.Robot, payload: fr.Payload | np.ndarray | None = None, rise_time: float = JERK_RISE_TIME
+) -> MotionLimits:
+    """Velocity from the robot, acceleration from the robot (torque-based where it is inf),
+    jerk = acceleration / `rise_time` (s)."""
+    acceleration = np.array(robot.limits.acceleration_max, dtype=float)
+    missing = ~np.isfinite(acceleration)
+    if missing.any():
+        acceleration[missing] = torque_based_acceleration_max(robot, payload)[missing]
+    return MotionLimits(
+        velocity_max=robot.limits.velocity_max,
+        acceleration_max=acceleration,
+        jerk_max=acceleration / rise_time,
+    )

@@ -1,0 +1,270 @@
+"""Jerk-limited joint-space motions with Ruckig: point-to-point moves, stopping, rejoining.
+
+- ``move``: from a state (at rest by default) to a joint goal (at rest by default). Cartesian
+  goals are turned into joint goals by IK before this (forgepath.planning.ik).
+- ``stop``: from any state (q, qd, qdd) to standstill as fast as the limits allow (Ruckig's
+  velocity interface); what control does when something goes wrong.
+- ``rejoin``: from any state to the state a reference trajectory has at a later time, arriving
+  exactly when the reference is there, so the reference can be resumed from that time.
+
+Ruckig knows joint velocity, acceleration and jerk limits but no torques. Every result is
+therefore sampled densely, its torques computed with the robot's dynamics and payload
+(numeric Pinocchio RNEA + friction), and while some torque exceeds Table 1's torque_max the
+acceleration and jerk limits are scaled down and Ruckig is run again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import ruckig
+
+import forgepath.robots as fr
+
+from .inverse_dynamics import InverseDynamics, payload_parameters
+from .motion_limits import MotionLimits, default_motion_limits
+from .trajectory import RuckigPiece, Trajectory
+
+_OK = (ruckig.Result.Working, ruckig.Result.Finished)
+
+
+class MotionError(RuntimeError):
+    """Ruckig found no trajectory, or none whose torques fit the robot's limits."""
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Joint position (rad), velocity (rad/s) and acceleration (rad/s^2)."""
+
+    position: np.ndarray
+    velocity: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        position = np.asarray(self.position, dtype=float).reshape(-1)
+        object.__setattr__(self, "position", position)
+        for name in ("velocity", "acceleration"):
+            value = getattr(self, name)
+            value = np.zeros_like(position) if value is None else np.asarray(value, dtype=float).reshape(-1)
+            if value.shape != position.shape:
+                raise ValueError(f"{name} has {value.shape[0]} entries, position {position.shape[0]}")
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def at_rest(cls, position: np.ndarray) -> "JointState":
+        return cls(position)
+
+
+def _state(value: JointState | np.ndarray) -> JointState:
+    return value if isinstance(value, JointState) else JointState(value)
+
+
+@dataclass(frozen=True)
+class TorqueFit:
+    """How Ruckig results are fitted to the torque limits.
+
+    Attributes:
+        samples: evenly spaced samples per check (Ruckig's phase switch times are added).
+        margin: fraction of torque_max kept free, for samples between the checked ones.
+        max_rounds: Ruckig runs at most.
+    """
+
+    samples: int = 4000
+    margin: float = 2e-3
+    max_rounds: int = 20
+
+
+@dataclass(frozen=True)
+class Rejoin:
+    """A way back onto a reference trajectory.
+
+    Attributes:
+        piece: the Ruckig piece from the current state to the reference's state.
+        reference_time: time on the reference at which the piece arrives there, s; continue
+            with the reference from this time.
+    """
+
+    piece: RuckigPiece
+    reference_time: float
+
+
+def _input(limits: MotionLimits, robot: fr.Robot, start: JointState) -> ruckig.InputParameter:
+    n = len(start.position)
+    inp = ruckig.InputParameter(n)
+    inp.current_position = start.position.tolist()
+    inp.current_velocity = start.velocity.tolist()
+    inp.current_acceleration = start.acceleration.tolist()
+    inp.max_velocity = limits.velocity_max.tolist()
+    inp.max_acceleration = limits.acceleration_max.tolist()
+    inp.max_jerk = limits.jerk_max.tolist()
+    inp.min_position = robot.limits.position_min.tolist()
+    inp.max_position = robot.limits.position_max.tolist()
+    return inp
+
+
+def _calculate(inp: ruckig.InputParameter) -> ruckig.Trajectory:
+    trajectory = ruckig.Trajectory(inp.degrees_of_freedom)
+    result = ruckig.Ruckig(inp.degrees_of_freedom).calculate(inp, trajectory)
+    if result not in _OK:
+        raise MotionError(f"Ruckig: {result}")
+    return trajectory
+
+
+def phase_switch_times(trajectory: ruckig.Trajectory) -> np.ndarray:
+    """Times at which some joint's jerk changes (Ruckig's profile phases, brake included)."""
+    times = [0.0, trajectory.duration]
+    for section in trajectory.profiles:
+        for profile in section:
+            brake = list(profile.brake.t) if profile.brake.duration > 0 else []
+            offsets = np.cumsum(brake + list(profile.t))
+            times.extend(offsets.tolist())
+    times = np.asarray(times)
+    return np.unique(np.clip(times, 0.0, trajectory.duration))
+
+
+def _fit_torque(
+    robot: fr.Robot,
+    build: Callable[[MotionLimits], ruckig.InputParameter],
+    limits: MotionLimits,
+    payload_start: np.ndarray,
+    payload_end: np.ndarray,
+    fit: TorqueFit,
+) -> RuckigPiece:
+    """Run Ruckig, check its torques densely, scale acceleration and jerk down until they fit.
+
+    The first scale comes from splitting each sampled torque into the part that does not
+    depend on the acceleration (gravity, velocity terms, friction) and the part that does:
+    scaling the acceleration by k turns the torque into tau_static + k tau_accel. Then a few
+    bisection steps between the largest scale that failed and the smallest that fitted bring
+    the peak torque close to the limit. Jerk is scaled by k^1.5, which keeps the shape of a
+    profile that is only slowed down; the velocity limit is lowered only if the torque is too
+    high even without acceleration.
+    """
+    dynamics = InverseDynamics(robot)
+    torque_max = robot.limits.torque_max * (1.0 - fit.margin)
+    velocity_scale, k, k_failed = 1.0, 1.0, None
+    best: RuckigPiece | None = None
+    for _ in range(fit.max_rounds):
+        trial = limits.scaled(velocity=velocity_scale, acceleration=k, jerk=k**1.5)
+        trajectory = _calculate(build(trial))
+        piece = RuckigPiece(trajectory, trial, payload_start, payload_end)
+        t = np.unique(np.concatenate([np.linspace(0.0, piece.duration, fit.samples), phase_switch_times(trajectory)]))
+        q, qd, qdd = piece.sample(t)
+        fraction = t / piece.duration if piece.duration > 0 else np.zeros_like(t)
+        tau = dynamics.torque_varying_payload(q, qd, qdd, payload_start, payload_end, fraction)
+        over = np.abs(tau) > torque_max
+        if not over.any():
+            best = piece
+            if k_failed is None or k_failed / k < 1.02:
+                return best
+            k = np.sqrt(k * k_failed)  # bisect (geometrically) towards the limit
+            continue
+        k_failed = k
+        static = dynamics.torque_varying_payload(q, qd, np.zeros_like(qdd), payload_start, payload_end, fraction)
+        room = torque_max - np.abs(static)
+        if np.any(room[over] <= 0):
+            # Even without acceleration the torque is too high: the speed has to come down.
+            velocity_scale *= 0.9
+            k_failed = None
+            continue
+        estimate = float(np.min(room[over] / np.abs(tau - static)[over]))
+        k = k * min(max(estimate, 0.5), 0.99)
+        if best is not None and k <= best.limits.acceleration_max[0] / limits.acceleration_max[0]:
+            return best
+    if best is not None:
+        return best
+    raise MotionError(f"no Ruckig trajectory within torque limits after {fit.max_rounds} runs")
+
+
+def _limits(robot: fr.Robot, limits: MotionLimits | None, payload: np.ndarray) -> MotionLimits:
+    return default_motion_limits(robot, payload) if limits is None else limits
+
+
+def move(
+    robot: fr.Robot,
+    start: JointState | np.ndarray,
+    goal: JointState | np.ndarray,
+    payload_start: fr.Payload | np.ndarray | None = None,
+    payload_end: fr.Payload | np.ndarray | None = None,
+    limits: MotionLimits | None = None,
+    fit: TorqueFit = TorqueFit(),
+) -> RuckigPiece:
+    """Time-optimal jerk-limited move in joint space from `start` to `goal` (joint positions in
+    rad, or JointStates; arrays mean at rest), within `limits` (default:
+    default_motion_limits), the joint range, and Table 1 torque with the payload."""
+    start, goal = _state(start), _state(goal)
+    p0 = payload_parameters(payload_start)
+    p1 = p0 if payload_end is None else payload_parameters(payload_end)
+
+    def build(lim: MotionLimits) -> ruckig.InputParameter:
+        inp = _input(lim, robot, start)
+        inp.target_position = goal.position.tolist()
+        inp.target_velocity = goal.velocity.tolist()
+        inp.target_acceleration = goal.acceleration.tolist()
+        return inp
+
+    piece = _fit_torque(robot, build, _limits(robot, limits, p0), p0, p1, fit)
+    return RuckigPiece(piece.trajectory, piece.limits, p0, p1, kind="move")
+
+
+def stop(
+    robot: fr.Robot,
+    state: JointState,
+    payload: fr.Payload | np.ndarray | None = None,
+    limits: MotionLimits | None = None,
+    fit: TorqueFit = TorqueFit(),
+) -> RuckigPiece:
+    """Bring the robot from `state` to standstill (zero velocity and acceleration) as fast as
+    `limits` and the torque limits allow (Ruckig's velocity control interface). Where it
+    stops is wherever braking takes it; the joint range is checked by verify, not enforced."""
+    p = payload_parameters(payload)
+
+    def build(lim: MotionLimits) -> ruckig.InputParameter:
+        inp = _input(lim, robot, state)
+        inp.control_interface = ruckig.ControlInterface.Velocity
+        inp.target_velocity = np.zeros(robot.nq).tolist()
+        inp.target_acceleration = np.zeros(robot.nq).tolist()
+        return inp
+
+    piece = _fit_torque(robot, build, _limits(robot, limits, p), p, p, fit)
+    return RuckigPiece(piece.trajectory, piece.limits, p, p, kind="stop")
+
+
+def rejoin(
+    robot: fr.Robot,
+    state: JointState,
+    reference: Trajectory,
+    time: float,
+    payload: fr.Payload | np.ndarray | None = None,
+    limits: MotionLimits | None = None,
+    fit: TorqueFit = TorqueFit(),
+    max_rounds: int = 20,
+) -> Rejoin:
+    """From `state` at reference time `time` (s) to the state the reference has when the
+    motion ends, arriving together with it.
+
+    The reference keeps moving while the robot rejoins, so the target depends on the duration
+    T: T is found as the fixed point of T -> duration of Ruckig to reference(time + T), with
+    Ruckig's minimum_duration = T so that the motion does not arrive early. If the reference
+    ends before that, the target is its final state.
+    """
+    p = payload_parameters(payload)
+    lim = _limits(robot, limits, p)
+    horizon = 0.0
+    for _ in range(max_rounds):
+        arrival = min(time + horizon, reference.duration)
+        q, qd, qdd = (x[0] for x in reference.sample(np.array([arrival])))
+
+        def build(l: MotionLimits, q=q, qd=qd, qdd=qdd, horizon=horizon) -> ruckig.InputParameter:
+            inp = _input(l, robot, state)
+            inp.target_position, inp.target_velocity, inp.target_acceleration = q.tolist(), qd.tolist(), qdd.tolist()
+            inp.minimum_duration = horizon
+            return inp
+
+        piece = _fit_torque(robot, build, lim, p, p, fit)
+        if piece.duration <= horizon + 1e-9 or arrival >= reference.duration:
+            return Rejoin(RuckigPiece(piece.trajectory, piece.limits, p, p, kind="rejoin"), arrival)
+        horizon = piece.duration
+    raise MotionError(f"could not catch up with the reference in {max_rounds} rounds")

@@ -1,0 +1,312 @@
+"""Time-optimal path parametrization: TOPP-RA, then a dense check that tightens it until every
+limit holds everywhere, not only at TOPP-RA's grid points.
+
+Why the loop: toppra imposes each constraint at its grid points only. Between two grid points
+the trajectory has constant path acceleration u_i and x = sdot^2 linear in s, while q'(s) and
+q''(s) keep changing, so joint velocity, acceleration, torque and tool speed overshoot their
+limits inside the intervals (several % at 50 grid points, still around 1 % at 400).
+
+The fix works on the cause, interval by interval:
+1. solve TOPP-RA with every limit lowered by a small ``margin``;
+2. re-sample the result densely (evenly in time, plus points inside every grid interval, both
+   ends included) and compute each limit's usage with ``forgepath.planning.verify``;
+3. where an interval overshoots a lot, split it (more grid points where the path bends); where
+   it overshoots a little, lower that constraint's limit at that interval by the overshoot
+   (each constraint knows how: ``LimitConstraint.tighten``); solve again.
+The loop ends when the dense check passes; since only the intervals that overshoot are changed,
+the duration stays within a fraction of a percent of plain TOPP-RA's on a fine grid.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import toppra.algorithm as ta_algorithm
+
+import forgepath.robots as fr
+
+from .constraints import (
+    IntervalEvidence,
+    LimitConstraint,
+    TorqueConstraint,
+    ToolSpeedCap,
+    ToolTangent,
+    path_constraints,
+    plain_toppra_constraints,
+)
+from .inverse_dynamics import InverseDynamics, payload_parameters
+from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
+from .trajectory import PathPiece
+from .verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
+
+logger = logging.getLogger(__name__)
+
+
+class TimeParametrizationError(RuntimeError):
+    """The path cannot be time-parametrized within the limits (or the solver failed)."""
+
+
+@dataclass(frozen=True)
+class ToppSettings:
+    """How the dense check and tightening run.
+
+    Attributes:
+        gridpoints: initial number of grid points, evenly spaced in s.
+        margin: fraction by which every limit is lowered for the solver, so that re-sampling
+            at other instants than the check's still finds every limit kept.
+        samples: evenly spaced samples in time of the dense check.
+        samples_per_interval: extra samples inside every grid interval (ends included).
+        refine_above: overshoot (fraction of the limit) above which an interval is split
+            rather than tightened.
+        max_gridpoints: no splitting beyond this many grid points.
+        max_refinements: rounds of splitting at most (overshoots that splitting does not
+            shrink, e.g. friction near standstill, are then tightened away).
+        max_iterations: solves before giving up.
+    """
+
+    gridpoints: int = 200
+    margin: float = 1e-4
+    samples: int = DEFAULT_SAMPLES
+    samples_per_interval: int = 8
+    refine_above: float = 0.01
+    max_gridpoints: int = 2000
+    max_refinements: int = 4
+    max_iterations: int = 15
+
+
+def uniform_gridpoints(path, n: int) -> np.ndarray:
+    """n grid points evenly spaced over the path interval."""
+    lo, hi = path.path_interval
+    return np.linspace(lo, hi, n)
+
+
+def solve_toppra(
+    path,
+    constraints: list,
+    gridpoints: np.ndarray,
+    sd_start: float = 0.0,
+    sd_end: float = 0.0,
+) -> np.ndarray:
+    """Plain TOPP-RA: path speeds sdot at `gridpoints` (s per second).
+
+    Raises TimeParametrizationError if toppra finds no parametrization.
+    """
+    instance = ta_algorithm.TOPPRA(constraints, path, gridpoints=np.asarray(gridpoints, dtype=float), solver_wrapper="seidel")
+    _, sd, _ = instance.compute_parameterization(sd_start, sd_end)
+    code = instance.problem_data.return_code
+    if sd is None or code != ta_algorithm.ParameterizationReturnCode.Ok:
+        raise TimeParametrizationError(f"TOPP-RA failed: {code}")
+    return np.asarray(sd, dtype=float)
+
+
+def toppra_piece(
+    path,
+    constraints: list,
+    gridpoints: np.ndarray,
+    sd_start: float = 0.0,
+    sd_end: float = 0.0,
+    **piece_fields,
+) -> PathPiece:
+    """Plain TOPP-RA as a PathPiece (constant path acceleration per interval), unchecked."""
+    sd = solve_toppra(path, constraints, gridpoints, sd_start, sd_end)
+    return PathPiece.from_gridpoint_speeds(path, gridpoints, sd, kind="topp-ra", **piece_fields)
+
+
+@dataclass(frozen=True)
+class DenseCheck:
+    """Dense usage of one solution, and its largest usage per grid interval and family."""
+
+    usage: LimitUsage
+    peak: dict[str, np.ndarray]  # family -> (N, k)
+    ends: dict[str, np.ndarray]  # family -> (N, k), at the two ends of each interval
+
+    def worst_per_interval(self) -> np.ndarray:
+        return np.max(np.column_stack([np.max(p, axis=1) for p in self.peak.values()]), axis=1)
+
+
+def dense_check(
+    robot: fr.Robot,
+    piece: PathPiece,
+    samples: int,
+    samples_per_interval: int,
+    dynamics: InverseDynamics,
+    jerk_max: np.ndarray | None = None,
+) -> DenseCheck:
+    """Sample `piece` evenly in time and inside every grid interval; attribute samples to
+    intervals by time."""
+    breaks = piece.grid_times
+    n = len(breaks) - 1
+    # Inside each interval, ends included: the left end of the next interval has another path
+    # acceleration, so the right end is sampled just before it.
+    fractions = np.linspace(0.0, 1.0 - 1e-9, samples_per_interval)
+    inner = (breaks[:-1, None] + np.diff(breaks)[:, None] * fractions[None, :]).ravel()
+    inner_index = np.repeat(np.arange(n), samples_per_interval)
+    is_end = np.tile((fractions == fractions[0]) | (fractions == fractions[-1]), n)
+    even = np.linspace(0.0, piece.duration, samples)
+    even_index = np.clip(np.searchsorted(breaks, even, side="right") - 1, 0, n - 1)
+    t = np.concatenate([inner, even])
+    index = np.concatenate([inner_index, even_index])
+    usage = piece_usage(robot, piece, t, jerk_max, dynamics)
+    peak, ends = {}, {}
+    for family in ("velocity", "acceleration", "torque", "jerk", "tool_linear_speed", "tool_angular_speed"):
+        values = usage.of(family)
+        p = np.zeros((n, values.shape[1]))
+        np.maximum.at(p, index, values)
+        e = np.zeros((n, values.shape[1]))
+        np.maximum.at(e, inner_index[is_end], values[: len(inner)][is_end])
+        peak[family], ends[family] = p, e
+    return DenseCheck(usage, peak, ends)
+
+
+def active_per_interval(check: DenseCheck, families: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
+    """Name of the constraint that uses the most of its limit on each interval, if it uses at
+    least ACTIVE_THRESHOLD of it, else 'none'."""
+    names = list(families)
+    use = np.column_stack([np.max(np.column_stack([check.peak[f] for f in families[name]]), axis=1) for name in names])
+    best = np.argmax(use, axis=1)
+    return tuple(names[b] if use[i, b] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, b in enumerate(best))
+
+
+def _evidence(constraint: LimitConstraint, check: DenseCheck, x: np.ndarray) -> IntervalEvidence:
+    peak = np.column_stack([check.peak[f] for f in constraint.evidence_families])
+    ends = np.column_stack([check.ends[f] for f in constraint.evidence_families])
+    return IntervalEvidence(peak=peak, ends=ends, x=x)
+
+
+def _refine(gridpoints: np.ndarray, split: np.ndarray, tightenings: list[np.ndarray], constraints, margin: float):
+    """Insert the midpoint of every interval in `split`; split intervals restart untightened."""
+    new_points = 0.5 * (gridpoints[split] + gridpoints[split + 1])
+    position = np.searchsorted(gridpoints, new_points)
+    grid = np.insert(gridpoints, position, new_points)
+    refined = []
+    for constraint, tightening in zip(constraints, tightenings):
+        fresh = constraint.initial_tightening(len(grid), margin)
+        if tightening.ndim == 2:  # per interval (row constraints): keep unsplit intervals' values
+            old_stage = np.searchsorted(gridpoints, grid, side="right") - 1
+            old_stage = np.clip(old_stage, 0, len(gridpoints) - 1)
+            keep = ~np.isin(old_stage, split)
+            fresh[keep] = tightening[old_stage[keep]]
+        else:  # [factor, caps per grid point] (speed constraints): keep caps at old points
+            old = np.isin(grid, gridpoints)
+            fresh[1:][old] = tightening[1:]
+            fresh[0] = tightening[0]
+        refined.append(fresh)
+    return grid, refined
+
+
+def parametrize_path(
+    path,
+    robot: fr.Robot,
+    payload_start: fr.Payload | np.ndarray | None = None,
+    payload_end: fr.Payload | np.ndarray | None = None,
+    tool_speed_cap: ToolSpeedCap | None = None,
+    tool_tangent: ToolTangent | None = None,
+    sd_start: float = 0.0,
+    sd_end: float = 0.0,
+    gridpoints: int | np.ndarray | None = None,
+    acceleration_max: np.ndarray | None = None,
+    settings: ToppSettings = ToppSettings(),
+) -> PathPiece:
+    """Time-optimal PathPiece along `path` that keeps every limit at every instant.
+
+    Args:
+        path: toppra-style joint path q(s) (``path(s, order)``, ``path_interval``, ``dof``);
+            forgepath's ``JointPath.as_toppra_path()``.
+        robot: limits (Table 1), dynamics and tool frame.
+        payload_start, payload_end: payload carried at the start and end of the piece (Payload
+            or 10 dynamic parameters); end defaults to start.
+        tool_speed_cap: the segment's tool speed caps (m/s, rad/s); None for none.
+        tool_tangent: |dp/ds| and |omega_s| along the path; default: from the robot's
+            Jacobian along the joint path.
+        sd_start, sd_end: path speed at the ends (s per second).
+        gridpoints: initial grid (count or increasing s values); default settings.gridpoints.
+        acceleration_max: joint acceleration limits (rad/s^2) instead of the robot's.
+
+    Returns:
+        The piece; ``piece.report`` says which constraint is active on which grid interval,
+        the peak usage of each limit, and ``report.stats`` the reference duration of plain
+        TOPP-RA on the initial grid and the time spent per stage.
+
+    Raises:
+        TimeParametrizationError: no parametrization, or the check still fails after
+            settings.max_iterations solves.
+    """
+    t_start = time.perf_counter()
+    seconds = {"constraints": 0.0, "reference": 0.0, "solve": 0.0, "verify": 0.0}
+    dynamics = InverseDynamics(robot)
+    start = payload_parameters(payload_start)
+    end = start if payload_end is None else payload_parameters(payload_end)
+    if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
+        tool_tangent = ToolTangent.from_kinematics(robot, path)
+    constraints = path_constraints(robot, start, end, tool_speed_cap, tool_tangent, acceleration_max, dynamics)
+    if acceleration_max is not None:
+        # Planning with other acceleration limits than the robot's means checking those.
+        robot = _with_acceleration_limit(robot, np.asarray(acceleration_max, dtype=float))
+    report_families = {c.family: c.evidence_families for c in constraints}
+    if gridpoints is None:
+        gridpoints = settings.gridpoints
+    grid = uniform_gridpoints(path, gridpoints) if np.isscalar(gridpoints) else np.asarray(gridpoints, dtype=float)
+    piece_fields = dict(payload_start=start, payload_end=end, tool_speed_cap=tool_speed_cap)
+
+    tic = time.perf_counter()
+    plain = plain_toppra_constraints(robot, start, tool_speed_cap, tool_tangent, acceleration_max, dynamics)
+    reference = toppra_piece(path, plain, grid, sd_start, sd_end, **piece_fields)
+    seconds["reference"] = time.perf_counter() - tic
+    x_reference = reference.time_scaling(reference.grid_times, 1) ** 2  # friction bounds exact here
+    tightenings = [c.initial_tightening(len(grid), settings.margin) for c in constraints]
+    refinements = 0
+    for iteration in range(1, settings.max_iterations + 1):
+        tic = time.perf_counter()
+        tightened = [_prepared(c, w, x_reference) for c, w in zip(constraints, tightenings)]
+        sd = solve_toppra(path, tightened, grid, sd_start, sd_end)
+        piece = PathPiece.from_gridpoint_speeds(path, grid, sd, kind="path", **piece_fields)
+        seconds["solve"] += time.perf_counter() - tic
+        tic = time.perf_counter()
+        check = dense_check(robot, piece, settings.samples, settings.samples_per_interval, dynamics)
+        seconds["verify"] += time.perf_counter() - tic
+        worst = check.worst_per_interval()
+        logger.debug("solve %d: %d grid points, worst usage %.6f, T = %.4f s", iteration, len(grid), worst.max(), piece.duration)
+        if worst.max() <= 1.0 - settings.margin / 2:
+            break
+        x = sd**2
+        split = np.flatnonzero(worst > 1.0 + settings.refine_above)
+        room = settings.max_gridpoints - len(grid)
+        if len(split) and room > 0 and refinements < settings.max_refinements:
+            # Large overshoots come from the grid being too coarse where the path bends:
+            # more grid points there fix the cause (and cost no time, unlike tightening).
+            refinements += 1
+            split = np.sort(split[np.argsort(-worst[split])][:room])
+            old_grid = grid
+            grid, tightenings = _refine(grid, split, tightenings, constraints, settings.margin)
+            x_reference = np.interp(grid, old_grid, x)
+            continue
+        tic = time.perf_counter()
+        tightenings = [c.tighten(w, _evidence(c, check, x), settings.margin) for c, w in zip(constraints, tightenings)]
+        x_reference = x
+        seconds["constraints"] += time.perf_counter() - tic
+    else:
+        raise TimeParametrizationError(
+            f"limits still exceeded by {100 * (worst.max() - 1):.3f} % after {settings.max_iterations} solves"
+        )
+    seconds["total"] = time.perf_counter() - t_start
+    active = active_per_interval(check, report_families)
+    stats = SolveStats(iterations=iteration, gridpoints=len(grid), reference_duration=reference.duration, stage_seconds=seconds)
+    report = piece_report("path", piece.duration, check.usage, active, grid, piece.grid_times, stats)
+    return PathPiece.from_gridpoint_speeds(path, grid, sd, kind="path", report=report, **piece_fields)
+
+
+def _prepared(constraint: LimitConstraint, tightening: np.ndarray, x_reference: np.ndarray) -> LimitConstraint:
+    out = constraint.with_tightening(tightening)
+    if isinstance(out, TorqueConstraint):
+        out = out.with_reference(x_reference)
+    return out
+
+
+def _with_acceleration_limit(robot: fr.Robot, acceleration_max: np.ndarray) -> fr.Robot:
+    from dataclasses import replace
+
+    limits = replace(robot.limits, acceleration_max=acceleration_max)
+    return replace(robot, limits=limits)
