@@ -5,15 +5,17 @@ Public API::
     import forgepath as fp
     robot = fp.robots.load("smec6", payload=fp.robots.Payload(mass=20.0, com=(0, 0, 0.12)))
     dyn = robot.dynamics()          # casadi.Functions generated from Pinocchio's algorithms
+    sc = fp.load_scenario("scenarios/deburr_casting.yaml")   # typed Scenario, SI values
 """
 
 from importlib import metadata
 
 from . import robots
+from .scenario import Scenario, ScenarioError, load_scenario
 
 try:
     __version__ = metadata.version("forgepath")
 except metadata.PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["robots", "__version__"]
+__all__ = ["robots", "__version__", "Scenario", "ScenarioError", "load_scenario"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 import numpy as np
@@ -10,6 +11,7 @@ import numpy as np
 from . import __version__
 from .robots import RobotError, builtin_names, load
 from .robots.errors import DynamicsBuildError
+from .scenario import ScenarioError, load_scenario, scenario_json_schema
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -57,6 +59,17 @@ def cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_schema(args: argparse.Namespace) -> int:
+    """Print the JSON Schema of scenario files (for editors and validators), or check files."""
+    if not args.check:
+        print(json.dumps(scenario_json_schema(), indent=2))
+        return 0
+    for path in args.check:  # the first bad file raises ScenarioError: main reports it
+        scenario = load_scenario(path)
+        print(f"{path}: ok ({len(scenario.segments)} segments)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="forgepath",
@@ -67,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robots", help="list the built-in robots and their joint limits")
     p.add_argument("names", nargs="*", help="robot names or URDF/MJCF files (default: all built-in robots)")
     p.set_defaults(func=cmd_robots)
+    p = sub.add_parser("schema", help="print the JSON Schema of the scenario file format")
+    p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
+    p.set_defaults(func=cmd_schema)
     return parser
 
 
@@ -74,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (RobotError, DynamicsBuildError) as exc:
+    except (RobotError, DynamicsBuildError, ScenarioError) as exc:
         print(f"forgepath: error: {exc}", file=sys.stderr)
         return 2
 

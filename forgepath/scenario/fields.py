@@ -1,0 +1,187 @@
+"""Pydantic field types for quantities with units.
+
+Each type reads the text form of :mod:`.units` (``'450 mm'``, ``'[1.2, 0, 0.8] m'``), stores the
+SI value as a plain float or tuple of floats, writes it back as SI text (so a dumped scenario is
+a valid scenario again), and describes the text form in the JSON Schema.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Callable
+
+from pydantic import BeforeValidator, PlainSerializer, WithJsonSchema
+from pydantic_core import PydanticCustomError
+
+from . import units
+from .units import Dimension, UnitError
+
+Vec3 = tuple[float, float, float]
+
+
+def _as_validation_error(parse: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """Unit errors become pydantic errors whose message is the reason alone."""
+
+    def validate(value: Any) -> Any:
+        try:
+            return parse(value)
+        except UnitError as exc:
+            # The reason goes in the context: message templates treat braces as placeholders.
+            raise PydanticCustomError("unit", "{reason}", {"reason": str(exc)}) from None
+
+    return validate
+
+
+def _unit_pattern(dimension: Dimension) -> str:
+    spellings = sorted(dimension.units, key=len, reverse=True)
+    return "|".join(s.replace("^", r"\^").replace("*", r"[* ]") for s in spellings)
+
+
+def _scalar_schema(dimension: Dimension, extra: str = "") -> dict[str, Any]:
+    return {
+        "type": "string",
+        "pattern": rf"^\s*[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?\s*({_unit_pattern(dimension)})\s*$",
+        "description": f"{dimension.name}{extra}, a number and a unit ({dimension.accepted()})",
+        "examples": [dimension.example],
+    }
+
+
+def _list_schema(dimension: Dimension, size: int | None, extra: str = "") -> dict[str, Any]:
+    what = f"{size} {dimension.name}s" if size else f"{dimension.name}s"
+    example = f"[{', '.join(['0.0'] * (size or 3))}] {dimension.si_unit}"
+    items: dict[str, Any] = {"type": "array", "items": _scalar_schema(dimension)}
+    if size:
+        items |= {"minItems": size, "maxItems": size}
+    return {
+        "description": f"{what}{extra}: a list with one unit after the brackets, e.g. '{example}' "
+        f"(in YAML unquoted: {example}), or a list of quantities each with its unit",
+        "anyOf": [
+            {"type": "string", "pattern": rf"^\s*\[.*\]\s*({_unit_pattern(dimension)})\s*$"},
+            items,
+        ],
+    }
+
+
+def quantity(dimension: Dimension, minimum: float | None = None, exclusive: bool = False, extra: str = "") -> Any:
+    """A scalar quantity of `dimension` (SI float), optionally bounded below (in SI)."""
+
+    def parse(value: Any) -> float:
+        result = units.parse_scalar(value, dimension)
+        if minimum is not None and (result < minimum or (exclusive and result == minimum)):
+            bound = "greater than" if exclusive else "at least"
+            raise UnitError(f"{value!r} must be {bound} {units.format_scalar(minimum, dimension)}")
+        return result
+
+    return Annotated[
+        float,
+        BeforeValidator(_as_validation_error(parse)),
+        PlainSerializer(lambda x: units.format_scalar(x, dimension), return_type=str),
+        WithJsonSchema(_scalar_schema(dimension, extra)),
+    ]
+
+
+def vector(dimension: Dimension, size: int | None = 3, extra: str = "") -> Any:
+    """A list of quantities of `dimension` (tuple of SI floats); `size` components if given."""
+
+    def parse(value: Any) -> tuple[float, ...]:
+        return units.parse_vector(value, dimension, size)
+
+    return Annotated[
+        Vec3 if size == 3 else tuple[float, ...],
+        BeforeValidator(_as_validation_error(parse)),
+        PlainSerializer(lambda x: units.format_list(x, dimension), return_type=str),
+        WithJsonSchema(_list_schema(dimension, size, extra)),
+    ]
+
+
+def _parse_direction(value: Any) -> Vec3:
+    """A dimensionless direction, normalised; zero or wrong-size vectors are rejected."""
+    if isinstance(value, str):
+        raise UnitError(f"a direction is a list of 3 plain numbers like [0, 0, 1] (no unit), got {value!r}")
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise UnitError(f"a direction is a list of 3 numbers like [0, 0, 1], got {value!r}")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+        raise UnitError(f"a direction is a list of 3 finite numbers like [0, 0, 1], got {value!r}")
+    norm = math.sqrt(sum(float(v) ** 2 for v in value))
+    if norm < 1e-9:
+        raise UnitError(f"a direction cannot be zero, got {list(value)}")
+    return tuple(float(v) / norm for v in value)  # type: ignore[return-value]
+
+
+Direction = Annotated[
+    Vec3,
+    BeforeValidator(_as_validation_error(_parse_direction)),
+    WithJsonSchema(
+        {
+            "type": "array",
+            "items": {"type": "number"},
+            "minItems": 3,
+            "maxItems": 3,
+            "description": "direction in the world frame, no unit; normalised at load, must be non-zero",
+        }
+    ),
+]
+
+Length = quantity(units.LENGTH)
+PositiveLength = quantity(units.LENGTH, minimum=0.0, exclusive=True)
+NonNegativeLength = quantity(units.LENGTH, minimum=0.0)
+Angle = quantity(units.ANGLE)
+LinearSpeed = quantity(units.LINEAR_SPEED, minimum=0.0, exclusive=True)
+AngularSpeed = quantity(units.ANGULAR_SPEED, minimum=0.0, exclusive=True)
+Force = quantity(units.FORCE, minimum=0.0, extra=" pressing along -normal (>= 0)")
+Stiffness = quantity(units.STIFFNESS, minimum=0.0, exclusive=True)
+Mass = quantity(units.MASS, minimum=0.0)
+Duration = quantity(units.TIME, minimum=0.0, exclusive=True)
+
+Position = vector(units.LENGTH, 3, " (x, y, z)")
+Rpy = vector(units.ANGLE, 3, " (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll)")
+JointAngles = vector(units.ANGLE, None, ", one per joint")
+Size2 = vector(units.LENGTH, 2, " (extent along the surface's x and y axes)")
+
+
+def _parse_points(value: Any) -> tuple[Vec3, ...]:
+    points = units.parse_list(value, units.LENGTH)
+    if not all(isinstance(p, list) and len(p) == 3 for p in points):
+        raise UnitError("points are a list of [x, y, z] positions, e.g. '[[1.0, 0.2, 0.5], [1.1, 0.2, 0.5]] m'")
+    return tuple(tuple(float(c) for c in p) for p in points)  # type: ignore[misc]
+
+
+PointList = Annotated[
+    tuple[Vec3, ...],
+    BeforeValidator(_as_validation_error(_parse_points)),
+    PlainSerializer(lambda x: units.format_list(x, units.LENGTH), return_type=str),
+    WithJsonSchema(
+        {
+            "description": "positions (x, y, z) with one unit after the outer brackets, e.g. "
+            "'[[1.0, 0.2, 0.5], [1.1, 0.2, 0.5]] m' (in YAML unquoted), or a list of positions",
+            "anyOf": [
+                {"type": "string", "pattern": rf"^\s*\[.*\]\s*({_unit_pattern(units.LENGTH)})\s*$"},
+                {"type": "array", "items": _list_schema(units.LENGTH, 3)},
+            ],
+        }
+    ),
+]
+
+
+def _parse_inertia(value: Any) -> tuple[Vec3, Vec3, Vec3]:
+    """3 principal moments (a diagonal inertia) or a full symmetric 3x3 matrix, kg m^2."""
+    rows = units.parse_list(value, units.INERTIA)
+    if len(rows) == 3 and not any(isinstance(r, list) for r in rows):
+        rows = [[rows[0], 0.0, 0.0], [0.0, rows[1], 0.0], [0.0, 0.0, rows[2]]]
+    if len(rows) != 3 or not all(isinstance(r, list) and len(r) == 3 for r in rows):
+        raise UnitError("inertia is 3 principal moments '[Ixx, Iyy, Izz] kg*m^2' or a 3x3 matrix")
+    return tuple(tuple(float(c) for c in r) for r in rows)  # type: ignore[return-value]
+
+
+Inertia = Annotated[
+    tuple[Vec3, Vec3, Vec3],
+    BeforeValidator(_as_validation_error(_parse_inertia)),
+    PlainSerializer(lambda x: units.format_list(x, units.INERTIA), return_type=str),
+    WithJsonSchema(
+        {
+            "description": "rotational inertia about the centre of mass in tool axes: 3 principal "
+            "moments '[0.03, 0.18, 0.18] kg*m^2' or a 3x3 matrix '[[..], [..], [..]] kg*m^2'",
+            "type": "string",
+        }
+    ),
+]

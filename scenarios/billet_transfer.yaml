@@ -1,0 +1,88 @@
+# Billet transfer: take a hot 20 kg steel billet from the furnace hearth and put it on the
+# press die, as fast as the robot can (a forging cycle is limited by how long the billet
+# cools between furnace and press). Speed caps are set above what the arm can reach, so the
+# planner meets the joint speed and torque limits (Table 1 motors) rather than the caps.
+#
+# World frame: robot base at the origin, z up. The furnace door is to the robot's right
+# front (J1 at about -60 deg), the press in front (+x). The tongs grip from above (tool z
+# pointing down); the TCP is between the jaws, on the billet's axis.
+
+version: 1
+name: billet_transfer
+description: >-
+  Furnace to press die: pick a 20 kg billet from the hearth, carry it on a blended path,
+  place it on the die, return home. Cycle speeds at the robot's limits.
+
+robot: smec6
+# tool: default smec6 tongs, TCP 200 mm along the flange z axis (no offset needed)
+
+payloads:
+  billet:
+    # Steel billet 100 mm diameter x 320 mm (20 kg), held across the jaws along tool x.
+    mass: 20 kg
+    com: [0, 0, 0] mm
+    inertia: [0.025, 0.183, 0.183] kg m^2   # solid cylinder about its axis (x) and across
+
+start:
+  joints: [0, 0, 0, 0, 90, 0] deg   # home: arm up, tongs pointing down
+
+surfaces:
+  hearth:                            # furnace floor the billet lies on
+    position: [0.55, -0.95, 0.60] m
+    normal: [0, 0, 1]
+    stiffness: 1e6 N/m
+    size: [0.60, 0.40] m
+  die:                               # lower die of the press
+    position: [1.10, 0.0, 0.50] m
+    normal: [0, 0, 1]
+    stiffness: 2e6 N/m
+    size: [0.40, 0.40] m
+
+segments:
+  - type: move
+    name: to_furnace
+    to: {pose: {position: [0.55, -0.95, 0.90] m, rpy: [180, 0, 120] deg}}
+
+  - type: line
+    name: enter_furnace
+    to: [0.55, -0.95, 0.70] m
+    speed: {linear: 2.0 m/s, angular: 180 deg/s}
+
+  - type: line
+    name: reach_billet
+    to: [0.55, -0.95, 0.65] m        # billet axis: 50 mm above the hearth
+    speed: {linear: 200 mm/s, angular: 90 deg/s}
+
+  - type: dwell
+    name: close_tongs
+    duration: 0.5 s
+
+  - type: via
+    name: carry
+    attach: billet                   # lifted off the hearth from here on
+    points:
+      - [0.55, -0.95, 0.95] m        # straight up out of the furnace
+      - [1.10, 0.00, 0.95] m         # across to above the die
+      - [1.10, 0.00, 0.60] m         # down to 50 mm above the seat
+    blend_radius: 120 mm
+    speed: {linear: 2.5 m/s, angular: 180 deg/s}
+    orientation: {mode: slerp, rpy: [180, 0, 180] deg}
+
+  - type: line
+    name: seat_billet
+    to: [1.10, 0.0, 0.55] m          # billet resting on the die
+    speed: {linear: 200 mm/s, angular: 90 deg/s}
+
+  - type: dwell
+    name: open_tongs
+    detach: billet                   # on the die from here on
+    duration: 0.4 s
+
+  - type: line
+    name: clear_press
+    to: [1.10, 0.0, 0.95] m
+    speed: {linear: 2.5 m/s, angular: 180 deg/s}
+
+  - type: move
+    name: home
+    to: {joints: [0, 0, 0, 0, 90, 0] deg}
