@@ -259,7 +259,6 @@ def jerk_limited_piece(
     seconds["setup"] = time.perf_counter() - tic
 
     scale = np.full((n_int, len(families)), 1.0 - settings.margin)
-    report_families = {f: (f,) for f in families}
     reference_duration = warm_start.duration if warm_start is not None else float("nan")
     for iteration in range(1, settings.max_iterations + 1):
         bound = scale[row_interval, row_family]
@@ -297,7 +296,6 @@ def jerk_limited_piece(
     active = tuple(families[k] if use[i, k] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, k in enumerate(best))
     stats = SolveStats(iterations=iteration, gridpoints=len(grid), reference_duration=reference_duration, stage_seconds=seconds)
     report = piece_report("jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats)
-    del report_families
     return PathPiece(
         path, piece.time_scaling, grid, start, end, tool_speed_cap, jerk_limited=True, report=report, kind="jerk-limited"
     )

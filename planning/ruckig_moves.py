@@ -15,7 +15,7 @@ acceleration and jerk limits are scaled down and Ruckig is run again.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -232,6 +232,58 @@ def stop(
     return RuckigPiece(piece.trajectory, piece.limits, p, p, kind="stop")
 
 
+def _admitting(limits: MotionLimits, target: JointState) -> MotionLimits:
+    """`limits`, raised where needed to admit the target's own velocity and acceleration
+    (Ruckig refuses targets beyond its limits; a reference state is within the robot's)."""
+    return MotionLimits(
+        velocity_max=np.maximum(limits.velocity_max, np.abs(target.velocity) * (1 + 1e-9)),
+        acceleration_max=np.maximum(limits.acceleration_max, np.abs(target.acceleration) * (1 + 1e-9)),
+        jerk_max=limits.jerk_max,
+    )
+
+
+def _reference_state(reference: Trajectory, t: float) -> JointState:
+    q, qd, qdd = (x[0] for x in reference.sample(np.array([t])))
+    return JointState(q, qd, qdd)
+
+
+def _catch_up_time(
+    robot: fr.Robot, state: JointState, reference: Trajectory, time: float, limits: MotionLimits
+) -> float:
+    """Smallest T found for which Ruckig reaches reference(time + T) within T (kinematics only).
+
+    Fixed-point iteration T <- duration(target(time + T)) first (it converges when the robot
+    is faster than the reference); if it stalls (the reference runs away at full speed),
+    bracket by growing T and bisect.
+    """
+
+    def natural(horizon: float) -> float:
+        target = _reference_state(reference, min(time + horizon, reference.duration))
+        inp = _input(_admitting(limits, target), robot, state)
+        inp.target_position = target.position.tolist()
+        inp.target_velocity = target.velocity.tolist()
+        inp.target_acceleration = target.acceleration.tolist()
+        return _calculate(inp).duration
+
+    def feasible(horizon: float) -> bool:
+        return natural(horizon) <= horizon + 1e-9 or time + horizon >= reference.duration
+
+    horizon = natural(0.0)
+    for _ in range(8):
+        if feasible(horizon):
+            return horizon
+        horizon = natural(horizon)
+    low, high = horizon, 1.5 * horizon
+    while not feasible(high):
+        low, high = high, 1.5 * high
+    for _ in range(30):
+        if high - low < 1e-6:
+            break
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if feasible(middle) else (middle, high)
+    return high
+
+
 def rejoin(
     robot: fr.Robot,
     state: JointState,
@@ -240,31 +292,34 @@ def rejoin(
     payload: fr.Payload | np.ndarray | None = None,
     limits: MotionLimits | None = None,
     fit: TorqueFit = TorqueFit(),
-    max_rounds: int = 20,
+    max_rounds: int = 4,
 ) -> Rejoin:
     """From `state` at reference time `time` (s) to the state the reference has when the
     motion ends, arriving together with it.
 
     The reference keeps moving while the robot rejoins, so the target depends on the duration
-    T: T is found as the fixed point of T -> duration of Ruckig to reference(time + T), with
-    Ruckig's minimum_duration = T so that the motion does not arrive early. If the reference
-    ends before that, the target is its final state.
+    T: the smallest T for which Ruckig reaches reference(time + T) within T is searched
+    (kinematics only), then Ruckig runs with minimum_duration = T, so that it arrives exactly
+    then, and is fitted to the torque limits; if that fit had to slow it down, the search runs
+    again with the slower limits. If the reference ends first, the target is its final state.
     """
     p = payload_parameters(payload)
     lim = _limits(robot, limits, p)
-    horizon = 0.0
     for _ in range(max_rounds):
+        horizon = _catch_up_time(robot, state, reference, time, lim)
         arrival = min(time + horizon, reference.duration)
-        q, qd, qdd = (x[0] for x in reference.sample(np.array([arrival])))
+        target = _reference_state(reference, arrival)
 
-        def build(l: MotionLimits, q=q, qd=qd, qdd=qdd, horizon=horizon) -> ruckig.InputParameter:
-            inp = _input(l, robot, state)
-            inp.target_position, inp.target_velocity, inp.target_acceleration = q.tolist(), qd.tolist(), qdd.tolist()
+        def build(l: MotionLimits, target=target, horizon=horizon) -> ruckig.InputParameter:
+            inp = _input(_admitting(l, target), robot, state)
+            inp.target_position = target.position.tolist()
+            inp.target_velocity = target.velocity.tolist()
+            inp.target_acceleration = target.acceleration.tolist()
             inp.minimum_duration = horizon
             return inp
 
         piece = _fit_torque(robot, build, lim, p, p, fit)
         if piece.duration <= horizon + 1e-9 or arrival >= reference.duration:
             return Rejoin(RuckigPiece(piece.trajectory, piece.limits, p, p, kind="rejoin"), arrival)
-        horizon = piece.duration
+        lim = piece.limits
     raise MotionError(f"could not catch up with the reference in {max_rounds} rounds")

@@ -197,6 +197,21 @@ def _refine(gridpoints: np.ndarray, split: np.ndarray, tightenings: list[np.ndar
     return grid, refined
 
 
+def check_joint_range(path, robot: fr.Robot, samples: int = 2001) -> None:
+    """Raise TimeParametrizationError if the joint path leaves the robot's joint range: no
+    time scaling can fix that, so the path has to be planned again."""
+    lo, hi = path.path_interval
+    s = np.linspace(lo, hi, samples)
+    q = path(s)
+    outside = (q < robot.limits.position_min) | (q > robot.limits.position_max)
+    if outside.any():
+        k, j = np.argwhere(outside)[0]
+        raise TimeParametrizationError(
+            f"the path leaves the joint range: joint {j + 1} at {q[k, j]:.4f} rad for s = {s[k]:.4f} "
+            f"(range {robot.limits.position_min[j]:.4f} .. {robot.limits.position_max[j]:.4f} rad)"
+        )
+
+
 def parametrize_path(
     path,
     robot: fr.Robot,
@@ -231,11 +246,12 @@ def parametrize_path(
         TOPP-RA on the initial grid and the time spent per stage.
 
     Raises:
-        TimeParametrizationError: no parametrization, or the check still fails after
-            settings.max_iterations solves.
+        TimeParametrizationError: the path leaves the joint range, no parametrization, or the
+            check still fails after settings.max_iterations solves.
     """
     t_start = time.perf_counter()
     seconds = {"constraints": 0.0, "reference": 0.0, "solve": 0.0, "verify": 0.0}
+    check_joint_range(path, robot)
     dynamics = InverseDynamics(robot)
     start = payload_parameters(payload_start)
     end = start if payload_end is None else payload_parameters(payload_end)

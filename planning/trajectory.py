@@ -15,7 +15,7 @@ joint quantities in rad, rad/s, rad/s^2, rad/s^3.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.interpolate import PPoly
