@@ -1,0 +1,88 @@
+"""Measure the path IK: time per sample and accuracy at samples and between them.
+
+    python bench/ik_accuracy_timing.py
+
+For a line, an arc, a blended polyline and a pouring tilt on smec6 and the UR5: number of IK
+samples, wall time per sample (march + spline refinement), Gauss-Newton iterations per
+sample, and the largest TCP errors of the JointPath at 10x the sample density.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+import forgepath.planning.ik as ik_module
+import forgepath.robots as fr
+from forgepath.planning.ik import solve_path_ik
+from forgepath.planning.path_builder import PathBuilder
+from forgepath.planning.tool_kinematics import ToolKinematics
+
+
+def ur5():
+    urdf = importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    )
+    return fr.load(urdf)
+
+
+def paths(start, scale):
+    p = start.translation
+    d = lambda *v: p + scale * np.array(v)  # noqa: E731
+    yield "line", PathBuilder(start).line_to(d(0.0, 0.3, -0.2)).build()
+    yield "arc", PathBuilder(start).arc_through(d(0.1, 0.15, -0.05), d(0.0, 0.3, -0.1)).build()
+    yield "polyline", (
+        PathBuilder(start)
+        .polyline([d(0.0, 0.2, 0.0), d(-0.1, 0.2, -0.2), d(-0.2, 0.0, -0.2), d(-0.2, -0.1, 0.0)], 0.04 * scale)
+        .build()
+    )
+    yield "pour", PathBuilder(start).line_to(d(0.0, 0.2, 0.0), tilt_axis=[0, 1, 0], tilt_angle=np.radians(70)).build()
+
+
+class IterationCounter:
+    """Wraps the per-sample solver to count solves and Gauss-Newton iterations."""
+
+    def __init__(self):
+        self.solves = 0
+        self.iterations = 0
+        self._solve = ik_module.solve_sample
+
+    def __call__(self, *args, **kwargs):
+        solution = self._solve(*args, **kwargs)
+        self.solves += 1
+        self.iterations += solution.iterations
+        return solution
+
+
+def main() -> None:
+    cases = [("smec6", fr.load("smec6"), np.array([0.2, 0.3, 0.4, 0.3, 0.6, 0.2]), 1.0),
+             ("ur5", ur5(), np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4]), 0.6)]  # fmt: skip
+    print(f"{'robot':6} {'path':9} {'samples':>7} {'solves':>6} {'iter/solve':>10} {'ms/sample':>9} {'total s':>8} "
+          f"{'max err mm':>10} {'max err deg':>11}")  # fmt: skip
+    for name, robot, q0, scale in cases:
+        kinematics = ToolKinematics.for_robot(robot)
+        for label, path in paths(kinematics.pose(q0), scale):
+            counter = IterationCounter()
+            ik_module.solve_sample = counter
+            solve_path_ik(robot, path, q0)  # counts, and warms up caches
+            ik_module.solve_sample = counter._solve
+            t0 = time.perf_counter()
+            joint_path = solve_path_ik(robot, path, q0)
+            elapsed = time.perf_counter() - t0
+            s = np.linspace(0.0, path.length, 10 * joint_path.s_grid.size)
+            positions, rotations = kinematics.poses(joint_path.q(s))
+            wanted = path.derivatives(s)
+            position_error = np.linalg.norm(positions - wanted.position, axis=1).max()
+            relative = Rotation.from_matrix(rotations @ np.swapaxes(wanted.rotation, 1, 2))
+            orientation_error = np.degrees(np.linalg.norm(relative.as_rotvec(), axis=1).max())
+            n = joint_path.s_grid.size
+            print(f"{name:6} {label:9} {n:7d} {counter.solves:6d} {counter.iterations / counter.solves:10.2f} "
+                  f"{1e3 * elapsed / n:9.3f} {elapsed:8.3f} "
+                  f"{1e3 * position_error:10.2e} {orientation_error:11.2e}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
