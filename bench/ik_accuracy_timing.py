@@ -30,6 +30,7 @@ def ur5():
 
 
 def paths(start, scale):
+    """(label, path) pairs around `start`, sized by `scale`."""
     p = start.translation
     d = lambda *v: p + scale * np.array(v)  # noqa: E731
     yield "line", PathBuilder(start).line_to(d(0.0, 0.3, -0.2)).build()
@@ -40,6 +41,7 @@ def paths(start, scale):
         .build()
     )
     yield "pour", PathBuilder(start).line_to(d(0.0, 0.2, 0.0), tilt_axis=[0, 1, 0], tilt_angle=np.radians(70)).build()
+    yield "turn", PathBuilder(start).rotate(tilt_axis=[0, 0, 1], tilt_angle=0.6).line_to(d(0.0, 0.0, -0.1)).build()
 
 
 class IterationCounter:
@@ -57,6 +59,19 @@ class IterationCounter:
         return solution
 
 
+def smec6_wrist_line(robot, yaw_deg: float):
+    """Vertical line, tool horizontal and yawed by yaw_deg: q5 dips to about yaw_deg."""
+    from scipy.spatial.transform import Rotation as R
+
+    import pinocchio as pin
+    from forgepath.planning.ik import solve_pose_ik
+
+    tool_forward = ToolKinematics.for_robot(robot).pose(np.zeros(6)).rotation
+    start = pin.SE3(R.from_euler("z", np.radians(yaw_deg)).as_matrix() @ tool_forward, np.array([1.2, 0.0, 1.75]))
+    q_start = solve_pose_ik(robot, start, np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0]))
+    return PathBuilder(start).line_to([1.2, 0.0, 1.0]).build(), q_start
+
+
 def main() -> None:
     cases = [("smec6", fr.load("smec6"), np.array([0.2, 0.3, 0.4, 0.3, 0.6, 0.2]), 1.0),
              ("ur5", ur5(), np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4]), 0.6)]  # fmt: skip
@@ -64,13 +79,17 @@ def main() -> None:
           f"{'max err mm':>10} {'max err deg':>11}")  # fmt: skip
     for name, robot, q0, scale in cases:
         kinematics = ToolKinematics.for_robot(robot)
-        for label, path in paths(kinematics.pose(q0), scale):
+        cases_here = list(paths(kinematics.pose(q0), scale))
+        if name == "smec6":
+            cases_here += [(f"wrist{yaw}", *smec6_wrist_line(robot, yaw)) for yaw in (3.0, 1.0)]
+        for label, path, *start in cases_here:
+            q0_here = start[0] if start else q0
             counter = IterationCounter()
             ik_module.solve_sample = counter
-            solve_path_ik(robot, path, q0)  # counts, and warms up caches
+            solve_path_ik(robot, path, q0_here)  # counts, and warms up caches
             ik_module.solve_sample = counter._solve
             t0 = time.perf_counter()
-            joint_path = solve_path_ik(robot, path, q0)
+            joint_path = solve_path_ik(robot, path, q0_here)
             elapsed = time.perf_counter() - t0
             s = np.linspace(0.0, path.length, 10 * joint_path.s_grid.size)
             positions, rotations = kinematics.poses(joint_path.q(s))

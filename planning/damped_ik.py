@@ -106,7 +106,7 @@ def solve_sample(
     workspace), and further iterations would only refine the size of the reported miss. Each
     iteration moves every joint by at most `settings.max_iteration_step` (a trust region).
     """
-    weights = np.array([1.0, 1.0, 1.0, *([settings.orientation_weight] * 3)])
+    weights = settings.error_weights
     converged_position = 1e-3 * settings.position_tolerance
     converged_orientation = 1e-3 * settings.orientation_tolerance
     q = np.clip(np.asarray(q_initial, dtype=float), box_lower, box_upper)

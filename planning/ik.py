@@ -5,7 +5,9 @@ the path is sampled at most `max_step_length` (2 mm) and `max_step_angle` (0.5 d
 each sample starts from the previous solution extrapolated along the path, which keeps the
 arm on the configuration of `q_start` (branches are separated by singularities, and a
 solution that changes branch is reported, not followed). Steps that would move a joint by
-more than `max_joint_step` are halved. The joint samples are then interpolated by a C2
+more than `max_joint_step` are halved, and no joint may move faster than `max_joint_rate`
+(rad per m of s): near a singularity the wrist then turns at that rate and the tool lags
+behind the path instead of the joints spinning. The joint samples are interpolated by a C2
 spline (`JointPath`) whose forward kinematics is checked midway between samples; where it
 leaves half the tolerance, samples are inserted, up to `max_refinements` rounds.
 
@@ -85,7 +87,7 @@ def diagnose(robot, solution: SampleSolution, lower: np.ndarray, upper: np.ndarr
         stops += [f"{names[j]} at its upper limit {np.degrees(upper[j]):.1f} deg" for j in at_upper]
         return _Trouble("joint limit", "joint limit: " + ", ".join(stops))
     if solution.min_singular_value < settings.damping_threshold and solution.jacobian.shape == (6, 6):
-        weights = np.array([1.0, 1.0, 1.0, *([settings.orientation_weight] * 3)])
+        weights = settings.error_weights
         singularity = name_singularity(solution.jacobian, solution.jacobian * weights[:, None])
         if singularity.startswith("elbow"):
             return _Trouble("out of reach", f"out of reach: at or beyond the edge of the workspace ({singularity})")
@@ -293,7 +295,7 @@ class _Tracker:
         settings = self.settings
         solution = self.solutions[index]
         d = self.path.derivatives(self.s[index], segment=segment)
-        weights = np.array([1.0, 1.0, 1.0, *([settings.orientation_weight] * 3)])
+        weights = settings.error_weights
         jacobian = solution.jacobian * weights[:, None]
         twist = weights * np.concatenate([d.tangent, d.angular_rate])
         damping = damping_squared(solution.min_singular_value, settings)
@@ -356,7 +358,7 @@ class _Tracker:
         reason = "the joint spline leaves the tolerance between samples (joint motion too fast to interpolate)"
         left = self.solutions[int(np.searchsorted(self.s, s_mid)) - 1]
         if left.min_singular_value < self.settings.damping_threshold and left.jacobian.shape == (6, 6):
-            weights = np.array([1.0, 1.0, 1.0, *([self.settings.orientation_weight] * 3)])
+            weights = self.settings.error_weights
             reason += f", near a {name_singularity(left.jacobian, left.jacobian * weights[:, None])}"
         return Deviation(
             s_mid, s_mid, segment, self.path.moves[segment].describe(),

@@ -51,3 +51,8 @@ class IKSettings:
     max_iteration_step: float = 0.3
     max_refinements: int = 8
     verify_fraction: float = 0.5
+
+    @property
+    def error_weights(self) -> np.ndarray:
+        """W = diag(1, 1, 1, rho, rho, rho) as a (6,) array: pose errors and Jacobian rows in metres."""
+        return np.array([1.0, 1.0, 1.0, *([self.orientation_weight] * 3)])

@@ -75,6 +75,8 @@ def sample_paths(start: pin.SE3, scale: float) -> dict[str, CartesianPath]:
         .build(),
         # Pouring: the ladle moves along and tips by 70 deg about a horizontal world axis.
         "pour": PathBuilder(start).line_to(d(0.0, 0.2, 0.0), tilt_axis=[0, 1, 0], tilt_angle=np.radians(70)).build(),
+        # The tool turns in place, then moves on: a pure-orientation segment.
+        "turn": PathBuilder(start).rotate(tilt_axis=[0, 0, 1], tilt_angle=0.6).line_to(d(0.0, 0.0, -0.1)).build(),
     }
 
 
@@ -88,7 +90,7 @@ def arm(request):
     return request.param, robot, q_start, scale
 
 
-@pytest.mark.parametrize("kind", ["line", "arc", "via", "pour"])
+@pytest.mark.parametrize("kind", ["line", "arc", "via", "pour", "turn"])
 def test_joint_path_follows_cartesian_path(arm, kind):
     name, robot, q_start, scale = arm
     kinematics = ToolKinematics.for_robot(robot)
@@ -168,6 +170,13 @@ def test_tcp_offset_from_the_flange(smec6):
     with_offset = solve_path_ik(smec6, path, SMEC6_START, tcp=("flange", offset))
     default = solve_path_ik(smec6, path, SMEC6_START)
     np.testing.assert_allclose(with_offset.q(dense(default)), default.q(dense(default)), atol=1e-7)
+
+
+def test_q_start_only_seeds_the_first_sample(smec6):
+    kinematics = ToolKinematics.for_robot(smec6)
+    path = sample_paths(kinematics.pose(SMEC6_START), 1.0)["line"]
+    joint_path = solve_path_ik(smec6, path, SMEC6_START + 0.05)
+    np.testing.assert_allclose(joint_path.q(0.0), SMEC6_START, atol=1e-6)
 
 
 def test_given_sample_count_is_refined_to_tolerance(smec6):
