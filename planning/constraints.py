@@ -48,10 +48,13 @@ class ToolSpeedCap:
     Attributes:
         linear: largest linear speed of the tool point, m/s (inf: no cap).
         angular: largest angular speed of the tool, rad/s (inf: no cap).
+        tcp: the tool point the caps are for, as (frame name, pin.SE3 offset from that frame),
+            the same form as solve_path_ik's `tcp`; None: the robot's tool frame.
     """
 
     linear: float = np.inf
     angular: float = np.inf
+    tcp: tuple[str, pin.SE3] | None = None
 
     def __post_init__(self) -> None:
         if not (self.linear > 0 and self.angular > 0):
@@ -87,23 +90,28 @@ class ToolTangent:
         return cls(linear=lambda x: np.interp(x, s, linear), angular=lambda x: np.interp(x, s, angular))
 
     @classmethod
-    def from_kinematics(cls, robot: fr.Robot, path) -> "ToolTangent":
-        """Exact for a joint path: the tool twist per unit s is J(q(s)) q'(s) (LOCAL_WORLD_ALIGNED)."""
-        model = robot.model
-        data = model.createData()
-        frame = robot.tool_frame_id
+    def from_kinematics(cls, robot: fr.Robot, path, tcp: tuple[str, pin.SE3] | None = None) -> "ToolTangent":
+        """Exact for a joint path: the tool twist per unit s is J(q(s)) q'(s), with J the
+        LOCAL_WORLD_ALIGNED Jacobian of `tcp` (default the robot's tool frame)."""
 
         def twist(s: np.ndarray) -> np.ndarray:
             s = np.atleast_1d(np.asarray(s, dtype=float))
-            q, dq = path(s), path(s, 1)
-            return np.array(
-                [pin.computeFrameJacobian(model, data, a, frame, pin.LOCAL_WORLD_ALIGNED) @ b for a, b in zip(q, dq)]
-            )
+            return tool_twist(robot, path(s), path(s, 1), tcp)
 
         return cls(
             linear=lambda s: np.linalg.norm(twist(s)[:, :3], axis=1),
             angular=lambda s: np.linalg.norm(twist(s)[:, 3:], axis=1),
         )
+
+
+def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, pin.SE3] | None = None) -> np.ndarray:
+    """Twist (m, 6) = J(q) qd of the tool point `tcp` (default the robot's tool frame),
+    LOCAL_WORLD_ALIGNED: linear velocity of the point (m/s), then angular velocity (rad/s)."""
+    from .tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
+
+    kinematics = ToolKinematics.for_robot(robot, tcp)
+    q, qd = np.atleast_2d(q), np.atleast_2d(qd)
+    return np.array([kinematics.pose_and_jacobian(a)[1] @ b for a, b in zip(q, qd)]).reshape(-1, 6)
 
 
 class LimitConstraint(tc.LinearConstraint):

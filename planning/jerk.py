@@ -39,7 +39,7 @@ from forgepath.robots.dynamics import FRICTION_SMOOTHING
 from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
 from .constraints import ToolSpeedCap, ToolTangent
 from .inverse_dynamics import InverseDynamics, payload_parameters
-from .motion_limits import default_motion_limits
+from .motion_limits import default_motion_limits, with_acceleration_max
 from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
 from .topp import dense_check
 from .trajectory import PathPiece, path_derivative
@@ -201,11 +201,9 @@ def jerk_limited_piece(
         jerk_max = default_motion_limits(robot, start).jerk_max
     jerk_max = np.asarray(jerk_max, dtype=float)
     if acceleration_max is not None:
-        from .topp import _with_acceleration_limit
-
-        robot = _with_acceleration_limit(robot, np.asarray(acceleration_max, dtype=float))
+        robot = with_acceleration_max(robot, acceleration_max)
     if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
-        tool_tangent = ToolTangent.from_kinematics(robot, path)
+        tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
     capped = tool_speed_cap is not None and tool_speed_cap.is_capped
     dynamics = InverseDynamics(robot)
     limits = robot.limits

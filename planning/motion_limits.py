@@ -102,3 +102,10 @@ def default_motion_limits(
         acceleration_max=acceleration,
         jerk_max=acceleration / rise_time,
     )
+
+
+def with_acceleration_max(robot: fr.Robot, acceleration_max: np.ndarray) -> fr.Robot:
+    """The same robot with other joint acceleration limits (rad/s^2), e.g. the torque-based
+    estimate for a robot file without any: planning with them means checking against them."""
+    limits = replace(robot.limits, acceleration_max=np.asarray(acceleration_max, dtype=float))
+    return replace(robot, limits=limits)

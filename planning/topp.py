@@ -38,8 +38,9 @@ from .constraints import (
     plain_toppra_constraints,
 )
 from .inverse_dynamics import InverseDynamics, payload_parameters
+from .motion_limits import with_acceleration_max
 from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
-from .trajectory import PathPiece
+from .trajectory import PathPiece, path_breakpoints
 from .verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
 
 logger = logging.getLogger(__name__)
@@ -54,7 +55,8 @@ class ToppSettings:
     """How the dense check and tightening run.
 
     Attributes:
-        gridpoints: initial number of grid points, evenly spaced in s.
+        gridpoints: initial number of grid points, evenly spaced in s (the path's breakpoints
+            are added).
         margin: fraction by which every limit is lowered for the solver, so that re-sampling
             at other instants than the check's still finds every limit kept.
         samples: evenly spaced samples in time of the dense check.
@@ -81,6 +83,21 @@ def uniform_gridpoints(path, n: int) -> np.ndarray:
     """n grid points evenly spaced over the path interval."""
     lo, hi = path.path_interval
     return np.linspace(lo, hi, n)
+
+
+def initial_gridpoints(path, n: int, max_breakpoints: int) -> np.ndarray:
+    """n evenly spaced grid points plus the path's breakpoints, as toppra's own grid proposal
+    has them (unless the path has more than max_breakpoints of them)."""
+    grid = uniform_gridpoints(path, n)
+    breakpoints = path_breakpoints(path)
+    if 0 < len(breakpoints) <= max_breakpoints:
+        inside = np.union1d(grid[1:-1], breakpoints)
+        # no two points closer than 1e-9 of the length (a breakpoint on a grid point)
+        tolerance = 1e-9 * (grid[-1] - grid[0])
+        inside = inside[(inside - grid[0] > tolerance) & (grid[-1] - inside > tolerance)]
+        inside = inside[np.concatenate([[True], np.diff(inside) > tolerance])]
+        grid = np.concatenate([grid[:1], inside, grid[-1:]])
+    return grid
 
 
 def solve_toppra(
@@ -145,7 +162,10 @@ def dense_check(
     inner = (breaks[:-1, None] + np.diff(breaks)[:, None] * fractions[None, :]).ravel()
     inner_index = np.repeat(np.arange(n), samples_per_interval)
     is_end = np.tile((fractions == fractions[0]) | (fractions == fractions[-1]), n)
-    even = np.linspace(0.0, piece.duration, samples)
+    # Evenly in time, and where the path's own pieces meet (the joint acceleration can have a
+    # corner there, with its peak between any two even samples).
+    knots = piece.time_at(path_breakpoints(piece.path))
+    even = np.concatenate([np.linspace(0.0, piece.duration, samples), knots])
     even_index = np.clip(np.searchsorted(breaks, even, side="right") - 1, 0, n - 1)
     t = np.concatenate([inner, even])
     index = np.concatenate([inner_index, even_index])
@@ -237,7 +257,8 @@ def parametrize_path(
         tool_tangent: |dp/ds| and |omega_s| along the path; default: from the robot's
             Jacobian along the joint path.
         sd_start, sd_end: path speed at the ends (s per second).
-        gridpoints: initial grid (count or increasing s values); default settings.gridpoints.
+        gridpoints: initial grid: a count (evenly spaced, plus the path's breakpoints) or
+            increasing s values; default settings.gridpoints.
         acceleration_max: joint acceleration limits (rad/s^2) instead of the robot's.
 
     Returns:
@@ -256,15 +277,18 @@ def parametrize_path(
     start = payload_parameters(payload_start)
     end = start if payload_end is None else payload_parameters(payload_end)
     if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
-        tool_tangent = ToolTangent.from_kinematics(robot, path)
+        tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
     constraints = path_constraints(robot, start, end, tool_speed_cap, tool_tangent, acceleration_max, dynamics)
     if acceleration_max is not None:
         # Planning with other acceleration limits than the robot's means checking those.
-        robot = _with_acceleration_limit(robot, np.asarray(acceleration_max, dtype=float))
+        robot = with_acceleration_max(robot, acceleration_max)
     report_families = {c.family: c.evidence_families for c in constraints}
     if gridpoints is None:
         gridpoints = settings.gridpoints
-    grid = uniform_gridpoints(path, gridpoints) if np.isscalar(gridpoints) else np.asarray(gridpoints, dtype=float)
+    if np.isscalar(gridpoints):
+        grid = initial_gridpoints(path, int(gridpoints), settings.max_gridpoints // 2)
+    else:
+        grid = np.asarray(gridpoints, dtype=float)
     piece_fields = dict(payload_start=start, payload_end=end, tool_speed_cap=tool_speed_cap)
 
     tic = time.perf_counter()
@@ -319,10 +343,3 @@ def _prepared(constraint: LimitConstraint, tightening: np.ndarray, x_reference: 
     if isinstance(out, TorqueConstraint):
         out = out.with_reference(x_reference)
     return out
-
-
-def _with_acceleration_limit(robot: fr.Robot, acceleration_max: np.ndarray) -> fr.Robot:
-    from dataclasses import replace
-
-    limits = replace(robot.limits, acceleration_max=acceleration_max)
-    return replace(robot, limits=limits)

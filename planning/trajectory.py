@@ -78,6 +78,21 @@ def path_derivative(path, s: np.ndarray, order: int) -> np.ndarray:
     return (path(b, 2) - path(a, 2)) / (b - a)[:, None]
 
 
+def path_breakpoints(path) -> np.ndarray:
+    """Where the path's own pieces meet (spline knots) inside its interval; empty if unknown.
+
+    q'' of a cubic spline has corners there (q''' jumps), so joint acceleration and torque can
+    peak exactly at a breakpoint: grids and dense checks include them.
+    """
+    lo, hi = path.path_interval
+    x = getattr(getattr(path, "cspl", None), "x", None)
+    if x is None:
+        waypoints = getattr(path, "waypoints", None)
+        x = waypoints[0] if isinstance(waypoints, tuple) else np.zeros(0)
+    x = np.unique(np.asarray(x, dtype=float))
+    return x[(x > lo) & (x < hi)]
+
+
 @dataclass(frozen=True, eq=False)
 class PathPiece:
     """Follows the joint path q(s) with the time scaling s(t).
@@ -134,6 +149,17 @@ class PathPiece:
     def grid_times(self) -> np.ndarray:
         """Times at which the piece passes its grid points, s."""
         return np.asarray(self.time_scaling.x)
+
+    def time_at(self, s: np.ndarray) -> np.ndarray:
+        """Local times at which the piece passes path positions s (s increases with t)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        knots_t = self.grid_times
+        t = np.interp(s, self.time_scaling(knots_t), knots_t)
+        for _ in range(8):  # Newton on s(t) = s from the piecewise linear guess
+            speed = self._ds(t)
+            step = np.where(speed > 1e-12, (self.time_scaling(t) - s) / np.maximum(speed, 1e-12), 0.0)
+            t = np.clip(t - step, 0.0, self.duration)
+        return t
 
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """s, sdot, sddot at local times t."""

@@ -15,11 +15,19 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-import pinocchio as pin
 
 import forgepath.robots as fr
 
-from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY, ToolSpeedCap
+from .constraints import (
+    ACCELERATION,
+    JERK,
+    TOOL_ANGULAR_SPEED,
+    TOOL_LINEAR_SPEED,
+    TORQUE,
+    VELOCITY,
+    ToolSpeedCap,
+    tool_twist,
+)
 from .inverse_dynamics import InverseDynamics
 from .trajectory import Piece, Trajectory
 
@@ -84,16 +92,6 @@ def _ratio(value: np.ndarray, limit: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(limit), np.abs(value) / limit, 0.0)
 
 
-def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """Tool twist (m, 6) = J(q) qd, LOCAL_WORLD_ALIGNED: linear (m/s) then angular (rad/s)."""
-    model = robot.model
-    data = model.createData()
-    frame = robot.tool_frame_id
-    return np.array(
-        [pin.computeFrameJacobian(model, data, a, frame, pin.LOCAL_WORLD_ALIGNED) @ b for a, b in zip(q, qd)]
-    ).reshape(-1, 6)
-
-
 def limit_usage(
     robot: fr.Robot,
     t: np.ndarray,
@@ -117,7 +115,7 @@ def limit_usage(
     linear = np.zeros((m, 1))
     angular = np.zeros((m, 1))
     if tool_speed_cap is not None and tool_speed_cap.is_capped:
-        twist = tool_twist(robot, q, qd)
+        twist = tool_twist(robot, q, qd, tool_speed_cap.tcp)
         linear = (np.linalg.norm(twist[:, :3], axis=1) / tool_speed_cap.linear)[:, None]
         angular = (np.linalg.norm(twist[:, 3:], axis=1) / tool_speed_cap.angular)[:, None]
     return LimitUsage(

@@ -50,9 +50,11 @@ def assert_keeps_limits(robot, piece, payloads=None, n=DENSE):
     return usage
 
 
-def plain_toppra_duration(robot, path, gridpoints, payload=None, **kwargs) -> float:
+def plain_toppra_duration(robot, path, gridpoints, payload=None, breakpoints=False, **kwargs) -> float:
+    """Plain TOPP-RA on `gridpoints` evenly spaced points (plus the path's breakpoints)."""
     constraints = C.plain_toppra_constraints(robot, payload, **kwargs)
-    return T.toppra_piece(path, constraints, T.uniform_gridpoints(path, gridpoints)).duration
+    grid = T.initial_gridpoints(path, gridpoints, 1000) if breakpoints else T.uniform_gridpoints(path, gridpoints)
+    return T.toppra_piece(path, constraints, grid).duration
 
 
 @pytest.fixture(scope="module")
@@ -104,11 +106,12 @@ def test_dense_resampling_keeps_every_limit_and_duration_is_within_2_percent(cas
         path = spline_path(UR5_WAVY)
     piece = T.parametrize_path(path, robot, payload, gridpoints=gridpoints, acceleration_max=accel)
     if accel is not None:
-        robot = T._with_acceleration_limit(robot, accel)
+        robot = ML.with_acceleration_max(robot, accel)
     assert_keeps_limits(robot, piece, n=50_001)
-    reference = plain_toppra_duration(robot, path, gridpoints, payload, acceleration_max=accel)
+    reference = plain_toppra_duration(robot, path, gridpoints, payload, breakpoints=True, acceleration_max=accel)
     assert piece.report.stats.reference_duration == pytest.approx(reference)
     assert piece.duration <= 1.02 * reference
+    assert piece.duration <= 1.02 * plain_toppra_duration(robot, path, gridpoints, payload, acceleration_max=accel)
     # and the report agrees with the independent check
     assert piece.report.max_ratio <= 1.0
 
@@ -164,7 +167,7 @@ def test_random_ur5_paths_keep_every_limit(ur5, ur5_acceleration, seed):
         waypoints.append(np.clip(waypoints[-1] + rng.uniform(-1.2, 1.2, 6), -2.5, 2.5))
     path = spline_path(waypoints)
     piece = T.parametrize_path(path, ur5, gridpoints=80, acceleration_max=ur5_acceleration)
-    robot = T._with_acceleration_limit(ur5, ur5_acceleration)
+    robot = ML.with_acceleration_max(ur5, ur5_acceleration)
     assert_keeps_limits(robot, piece)
     assert piece.duration <= 1.02 * plain_toppra_duration(robot, path, 80, acceleration_max=ur5_acceleration)
 
@@ -216,3 +219,23 @@ def test_verify_agrees_with_the_independent_check(smec6):
     independent = independent_usage(smec6, t, q, qd, qdd, np.tile(raw.payload_start, (len(t), 1)))
     for family in ("velocity", "acceleration", "torque"):
         assert usage.peak(family).max() == pytest.approx(independent[family], rel=1e-9)
+
+
+def test_tool_speed_cap_applies_to_the_given_tool_point(smec6):
+    """A cap on a point 0.3 m beyond the tool frame (a long tong) holds for that point."""
+    import pinocchio as pin
+
+    offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.3]))
+    cap = C.ToolSpeedCap(linear=1.2, tcp=(smec6.tool_frame, offset))
+    path = spline_path(SMEC6_WAVY)
+    piece = T.parametrize_path(path, smec6, PAYLOAD_20KG, tool_speed_cap=cap, gridpoints=100)
+    t = np.linspace(0.0, piece.duration, DENSE)
+    q, _, _ = piece.sample(t)
+    model = smec6.model
+    data = model.createData()
+    points = []
+    for x in q:
+        pin.framesForwardKinematics(model, data, x)
+        points.append((data.oMf[smec6.tool_frame_id] * offset).translation.copy())
+    speed = np.linalg.norm(np.diff(np.array(points), axis=0), axis=1) / np.diff(t)
+    assert 0.98 * cap.linear <= speed.max() <= cap.linear * (1 + 1e-6)
