@@ -7,8 +7,13 @@ therefore carries, besides the nominal limit, a *tightening* on the grid it is s
 
 - speed-type constraints (joint velocity, tool speed) bound the squared path speed
   x = sdot^2 from above; their tightening is an extra cap on x per grid point;
-- row-type constraints (joint acceleration, joint torque) are toppra's own constraint objects
-  (rows ``+-value_j <= limit_j``) whose limit is lowered per grid interval and joint.
+- row-type constraints (joint acceleration: toppra's own class, wrapped; joint torque with
+  friction: forgepath's) have rows ``+-value_j <= limit_j`` whose limit is lowered per grid
+  interval and joint.
+
+``forgepath.planning.topp`` decides the tightening from a dense check of each solution; the
+constraints only know how to apply it (``with_tightening``) and how to update it from what
+the check found (``tighten``).
 
 Units: the path parameter s is whatever the path uses (m of tool arc length for forgepath's
 Cartesian paths), sdot in s per second; limits in rad/s, rad/s^2, N m, m/s and rad/s.
@@ -117,8 +122,8 @@ def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, p
 class LimitConstraint(tc.LinearConstraint):
     """A toppra linear constraint that enforces one family of limits and can be tightened.
 
-    Subclasses implement ``_nominal_params`` (toppra's constraint parameters without
-    tightening), ``_apply`` (add the tightening) and ``tighten`` (the update rule).
+    Subclasses implement toppra's ``compute_constraint_params`` with ``self.tightening``
+    applied, ``initial_tightening`` and ``tighten`` (the update rule).
     """
 
     family: str  # name for reports: velocity, acceleration, torque, tool_speed
@@ -437,8 +442,8 @@ def path_constraints(
 
     Args:
         acceleration_max: joint acceleration limits, rad/s^2 (default: the robot's, inf skipped).
-        tool_tangent: |dp/ds| and |omega_s|; default: exact, from the robot's Jacobian along
-            the path (needs `path` at solve time, see ToolTangent.from_kinematics).
+        tool_tangent: |dp/ds| and |omega_s| along the path, required with a tool speed cap
+            (from the Cartesian path, or ToolTangent.from_kinematics(robot, path, cap.tcp)).
     """
     dynamics = InverseDynamics(robot) if dynamics is None else dynamics
     start = payload_parameters(payload_start)

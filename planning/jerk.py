@@ -293,7 +293,9 @@ def jerk_limited_piece(
     best = np.argmax(use, axis=1)
     active = tuple(families[k] if use[i, k] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, k in enumerate(best))
     stats = SolveStats(iterations=iteration, gridpoints=len(grid), reference_duration=reference_duration, stage_seconds=seconds)
-    report = piece_report("jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats)
+    report = piece_report(
+        "jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats, jerk_checked=True
+    )
     return PathPiece(
         path, piece.time_scaling, grid, start, end, tool_speed_cap, jerk_limited=True, report=report, kind="jerk-limited"
     )

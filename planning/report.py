@@ -62,14 +62,19 @@ class SolveStats:
 @dataclass(frozen=True)
 class PieceReport:
     """Peak usage of each limit by one piece (|value| / limit, per joint), and which constraint
-    is active where along a path piece."""
+    is active where along a path piece.
+
+    ``peak_jerk_ratio`` is None for pieces that do not limit jerk (TOPP-RA's path acceleration
+    jumps at its grid points) or when no jerk limit was given; tool speed ratios are 0 on
+    pieces without a tool speed cap.
+    """
 
     kind: str
     duration: float
     peak_velocity_ratio: tuple[float, ...]
     peak_acceleration_ratio: tuple[float, ...]
     peak_torque_ratio: tuple[float, ...]
-    peak_jerk_ratio: tuple[float, ...]
+    peak_jerk_ratio: tuple[float, ...] | None
     peak_tool_linear_speed_ratio: float
     peak_tool_angular_speed_ratio: float
     active_per_interval: tuple[str, ...] = ()
@@ -82,7 +87,7 @@ class PieceReport:
             max(self.peak_velocity_ratio),
             max(self.peak_acceleration_ratio),
             max(self.peak_torque_ratio),
-            max(self.peak_jerk_ratio),
+            max(self.peak_jerk_ratio or (0.0,)),
             self.peak_tool_linear_speed_ratio,
             self.peak_tool_angular_speed_ratio,
         )
@@ -97,14 +102,15 @@ class PieceReport:
 
 @dataclass(frozen=True)
 class TrajectoryReport:
-    """Peak usage of each limit over a whole trajectory, and the report of each piece."""
+    """Peak usage of each limit over a whole trajectory (jerk: over the pieces that limit it),
+    and the report of each piece."""
 
     duration: float
     pieces: tuple[PieceReport, ...]
     peak_velocity_ratio: tuple[float, ...]
     peak_acceleration_ratio: tuple[float, ...]
     peak_torque_ratio: tuple[float, ...]
-    peak_jerk_ratio: tuple[float, ...]
+    peak_jerk_ratio: tuple[float, ...] | None
     peak_tool_linear_speed_ratio: float
     peak_tool_angular_speed_ratio: float
 
@@ -149,8 +155,10 @@ def piece_report(
     gridpoints: np.ndarray | None = None,
     grid_times: np.ndarray | None = None,
     stats: SolveStats | None = None,
+    jerk_checked: bool = False,
 ) -> PieceReport:
-    """A PieceReport from the dense usage of a piece (and, for path pieces, its active map)."""
+    """A PieceReport from the dense usage of a piece (and, for path pieces, its active map);
+    `jerk_checked`: the usage includes the piece's jerk against a jerk limit."""
     spans = () if gridpoints is None else active_spans(active_per_interval, gridpoints, grid_times)
     return PieceReport(
         kind=kind,
@@ -158,7 +166,7 @@ def piece_report(
         peak_velocity_ratio=_floats(usage.peak(VELOCITY)),
         peak_acceleration_ratio=_floats(usage.peak(ACCELERATION)),
         peak_torque_ratio=_floats(usage.peak(TORQUE)),
-        peak_jerk_ratio=_floats(usage.peak(JERK)),
+        peak_jerk_ratio=_floats(usage.peak(JERK)) if jerk_checked else None,
         peak_tool_linear_speed_ratio=float(np.max(usage.peak(TOOL_LINEAR_SPEED))),
         peak_tool_angular_speed_ratio=float(np.max(usage.peak(TOOL_ANGULAR_SPEED))),
         active_per_interval=tuple(active_per_interval),
@@ -182,12 +190,15 @@ def trajectory_report(
     t = np.linspace(0.0, trajectory.duration, samples)
     index = trajectory.piece_index(t)
     starts = trajectory.start_times
-    reports, usages = [], []
+    reports, usages, jerk_usages = [], [], []
     for k, piece in enumerate(trajectory.pieces):
         local = np.concatenate([t[index == k] - starts[k], [0.0, piece.duration]])
         usage = piece_usage(robot, piece, local, jerk_max, dynamics, time_offset=starts[k])
         usages.append(usage)
-        fresh = piece_report(piece.kind, piece.duration, usage)
+        jerk_checked = jerk_max is not None and piece.jerk(np.zeros(1)) is not None
+        if jerk_checked:
+            jerk_usages.append(usage.jerk)
+        fresh = piece_report(piece.kind, piece.duration, usage, jerk_checked=jerk_checked)
         own = getattr(piece, "report", None)
         if own is not None:
             fresh = replace(fresh, active_per_interval=own.active_per_interval, active_spans=own.active_spans, stats=own.stats)
@@ -199,7 +210,7 @@ def trajectory_report(
         peak_velocity_ratio=_floats(total.peak(VELOCITY)),
         peak_acceleration_ratio=_floats(total.peak(ACCELERATION)),
         peak_torque_ratio=_floats(total.peak(TORQUE)),
-        peak_jerk_ratio=_floats(total.peak(JERK)),
+        peak_jerk_ratio=_floats(np.max(np.concatenate(jerk_usages), axis=0)) if jerk_usages else None,
         peak_tool_linear_speed_ratio=float(np.max(total.peak(TOOL_LINEAR_SPEED))),
         peak_tool_angular_speed_ratio=float(np.max(total.peak(TOOL_ANGULAR_SPEED))),
     )

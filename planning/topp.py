@@ -1,20 +1,27 @@
 """Time-optimal path parametrization: TOPP-RA, then a dense check that tightens it until every
 limit holds everywhere, not only at TOPP-RA's grid points.
 
-Why the loop: toppra imposes each constraint at its grid points only. Between two grid points
-the trajectory has constant path acceleration u_i and x = sdot^2 linear in s, while q'(s) and
+Why: toppra imposes each constraint at its grid points only. Between two grid points the
+trajectory has constant path acceleration u_i and x = sdot^2 linear in s, while q'(s) and
 q''(s) keep changing, so joint velocity, acceleration, torque and tool speed overshoot their
-limits inside the intervals (several % at 50 grid points, still around 1 % at 400).
+limits inside the intervals: measured (bench/bench_time_parametrization.py) up to +7.7 %
+velocity and +10 % acceleration at 50 grid points on the UR5, still +0.75 % acceleration at
+400; on a path from IK (a blended polyline, hundreds of spline knots) +137 % acceleration at 50.
+toppra's torque constraint also has no viscous friction, which alone is +2.6 % of joint 1's
+peak torque on smec6.
 
-The fix works on the cause, interval by interval:
-1. solve TOPP-RA with every limit lowered by a small ``margin``;
-2. re-sample the result densely (evenly in time, plus points inside every grid interval, both
-   ends included) and compute each limit's usage with ``forgepath.planning.verify``;
-3. where an interval overshoots a lot, split it (more grid points where the path bends); where
-   it overshoots a little, lower that constraint's limit at that interval by the overshoot
-   (each constraint knows how: ``LimitConstraint.tighten``); solve again.
-The loop ends when the dense check passes; since only the intervals that overshoot are changed,
-the duration stays within a fraction of a percent of plain TOPP-RA's on a fine grid.
+The fix works on the causes:
+1. the grid contains the path's breakpoints (spline knots, where q'' has corners);
+2. the torque constraint (``constraints.TorqueConstraint``) bounds friction exactly;
+3. TOPP-RA is solved with every limit lowered by a small ``margin``, then re-sampled densely
+   (evenly in time, at every breakpoint, and inside every grid interval, both ends included)
+   and each limit's usage computed with ``forgepath.planning.verify``;
+4. where an interval overshoots a lot, it is split (the grid is too coarse where the path
+   bends); where it overshoots a little, that constraint's limit is lowered on that interval by
+   the overshoot (each constraint knows how: ``LimitConstraint.tighten``); solve again.
+The loop ends when the dense check passes. Only intervals that overshoot are changed, so the
+duration stays within about 1 % of plain TOPP-RA's on the same grid (1.0104 the worst measured,
+at 50 grid points; 1.0003 at 400).
 """
 
 from __future__ import annotations

@@ -115,6 +115,9 @@ def test_report_says_what_limits_what_and_dumps_to_json(task, smec6):
     assert {"torque", "velocity"} <= carry.active_constraints()
     assert carry.duration <= 1.02 * carry.stats.reference_duration
     assert "jerk" in report.pieces[3].active_constraints()
+    assert carry.peak_jerk_ratio is None  # TOPP-RA does not limit jerk
+    assert max(report.pieces[3].peak_jerk_ratio) <= 1.0 and max(report.pieces[0].peak_jerk_ratio) <= 1.0
+    assert report.peak_jerk_ratio == tuple(np.max([p.peak_jerk_ratio for p in report.pieces if p.peak_jerk_ratio], axis=0))
     assert max(report.peak_torque_ratio) <= 1.0
     assert report.peak_torque_ratio == tuple(np.max([p.peak_torque_ratio for p in report.pieces], axis=0))
     text = json.dumps(report.to_dict())
