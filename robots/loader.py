@@ -13,7 +13,7 @@ import pinocchio as pin
 from .description import RobotSpec, load_spec
 from .errors import RobotError
 from .limits import JointLimits
-from .mjcf import build_mjcf
+from .mjcf import build_mjcf, tool_site_location
 from .payload import Payload
 from .robot import Robot
 from .urdf import TOOL_FRAME, build_urdf
@@ -194,15 +194,6 @@ def _add_tool_site(mjcf: str, body: str, placement: pin.SE3) -> str:
     raise RobotError(f"MuJoCo model has no body '{body}' for the tool site")
 
 
-def _tool_site_location(model: pin.Model, tool_frame: str) -> tuple[str, pin.SE3]:
-    """The body (link of the tool's parent joint) and the tool placement within it."""
-    frame = model.frames[model.getFrameId(tool_frame)]
-    for candidate in model.frames:
-        if candidate.parentJoint == frame.parentJoint and candidate.type == pin.FrameType.BODY:
-            return candidate.name, candidate.placement.inverse() * frame.placement
-    raise RobotError(f"no link frame for joint '{model.names[frame.parentJoint]}'")
-
-
 def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
     """A Robot from a URDF: Pinocchio parses it; MuJoCo's own URDF importer makes the MJCF."""
     import mujoco
@@ -224,7 +215,7 @@ def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
         out = Path(tmp) / "robot.xml"
         mujoco.mj_saveLastXML(str(out), mj)
         mjcf = _full_precision_mjcf(out.read_text(), mj)
-    body, placement = _tool_site_location(model, tool)
+    body, placement = tool_site_location(model, tool)
     return Robot(
         name=root.get("name") or path.stem,
         model=model,
@@ -255,7 +246,7 @@ def from_mjcf(path: Path, tool_frame: str | None = None) -> Robot:
         raise RobotError(f"{path}: Pinocchio cannot read it as MJCF ({exc})") from None
     _check_movable(path, model)
     tool = _resolve_tool_frame(path, model, tool_frame)
-    body, placement = _tool_site_location(model, tool)
+    body, placement = tool_site_location(model, tool)
     mjcf = path.read_text()
     if not re.search(rf'<site[^>]*name="{TOOL_FRAME}"', mjcf):
         mjcf = _add_tool_site(mjcf, body, placement)

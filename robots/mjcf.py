@@ -122,3 +122,22 @@ def attach_payload(mjcf: str, payload, name: str = "payload", site: str = TOOL_F
                 )
                 return ET.tostring(root, encoding="unicode")
     raise ValueError(f"MJCF has no site '{site}' to attach the payload to")
+
+
+def tool_site_location(model: pin.Model, tool_frame: str) -> tuple[str, pin.SE3]:
+    """The body (link of the tool's parent joint) and the tool placement within it."""
+    frame = model.frames[model.getFrameId(tool_frame)]
+    for candidate in model.frames:
+        if candidate.parentJoint == frame.parentJoint and candidate.type == pin.FrameType.BODY:
+            return candidate.name, candidate.placement.inverse() * frame.placement
+    raise ValueError(f"no link frame for joint '{model.names[frame.parentJoint]}'")
+
+
+def move_site(mjcf: str, site: str, placement: pin.SE3) -> str:
+    """MJCF with site `site` placed at `placement` in the frame of the body that holds it."""
+    root = ET.fromstring(mjcf)
+    for element in root.iter("site"):
+        if element.get("name") == site:
+            _place(element, placement)
+            return ET.tostring(root, encoding="unicode")
+    raise ValueError(f"MJCF has no site '{site}'")

@@ -61,6 +61,24 @@ class Robot:
         """A configuration inside the joint range: the zero pose, clipped to the range."""
         return np.clip(np.zeros(self.nq), self.limits.position_min, self.limits.position_max)
 
+    def with_tool(self, offset: pin.SE3, flange: str = "flange") -> "Robot":
+        """The same robot with its tool frame at `offset` from the `flange` frame.
+
+        For arms without a frame named `flange`, the offset is from the current tool frame.
+        Pinocchio's tool frame and the MJCF site ``tool`` move together; payloads of the new
+        robot are expressed in the new tool frame.
+        """
+        from .mjcf import move_site, tool_site_location
+
+        model = self.model.copy()
+        base = model.frames[model.getFrameId(flange if model.existFrame(flange) else self.tool_frame)]
+        frame = model.frames[self.tool_frame_id]
+        frame.parentJoint = base.parentJoint
+        frame.placement = base.placement * offset
+        model.frames[self.tool_frame_id] = frame
+        body, in_body = tool_site_location(model, self.tool_frame)
+        return replace(self, model=model, mjcf=move_site(self.mjcf, "tool", in_body))
+
     def with_payload(self, payload: Payload) -> "Robot":
         """The same robot carrying `payload` by default."""
         return replace(self, payload=payload)
