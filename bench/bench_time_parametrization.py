@@ -98,7 +98,8 @@ def cartesian_case(smec6: fr.Robot):
         angular=lambda s: np.linalg.norm(cartesian.derivatives(s).angular_rate, axis=-1),
     )
     cap = C.ToolSpeedCap(linear=1.0, angular=2.0)
-    return "smec6 blended polyline via IK, tool <= 1 m/s, 2 rad/s", smec6, joint_path.as_toppra_path(), PAYLOAD, None, cap, tangent
+    name = "smec6 blended polyline via IK, tool <= 1 m/s, 2 rad/s"
+    return name, smec6, joint_path.as_toppra_path(), PAYLOAD, None, cap, tangent
 
 
 def violation(usage: V.LimitUsage) -> dict[str, float]:
@@ -120,7 +121,8 @@ def main() -> None:
         checked = robot if accel is None else ML.with_acceleration_max(robot, accel)
         print(f"\n== {name}: path length {path.path_interval[1] - path.path_interval[0]:.3f}")
         print(f"{'grid':>5} {'TOPP-RA s':>10} {'solve s':>8}  {'overshoot % (vel, acc, tau, tool)':<44}"
-              f"{'fixed s':>9} {'ratio':>7} {'ratio*':>7} {'worst %':>8} {'solves':>6} {'grid':>5} {'total s':>8}  stages s")  # fmt: skip
+              f"{'fixed s':>9} {'ratio':>7} {'ratio*':>7} {'worst %':>8} {'solves':>6} {'grid':>5} "
+              f"{'total s':>8}  stages s")  # fmt: skip
         case = {"case": name, "grids": []}
         fixed_400 = None
         for n in GRIDS:
@@ -146,7 +148,8 @@ def main() -> None:
                 "gridpoints": n, "toppra_duration": raw.duration, "toppra_seconds": raw_seconds,
                 "toppra_overshoot_percent": over, "fixed_duration": fixed.duration,
                 "ratio": fixed.duration / raw.duration, "reference_duration": stats.reference_duration,
-                "ratio_to_reference": fixed.duration / stats.reference_duration, "fixed_worst_percent": 100 * (fixed_usage.max_ratio - 1),
+                "ratio_to_reference": fixed.duration / stats.reference_duration,
+                "fixed_worst_percent": 100 * (fixed_usage.max_ratio - 1),
                 "solves": stats.iterations, "final_gridpoints": stats.gridpoints, "stage_seconds": stats.stage_seconds,
             })  # fmt: skip
         jerk_max = ML.default_motion_limits(robot, payload).jerk_max

@@ -271,9 +271,8 @@ def jerk_limited_piece(
         x0 = np.asarray(solution["x"]).ravel()
         b_sol = np.concatenate([[0.0], x0[: n_int - 1], [0.0]])
         a_sol = np.concatenate([[0.0], x0[n_int - 1 :], [0.0]])
-        piece = PathPiece(
-            path, _time_scaling(grid, b_sol, a_sol), grid, start, end, tool_speed_cap, jerk_limited=True, kind="jerk-limited"
-        )
+        scaling = _time_scaling(grid, b_sol, a_sol)
+        piece = PathPiece(path, scaling, grid, start, end, tool_speed_cap, jerk_limited=True, kind="jerk-limited")
         tic = time.perf_counter()
         check = dense_check(robot, piece, settings.samples, settings.samples_per_interval, dynamics, jerk_max)
         seconds["verify"] += time.perf_counter() - tic
@@ -292,12 +291,12 @@ def jerk_limited_piece(
     use = np.column_stack([np.max(check.peak[f], axis=1) for f in families])
     best = np.argmax(use, axis=1)
     active = tuple(families[k] if use[i, k] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, k in enumerate(best))
-    stats = SolveStats(iterations=iteration, gridpoints=len(grid), reference_duration=reference_duration, stage_seconds=seconds)
+    stats = SolveStats(iteration, len(grid), reference_duration, seconds)
     report = piece_report(
         "jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats, jerk_checked=True
     )
     return PathPiece(
-        path, piece.time_scaling, grid, start, end, tool_speed_cap, jerk_limited=True, report=report, kind="jerk-limited"
+        path, scaling, grid, start, end, tool_speed_cap, jerk_limited=True, report=report, kind="jerk-limited"
     )
 
 

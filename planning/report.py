@@ -201,7 +201,9 @@ def trajectory_report(
         fresh = piece_report(piece.kind, piece.duration, usage, jerk_checked=jerk_checked)
         own = getattr(piece, "report", None)
         if own is not None:
-            fresh = replace(fresh, active_per_interval=own.active_per_interval, active_spans=own.active_spans, stats=own.stats)
+            fresh = replace(
+                fresh, active_per_interval=own.active_per_interval, active_spans=own.active_spans, stats=own.stats
+            )
         reports.append(fresh)
     total = LimitUsage.concatenate(usages)
     return TrajectoryReport(

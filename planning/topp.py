@@ -118,7 +118,8 @@ def solve_toppra(
 
     Raises TimeParametrizationError if toppra finds no parametrization.
     """
-    instance = ta_algorithm.TOPPRA(constraints, path, gridpoints=np.asarray(gridpoints, dtype=float), solver_wrapper="seidel")
+    grid = np.asarray(gridpoints, dtype=float)
+    instance = ta_algorithm.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel")
     _, sd, _ = instance.compute_parameterization(sd_start, sd_end)
     code = instance.problem_data.return_code
     if sd is None or code != ta_algorithm.ParameterizationReturnCode.Ok:
@@ -315,7 +316,9 @@ def parametrize_path(
         check = dense_check(robot, piece, settings.samples, settings.samples_per_interval, dynamics)
         seconds["verify"] += time.perf_counter() - tic
         worst = check.worst_per_interval()
-        logger.debug("solve %d: %d grid points, worst usage %.6f, T = %.4f s", iteration, len(grid), worst.max(), piece.duration)
+        logger.debug(
+            "solve %d: %d grid points, worst usage %.6f, T = %.4f s", iteration, len(grid), worst.max(), piece.duration
+        )
         if worst.max() <= 1.0 - settings.margin / 2:
             break
         x = sd**2
@@ -340,7 +343,7 @@ def parametrize_path(
         )
     seconds["total"] = time.perf_counter() - t_start
     active = active_per_interval(check, report_families)
-    stats = SolveStats(iterations=iteration, gridpoints=len(grid), reference_duration=reference.duration, stage_seconds=seconds)
+    stats = SolveStats(iteration, len(grid), reference.duration, seconds)
     report = piece_report("path", piece.duration, check.usage, active, grid, piece.grid_times, stats)
     return PathPiece.from_gridpoint_speeds(path, grid, sd, kind="path", report=report, **piece_fields)
 

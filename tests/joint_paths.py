@@ -117,9 +117,10 @@ def independent_usage(
             tau[i] = pin.rnea(model, data, q[i], qd[i], qdd[i])
     tau += robot.friction_viscous * qd + robot.friction_coulomb * np.tanh(qd / FRICTION_SMOOTHING)
     finite = np.isfinite(limits.acceleration_max)
+    acceleration = np.abs(qdd[:, finite]) / limits.acceleration_max[finite]
     return {
         "velocity": float(np.max(np.abs(qd) / limits.velocity_max)),
-        "acceleration": float(np.max(np.abs(qdd[:, finite]) / limits.acceleration_max[finite])) if finite.any() else 0.0,
+        "acceleration": float(np.max(acceleration)) if finite.any() else 0.0,
         "torque": float(np.max(np.abs(tau) / limits.torque_max)),
         "position_low": float(np.max(limits.position_min - q)),
         "position_high": float(np.max(q - limits.position_max)),

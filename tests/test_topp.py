@@ -97,7 +97,9 @@ def test_piece_samples_like_toppras_own_parametrizer(smec6):
     "case",
     ["smec6-sweep-20kg", "smec6-wavy-20kg", "ur5-wavy"],
 )
-def test_dense_resampling_keeps_every_limit_and_duration_is_within_2_percent(case, gridpoints, smec6, ur5, ur5_acceleration):
+def test_dense_resampling_keeps_every_limit_and_duration_is_within_2_percent(
+    case, gridpoints, smec6, ur5, ur5_acceleration
+):
     if case.startswith("smec6"):
         robot, payload, accel = smec6, PAYLOAD_20KG, None
         path = spline_path(SMEC6_SWEEP if "sweep" in case else SMEC6_WAVY)
@@ -213,7 +215,8 @@ def test_jerk_limited_retiming_keeps_every_other_limit_and_reports_its_cost(jerk
 def test_verify_agrees_with_the_independent_check(smec6):
     path = spline_path(SMEC6_WAVY)
     constraints = C.plain_toppra_constraints(smec6, PAYLOAD_20KG)
-    raw = T.toppra_piece(path, constraints, T.uniform_gridpoints(path, 50), payload_start=payload_parameters(PAYLOAD_20KG))
+    grid = T.uniform_gridpoints(path, 50)
+    raw = T.toppra_piece(path, constraints, grid, payload_start=payload_parameters(PAYLOAD_20KG))
     usage = V.verify_piece(smec6, raw, 5001)
     t, q, qd, qdd = resample(raw, 5001)
     independent = independent_usage(smec6, t, q, qd, qdd, np.tile(raw.payload_start, (len(t), 1)))

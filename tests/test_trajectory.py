@@ -37,7 +37,8 @@ def task(smec6):
     pour = Dwell(end, 1.5, FULL, HALF)
     warm = T.parametrize_path(back_path, smec6, HALF, gridpoints=150)
     jerk_max = ML.default_motion_limits(smec6, HALF).jerk_max
-    back = J.jerk_limited_piece(back_path, smec6, jerk_max, HALF, warm_start=warm, settings=J.JerkSettings(intervals=50))
+    settings = J.JerkSettings(intervals=50)
+    back = J.jerk_limited_piece(back_path, smec6, jerk_max, HALF, warm_start=warm, settings=settings)
     retreat = RM.move(smec6, start, HOME, HALF)
     return Trajectory((approach, carry, pour, back, retreat)), jerk_max
 
@@ -93,7 +94,8 @@ def test_whole_task_keeps_every_limit_when_resampled(task, smec6):
     q, qd, qdd = trajectory.sample(t)
     # the independent check needs one model per distinct payload: the pour is checked below
     pouring = trajectory.piece_index(t) == 2
-    usage = independent_usage(smec6, t[~pouring], q[~pouring], qd[~pouring], qdd[~pouring], trajectory.payload(t[~pouring]))
+    keep = ~pouring
+    usage = independent_usage(smec6, t[keep], q[keep], qd[keep], qdd[keep], trajectory.payload(t[keep]))
     assert max(usage["velocity"], usage["acceleration"], usage["torque"]) <= 1 + 1e-9, usage
     verified = V.verify_trajectory(smec6, trajectory, 20_001, jerk_max=jerk_max)
     assert verified.max_ratio <= 1 + 1e-9, verified.worst()
@@ -117,7 +119,8 @@ def test_report_says_what_limits_what_and_dumps_to_json(task, smec6):
     assert "jerk" in report.pieces[3].active_constraints()
     assert carry.peak_jerk_ratio is None  # TOPP-RA does not limit jerk
     assert max(report.pieces[3].peak_jerk_ratio) <= 1.0 and max(report.pieces[0].peak_jerk_ratio) <= 1.0
-    assert report.peak_jerk_ratio == tuple(np.max([p.peak_jerk_ratio for p in report.pieces if p.peak_jerk_ratio], axis=0))
+    limited = [p.peak_jerk_ratio for p in report.pieces if p.peak_jerk_ratio is not None]
+    assert report.peak_jerk_ratio == tuple(np.max(limited, axis=0))
     assert max(report.peak_torque_ratio) <= 1.0
     assert report.peak_torque_ratio == tuple(np.max([p.peak_torque_ratio for p in report.pieces], axis=0))
     text = json.dumps(report.to_dict())
