@@ -6,7 +6,9 @@ For a few joint paths on smec6 (20 kg payload) and the UR5, and for 50/100/400/1
 points, re-sampled at --samples instants:
 
 - plain TOPP-RA (toppra's own constraint classes): duration, largest overshoot of the joint
-  velocity, acceleration and torque limits (% of the limit; > 0 is a violation), solve time;
+  velocity, acceleration and torque limits (% of the limit; > 0 is a violation; torque with the
+  robot's friction, and "torque_toppra_model" with the model toppra was given, RNEA + Coulomb
+  fc sign(qd), without the viscous friction its torque constraint cannot express), solve time;
 - forgepath's ``parametrize_path`` (dense check + refinement/tightening): duration, ratio to
   plain TOPP-RA's on the N-point grid ("ratio") and on forgepath's initial grid, the N points
   plus the path's breakpoints ("ratio*"; the bound is 1.02 for both), largest usage (<= 0 % is
@@ -36,7 +38,7 @@ from forgepath.planning import jerk as J
 from forgepath.planning import motion_limits as ML
 from forgepath.planning import topp as T
 from forgepath.planning import verify as V
-from forgepath.planning.inverse_dynamics import payload_parameters
+from forgepath.planning.inverse_dynamics import InverseDynamics, payload_parameters
 
 PAYLOAD = fr.Payload(mass=20.0, com=(0.0, 0.0, 0.1))
 GRIDS = (50, 100, 400, 1000)
@@ -102,6 +104,16 @@ def cartesian_case(smec6: fr.Robot):
     return name, smec6, joint_path.as_toppra_path(), PAYLOAD, None, cap, tangent
 
 
+def toppra_model_torque_overshoot(robot: fr.Robot, piece, payload, samples: int) -> float:
+    """Largest |RNEA + fc sign(qd)| / torque_max - 1, in %: the torque as toppra's
+    JointTorqueConstraint models it (so what remains is its discretization error)."""
+    rnea = InverseDynamics(robot, friction=False)
+    t = np.linspace(0.0, piece.duration, samples)
+    q, qd, qdd = piece.sample(t)
+    tau = rnea.torque(q, qd, qdd, payload) + robot.friction_coulomb * np.sign(qd)
+    return round(100.0 * (float(np.max(np.abs(tau) / robot.limits.torque_max)) - 1.0), 3)
+
+
 def violation(usage: V.LimitUsage) -> dict[str, float]:
     return {f: round(100.0 * usage.violation(f), 3) for f in FAMILIES if usage.peak(f).max() > 0}
 
@@ -120,7 +132,7 @@ def main() -> None:
     for name, robot, path, payload, accel, cap, tangent in cases:
         checked = robot if accel is None else ML.with_acceleration_max(robot, accel)
         print(f"\n== {name}: path length {path.path_interval[1] - path.path_interval[0]:.3f}")
-        print(f"{'grid':>5} {'TOPP-RA s':>10} {'solve s':>8}  {'overshoot % (vel, acc, tau, tool)':<44}"
+        print(f"{'grid':>5} {'TOPP-RA s':>10} {'solve s':>8}  {'overshoot % (vel, acc, tau, tool)':<70}"
               f"{'fixed s':>9} {'ratio':>7} {'ratio*':>7} {'worst %':>8} {'solves':>6} {'grid':>5} "
               f"{'total s':>8}  stages s")  # fmt: skip
         case = {"case": name, "grids": []}
@@ -132,6 +144,7 @@ def main() -> None:
             raw = T.toppra_piece(path, plain, grid, payload_start=payload_parameters(payload), tool_speed_cap=cap)
             raw_seconds = time.perf_counter() - tic
             raw_usage = V.verify_piece(checked, raw, args.samples)
+            own_model = toppra_model_torque_overshoot(robot, raw, payload, args.samples)
             fixed = T.parametrize_path(path, robot, payload, tool_speed_cap=cap, tool_tangent=tangent, gridpoints=n,
                                        acceleration_max=accel)  # fmt: skip
             fixed_usage = V.verify_piece(checked, fixed, args.samples)
@@ -139,7 +152,8 @@ def main() -> None:
             if n == 400:
                 fixed_400 = fixed
             over = violation(raw_usage)
-            print(f"{n:5d} {raw.duration:10.4f} {raw_seconds:8.3f}  {str(over):<44}{fixed.duration:9.4f} "
+            over["torque_toppra_model"] = own_model
+            print(f"{n:5d} {raw.duration:10.4f} {raw_seconds:8.3f}  {str(over):<70}{fixed.duration:9.4f} "
                   f"{fixed.duration / raw.duration:7.4f} {fixed.duration / stats.reference_duration:7.4f} "
                   f"{100 * (fixed_usage.max_ratio - 1):+8.4f} {stats.iterations:6d} "
                   f"{stats.gridpoints:5d} {stats.stage_seconds['total']:8.3f}  "
