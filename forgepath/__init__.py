@@ -6,11 +6,15 @@ Public API::
     robot = fp.robots.load("smec6", payload=fp.robots.Payload(mass=20.0, com=(0, 0, 0.12)))
     dyn = robot.dynamics()          # casadi.Functions generated from Pinocchio's algorithms
     sc = fp.load_scenario("scenarios/deburr_casting.yaml")   # typed Scenario, SI values
+    plan = fp.plan(sc)              # plan.trajectory, plan.robot, plan.summary()
+    fp.write_plan(plan, "out/deburr")   # CSV, NPZ, JSON summary, PNG plots
 """
 
 from importlib import metadata
 
 from . import robots
+from .plan_output import write_plan
+from .planner import Plan, plan
 from .scenario import Scenario, ScenarioError, load_scenario
 
 try:
@@ -18,4 +22,4 @@ try:
 except metadata.PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["robots", "__version__", "Scenario", "ScenarioError", "load_scenario"]
+__all__ = ["Plan", "Scenario", "ScenarioError", "__version__", "load_scenario", "plan", "robots", "write_plan"]

@@ -70,6 +70,22 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .plan_output import write_plan
+    from .planner import plan
+
+    result = plan(args.scenario, jerk_limited=not args.no_jerk_limit, progress=True)
+    out = write_plan(result, args.output)
+    summary = result.summary()
+    print(f"{summary['scenario']}: {summary['duration_s']:.3f} s, "
+          f"{'within' if summary['within_limits'] else 'BEYOND'} the limits; written to {out}")  # fmt: skip
+    peaks = summary["peak_percent_of_limit"]
+    rows = [[j, f"{peaks['velocity'][j]:.0f}", f"{peaks['acceleration'][j]:.0f}", f"{peaks['torque'][j]:.0f}"]
+            for j in result.robot.joint_names]  # fmt: skip
+    print(_table(rows, ["joint", "peak speed %", "peak accel %", "peak torque %"]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="forgepath",
@@ -80,6 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robots", help="list the built-in robots and their joint limits")
     p.add_argument("names", nargs="*", help="robot names or URDF/MJCF files (default: all built-in robots)")
     p.set_defaults(func=cmd_robots)
+    p = sub.add_parser("plan", help="plan a scenario: trajectory CSV/NPZ, JSON summary and plots")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("-o", "--output", required=True, help="output folder (replaced as a whole when done)")
+    p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
+    p.set_defaults(func=cmd_plan)
     p = sub.add_parser("schema", help="print the JSON Schema of the scenario file format")
     p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
     p.set_defaults(func=cmd_schema)

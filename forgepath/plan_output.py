@@ -1,0 +1,134 @@
+"""Write a Plan to a folder: trajectory (CSV, NPZ), JSON summary and PNG plots.
+
+The folder is assembled under a temporary name next to the destination and renamed into
+place at the end, so an interrupted or failed run never leaves a half-written output folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from forgepath.planning.inverse_dynamics import InverseDynamics
+
+from . import plots
+from .planner import Plan
+
+SAMPLE_PERIOD = 0.001  # s: the output is sampled at the 1 kHz control rate
+
+
+
+@contextmanager
+def atomic_directory(destination: Path):
+    """Yield a temporary folder that replaces `destination` only if the block succeeds."""
+    destination = Path(destination)
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    work.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+    try:
+        yield work
+        if destination.exists():
+            old = destination.with_name(f".{destination.name}.old-{os.getpid()}")
+            os.replace(destination, old)
+            os.replace(work, destination)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(work, destination)
+    finally:
+        if work.exists():
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def sampled(plan: Plan, period: float = SAMPLE_PERIOD) -> dict[str, np.ndarray]:
+    """The trajectory at a fixed period: t, q, qd, qdd, tau (joint side, with payload and
+    friction), payload (10 parameters), tool position (m) and tool linear/angular speed."""
+    traj = plan.trajectory
+    t = np.arange(0.0, traj.duration + 0.5 * period, period)
+    t[-1] = min(t[-1], traj.duration)
+    q, qd, qdd = traj.sample(t)
+    payload = traj.payload(t)
+    dynamics = InverseDynamics(plan.robot)
+    tau = np.zeros_like(q)
+    index = traj.piece_index(t)
+    for k in np.unique(index):
+        mask = index == k
+        piece = traj.pieces[k]
+        tau[mask] = dynamics.torque_varying_payload(
+            q[mask], qd[mask], qdd[mask], piece.payload_start, piece.payload_end,
+            _fraction(piece, t[mask] - traj.start_times[k]),
+        )  # fmt: skip
+    model, data, fid = plan.robot.model, plan.robot.model.createData(), plan.robot.tool_frame_id
+    tool_pos = np.zeros((len(t), 3))
+    tool_twist = np.zeros((len(t), 6))
+    for i in range(len(t)):
+        pin.forwardKinematics(model, data, q[i], qd[i])
+        pin.updateFramePlacements(model, data)
+        tool_pos[i] = data.oMf[fid].translation
+        tool_twist[i] = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+    return {
+        "t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau, "payload": payload, "tool_pos": tool_pos,
+        "tool_linear_speed": np.linalg.norm(tool_twist[:, :3], axis=1),
+        "tool_angular_speed": np.linalg.norm(tool_twist[:, 3:], axis=1),
+    }  # fmt: skip
+
+
+def _fraction(piece, local_t: np.ndarray) -> np.ndarray:
+    return np.clip(local_t / piece.duration, 0.0, 1.0) if piece.duration > 0 else np.zeros_like(local_t)
+
+
+def _speed_caps(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tool speed cap in force at each time (inf where none)."""
+    linear = np.full(len(t), np.inf)
+    angular = np.full(len(t), np.inf)
+    index = plan.trajectory.piece_index(t)
+    for k, piece in enumerate(plan.trajectory.pieces):
+        cap = piece.tool_speed_cap
+        if cap is not None:
+            linear[index == k] = cap.linear
+            angular[index == k] = cap.angular
+    return linear, angular
+
+
+def write_csv(path: Path, data: dict[str, np.ndarray], joints: list[str]) -> None:
+    columns = ["t"]
+    blocks = [data["t"][:, None]]
+    for key, unit in (("q", "rad"), ("qd", "rad/s"), ("qdd", "rad/s2"), ("tau", "Nm")):
+        columns += [f"{key}_{j}[{unit}]" for j in joints]
+        blocks.append(data[key])
+    columns += ["payload_mass[kg]", "tool_x[m]", "tool_y[m]", "tool_z[m]"]
+    blocks += [data["payload"][:, :1], data["tool_pos"]]
+    np.savetxt(path, np.hstack(blocks), delimiter=",", header=",".join(columns), comments="", fmt="%.9g")
+
+
+def write_plan(plan: Plan, directory: Path) -> Path:
+    """Write trajectory.csv, trajectory.npz, summary.json and the plots into `directory`."""
+    directory = Path(directory)
+    joints = plan.robot.joint_names
+    lim = plan.robot.limits
+    data = sampled(plan)
+    with atomic_directory(directory) as out:
+        write_csv(out / "trajectory.csv", data, joints)
+        np.savez_compressed(out / "trajectory.npz", joint_names=np.array(joints), **data)
+        (out / "summary.json").write_text(json.dumps(plan.summary(), indent=2) + "\n")
+        t = data["t"]
+        plots.plot_joint_quantity(out / "joint_position.png", t, data["q"], lim.position_min, lim.position_max,
+                                  "joint position against the joint range", "deg", joints, scale=180 / np.pi)  # fmt: skip
+        plots.plot_joint_quantity(out / "joint_velocity.png", t, data["qd"], -lim.velocity_max, lim.velocity_max,
+                                  "joint velocity against Table 1 max speed", "deg/s", joints, scale=180 / np.pi)  # fmt: skip
+        plots.plot_joint_quantity(out / "joint_torque.png", t, data["tau"], -lim.torque_max, lim.torque_max,
+                                  "joint torque (payload, friction) against Table 1 max torque", "N m", joints)  # fmt: skip
+        plots.plot_tool_path(out / "tool_path.png", data["tool_pos"])
+        linear_cap, angular_cap = _speed_caps(plan, t)
+        plots.plot_tool_speed(out / "tool_speed.png", t, data["tool_linear_speed"], data["tool_angular_speed"],
+                              np.where(np.isfinite(linear_cap), linear_cap, np.nan),
+                              np.where(np.isfinite(angular_cap), angular_cap, np.nan))  # fmt: skip
+    return directory

@@ -1,0 +1,276 @@
+"""`plan`: a scenario's task turned into one joint trajectory within the Table 1 limits.
+
+This is where scenario, robots and planning meet: each segment of the scenario becomes a
+Cartesian path (``PathBuilder``), a joint path (``solve_path_ik``) and a time scaling
+(``parametrize_path``, then ``jerk_limited_piece``), or a Ruckig move, or a dwell; the pieces
+are joined into one ``Trajectory``. Every segment starts and ends at rest (exact stops, as a
+robot program with fine zones), which is what contact and pick/place segments need.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from tqdm import tqdm
+
+import forgepath.robots as fr
+from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_ik
+from forgepath.planning.constraints import ToolSpeedCap
+from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
+from forgepath.planning.motion_limits import default_motion_limits
+from forgepath.planning.report import TrajectoryReport, trajectory_report
+from forgepath.planning.ruckig_moves import MotionError, move
+from forgepath.planning.topp import TimeParametrizationError, parametrize_path
+from forgepath.planning.trajectory import Dwell, Trajectory
+
+from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import schema as sc
+
+VERIFY_SAMPLES = 20_000  # dense re-sampling of the whole trajectory for the summary
+# Usage ratios are |value| / limit in floating point; phases that ride a limit exactly (Ruckig's
+# cruise at top speed) come out as 1 + 1e-11. Anything beyond this is a real violation.
+RATIO_ROUNDING = 1e-9
+
+
+@dataclass(frozen=True)
+class SegmentTiming:
+    """Where one scenario segment sits in the trajectory.
+
+    Attributes:
+        index, name, kind: the segment (kind: move, line, arc, via, dwell).
+        t_start, t_end: s from the start of the trajectory.
+        pieces: indices of its pieces in ``trajectory.pieces``.
+        toppra_duration: time-optimal duration without jerk limits (path segments), s.
+        path_length: Cartesian path length (path segments), m.
+    """
+
+    index: int
+    name: str
+    kind: str
+    t_start: float
+    t_end: float
+    pieces: tuple[int, ...]
+    toppra_duration: float | None = None
+    path_length: float | None = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned scenario.
+
+    Attributes:
+        scenario: the scenario planned.
+        robot: the robot, its tool frame moved to the scenario's TCP.
+        trajectory: the joint trajectory (``duration``, ``sample(t)``, ``payload(t)``).
+        segments: the timing of each scenario segment.
+        report: limit usage of the trajectory re-sampled at ``VERIFY_SAMPLES`` points.
+        stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify), s.
+    """
+
+    scenario: Scenario
+    robot: fr.Robot
+    trajectory: Trajectory
+    segments: tuple[SegmentTiming, ...]
+    report: TrajectoryReport
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """JSON-ready summary: duration, per-joint peaks as % of limit, active constraints."""
+        r = self.report
+        joints = self.robot.joint_names
+        return {
+            "scenario": self.scenario.name,
+            "robot": self.robot.name,
+            "duration_s": self.trajectory.duration,
+            "peak_percent_of_limit": {
+                "velocity": dict(zip(joints, (100 * x for x in r.peak_velocity_ratio))),
+                "acceleration": dict(zip(joints, (100 * x for x in r.peak_acceleration_ratio))),
+                "torque": dict(zip(joints, (100 * x for x in r.peak_torque_ratio))),
+                "jerk": dict(zip(joints, (100 * x for x in r.peak_jerk_ratio))),
+                "tool_linear_speed": 100 * r.peak_tool_linear_speed_ratio,
+                "tool_angular_speed": 100 * r.peak_tool_angular_speed_ratio,
+            },
+            "within_limits": bool(r.max_ratio <= 1.0 + RATIO_ROUNDING),
+            "segments": [self._segment_summary(s) for s in self.segments],
+            "planning_seconds": self.stage_seconds,
+        }
+
+    def _segment_summary(self, seg: SegmentTiming) -> dict:
+        spans = []
+        for k in seg.pieces:
+            piece_start = float(self.trajectory.start_times[k])
+            for span in self.report.pieces[k].active_spans:
+                spans.append(
+                    {
+                        "constraint": span.constraint,
+                        "s_start_m": span.s_start,
+                        "s_end_m": span.s_end,
+                        "t_start_s": piece_start + span.t_start,
+                        "t_end_s": piece_start + span.t_end,
+                    }
+                )
+        return {
+            "index": seg.index,
+            "name": seg.name,
+            "type": seg.kind,
+            "t_start_s": seg.t_start,
+            "t_end_s": seg.t_end,
+            "duration_s": seg.t_end - seg.t_start,
+            "toppra_duration_s": seg.toppra_duration,
+            "path_length_m": seg.path_length,
+            "active_constraints": spans,
+        }
+
+
+def _tcp_robot(scenario: Scenario) -> fr.Robot:
+    robot = scenario.load_robot()
+    if scenario.tool.offset is not None:
+        robot = robot.with_tool(scenario.tool.offset.se3())
+    return robot
+
+
+def _tcp_pose(robot: fr.Robot, q: np.ndarray) -> pin.SE3:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return pin.SE3(data.oMf[robot.tool_frame_id])
+
+
+def _orientation_kwargs(orientation) -> dict:
+    if isinstance(orientation, sc.SlerpOrientation):
+        return {"rotate_to": orientation.rotation()}
+    if isinstance(orientation, sc.TiltOrientation):
+        return {"tilt_axis": np.array(orientation.axis), "tilt_angle": float(orientation.angle)}
+    return {}
+
+
+def cartesian_path(segment, start: pin.SE3):
+    """The Cartesian path of a line, arc or via segment starting at `start` (TCP, world)."""
+    builder = PathBuilder(start)
+    kwargs = _orientation_kwargs(segment.orientation)
+    if isinstance(segment, sc.Line):
+        builder.line_to(np.array(segment.to), **kwargs)
+    elif isinstance(segment, sc.Arc):
+        if segment.via is not None:
+            builder.arc_through(np.array(segment.via), np.array(segment.to), **kwargs)
+        else:
+            builder.arc_about(np.array(segment.center), np.array(segment.axis), float(segment.angle), **kwargs)
+    elif isinstance(segment, sc.Via):
+        builder.polyline([np.array(p) for p in segment.points], float(segment.blend_radius), **kwargs)
+    else:
+        raise TypeError(f"not a path segment: {segment!r}")
+    return builder.build()
+
+
+class _Planner:
+    """Walks the segments, keeping the current joint position and the pieces so far."""
+
+    def __init__(self, scenario: Scenario, jerk_limited: bool):
+        self.scenario = scenario
+        self.robot = _tcp_robot(scenario)
+        self.jerk_limited = jerk_limited
+        self.q = np.array(scenario.start.joints, dtype=float)
+        self.pieces: list = []
+        self.timings: list[SegmentTiming] = []
+        self.seconds = {"ik": 0.0, "toppra": 0.0, "jerk": 0.0, "ruckig": 0.0, "verify": 0.0}
+
+    def payloads(self, i: int, fraction_start: float = 0.0, fraction_end: float = 1.0):
+        carried = self.scenario.payload_on(i)
+        if carried is None:
+            return np.zeros(10), np.zeros(10)
+        return carried.at(fraction_start).dynamic_parameters(), carried.at(fraction_end).dynamic_parameters()
+
+    def plan_segment(self, i: int, segment) -> None:
+        first = len(self.pieces)
+        t_start = sum(p.duration for p in self.pieces)
+        extra = {}
+        try:
+            if isinstance(segment, sc.Move):
+                self._move(i, segment)
+            elif isinstance(segment, sc.Dwell):
+                p0, p1 = self.payloads(i)
+                self.pieces.append(Dwell(self.q.copy(), float(segment.duration), p0, p1))
+            else:
+                extra = self._path(i, segment)
+        except (IKError, TimeParametrizationError, MotionError) as exc:
+            raise self.scenario.error_at(i, str(exc)) from None
+        t_end = sum(p.duration for p in self.pieces)
+        self.timings.append(
+            SegmentTiming(i, segment.name or f"segment {i}", segment.type, t_start, t_end,
+                          tuple(range(first, len(self.pieces))), **extra)  # fmt: skip
+        )
+
+    def _move(self, i: int, segment) -> None:
+        tic = time.perf_counter()
+        if isinstance(segment.to, sc.JointGoal):
+            goal = np.array(segment.to.joints, dtype=float)
+        else:
+            goal = solve_pose_ik(self.robot, segment.to.pose.se3(), self.q)
+        self.seconds["ik"] += time.perf_counter() - tic
+        tic = time.perf_counter()
+        p0, p1 = self.payloads(i)
+        piece = move(self.robot, self.q, goal, p0, p1)
+        self.seconds["ruckig"] += time.perf_counter() - tic
+        self.pieces.append(piece)
+        self.q = goal
+
+    def _path(self, i: int, segment) -> dict:
+        tic = time.perf_counter()
+        path = cartesian_path(segment, _tcp_pose(self.robot, self.q))
+        joint_path = solve_path_ik(self.robot, path, self.q)
+        self.seconds["ik"] += time.perf_counter() - tic
+        cap = ToolSpeedCap(float(segment.speed.linear), float(segment.speed.angular))
+        toppra_total = 0.0
+        for run in joint_path.runs():
+            s0, s1 = float(run.s_grid[0]), float(run.s_grid[-1])
+            p0, p1 = self.payloads(i, s0 / path.length, s1 / path.length)
+            toppra_path = run.as_toppra_path()
+            tic = time.perf_counter()
+            piece = parametrize_path(toppra_path, self.robot, p0, p1, tool_speed_cap=cap)
+            self.seconds["toppra"] += time.perf_counter() - tic
+            toppra_total += piece.duration
+            if self.jerk_limited:
+                tic = time.perf_counter()
+                try:
+                    piece = jerk_limited_piece(toppra_path, self.robot, payload_start=p0, payload_end=p1,
+                                               tool_speed_cap=cap, warm_start=piece)  # fmt: skip
+                except JerkRetimingError as exc:
+                    raise TimeParametrizationError(f"jerk-limited re-timing failed: {exc}") from None
+                self.seconds["jerk"] += time.perf_counter() - tic
+            self.pieces.append(piece)
+        # Continue from where the last piece ends (the IK solution at the path end).
+        self.q = np.asarray(self.pieces[-1].sample(np.array([self.pieces[-1].duration]))[0][0])
+        return {"toppra_duration": toppra_total, "path_length": float(path.length)}
+
+
+def plan(scenario: Scenario | str | Path, jerk_limited: bool = True, progress: bool = True) -> Plan:
+    """Plan a scenario: one joint trajectory through all its segments within the limits.
+
+    Args:
+        scenario: a Scenario or the path of a scenario file.
+        jerk_limited: re-time path segments with joint jerk limits (after TOPP-RA); moves are
+            always jerk-limited (Ruckig).
+        progress: show a progress bar over the segments (stderr).
+
+    Raises:
+        ScenarioError: naming the file, the segment's YAML line and the reason when a segment
+            cannot be followed (unreachable pose, joint limit, singularity, no feasible timing).
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    planner = _Planner(scenario, jerk_limited)
+    segments = list(enumerate(scenario.segments))
+    for i, segment in tqdm(segments, desc=f"planning {scenario.name}", unit="segment", disable=not progress or None):
+        planner.plan_segment(i, segment)
+    trajectory = Trajectory(tuple(planner.pieces))
+    tic = time.perf_counter()
+    jerk_max = default_motion_limits(planner.robot).jerk_max
+    report = trajectory_report(planner.robot, trajectory, samples=VERIFY_SAMPLES, jerk_max=jerk_max)
+    planner.seconds["verify"] = time.perf_counter() - tic
+    return Plan(scenario, planner.robot, trajectory, tuple(planner.timings), report, planner.seconds)
+
+
+__all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path"]

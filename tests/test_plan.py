@@ -1,0 +1,140 @@
+"""Planning whole scenarios: limits kept under dense re-sampling, waypoints and paths followed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import forgepath as fp
+from forgepath.planner import cartesian_path
+from forgepath.planning.trajectory import PathPiece
+from forgepath.scenario import schema as sc
+
+SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
+FLOAT_SLACK = 1e-9  # ratios of exactly-at-limit Ruckig phases may round to 1 + 1e-11
+
+
+@pytest.fixture(scope="module", params=[p.stem for p in SCENARIOS])
+def planned(request) -> fp.Plan:
+    return fp.plan(Path(__file__).parent.parent / "scenarios" / f"{request.param}.yaml", progress=False)
+
+
+def test_dense_resampling_keeps_every_limit(planned):
+    """The plan's report re-samples the whole trajectory at 20 000 points plus each piece's ends."""
+    r = planned.report
+    ratios = {
+        "velocity": max(r.peak_velocity_ratio),
+        "acceleration": max(r.peak_acceleration_ratio),
+        "torque": max(r.peak_torque_ratio),
+        "jerk": max(r.peak_jerk_ratio),
+        "tool_linear_speed": r.peak_tool_linear_speed_ratio,
+        "tool_angular_speed": r.peak_tool_angular_speed_ratio,
+    }
+    beyond = {k: v for k, v in ratios.items() if v > 1.0 + FLOAT_SLACK}
+    assert not beyond, beyond
+    assert planned.summary()["within_limits"]
+
+
+def _tcp_pose(robot, q):
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return data.oMf[robot.tool_frame_id]
+
+
+def test_every_waypoint_is_reached(planned):
+    frames = planned.scenario.boundary_frames()
+    robot = planned.robot
+    for seg in planned.segments:
+        q_end = planned.trajectory.sample(np.array([seg.t_end]))[0][0]
+        pose = _tcp_pose(robot, q_end)
+        wanted = frames[seg.index + 1]
+        assert np.linalg.norm(pose.translation - np.array(wanted.position)) < 1e-4, seg.name
+        angle = np.linalg.norm(pin.log3(pose.rotation.T @ np.array(wanted.rotation)))
+        assert np.rad2deg(angle) < 0.1, seg.name
+
+
+def test_fk_of_the_joint_trajectory_follows_the_cartesian_path(planned):
+    robot = planned.robot
+    for seg in planned.segments:
+        segment = planned.scenario.segments[seg.index]
+        if not isinstance(segment, sc.ToolPathSegment):
+            continue
+        q0 = planned.trajectory.sample(np.array([seg.t_start]))[0][0]
+        path = cartesian_path(segment, _tcp_pose(robot, q0))
+        for k in seg.pieces:
+            piece = planned.trajectory.pieces[k]
+            assert isinstance(piece, PathPiece)
+            t = np.linspace(0.0, piece.duration, 400)
+            s, _, _ = piece.path_state(t)
+            q, _, _ = piece.sample(t)
+            wanted = path.derivatives(s)
+            for qi, p, R in zip(q, wanted.position, wanted.rotation):
+                pose = _tcp_pose(robot, qi)
+                assert np.linalg.norm(pose.translation - p) < 1e-4
+                assert np.rad2deg(np.linalg.norm(pin.log3(pose.rotation.T @ R))) < 0.1
+
+
+def test_jerk_limited_durations_are_reported_against_the_toppra_optimum(planned):
+    for seg in planned.segments:
+        if seg.toppra_duration is not None:
+            assert seg.t_end - seg.t_start >= seg.toppra_duration * (1 - 1e-6)
+
+
+def test_payload_follows_the_scenario(planned):
+    sc_ = planned.scenario
+    for seg in planned.segments:
+        carried = sc_.payload_on(seg.index)
+        t_mid = 0.5 * (seg.t_start + seg.t_end)
+        mass = planned.trajectory.payload(np.array([t_mid]))[0, 0]
+        expected = 0.0 if carried is None else carried.mass_at(0.5)
+        assert mass == pytest.approx(expected, abs=1e-6), seg.name
+
+
+def test_time_optimal_plan_is_within_two_percent_of_toppra():
+    plan = fp.plan(SCENARIOS[0], jerk_limited=False, progress=False)
+    for seg in plan.segments:
+        for k in seg.pieces:
+            stats = plan.report.pieces[k].stats
+            if stats is not None:
+                assert plan.trajectory.pieces[k].duration <= 1.02 * stats.reference_duration
+
+
+def test_unreachable_pose_is_a_scenario_error_naming_file_and_line(tmp_path):
+    text = (Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml").read_text()
+    text = text.replace("to: [1.25, -0.20, 0.60] m", "to: [2.95, -0.20, 0.60] m")
+    bad = tmp_path / "far.yaml"
+    bad.write_text(text)
+    with pytest.raises(fp.ScenarioError) as info:
+        fp.plan(bad, progress=False)
+    message = str(info.value)
+    assert "far.yaml" in message and "segments[3]" in message
+
+
+def test_cli_plan_writes_outputs_and_fails_cleanly(tmp_path):
+    out = tmp_path / "press"
+    scenario = Path(__file__).parent.parent / "scenarios" / "press_tending.yaml"
+    done = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(scenario), "-o", str(out), "--no-jerk-limit"],
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"trajectory.csv", "trajectory.npz", "summary.json", "joint_torque.png", "tool_path.png"} <= names
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["within_limits"] and summary["duration_s"] > 0
+    data = np.load(out / "trajectory.npz")
+    assert data["q"].shape[1] == 6 and np.all(np.diff(data["t"]) > 0)
+
+    text = scenario.read_text().replace("segments:", "segments:\n  - {type: line, to: [9, 9, 9] m}", 1)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    failed = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(bad), "-o", str(tmp_path / "never")],
+                            capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert failed.returncode == 2
+    assert "Traceback" not in failed.stderr and "bad.yaml" in failed.stderr
+    assert not (tmp_path / "never").exists()
+    assert [p for p in tmp_path.iterdir() if p.name.startswith(".never")] == []
