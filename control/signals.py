@@ -1,0 +1,88 @@
+"""Values that flow between the simulated cell and a controller (one control period).
+
+The cell produces a ``Measurement`` (what a real controller cabinet reads: encoders and the
+wrist force/torque sensor), the reference generator a ``Reference`` (what the plan wants at
+that instant), and a controller maps them to joint torques:
+
+    tau = controller.compute(t, measurement, reference)      # (n,) N m, joint side
+
+Frames: world frame z up. Spatial vectors are [linear, angular]; tool twists and
+accelerations are LOCAL_WORLD_ALIGNED (at the TCP, world axes), as the robot's Jacobian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller reads at one control instant.
+
+    Attributes:
+        t: time, s.
+        q: joint positions from the encoders, rad (n,).
+        qd: joint velocities, rad/s (n,).
+        wrench: wrist force/torque sensor reading, [force (N), torque (N m)] (6,), expressed in
+            the sensor frame (the MJCF site ``ft_sensor`` at the flange), as the force and
+            torque the tool side (tool, payload, and whatever touches them) exerts on the arm
+            side. It includes the weight and inertia of the tool and payload: compensation
+            is the controller's job.
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+
+
+@dataclass(frozen=True)
+class ContactReference:
+    """Desired contact with a surface, for hybrid force control (paper eq. 16-19).
+
+    Attributes:
+        normal: unit surface normal in the world frame, pointing out of the surface (towards
+            the tool); the tool presses along -normal.
+        point: a point of the (undeformed) surface, world frame, m (x_e of eq. 16).
+        stiffness: environment stiffness k_e the controller assumes, N/m.
+        force: desired normal force magnitude the tool exerts on the surface, N (>= 0).
+        force_rate, force_accel: its first and second time derivatives, N/s, N/s^2.
+    """
+
+    normal: np.ndarray
+    point: np.ndarray
+    stiffness: float
+    force: float
+    force_rate: float = 0.0
+    force_accel: float = 0.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What the plan wants at one instant.
+
+    Attributes:
+        t: time, s.
+        q, qd, qdd: joint reference, rad, rad/s, rad/s^2 (n,).
+        pose: desired tool pose (TCP) in the world frame.
+        twist: desired tool twist [v (m/s), omega (rad/s)] (6,), LOCAL_WORLD_ALIGNED.
+        accel: desired tool acceleration [a (m/s^2), alpha (rad/s^2)] (6,), classical.
+        contact: the desired contact, or None in free motion.
+        payload: the 10 payload parameters the plan assumes carried (tool frame); a robust
+            controller does not rely on it (the scenario says when it may).
+        segment: index of the scenario segment being executed.
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    pose: pin.SE3
+    twist: np.ndarray
+    accel: np.ndarray
+    contact: ContactReference | None = None
+    payload: np.ndarray = field(default_factory=lambda: np.zeros(10))
+    segment: int = 0
