@@ -18,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import logging
+
 import numpy as np
 import ruckig
 
@@ -28,6 +30,7 @@ from .motion_limits import MotionLimits, default_motion_limits
 from .trajectory import RuckigPiece, Trajectory
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
+logger = logging.getLogger(__name__)
 
 
 class MotionError(RuntimeError):
@@ -104,12 +107,26 @@ def _input(limits: MotionLimits, robot: fr.Robot, start: JointState) -> ruckig.I
     return inp
 
 
-def _calculate(inp: ruckig.InputParameter) -> ruckig.Trajectory:
-    trajectory = ruckig.Trajectory(inp.degrees_of_freedom)
-    result = ruckig.Ruckig(inp.degrees_of_freedom).calculate(inp, trajectory)
-    if result not in _OK:
-        raise MotionError(f"Ruckig: {result}")
-    return trajectory
+def _calculate(inp: ruckig.InputParameter, retries: int = 3) -> ruckig.Trajectory:
+    """Ruckig's trajectory for `inp`. Ruckig's profile search occasionally fails on inputs at
+    the edge of its numerical cases ("error in step 1"); then it is asked again with the jerk
+    limit lowered by 0.01 %, which stays within the limits and moves off the edge. (Only on
+    joints whose target acceleration is zero: elsewhere the jerk limit may be exactly what the
+    target needs, see _admitting.)"""
+    jerk = np.array(inp.max_jerk)
+    free = np.array(inp.target_acceleration) == 0.0
+    for attempt in range(retries + 1):
+        trajectory = ruckig.Trajectory(inp.degrees_of_freedom)
+        try:
+            result = ruckig.Ruckig(inp.degrees_of_freedom).calculate(inp, trajectory)
+        except ruckig.RuckigError as error:
+            result, message = None, str(error).strip()
+        else:
+            message = str(result)
+        if result in _OK:
+            return trajectory
+        inp.max_jerk = np.where(free, jerk * (1.0 - 1e-4 * (attempt + 1)), jerk).tolist()
+    raise MotionError(f"Ruckig: {message}")
 
 
 def phase_switch_times(trajectory: ruckig.Trajectory) -> np.ndarray:
@@ -131,21 +148,31 @@ def _fit_torque(
     payload_start: np.ndarray,
     payload_end: np.ndarray,
     fit: TorqueFit,
+    required: bool = True,
 ) -> RuckigPiece:
     """Run Ruckig, check its torques densely, scale acceleration and jerk down until they fit.
+
+    If the start state itself needs more torque than the limit, that torque is the limit of
+    the joint for the rest of the motion (nothing can lower it at the first instant).
 
     The first scale comes from splitting each sampled torque into the part that does not
     depend on the acceleration (gravity, velocity terms, friction) and the part that does:
     scaling the acceleration by k turns the torque into tau_static + k tau_accel. Then a few
     bisection steps between the largest scale that failed and the smallest that fitted bring
     the peak torque close to the limit. Jerk is scaled by k^1.5, which keeps the shape of a
-    profile that is only slowed down; the velocity limit is lowered only if the torque is too
-    high even without acceleration.
+    profile that is only slowed down. Where the torque is too high even without acceleration,
+    velocity and acceleration come down together.
+
+    Ruckig plans each joint on its own, so coupling can defeat every scaling (a fast arm whose
+    velocity terms load the wrist beyond its limit while the wrist's own acceleration, which
+    compensated them, ramps to zero). Then MotionError, or with ``required=False`` the run with
+    the smallest peak torque (logged as a warning).
     """
     dynamics = InverseDynamics(robot)
     torque_max = robot.limits.torque_max * (1.0 - fit.margin)
     velocity_scale, k, k_failed = 1.0, 1.0, None
     best: RuckigPiece | None = None
+    least: tuple[float, RuckigPiece] | None = None
     for _ in range(fit.max_rounds):
         trial = limits.scaled(velocity=velocity_scale, acceleration=k, jerk=k**1.5)
         trajectory = _calculate(build(trial))
@@ -154,6 +181,9 @@ def _fit_torque(
         q, qd, qdd = piece.sample(t)
         fraction = t / piece.duration if piece.duration > 0 else np.zeros_like(t)
         tau = dynamics.torque_varying_payload(q, qd, qdd, payload_start, payload_end, fraction)
+        # The start state is given: if it already needs more than the limit (a stop after a
+        # fault), no limits change that; the rest of the motion must not need more than it.
+        torque_max = np.maximum(torque_max, np.abs(tau[0]) * (1.0 + 1e-9))
         over = np.abs(tau) > torque_max
         if not over.any():
             best = piece
@@ -161,13 +191,15 @@ def _fit_torque(
                 return best
             k = np.sqrt(k * k_failed)  # bisect (geometrically) towards the limit
             continue
+        peak = float(np.max(np.abs(tau) / torque_max))
+        if least is None or peak < least[0]:
+            least = (peak, piece)
         k_failed = k
         static = dynamics.torque_varying_payload(q, qd, np.zeros_like(qdd), payload_start, payload_end, fraction)
         room = torque_max - np.abs(static)
         if np.any(room[over] <= 0):
-            # Even without acceleration the torque is too high: the speed has to come down.
             velocity_scale *= 0.9
-            k_failed = None
+            k, k_failed = 0.9 * k, None
             continue
         estimate = float(np.min(room[over] / np.abs(tau - static)[over]))
         k = k * min(max(estimate, 0.5), 0.99)
@@ -175,6 +207,9 @@ def _fit_torque(
             return best
     if best is not None:
         return best
+    if not required and least is not None:
+        logger.warning("no Ruckig limits fit the torque limits; the motion needs %.1f %% of them", 100 * least[0])
+        return least[1]
     raise MotionError(f"no Ruckig trajectory within torque limits after {fit.max_rounds} runs")
 
 
@@ -218,7 +253,9 @@ def stop(
 ) -> RuckigPiece:
     """Bring the robot from `state` to standstill (zero velocity and acceleration) as fast as
     `limits` and the torque limits allow (Ruckig's velocity control interface). Where it
-    stops is wherever braking takes it; the joint range is checked by verify, not enforced."""
+    stops is wherever braking takes it; the joint range is checked by verify, not enforced.
+    A stop is always returned: if no scaling makes its torques fit (see _fit_torque), the one
+    with the smallest peak torque, with a warning; check it with verify."""
     p = payload_parameters(payload)
 
     def build(lim: MotionLimits) -> ruckig.InputParameter:
@@ -228,17 +265,30 @@ def stop(
         inp.target_acceleration = np.zeros(robot.nq).tolist()
         return inp
 
-    piece = _fit_torque(robot, build, _limits(robot, limits, p), p, p, fit)
+    piece = _fit_torque(robot, build, _limits(robot, limits, p), p, p, fit, required=False)
     return RuckigPiece(piece.trajectory, piece.limits, p, p, kind="stop")
 
 
-def _admitting(limits: MotionLimits, target: JointState) -> MotionLimits:
+def _admitting(limits: MotionLimits, target: JointState, nominal: MotionLimits) -> MotionLimits:
     """`limits`, raised where needed to admit the target's own velocity and acceleration
-    (Ruckig refuses targets beyond its limits; a reference state is within the robot's)."""
+    (Ruckig refuses targets beyond its limits; a reference state is within the robot's).
+
+    Ruckig also refuses a target it cannot reach without passing the velocity limit: ramping
+    an acceleration a from (or to) 0 at jerk j changes the velocity by a^2 / (2 j), so arriving
+    with acceleration a means having been faster by that much. The jerk limit is raised, where
+    it is lower (after a torque fit, say), to what the reference itself needed there, but
+    not above the `nominal` jerk limit when the reference was within it."""
+    velocity_max = np.maximum(limits.velocity_max, np.abs(target.velocity) * (1 + 1e-9))
+    a = target.acceleration
+    room = velocity_max - np.abs(target.velocity)  # either direction, before or after
+    needed = np.where(room > 0, a**2 / (2 * np.maximum(room, 1e-300)), 0.0)
+    # a hair above what is needed (Ruckig's own check rounds), unless that passes nominal
+    within = needed <= nominal.jerk_max * (1 + 1e-6)
+    needed = np.where(within, np.minimum(needed * (1 + 1e-6), nominal.jerk_max), needed * (1 + 1e-6))
     return MotionLimits(
-        velocity_max=np.maximum(limits.velocity_max, np.abs(target.velocity) * (1 + 1e-9)),
-        acceleration_max=np.maximum(limits.acceleration_max, np.abs(target.acceleration) * (1 + 1e-9)),
-        jerk_max=limits.jerk_max,
+        velocity_max=velocity_max,
+        acceleration_max=np.maximum(limits.acceleration_max, np.abs(a) * (1 + 1e-9)),
+        jerk_max=np.maximum(limits.jerk_max, needed),
     )
 
 
@@ -259,11 +309,14 @@ def _catch_up_time(
 
     def natural(horizon: float) -> float:
         target = _reference_state(reference, min(time + horizon, reference.duration))
-        inp = _input(_admitting(limits, target), robot, state)
+        inp = _input(_admitting(limits, target, limits), robot, state)
         inp.target_position = target.position.tolist()
         inp.target_velocity = target.velocity.tolist()
         inp.target_acceleration = target.acceleration.tolist()
-        return _calculate(inp).duration
+        try:
+            return _calculate(inp).duration
+        except MotionError:  # a target on the edge of Ruckig's numerics: try another time
+            return np.inf
 
     def feasible(horizon: float) -> bool:
         return natural(horizon) <= horizon + 1e-9 or time + horizon >= reference.duration
@@ -302,23 +355,38 @@ def rejoin(
     (kinematics only), then Ruckig runs with minimum_duration = T, so that it arrives exactly
     then, and is fitted to the torque limits; if that fit had to slow it down, the search runs
     again with the slower limits. If the reference ends first, the target is its final state.
+
+    Where the reference state itself needs more (its velocity, acceleration, or the jerk to
+    have reached that acceleration below the velocity limit) than `limits`, the limits are
+    raised to it for that joint: a TOPP-RA reference does not limit jerk.
     """
     p = payload_parameters(payload)
     lim = _limits(robot, limits, p)
     for _ in range(max_rounds):
         horizon = _catch_up_time(robot, state, reference, time, lim)
-        arrival = min(time + horizon, reference.duration)
-        target = _reference_state(reference, arrival)
+        for _ in range(10):
+            arrival = min(time + horizon, reference.duration)
+            target = _reference_state(reference, arrival)
 
-        def build(l: MotionLimits, target=target, horizon=horizon) -> ruckig.InputParameter:
-            inp = _input(_admitting(l, target), robot, state)
-            inp.target_position = target.position.tolist()
-            inp.target_velocity = target.velocity.tolist()
-            inp.target_acceleration = target.acceleration.tolist()
-            inp.minimum_duration = horizon
-            return inp
+            def build(l: MotionLimits, target=target, horizon=horizon) -> ruckig.InputParameter:
+                inp = _input(_admitting(l, target, lim), robot, state)
+                inp.target_position = target.position.tolist()
+                inp.target_velocity = target.velocity.tolist()
+                inp.target_acceleration = target.acceleration.tolist()
+                inp.minimum_duration = horizon
+                return inp
 
-        piece = _fit_torque(robot, build, lim, p, p, fit)
+            try:
+                piece = _fit_torque(robot, build, lim, p, p, fit)
+                break
+            except MotionError:
+                # A time-optimal reference rides its limits, and a target exactly on them can
+                # be at the edge of Ruckig's numerics ("error in step 1"): aim a little later.
+                if arrival >= reference.duration:
+                    raise
+                horizon += max(1e-3, 0.01 * horizon)
+        else:
+            raise MotionError("Ruckig found no way onto the reference near the catch-up time")
         if piece.duration <= horizon + 1e-9 or arrival >= reference.duration:
             return Rejoin(RuckigPiece(piece.trajectory, piece.limits, p, p, kind="rejoin"), arrival)
         lim = piece.limits

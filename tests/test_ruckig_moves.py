@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import ruckig
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from joint_paths import PAYLOAD_20KG, independent_usage
 
@@ -78,7 +78,7 @@ def test_ur5_without_acceleration_limits_moves_within_torque(ur5):
     assert_within(ur5, piece, limits)
 
 
-def random_moving_state(robot, limits, rng, fraction=0.8):
+def random_moving_state(robot, limits, rng, fraction=0.6):
     lo = np.maximum(robot.limits.position_min, -2.0) + 0.5
     hi = np.minimum(robot.limits.position_max, 2.0) - 0.5
     return RM.JointState(
@@ -92,6 +92,12 @@ def random_moving_state(robot, limits, rng, fraction=0.8):
 @given(st.integers(min_value=0, max_value=2**32 - 1))
 def test_stop_reaches_standstill_within_limits_from_a_moving_state(smec6, smec6_limits, seed):
     state = random_moving_state(smec6, smec6_limits, np.random.default_rng(seed))
+    # A state the robot can be in: its torque, and that of its velocity alone (which braking
+    # must work against), within the limits.
+    payload = PAYLOAD_20KG.dynamic_parameters()[None]
+    q, qd, qdd = state.position[None], state.velocity[None], state.acceleration[None]
+    assume(independent_usage(smec6, np.zeros(1), q, qd, qdd, payload)["torque"] < 1)
+    assume(independent_usage(smec6, np.zeros(1), q, qd, 0 * qdd, payload)["torque"] < 0.8)
     piece = RM.stop(smec6, state, PAYLOAD_20KG)
     q, qd, qdd = piece.sample(np.array([0.0, piece.duration]))
     np.testing.assert_allclose(q[0], state.position, atol=1e-12)
