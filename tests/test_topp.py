@@ -164,9 +164,10 @@ def test_pouring_payload_is_bounded_at_both_ends_and_checked_along_the_way(smec6
 @given(st.integers(min_value=0, max_value=2**32 - 1))
 def test_random_ur5_paths_keep_every_limit(ur5, ur5_acceleration, seed):
     rng = np.random.default_rng(seed)
+    bound = np.array([2.5, 2.5, 2.0, 2.5, 2.5, 2.5])  # the elbow's range is +-pi: stay clear
     waypoints = [rng.uniform(-2.0, 2.0, 6)]
     for _ in range(4):
-        waypoints.append(np.clip(waypoints[-1] + rng.uniform(-1.2, 1.2, 6), -2.5, 2.5))
+        waypoints.append(np.clip(waypoints[-1] + rng.uniform(-1.2, 1.2, 6), -bound, bound))
     path = spline_path(waypoints)
     piece = T.parametrize_path(path, ur5, gridpoints=80, acceleration_max=ur5_acceleration)
     robot = ML.with_acceleration_max(ur5, ur5_acceleration)
