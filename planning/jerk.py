@@ -57,16 +57,23 @@ class JerkRetimingError(RuntimeError):
 
 @dataclass(frozen=True)
 class JerkSettings:
-    """Attributes:
-    intervals: grid intervals of the NLP.
-    margin: fraction by which every limit is lowered for the NLP.
-    samples, samples_per_interval: dense check (as in ToppSettings).
-    max_iterations: NLP solves at most.
-    ipopt_max_iter: Ipopt iterations per solve.
+    """How the jerk-limited re-timing runs.
+
+    Attributes:
+        intervals: grid intervals of the NLP (evenly spaced in s).
+        margin: fraction by which every limit is lowered for the NLP (its constraints sit at
+            three points per interval, and the quintic played back differs slightly).
+        sampling_slack: the dense check passes when every usage is below 1 - sampling_slack
+            (room for peaks between its samples); else the overshooting intervals are
+            tightened to 1 - margin and the NLP solved again.
+        samples, samples_per_interval: dense check (as in ToppSettings).
+        max_iterations: NLP solves at most.
+        ipopt_max_iter: Ipopt iterations per solve.
     """
 
     intervals: int = 100
     margin: float = 1e-3
+    sampling_slack: float = 5e-5
     samples: int = 20_000
     samples_per_interval: int = 8
     max_iterations: int = 8
@@ -218,28 +225,44 @@ def jerk_limited_piece(
     a_var = ca.SX.sym("a", n_int - 1)
     points, duration, consistency, b_mid = _profile(b_var, a_var, h)
     n = robot.nq
-    rows: dict[str, list[ca.SX]] = {f: [] for f in FAMILIES}
+    # Rows, each block one entry per interval point, with the two intervals a row belongs to
+    # (a grid point is the right end of one interval and the left end of the next): its bound
+    # is the smaller of their tightened limits. Jerk jumps at grid points, so its rows are per
+    # interval at both ends; the other quantities are continuous and need each point once.
+    rows: dict[str, list[tuple[ca.SX, np.ndarray, np.ndarray]]] = {f: [] for f in FAMILIES}
+    k = np.arange(n_int)
+    owners = (
+        (np.maximum(k - 1, 0), k),  # left ends = grid points 0 .. N-1
+        (k, k),  # middles
+        (k, k),  # right ends (only the last one for continuous quantities)
+    )
     for p, (b, a, sddd) in enumerate(points):
         root = ca.sqrt(b)
+        first = 0 if p < 2 else n_int - 1  # continuous quantities: each grid point once
+
+        def add(family, expression, first=first, p=p):
+            rows[family].append((expression[first:n_int], owners[p][0][first:], owners[p][1][first:]))
+
         for j in range(n):
             dq, ddq, dddq = (ca.DM(x[p][:, j]) for x in (pts.dq, pts.ddq, pts.dddq))
             qd = dq * root
-            rows[VELOCITY].append(qd / limits.velocity_max[j])
+            add(VELOCITY, qd / limits.velocity_max[j])
             if np.isfinite(limits.acceleration_max[j]):
-                rows[ACCELERATION].append((dq * a + ddq * b) / limits.acceleration_max[j])
-            rows[JERK].append((root * (dddq * b + 3 * ddq * a) + dq * sddd) / jerk_max[j])
+                add(ACCELERATION, (dq * a + ddq * b) / limits.acceleration_max[j])
+            jerk = (root * (dddq * b + 3 * ddq * a) + dq * sddd) / jerk_max[j]
+            rows[JERK].append((jerk, owners[p][0] if p != 0 else k, k))
             friction = limits_friction(robot, dynamics, qd, j)
             for ta, tb, tc in zip(pts.torque_a, pts.torque_b, pts.torque_c):
                 tau = ca.DM(ta[p][:, j]) * a + ca.DM(tb[p][:, j]) * b + ca.DM(tc[p][:, j]) + friction
-                rows[TORQUE].append(tau / limits.torque_max[j])
+                add(TORQUE, tau / limits.torque_max[j])
         if capped:
-            rows[TOOL_LINEAR_SPEED].append(ca.DM(pts.tool_rate[p][:, 0]) * root / tool_speed_cap.linear)
-            rows[TOOL_ANGULAR_SPEED].append(ca.DM(pts.tool_rate[p][:, 1]) * root / tool_speed_cap.angular)
-    # Each row block is (N x 1), one entry per interval: keep track of which interval.
+            add(TOOL_LINEAR_SPEED, ca.DM(pts.tool_rate[p][:, 0]) * root / tool_speed_cap.linear)
+            add(TOOL_ANGULAR_SPEED, ca.DM(pts.tool_rate[p][:, 1]) * root / tool_speed_cap.angular)
     families = [f for f in FAMILIES if rows[f]]
-    g_limits = ca.vertcat(*[ca.vertcat(*rows[f]) for f in families])
-    row_interval = np.concatenate([np.tile(np.arange(n_int), len(rows[f])) for f in families])
-    row_family = np.concatenate([np.full(n_int * len(rows[f]), families.index(f)) for f in families])
+    g_limits = ca.vertcat(*[block[0] for f in families for block in rows[f]])
+    row_first = np.concatenate([block[1] for f in families for block in rows[f]])
+    row_second = np.concatenate([block[2] for f in families for block in rows[f]])
+    row_family = np.concatenate([np.full(len(block[1]), families.index(f)) for f in families for block in rows[f]])
     g = ca.vertcat(consistency, b_mid, g_limits)
     x = ca.vertcat(b_var, a_var)
     solver = ca.nlpsol(
@@ -259,7 +282,7 @@ def jerk_limited_piece(
     scale = np.full((n_int, len(families)), 1.0 - settings.margin)
     reference_duration = warm_start.duration if warm_start is not None else float("nan")
     for iteration in range(1, settings.max_iterations + 1):
-        bound = scale[row_interval, row_family]
+        bound = np.minimum(scale[row_first, row_family], scale[row_second, row_family])
         lbg = np.concatenate([np.zeros(n_eq), np.full(n_mid, _B_MIN), -bound])
         ubg = np.concatenate([np.zeros(n_eq), np.full(n_mid, np.inf), bound])
         tic = time.perf_counter()
@@ -281,9 +304,9 @@ def jerk_limited_piece(
             raise JerkRetimingError("the quintic time scaling runs backwards along the path")
         peak = np.column_stack([np.max(check.peak[f], axis=1) for f in families])
         logger.debug("NLP %d: T = %.4f s, worst usage %.6f", iteration, piece.duration, peak.max())
-        if peak.max() <= 1.0 - settings.margin / 2:
+        if peak.max() <= 1.0 - settings.sampling_slack:
             break
-        over = peak > 1.0 - settings.margin / 2
+        over = peak > 1.0 - settings.sampling_slack
         scale = np.where(over, np.minimum(scale, scale * (1.0 - settings.margin) / np.maximum(peak, 1e-12)), scale)
     else:
         raise JerkRetimingError(f"limits still exceeded by {100 * (peak.max() - 1):.3f} % after {iteration} solves")
