@@ -1,0 +1,263 @@
+"""The simulated cell: a compiled MuJoCo model of the scene and its state.
+
+``build_cell(robot, scenario.surfaces)`` compiles the scene of :mod:`.scene` and returns a
+:class:`Cell`, which reads the robot's sensors (encoders, wrist F/T), applies joint torques
+through the motors, carries a payload that can change while running, and reports the true
+contact between tool and surfaces (what a real cell cannot measure, for logging and metrics).
+
+Frames: world z up. Wrenches are [force (N), torque (N m)].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from forgepath.robots import Robot
+from forgepath.scenario.schema import Surface
+
+from .scene import (
+    FT_FORCE_SENSOR,
+    FT_SITE,
+    FT_TORQUE_SENSOR,
+    PAYLOAD_BODY,
+    SURFACE_PREFIX,
+    TIP_GEOM,
+    TOOL_SITE,
+    CellOptions,
+    scene_spec,
+)
+
+PAYLOAD_SIZE = 10
+
+
+@dataclass(frozen=True)
+class ToolContact:
+    """The true contact between the tool tip and the surfaces at one instant.
+
+    Attributes:
+        force_n: total normal force between the tip and the surfaces, N (>= 0).
+        surface: name of the surface pressed hardest, or None without contact.
+    """
+
+    force_n: float
+    surface: str | None
+
+    @property
+    def in_contact(self) -> bool:
+        return self.surface is not None
+
+
+def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
+    sensor = model.sensor(name)
+    start = int(sensor.adr[0])
+    return slice(start, start + int(sensor.dim[0]))
+
+
+class Cell:
+    """A compiled cell and its simulation state (``model``, ``data``).
+
+    Use :func:`build_cell` to make one. The robot's joints are those of ``robot.joint_names``;
+    the surfaces' slide joints come after them in ``qpos``.
+
+    Attributes:
+        robot: the robot simulated (its tool frame is the ``tool`` site).
+        surfaces: the scenario surfaces in the scene, by name.
+        options: the modelling choices.
+        xml: MJCF text of the scene.
+        model, data: MuJoCo's ``MjModel`` and ``MjData``.
+        gear: joint torque per motor torque of each actuator (N eta), (n,).
+        ctrl_range: motor torque range of each actuator (Table 1 max torque), N m, (n, 2).
+    """
+
+    def __init__(self, robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions, spec: mujoco.MjSpec):
+        self.robot = robot
+        self.surfaces = dict(surfaces)
+        self.options = options
+        self.model = spec.compile()
+        self.xml = spec.to_xml()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        joints = [m.joint(name) for name in robot.joint_names]
+        self.qpos_adr = np.array([int(j.qposadr[0]) for j in joints])
+        self.dof_adr = np.array([int(j.dofadr[0]) for j in joints])
+        actuators = [m.actuator(f"{name}_motor") for name in robot.joint_names]
+        self.actuator_ids = np.array([a.id for a in actuators])
+        self.gear = np.array([float(a.gear[0]) for a in actuators])
+        self.ctrl_range = np.array([a.ctrlrange for a in actuators], dtype=float)
+        self._q_slices = [_sensor_slice(m, f"{name}_pos") for name in robot.joint_names]
+        self._qd_slices = [_sensor_slice(m, f"{name}_vel") for name in robot.joint_names]
+        self._force = _sensor_slice(m, FT_FORCE_SENSOR)
+        self._torque = _sensor_slice(m, FT_TORQUE_SENSOR)
+        self.tool_site_id = m.site(TOOL_SITE).id
+        self.ft_site_id = m.site(FT_SITE).id
+        self.payload_body_id = m.body(PAYLOAD_BODY).id
+        self.tip_geom_id = m.geom(TIP_GEOM).id
+        self._surface_of_geom = {m.geom(f"{SURFACE_PREFIX}{name}_geom").id: name for name in self.surfaces}
+        self._payload_ancestors = self._ancestors(self.payload_body_id)
+        self._payload = np.zeros(PAYLOAD_SIZE)
+        self._contact_force = np.zeros(6)
+
+    def _ancestors(self, body: int) -> np.ndarray:
+        chain = []
+        while body != 0:
+            chain.append(body)
+            body = int(self.model.body_parentid[body])
+        return np.array(chain + [0])
+
+    @property
+    def nq(self) -> int:
+        return len(self.qpos_adr)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    # --- state ---------------------------------------------------------------------------
+
+    def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Robot at joint positions `q` (rad) and velocities `qd` (rad/s, default 0), surfaces
+        at rest, time 0; then the derived quantities (sensors included) for it.
+
+        The motors start holding the arm against gravity and velocity-dependent forces
+        (MuJoCo's qfrc_bias, within the motors' range), as if the arm had been held there
+        before t = 0; with the motors off, the first F/T sample would read a falling arm.
+        """
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.qpos_adr] = q
+        if qd is not None:
+            self.data.qvel[self.dof_adr] = qd
+        mujoco.mj_forward(self.model, self.data)
+        self.command_torque(self.data.qfrc_bias[self.dof_adr])
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_payload(self, parameters: np.ndarray) -> None:
+        """Carry the payload of Pinocchio dynamic parameters [m, m c, I_origin] (tool frame).
+
+        Zero mass detaches it. MuJoCo reads body_mass, body_ipos, body_iquat and body_inertia
+        at every step, so the dynamics follow at once; of the constants that mj_setConst would
+        recompute, only the subtree masses describe the mass distribution (they normalise the
+        subtree centres of mass), and those are updated here. The others (invweight0) only scale
+        constraint softness and are left at their compiled values.
+        """
+        parameters = np.asarray(parameters, dtype=float).reshape(PAYLOAD_SIZE)
+        if np.array_equal(parameters, self._payload):
+            return
+        m, b = self.model, self.payload_body_id
+        mass = float(parameters[0])
+        if mass <= 0.0:
+            com, principal, quat = np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+        else:
+            com = parameters[1:4] / mass
+            com_inertia = _rotational_inertia_about_com(parameters)
+            principal, axes = np.linalg.eigh(com_inertia)
+            if np.linalg.det(axes) < 0:  # a rotation, not a reflection
+                axes[:, 0] *= -1.0
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, axes.reshape(-1))
+        delta = mass - float(m.body_mass[b])
+        m.body_mass[b] = mass
+        m.body_ipos[b] = com
+        m.body_iquat[b] = quat
+        m.body_inertia[b] = np.maximum(principal, 0.0)
+        m.body_subtreemass[self._payload_ancestors] += delta
+        self._payload = parameters.copy()
+
+    @property
+    def payload(self) -> np.ndarray:
+        """The payload carried now, 10 dynamic parameters (tool frame)."""
+        return self._payload.copy()
+
+    def forward(self) -> None:
+        """Recompute everything derived from the state and controls (``mj_forward``): sensors,
+        contacts, site poses."""
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self) -> None:
+        """Advance the physics by one time step (``mj_step``)."""
+        mujoco.mj_step(self.model, self.data)
+
+    # --- actuation -----------------------------------------------------------------------
+
+    def command_torque(self, tau: np.ndarray) -> np.ndarray:
+        """Command joint torques `tau` (N m, joint side) to the motors: ctrl = tau / gear.
+
+        MuJoCo clips ctrl to ctrlrange (Table 1 max motor torque), so the joint torque applied
+        saturates at gear * max motor torque. Returns which joints saturate, (n,) bool.
+        The caller must not pass NaN (MuJoCo would propagate it into the state).
+        """
+        ctrl = np.asarray(tau, dtype=float) / self.gear
+        self.data.ctrl[self.actuator_ids] = ctrl
+        return (ctrl < self.ctrl_range[:, 0]) | (ctrl > self.ctrl_range[:, 1])
+
+    def applied_torque(self) -> np.ndarray:
+        """Joint torques the motors applied in the last computation of the dynamics, N m (n,)."""
+        return self.data.qfrc_actuator[self.dof_adr].copy()
+
+    # --- sensors -------------------------------------------------------------------------
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions (rad) and velocities (rad/s) from the jointpos/jointvel sensors."""
+        s = self.data.sensordata
+        return np.array([s[k][0] for k in self._q_slices]), np.array([s[k][0] for k in self._qd_slices])
+
+    def wrist_wrench(self) -> np.ndarray:
+        """Wrist F/T sensor: [force (N), torque (N m)] the tool side exerts on the arm side,
+        in the ``ft_sensor`` site frame (flange), torque about the site.
+
+        MuJoCo's force/torque sensors report what the parent body exerts on the child (the
+        arm holding the tool up reads +m g); the sign is flipped to the convention of
+        ``Measurement.wrench``.
+        """
+        s = self.data.sensordata
+        return -np.concatenate([s[self._force], s[self._torque]])
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Simulated TCP (the ``tool`` site): position (m) and 3x3 rotation, world frame."""
+        return self.data.site_xpos[self.tool_site_id].copy(), self.data.site_xmat[self.tool_site_id].reshape(3, 3).copy()
+
+    def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The F/T sensor frame (``ft_sensor`` site): position (m) and 3x3 rotation, world."""
+        return self.data.site_xpos[self.ft_site_id].copy(), self.data.site_xmat[self.ft_site_id].reshape(3, 3).copy()
+
+    def tool_contact(self) -> ToolContact:
+        """True normal force between tool tip and surfaces, from MuJoCo's contact forces."""
+        d = self.data
+        total, pressed, hardest = 0.0, None, 0.0
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            pair = (int(contact.geom1), int(contact.geom2))
+            if self.tip_geom_id not in pair:
+                continue
+            other = pair[1] if pair[0] == self.tip_geom_id else pair[0]
+            if other not in self._surface_of_geom:
+                continue
+            mujoco.mj_contactForce(self.model, d, i, self._contact_force)
+            normal = max(float(self._contact_force[0]), 0.0)  # contact frame: normal first
+            total += normal
+            if normal > hardest or pressed is None:
+                pressed, hardest = self._surface_of_geom[other], normal
+        return ToolContact(total, pressed)
+
+    def surface_displacement(self, name: str) -> float:
+        """How far surface `name` is pushed in along -normal, m (positive when pressed)."""
+        joint = self.model.joint(f"{SURFACE_PREFIX}{name}_slide")
+        return -float(self.data.qpos[int(joint.qposadr[0])])
+
+
+def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
+    """3x3 inertia about the centre of mass from Pinocchio's dynamic parameters."""
+    import pinocchio as pin
+
+    return pin.Inertia.FromDynamicParameters(np.asarray(parameters, dtype=float)).inertia.copy()
+
+
+def build_cell(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> Cell:
+    """Compile the cell of `robot` (tool frame at the TCP, e.g. ``plan.robot``) with
+    `surfaces` (``scenario.surfaces``). The robot starts at its neutral pose."""
+    cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options))
+    cell.reset(robot.neutral)
+    return cell

@@ -1,0 +1,225 @@
+"""The MuJoCo scene of a cell: the robot's MJCF, a wrist F/T sensor and tool, and the surfaces.
+
+Built with MuJoCo's model editing API (``mujoco.MjSpec``) from the robot's generated MJCF:
+
+    link6 (or the body that holds the tool site)
+    └── tool_body            welded at the flange; everything the wrist sensor carries
+        ├── site ft_sensor   at the flange, with MuJoCo force and torque sensors on it
+        ├── site tool        the TCP (moved here from the last link)
+        ├── geom tool_shaft  visual only, massless
+        ├── geom tool_tip    a small sphere whose far point is the TCP: the only colliding geom
+        └── body payload     at the TCP, tool-frame axes; mass, com and inertia set at run time
+
+    world
+    └── surface_<name>       one per scenario surface: a plate on a slide joint along its normal
+
+Why a spring-mounted plate: MuJoCo's soft contact is not a force-per-penetration spring. Its
+force per penetration depends on the impedance d, the reference time constant and the effective
+mass at the contact (mass matrix, changing with the configuration and the payload), so it cannot
+be set to the scenario's k_e. A plate on a slide joint whose ``stiffness`` is k_e is the spring of
+the paper's eq. 16 (f = k_e (x - x_e)) exactly; the tip presses it through a contact made as hard
+as MuJoCo allows (impedance close to 1), whose own compliance is then a small series term
+(measured by tests/test_cell.py). The plate's mass sets the environment's natural frequency; it
+is chosen from k_e so that this frequency is the same for every surface and well resolved by
+a 1 ms physics step. Gravity on the plates is compensated (``gravcomp``) so that the unloaded
+surface sits exactly at the scenario's position.
+
+Collisions: only the tool tip collides, and only with surfaces (contype/conaffinity bits); the
+robot's own geoms are visual (the robot MJCF sets contype = conaffinity = 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from forgepath.robots import Robot
+from forgepath.robots.mjcf import tool_site_location
+from forgepath.scenario.schema import Surface
+
+TOOL_BODY = "tool_body"
+PAYLOAD_BODY = "payload"
+FT_SITE = "ft_sensor"
+TOOL_SITE = "tool"
+TIP_GEOM = "tool_tip"
+FT_FORCE_SENSOR = "ft_force"
+FT_TORQUE_SENSOR = "ft_torque"
+SURFACE_PREFIX = "surface_"
+
+# Collision bits: the tip is of type TOOL and collides with what has affinity for TOOL;
+# surfaces have that affinity and no type, so surfaces never collide with each other.
+TOOL_COLLISION_BIT = 2
+
+UNBOUNDED_HALF_SIZE = 5.0  # m: half-size of the plate for surfaces without a size
+
+
+@dataclass(frozen=True)
+class CellOptions:
+    """How the cell is modelled in MuJoCo.
+
+    Attributes:
+        tip_radius: radius of the colliding tool-tip sphere, m. Its far point along the tool z
+            axis is the TCP, so contact begins when the TCP reaches the surface.
+        surface_frequency_hz: natural frequency of each surface plate on its spring, Hz; the
+            plate mass is k_e / (2 pi f)^2. Well below 1 / (pi physics_dt) for stability, well
+            above the force-control bandwidth so that the tool sees a spring.
+        surface_damping_ratio: damping ratio of the plate on its spring (energy lost in the
+            material and the fixture at impact).
+        surface_thickness: m, thickness of the plate geometry below the surface.
+        friction: Coulomb friction coefficient between tip and surfaces; 0 (the default) is the
+            frictionless contact of the paper's environment model.
+        contact_timeconst: s, reference time constant of the tip contact (MuJoCo ``solref``);
+            MuJoCo raises it to at least 2 physics steps.
+        contact_impedance: MuJoCo ``solimp`` d of the tip contact (0 < d < 1); the closer to 1,
+            the harder the contact and the smaller its series compliance.
+    """
+
+    tip_radius: float = 0.01
+    surface_frequency_hz: float = 80.0
+    surface_damping_ratio: float = 0.3
+    surface_thickness: float = 0.05
+    friction: float = 0.0
+    contact_timeconst: float = 0.002
+    contact_impedance: float = 0.9999
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.contact_impedance < 1.0:
+            raise ValueError(f"contact_impedance must be in (0, 1), got {self.contact_impedance}")
+        for name in ("tip_radius", "surface_frequency_hz", "surface_thickness", "contact_timeconst"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.surface_damping_ratio < 0.0 or self.friction < 0.0:
+            raise ValueError("surface_damping_ratio and friction must be >= 0")
+
+    def plate_mass(self, stiffness: float) -> float:
+        """Mass (kg) of a plate on a spring of `stiffness` (N/m) with the chosen frequency."""
+        return stiffness / (2.0 * np.pi * self.surface_frequency_hz) ** 2
+
+    def plate_damping(self, stiffness: float) -> float:
+        """Damping (N s/m) of the plate's slide joint for the chosen damping ratio."""
+        return 2.0 * self.surface_damping_ratio * np.sqrt(stiffness * self.plate_mass(stiffness))
+
+
+def _quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    q = pin.Quaternion(np.asarray(rotation, dtype=float))
+    return np.array([q.w, q.x, q.y, q.z])
+
+
+def flange_in_tool_parent(robot: Robot) -> tuple[str, pin.SE3]:
+    """The body holding the tool site and the flange's placement in it.
+
+    The flange is the robot's frame ``flange``; robots without one get the body's origin.
+    """
+    body, _ = tool_site_location(robot.model, robot.tool_frame)
+    if robot.model.existFrame("flange"):
+        flange_body, placement = tool_site_location(robot.model, "flange")
+        if flange_body == body:
+            return body, placement
+    return body, pin.SE3.Identity()
+
+
+def _contact_parameters(geom, options: CellOptions) -> None:
+    d = options.contact_impedance
+    geom.solref = [options.contact_timeconst, 1.0]
+    # Constant impedance d over any penetration (d0 = dwidth), reached within 1 mm.
+    geom.solimp = [d, d, 0.001, 0.5, 2.0]
+    geom.condim = 3 if options.friction > 0.0 else 1
+    geom.friction = [options.friction, 0.005, 0.0001]
+
+
+def _add_tool(spec: mujoco.MjSpec, robot: Robot, options: CellOptions) -> None:
+    parent_name, flange = flange_in_tool_parent(robot)
+    parent = spec.body(parent_name)
+    tool_site = spec.site(TOOL_SITE)
+    tool_in_parent = pin.SE3(pin.Quaternion(*tool_site.quat).toRotationMatrix(), np.array(tool_site.pos))
+    tool_in_flange = flange.inverse() * tool_in_parent
+    # The robot MJCF draws the tool as a capsule from the flange on the last link; the tool body
+    # draws it now (the old one may not even reach a TCP moved by Robot.with_tool).
+    for geom in list(parent.geoms):
+        if geom.type == mujoco.mjtGeom.mjGEOM_CAPSULE and np.allclose(geom.fromto[:3], flange.translation, atol=1e-9):
+            spec.delete(geom)
+    spec.delete(tool_site)
+
+    tool_body = parent.add_body(name=TOOL_BODY, pos=flange.translation, quat=_quat_wxyz(flange.rotation))
+    tool_body.add_site(name=FT_SITE, size=[0.015, 0, 0], rgba=[0.1, 0.6, 0.9, 1])
+    tcp = tool_in_flange.translation
+    tool_body.add_site(name=TOOL_SITE, pos=tcp, quat=_quat_wxyz(tool_in_flange.rotation), size=[0.02, 0, 0],
+                       rgba=[1, 0, 0, 1])  # fmt: skip
+    # The tip sphere's far point along the tool z axis is the TCP.
+    approach = tool_in_flange.rotation[:, 2]
+    tip_center = tcp - options.tip_radius * approach
+    if np.linalg.norm(tip_center) > 1e-6:
+        tool_body.add_geom(name="tool_shaft", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.02, 0, 0],
+                           fromto=[0, 0, 0, *tip_center], mass=0.0, contype=0, conaffinity=0,
+                           rgba=[0.5, 0.5, 0.55, 1])  # fmt: skip
+    tip = tool_body.add_geom(name=TIP_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[options.tip_radius, 0, 0],
+                             pos=tip_center, mass=0.0, contype=TOOL_COLLISION_BIT, conaffinity=0,
+                             rgba=[0.9, 0.2, 0.1, 1])  # fmt: skip
+    _contact_parameters(tip, options)
+    # The payload frame is the tool frame, so Payload parameters (tool frame) apply unchanged.
+    # Massless until the simulation sets it; a welded massless body is valid in MuJoCo.
+    payload = tool_body.add_body(name=PAYLOAD_BODY, pos=tcp, quat=_quat_wxyz(tool_in_flange.rotation))
+    payload.explicitinertial = True
+    payload.mass = 0.0
+    payload.inertia = [0.0, 0.0, 0.0]
+
+    spec.add_sensor(name=FT_FORCE_SENSOR, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                    objname=FT_SITE)  # fmt: skip
+    spec.add_sensor(name=FT_TORQUE_SENSOR, type=mujoco.mjtSensor.mjSENS_TORQUE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                    objname=FT_SITE)  # fmt: skip
+
+
+def _add_encoders(spec: mujoco.MjSpec, robot: Robot) -> None:
+    for name in robot.joint_names:
+        spec.add_sensor(name=f"{name}_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS, objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                        objname=name)  # fmt: skip
+    for name in robot.joint_names:
+        spec.add_sensor(name=f"{name}_vel", type=mujoco.mjtSensor.mjSENS_JOINTVEL, objtype=mujoco.mjtObj.mjOBJ_JOINT,
+                        objname=name)  # fmt: skip
+
+
+def _add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, options: CellOptions) -> None:
+    k = float(surface.stiffness)
+    body = spec.worldbody.add_body(name=SURFACE_PREFIX + name, pos=surface.position,
+                                   quat=_quat_wxyz(surface.rotation()), gravcomp=1.0)  # fmt: skip
+    # The plate moves along its normal only: the spring of eq. 16, at rest at the surface.
+    body.add_joint(name=f"{SURFACE_PREFIX}{name}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                   stiffness=[k, 0, 0], springref=0.0, damping=[options.plate_damping(k), 0, 0])  # fmt: skip
+    half = (UNBOUNDED_HALF_SIZE, UNBOUNDED_HALF_SIZE) if surface.size is None else (surface.size[0] / 2, surface.size[1] / 2)
+    h = options.surface_thickness / 2
+    # Point mass at the surface centre (inertia of a thin plate would not matter along a slide).
+    body.explicitinertial = True
+    body.mass = options.plate_mass(k)
+    body.ipos = [0.0, 0.0, -h]
+    body.inertia = [body.mass * (half[1] ** 2 + h**2) / 3, body.mass * (half[0] ** 2 + h**2) / 3,
+                    body.mass * (half[0] ** 2 + half[1] ** 2) / 3]  # fmt: skip
+    geom = body.add_geom(name=f"{SURFACE_PREFIX}{name}_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[*half, h],
+                         pos=[0, 0, -h], mass=0.0, contype=0, conaffinity=TOOL_COLLISION_BIT,
+                         rgba=[0.45, 0.4, 0.35, 1])  # fmt: skip
+    _contact_parameters(geom, options)
+
+
+def scene_spec(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> mujoco.MjSpec:
+    """The cell as an editable ``mujoco.MjSpec`` (compile with ``.compile()``, save with ``.to_xml()``).
+
+    Args:
+        robot: the robot, its tool frame at the scenario's TCP (``plan.robot``).
+        surfaces: the scenario's surfaces by name (``scenario.surfaces``).
+        options: modelling choices (tip, plates, contact).
+    """
+    spec = mujoco.MjSpec.from_string(robot.mjcf)
+    spec.compiler.fusestatic = False  # tool_body and payload must stay bodies of their own
+    _add_tool(spec, robot, options)
+    _add_encoders(spec, robot)
+    for name, surface in surfaces.items():
+        _add_surface(spec, name, surface, options)
+    return spec
+
+
+def scene_xml(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> str:
+    """MJCF text of the cell (what :func:`scene_spec` builds), e.g. to open in MuJoCo's viewer."""
+    return scene_spec(robot, surfaces, options).to_xml()
