@@ -1,0 +1,79 @@
+"""What the controller cabinet reads: the cell's true sensor values with noise and delay.
+
+A :class:`MeasurementChannel` sits between the simulated sensors and the controller. It adds
+zero-mean Gaussian noise (seeded, so runs are reproducible) and delays the samples by a whole
+number of control periods, as a fieldbus that delivers last cycle's encoder and F/T data.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .signals import Measurement
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of the measurement noise (Gaussian, zero mean, independent).
+
+    Attributes:
+        q: joint positions, rad.
+        qd: joint velocities, rad/s.
+        force: F/T sensor force components, N.
+        torque: F/T sensor torque components, N m.
+    """
+
+    q: float = 0.0
+    qd: float = 0.0
+    force: float = 0.0
+    torque: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("q", "qd", "force", "torque"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"noise standard deviation '{name}' must be finite and >= 0, got {value}")
+
+
+class MeasurementChannel:
+    """Noisy, delayed view of the true measurements, one sample per control period.
+
+    Args:
+        noise: noise standard deviations.
+        delay_samples: how many control periods old the delivered sample is (0: current).
+            Until that many samples exist, the oldest one is delivered.
+        seed: seed of the noise generator.
+    """
+
+    def __init__(self, noise: SensorNoise, delay_samples: int, seed: int):
+        if delay_samples < 0:
+            raise ValueError(f"delay_samples must be >= 0, got {delay_samples}")
+        self.noise = noise
+        self.delay_samples = int(delay_samples)
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the buffered samples and restart the noise sequence from the seed."""
+        self._rng = np.random.default_rng(self._seed)
+        self._buffer: deque[Measurement] = deque(maxlen=self.delay_samples + 1)
+
+    def _noisy(self, true: Measurement) -> Measurement:
+        n = self.noise
+        rng = self._rng
+        # Always draw, even for zero noise, so that one channel's noise does not depend on
+        # whether another channel is noisy (same seed: same q noise with or without F/T noise).
+        q = true.q + n.q * rng.standard_normal(true.q.shape)
+        qd = true.qd + n.qd * rng.standard_normal(true.qd.shape)
+        wrench = true.wrench + np.repeat([n.force, n.torque], 3) * rng.standard_normal(6)
+        return Measurement(true.t, q, qd, wrench)
+
+    def sample(self, true: Measurement) -> Measurement:
+        """Take the sample `true` (time of sampling, true values) and return what the controller
+        receives now: the noisy sample of `delay_samples` periods ago (its ``t`` is the time it
+        was taken)."""
+        self._buffer.append(self._noisy(true))
+        return self._buffer[0]

@@ -1,0 +1,102 @@
+"""SimulationLog: what a closed-loop run recorded, one row per control step.
+
+Arrays (numpy, first axis = control step; world frame, SI units):
+
+    t               (N,)      s, time of the control step
+    q, qd           (N, n)    true joint positions (rad) and velocities (rad/s)
+    q_meas, qd_meas (N, n)    what the controller received (noise, delay)
+    tau             (N, n)    joint torque the motors applied (after saturation), N m
+    tau_cmd         (N, n)    joint torque the controller commanded, N m (NaN kept as sent)
+    saturated       (N, n)    bool, the command exceeded the motor's Table 1 max torque
+    nan_hold        (N,)      bool, the command was not finite and a damped hold was applied
+    tool_pos        (N, 3)    TCP position from MuJoCo (the ``tool`` site), m
+    tool_rot        (N, 3, 3) TCP orientation from MuJoCo
+    tool_pos_ref    (N, 3)    reference TCP position, m
+    tool_rot_ref    (N, 3, 3) reference TCP orientation
+    force_n         (N,)      true normal contact force between tool tip and surfaces, N (>= 0)
+    force_n_ref     (N,)      desired normal force, N (0 without a contact reference)
+    contact_ref     (N,)      bool, the reference asks for contact
+    contact_normal_ref (N, 3) the reference contact's surface normal (zeros without contact)
+    in_contact      (N,)      bool, the tip touches a surface
+    contact_surface (N,)      index into ``surface_names`` of the surface touched, -1 for none
+    wrench          (N, 6)    F/T reading as the controller received it (sensor frame)
+    wrench_true     (N, 6)    F/T reading without noise and delay
+    payload_mass    (N,)      kg carried by the simulated payload body
+    segment         (N,)      scenario segment index of the reference
+    step_us         (N,)      wall time of controller.compute, microseconds
+
+``controller_info`` holds the numeric entries of ``controller.last_info`` as arrays (N,), NaN
+where the controller did not report the entry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# Entries whose values are wall-clock measurements: they differ between identical runs.
+WALL_CLOCK_SUFFIXES = ("_us", "_ms", "_wall_s")
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """Recorded arrays of a run (see the module docstring for the keys).
+
+    Attributes:
+        arrays: logged arrays by key.
+        controller_info: numeric entries of the controller's ``last_info`` by key.
+        surface_names: names of the cell's surfaces (``contact_surface`` indexes them).
+        control_dt: s between rows.
+        realtime_factor: simulated time / wall time of the run.
+        wall_time_s: wall time of the run, s.
+        diverged_at: time (s) at which MuJoCo reported a diverging simulation (bad
+            acceleration, position or velocity) and the run stopped; None if it did not.
+    """
+
+    arrays: Mapping[str, np.ndarray]
+    controller_info: Mapping[str, np.ndarray] = field(default_factory=dict)
+    surface_names: tuple[str, ...] = ()
+    control_dt: float = 0.001
+    realtime_factor: float = float("nan")
+    wall_time_s: float = float("nan")
+    diverged_at: float | None = None
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key in self.arrays:
+            return self.arrays[key]
+        if key in self.controller_info:
+            return self.controller_info[key]
+        raise KeyError(f"no logged array '{key}' (logged: {', '.join(self.keys())})")
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.arrays or key in self.controller_info
+
+    def keys(self) -> list[str]:
+        """Keys of the logged arrays, then of the controller's info."""
+        return [*self.arrays, *self.controller_info]
+
+    def __len__(self) -> int:
+        return len(self.arrays["t"])
+
+    @property
+    def duration(self) -> float:
+        """Simulated time covered, s."""
+        return len(self) * self.control_dt
+
+    @property
+    def wall_clock_keys(self) -> list[str]:
+        """Keys holding wall-clock timings (differ between otherwise identical runs)."""
+        return [key for key in self.keys() if key.endswith(WALL_CLOCK_SUFFIXES)]
+
+    def save(self, path: str | Path) -> Path:
+        """Write all arrays to a compressed ``.npz`` (controller info keys prefixed ``info.``)."""
+        path = Path(path)
+        arrays = dict(self.arrays)
+        arrays.update({f"info.{key}": value for key, value in self.controller_info.items()})
+        arrays["surface_names"] = np.array(self.surface_names, dtype=str)
+        arrays["realtime_factor"] = np.array(self.realtime_factor)
+        np.savez_compressed(path, **arrays)
+        return path
