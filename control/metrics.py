@@ -1,0 +1,157 @@
+"""Figures of merit of a closed-loop run, from its log.
+
+Which steps count:
+
+- Position and orientation errors: steps of the tool-path segments (line, arc, via) and of
+  dwells, where the scenario prescribes the tool pose all along; moves are excluded (only their
+  end pose is prescribed, their Cartesian path is whatever the joint interpolation gives).
+  Where the reference asks for contact, only the tangential components of the position error
+  count: along the normal the tool is force controlled and must move into the surface.
+- Force errors: steps where the reference asks for contact.
+
+Orientation errors are the angle of the SO(3) log of R_ref^T R (the rotation from the
+reference to the actual tool frame), not Euler differences.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from forgepath.robots import Robot
+
+from .simulation_log import SimulationLog
+
+POSE_SEGMENT_KINDS = ("line", "arc", "via", "dwell")
+
+
+class SegmentKind(Protocol):
+    """What metrics need of a segment (``forgepath.planner.SegmentTiming`` has it)."""
+
+    index: int
+    kind: str
+
+
+def pose_steps(log: SimulationLog, segments: Sequence[SegmentKind]) -> np.ndarray:
+    """Boolean mask of the steps whose segment prescribes the tool pose (POSE_SEGMENT_KINDS)."""
+    prescribed = [s.index for s in segments if s.kind in POSE_SEGMENT_KINDS]
+    return np.isin(log["segment"], prescribed)
+
+
+def position_errors(log: SimulationLog) -> np.ndarray:
+    """Per-step TCP position error (m), tangential only where the reference asks for contact."""
+    error = log["tool_pos"] - log["tool_pos_ref"]
+    normal = log["contact_normal_ref"]
+    # n is zero without contact, so this removes the normal part only in contact.
+    error = error - np.sum(error * normal, axis=1, keepdims=True) * normal
+    return np.linalg.norm(error, axis=1)
+
+
+def orientation_errors(log: SimulationLog) -> np.ndarray:
+    """Per-step angle (rad) of the rotation from the reference to the actual tool frame."""
+    relative = np.einsum("nji,njk->nik", log["tool_rot_ref"], log["tool_rot"])
+    if not len(relative):
+        return np.zeros(0)
+    # |log(R)| through scipy's quaternion conversion: exact near 0 and near pi, where
+    # arccos((tr R - 1) / 2) loses half the digits.
+    return Rotation.from_matrix(relative).magnitude()
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def _max(x: np.ndarray) -> float:
+    return float(np.max(x)) if x.size else float("nan")
+
+
+def _contact_runs(mask: np.ndarray) -> list[slice]:
+    """Contiguous runs of True in `mask`."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [slice(a, b) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def force_overshoot_pct(log: SimulationLog) -> float:
+    """Largest force above the setpoint, as % of the setpoint, over the contact phases.
+
+    For each contiguous phase with a contact reference: max(force_n - force_n_ref) over the
+    phase, relative to the phase's largest setpoint (the level the force is brought to, e.g.
+    150 N after a 0 -> 150 N ramp). 0 if the force never exceeds the setpoint; NaN without
+    contact phases.
+    """
+    worst = float("nan")
+    for run in _contact_runs(log["contact_ref"]):
+        setpoint = float(np.max(log["force_n_ref"][run]))
+        if setpoint <= 0.0:
+            continue
+        above = float(np.max(log["force_n"][run] - log["force_n_ref"][run]))
+        pct = 100.0 * max(above, 0.0) / setpoint
+        worst = pct if np.isnan(worst) else max(worst, pct)
+    return worst
+
+
+def joint_limit_violations(log: SimulationLog, robot: Robot) -> int:
+    """Number of steps with some joint outside its position range."""
+    q = log["q"]
+    outside = (q < robot.limits.position_min) | (q > robot.limits.position_max)
+    return int(np.count_nonzero(outside.any(axis=1)))
+
+
+def _percentile(log: SimulationLog, key: str, p: float) -> float:
+    if key not in log:
+        return float("nan")
+    values = log[key]
+    values = values[np.isfinite(values)]
+    return float(np.percentile(values, p)) if values.size else float("nan")
+
+
+def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[SegmentKind]) -> dict[str, float]:
+    """Figures of merit of a run (plain floats and ints, JSON-ready).
+
+    Args:
+        log: the run's log.
+        robot: the robot simulated (joint ranges).
+        segments: the plan's segment timings (``plan.segments``), for which steps prescribe
+            the tool pose.
+
+    Returns:
+        rms_position_error_mm, max_position_error_mm: TCP position error (tangential only in
+            contact), over the pose-prescribing segments.
+        rms_orientation_error_deg, max_orientation_error_deg: over the same steps.
+        rms_force_error_N, max_force_N, force_overshoot_pct: over the contact-reference steps.
+        torque_saturation_s: time with some motor commanded beyond its Table 1 max torque.
+        nan_hold_s: time a non-finite command was replaced by the damped hold.
+        joint_limit_violations: steps with a joint outside its range.
+        qp_solve_us_p50, qp_solve_us_p99: the controller's reported QP time (NaN if none).
+        step_us_p50, step_us_p99: wall time of controller.compute, microseconds.
+        realtime_factor: simulated time / wall time.
+        simulated_s: simulated time; diverged: 1 if the simulation blew up, else 0.
+    """
+    on_pose = pose_steps(log, segments)
+    contact = log["contact_ref"]
+    position = position_errors(log)[on_pose]
+    orientation = np.degrees(orientation_errors(log)[on_pose])
+    force_error = (log["force_n"] - log["force_n_ref"])[contact]
+    dt = log.control_dt
+    return {
+        "rms_position_error_mm": 1e3 * _rms(position),
+        "max_position_error_mm": 1e3 * _max(position),
+        "rms_orientation_error_deg": _rms(orientation),
+        "max_orientation_error_deg": _max(orientation),
+        "rms_force_error_N": _rms(force_error),
+        "max_force_N": _max(log["force_n"][contact]),
+        "force_overshoot_pct": force_overshoot_pct(log),
+        "torque_saturation_s": float(np.count_nonzero(log["saturated"].any(axis=1)) * dt),
+        "nan_hold_s": float(np.count_nonzero(log["nan_hold"]) * dt),
+        "joint_limit_violations": joint_limit_violations(log, robot),
+        "qp_solve_us_p50": _percentile(log, "qp_solve_us", 50),
+        "qp_solve_us_p99": _percentile(log, "qp_solve_us", 99),
+        "step_us_p50": _percentile(log, "step_us", 50),
+        "step_us_p99": _percentile(log, "step_us", 99),
+        "realtime_factor": float(log.realtime_factor),
+        "simulated_s": float(log.duration),
+        "diverged": int(log.diverged_at is not None),
+    }
