@@ -55,7 +55,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
         print()
     if robot.drives is not None:
         print("Joint-side limits from Table 1: max speed = motor max speed / N; torque = N * eta * motor torque;")
-        print("acceleration = motor max torque / ((J_rotor + allowable load inertia) * N); armature = N^2 J_rotor.")
+        print("acceleration = max torque / armature (the unloaded rotor: a hard bound; torque binds first); armature = N^2 J_rotor.")
     return 0
 
 

@@ -9,9 +9,10 @@ Jerk: ``jerk_max = acceleration_max / JERK_RISE_TIME``, i.e. the full accelerati
 while a much slower rise wastes cycle time on every start and stop. It is a default: pass
 ``rise_time`` for a stiffer or softer arm.
 
-Acceleration where the robot has none (inf): what the peak torque gives each joint alone,
-``(torque_max - |gravity|) / M_jj`` at the worst of a fixed set of configurations, with the
-payload. Torques of the resulting trajectories are still checked afterwards (the coupling
+Acceleration: the robot's limit, but never more than what the peak torque gives each joint
+alone, ``(torque_max - |gravity|) / M_jj`` at the worst of a fixed set of configurations, with
+the payload (smec6's acceleration limit is the unloaded rotor's, a bound the loaded arm never
+reaches; URDF robots often give none at all). Torques of the resulting trajectories are still checked afterwards (the coupling
 between joints and the velocity terms are not in this estimate).
 """
 
@@ -91,12 +92,9 @@ def torque_based_acceleration_max(
 def default_motion_limits(
     robot: fr.Robot, payload: fr.Payload | np.ndarray | None = None, rise_time: float = JERK_RISE_TIME
 ) -> MotionLimits:
-    """Velocity from the robot, acceleration from the robot (torque-based where it is inf),
-    jerk = acceleration / `rise_time` (s)."""
-    acceleration = np.array(robot.limits.acceleration_max, dtype=float)
-    missing = ~np.isfinite(acceleration)
-    if missing.any():
-        acceleration[missing] = torque_based_acceleration_max(robot, payload)[missing]
+    """Velocity from the robot, acceleration the smaller of the robot's and the torque-based
+    estimate, jerk = acceleration / `rise_time` (s)."""
+    acceleration = np.minimum(robot.limits.acceleration_max, torque_based_acceleration_max(robot, payload))
     return MotionLimits(
         velocity_max=robot.limits.velocity_max,
         acceleration_max=acceleration,

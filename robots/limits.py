@@ -75,13 +75,14 @@ class Drive:
 
     @property
     def acceleration_max(self) -> float:
-        """Joint acceleration at maximum motor torque with the allowable load inertia, rad/s^2.
+        """Joint acceleration at maximum motor torque with no load but the rotor, rad/s^2.
 
-        This is the servo sizing rule behind Table 1's last row: the motor is rated to
-        accelerate its own rotor plus at most the allowable load inertia. Where the real arm
-        reflects more inertia than that, the torque limit (through the dynamics) binds first.
+        N eta tau_max / (N^2 J_rotor): the motor cannot accelerate the joint faster even if the
+        arm weighed nothing, so this is a hard physical bound, not a tuning value. With the arm
+        and payload attached the torque limit (through the dynamics) binds long before it,
+        which is what planning "within Table 1 (torque, speed)" means.
         """
-        return self.motor.max_torque / ((self.rotor_inertia + self.motor.allowable_load_inertia) * self.gear_ratio)
+        return self.joint_torque(self.motor.max_torque) / self.armature
 
 
 @dataclass(frozen=True)

@@ -57,17 +57,19 @@ def test_move_starts_and_ends_at_rest_and_reaches_the_goal(smec6, smec6_limits):
 
 
 def test_move_fits_the_torque_that_plain_ruckig_exceeds(smec6, smec6_limits):
+    # Plain Ruckig at the robot's own kinematic limits (acceleration: what each motor gives
+    # its bare rotor) knows nothing of the loaded arm's torque.
     inp = ruckig.InputParameter(6)
     inp.current_position, inp.target_position = STRETCHED_START.tolist(), STRETCHED_GOAL.tolist()
-    inp.max_velocity = smec6_limits.velocity_max.tolist()
-    inp.max_acceleration = smec6_limits.acceleration_max.tolist()
-    inp.max_jerk = smec6_limits.jerk_max.tolist()
+    inp.max_velocity = smec6.limits.velocity_max.tolist()
+    inp.max_acceleration = smec6.limits.acceleration_max.tolist()
+    inp.max_jerk = (smec6.limits.acceleration_max / ML.JERK_RISE_TIME).tolist()
     plain = ruckig.Trajectory(6)
     ruckig.Ruckig(6).calculate(inp, plain)
     piece = RM.RuckigPiece(plain, payload_start=PAYLOAD_20KG.dynamic_parameters())
     assert V.verify_piece(smec6, piece, 4001).peak("torque").max() > 1.05
     fitted = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG)
-    assert np.all(fitted.limits.acceleration_max < smec6_limits.acceleration_max)
+    assert np.all(fitted.limits.acceleration_max < smec6.limits.acceleration_max)
     assert fitted.duration > plain.duration
 
 

@@ -36,17 +36,24 @@ def test_gravity_with_20kg_at_worst_pose_is_below_rated_torque_of_joints_2_and_3
     assert worst[1] > 0.2 * rated[1]
 
 
-def test_fast_motion_of_the_loaded_arm_needs_more_than_the_peak_torque(smec6):
-    """Accelerating the stretched, loaded arm at the joint acceleration limit exceeds torque_max.
+def test_the_loaded_arm_is_torque_limited_not_acceleration_limited(smec6):
+    """Accelerating the loaded arm at the joint acceleration limit needs more than torque_max.
 
-    If this did not hold, the Table 1 torque limit would never be active in planning.
+    acceleration_max is what each motor gives its own rotor; with the links and a 20 kg payload
+    the Table 1 torque limit binds first on every joint, in every sampled pose, so planning
+    within the limits is planning within the torque limit (and the speed limit).
     """
+    from forgepath.planning.motion_limits import torque_based_acceleration_max
+
+    reachable = torque_based_acceleration_max(smec6, PAYLOAD_20KG)
+    assert np.all(reachable < smec6.limits.acceleration_max), reachable / smec6.limits.acceleration_max
     model = smec6.model_with_payload(PAYLOAD_20KG)
-    data = model.createData()
     q = np.array([0.0, np.pi / 2, -np.pi / 2 + 0.2, 0.0, 0.0, 0.0])  # arm stretched horizontally
-    a = smec6.limits.acceleration_max * np.array([1, 1, 1, 0, 0, 0])
-    tau = pin.rnea(model, data, q, np.zeros(6), a)
-    assert np.any(np.abs(tau[:3]) > smec6.limits.torque_max[:3]), tau[:3] / smec6.limits.torque_max[:3]
+    for j in range(smec6.nq):
+        a = np.zeros(6)
+        a[j] = smec6.limits.acceleration_max[j]
+        tau = pin.rnea(model, model.createData(), q, np.zeros(6), a)
+        assert abs(tau[j]) > smec6.limits.torque_max[j], (j, tau[j] / smec6.limits.torque_max[j])
 
 
 def test_limits_follow_from_table1_and_the_gears(smec6):
