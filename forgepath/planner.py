@@ -22,7 +22,7 @@ from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_i
 from forgepath.planning.constraints import ToolSpeedCap
 from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.motion_limits import default_motion_limits
-from forgepath.planning.report import TrajectoryReport, trajectory_report
+from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
 from forgepath.planning.ruckig_moves import MotionError, move
 from forgepath.planning.topp import TimeParametrizationError, parametrize_path
 from forgepath.planning.trajectory import Dwell, Trajectory
@@ -114,6 +114,7 @@ class Plan:
                     }
                 )
         return {
+            "limits_reached": self._limits_reached(seg),
             "index": seg.index,
             "name": seg.name,
             "type": seg.kind,
@@ -124,6 +125,25 @@ class Plan:
             "path_length_m": seg.path_length,
             "active_constraints": spans,
         }
+
+
+    def _limits_reached(self, seg: SegmentTiming) -> dict[str, list[str]]:
+        """Per limit family, the joints (or "tool") that use >= ACTIVE_THRESHOLD of it somewhere
+        in the segment: which constraint bounds the motion, for Ruckig moves as for paths."""
+        joints = self.robot.joint_names
+        reached: dict[str, set[str]] = {}
+        for k in seg.pieces:
+            piece = self.report.pieces[k]
+            for family in ("velocity", "acceleration", "torque", "jerk"):
+                ratios = getattr(piece, f"peak_{family}_ratio")
+                hit = {joints[j] for j, r in enumerate(ratios) if r is not None and r >= ACTIVE_THRESHOLD}
+                if hit:
+                    reached.setdefault(family, set()).update(hit)
+            for family in ("tool_linear_speed", "tool_angular_speed"):
+                ratio = getattr(piece, f"peak_{family}_ratio")
+                if ratio is not None and ratio >= ACTIVE_THRESHOLD:
+                    reached.setdefault(family, set()).add("tool")
+        return {family: sorted(names) for family, names in reached.items()}
 
 
 def _tcp_robot(scenario: Scenario) -> fr.Robot:

@@ -9,10 +9,11 @@ Jerk: ``jerk_max = acceleration_max / JERK_RISE_TIME``, i.e. the full accelerati
 while a much slower rise wastes cycle time on every start and stop. It is a default: pass
 ``rise_time`` for a stiffer or softer arm.
 
-Acceleration: the robot's limit, but never more than what the peak torque gives each joint
-alone, ``(torque_max - |gravity|) / M_jj`` at the worst of a fixed set of configurations, with
-the payload (smec6's acceleration limit is the unloaded rotor's, a bound the loaded arm never
-reaches; URDF robots often give none at all). Torques of the resulting trajectories are still checked afterwards (the coupling
+Acceleration where the robot has none (inf, as URDF robots often): what the peak torque gives
+each joint alone, ``(torque_max - |gravity|) / M_jj`` at the worst of a fixed set of
+configurations, with the payload. Jerk is built on that estimate too where it is lower than
+the robot's limit (smec6's acceleration limit is the bare rotor's, which the loaded arm never
+reaches). Torques of the resulting trajectories are still checked afterwards (the coupling
 between joints and the velocity terms are not in this estimate).
 """
 
@@ -92,13 +93,19 @@ def torque_based_acceleration_max(
 def default_motion_limits(
     robot: fr.Robot, payload: fr.Payload | np.ndarray | None = None, rise_time: float = JERK_RISE_TIME
 ) -> MotionLimits:
-    """Velocity from the robot, acceleration the smaller of the robot's and the torque-based
-    estimate, jerk = acceleration / `rise_time` (s)."""
-    acceleration = np.minimum(robot.limits.acceleration_max, torque_based_acceleration_max(robot, payload))
+    """Velocity and acceleration from the robot (the torque-based estimate where it has none),
+    jerk = the smaller of the robot's and the torque-based acceleration / `rise_time` (s).
+
+    Acceleration stays the robot's own bound because moves are fitted to the torque limit
+    afterwards (so they end up as fast as Table 1's torque allows); jerk uses what the loaded
+    arm can really reach, since building up an acceleration it never reaches says nothing.
+    """
+    reachable = torque_based_acceleration_max(robot, payload)
+    acceleration = np.where(np.isfinite(robot.limits.acceleration_max), robot.limits.acceleration_max, reachable)
     return MotionLimits(
         velocity_max=robot.limits.velocity_max,
         acceleration_max=acceleration,
-        jerk_max=acceleration / rise_time,
+        jerk_max=np.minimum(acceleration, reachable) / rise_time,
     )
 
 
