@@ -98,6 +98,10 @@ class Cell:
         self.tip_geom_id = m.geom(TIP_GEOM).id
         self._surface_of_geom = {m.geom(f"{SURFACE_PREFIX}{name}_geom").id: name for name in self.surfaces}
         self._payload_ancestors = self._ancestors(self.payload_body_id)
+        # The compiler marks a body whose inertial frame coincides with (or is parallel to) the
+        # body frame, and kinematics then skips body_ipos / body_iquat for it. The payload's
+        # inertial frame changes at run time, so it must always be computed.
+        m.body_sameframe[self.payload_body_id] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
         self._payload = np.zeros(PAYLOAD_SIZE)
         self._contact_force = np.zeros(6)
 
@@ -138,7 +142,8 @@ class Cell:
         """Carry the payload of Pinocchio dynamic parameters [m, m c, I_origin] (tool frame).
 
         Zero mass detaches it. MuJoCo reads body_mass, body_ipos, body_iquat and body_inertia
-        at every step, so the dynamics follow at once; of the constants that mj_setConst would
+        at every step (the payload body is exempt from the compiler's same-frame shortcut), so
+        the dynamics follow at once; of the constants that mj_setConst would
         recompute, only the subtree masses describe the mass distribution (they normalise the
         subtree centres of mass), and those are updated here. The others (invweight0) only scale
         constraint softness and are left at their compiled values.
