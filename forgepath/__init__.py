@@ -8,6 +8,7 @@ Public API::
     sc = fp.load_scenario("scenarios/deburr_casting.yaml")   # typed Scenario, SI values
     plan = fp.plan(sc)              # plan.trajectory, plan.robot, plan.summary()
     fp.write_plan(plan, "out/deburr")   # CSV, NPZ, JSON summary, PNG plots
+    res = fp.simulate(sc, controller="hybrid", plan=plan)   # MuJoCo closed loop: res.log, res.metrics
 """
 
 from importlib import metadata
@@ -16,10 +17,22 @@ from . import robots
 from .plan_output import write_plan
 from .planner import Plan, plan
 from .scenario import Scenario, ScenarioError, load_scenario
+from .simulate import SimulationResult, simulate
 
 try:
     __version__ = metadata.version("forgepath")
 except metadata.PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["Plan", "Scenario", "ScenarioError", "__version__", "load_scenario", "plan", "robots", "write_plan"]
+__all__ = [
+    "Plan",
+    "Scenario",
+    "ScenarioError",
+    "SimulationResult",
+    "__version__",
+    "load_scenario",
+    "plan",
+    "robots",
+    "simulate",
+    "write_plan",
+]
