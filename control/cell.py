@@ -80,6 +80,7 @@ class Cell:
         self.model = spec.compile()
         self.xml = spec.to_xml()
         self.data = mujoco.MjData(self.model)
+        self._scratch = mujoco.MjData(self.model)  # for mj_setConst, which clobbers its data
         m = self.model
         joints = [m.joint(name) for name in robot.joint_names]
         self.qpos_adr = np.array([int(j.qposadr[0]) for j in joints])
@@ -88,8 +89,8 @@ class Cell:
         self.actuator_ids = np.array([a.id for a in actuators])
         self.gear = np.array([float(a.gear[0]) for a in actuators])
         self.ctrl_range = np.array([a.ctrlrange for a in actuators], dtype=float)
-        self._q_slices = [_sensor_slice(m, f"{name}_pos") for name in robot.joint_names]
-        self._qd_slices = [_sensor_slice(m, f"{name}_vel") for name in robot.joint_names]
+        self._q_index = np.array([_sensor_slice(m, f"{name}_pos").start for name in robot.joint_names])
+        self._qd_index = np.array([_sensor_slice(m, f"{name}_vel").start for name in robot.joint_names])
         self._force = _sensor_slice(m, FT_FORCE_SENSOR)
         self._torque = _sensor_slice(m, FT_TORQUE_SENSOR)
         self.tool_site_id = m.site(TOOL_SITE).id
@@ -97,20 +98,12 @@ class Cell:
         self.payload_body_id = m.body(PAYLOAD_BODY).id
         self.tip_geom_id = m.geom(TIP_GEOM).id
         self._surface_of_geom = {m.geom(f"{SURFACE_PREFIX}{name}_geom").id: name for name in self.surfaces}
-        self._payload_ancestors = self._ancestors(self.payload_body_id)
         # The compiler marks a body whose inertial frame coincides with (or is parallel to) the
         # body frame, and kinematics then skips body_ipos / body_iquat for it. The payload's
         # inertial frame changes at run time, so it must always be computed.
         m.body_sameframe[self.payload_body_id] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
         self._payload = np.zeros(PAYLOAD_SIZE)
         self._contact_force = np.zeros(6)
-
-    def _ancestors(self, body: int) -> np.ndarray:
-        chain = []
-        while body != 0:
-            chain.append(body)
-            body = int(self.model.body_parentid[body])
-        return np.array(chain + [0])
 
     @property
     def nq(self) -> int:
@@ -143,10 +136,12 @@ class Cell:
 
         Zero mass detaches it. MuJoCo reads body_mass, body_ipos, body_iquat and body_inertia
         at every step (the payload body is exempt from the compiler's same-frame shortcut), so
-        the dynamics follow at once; of the constants that mj_setConst would
-        recompute, only the subtree masses describe the mass distribution (they normalise the
-        subtree centres of mass), and those are updated here. The others (invweight0) only scale
-        constraint softness and are left at their compiled values.
+        the rigid-body dynamics follow at once. The compiler's derived constants do not:
+        subtree masses, and the inverse weights at qpos0 (dof_invweight0, ...) that set the
+        regularisation of joint friction, limits and contacts. Without them a run drifts
+        (2e-4 rad in 4 s on the deburring plan) from one with the payload compiled in; so
+        mj_setConst recomputes them (about 6 us), on a scratch MjData since it overwrites the
+        state of the one it is given. Then a run-time payload is the compiled one exactly.
         """
         parameters = np.asarray(parameters, dtype=float).reshape(PAYLOAD_SIZE)
         if np.array_equal(parameters, self._payload):
@@ -163,12 +158,11 @@ class Cell:
                 axes[:, 0] *= -1.0
             quat = np.zeros(4)
             mujoco.mju_mat2Quat(quat, axes.reshape(-1))
-        delta = mass - float(m.body_mass[b])
         m.body_mass[b] = mass
         m.body_ipos[b] = com
         m.body_iquat[b] = quat
         m.body_inertia[b] = np.maximum(principal, 0.0)
-        m.body_subtreemass[self._payload_ancestors] += delta
+        mujoco.mj_setConst(m, self._scratch)
         self._payload = parameters.copy()
 
     @property
@@ -207,7 +201,7 @@ class Cell:
     def encoders(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions (rad) and velocities (rad/s) from the jointpos/jointvel sensors."""
         s = self.data.sensordata
-        return np.array([s[k][0] for k in self._q_slices]), np.array([s[k][0] for k in self._qd_slices])
+        return s[self._q_index], s[self._qd_index]
 
     def wrist_wrench(self) -> np.ndarray:
         """Wrist F/T sensor: [force (N), torque (N m)] the tool side exerts on the arm side,

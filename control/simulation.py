@@ -128,13 +128,20 @@ class _Recorder:
         self.info: dict[str, np.ndarray] = {}
 
     def info_entry(self, k: int, info: dict | None) -> None:
+        """Record the numeric entries (numbers, bools, numeric arrays) of a controller's info;
+        an entry keeps the shape it first had (steps with another shape are left NaN)."""
         if not info:
             return
         for key, value in info.items():
-            if isinstance(value, (bool, np.bool_, Real)) and not isinstance(value, complex):
-                if key not in self.info:
-                    self.info[key] = np.full(self.steps, np.nan)
-                self.info[key][k] = float(value)
+            if isinstance(value, str):
+                continue
+            value = np.asarray(value)
+            if value.dtype.kind not in "biuf":
+                continue
+            if key not in self.info:
+                self.info[key] = np.full((self.steps, *value.shape), np.nan)
+            if value.shape == self.info[key].shape[1:]:
+                self.info[key][k] = value
 
     def truncated(self, rows: int) -> tuple[dict, dict]:
         return ({k: v[:rows] for k, v in self.arrays.items()}, {k: v[:rows] for k, v in self.info.items()})

@@ -25,8 +25,10 @@ Arrays (numpy, first axis = control step; world frame, SI units):
     segment         (N,)      scenario segment index of the reference
     step_us         (N,)      wall time of controller.compute, microseconds
 
-``controller_info`` holds the numeric entries of ``controller.last_info`` as arrays (N,), NaN
-where the controller did not report the entry.
+``controller_info`` holds the numeric entries of ``controller.last_info`` as arrays (N, ...), NaN
+where the controller did not report the entry. ``log[key]`` finds both; where an info entry
+has the name of a logged array (e.g. a controller's own ``step_us``), ``log[key]`` is the
+logged array and the controller's value is in ``log.controller_info[key]``.
 """
 
 from __future__ import annotations
@@ -75,8 +77,9 @@ class SimulationLog:
         return key in self.arrays or key in self.controller_info
 
     def keys(self) -> list[str]:
-        """Keys of the logged arrays, then of the controller's info."""
-        return [*self.arrays, *self.controller_info]
+        """Keys of the logged arrays, then of the controller's info entries not named like a
+        logged array (those stay reachable through ``controller_info``)."""
+        return [*self.arrays, *(key for key in self.controller_info if key not in self.arrays)]
 
     def __len__(self) -> int:
         return len(self.arrays["t"])

@@ -7,10 +7,11 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from sim_helpers import deburr_plan, solve_tcp_pose, tcp_pose
+from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose
 
 import forgepath.robots as fr
-from forgepath.control.cell import build_cell
+from forgepath.control.cell import Cell, build_cell
+from forgepath.control.simulation import run
 from forgepath.control.scene import (
     FT_SITE,
     PAYLOAD_BODY,
@@ -160,12 +161,16 @@ def test_static_wrench_is_the_payload_weight(plan):
     np.testing.assert_allclose(cell.wrist_wrench(), 0.0, atol=1e-9)
 
 
-def _scene_with_payload_compiled(plan, payload: fr.Payload) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = scene_spec(plan.robot, plan.scenario.surfaces, CellOptions())
+def _set_spec_payload(spec: mujoco.MjSpec, payload: fr.Payload) -> None:
     body = spec.body(PAYLOAD_BODY)
     body.mass = payload.mass
     body.ipos = payload.com
     body.fullinertia = [*np.diag(payload.inertia), payload.inertia[0, 1], payload.inertia[0, 2], payload.inertia[1, 2]]
+
+
+def _scene_with_payload_compiled(plan, payload: fr.Payload) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    spec = scene_spec(plan.robot, plan.scenario.surfaces, CellOptions())
+    _set_spec_payload(spec, payload)
     model = spec.compile()
     return model, mujoco.MjData(model)
 
@@ -205,3 +210,21 @@ def test_payload_changed_at_run_time_gives_the_dynamics_of_a_compiled_one(plan):
     bare = plan.robot.model.createData()
     np.testing.assert_allclose(cell.data.qfrc_bias[cell.dof_adr], pin.rnea(plan.robot.model, bare, q, qd, np.zeros(6)),
                                atol=1e-8)  # fmt: skip
+
+
+def test_closed_loop_with_a_run_time_payload_is_that_with_the_payload_compiled_in(plan):
+    """Beyond the rigid-body terms: friction, limit and contact regularisation use constants the
+    compiler derives from the masses (dof_invweight0, ...); the cell recomputes them, so the
+    whole run is the same as with a model compiled with the payload."""
+    spindle = plan.trajectory.payload(np.array([0.0]))[0]
+    spec = scene_spec(plan.robot, plan.scenario.surfaces, CellOptions())
+    _set_spec_payload(spec, fr.Payload.from_dynamic_parameters(spindle))
+    compiled = Cell(plan.robot, plan.scenario.surfaces, CellOptions(), spec)
+    compiled._payload = spindle.copy()  # already carried: the run must not touch the model
+    at_run_time = build_cell(plan.robot, plan.scenario.surfaces)
+    logs = [run(cell, JointPDGravity(plan.robot), PlanJointReference(plan), 1.0, payload_schedule=plan.trajectory.payload)
+            for cell in (compiled, at_run_time)]  # fmt: skip
+    # Equal to rounding (the inertia's principal axes are computed differently); without
+    # mj_setConst they differ by 4e-5 rad after this 1 s (2e-4 rad after 4 s).
+    np.testing.assert_allclose(logs[0]["q"], logs[1]["q"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(logs[0]["wrench_true"], logs[1]["wrench_true"], rtol=0, atol=1e-9)

@@ -143,7 +143,8 @@ class Faulty(JointPDGravity):
     def compute(self, t, measurement, reference):
         tau = super().compute(t, measurement, reference)
         bad = self.k in self.bad_steps
-        self.last_info = {"qp_solve_us": 10.0 + self.k % 7, "fallback": bad, "mode": "free", "iterations": 3}
+        self.last_info = {"qp_solve_us": 10.0 + self.k % 7, "fallback": bad, "mode": "free", "iterations": 3,
+                          "contact_force": np.array([0.0, 0.0, self.k]), "step_us": -1.0}  # fmt: skip
         self.k += 1
         if bad:
             tau = tau.copy()
@@ -190,8 +191,12 @@ def test_commands_beyond_table1_saturate_and_are_counted(plan, cell):
 
 def test_controller_info_is_logged_and_summarised(plan, cell):
     log = _run(plan, cell, Faulty(plan.robot, [20]), duration=0.2)
-    assert set(log.controller_info) == {"qp_solve_us", "fallback", "iterations"}  # numbers only
-    assert log["fallback"][20] == 1.0 and log["fallback"].sum() == 1.0
+    assert set(log.controller_info) == {"qp_solve_us", "fallback", "iterations", "contact_force", "step_us"}
+    assert log["fallback"][20] == 1.0 and log["fallback"].sum() == 1.0  # numbers and bools, not strings
+    np.testing.assert_array_equal(log["contact_force"][:, 2], np.arange(200))  # arrays keep their shape
+    # The controller's own step_us does not hide the loop's measurement of compute().
+    assert np.all(log["step_us"] > 0) and np.all(log.controller_info["step_us"] == -1.0)
+    assert log.keys().count("step_us") == 1
     metrics = compute_metrics(log, plan.robot, plan.segments)
     assert metrics["qp_solve_us_p50"] == pytest.approx(np.percentile(10.0 + np.arange(200) % 7, 50))
     assert 10.0 <= metrics["qp_solve_us_p99"] <= 16.0
