@@ -216,11 +216,13 @@ class Cell:
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Simulated TCP (the ``tool`` site): position (m) and 3x3 rotation, world frame."""
-        return self.data.site_xpos[self.tool_site_id].copy(), self.data.site_xmat[self.tool_site_id].reshape(3, 3).copy()
+        site = self.tool_site_id
+        return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
 
     def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The F/T sensor frame (``ft_sensor`` site): position (m) and 3x3 rotation, world."""
-        return self.data.site_xpos[self.ft_site_id].copy(), self.data.site_xmat[self.ft_site_id].reshape(3, 3).copy()
+        site = self.ft_site_id
+        return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
 
     def tool_contact(self) -> ToolContact:
         """True normal force between tool tip and surfaces, from MuJoCo's contact forces."""

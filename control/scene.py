@@ -189,7 +189,8 @@ def _add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, options: Cell
     # The plate moves along its normal only: the spring of eq. 16, at rest at the surface.
     body.add_joint(name=f"{SURFACE_PREFIX}{name}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
                    stiffness=[k, 0, 0], springref=0.0, damping=[options.plate_damping(k), 0, 0])  # fmt: skip
-    half = (UNBOUNDED_HALF_SIZE, UNBOUNDED_HALF_SIZE) if surface.size is None else (surface.size[0] / 2, surface.size[1] / 2)
+    size = (2 * UNBOUNDED_HALF_SIZE, 2 * UNBOUNDED_HALF_SIZE) if surface.size is None else surface.size
+    half = (size[0] / 2, size[1] / 2)
     h = options.surface_thickness / 2
     # Point mass at the surface centre (inertia of a thin plate would not matter along a slide).
     body.explicitinertial = True

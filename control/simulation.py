@@ -36,7 +36,11 @@ from .simulation_log import SimulationLog
 
 MAX_PHYSICS_DT = 0.001  # s: the physics step may not exceed 1 ms
 # MuJoCo warnings meaning the state blew up (MuJoCo then resets the data and goes on silently).
-DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+)
 
 PayloadSchedule = Callable[[np.ndarray], np.ndarray]
 """Payload over time: times (N,) in s -> (N, 10) Pinocchio dynamic parameters in the tool

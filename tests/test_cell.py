@@ -222,7 +222,8 @@ def test_closed_loop_with_a_run_time_payload_is_that_with_the_payload_compiled_i
     compiled = Cell(plan.robot, plan.scenario.surfaces, CellOptions(), spec)
     compiled._payload = spindle.copy()  # already carried: the run must not touch the model
     at_run_time = build_cell(plan.robot, plan.scenario.surfaces)
-    logs = [run(cell, JointPDGravity(plan.robot), PlanJointReference(plan), 1.0, payload_schedule=plan.trajectory.payload)
+    schedule = plan.trajectory.payload
+    logs = [run(cell, JointPDGravity(plan.robot), PlanJointReference(plan), 1.0, payload_schedule=schedule)
             for cell in (compiled, at_run_time)]  # fmt: skip
     # Equal to rounding (the inertia's principal axes are computed differently); without
     # mj_setConst they differ by 4e-5 rad after this 1 s (2e-4 rad after 4 s).
