@@ -186,9 +186,14 @@ class Cell:
 
         MuJoCo clips ctrl to ctrlrange (Table 1 max motor torque), so the joint torque applied
         saturates at gear * max motor torque. Returns which joints saturate, (n,) bool.
-        The caller must not pass NaN (MuJoCo would propagate it into the state).
+
+        Raises:
+            ValueError: for a non-finite torque, which MuJoCo would spread through the whole
+                state (the simulation loop replaces such commands before they get here).
         """
         ctrl = np.asarray(tau, dtype=float) / self.gear
+        if not np.all(np.isfinite(ctrl)):
+            raise ValueError(f"non-finite joint torque command {tau}")
         self.data.ctrl[self.actuator_ids] = ctrl
         return (ctrl < self.ctrl_range[:, 0]) | (ctrl > self.ctrl_range[:, 1])
 

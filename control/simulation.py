@@ -173,7 +173,7 @@ def run(
     """Run `controller` on `cell` for `duration` seconds, tracking `reference`.
 
     Args:
-        cell: the simulated cell (its state is reset here).
+        cell: the simulated cell (its state is reset here, its time step set to physics_dt).
         controller: ``compute(t, measurement, reference) -> tau`` (N m); ``reset()`` is called
             first if it exists; numeric entries of ``last_info`` (a dict) are logged.
         reference: ``reference(t) -> Reference``.

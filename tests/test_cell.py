@@ -229,3 +229,11 @@ def test_closed_loop_with_a_run_time_payload_is_that_with_the_payload_compiled_i
     # mj_setConst they differ by 4e-5 rad after this 1 s (2e-4 rad after 4 s).
     np.testing.assert_allclose(logs[0]["q"], logs[1]["q"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(logs[0]["wrench_true"], logs[1]["wrench_true"], rtol=0, atol=1e-9)
+
+
+def test_a_non_finite_torque_is_refused_before_it_reaches_mujoco(plan):
+    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    ctrl = cell.data.ctrl.copy()
+    with pytest.raises(ValueError, match="non-finite"):
+        cell.command_torque(np.array([0, np.nan, 0, 0, 0, 0]))
+    np.testing.assert_array_equal(cell.data.ctrl, ctrl)
