@@ -90,7 +90,7 @@ class Plan:
                 "velocity": dict(zip(joints, (100 * x for x in r.peak_velocity_ratio))),
                 "acceleration": dict(zip(joints, (100 * x for x in r.peak_acceleration_ratio))),
                 "torque": dict(zip(joints, (100 * x for x in r.peak_torque_ratio))),
-                "jerk": dict(zip(joints, (100 * x for x in r.peak_jerk_ratio))),
+                "jerk": dict(zip(joints, (None if x is None else 100 * x for x in (r.peak_jerk_ratio or ())))),
                 "tool_linear_speed": 100 * r.peak_tool_linear_speed_ratio,
                 "tool_angular_speed": 100 * r.peak_tool_angular_speed_ratio,
             },
@@ -135,7 +135,7 @@ class Plan:
         for k in seg.pieces:
             piece = self.report.pieces[k]
             for family in ("velocity", "acceleration", "torque", "jerk"):
-                ratios = getattr(piece, f"peak_{family}_ratio")
+                ratios = getattr(piece, f"peak_{family}_ratio") or ()  # None: not limited (jerk)
                 hit = {joints[j] for j, r in enumerate(ratios) if r is not None and r >= ACTIVE_THRESHOLD}
                 if hit:
                     reached.setdefault(family, set()).update(hit)
