@@ -214,6 +214,14 @@ def scene_spec(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptio
     """
     spec = mujoco.MjSpec.from_string(robot.mjcf)
     spec.compiler.fusestatic = False  # tool_body and payload must stay bodies of their own
+    # Semi-implicit Euler with explicit joint damping. The implicit integrators (and Euler's
+    # default implicit damping) integrate the plates' damping differently from how the
+    # constraint solver assumed when it computed the contact force; the tip and a pressed plate
+    # then drift apart by more than the contact's tiny penetration and the contact drops for a
+    # step (the plate springs back and strikes: a 230 N spike at a 150 N setpoint). Explicit
+    # damping is stable here: damping * dt / inertia is 0.3 on the plates, 1e-3 on the joints.
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     _add_tool(spec, robot, options)
     _add_encoders(spec, robot)
     for name, surface in surfaces.items():

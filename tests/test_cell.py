@@ -237,3 +237,36 @@ def test_a_non_finite_torque_is_refused_before_it_reaches_mujoco(plan):
     with pytest.raises(ValueError, match="non-finite"):
         cell.command_torque(np.array([0, np.nan, 0, 0, 0, 0]))
     np.testing.assert_array_equal(cell.data.ctrl, ctrl)
+
+
+def test_a_pressed_surface_follows_a_retracting_tool_without_losing_contact(plan, contact_start):
+    """Withdraw the pressed tool slowly: the plate must follow it, the force falling with the
+    penetration at every step (a contact dropped for a step lets the plate spring back and
+    strike the tip: force spikes far above k_e * penetration)."""
+    robot = plan.robot
+    surface = plan.scenario.surfaces["workpiece"]
+    cell = build_cell(robot, plan.scenario.surfaces)
+    payload = plan.trajectory.payload(np.array([0.0]))[0]
+    model = robot.model_with_payload(fr.Payload.from_dynamic_parameters(payload))
+    data = model.createData()
+    touch = tcp_pose(robot, contact_start)
+    normal = np.array(surface.normal)
+    deep = solve_tcp_pose(robot, pin.SE3(touch.rotation, touch.translation - 2.0e-3 * normal), contact_start)
+    shallow = solve_tcp_pose(robot, pin.SE3(touch.rotation, touch.translation - 0.5e-3 * normal), contact_start)
+    kp = np.array([2e5, 2e5, 2e5, 2e4, 2e4, 2e4])
+    kd = np.array([4e3, 4e3, 4e3, 200.0, 200.0, 200.0])
+    cell.set_payload(payload)
+    cell.reset(contact_start)
+    forces, springs = [], []
+    for k in range(1500):
+        s = np.clip((k - 500) / 500, 0.0, 1.0)  # press for 0.5 s, withdraw 1.5 mm in 0.5 s, hold
+        target = (1 - s) * deep + s * shallow
+        q, qd = cell.encoders()
+        cell.command_torque(pin.computeGeneralizedGravity(model, data, q) + kp * (target - q) - kd * qd)
+        cell.step()
+        cell.forward()
+        forces.append(cell.tool_contact().force_n)
+        springs.append(surface.stiffness * cell.surface_displacement("workpiece"))
+    forces, springs = np.array(forces)[300:], np.array(springs)[300:]
+    assert np.min(springs) > 20.0  # always pressed
+    assert np.max(np.abs(forces - springs)) < 0.02 * np.max(springs)
