@@ -321,3 +321,12 @@ def test_simulate_resolves_controller_names_through_the_registry(plan, monkeypat
     assert len(result.log) == 200
     with pytest.raises(KeyError, match="unknown controller 'no_such'"):
         fp.simulate(None, controller="no_such", plan=plan, duration=0.1)
+
+
+def test_log_saves_every_array(plan, cell, tmp_path):
+    log = _run(plan, cell, Faulty(plan.robot, []), duration=0.05)
+    saved = np.load(log.save(tmp_path / "log.npz"))
+    for key in log.arrays:
+        np.testing.assert_array_equal(saved[key], log[key])
+    np.testing.assert_array_equal(saved["info.qp_solve_us"], log["qp_solve_us"])
+    assert list(saved["surface_names"]) == list(plan.scenario.surfaces)
