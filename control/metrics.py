@@ -77,17 +77,22 @@ def _contact_runs(mask: np.ndarray) -> list[slice]:
 def force_overshoot_pct(log: SimulationLog) -> float:
     """Largest force above the setpoint, as % of the setpoint, over the contact phases.
 
-    For each contiguous phase with a contact reference: max(force_n - force_n_ref) over the
-    phase, relative to the phase's largest setpoint (the level the force is brought to, e.g.
-    150 N after a 0 -> 150 N ramp). 0 if the force never exceeds the setpoint; NaN without
-    contact phases.
+    For each contiguous phase with a contact reference: max(force_n - force_n_ref) from the
+    phase start (impact, loading) until the setpoint last stands at its largest value,
+    relative to that value (the level the force is brought to, e.g. 150 N after a 0 -> 150 N
+    ramp). The unloading ramp at the end is left out: a force lagging a falling setpoint is a
+    tracking error (rms_force_error_N), not an overshoot. 0 if the force never exceeds the
+    setpoint; NaN without contact phases.
     """
     worst = float("nan")
     for run in _contact_runs(log["contact_ref"]):
-        setpoint = float(np.max(log["force_n_ref"][run]))
+        reference = log["force_n_ref"][run]
+        setpoint = float(np.max(reference))
         if setpoint <= 0.0:
             continue
-        above = float(np.max(log["force_n"][run] - log["force_n_ref"][run]))
+        last_at_setpoint = run.start + int(np.flatnonzero(reference >= setpoint * (1.0 - 1e-9))[-1])
+        loaded = slice(run.start, last_at_setpoint + 1)
+        above = float(np.max(log["force_n"][loaded] - log["force_n_ref"][loaded]))
         pct = 100.0 * max(above, 0.0) / setpoint
         worst = pct if np.isnan(worst) else max(worst, pct)
     return worst

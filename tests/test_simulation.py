@@ -264,7 +264,8 @@ def _synthetic_log(n=100) -> SimulationLog:
     contact = t >= 0.05
     normal = np.where(contact[:, None], [0.0, 0.0, 1.0], 0.0)
     force_ref = np.where(contact, 100.0, 0.0)
-    force = force_ref + np.where(t == 0.06, 20.0, 0.0)
+    force_ref = np.where(t >= 0.09, 100.0 - 50.0 * (t - 0.09) / 0.01, force_ref)  # unloading at the end
+    force = force_ref + np.where(np.isclose(t, 0.06), 20.0, 0.0) + np.where(t > 0.09, 30.0, 0.0)  # lags it
     arrays = dict(
         t=t, q=np.zeros((n, 6)), segment=np.where(t < 0.02, 0, 1), tool_pos=pos, tool_pos_ref=pos_ref,
         tool_rot=rot_actual, tool_rot_ref=rot, contact_ref=contact, contact_normal_ref=normal, force_n=force,
@@ -282,8 +283,8 @@ def test_metrics_count_tangential_error_in_contact_and_the_overshoot(plan):
     assert metrics["max_position_error_mm"] == pytest.approx(5.0)
     assert metrics["rms_position_error_mm"] == pytest.approx(np.sqrt((30 * 25 + 50 * 9) / 80))
     assert metrics["rms_orientation_error_deg"] == pytest.approx(2.0)
-    assert metrics["force_overshoot_pct"] == pytest.approx(20.0)
-    assert metrics["rms_force_error_N"] == pytest.approx(np.sqrt(400 / 50))
+    assert metrics["force_overshoot_pct"] == pytest.approx(20.0)  # the lag while unloading is no overshoot
+    assert metrics["rms_force_error_N"] == pytest.approx(np.sqrt((400 + 9 * 900) / 50))
     assert metrics["joint_limit_violations"] == 0 and metrics["torque_saturation_s"] == 0.0
 
 
