@@ -86,6 +86,87 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+DEFAULT_SCENARIO = "deburr_casting.yaml"
+METRIC_ROWS = (
+    ("rms_position_error_mm", "RMS position error [mm]", 3),
+    ("max_position_error_mm", "max position error [mm]", 3),
+    ("rms_orientation_error_deg", "RMS orientation error [deg]", 3),
+    ("rms_force_error_N", "RMS normal force error [N]", 2),
+    ("force_overshoot_pct", "force overshoot at impact [%]", 1),
+    ("torque_saturation_s", "torque saturation [s]", 3),
+    ("joint_limit_violations", "joint limit violations", 0),
+    ("qp_solve_us_p50", "QP solve p50 [us]", 1),
+    ("qp_solve_us_p99", "QP solve p99 [us]", 1),
+    ("step_us_p99", "controller step p99 [us]", 1),
+    ("realtime_factor", "real-time factor", 1),
+)
+
+
+def _default_scenario() -> Path:
+    """scenarios/deburr_casting.yaml of the working directory, else of the forgepath checkout."""
+    for root in (Path.cwd(), Path(__file__).resolve().parent.parent):
+        candidate = root / "scenarios" / DEFAULT_SCENARIO
+        if candidate.exists():
+            return candidate
+    raise FileNotFoundError(f"no scenarios/{DEFAULT_SCENARIO} here; name a scenario file")
+
+
+def _metrics_table(results: dict) -> str:
+    rows = []
+    for key, label, digits in METRIC_ROWS:
+        row = [label]
+        for result in results.values():
+            value = result.metrics.get(key, float("nan"))
+            row.append("n/a" if value is None or not np.isfinite(value) else f"{value:.{digits}f}")
+        rows.append(row)
+    return _table(rows, ["metric", *results.keys()])
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate import simulate
+    from .simulation_output import write_simulation
+
+    result = simulate(args.scenario, controller=args.controller, seed=args.seed)
+    write_simulation(result, args.output, label=f"{result.plan.scenario.name} / {args.controller}")
+    print(_metrics_table({args.controller: result}))
+    print(f"written to {args.output}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .planner import plan
+    from .simulate import simulate
+
+    planned = plan(args.scenario, progress=True)
+    results = {name: simulate(None, controller=name, seed=args.seed, plan=planned) for name in args.controllers}
+    print(f"{planned.scenario.name}: {planned.trajectory.duration:.2f} s, seed {args.seed}")
+    print(_metrics_table(results))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .plan_output import atomic_directory, write_plan_files
+    from .planner import plan
+    from .simulate import simulate
+    from .simulation_output import _json_ready, write_simulation_files
+
+    scenario = args.scenario or _default_scenario()
+    planned = plan(scenario, progress=True)
+    results = {name: simulate(None, controller=name, seed=args.seed, plan=planned) for name in ("hybrid", "pid")}
+    output = Path(args.output or Path("out") / planned.scenario.name)
+    with atomic_directory(output) as out:
+        (out / "plan").mkdir()
+        write_plan_files(planned, out / "plan")
+        for name, result in results.items():
+            (out / name).mkdir()
+            write_simulation_files(out / name, result, f"{planned.scenario.name} / {name}")
+        comparison = {name: _json_ready(r.metrics) for name, r in results.items()}
+        (out / "comparison.json").write_text(json.dumps(comparison, indent=2) + "\n")
+    print(f"{planned.scenario.name}: planned {planned.trajectory.duration:.2f} s; report in {output}")
+    print(_metrics_table(results))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="forgepath",
@@ -101,6 +182,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="output folder (replaced as a whole when done)")
     p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
     p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("simulate", help="plan a scenario and track it with a controller in MuJoCo")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    p.add_argument("-o", "--output", required=True, help="output folder (replaced as a whole when done)")
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("compare", help="run several controllers on the same plan and print a table")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--controllers", nargs="+", default=["hybrid", "pid", "ctc"])
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("run", help="the main job: plan, simulate hybrid and PID, write the report folder")
+    p.add_argument("scenario", nargs="?", help=f"scenario YAML file (default scenarios/{DEFAULT_SCENARIO})")
+    p.add_argument("-o", "--output", help="report folder (default out/<scenario name>)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_run)
     p = sub.add_parser("schema", help="print the JSON Schema of the scenario file format")
     p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
     p.set_defaults(func=cmd_schema)
@@ -111,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (RobotError, DynamicsBuildError, ScenarioError) as exc:
+    except (RobotError, DynamicsBuildError, ScenarioError, FileNotFoundError) as exc:
         print(f"forgepath: error: {exc}", file=sys.stderr)
         return 2
 

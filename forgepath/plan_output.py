@@ -110,25 +110,30 @@ def write_csv(path: Path, data: dict[str, np.ndarray], joints: list[str]) -> Non
 
 
 def write_plan(plan: Plan, directory: Path) -> Path:
-    """Write trajectory.csv, trajectory.npz, summary.json and the plots into `directory`."""
-    directory = Path(directory)
+    """Write trajectory.csv, trajectory.npz, summary.json and the plots into `directory`
+    (atomically: the folder appears, or is replaced, only when everything is written)."""
+    with atomic_directory(Path(directory)) as out:
+        write_plan_files(plan, out)
+    return Path(directory)
+
+
+def write_plan_files(plan: Plan, out: Path) -> None:
+    """The plan's files into an existing folder `out`."""
     joints = plan.robot.joint_names
     lim = plan.robot.limits
     data = sampled(plan)
-    with atomic_directory(directory) as out:
-        write_csv(out / "trajectory.csv", data, joints)
-        np.savez_compressed(out / "trajectory.npz", joint_names=np.array(joints), **data)
-        (out / "summary.json").write_text(json.dumps(plan.summary(), indent=2) + "\n")
-        t = data["t"]
-        plots.plot_joint_quantity(out / "joint_position.png", t, data["q"], lim.position_min, lim.position_max,
-                                  "joint position against the joint range", "deg", joints, scale=180 / np.pi)  # fmt: skip
-        plots.plot_joint_quantity(out / "joint_velocity.png", t, data["qd"], -lim.velocity_max, lim.velocity_max,
-                                  "joint velocity against Table 1 max speed", "deg/s", joints, scale=180 / np.pi)  # fmt: skip
-        plots.plot_joint_quantity(out / "joint_torque.png", t, data["tau"], -lim.torque_max, lim.torque_max,
-                                  "joint torque (payload, friction) against Table 1 max torque", "N m", joints)  # fmt: skip
-        plots.plot_tool_path(out / "tool_path.png", data["tool_pos"])
-        linear_cap, angular_cap = _speed_caps(plan, t)
-        plots.plot_tool_speed(out / "tool_speed.png", t, data["tool_linear_speed"], data["tool_angular_speed"],
-                              np.where(np.isfinite(linear_cap), linear_cap, np.nan),
-                              np.where(np.isfinite(angular_cap), angular_cap, np.nan))  # fmt: skip
-    return directory
+    write_csv(out / "trajectory.csv", data, joints)
+    np.savez_compressed(out / "trajectory.npz", joint_names=np.array(joints), **data)
+    (out / "summary.json").write_text(json.dumps(plan.summary(), indent=2) + "\n")
+    t = data["t"]
+    plots.plot_joint_quantity(out / "joint_position.png", t, data["q"], lim.position_min, lim.position_max,
+                              "joint position against the joint range", "deg", joints, scale=180 / np.pi)  # fmt: skip
+    plots.plot_joint_quantity(out / "joint_velocity.png", t, data["qd"], -lim.velocity_max, lim.velocity_max,
+                              "joint velocity against Table 1 max speed", "deg/s", joints, scale=180 / np.pi)  # fmt: skip
+    plots.plot_joint_quantity(out / "joint_torque.png", t, data["tau"], -lim.torque_max, lim.torque_max,
+                              "joint torque (payload, friction) against Table 1 max torque", "N m", joints)  # fmt: skip
+    plots.plot_tool_path(out / "tool_path.png", data["tool_pos"])
+    linear_cap, angular_cap = _speed_caps(plan, t)
+    plots.plot_tool_speed(out / "tool_speed.png", t, data["tool_linear_speed"], data["tool_angular_speed"],
+                          np.where(np.isfinite(linear_cap), linear_cap, np.nan),
+                          np.where(np.isfinite(angular_cap), angular_cap, np.nan))  # fmt: skip

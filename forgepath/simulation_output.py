@@ -1,0 +1,149 @@
+"""Write a simulation to a folder: metrics JSON, logs (NPZ, CSV) and plots like the paper's.
+
+The plots mirror the paper's figures: joints 1 and 2 position and velocity tracking with their
+errors (Figs. 6-9, panels a-d), the torques of joints 1-3 (Figs. 10-12), the Cartesian path
+desired against actual (Fig. 13), and the normal force desired against actual.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .plan_output import atomic_directory  # noqa: E402
+from .simulate import SimulationResult  # noqa: E402
+
+
+def _json_ready(metrics: dict) -> dict:
+    out = {}
+    for key, value in metrics.items():
+        value = float(value) if isinstance(value, (int, float, np.floating, np.integer)) else value
+        out[key] = None if isinstance(value, float) and not np.isfinite(value) else value
+    return out
+
+
+def joint_reference(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """The planned q and qd at the logged times."""
+    q_ref, qd_ref, _ = result.plan.trajectory.sample(result.log["t"])
+    return q_ref, qd_ref
+
+
+def plot_joint_tracking(path: Path, result: SimulationResult, joint: int, label: str) -> None:
+    """Paper Figs. 6-9: (a) position, (b) position error, (c) velocity, (d) velocity error."""
+    log = result.log
+    t = log["t"]
+    q_ref, qd_ref = joint_reference(result)
+    q, qd = log["q"][:, joint], log["qd"][:, joint]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True, constrained_layout=True)
+    (a, b), (c, d) = axes
+    a.plot(t, np.rad2deg(q_ref[:, joint]), "k--", lw=1, label="desired")
+    a.plot(t, np.rad2deg(q), "C0", lw=1, label="actual")
+    a.set_ylabel("position [deg]")
+    a.legend(fontsize=8)
+    b.plot(t, np.rad2deg(q - q_ref[:, joint]), "C3", lw=1)
+    b.set_ylabel("position error [deg]")
+    c.plot(t, np.rad2deg(qd_ref[:, joint]), "k--", lw=1, label="desired")
+    c.plot(t, np.rad2deg(qd), "C0", lw=1, label="actual")
+    c.set_ylabel("velocity [deg/s]")
+    d.plot(t, np.rad2deg(qd - qd_ref[:, joint]), "C3", lw=1)
+    d.set_ylabel("velocity error [deg/s]")
+    for ax, tag in zip((a, b, c, d), "abcd"):
+        ax.grid(alpha=0.3)
+        ax.set_title(f"({tag})", loc="left", fontsize=9)
+    c.set_xlabel("time [s]")
+    d.set_xlabel("time [s]")
+    fig.suptitle(f"{label}: joint {joint + 1} position and velocity tracking")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_torques(path: Path, result: SimulationResult, label: str, joints=(0, 1, 2)) -> None:
+    """Paper Figs. 10-12: torque of joints 1-3 against the Table 1 limits."""
+    log = result.log
+    lim = result.robot.limits.torque_max
+    fig, axes = plt.subplots(len(joints), 1, figsize=(10, 2.2 * len(joints)), sharex=True, constrained_layout=True)
+    for ax, j in zip(np.atleast_1d(axes), joints):
+        ax.plot(log["t"], log["tau"][:, j], "C0", lw=1, label="applied")
+        ax.axhline(lim[j], color="C3", ls="--", lw=0.8)
+        ax.axhline(-lim[j], color="C3", ls="--", lw=0.8, label="Table 1 max")
+        ax.set_ylabel(f"joint {j + 1} [N m]")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8, loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{label}: joint torques")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_cartesian_path(path: Path, result: SimulationResult, label: str) -> None:
+    """Paper Fig. 13: desired against actual tool path (3D, and the tracking error)."""
+    log = result.log
+    fig = plt.figure(figsize=(12, 5), constrained_layout=True)
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*log["tool_pos_ref"].T, "k--", lw=1, label="desired")
+    ax.plot(*log["tool_pos"].T, "C0", lw=1, label="actual")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    err = fig.add_subplot(1, 2, 2)
+    err.plot(log["t"], 1e3 * np.linalg.norm(log["tool_pos"] - log["tool_pos_ref"], axis=1), "C3", lw=1)
+    err.set_xlabel("time [s]")
+    err.set_ylabel("tool position error [mm]")
+    err.grid(alpha=0.3)
+    fig.suptitle(f"{label}: working path, desired vs actual")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:
+    log = result.log
+    fig, ax = plt.subplots(figsize=(10, 3.5), constrained_layout=True)
+    ax.plot(log["t"], log["force_n_ref"], "k--", lw=1, label="desired")
+    ax.plot(log["t"], log["force_n"], "C0", lw=1, label="actual")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal force [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.suptitle(f"{label}: normal contact force")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+LOG_CSV_KEYS = ("q", "qd", "tau", "tool_pos", "tool_pos_ref", "force_n", "force_n_ref", "in_contact")
+
+
+def write_log_csv(path: Path, result: SimulationResult) -> None:
+    log = result.log
+    columns, blocks = ["t[s]"], [log["t"][:, None]]
+    for key in LOG_CSV_KEYS:
+        values = np.asarray(log[key], dtype=float)
+        values = values.reshape(len(values), -1)
+        columns += [key] if values.shape[1] == 1 else [f"{key}_{i + 1}" for i in range(values.shape[1])]
+        blocks.append(values)
+    np.savetxt(path, np.hstack(blocks), delimiter=",", header=",".join(columns), comments="", fmt="%.9g")
+
+
+def write_simulation_files(out: Path, result: SimulationResult, label: str) -> None:
+    """Everything of one run into an existing folder `out`."""
+    (out / "metrics.json").write_text(json.dumps(_json_ready(result.metrics), indent=2) + "\n")
+    result.log.save(out / "log.npz")
+    write_log_csv(out / "log.csv", result)
+    plot_joint_tracking(out / "joint1_tracking.png", result, 0, label)
+    plot_joint_tracking(out / "joint2_tracking.png", result, 1, label)
+    plot_torques(out / "torques_joints_1_3.png", result, label)
+    plot_cartesian_path(out / "cartesian_path.png", result, label)
+    plot_normal_force(out / "normal_force.png", result, label)
+
+
+def write_simulation(result: SimulationResult, directory: Path, label: str = "") -> Path:
+    """Write metrics.json, log.npz, log.csv and the plots into `directory` (atomically)."""
+    with atomic_directory(Path(directory)) as out:
+        write_simulation_files(out, result, label or result.plan.scenario.name)
+    return Path(directory)
