@@ -1,0 +1,73 @@
+"""A casadi.Function compiled to C once and loaded back, for the controller's per-step terms.
+
+CasADi's virtual machine evaluates the controller's model terms (M, h, J, dJ/dt qd and the
+pose: about 2500 SX instructions) in 15-30 us from Python; the same Function generated as C
+by CasADi's own code generator and compiled with -O1 runs in under 1 us, and gives the
+identical numbers (it is the same expression graph: what the C export of the controller
+will contain). Compiling takes a fraction of a second; the shared library is cached on disk
+by a hash of the serialized Function and the compiler, so a given model is compiled once.
+
+Without a C compiler (or with FORGEPATH_NO_COMPILE=1) the Function is used as it is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi
+from filelock import FileLock
+
+from forgepath.robots.codegen import cache_dir
+
+logger = logging.getLogger(__name__)
+
+COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
+
+
+def _compiler() -> str | None:
+    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if candidate and shutil.which(candidate):
+            return candidate
+    return None
+
+
+def compiled(function: casadi.Function) -> casadi.Function:
+    """`function` as compiled C (``casadi.external`` of a cached shared library), or
+    `function` itself when no C compiler is available or compilation fails."""
+    compiler = _compiler()
+    if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
+        return function
+    version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
+    key = hashlib.sha256(
+        function.serialize().encode() + version.encode() + " ".join(COMPILE_FLAGS).encode()
+    ).hexdigest()[:20]
+    directory = cache_dir() / "control"
+    directory.mkdir(parents=True, exist_ok=True)
+    library = directory / f"{function.name()}-{key}.so"
+    try:
+        if not library.exists():
+            with FileLock(str(library) + ".lock"):
+                if not library.exists():
+                    _build(function, compiler, library)
+        return casadi.external(function.name(), str(library))
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        logger.warning("compiling %s failed (%s); using CasADi's virtual machine", function.name(), exc)
+        return function
+
+
+def _build(function: casadi.Function, compiler: str, library: Path) -> None:
+    with tempfile.TemporaryDirectory(dir=library.parent) as work:
+        source = f"{function.name()}.c"
+        generator = casadi.CodeGenerator(source, {"with_header": False})
+        generator.add(function)
+        generator.generate(work + os.sep)
+        partial = Path(work) / library.name
+        subprocess.run([compiler, *COMPILE_FLAGS, str(Path(work) / source), "-o", str(partial), "-lm"],
+                       check=True, capture_output=True)  # fmt: skip
+        os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing

@@ -1,0 +1,96 @@
+"""The contact force from the wrist F/T reading: the payload's own wrench taken out.
+
+The wrist sensor measures everything beyond it: the contact and the payload's weight and
+inertia (control.signals.Measurement). The force loop needs the contact alone:
+
+    contact wrench (tool frame) = wrench_tool - Phi(R, twist, accel, g) p
+
+with Phi the payload wrench regressor (control/payload_estimation.py) at the tool's measured
+motion (the acceleration from differentiated joint velocities) and p the payload the
+controller knows or has estimated. One compiled CasADi function computes this together with
+the tool pose and twist that the contact switch needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi
+import numpy as np
+
+from forgepath.robots import Robot
+
+from .compiled_function import compiled
+from .model_terms import PAYLOAD_SIZE, model_terms
+from .payload_estimation import payload_wrench_regressor
+
+
+@dataclass(frozen=True)
+class ToolMeasurement:
+    """The measurement as the force loop sees it (world frame unless said otherwise).
+
+    Attributes:
+        position: TCP position, m (3,). rotation: tool orientation (3, 3).
+        twist: tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED.
+        regressor: payload wrench regressor Phi (6, 10), tool frame.
+        wrench_tool: wrist reading in the tool frame, torque about the TCP (6,).
+        contact_force: force the surroundings exert on the tool, payload removed, N (3,).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    twist: np.ndarray
+    regressor: np.ndarray
+    wrench_tool: np.ndarray
+    contact_force: np.ndarray
+
+
+def tool_measurement_function(robot: Robot) -> casadi.Function:
+    """casadi.Function ``tool_measurement(q, v, a, wrench, payload)`` -> the ToolMeasurement
+    fields; a is the joint acceleration estimate, wrench the wrist reading (sensor frame)."""
+    n = robot.nq
+    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    wrench, payload = casadi.SX.sym("wrench", 6), casadi.SX.sym("payload", PAYLOAD_SIZE)
+    terms = model_terms(robot, q, v, wrench)
+    accel = terms.jacobian @ a + terms.jacobian_dot_v
+    gravity = casadi.DM(np.asarray(robot.model.gravity.linear, dtype=float))
+    Phi = payload_wrench_regressor(terms.tool_rotation, terms.tool_twist, accel, gravity)
+    contact = terms.wrench_tool - Phi @ payload
+    outputs = {
+        "position": terms.tool_position,
+        "rotation": terms.tool_rotation,
+        "twist": terms.tool_twist,
+        "regressor": Phi,
+        "wrench_in_tool": terms.wrench_tool,
+        "contact_force": terms.tool_rotation @ contact[:3],
+    }
+    return casadi.Function("tool_measurement", [q, v, a, wrench, payload], list(outputs.values()),
+                           ["q", "v", "a", "wrench_sensor", "payload"], list(outputs))  # fmt: skip
+
+
+class ToolMeasurementModel:
+    """Evaluates ``tool_measurement`` (compiled) through preallocated buffers."""
+
+    def __init__(self, robot: Robot, compile: bool = True):
+        self.symbolic = tool_measurement_function(robot)
+        self.function = compiled(self.symbolic) if compile else self.symbolic
+        n = robot.nq
+        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(PAYLOAD_SIZE)]
+        self._outputs = []
+        for i in range(self.symbolic.n_out()):
+            rows, cols = self.symbolic.size_out(i)
+            self._outputs.append(np.zeros((cols, rows)) if cols > 1 else np.zeros(rows))
+        self._buffer, self._trigger = self.function.buffer()
+        for i, arg in enumerate(self._inputs):
+            self._buffer.set_arg(i, memoryview(arg))
+        for i, out in enumerate(self._outputs):
+            self._buffer.set_res(i, memoryview(out))
+
+    def __call__(self, q, qd, qdd, wrench, payload) -> ToolMeasurement:
+        """At joints q (rad), qd (rad/s), acceleration estimate qdd (rad/s^2), wrist reading
+        `wrench` (sensor frame) and assumed `payload` (10 parameters, tool frame)."""
+        for buffer, value in zip(self._inputs, (q, qd, qdd, wrench, payload)):
+            buffer[:] = value
+        self._trigger()
+        o = self._outputs
+        return ToolMeasurement(o[0].copy(), o[1].T.copy(), o[2].copy(), o[3].T.copy(), o[4].copy(), o[5].copy())

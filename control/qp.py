@@ -1,0 +1,277 @@
+"""One QP from tasks and constraints, compiled once, solved with OSQP at fixed sparsity.
+
+    problem = assemble_qp(tasks, constraints, terms)    # the one assembly function (symbolic)
+    data = QpData(problem, parameters)                  # compiled: each step, data.evaluate()
+    solution = TaskQp(settings).solve(data)             # OSQP, warm-started
+
+Variables x = [qdd (n), tau (n)]. The cost is the sum of the tasks' objectives (over qdd) plus
+a tiny torque regularization that only makes the Hessian positive definite; constraints are
+the dynamics equality and the limits' inequalities, stacked in the order given.
+
+``assemble_qp`` builds the QP's matrices as CasADi expressions of the model terms and of the
+tasks' parameters. ``QpData`` turns them into one compiled C function whose outputs are
+exactly what OSQP takes: the values of P (upper triangle) and A at their fixed sparsity, in
+CSC order, and q, l, u. A control step then costs one call of ~2 us instead of dozens of small
+numpy operations, and the same function is what the controller's C export contains.
+
+The torque columns are scaled by the torque limits (tau = s tau_hat) inside the compiled
+function, so that both halves of x are of order one: ADMM converges in fewer iterations on a
+well-scaled problem, and its tolerances then mean the same for every joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import casadi
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .compiled_function import compiled
+from .limits import Constraint
+from .model_terms import ModelTerms
+from .parameter import Parameter
+from .tasks import Task
+
+# Statuses whose x is used. "Solved inaccurate" means OSQP stopped at a looser tolerance
+# than asked (scaled residuals still small); the caller checks the torques anyway.
+ACCEPTED_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+
+
+@dataclass(frozen=True)
+class QpSettings:
+    """OSQP settings of the controller's QP.
+
+    Attributes:
+        eps_abs, eps_rel: OSQP's absolute and relative tolerances (on the scaled problem).
+        max_iter: iteration cap; a solve that hits it counts as failed (bounded step time).
+        check_termination: OSQP checks convergence every this many iterations.
+        torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
+            makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
+        scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
+    """
+
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 400
+    check_termination: int = 5
+    torque_regularization: float = 1e-9
+    scale_torques: bool = True
+
+
+@dataclass(frozen=True)
+class QpProblem:
+    """min 1/2 x^T P x + q^T x  s.t.  l <= A x <= u, with x = [qdd, tau].
+
+    Attributes:
+        P: (2n, 2n) symmetric. q: (2n,). A: (m, 2n). l, u: (m,). CasADi expressions (from
+            assemble_qp) or numpy arrays (from QpData.problem()).
+        structure: (m, 2n) bool, the entries of A that may ever be nonzero.
+        nv: n.
+    """
+
+    P: Any
+    q: Any
+    A: Any
+    l: Any
+    u: Any
+    structure: np.ndarray
+    nv: int
+
+
+def assemble_qp(
+    tasks: Sequence[Task],
+    constraints: Sequence[Constraint],
+    terms: ModelTerms,
+    torque_regularization: np.ndarray | float = 0.0,
+) -> QpProblem:
+    """The controller's QP: the tasks' weighted least squares over qdd, the constraints over
+    [qdd, tau] stacked in the order given (CasADi expressions of `terms` and the tasks'
+    parameters). `torque_regularization` is the diagonal (scalar or (n,)) of the tau block."""
+    nv = terms.nv
+    H = casadi.SX.zeros(nv, nv)
+    c = casadi.SX.zeros(nv, 1)
+    for task in tasks:
+        objective = task.compute_qp_objective(terms)
+        H += objective.H
+        c += objective.c
+    regularization = casadi.DM(np.broadcast_to(np.asarray(torque_regularization, dtype=float), (nv,)).copy())
+    P = casadi.diagcat(H, casadi.diag(regularization))
+    q = casadi.vertcat(c, casadi.SX.zeros(nv, 1))
+    return QpProblem(
+        P=P,
+        q=q,
+        A=casadi.vertcat(*[casadi.SX(c.G) for c in constraints]),
+        l=casadi.vertcat(*[casadi.SX(c.lower) for c in constraints]),
+        u=casadi.vertcat(*[casadi.SX(c.upper) for c in constraints]),
+        structure=np.vstack([c.pattern() for c in constraints]),
+        nv=nv,
+    )
+
+
+def _csc_indices(pattern: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the True entries of `pattern` in CSC order (column by column)."""
+    cols, rows = np.nonzero(pattern.T)
+    return rows, cols
+
+
+def hessian_structure(nv: int) -> np.ndarray:
+    """Upper triangle of P that OSQP stores: the dense qdd block and the tau diagonal."""
+    pattern = np.zeros((2 * nv, 2 * nv), dtype=bool)
+    pattern[:nv, :nv] = np.triu(np.ones((nv, nv), dtype=bool))
+    pattern[nv:, nv:] = np.eye(nv, dtype=bool)
+    return pattern
+
+
+class QpData:
+    """A symbolic QpProblem compiled into one function of the step's Parameters.
+
+    After ``evaluate()``, ``Px``, ``q``, ``Ax``, ``l``, ``u`` hold the scaled problem in OSQP's
+    form (values at ``p_index`` / ``a_index``, CSC order); ``column_scale`` maps the scaled
+    solution back (x = column_scale * x_hat).
+
+    Args:
+        problem: from assemble_qp.
+        parameters: every Parameter the expressions depend on (state and targets).
+        torque_scale: (n,) torque scale of the tau columns (the limits), or None for none.
+        compile: compile to C (cached) rather than run in CasADi's virtual machine.
+    """
+
+    def __init__(self, problem: QpProblem, parameters: Sequence[Parameter], torque_scale=None, compile: bool = True):
+        nv = problem.nv
+        self.nv = nv
+        scale = np.ones(2 * nv) if torque_scale is None else np.concatenate([np.ones(nv), torque_scale])
+        self.column_scale = scale
+        S = casadi.DM(scale)
+        P = problem.P * (S @ S.T)  # diag(S) P diag(S)
+        A = problem.A * casadi.repmat(S.T, problem.A.shape[0], 1)
+        q = problem.q * S
+        self.structure = problem.structure
+        self.p_structure = hessian_structure(nv)
+        self.p_index = _csc_indices(self.p_structure)
+        self.a_index = _csc_indices(self.structure)
+        Px = casadi.vertcat(*[P[i, j] for i, j in zip(*self.p_index)])
+        Ax = casadi.vertcat(*[A[i, j] for i, j in zip(*self.a_index)])
+        self.parameters = tuple(parameters)
+        symbols = [p.symbol for p in self.parameters]
+        self.symbolic = casadi.Function(
+            "hybrid_qp_data", symbols, [Px, q, Ax, problem.l, problem.u],
+            [p.name for p in self.parameters], ["P_x", "q_linear", "A_x", "lower", "upper"],
+        )  # fmt: skip
+        self.function = compiled(self.symbolic) if compile else self.symbolic
+        m = problem.structure.shape[0]
+        self.Px, self.q, self.Ax = np.zeros(len(self.p_index[0])), np.zeros(2 * nv), np.zeros(len(self.a_index[0]))
+        self.l, self.u = np.zeros(m), np.zeros(m)
+        self._buffer, self._trigger = self.function.buffer()
+        for i, p in enumerate(self.parameters):
+            self._buffer.set_arg(i, memoryview(p.buffer))
+        for i, out in enumerate((self.Px, self.q, self.Ax, self.l, self.u)):
+            self._buffer.set_res(i, memoryview(out))
+
+    def evaluate(self) -> None:
+        """Compute the QP for the Parameters' current values."""
+        self._trigger()
+
+    def problem(self) -> QpProblem:
+        """The last evaluated QP as dense numpy arrays, unscaled (x = [qdd, tau])."""
+        n2 = 2 * self.nv
+        P = np.zeros((n2, n2))
+        P[self.p_index] = self.Px
+        P = P + np.triu(P, 1).T
+        A = np.zeros(self.structure.shape)
+        A[self.a_index] = self.Ax
+        inv = 1.0 / self.column_scale
+        return QpProblem(P * np.outer(inv, inv), self.q * inv, A * inv, self.l.copy(), self.u.copy(),
+                         self.structure, self.nv)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class QpSolution:
+    """The QP's answer.
+
+    Attributes:
+        qdd: joint accelerations, rad/s^2 (n,). tau: joint torques, N m (n,).
+        solved: True when OSQP reports success (solved or solved inaccurate) and x is finite.
+        status: OSQP's status text (or the error when the update was refused).
+        status_value: OSQP's status number (0 when no solve happened).
+        iterations: ADMM iterations.
+        solve_us: OSQP's own run time, us.
+    """
+
+    qdd: np.ndarray
+    tau: np.ndarray
+    solved: bool
+    status: str
+    status_value: int
+    iterations: int
+    solve_us: float
+
+
+class TaskQp:
+    """OSQP solver of the controller's QP, set up on the first solve and warm-started after."""
+
+    def __init__(self, settings: QpSettings = QpSettings()):
+        self.settings = settings
+        self._solver: osqp.OSQP | None = None
+
+    def reset(self) -> None:
+        """Forget the solver (and its warm start); the next solve sets it up again."""
+        self._solver = None
+
+    def _setup(self, data: QpData) -> None:
+        n2 = 2 * data.nv
+        P = sp.csc_matrix((np.ones(len(data.Px)), data.p_index), shape=(n2, n2))
+        A = sp.csc_matrix((np.ones(len(data.Ax)), data.a_index), shape=data.structure.shape)
+        # Assigned after construction so that entries that are 0 right now stay stored.
+        P.data[:] = data.Px
+        A.data[:] = data.Ax
+        s = self.settings
+        self._solver = osqp.OSQP()
+        self._solver.setup(P, data.q, A, data.l, data.u, verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
+                           max_iter=s.max_iter, check_termination=s.check_termination, polishing=False,
+                           warm_starting=True)  # fmt: skip
+
+    def solve(self, data: QpData) -> QpSolution:
+        """Solve the QP last evaluated in `data`, warm-started from the previous solution."""
+        nv = data.nv
+        try:
+            # OSQP 1.1's extension rejects l > u by printing "Problem data validation" and
+            # keeping the previous data, without raising: solving would answer the old problem.
+            if (data.l > data.u).any():
+                raise ValueError("a lower bound is above its upper bound")
+            if self._solver is None:
+                self._setup(data)
+            else:
+                self._update(data)
+            x, status, status_text, iterations, run_time = self._run()
+        except (ValueError, osqp.OSQPException) as exc:
+            nan = np.full(nv, np.nan)
+            return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
+        x = x * data.column_scale
+        solved = status in ACCEPTED_STATUSES and bool(np.isfinite(x).all())
+        return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
+
+    # OSQP's Python wrapper (osqp/interface.py, 1.x) spends about as long on bookkeeping as the
+    # solver on this small QP: update() looks OSQP_INFTY up twice and refreshes a cache kept for
+    # derivatives, solve() copies every info field into a namespace. Underneath, both call the
+    # extension's solver object, which is called directly when it is there (the bounds here
+    # are always finite, so the wrapper's clipping to OSQP_INFTY is not needed).
+    def _update(self, data: QpData) -> None:
+        raw = getattr(self._solver, "_solver", None)
+        if raw is None or not hasattr(raw, "update_data_vec"):
+            self._solver.update(q=data.q, l=data.l, u=data.u, Px=data.Px, Ax=data.Ax)
+            return
+        raw.update_data_vec(q=data.q, l=data.l, u=data.u)
+        raw.update_data_mat(P_x=data.Px, P_i=None, A_x=data.Ax, A_i=None)
+
+    def _run(self):
+        raw = getattr(self._solver, "_solver", None)
+        if raw is None or not hasattr(raw, "solution"):
+            result = self._solver.solve(raise_error=False)
+            info = result.info
+            return np.asarray(result.x, dtype=float), info.status_val, str(info.status), int(info.iter), info.run_time
+        raw.solve()
+        info = raw.info
+        return np.array(raw.solution.x, dtype=float), info.status_val, info.status, int(info.iter), info.run_time

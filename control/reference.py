@@ -1,0 +1,174 @@
+"""What the plan wants at time t: joint reference, tool pose/twist/acceleration, desired contact.
+
+    reference = ReferenceGenerator(plan)
+    ref = reference(t)          # a control.signals.Reference
+
+Joint values come from ``plan.trajectory``; the tool's pose, twist and classical acceleration
+(LOCAL_WORLD_ALIGNED, at the TCP) from numeric Pinocchio forward kinematics of those, so they
+are independent of the CasADi functions the controllers use (tests compare the two). The
+desired contact is the scenario's: the segment active at t says which surface is pressed and
+with which force profile (time since the segment start); free-motion segments give None.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from forgepath.scenario.schema import ForceHold, ForceRamp
+
+from .signals import ContactReference, Reference
+
+# The trajectory is sampled in chunks of this many control periods at once: one vectorized
+# sample per chunk costs about what one scalar sample does (~50-150 us).
+CHUNK_PERIODS = 500
+# A time is "on the grid" when it is this close to a multiple of the period (relative).
+GRID_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class ForceSample:
+    """Desired normal force and its time derivatives, N, N/s, N/s^2."""
+
+    force: float
+    rate: float
+    accel: float
+
+
+def force_sample(profile, elapsed: float) -> ForceSample:
+    """The force profile of a scenario contact `elapsed` seconds after the segment start.
+
+    A ramp is piecewise linear: its rate is the slope inside the ramp and 0 outside; the
+    second derivative is 0 except for the impulses at the corners, which are left out (a
+    force loop cannot follow an impulse, and eq. 19 only needs it bounded).
+    """
+    if isinstance(profile, ForceRamp):
+        inside = 0.0 <= elapsed < profile.duration
+        rate = (profile.final - profile.initial) / profile.duration if inside else 0.0
+        return ForceSample(float(profile.at(elapsed)), float(rate), 0.0)
+    if isinstance(profile, ForceHold):
+        return ForceSample(float(profile.value), 0.0, 0.0)
+    raise TypeError(f"unknown force profile {profile!r}")
+
+
+class ReferenceGenerator:
+    """``reference(t) -> Reference`` for a ``forgepath.Plan``.
+
+    Args:
+        plan: the planned scenario (``forgepath.plan``).
+        period: control period (s) on whose multiples the trajectory is pre-sampled in chunks
+            (what a simulation at a fixed rate asks for); other times are sampled one by one.
+            None samples every time on its own.
+
+    Times outside [0, duration] are clamped: before the start the robot should hold the start,
+    after the end the final state.
+    """
+
+    def __init__(self, plan, period: float | None = 0.001):
+        self.plan = plan
+        self.trajectory = plan.trajectory
+        self.robot = plan.robot
+        self.period = period
+        self._model = plan.robot.model
+        self._data = self._model.createData()
+        self._frame = plan.robot.tool_frame_id
+        self._segment_starts = [s.t_start for s in plan.segments]
+        self._contacts = [self._contact_of(i) for i in range(len(plan.segments))]
+        self._chunk_index: int | None = None
+        self._chunk: tuple[np.ndarray, ...] = ()
+
+    @property
+    def duration(self) -> float:
+        return self.trajectory.duration
+
+    def _contact_of(self, index: int):
+        """(surface, force profile, segment start) of segment `index`, or None in free motion."""
+        segment = self.plan.scenario.segments[self.plan.segments[index].index]
+        contact = getattr(segment, "contact", None)
+        if contact is None:
+            return None
+        return self.plan.scenario.surfaces[contact.surface], contact.force, self.plan.segments[index].t_start
+
+    def segment_at(self, t: float) -> int:
+        """Position in ``plan.segments`` of the segment playing at t (a boundary belongs to the
+        later segment)."""
+        k = bisect.bisect_right(self._segment_starts, t) - 1
+        return min(max(k, 0), len(self._segment_starts) - 1)
+
+    def contact_at(self, t: float) -> ContactReference | None:
+        """The desired contact at time t, or None in free motion."""
+        contact = self._contacts[self.segment_at(t)]
+        if contact is None:
+            return None
+        surface, profile, t_start = contact
+        f = force_sample(profile, t - t_start)
+        return ContactReference(
+            normal=np.array(surface.normal, dtype=float),
+            point=np.array(surface.position, dtype=float),
+            stiffness=float(surface.stiffness),
+            force=f.force,
+            force_rate=f.rate,
+            force_accel=f.accel,
+        )
+
+    def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""
+        t = min(max(float(t), 0.0), self.duration)
+        if self.period:
+            k = round(t / self.period)
+            if abs(t - k * self.period) <= GRID_TOLERANCE * max(1.0, t):
+                chunk, offset = divmod(k, CHUNK_PERIODS)
+                if chunk != self._chunk_index:
+                    grid = (chunk * CHUNK_PERIODS + np.arange(CHUNK_PERIODS)) * self.period
+                    grid = np.minimum(grid, self.duration)
+                    q, qd, qdd = self.trajectory.sample(grid)
+                    self._chunk = (q, qd, qdd, self.trajectory.payload(grid))
+                    self._chunk_index = chunk
+                return tuple(x[offset].copy() for x in self._chunk)  # type: ignore[return-value]
+        q, qd, qdd = (x[0] for x in self.trajectory.sample(np.array([t])))
+        return q, qd, qdd, self.trajectory.payload(np.array([t]))[0]
+
+    def tool_motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
+        """TCP pose (world), twist and classical acceleration (LOCAL_WORLD_ALIGNED) of a joint state."""
+        model, data, frame = self._model, self._data, self._frame
+        pin.forwardKinematics(model, data, q, qd, qdd)
+        pose = pin.SE3(pin.updateFramePlacement(model, data, frame))
+        twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector.copy()
+        accel = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector.copy()
+        return pose, twist, accel
+
+    def __call__(self, t: float) -> Reference:
+        q, qd, qdd, payload = self.joint_sample(t)
+        pose, twist, accel = self.tool_motion(q, qd, qdd)
+        segment = self.segment_at(t)
+        return Reference(
+            t=float(t),
+            q=q,
+            qd=qd,
+            qdd=qdd,
+            pose=pose,
+            twist=twist,
+            accel=accel,
+            contact=self.contact_at(t),
+            payload=payload,
+            segment=self.plan.segments[segment].index,
+        )
+
+
+def upcoming_contacts(plan, reference: ReferenceGenerator | None = None) -> dict[int, ContactReference]:
+    """For each free-motion segment followed by a contact segment: scenario segment index ->
+    the contact that follows, at its start. A controller uses it to recognise an early touch
+    of that surface (the surface higher than planned) while still in free motion."""
+    reference = ReferenceGenerator(plan, period=None) if reference is None else reference
+    segments = plan.segments
+    out = {}
+    for current, following in zip(segments[:-1], segments[1:]):
+        if reference.contact_at(current.t_start) is not None:
+            continue
+        contact = reference.contact_at(following.t_start)
+        if contact is not None:
+            out[current.index] = contact
+    return out
