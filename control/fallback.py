@@ -54,6 +54,23 @@ def finite_or(tau: np.ndarray, replacement: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(tau), tau, 0.0)
 
 
+def plausible_payload(parameters: np.ndarray) -> np.ndarray:
+    """A physically valid payload close to `parameters` (an estimate may not be one): the
+    parameters themselves if they are, else their mass (>= 0) and centre of mass with a
+    compact body's inertia, for the stop's torque fit."""
+    from forgepath.robots import Payload, RobotError
+
+    parameters = np.asarray(parameters, dtype=float)
+    try:
+        return Payload.from_dynamic_parameters(parameters).dynamic_parameters()
+    except (RobotError, ValueError):
+        mass = max(float(parameters[0]), 0.0)
+        if not np.isfinite(mass) or mass == 0.0:
+            return np.zeros(10)
+        com = np.clip(parameters[1:4] / mass, -1.0, 1.0)
+        return Payload(mass=mass, com=tuple(com)).dynamic_parameters()
+
+
 class SafeFallback:
     """Damped hold, then a stop within limits (state: failure count, the stop trajectory).
 
@@ -74,6 +91,7 @@ class SafeFallback:
         self.total_failures = 0
         self.stop_piece = None
         self.stop_start = 0.0
+        self.stop_failed = False  # planning the stop failed: the damped hold stays on
 
     @property
     def stopping(self) -> bool:
@@ -106,7 +124,7 @@ class SafeFallback:
         if not self.stopping:
             self.consecutive_failures += 1
             self.total_failures += 1
-            if self.consecutive_failures >= self.settings.failures_before_stop:
+            if self.consecutive_failures >= self.settings.failures_before_stop and not self.stop_failed:
                 self._engage_stop(t, terms, qdd, payload)
         if self.stopping:
             return self._track_stop(t, terms, wrench)
@@ -117,14 +135,14 @@ class SafeFallback:
 
         try:
             qdd = np.where(np.isfinite(qdd), qdd, 0.0)
-            self.stop_piece = stop(self.robot, JointState(terms.q, terms.qd, qdd), np.asarray(payload, dtype=float))
+            self.stop_piece = stop(self.robot, JointState(terms.q, terms.qd, qdd), plausible_payload(payload))
             self.stop_start = t
             logger.warning("QP failed %d steps in a row at t=%.4f s: stopping within limits in %.3f s",
                            self.consecutive_failures, t, self.stop_piece.duration)  # fmt: skip
         except Exception as exc:  # any failure to plan the stop leaves the damped hold on
             logger.error("stop trajectory failed at t=%.4f s (%s); keeping the damped hold", t, exc)
             self.stop_piece = None
-            self.consecutive_failures = 0
+            self.stop_failed = True
 
     def _track_stop(self, t: float, terms: ModelTerms, wrench: np.ndarray) -> np.ndarray:
         q, qd, qdd = (x[0] for x in self.stop_piece.sample(np.array([t - self.stop_start])))

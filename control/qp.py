@@ -14,9 +14,9 @@ exactly what OSQP takes: the values of P (upper triangle) and A at their fixed s
 CSC order, and q, l, u. A control step then costs one call of ~2 us instead of dozens of small
 numpy operations, and the same function is what the controller's C export contains.
 
-The torque columns are scaled by the torque limits (tau = s tau_hat) inside the compiled
-function, so that both halves of x are of order one: ADMM converges in fewer iterations on a
-well-scaled problem, and its tolerances then mean the same for every joint.
+OSQP's own Ruiz equilibration is left to balance qdd (rad/s^2) against tau (N m): scaling the
+torque columns by the torque limits beforehand (``scale_torques``) was measured to slow ADMM
+down (median 130 instead of 30 iterations while torque bounds are active).
 """
 
 from __future__ import annotations
@@ -38,6 +38,11 @@ from .tasks import Task
 # Statuses whose x is used. "Solved inaccurate" means OSQP stopped at a looser tolerance
 # than asked (scaled residuals still small); the caller checks the torques anyway.
 ACCEPTED_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+# An iterate at the iteration cap is used when its primal residual is within this many times
+# eps_abs (constraints met to ~1e-3 N m): with torque bounds active ADMM can need more
+# iterations than a control period affords, and its last iterate is then still a consistent,
+# limited torque, better than a damped hold. Infeasible problems never get there.
+MAX_ITER_RESIDUAL_FACTOR = 100.0
 
 
 @dataclass(frozen=True)
@@ -46,19 +51,20 @@ class QpSettings:
 
     Attributes:
         eps_abs, eps_rel: OSQP's absolute and relative tolerances (on the scaled problem).
-        max_iter: iteration cap; a solve that hits it counts as failed (bounded step time).
+        max_iter: iteration cap (bounded step time); an iterate at the cap is used if its
+            primal residual is small (MAX_ITER_RESIDUAL_FACTOR), else the solve failed.
         check_termination: OSQP checks convergence every this many iterations.
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
         scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
     """
 
-    eps_abs: float = 1e-6
-    eps_rel: float = 1e-6
-    max_iter: int = 400
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 1000
     check_termination: int = 5
     torque_regularization: float = 1e-9
-    scale_torques: bool = True
+    scale_torques: bool = False
 
 
 @dataclass(frozen=True)
@@ -193,7 +199,8 @@ class QpSolution:
 
     Attributes:
         qdd: joint accelerations, rad/s^2 (n,). tau: joint torques, N m (n,).
-        solved: True when OSQP reports success (solved or solved inaccurate) and x is finite.
+        solved: True when x is usable: OSQP solved it (accurately or not), or stopped at the
+            iteration cap with a small primal residual; and x is finite.
         status: OSQP's status text (or the error when the update was refused).
         status_value: OSQP's status number (0 when no solve happened).
         iterations: ADMM iterations.
@@ -245,12 +252,16 @@ class TaskQp:
                 self._setup(data)
             else:
                 self._update(data)
-            x, status, status_text, iterations, run_time = self._run()
+            x, status, status_text, iterations, run_time, residual = self._run()
         except (ValueError, osqp.OSQPException) as exc:
             nan = np.full(nv, np.nan)
             return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
         x = x * data.column_scale
-        solved = status in ACCEPTED_STATUSES and bool(np.isfinite(x).all())
+        usable = status in ACCEPTED_STATUSES or (
+            status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+            and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
+        )
+        solved = usable and bool(np.isfinite(x).all())
         return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
 
     # OSQP's Python wrapper (osqp/interface.py, 1.x) spends about as long on bookkeeping as the
@@ -270,8 +281,8 @@ class TaskQp:
         raw = getattr(self._solver, "_solver", None)
         if raw is None or not hasattr(raw, "solution"):
             result = self._solver.solve(raise_error=False)
-            info = result.info
-            return np.asarray(result.x, dtype=float), info.status_val, str(info.status), int(info.iter), info.run_time
+            i = result.info
+            return np.asarray(result.x, dtype=float), i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
         raw.solve()
-        info = raw.info
-        return np.array(raw.solution.x, dtype=float), info.status_val, info.status, int(info.iter), info.run_time
+        i = raw.info
+        return np.array(raw.solution.x, dtype=float), i.status_val, i.status, int(i.iter), i.run_time, i.prim_res

@@ -1,0 +1,237 @@
+"""Closed-loop behaviour of the controllers in the MuJoCo cell, against the paper's predictions.
+
+- free space, exact model: the task-space error decays as e'' + kv e' + kp e = 0 (eq. 13-14);
+- in contact, exact model: the force error decays as eq. 20 and settles on the setpoint (21);
+- guarded approach and early contact: the impact stays below 150 % of the setpoint;
+- the payload estimate from the wrist wrench converges in free motion;
+- the baselines (joint PID with anti-windup, computed torque), the registry and its options;
+- the reference generator against the generated kinematics and the scenario.
+
+"Exact model" means the cell without Coulomb friction and the controller without it too:
+MuJoCo's frictionloss is a constraint (it sticks at rest), the controller's model a smooth
+tanh, and the difference near zero speed is a model error the tests of eq. 13 and 20 leave out.
+Short stretches only (0.6-3.5 s simulated, a few s of wall time in all).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from sim_helpers import deburr_plan
+
+from forgepath.control.cell import build_cell
+from forgepath.control.gains import PidGains
+from forgepath.control.hybrid import HybridController, HybridSettings
+from forgepath.control.pid import JointPid
+from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
+from forgepath.control.registry import factory
+from forgepath.control.signals import Measurement
+from forgepath.control.simulation import run
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return deburr_plan()
+
+
+def exact_model_cell(plan, surfaces=None):
+    """The cell and a controller robot that agree exactly: no Coulomb friction in either."""
+    cell = build_cell(plan.robot, plan.scenario.surfaces if surfaces is None else surfaces)
+    cell.model.dof_frictionloss[:] = 0.0
+    robot = dataclasses.replace(plan.robot, friction_coulomb=np.zeros(plan.robot.nq))
+    return cell, robot
+
+
+def spindle(plan):
+    payload = plan.trajectory.payload(np.array([0.0]))[0]
+    return lambda t: np.tile(payload, (len(t), 1))
+
+
+def critically_damped(t, w):
+    """Solution of e'' + 2 w e' + w^2 e = 0 with e(0) = 1, e'(0) = 0."""
+    return (1.0 + w * t) * np.exp(-w * t)
+
+
+def test_reference_generator_agrees_with_the_generated_kinematics_and_the_scenario(plan):
+    reference = ReferenceGenerator(plan)
+    dyn = plan.robot.dynamics()
+    for t in (0.1, 1.0, 2.5, 5.0, 25.0):
+        r = reference(t)
+        pose = np.array(dyn.fk(r.q))
+        J = np.array(dyn.jacobian(r.q))
+        np.testing.assert_allclose(r.pose.homogeneous, pose, atol=1e-12)
+        np.testing.assert_allclose(r.twist, J @ r.qd, atol=1e-12)
+        np.testing.assert_allclose(r.accel, J @ r.qdd + np.array(dyn.jacobian_dot_v(r.q, r.qd)).ravel(), atol=1e-10)
+        q, qd, qdd = (x[0] for x in plan.trajectory.sample(np.array([t])))
+        np.testing.assert_array_equal(r.q, q)
+        np.testing.assert_array_equal(r.qdd, qdd)
+    load = next(s for s in plan.segments if s.name == "load_force")
+    edge = next(s for s in plan.segments if s.name == "edge_front")
+    descend = next(s for s in plan.segments if s.name == "descend")
+    r = reference(load.t_start + 0.25)
+    assert r.segment == load.index and r.contact is not None
+    assert r.contact.force == pytest.approx(75.0) and r.contact.force_rate == pytest.approx(300.0)
+    np.testing.assert_array_equal(r.contact.normal, [0.0, 0.0, 1.0])
+    assert r.contact.stiffness == 1e5 and r.contact.point[2] == 0.6
+    assert reference(load.t_start + 0.55).contact.force_rate == 0.0
+    assert reference(edge.t_start + 1.0).contact.force == 150.0
+    assert reference(descend.t_start + 0.5).contact is None
+    assert reference(descend.t_start).segment == descend.index  # a boundary belongs to the later one
+    assert set(upcoming_contacts(plan)) == {descend.index}
+    assert force_sample(plan.scenario.segments[load.index].contact.force, 0.6).force == 150.0
+    # off the control grid the same values, sampled directly
+    off = ReferenceGenerator(plan, period=None)(1.0)
+    np.testing.assert_allclose(off.q, reference(1.0).q, atol=1e-12)
+
+
+def test_free_space_tracking_error_decays_as_eq_13_14(plan):
+    """From an offset of ~3 cm and ~2 deg at rest, holding the start pose: every component of
+    the position error and of the SO(3) log orientation error follows e0 (1 + w t) e^(-w t)."""
+    cell, robot = exact_model_cell(plan)
+    controller = HybridController(robot, HybridSettings())
+    start = ReferenceGenerator(plan)(0.0)
+    hold = lambda t: dataclasses.replace(start, t=t)  # noqa: E731
+    q0 = start.q + np.array([0.02, -0.015, 0.02, 0.03, -0.02, 0.03])
+    log = run(cell, controller, hold, 0.6, payload_schedule=spindle(plan), initial_q=q0)
+    t = log["t"]
+    position = log["tool_pos_ref"] - log["tool_pos"]
+    orientation = np.array([pin.log3(Rr @ R.T) for Rr, R in zip(log["tool_rot_ref"], log["tool_rot"])])
+    gains = controller.settings.gains
+    for error, w in ((position, gains.translation.natural_frequency), (orientation, gains.orientation.natural_frequency)):
+        predicted = error[0] * critically_damped(t, w)[:, None]
+        deviation = np.linalg.norm(error - predicted, axis=1).max() / np.linalg.norm(error[0])
+        print(f"eq. 13: |e0| = {np.linalg.norm(error[0]):.4f}, largest deviation from the model {100 * deviation:.2f} % of |e0|")
+        assert deviation < 0.03
+        assert np.linalg.norm(error[-1]) < 1e-3 * np.linalg.norm(error[0])  # eq. 14
+    assert not np.any(log.controller_info["fallback"])
+
+
+def test_force_settles_on_the_setpoint_as_eq_20_21(plan):
+    """In contact with the workpiece (k_e = 1e5 N/m), a setpoint step 100 -> 150 N: the force
+    error follows eq. 20, critically damped at the force gains' natural frequency."""
+    cell, robot = exact_model_cell(plan)
+    controller = HybridController(robot, HybridSettings(known_payload=True))
+    load = next(s for s in plan.segments if s.name == "load_force")
+    at_surface = ReferenceGenerator(plan)(load.t_start + 0.55)
+    t_step, f1, f2 = 0.6, 100.0, 150.0
+
+    def reference(t):
+        contact = dataclasses.replace(at_surface.contact, force=f1 if t < t_step else f2, force_rate=0.0)
+        return dataclasses.replace(at_surface, t=t, contact=contact)
+
+    log = run(cell, controller, reference, 1.0, payload_schedule=spindle(plan), initial_q=at_surface.q)
+    t, f = log["t"], log["force_n"]
+    k = int(round(t_step / log.control_dt))
+    assert abs(f[k] - f1) < 0.5, "settled on the first setpoint before the step"
+    w = controller.settings.gains.force.natural_frequency
+    predicted = f2 - (f2 - f[k]) * critically_damped(t[k:] - t_step, w)
+    deviation = np.abs(f[k:] - predicted).max() / (f2 - f1)
+    print(f"eq. 20: largest deviation from the model {100 * deviation:.2f} % of the step; final {f[-1]:.3f} N")
+    assert deviation < 0.05
+    assert abs(f[-1] - f2) < 0.1  # eq. 21
+    assert np.all(log.controller_info["phase"][k:] == 2)
+
+
+@pytest.mark.parametrize("offset", [-0.003, 0.002], ids=["surface_3mm_low", "surface_2mm_high"])
+def test_guarded_approach_and_early_contact_keep_the_impact_below_150_percent(plan, offset):
+    """The deburring plan from the start, with the casting 3 mm lower (contact found by the
+    guarded approach) or 2 mm higher (touched while still descending) than planned."""
+    surfaces = dict(plan.scenario.surfaces)
+    w = surfaces["workpiece"]
+    surfaces["workpiece"] = w.model_copy(update={"position": (w.position[0], w.position[1], w.position[2] + offset)})
+    cell = build_cell(plan.robot, surfaces)
+    controller = factory("hybrid")(plan, {})
+    load = next(s for s in plan.segments if s.name == "load_force")
+    log = run(cell, controller, ReferenceGenerator(plan), load.t_end + 0.5, payload_schedule=plan.trajectory.payload)
+    f = log["force_n"]
+    first = int(np.argmax(f > 0.0))
+    print(f"contact at {log['t'][first]:.3f} s in phase {int(log.controller_info['phase'][first])}, "
+          f"peak {f.max():.1f} N ({100 * f.max() / 150:.0f} % of 150 N), final {f[-1]:.1f} N")  # fmt: skip
+    assert f.max() <= 1.5 * 150.0
+    assert abs(f[-1] - 150.0) < 5.0
+    if offset > 0:  # touched during the descent: force-limited before the dwell began
+        assert log["t"][first] < load.t_start and f[: int(load.t_start / log.control_dt)].max() < 100.0
+    assert not np.any(log.controller_info["fallback"])
+
+
+def test_payload_estimate_from_the_wrist_wrench_converges_in_free_motion(plan):
+    true = plan.trajectory.payload(np.array([0.0]))[0]
+    controller = factory("hybrid")(plan, {})
+    run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 1.0,
+        payload_schedule=plan.trajectory.payload)  # fmt: skip
+    estimate = controller.estimator.estimate
+    print(f"payload estimate: mass {estimate[0]:.4f} kg (true {true[0]}), m c {np.round(estimate[1:4], 4)} (true {true[1:4]})")
+    assert estimate[0] == pytest.approx(true[0], rel=0.01)
+    np.testing.assert_allclose(estimate[1:4], true[1:4], atol=0.02 * true[0] * 0.13)
+
+
+def test_joint_pid_stops_integrating_while_saturated():
+    gains = PidGains(kp=(100.0,), ki=(50.0,), kd=(0.0,))
+    pid = JointPid(gains, torque_max=np.array([10.0]))
+    reference = dataclasses.replace(ReferenceGenerator(deburr_plan())(0.0), q=np.array([1.0]), qd=np.zeros(1))
+    for k in range(100):
+        tau = pid.compute(k * 0.01, Measurement(k * 0.01, np.zeros(1), np.zeros(1)), reference)
+    assert tau[0] == 10.0 and pid.integral[0] == 0.0  # saturated from the start: no windup
+    # out of saturation it integrates again
+    pid.compute(1.0, Measurement(1.0, np.array([0.95]), np.zeros(1)), reference)
+    pid.compute(1.01, Measurement(1.01, np.array([0.95]), np.zeros(1)), reference)
+    assert pid.integral[0] == pytest.approx(2 * 0.05 * 0.01)  # two unsaturated periods of 10 ms
+
+
+@pytest.mark.parametrize("name", ["pid", "ctc"])
+def test_baselines_track_the_first_move(plan, name):
+    controller = factory(name)(plan, {})
+    log = run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 0.6,
+              payload_schedule=plan.trajectory.payload)  # fmt: skip
+    error = np.linalg.norm(log["tool_pos"] - log["tool_pos_ref"], axis=1)
+    print(f"{name}: largest position error in the first move {1000 * error.max():.1f} mm, at the end {1000 * error[-1]:.2f} mm")
+    assert np.all(np.isfinite(log["tau_cmd"]))
+    assert error.max() < (0.1 if name == "pid" else 0.02)
+
+
+def test_computed_torque_with_the_exact_model_decays_like_a_second_order_joint_loop(plan):
+    cell, robot = exact_model_cell(plan)
+    from forgepath.control.ctc import ComputedTorque
+    from forgepath.control.gains import JointPdGains
+
+    controller = ComputedTorque(robot, JointPdGains.uniform(6, 20.0), known_payload=True)
+    start = ReferenceGenerator(plan)(0.0)
+    q0 = start.q + np.array([0.02, -0.015, 0.02, 0.03, -0.02, 0.03])
+    log = run(cell, controller, lambda t: dataclasses.replace(start, t=t), 0.5, payload_schedule=spindle(plan),
+              initial_q=q0)  # fmt: skip
+    error = start.q - log["q"]
+    predicted = (start.q - q0) * critically_damped(log["t"], 20.0)[:, None]
+    assert np.abs(error - predicted).max() < 0.02 * np.abs(start.q - q0).max()
+
+
+def test_registry_options_reach_the_controller(plan):
+    hybrid = factory("hybrid")(plan, {"model_mass_scale": 1.2, "stiffness_scale": 0.5, "known_payload": True,
+                                      "gains": {"force": {"natural_frequency": 30.0}, "translation": [15.0, 0.9]}})  # fmt: skip
+    nominal = plan.robot.model
+    assert hybrid.robot.model.inertias[2].mass == pytest.approx(1.2 * nominal.inertias[2].mass)
+    assert hybrid.robot.model.armature[1] == nominal.armature[1]
+    assert hybrid.switch.stiffness_scale == 0.5 and hybrid.settings.known_payload
+    assert hybrid.settings.gains.force.kp == pytest.approx(900.0)
+    assert hybrid.settings.gains.translation.natural_frequency == pytest.approx(15.0)
+    assert hybrid.settings.gains.translation.damping_ratio == pytest.approx(0.9)
+    with pytest.raises(ValueError, match="unknown option"):
+        factory("hybrid")(plan, {"gain": {}})
+    ctc = factory("ctc")(plan, {"model_mass_scale": 1.2, "gains": {"natural_frequency": 10.0}})
+    assert ctc.kp[0] == pytest.approx(100.0)
+    pid = factory("pid")(plan, {"gains": {"kp": [1.0] * 6}})
+    assert pid.kp.tolist() == [1.0] * 6 and pid.ki[0] > 0
+
+
+def test_step_time_of_the_hybrid_controller_is_reported(plan):
+    """Not a timed test: prints the step and QP times of 3 s of the deburring plan (free motion
+    and contact), so that test logs show them; they depend on the machine's load."""
+    controller = factory("hybrid")(plan, {})
+    log = run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 3.0,
+              payload_schedule=plan.trajectory.payload)  # fmt: skip
+    step, qp = log["step_us"][1:], log.controller_info["qp_solve_us"][1:]
+    print(f"hybrid step p50 {np.percentile(step, 50):.0f} us, p99 {np.percentile(step, 99):.0f} us; "
+          f"OSQP solve p50 {np.percentile(qp, 50):.0f} us, p99 {np.percentile(qp, 99):.0f} us")  # fmt: skip
+    assert np.all(np.isfinite(step))

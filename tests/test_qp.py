@@ -1,0 +1,248 @@
+"""The hybrid controller's QP: dynamics equality and torque bounds met, feedback linearization
+(eq. 8) recovered when no limit is active, a failed QP falling back to finite torques, the
+compiled CasADi pieces against Pinocchio, and determinism.
+
+Every check computes what it compares against independently of the controller's compiled
+path: the dynamics with the generated casadi.Functions called on numpy values, the Jacobian
+and the SO(3) log with numeric Pinocchio, the wrench transform with pinocchio.SE3.
+"""
+
+from __future__ import annotations
+
+import casadi
+import numpy as np
+import pinocchio as pin
+import pytest
+from sim_helpers import deburr_plan
+
+from forgepath.control.cell import build_cell
+from forgepath.control.contact_switch import ContactPhase
+from forgepath.control.hybrid import HybridController, HybridSettings, default_limits
+from forgepath.control.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
+from forgepath.control.payload_estimation import body_wrench_regressor
+from forgepath.control.qp import QpSettings
+from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
+from forgepath.control.signals import Measurement
+from forgepath.control.so3 import log3
+from forgepath.control.wrist_sensor import sensor_in_tool
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return deburr_plan()
+
+
+class Recorder:
+    """Wraps a controller; keeps each step's inputs and the QP solution it produced."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.steps = []
+
+    def reset(self):
+        self.controller.reset()
+
+    @property
+    def last_info(self):
+        return self.controller.last_info
+
+    def compute(self, t, measurement, reference):
+        tau = self.controller.compute(t, measurement, reference)
+        self.steps.append((measurement, reference, tau, self.controller.last_solution, dict(self.controller.last_info)))
+        return tau
+
+
+def closed_loop(plan, controller, t0: float, duration: float):
+    """Run `controller` in the cell on the plan from t0 (s) for `duration` (s)."""
+    from forgepath.control.simulation import run
+
+    reference = ReferenceGenerator(plan)
+    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    shifted = lambda t: reference(t0 + t)  # noqa: E731
+    return run(cell, controller, shifted, duration, payload_schedule=lambda t: plan.trajectory.payload(t + t0),
+               initial_q=reference(t0).q, initial_qd=reference(t0).qd)  # fmt: skip
+
+
+def wrench_at_tcp_world(robot, q, wrench_sensor):
+    """The wrist reading as the wrench on the arm at the TCP in world axes (numeric Pinocchio)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    tool = data.oMf[robot.tool_frame_id]
+    in_tool = sensor_in_tool(robot).act(pin.Force(wrench_sensor))
+    R = tool.rotation
+    return np.concatenate([R @ in_tool.linear, R @ in_tool.angular])
+
+
+def check_dynamics(robot, measurement, solution, settings=QpSettings()):
+    """Residual of M qdd + h - J^T w - tau (dynamics from the generated functions on numpy
+    values) over OSQP's own termination bound eps_abs + eps_rel max(|A x|, |z|)."""
+    dyn = robot.dynamics()
+    q, qd = measurement.q, measurement.qd
+    zero = np.zeros(10)
+    M = np.array(dyn.mass_matrix(q, zero))
+    h = np.array(dyn.nonlinear_effects(q, qd, zero)).ravel() + np.array(dyn.friction(qd)).ravel()
+    J = np.array(dyn.jacobian(q))
+    rhs = J.T @ wrench_at_tcp_world(robot, q, measurement.wrench) - h
+    Ax = M @ solution.qdd - solution.tau
+    # The other rows of A x are tau and qdd themselves (the limits' rows).
+    size = max(np.abs(Ax).max(), np.abs(rhs).max(), np.abs(solution.tau).max(), np.abs(solution.qdd).max())
+    return float(np.abs(Ax - rhs).max() / (settings.eps_abs + settings.eps_rel * size))
+
+
+def test_qp_solutions_satisfy_the_dynamics_equality_and_torque_bounds_in_free_motion_and_contact(plan):
+    load = next(s for s in plan.segments if s.name == "load_force")
+    controller = Recorder(HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get))
+    closed_loop(plan, controller, 0.0, load.t_end + 0.3)
+    phases = {info["phase"] for *_, info in controller.steps}
+    assert {ContactPhase.FREE, ContactPhase.CONTACT} <= phases
+    tau_max = plan.robot.limits.torque_max
+    worst = 0.0
+    for measurement, _, tau, solution, info in controller.steps[::7]:
+        assert info["fallback"] == 0 and solution.solved
+        worst = max(worst, check_dynamics(plan.robot, measurement, solution))
+        assert np.all(np.abs(solution.tau) <= tau_max * (1 + 1e-6))
+        np.testing.assert_allclose(tau, solution.tau, atol=1e-9 * tau_max.max())
+    assert worst <= 1.0, f"dynamics residual {worst:.2g} x tolerance"
+
+
+def test_active_torque_bounds_hold_and_keep_the_dynamics(plan):
+    # A third of Table 1's torque: the fast first move needs more, so the bounds bind.
+    settings = HybridSettings()
+    limits = default_limits(plan.robot, settings)
+    limits[0] = TorqueLimit(plan.robot.limits.torque_max / 3.0)
+    controller = Recorder(HybridController(plan.robot, settings, limits=limits))
+    closed_loop(plan, controller, 0.0, 0.25)
+    bound = plan.robot.limits.torque_max / 3.0
+    active = 0
+    for measurement, _, tau, solution, info in controller.steps:
+        if info["fallback"]:
+            continue
+        assert np.all(np.abs(solution.tau) <= bound * (1 + 1e-4) + 1e-6)
+        assert check_dynamics(plan.robot, measurement, solution) <= 1.0
+        active += int(np.any(np.abs(solution.tau) >= bound * (1 - 1e-3)))
+    assert active >= 10, "the reduced torque bound should be active in some steps"
+
+
+def test_without_active_limits_the_qp_gives_the_feedback_linearizing_torque_of_eq_8(plan):
+    """tau = M J^-1 (y - Jdot qd) + h - J^T w with y the outer loops' task accelerations
+    (eq. 12 for position, the SO(3) log loop for orientation), computed here with numeric
+    Pinocchio; the posture task's small weight moves it only slightly."""
+    controller = HybridController(plan.robot)
+    reference = ReferenceGenerator(plan)(0.1)  # mid-move: velocities and accelerations non-zero
+    rng = np.random.default_rng(3)
+    q = reference.q + rng.normal(scale=0.01, size=6)
+    qd = reference.qd + rng.normal(scale=0.05, size=6)
+    wrench = np.array([1.0, -2.0, -60.0, 0.5, -0.3, 0.1])
+    controller.compute(0.1, Measurement(0.1, q, qd, wrench), reference)
+    solution = controller.last_solution
+    assert solution.solved
+
+    model, data = plan.robot.model, plan.robot.model.createData()
+    frame = plan.robot.tool_frame_id
+    pin.forwardKinematics(model, data, q, qd, np.zeros(6))
+    pose = pin.updateFramePlacement(model, data, frame)
+    twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+    drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+    J = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+    g = controller.settings.gains
+    y = np.concatenate([
+        reference.accel[:3] + g.translation.kv * (reference.twist[:3] - twist[:3])
+        + g.translation.kp * (reference.pose.translation - pose.translation),
+        reference.accel[3:] + g.orientation.kv * (reference.twist[3:] - twist[3:])
+        + g.orientation.kp * pin.log3(reference.pose.rotation @ pose.rotation.T),
+    ])  # fmt: skip
+    qdd = np.linalg.solve(J, y - drift)
+    np.testing.assert_allclose(solution.qdd, qdd, rtol=2e-3, atol=2e-3 * np.abs(qdd).max())
+    dyn = plan.robot.dynamics()
+    tau = (np.array(dyn.rnea(q, qd, qdd, np.zeros(10))).ravel() + np.array(dyn.friction(qd)).ravel()
+           - J.T @ wrench_at_tcp_world(plan.robot, q, wrench))  # fmt: skip
+    np.testing.assert_allclose(solution.tau, tau, rtol=2e-3, atol=2e-3 * np.abs(tau).max())
+
+
+class ContradictoryTorqueLimit(Limit):
+    """tau >= 2 tau_max: together with the torque limit, a primal infeasible QP."""
+
+    def __init__(self, torque_max):
+        n = len(torque_max)
+        G = np.hstack([np.zeros((n, n)), np.eye(n)])
+        self.constraint = Constraint(G, casadi.DM(2.0 * np.asarray(torque_max)), casadi.DM(np.full(n, 1e9)))
+
+    def compute_qp_inequalities(self, terms):
+        return self.constraint
+
+
+class CrossedBounds(Limit):
+    """Lower bound above the upper bound (OSQP refuses the data)."""
+
+    def __init__(self, n):
+        self.constraint = Constraint(np.hstack([np.eye(n), np.zeros((n, n))]), casadi.DM(np.ones(n)), casadi.DM(-np.ones(n)))
+
+    def compute_qp_inequalities(self, terms):
+        return self.constraint
+
+
+@pytest.mark.parametrize("bad_limit", ["infeasible", "crossed"])
+def test_a_failed_qp_falls_back_to_a_damped_hold_then_a_stop_with_finite_torques(plan, bad_limit):
+    settings = HybridSettings()
+    limits = default_limits(plan.robot, settings)
+    n, tau_max = plan.robot.nq, plan.robot.limits.torque_max
+    limits.append(ContradictoryTorqueLimit(tau_max) if bad_limit == "infeasible" else CrossedBounds(n))
+    controller = Recorder(HybridController(plan.robot, settings, limits=limits))
+    log = closed_loop(plan, controller, 0.1, 0.3)  # starts mid-move, at speed
+    infos = [info for *_, info in controller.steps]
+    assert all(info["fallback"] == 1 for info in infos)
+    first = controller.steps[0][3]
+    assert not first.solved and ("infeasible" in first.status or "refused" in first.status)
+    taus = np.array([tau for _, _, tau, _, _ in controller.steps])
+    assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= tau_max * (1 + 1e-12))
+    # Damped hold for the first failures, then the stop (latched).
+    k = settings.fallback.failures_before_stop
+    assert [info["stopping"] for info in infos[: k - 1]] == [0] * (k - 1)
+    assert all(info["stopping"] == 1 for info in infos[k:])
+    piece = controller.controller.fallback.stop_piece
+    assert piece is not None and piece.duration < 0.3
+    assert np.linalg.norm(log["qd"][-1]) < 0.05, "the arm should stand still at the end of the stop"
+    assert not np.any(log["nan_hold"])
+
+
+def test_same_inputs_give_identical_outputs(plan):
+    contacts = upcoming_contacts(plan).get
+    logs = [closed_loop(plan, HybridController(plan.robot, upcoming_contact=contacts), 2.0, 0.6) for _ in range(2)]
+    for key in ("tau_cmd", "q", "force_n"):
+        assert np.array_equal(logs[0][key], logs[1][key]), key
+    # and a reset controller replays the same sequence
+    controller = HybridController(plan.robot, upcoming_contact=contacts)
+    measurement = Measurement(0.0, logs[0]["q"][0], logs[0]["qd"][0], logs[0]["wrench"][0])
+    reference = ReferenceGenerator(plan)(2.0)
+    first = controller.compute(0.0, measurement, reference)
+    controller.compute(0.001, measurement, reference)
+    controller.reset()
+    assert np.array_equal(controller.compute(0.0, measurement, reference), first)
+
+
+def test_compiled_model_pieces_match_pinocchio():
+    R = casadi.SX.sym("R", 3, 3)
+    log = casadi.Function("log3", [R], [log3(R)])
+    v, a = casadi.SX.sym("v", 6), casadi.SX.sym("a", 6)
+    regressor = casadi.Function("Y", [v, a], [body_wrench_regressor(v, a)])
+    rng = np.random.default_rng(0)
+    for angle in (0.0, 1e-9, 1e-5, 0.3, 2.0, np.pi - 1e-3):
+        axis = rng.normal(size=3)
+        rotation = pin.exp3(axis / np.linalg.norm(axis) * angle)
+        np.testing.assert_allclose(np.array(log(rotation)).ravel(), pin.log3(rotation), atol=1e-9)
+    for _ in range(5):
+        vv, aa = rng.normal(size=6), rng.normal(size=6)
+        np.testing.assert_allclose(np.array(regressor(vv, aa)), pin.bodyRegressor(pin.Motion(vv), pin.Motion(aa)), atol=1e-12)
+
+
+def test_joint_limits_become_qdd_bounds_that_a_planned_stop_satisfies():
+    limit = JointPositionLimit(np.array([-1.0]), np.array([1.0]), horizon=0.1)
+    velocity = JointVelocityLimit(np.array([2.0]), horizon=0.02)
+    for distance, speed in [(0.5, 1.0), (0.05, 1.0), (0.01, 0.3)]:
+        q = casadi.DM([1.0 - distance])
+        terms = type("T", (), {"q": q, "qd": casadi.DM([speed])})()
+        upper = float(limit.compute_qp_inequalities(terms).upper)
+        stop = -(speed**2) / (2 * distance)  # braking to rest exactly at the limit
+        assert stop <= upper + 1e-9
+        c = velocity.compute_qp_inequalities(terms)
+        assert float(c.lower) < 0.0 < float(c.upper)
