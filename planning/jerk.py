@@ -1,26 +1,16 @@
-"""Jerk-limited re-timing of a joint path: a CasADi NLP (Ipopt) over the path parametrization.
+"""Jerk-limited re-timing of a joint path: an Ipopt NLP over the path-speed profile.
 
 toppra has no jerk limits (its issue #133): its path acceleration jumps at every grid point.
-This module finds a time scaling of the same path with bounded joint jerk, warm-started from
-TOPP-RA's, and reports how much longer it takes.
+This module finds a rest-to-rest time scaling of the same path with bounded joint jerk,
+warm-started from TOPP-RA's, and reports how much longer it takes.
 
-Unknowns, on an even grid s_0 < ... < s_N of the path: b_k = sdot^2 and a_k = sddot at the
-grid points (a = db/ds / 2). Between grid points a is linear in s, so b is quadratic and
-C^1, the path jerk d(sddot)/dt = a'(s) sdot is bounded, and consistency reads
-b_k+1 - b_k = h (a_k + a_k+1). A rest-to-rest motion cannot leave rest that way (with a = 0
-at rest, sdot ~ s and the time to leave s_0 diverges), so the first and last intervals use
-the exact profile of constant path jerk from (to) rest: s = j t^3 / 6, which gives
-b_1 = 1.5 h a_1 and a duration sqrt(6 h / a_1) for the interval.
-
-Constraints, at both ends and the middle of every interval, as fractions of the limits:
-joint velocity q' sdot, acceleration q' a + q'' b, jerk sdot (q''' b + 3 q'' a) + q' sdddot,
-torque (RNEA terms A a + B b + C from numeric Pinocchio, plus friction, for each payload at
-the ends of the piece), and the tool speed caps. Objective: the duration (Simpson's rule on
-1 / sdot inside, exact on the end intervals).
-
-The result is played as a C^2 piecewise quintic s(t) through the grid points' (s, sdot,
-sddot) at their times (scipy BPoly), then checked densely like TOPP-RA's result; where a limit
-is exceeded, that interval's limit is lowered and the NLP solved again, warm-started.
+The profile (``jerk_profile.RestToRestProfile``) and the problem (``jerk_nlp.JerkNLP``): b =
+sdot^2 and a = sddot on an even grid, joint velocity, acceleration, torque (with payload and
+friction), jerk and the tool speed caps imposed at the grid points, the jerk rows with the
+whole range of the path's q''' on their interval. The solution is played as a C^2 piecewise
+quintic s(t) and checked densely like TOPP-RA's result (``topp.dense_check``, with jerk);
+where a limit is exceeded between grid points, that interval's limit is lowered by the
+overshoot and the NLP solved again, warm-started.
 """
 
 from __future__ import annotations
@@ -29,9 +19,7 @@ import logging
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
-from scipy.interpolate import BPoly
 
 import forgepath.robots as fr
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
@@ -39,16 +27,16 @@ from forgepath.robots.dynamics import FRICTION_SMOOTHING
 from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
 from .constraints import ToolSpeedCap, ToolTangent
 from .inverse_dynamics import InverseDynamics, payload_parameters
+from .jerk_nlp import FAMILIES, SCREEN_BELOW, SPEED_FRACTIONS, JerkNLP, JerkPathData, JointLimitsForNLP, row_table
+from .jerk_profile import RestToRestProfile
 from .motion_limits import default_motion_limits, with_acceleration_max
 from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
 from .topp import dense_check
-from .trajectory import PathPiece, path_derivative
+from .trajectory import PathPiece, path_breakpoints, path_derivative
 
 logger = logging.getLogger(__name__)
 
-FAMILIES = (VELOCITY, ACCELERATION, TORQUE, JERK, TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED)
-_B_MIN = 1e-10  # (path units / s)^2: keeps sdot away from 0 inside the path
-_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
+_ENVELOPE_SAMPLES = 5  # evenly spaced samples of q''' inside each interval (besides the knots)
 
 
 class JerkRetimingError(RuntimeError):
@@ -62,119 +50,73 @@ class JerkSettings:
     Attributes:
         intervals: grid intervals of the NLP (evenly spaced in s).
         margin: fraction by which every limit is lowered for the NLP (its constraints sit at
-            three points per interval, and the quintic played back differs slightly).
+            the grid points, and the quintic played back differs slightly).
         sampling_slack: the dense check passes when every usage is below 1 - sampling_slack
             (room for peaks between its samples); else the overshooting intervals are
-            tightened to 1 - margin and the NLP solved again.
+            tightened by the overshoot and the NLP solved again.
         samples, samples_per_interval: dense check (as in ToppSettings).
         max_iterations: NLP solves at most.
         ipopt_max_iter: Ipopt iterations per solve.
+        ipopt_print_level: 0 (quiet) .. 12; anything above 0 also prints CasADi's timings.
     """
 
-    intervals: int = 100
+    intervals: int = 200
     margin: float = 1e-3
     sampling_slack: float = 5e-5
     samples: int = 20_000
     samples_per_interval: int = 8
     max_iterations: int = 8
     ipopt_max_iter: int = 3000
+    ipopt_print_level: int = 0
 
 
-@dataclass(frozen=True)
-class _Points:
-    """Path data at the three points (left, middle, right) of each interval: arrays (N, ...)."""
+def third_derivative_range(path, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest q''' (N, n) inside each interval of `grid`.
 
-    s: np.ndarray  # (3, N)
-    dq: np.ndarray  # (3, N, n)
-    ddq: np.ndarray
-    dddq: np.ndarray
-    torque_a: list[np.ndarray]  # per payload: (3, N, n) coefficients of sddot
-    torque_b: list[np.ndarray]  # of sdot^2
-    torque_c: list[np.ndarray]  # constant (gravity)
-    tool_rate: np.ndarray  # (3, N, 2): |dp/ds|, |omega_s|
+    Exact for splines (q''' is constant between the path's breakpoints: one sample in each
+    stretch between breakpoints and grid points covers every value), sampled for other paths.
+    """
+    n = len(grid) - 1
+    events = np.union1d(grid, path_breakpoints(path))
+    stretch_mids = 0.5 * (events[:-1] + events[1:])
+    even = (grid[:-1, None] + np.diff(grid)[:, None] * np.linspace(0.0, 1.0, _ENVELOPE_SAMPLES)[None, :]).ravel()
+    s = np.concatenate([stretch_mids, even])
+    index = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, n - 1)
+    d3 = path_derivative(path, np.clip(s, grid[0], grid[-1]), 3)
+    low = np.full((n, d3.shape[1]), np.inf)
+    high = np.full((n, d3.shape[1]), -np.inf)
+    np.minimum.at(low, index, d3)
+    np.maximum.at(high, index, d3)
+    return low, high
 
 
-def _path_points(path, grid, robot, payloads, tool_tangent, dynamics) -> _Points:
-    s = np.stack([grid[:-1], 0.5 * (grid[:-1] + grid[1:]), grid[1:]])
-    flat = s.ravel()
-    q, dq, ddq = path(flat), path(flat, 1), path(flat, 2)
-    dddq = path_derivative(path, flat, 3)
-    shape = (3, len(grid) - 1, robot.nq)
+def jerk_path_data(path, grid, robot: fr.Robot, payloads, tool_speed_cap, tool_tangent, dynamics) -> JerkPathData:
+    """Path derivatives, torque coefficients and speed caps on the NLP grid."""
+    q, dq, ddq = path(grid), path(grid, 1), path(grid, 2)
     zero = np.zeros(robot.nq)
-    ta, tb, tc = [], [], []
+    torque = []
     for payload in payloads:
         rnea = dynamics.rnea_function(payload)
         c = np.array([rnea(x, zero, zero) for x in q])
         a = np.array([rnea(x, zero, v) for x, v in zip(q, dq)]) - c
         b = np.array([rnea(x, v, w) for x, v, w in zip(q, dq, ddq)]) - c
-        ta.append(a.reshape(shape))
-        tb.append(b.reshape(shape))
-        tc.append(c.reshape(shape))
-    if tool_tangent is None:
-        rate = np.zeros((len(flat), 2))
-    else:
-        rate = np.column_stack([tool_tangent.linear(flat), tool_tangent.angular(flat)])
-    return _Points(s, dq.reshape(shape), ddq.reshape(shape), dddq.reshape(shape), ta, tb, tc, rate.reshape(3, -1, 2))
+        torque.append((a, b, c))
+    low, high = third_derivative_range(path, grid)
+    inside = grid[:-1, None] + np.diff(grid)[:, None] * np.array(SPEED_FRACTIONS)[None, :]
+    caps = _speed_caps(path, grid, robot, tool_speed_cap, tool_tangent)
+    caps_inside = {f: c.reshape(inside.shape) for f, c in _speed_caps(path, inside.ravel(), robot, tool_speed_cap,
+                                                                       tool_tangent).items()}  # fmt: skip
+    return JerkPathData(grid, dq, ddq, low, high, tuple(torque), caps, caps_inside)
 
 
-def _profile(b_inner: ca.SX, a_inner: ca.SX, h: float):
-    """sdot^2, sddot, sdddot / sdot... at the (left, middle, right) points of every interval.
-
-    Returns lists over the three point kinds of (b, a, sddd) column vectors (N x 1), with
-    sddd the path jerk d(sddot)/dt there, and the duration expression."""
-    b = ca.vertcat(0, b_inner, 0)
-    a = ca.vertcat(0, a_inner, 0)
-    n = b.shape[0] - 1
-    cube_root_half = 0.5 ** (1.0 / 3.0)
-    # End intervals: constant path jerk from / to rest.
-    j_first = a[1] ** 1.5 / np.sqrt(6 * h)
-    j_last = (-a[n - 1]) ** 1.5 / np.sqrt(6 * h)
-    first = (
-        (ca.SX(0), ca.SX(0), j_first),
-        (0.75 * h * a[1] * cube_root_half, a[1] * cube_root_half, j_first),
-        (b[1], a[1], j_first),
-    )
-    last = (
-        (b[n - 1], a[n - 1], j_last),
-        (-0.75 * h * a[n - 1] * cube_root_half, a[n - 1] * cube_root_half, j_last),
-        (ca.SX(0), ca.SX(0), j_last),
-    )
-    k = list(range(1, n - 1))
-    k1 = list(range(2, n))
-    bl, br, al, ar = b[k], b[k1], a[k], a[k1]
-    bm = 0.5 * (bl + br) + h * (al - ar) / 4
-    am = 0.5 * (al + ar)
-    slope = (ar - al) / h
-    inner = ((bl, al, slope * ca.sqrt(bl)), (bm, am, slope * ca.sqrt(bm)), (br, ar, slope * ca.sqrt(br)))
-    points = [
-        tuple(ca.vertcat(first[p][q], inner[p][q], last[p][q]) for q in range(3)) for p in range(3)
-    ]  # fmt: skip
-    duration = ca.sqrt(6 * h / a[1]) + ca.sqrt(6 * h / (-a[n - 1]))
-    duration += ca.sum1(h / 6 * (1 / ca.sqrt(bl) + 4 / ca.sqrt(bm) + 1 / ca.sqrt(br)))
-    consistency = ca.vertcat(b[1] - 1.5 * h * a[1], b[n - 1] + 1.5 * h * a[n - 1], br - bl - h * (al + ar))
-    return points, duration, consistency, bm
-
-
-def _knot_times(b: np.ndarray, a: np.ndarray, h: float) -> np.ndarray:
-    """Times at the grid points of the b-a profile: exact on the end intervals, 8-point
-    Gauss-Legendre quadrature of the integral of ds / sdot inside."""
-    n = len(b) - 1
-    dt = np.zeros(n)
-    dt[0] = np.sqrt(6 * h / a[1])
-    dt[-1] = np.sqrt(6 * h / -a[n - 1])
-    sigma = 0.5 * h * (_GAUSS_NODES + 1)
-    for k in range(1, n - 1):
-        bs = b[k] + 2 * a[k] * sigma + (a[k + 1] - a[k]) / h * sigma**2
-        dt[k] = 0.5 * h * np.sum(_GAUSS_WEIGHTS / np.sqrt(np.maximum(bs, _B_MIN)))
-    return np.concatenate([[0.0], np.cumsum(dt)])
-
-
-def _time_scaling(grid: np.ndarray, b: np.ndarray, a: np.ndarray) -> BPoly:
-    """s(t): C^2 piecewise quintic through (s_k, sdot_k, sddot_k) at the grid points' times."""
-    h = grid[1] - grid[0]
-    t = _knot_times(b, a, h)
-    values = np.column_stack([grid, np.sqrt(np.maximum(b, 0.0)), a])
-    return BPoly.from_derivatives(t, values)
+def _speed_caps(path, s, robot, tool_speed_cap, tool_tangent) -> dict[str, np.ndarray]:
+    """Largest b = sdot^2 that each speed-type limit allows at path positions s."""
+    with np.errstate(divide="ignore"):
+        caps = {VELOCITY: np.min((robot.limits.velocity_max / np.abs(path(s, 1))) ** 2, axis=1)}
+        if tool_speed_cap is not None and tool_speed_cap.is_capped:
+            caps[TOOL_LINEAR_SPEED] = (tool_speed_cap.linear / tool_tangent.linear(s)) ** 2
+            caps[TOOL_ANGULAR_SPEED] = (tool_speed_cap.angular / tool_tangent.angular(s)) ** 2
+    return caps
 
 
 def jerk_limited_piece(
@@ -198,6 +140,10 @@ def jerk_limited_piece(
             reference reported in ``report.stats.reference_duration``).
         acceleration_max: rad/s^2 instead of the robot's (inf: unconstrained).
     Other arguments as for ``forgepath.planning.topp.parametrize_path``.
+
+    Raises:
+        JerkRetimingError: Ipopt fails, or the dense check still fails after
+            settings.max_iterations solves.
     """
     t_start = time.perf_counter()
     seconds = {"setup": 0.0, "solve": 0.0, "verify": 0.0}
@@ -209,92 +155,44 @@ def jerk_limited_piece(
     jerk_max = np.asarray(jerk_max, dtype=float)
     if acceleration_max is not None:
         robot = with_acceleration_max(robot, acceleration_max)
-    if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
-        tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
     capped = tool_speed_cap is not None and tool_speed_cap.is_capped
+    if capped and tool_tangent is None:
+        tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
     dynamics = InverseDynamics(robot)
-    limits = robot.limits
-    n_int = settings.intervals
     lo, hi = path.path_interval
-    grid = np.linspace(lo, hi, n_int + 1)
-    h = float(grid[1] - grid[0])
+    grid = np.linspace(lo, hi, settings.intervals + 1)
 
     tic = time.perf_counter()
-    pts = _path_points(path, grid, robot, payloads, tool_tangent if capped else None, dynamics)
-    b_var = ca.SX.sym("b", n_int - 1)
-    a_var = ca.SX.sym("a", n_int - 1)
-    points, duration, consistency, b_mid = _profile(b_var, a_var, h)
-    n = robot.nq
-    # Rows, each block one entry per interval point, with the two intervals a row belongs to
-    # (a grid point is the right end of one interval and the left end of the next): its bound
-    # is the smaller of their tightened limits. Jerk jumps at grid points, so its rows are per
-    # interval at both ends; the other quantities are continuous and need each point once.
-    rows: dict[str, list[tuple[ca.SX, np.ndarray, np.ndarray]]] = {f: [] for f in FAMILIES}
-    k = np.arange(n_int)
-    owners = (
-        (np.maximum(k - 1, 0), k),  # left ends = grid points 0 .. N-1
-        (k, k),  # middles
-        (k, k),  # right ends (only the last one for continuous quantities)
+    data = jerk_path_data(path, grid, robot, payloads, tool_speed_cap if capped else None, tool_tangent, dynamics)
+    friction = dynamics.friction
+    limits = JointLimitsForNLP(
+        acceleration_max=np.asarray(robot.limits.acceleration_max, dtype=float),
+        torque_max=np.asarray(robot.limits.torque_max, dtype=float),
+        jerk_max=jerk_max,
+        friction_viscous=np.asarray(robot.friction_viscous if friction else np.zeros(robot.nq), dtype=float),
+        friction_coulomb=np.asarray(robot.friction_coulomb if friction else np.zeros(robot.nq), dtype=float),
+        friction_smoothing=FRICTION_SMOOTHING,
     )
-    for p, (b, a, sddd) in enumerate(points):
-        root = ca.sqrt(b)
-        first = 0 if p < 2 else n_int - 1  # continuous quantities: each grid point once
-
-        def add(family, expression, first=first, p=p):
-            rows[family].append((expression[first:n_int], owners[p][0][first:], owners[p][1][first:]))
-
-        for j in range(n):
-            dq, ddq, dddq = (ca.DM(x[p][:, j]) for x in (pts.dq, pts.ddq, pts.dddq))
-            qd = dq * root
-            add(VELOCITY, qd / limits.velocity_max[j])
-            if np.isfinite(limits.acceleration_max[j]):
-                add(ACCELERATION, (dq * a + ddq * b) / limits.acceleration_max[j])
-            jerk = (root * (dddq * b + 3 * ddq * a) + dq * sddd) / jerk_max[j]
-            rows[JERK].append((jerk, owners[p][0] if p != 0 else k, k))
-            friction = limits_friction(robot, dynamics, qd, j)
-            for ta, tb, tc in zip(pts.torque_a, pts.torque_b, pts.torque_c):
-                tau = ca.DM(ta[p][:, j]) * a + ca.DM(tb[p][:, j]) * b + ca.DM(tc[p][:, j]) + friction
-                add(TORQUE, tau / limits.torque_max[j])
-        if capped:
-            add(TOOL_LINEAR_SPEED, ca.DM(pts.tool_rate[p][:, 0]) * root / tool_speed_cap.linear)
-            add(TOOL_ANGULAR_SPEED, ca.DM(pts.tool_rate[p][:, 1]) * root / tool_speed_cap.angular)
-    families = [f for f in FAMILIES if rows[f]]
-    g_limits = ca.vertcat(*[block[0] for f in families for block in rows[f]])
-    row_first = np.concatenate([block[1] for f in families for block in rows[f]])
-    row_second = np.concatenate([block[2] for f in families for block in rows[f]])
-    row_family = np.concatenate([np.full(len(block[1]), families.index(f)) for f in families for block in rows[f]])
-    g = ca.vertcat(consistency, b_mid, g_limits)
-    x = ca.vertcat(b_var, a_var)
-    solver = ca.nlpsol(
-        "jerk_retiming",
-        "ipopt",
-        {"x": x, "f": duration, "g": g},
-        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": settings.ipopt_max_iter},
-    )
-    n_eq, n_mid = consistency.shape[0], b_mid.shape[0]
-    lbx = np.concatenate([np.full(n_int - 1, _B_MIN), np.full(n_int - 1, -np.inf)])
-    ubx = np.full(2 * (n_int - 1), np.inf)
-    lbx[n_int - 1] = 1e-9  # a_1 > 0: the motion starts
-    ubx[-1] = -1e-9  # a_N-1 < 0: and stops
-    x0 = _warm_start(path, grid, warm_start, robot, start)
+    table = row_table(data, limits)
+    include = table.a_priori_usage >= SCREEN_BELOW
+    x0 = _warm_start(path, grid, warm_start, robot)
     seconds["setup"] = time.perf_counter() - tic
 
-    scale = np.full((n_int, len(families)), 1.0 - settings.margin)
+    scale = np.full((settings.intervals, len(FAMILIES)), 1.0 - settings.margin)
     reference_duration = warm_start.duration if warm_start is not None else float("nan")
+    nlp = None
     for iteration in range(1, settings.max_iterations + 1):
-        bound = np.minimum(scale[row_first, row_family], scale[row_second, row_family])
-        lbg = np.concatenate([np.zeros(n_eq), np.full(n_mid, _B_MIN), -bound])
-        ubg = np.concatenate([np.zeros(n_eq), np.full(n_mid, np.inf), bound])
         tic = time.perf_counter()
-        solution = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        status = solver.stats()["return_status"]
+        if nlp is None:
+            nlp = JerkNLP(data, limits, table, include, settings.ipopt_max_iter, settings.ipopt_print_level)
+            seconds["setup"] += time.perf_counter() - tic
+        x, success, status = nlp.solve(x0, scale)
         seconds["solve"] += time.perf_counter() - tic
-        if not solver.stats()["success"]:
+        if not success:
             raise JerkRetimingError(f"Ipopt: {status}")
-        x0 = np.asarray(solution["x"]).ravel()
-        b_sol = np.concatenate([[0.0], x0[: n_int - 1], [0.0]])
-        a_sol = np.concatenate([[0.0], x0[n_int - 1 :], [0.0]])
-        scaling = _time_scaling(grid, b_sol, a_sol)
+        x0 = x
+        profile = RestToRestProfile(grid, *nlp.profile_arrays(x))
+        scaling = profile.time_scaling()
         piece = PathPiece(path, scaling, grid, start, end, tool_speed_cap, jerk_limited=True, kind="jerk-limited")
         tic = time.perf_counter()
         check = dense_check(robot, piece, settings.samples, settings.samples_per_interval, dynamics, jerk_max)
@@ -302,18 +200,34 @@ def jerk_limited_piece(
         _, sd, _ = piece.path_state(check.usage.time)
         if np.min(sd) < -1e-9:
             raise JerkRetimingError("the quintic time scaling runs backwards along the path")
-        peak = np.column_stack([np.max(check.peak[f], axis=1) for f in families])
-        logger.debug("NLP %d: T = %.4f s, worst usage %.6f", iteration, piece.duration, peak.max())
+        families = nlp.families
+        peak = np.column_stack([np.max(check.peak[f], axis=1) for f in FAMILIES])
+        logger.debug(
+            "NLP %d (%d rows): T = %.4f s, worst usage %.6f (%s), %d Ipopt iterations",
+            iteration, nlp.rows, piece.duration, peak.max(), FAMILIES[int(np.argmax(peak.max(axis=0)))],
+            nlp.stats.get("iter_count", -1),
+        )  # fmt: skip
         if peak.max() <= 1.0 - settings.sampling_slack:
             break
         over = peak > 1.0 - settings.sampling_slack
-        scale = np.where(over, np.minimum(scale, scale * (1.0 - settings.margin) / np.maximum(peak, 1e-12)), scale)
+        # Rows left out where their quantity turned out to exceed the limit: put them back
+        # (and do not tighten those intervals before they have been solved with them).
+        missing = np.zeros(len(table), dtype=bool)
+        for f, family in enumerate(FAMILIES):
+            violated = np.argwhere(check.peak[family] > 1.0 - settings.sampling_slack)
+            if len(violated) and family in (ACCELERATION, TORQUE, JERK):
+                rows = table.touching(violated[:, 0], f, violated[:, 1]) & ~include
+                missing |= rows
+                over[np.unique(table.first[rows]), f] = False
+        if missing.any():
+            include = include | missing
+            nlp = None
+        scale = np.where(over, scale * (1.0 - settings.margin) / np.maximum(peak, 1e-12), scale)
     else:
         raise JerkRetimingError(f"limits still exceeded by {100 * (peak.max() - 1):.3f} % after {iteration} solves")
     seconds["total"] = time.perf_counter() - t_start
-    use = np.column_stack([np.max(check.peak[f], axis=1) for f in families])
-    best = np.argmax(use, axis=1)
-    active = tuple(families[k] if use[i, k] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, k in enumerate(best))
+    best = np.argmax(peak, axis=1)
+    active = tuple(FAMILIES[k] if peak[i, k] >= ACTIVE_THRESHOLD else NONE_ACTIVE for i, k in enumerate(best))
     stats = SolveStats(iteration, len(grid), reference_duration, seconds)
     report = piece_report(
         "jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats, jerk_checked=True
@@ -323,16 +237,8 @@ def jerk_limited_piece(
     )
 
 
-def limits_friction(robot: fr.Robot, dynamics: InverseDynamics, qd: ca.SX, joint: int) -> ca.SX:
-    """Friction torque of one joint at joint speed qd (the robot's law, as a CasADi expression)."""
-    if not dynamics.friction:
-        return ca.SX.zeros(qd.shape)
-    return robot.friction_viscous[joint] * qd + robot.friction_coulomb[joint] * ca.tanh(qd / FRICTION_SMOOTHING)
-
-
-def _warm_start(path, grid: np.ndarray, warm: PathPiece | None, robot: fr.Robot, payload: np.ndarray) -> np.ndarray:
+def _warm_start(path, grid: np.ndarray, warm: PathPiece | None, robot: fr.Robot) -> np.ndarray:
     """b and a on the NLP grid from TOPP-RA's piece (or a slow constant-speed guess)."""
-    n_int = len(grid) - 1
     h = grid[1] - grid[0]
     if warm is None:
         speed = np.full(len(grid), 0.5 * np.min(robot.limits.velocity_max / np.max(np.abs(path(grid, 1)), axis=0)))
