@@ -257,16 +257,33 @@ def stop(
     A stop is always returned: if no scaling makes its torques fit (see _fit_torque), the one
     with the smallest peak torque, with a warning; check it with verify."""
     p = payload_parameters(payload)
+    nominal = _limits(robot, limits, p)
 
     def build(lim: MotionLimits) -> ruckig.InputParameter:
-        inp = _input(lim, robot, state)
+        inp = _input(_braking_in_time(lim, state, nominal), robot, state)
         inp.control_interface = ruckig.ControlInterface.Velocity
         inp.target_velocity = np.zeros(robot.nq).tolist()
         inp.target_acceleration = np.zeros(robot.nq).tolist()
         return inp
 
-    piece = _fit_torque(robot, build, _limits(robot, limits, p), p, p, fit, required=False)
-    return RuckigPiece(piece.trajectory, piece.limits, p, p, kind="stop")
+    piece = _fit_torque(robot, build, nominal, p, p, fit, required=False)
+    return RuckigPiece(piece.trajectory, _braking_in_time(piece.limits, state, nominal), p, p, kind="stop")
+
+
+def _braking_in_time(limits: MotionLimits, state: JointState, nominal: MotionLimits) -> MotionLimits:
+    """`limits` with the jerk raised, where the torque fit lowered it too far, to what takes
+    the start's acceleration away before the joint passes its velocity limit.
+
+    Ruckig's velocity interface does not bound the velocity on the way: an acceleration a,
+    ramped to zero at jerk j, still changes the velocity by a^2 / (2 j) in its direction, so a
+    jerk scaled down with the acceleration (k^1.5) can carry a joint far beyond its limit
+    (through zero and on, where a opposes the motion). Never above the `nominal` jerk limit
+    (a state that needs more is beyond saving)."""
+    v, a = state.velocity, state.acceleration
+    room = nominal.velocity_max - np.sign(a) * v  # velocity room in the direction a pushes
+    needed = np.where(room > 0, a**2 / (2 * np.maximum(room, 1e-300)), 0.0) * (1 + 1e-6)
+    jerk = np.maximum(limits.jerk_max, np.minimum(needed, nominal.jerk_max))
+    return MotionLimits(limits.velocity_max, limits.acceleration_max, jerk)
 
 
 def _admitting(limits: MotionLimits, target: JointState, nominal: MotionLimits) -> MotionLimits:

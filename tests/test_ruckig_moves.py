@@ -100,6 +100,10 @@ def test_stop_reaches_standstill_within_limits_from_a_moving_state(smec6, smec6_
     q, qd, qdd = state.position[None], state.velocity[None], state.acceleration[None]
     assume(independent_usage(smec6, np.zeros(1), q, qd, qdd, payload)["torque"] < 1)
     assume(independent_usage(smec6, np.zeros(1), q, qd, 0 * qdd, payload)["torque"] < 0.8)
+    # and one that can still brake in time: ramping its acceleration a to zero at the jerk
+    # limit moves the velocity on by a^2 / (2 jerk_max), which must stay within the limit.
+    carried_on = state.velocity + np.sign(state.acceleration) * state.acceleration**2 / (2 * smec6_limits.jerk_max)
+    assume(np.all(np.abs(carried_on) < smec6_limits.velocity_max))
     piece = RM.stop(smec6, state, PAYLOAD_20KG)
     q, qd, qdd = piece.sample(np.array([0.0, piece.duration]))
     np.testing.assert_allclose(q[0], state.position, atol=1e-12)
