@@ -335,6 +335,9 @@ def test_random_moves_in_the_workspace(smec6, offset, via, tilt, use_arc):
     else:
         builder.line_to(p + offset, tilt_axis=[1, 0, 0], tilt_angle=tilt)
     path = builder.build()
+    # Nearly collinear points make a circle the size of the arm, whose arc leaves the
+    # workspace the long way round: stay within the neighbourhood the points were drawn from.
+    assume(path.length < 0.6)
     joint_path = solve_path_ik(smec6, path, SMEC6_START)
     position_error, orientation_error = tcp_errors(kinematics, path, joint_path, dense(joint_path))
     assert position_error < POSITION_TOLERANCE and orientation_error < ORIENTATION_TOLERANCE
