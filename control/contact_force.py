@@ -6,9 +6,11 @@ inertia (control.signals.Measurement). The force loop needs the contact alone:
     contact wrench (tool frame) = wrench_tool - Phi(R, twist, accel, g) p
 
 with Phi the payload wrench regressor (control/payload_estimation.py) at the tool's measured
-motion (the acceleration from differentiated joint velocities) and p the payload the
-controller knows or has estimated. One compiled CasADi function computes this together with
-the tool pose and twist that the contact switch needs.
+motion (the acceleration from differentiated joint velocities, low-pass filtered) and p the
+payload the controller knows or has estimated. One compiled CasADi function computes this
+together with the tool pose and twist that the contact switch needs, and the regressor at the
+unfiltered acceleration for the estimator (which filters it together with the wrench: both
+sides of its regression must pass through the same filter).
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ class ToolMeasurement:
     Attributes:
         position: TCP position, m (3,). rotation: tool orientation (3, 3).
         twist: tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED.
-        regressor: payload wrench regressor Phi (6, 10), tool frame.
+        regressor: payload wrench regressor Phi (6, 10), tool frame, at the unfiltered
+            acceleration.
         wrench_tool: wrist reading in the tool frame, torque about the TCP (6,).
         contact_force: force the surroundings exert on the tool, payload removed, N (3,).
     """
@@ -46,16 +49,22 @@ class ToolMeasurement:
 
 
 def tool_measurement_function(robot: Robot) -> casadi.Function:
-    """casadi.Function ``tool_measurement(q, v, a, wrench, payload)`` -> the ToolMeasurement
-    fields; a is the joint acceleration estimate, wrench the wrist reading (sensor frame)."""
+    """casadi.Function ``tool_measurement(q, v, a, a_filtered, wrench, payload)`` -> the
+    ToolMeasurement fields; a is the joint acceleration from differentiated velocities,
+    a_filtered the same low-pass filtered, wrench the wrist reading (sensor frame)."""
     n = robot.nq
     q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    a_filtered = casadi.SX.sym("a_filtered", n)
     wrench, payload = casadi.SX.sym("wrench", 6), casadi.SX.sym("payload", PAYLOAD_SIZE)
     terms = model_terms(robot, q, v, wrench)
-    accel = terms.jacobian @ a + terms.jacobian_dot_v
     gravity = casadi.DM(np.asarray(robot.model.gravity.linear, dtype=float))
-    Phi = payload_wrench_regressor(terms.tool_rotation, terms.tool_twist, accel, gravity)
-    contact = terms.wrench_tool - Phi @ payload
+
+    def regressor(joint_acceleration):
+        accel = terms.jacobian @ joint_acceleration + terms.jacobian_dot_v
+        return payload_wrench_regressor(terms.tool_rotation, terms.tool_twist, accel, gravity)
+
+    Phi = regressor(a)
+    contact = terms.wrench_tool - regressor(a_filtered) @ payload
     outputs = {
         "position": terms.tool_position,
         "rotation": terms.tool_rotation,
@@ -64,8 +73,8 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
         "wrench_in_tool": terms.wrench_tool,
         "contact_force": terms.tool_rotation @ contact[:3],
     }
-    return casadi.Function("tool_measurement", [q, v, a, wrench, payload], list(outputs.values()),
-                           ["q", "v", "a", "wrench_sensor", "payload"], list(outputs))  # fmt: skip
+    return casadi.Function("tool_measurement", [q, v, a, a_filtered, wrench, payload], list(outputs.values()),
+                           ["q", "v", "a", "a_filtered", "wrench_sensor", "payload"], list(outputs))  # fmt: skip
 
 
 class ToolMeasurementModel:
@@ -75,7 +84,7 @@ class ToolMeasurementModel:
         self.symbolic = tool_measurement_function(robot)
         self.function = compiled(self.symbolic) if compile else self.symbolic
         n = robot.nq
-        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(PAYLOAD_SIZE)]
+        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(PAYLOAD_SIZE)]
         self._outputs = []
         for i in range(self.symbolic.n_out()):
             rows, cols = self.symbolic.size_out(i)
@@ -86,10 +95,10 @@ class ToolMeasurementModel:
         for i, out in enumerate(self._outputs):
             self._buffer.set_res(i, memoryview(out))
 
-    def __call__(self, q, qd, qdd, wrench, payload) -> ToolMeasurement:
-        """At joints q (rad), qd (rad/s), acceleration estimate qdd (rad/s^2), wrist reading
-        `wrench` (sensor frame) and assumed `payload` (10 parameters, tool frame)."""
-        for buffer, value in zip(self._inputs, (q, qd, qdd, wrench, payload)):
+    def __call__(self, q, qd, qdd, qdd_filtered, wrench, payload) -> ToolMeasurement:
+        """At joints q (rad), qd (rad/s), acceleration qdd and its filtered value (rad/s^2),
+        wrist reading `wrench` (sensor frame) and assumed `payload` (10 parameters, tool frame)."""
+        for buffer, value in zip(self._inputs, (q, qd, qdd, qdd_filtered, wrench, payload)):
             buffer[:] = value
         self._trigger()
         o = self._outputs

@@ -175,7 +175,9 @@ class ContactSwitch:
         self._last_t = t
         target = contact if contact is not None else upcoming
         measured = 0.0 if target is None else float(np.asarray(target.normal) @ contact_force)
-        height = 0.0 if target is None else float(np.asarray(target.normal) @ (tool_position - np.asarray(target.point)))
+        height = 0.0  # of the TCP above the (undeformed) surface, m
+        if target is not None:
+            height = float(np.asarray(target.normal) @ (tool_position - np.asarray(target.point)))
         if contact is not None:
             self._contact_transition(t, contact, measured, height)
         else:

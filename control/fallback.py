@@ -111,7 +111,9 @@ class SafeFallback:
     def record_success(self) -> None:
         self.consecutive_failures = 0
 
-    def torque(self, t: float, terms: ModelTerms, wrench: np.ndarray, qdd: np.ndarray, payload: np.ndarray) -> np.ndarray:
+    def torque(
+        self, t: float, terms: ModelTerms, wrench: np.ndarray, qdd: np.ndarray, payload: np.ndarray
+    ) -> np.ndarray:
         """The fallback torque after a failed step (or while stopping), N m, finite, limited.
 
         Args:

@@ -161,7 +161,8 @@ def replace_from_options(value: T, options: Mapping[str, Any] | None) -> T:
     for key, new in options.items():
         old = getattr(value, key)
         if isinstance(old, PdGains) and isinstance(new, Mapping) and "natural_frequency" in new:
-            changes[key] = PdGains.critically_damped(float(new["natural_frequency"]), float(new.get("damping_ratio", 1.0)))
+            w, zeta = float(new["natural_frequency"]), float(new.get("damping_ratio", 1.0))
+            changes[key] = PdGains.critically_damped(w, zeta)
         elif dataclasses.is_dataclass(old) and isinstance(new, Mapping):
             changes[key] = replace_from_options(old, new)
         elif isinstance(old, PdGains) and isinstance(new, (tuple, list)) and len(new) == 2:

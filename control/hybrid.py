@@ -14,8 +14,9 @@ Each control step:
    the torque, joint position and joint velocity limits as bounds (control/limits.py), on
    the model terms at the measured state (control/model_terms.py). Tasks, constraints and
    model are CasADi expressions compiled into one C function at construction; a step writes
-   the state and targets into its inputs and reads OSQP's data out. When no limit is active the QP's solution is the feedback-linearizing torque of eq. 8, so
-   each task coordinate follows e'' + kv e' + kp e = 0 (eq. 13 and eq. 20);
+   the state and targets into its inputs and reads OSQP's data out. When no limit is active,
+   the QP's solution is the feedback-linearizing torque of eq. 8, so each task coordinate
+   follows e'' + kv e' + kp e = 0 (eq. 13 and eq. 20);
 5. a failed QP falls back to a damped hold, then a stop within limits (control/fallback.py).
 
 The controller runs on the nominal model of the arm up to the wrist sensor; the payload
@@ -62,6 +63,10 @@ class HybridSettings:
         estimator: online payload estimation.
         position_horizon, velocity_horizon: s, look-ahead of the joint position and velocity
             limits (control/limits.py).
+        acceleration_filter_time: s, time constant of the first-order low-pass on the joint
+            acceleration differentiated from measured velocities, which the payload's inertial
+            wrench is computed from (velocity noise / control period would otherwise reach
+            the force loop as several N of force noise).
         known_payload: use the reference's payload for the force reading's compensation
             instead of estimating it.
         stiffness_scale: factor on the surface stiffness the controller assumes.
@@ -73,6 +78,7 @@ class HybridSettings:
     fallback: FallbackSettings = field(default_factory=FallbackSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     position_horizon: float = 0.1
+    acceleration_filter_time: float = 0.01
     velocity_horizon: float = 0.02
     known_payload: bool = False
     stiffness_scale: float = 1.0
@@ -157,17 +163,22 @@ class HybridController:
         self.fallback.reset()
         self._last_t: float | None = None
         self._last_qd: np.ndarray | None = None
+        self._qdd_filtered: np.ndarray | None = None
         self.last_info: dict = {}
         self.last_solution = None  # the last QpSolution (None when no QP was solved)
 
-    def _acceleration_estimate(self, t: float, qd: np.ndarray) -> np.ndarray:
-        """Joint acceleration from the last two velocity readings (zeros on the first step)."""
-        if self._last_t is None or t <= self._last_t:
-            qdd = np.zeros_like(qd)
-        else:
-            qdd = (qd - self._last_qd) / (t - self._last_t)
+    def _acceleration_estimate(self, t: float, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint acceleration from differences of the velocity readings, raw and low-pass
+        filtered, rad/s^2 (zeros on the first step)."""
+        if self._qdd_filtered is None:
+            self._qdd_filtered = np.zeros_like(qd)
+        raw = np.zeros_like(qd)
+        if self._last_t is not None and t > self._last_t:
+            dt = t - self._last_t
+            raw = (qd - self._last_qd) / dt
+            self._qdd_filtered += dt / (self.settings.acceleration_filter_time + dt) * (raw - self._qdd_filtered)
         self._last_t, self._last_qd = t, qd.copy()
-        return qdd
+        return raw, self._qdd_filtered.copy()
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
@@ -175,12 +186,12 @@ class HybridController:
         q = np.asarray(state.q, dtype=float)
         qd = np.asarray(state.qd, dtype=float)
         wrench = np.asarray(state.wrench, dtype=float)
-        qdd_measured = self._acceleration_estimate(t, qd)
+        qdd_raw, qdd_measured = self._acceleration_estimate(t, qd)
 
         # The contact force: the wrist reading without the payload's own wrench.
         known = self.settings.known_payload
         payload = reference.payload if known else self.estimator.estimate
-        tool = self.measurement(q, qd, qdd_measured, wrench, payload)
+        tool = self.measurement(q, qd, qdd_raw, qdd_measured, wrench, payload)
 
         upcoming = None
         if reference.contact is None and self.upcoming_contact is not None:

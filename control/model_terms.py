@@ -139,5 +139,5 @@ class ControllerModel:
         self._v[:] = qd
         self._wrench[:] = 0.0 if wrench is None else wrench
         self._trigger()
-        values = {name: (out.T.copy() if out.ndim == 2 else out.copy()) for name, out in zip(self._names, self._outputs)}
+        values = {name: out.T.copy() if out.ndim == 2 else out.copy() for name, out in zip(self._names, self._outputs)}
         return ModelTerms(q=self._q.copy(), qd=self._v.copy(), **values)

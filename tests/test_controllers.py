@@ -100,10 +100,12 @@ def test_free_space_tracking_error_decays_as_eq_13_14(plan):
     position = log["tool_pos_ref"] - log["tool_pos"]
     orientation = np.array([pin.log3(Rr @ R.T) for Rr, R in zip(log["tool_rot_ref"], log["tool_rot"])])
     gains = controller.settings.gains
-    for error, w in ((position, gains.translation.natural_frequency), (orientation, gains.orientation.natural_frequency)):
-        predicted = error[0] * critically_damped(t, w)[:, None]
+    loops = ((position, gains.translation), (orientation, gains.orientation))
+    for error, loop in loops:
+        predicted = error[0] * critically_damped(t, loop.natural_frequency)[:, None]
         deviation = np.linalg.norm(error - predicted, axis=1).max() / np.linalg.norm(error[0])
-        print(f"eq. 13: |e0| = {np.linalg.norm(error[0]):.4f}, largest deviation from the model {100 * deviation:.2f} % of |e0|")
+        print(f"eq. 13: |e0| = {np.linalg.norm(error[0]):.4f}, largest deviation from the model "
+              f"{100 * deviation:.2f} % of |e0|")  # fmt: skip
         assert deviation < 0.03
         assert np.linalg.norm(error[-1]) < 1e-3 * np.linalg.norm(error[0])  # eq. 14
     assert not np.any(log.controller_info["fallback"])
@@ -163,7 +165,8 @@ def test_payload_estimate_from_the_wrist_wrench_converges_in_free_motion(plan):
     run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 1.0,
         payload_schedule=plan.trajectory.payload)  # fmt: skip
     estimate = controller.estimator.estimate
-    print(f"payload estimate: mass {estimate[0]:.4f} kg (true {true[0]}), m c {np.round(estimate[1:4], 4)} (true {true[1:4]})")
+    print(f"payload estimate: mass {estimate[0]:.4f} kg (true {true[0]}), "
+          f"m c {np.round(estimate[1:4], 4)} kg m (true {true[1:4]})")  # fmt: skip
     assert estimate[0] == pytest.approx(true[0], rel=0.01)
     np.testing.assert_allclose(estimate[1:4], true[1:4], atol=0.02 * true[0] * 0.13)
 
@@ -187,7 +190,8 @@ def test_baselines_track_the_first_move(plan, name):
     log = run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 0.6,
               payload_schedule=plan.trajectory.payload)  # fmt: skip
     error = np.linalg.norm(log["tool_pos"] - log["tool_pos_ref"], axis=1)
-    print(f"{name}: largest position error in the first move {1000 * error.max():.1f} mm, at the end {1000 * error[-1]:.2f} mm")
+    print(f"{name}: largest position error in the first move {1000 * error.max():.1f} mm, "
+          f"at the end {1000 * error[-1]:.2f} mm")  # fmt: skip
     assert np.all(np.isfinite(log["tau_cmd"]))
     assert error.max() < (0.1 if name == "pid" else 0.02)
 
@@ -208,8 +212,9 @@ def test_computed_torque_with_the_exact_model_decays_like_a_second_order_joint_l
 
 
 def test_registry_options_reach_the_controller(plan):
-    hybrid = factory("hybrid")(plan, {"model_mass_scale": 1.2, "stiffness_scale": 0.5, "known_payload": True,
-                                      "gains": {"force": {"natural_frequency": 30.0}, "translation": [15.0, 0.9]}})  # fmt: skip
+    gains = {"force": {"natural_frequency": 30.0}, "translation": [15.0, 0.9]}
+    options = {"model_mass_scale": 1.2, "stiffness_scale": 0.5, "known_payload": True, "gains": gains}
+    hybrid = factory("hybrid")(plan, options)
     nominal = plan.robot.model
     assert hybrid.robot.model.inertias[2].mass == pytest.approx(1.2 * nominal.inertias[2].mass)
     assert hybrid.robot.model.armature[1] == nominal.armature[1]

@@ -175,7 +175,8 @@ class CrossedBounds(Limit):
     """Lower bound above the upper bound (OSQP refuses the data)."""
 
     def __init__(self, n):
-        self.constraint = Constraint(np.hstack([np.eye(n), np.zeros((n, n))]), casadi.DM(np.ones(n)), casadi.DM(-np.ones(n)))
+        G = np.hstack([np.eye(n), np.zeros((n, n))])
+        self.constraint = Constraint(G, casadi.DM(np.ones(n)), casadi.DM(-np.ones(n)))
 
     def compute_qp_inequalities(self, terms):
         return self.constraint
@@ -232,7 +233,8 @@ def test_compiled_model_pieces_match_pinocchio():
         np.testing.assert_allclose(np.array(log(rotation)).ravel(), pin.log3(rotation), atol=1e-9)
     for _ in range(5):
         vv, aa = rng.normal(size=6), rng.normal(size=6)
-        np.testing.assert_allclose(np.array(regressor(vv, aa)), pin.bodyRegressor(pin.Motion(vv), pin.Motion(aa)), atol=1e-12)
+        expected = pin.bodyRegressor(pin.Motion(vv), pin.Motion(aa))
+        np.testing.assert_allclose(np.array(regressor(vv, aa)), expected, atol=1e-12)
 
 
 def test_joint_limits_become_qdd_bounds_that_a_planned_stop_satisfies():
