@@ -80,13 +80,15 @@ class ComputedTorque:
 def make_ctc(plan, options: dict) -> ComputedTorque:
     """Registry factory: options ``gains`` ({"natural_frequency": w, "damping_ratio": z} or
     per-joint {"kp": [...], "kv": [...]}), ``model_mass_scale`` (links heavier by this factor
-    in the controller's model), ``known_payload`` (bool)."""
+    in the controller's model), ``known_payload`` (bool); ``stiffness_scale`` is accepted and
+    has no effect (no force control)."""
     from .model_error import with_scaled_link_masses
 
     options = dict(options or {})
     gains_options = dict(options.pop("gains", {}) or {})
     mass_scale = float(options.pop("model_mass_scale", 1.0))
     known_payload = bool(options.pop("known_payload", False))
+    options.pop("stiffness_scale", None)
     if options:
         raise ValueError(f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload")
     n = plan.robot.nq

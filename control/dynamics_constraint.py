@@ -7,7 +7,9 @@ and the contact) acts on the arm through the sensor's wrench, which is measured.
 wrench the tool side exerts on the arm side (Measurement.wrench, moved to the TCP in world
 axes), f = -w is what the arm exerts on its "environment", and eq. 6 reads
 
-    [M  -I] [qdd; tau] = -(C qd + g + friction) + J^T w.
+    [M  -I] [qdd; tau] = -(C qd + g + friction) - d_hat + J^T w,
+
+with d_hat the model error a disturbance observer estimates (zero with the exact model).
 
 Writing the equality with the measured wrench is what makes the motion loop independent of
 the payload: its weight and inertia reach the arm only through the sensor, so they are
@@ -35,9 +37,12 @@ class RigidBodyDynamics:
         structure[:, nv:] = np.eye(nv, dtype=bool)
         self.structure = structure
 
-    def compute_qp_equality(self, terms: ModelTerms) -> Constraint:
+    def compute_qp_equality(self, terms: ModelTerms, disturbance=None) -> Constraint:
         """Rows for the state of `terms`, whose ``wrench`` (6,) [force (N), torque (N m)] is
-        what the tool side exerts on the arm, at the TCP, world axes."""
+        what the tool side exerts on the arm, at the TCP, world axes. `disturbance` (n,), N m,
+        is the estimated model error d_hat added to the bias (control/disturbance_observer.py)."""
         G = casadi.horzcat(terms.mass_matrix, -casadi.DM.eye(self.nv))
         rhs = terms.jacobian.T @ terms.wrench - terms.bias
+        if disturbance is not None:
+            rhs = rhs - disturbance
         return Constraint(G, rhs, rhs, self.structure)

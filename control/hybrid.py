@@ -10,7 +10,9 @@ Each control step:
 3. the tasks (control/tasks.py) get their targets from the reference: tangential motion
    (eq. 12), normal force (eq. 19), orientation (SO(3) log) and posture;
 4. one QP over (qdd, tau) (control/qp.py): the tasks' least-squares costs, the rigid-body
-   dynamics with the measured wrench as equality (eq. 6, control/dynamics_constraint.py), and
+   dynamics with the measured wrench as equality (eq. 6, control/dynamics_constraint.py),
+   corrected by the model error a disturbance observer estimates from the last period's
+   torque and acceleration (control/disturbance_observer.py; zero with the exact model), and
    the torque, joint position and joint velocity limits as bounds (control/limits.py), on
    the model terms at the measured state (control/model_terms.py). Tasks, constraints and
    model are CasADi expressions compiled into one C function at construction; a step writes
@@ -20,7 +22,8 @@ Each control step:
 5. a failed QP falls back to a damped hold, then a stop within limits (control/fallback.py).
 
 The controller runs on the nominal model of the arm up to the wrist sensor; the payload
-enters the motion loop only through the measured wrench, so it need not be known.
+enters the motion loop only through the measured wrench, so it need not be known, and the
+arm's own model errors (link masses, friction) are compensated by the observer.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import numpy as np
 from forgepath.robots import Robot
 
 from .contact_switch import ContactPhase, ContactSwitch, GuardedApproach
+from .disturbance_observer import DisturbanceObserver, ObserverSettings
 from .dynamics_constraint import RigidBodyDynamics
 from .fallback import FallbackSettings, SafeFallback
 from .gains import HybridGains
@@ -61,6 +65,7 @@ class HybridSettings:
         qp: OSQP settings.
         fallback: damped hold and stop.
         estimator: online payload estimation.
+        observer: joint-torque disturbance observer that compensates model errors.
         position_horizon, velocity_horizon: s, look-ahead of the joint position and velocity
             limits (control/limits.py).
         acceleration_filter_time: s, time constant of the first-order low-pass on the joint
@@ -77,6 +82,7 @@ class HybridSettings:
     qp: QpSettings = field(default_factory=QpSettings)
     fallback: FallbackSettings = field(default_factory=FallbackSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
     position_horizon: float = 0.1
     acceleration_filter_time: float = 0.01
     velocity_horizon: float = 0.02
@@ -137,13 +143,15 @@ class HybridController:
         self.q = Parameter("q", n)
         self.qd = Parameter("qd", n)
         self.wrench = Parameter("wrench", 6)
+        self.disturbance = Parameter("disturbance", n)
         terms = model_terms(robot, self.q.symbol, self.qd.symbol, self.wrench.symbol)
-        constraints = [self.dynamics.compute_qp_equality(terms)]
+        constraints = [self.dynamics.compute_qp_equality(terms, self.disturbance.symbol)]
         constraints += [limit.compute_qp_inequalities(terms) for limit in self.limits]
         # Hessian diagonal of the tau block: torque_regularization * sum (tau_i / tau_max_i)^2.
         regularization = settings.qp.torque_regularization / self.torque_max**2
         problem = assemble_qp(self.tasks, constraints, terms, regularization)
-        parameters = [self.q, self.qd, self.wrench] + [p for task in self.tasks for p in task.parameters]
+        state = [self.q, self.qd, self.wrench, self.disturbance]
+        parameters = state + [p for task in self.tasks for p in task.parameters]
         torque_scale = self.torque_max if settings.qp.scale_torques else None
         self.qp_data = QpData(problem, parameters, torque_scale, compile=compile)
         self.qp = TaskQp(settings.qp)
@@ -152,6 +160,7 @@ class HybridController:
         self.measurement = ToolMeasurementModel(robot, compile=compile)
         self.switch = ContactSwitch(settings.approach, settings.stiffness_scale)
         self.estimator = PayloadEstimator(settings.estimator)
+        self.observer = DisturbanceObserver(robot, self.torque_max, settings.observer, compile=compile)
         self.fallback = SafeFallback(robot, self.torque_max, settings.fallback)
         self.reset()
 
@@ -160,7 +169,9 @@ class HybridController:
         self.qp.reset()
         self.switch.reset()
         self.estimator.reset()
+        self.observer.reset()
         self.fallback.reset()
+        self._last_tau: np.ndarray | None = None
         self._last_t: float | None = None
         self._last_qd: np.ndarray | None = None
         self._qdd_filtered: np.ndarray | None = None
@@ -204,6 +215,8 @@ class HybridController:
         self.q.set(q)
         self.qd.set(qd)
         self.wrench.set(wrench)
+        disturbance = self.observer.update(t, q, qd, wrench, self._last_tau)
+        self.disturbance.set(disturbance)
         self.tangential.set_target(
             reference.pose.translation + switch.position_offset,
             reference.twist[:3] + switch.velocity_offset,
@@ -231,6 +244,7 @@ class HybridController:
         else:
             terms = self.model(q, qd, wrench)
             tau = self.fallback.torque(t, terms, terms.wrench, qdd_measured, payload)
+        self._last_tau = tau.copy()
 
         self.last_info = {
             "qp_solve_us": solution.solve_us if solution is not None else 0.0,
@@ -243,6 +257,7 @@ class HybridController:
             "contact_force": tool.contact_force,
             "force_command": command.force if command is not None and not command.approach else 0.0,
             "payload_mass": float(payload[0]),
+            "disturbance": disturbance.copy(),
             "step_us": (time.perf_counter() - tic) * 1e6,
         }
         return tau

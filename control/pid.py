@@ -72,13 +72,22 @@ class JointPid:
         return tau
 
 
+# Options every controller accepts (the same study runs all of them); PID has no model of the
+# robot, the payload or the environment, so they do not change it.
+MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
+
+
 def make_pid(plan, options: dict) -> JointPid:
     """Registry factory: options ``gains`` = {"kp": [...], "ki": [...], "kd": [...]} (per joint)
-    or {"bandwidth": w} for the inertia-based defaults at the plan's start."""
+    or {"bandwidth": w} for the inertia-based defaults at the plan's start. The model options
+    (``model_mass_scale``, ``stiffness_scale``, ``known_payload``) are accepted and have no
+    effect: PID uses no model."""
     options = dict(options or {})
     gains_options = dict(options.pop("gains", {}) or {})
+    for key in MODEL_OPTIONS:
+        options.pop(key, None)
     if options:
-        raise ValueError(f"unknown pid option(s) {sorted(options)}; known: ['gains']")
+        raise ValueError(f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}")
     q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
     gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
     if gains_options:

@@ -73,16 +73,22 @@ def wrench_at_tcp_world(robot, q, wrench_sensor):
     return np.concatenate([R @ in_tool.linear, R @ in_tool.angular])
 
 
-def check_dynamics(robot, measurement, solution, settings=QpSettings()):
-    """Residual of M qdd + h - J^T w - tau (dynamics from the generated functions on numpy
-    values) over OSQP's own termination bound eps_abs + eps_rel max(|A x|, |z|)."""
+def osqp_tolerance(size: float, settings=QpSettings()) -> float:
+    """OSQP's termination bound on the primal residual for rows of magnitude up to `size`."""
+    return settings.eps_abs + settings.eps_rel * size
+
+
+def check_dynamics(robot, measurement, solution, disturbance, settings=QpSettings()):
+    """Residual of M qdd + h + d_hat - J^T w - tau (dynamics from the generated functions on
+    numpy values, d_hat the disturbance observer's estimate the step used) over OSQP's own
+    termination bound eps_abs + eps_rel max(|A x|, |z|)."""
     dyn = robot.dynamics()
     q, qd = measurement.q, measurement.qd
     zero = np.zeros(10)
     M = np.array(dyn.mass_matrix(q, zero))
     h = np.array(dyn.nonlinear_effects(q, qd, zero)).ravel() + np.array(dyn.friction(qd)).ravel()
     J = np.array(dyn.jacobian(q))
-    rhs = J.T @ wrench_at_tcp_world(robot, q, measurement.wrench) - h
+    rhs = J.T @ wrench_at_tcp_world(robot, q, measurement.wrench) - h - disturbance
     Ax = M @ solution.qdd - solution.tau
     # The other rows of A x are tau and qdd themselves (the limits' rows).
     size = max(np.abs(Ax).max(), np.abs(rhs).max(), np.abs(solution.tau).max(), np.abs(solution.qdd).max())
@@ -99,7 +105,7 @@ def test_qp_solutions_satisfy_the_dynamics_equality_and_torque_bounds_in_free_mo
     worst = 0.0
     for measurement, _, tau, solution, info in controller.steps[::7]:
         assert info["fallback"] == 0 and solution.solved
-        worst = max(worst, check_dynamics(plan.robot, measurement, solution))
+        worst = max(worst, check_dynamics(plan.robot, measurement, solution, info["disturbance"]))
         assert np.all(np.abs(solution.tau) <= tau_max * (1 + 1e-6))
         np.testing.assert_allclose(tau, solution.tau, atol=1e-9 * tau_max.max())
     assert worst <= 1.0, f"dynamics residual {worst:.2g} x tolerance"
@@ -117,8 +123,9 @@ def test_active_torque_bounds_hold_and_keep_the_dynamics(plan):
     for measurement, _, tau, solution, info in controller.steps:
         if info["fallback"]:
             continue
-        assert np.all(np.abs(solution.tau) <= bound * (1 + 1e-4) + 1e-6)
-        assert check_dynamics(plan.robot, measurement, solution) <= 1.0
+        # to OSQP's tolerance: rows of A x reach the largest torque
+        assert np.all(np.abs(solution.tau) <= bound + osqp_tolerance(np.abs(solution.tau).max()))
+        assert check_dynamics(plan.robot, measurement, solution, info["disturbance"]) <= 1.0
         active += int(np.any(np.abs(solution.tau) >= bound * (1 - 1e-3)))
     assert active >= 10, "the reduced torque bound should be active in some steps"
 
