@@ -99,14 +99,28 @@ class ToolTangent:
         """Exact for a joint path: the tool twist per unit s is J(q(s)) q'(s), with J the
         LOCAL_WORLD_ALIGNED Jacobian of `tcp` (default the robot's tool frame)."""
 
-        def twist(s: np.ndarray) -> np.ndarray:
-            s = np.atleast_1d(np.asarray(s, dtype=float))
-            return tool_twist(robot, path(s), path(s, 1), tcp)
+        last: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # linear and angular come in pairs
 
-        return cls(
-            linear=lambda s: np.linalg.norm(twist(s)[:, :3], axis=1),
-            angular=lambda s: np.linalg.norm(twist(s)[:, 3:], axis=1),
-        )
+        def speeds(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            s = np.atleast_1d(np.asarray(s, dtype=float))
+            key = s.tobytes()
+            if key not in last:
+                last.clear()
+                last[key] = tool_speeds(robot, path(s), path(s, 1), tcp)
+            return last[key]
+
+        return cls(linear=lambda s: speeds(s)[0], angular=lambda s: speeds(s)[1])
+
+
+def tool_speeds(
+    robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, pin.SE3] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Linear speed (m,) of the tool point `tcp` (default the robot's tool frame) and angular
+    speed (m,) of the tool, m/s and rad/s: the norms of tool_twist's halves, for all samples
+    (m, n) at once."""
+    from .tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
+
+    return ToolKinematics.for_robot(robot, tcp).speeds(q, qd)
 
 
 def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, pin.SE3] | None = None) -> np.ndarray:
@@ -117,6 +131,22 @@ def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, p
     kinematics = ToolKinematics.for_robot(robot, tcp)
     q, qd = np.atleast_2d(q), np.atleast_2d(qd)
     return np.array([kinematics.pose_and_jacobian(a)[1] @ b for a, b in zip(q, qd)]).reshape(-1, 6)
+
+
+class _GridCache:
+    """The last value computed for one (path, grid): a tightened constraint is solved again
+    and again on the same grid, and what depends only on the path there need not be
+    recomputed (RNEA terms, tool rates)."""
+
+    def __init__(self):
+        self._key: tuple | None = None
+        self._value = None
+
+    def get(self, path, gridpoints: np.ndarray, compute: Callable[[], object]):
+        key = (id(path), np.asarray(gridpoints, dtype=float).tobytes())
+        if key != self._key:
+            self._value, self._key = compute(), key
+        return self._value
 
 
 class LimitConstraint(tc.LinearConstraint):
@@ -191,9 +221,12 @@ class SpeedConstraint(LimitConstraint):
         super().__init__(family, dof, evidence_families)
         self.rates = rates
         self.limits = np.asarray(limits, dtype=float).reshape(-1)
+        self._rates_on_grid = _GridCache()  # shared by the tightened copies
 
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-        rate = np.abs(np.asarray(self.rates(path, gridpoints), dtype=float)).reshape(len(gridpoints), -1)
+        rate = self._rates_on_grid.get(
+            path, gridpoints, lambda: np.abs(np.asarray(self.rates(path, gridpoints), dtype=float)).reshape(len(gridpoints), -1)
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
             x_max = np.min(np.where(rate > 0, (self.limits / rate) ** 2, np.inf), axis=1)
         if self.tightening is not None:
@@ -319,6 +352,7 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         self.velocity_max = np.asarray(robot.limits.velocity_max, dtype=float)
         self.payload = payload_parameters(payload)
         self.reference_x: np.ndarray | None = None
+        self._terms_on_grid = _GridCache()  # RNEA terms, shared by the tightened copies
         super().__init__(TORQUE, robot.nq, (TORQUE,))
         self.discretization_type = tc.DiscretizationType.Interpolation
         if self.dynamics.friction:
@@ -335,12 +369,10 @@ class TorqueConstraint(PerIntervalRowsConstraint):
 
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
         n, dof = len(gridpoints), self.dof
-        rnea = self.dynamics.rnea_function(self.payload)
-        q, dq, ddq = path(gridpoints), path(gridpoints, 1), path(gridpoints, 2)
-        zero = np.zeros(dof)
-        c = np.array([rnea(a, zero, zero) for a in q])
-        a = np.array([rnea(p, zero, v) for p, v in zip(q, dq)]) - c
-        b = np.array([rnea(p, v, w) for p, v, w in zip(q, dq, ddq)]) - c
+        dq = path(gridpoints, 1)
+        a, b, c = self._terms_on_grid.get(
+            path, gridpoints, lambda: self.dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self.payload)
+        )
         with np.errstate(divide="ignore"):
             x_cap = np.min(np.where(dq != 0, (self.velocity_max / np.abs(dq)) ** 2, np.inf), axis=1)
         x_cap = np.minimum(x_cap, _X_CEILING)[:, None]

@@ -1,10 +1,13 @@
 """Joint torques a trajectory needs: numeric Pinocchio RNEA with the payload, plus friction.
 
-Planning checks torques far more often than control does (thousands of samples per check), so
-this stays numeric (``pin.rnea``) instead of calling the robot's generated CasADi functions,
-whose first use compiles C++ for minutes. It is the same model: Pinocchio's RNEA on
-``robot.model`` (armature included), the payload added at the tool frame, and the friction
-law of ``forgepath.robots.dynamics`` (viscous + tanh-smoothed Coulomb, joint side).
+Planning checks torques far more often than control does (tens of thousands of samples per
+check), so this stays numeric instead of calling the robot's generated CasADi functions, whose
+first use compiles C++ for minutes (and whose CasADi virtual machine takes about 5 us per
+sample). It is the same model: Pinocchio's RNEA on ``robot.model`` (armature included), the
+payload added at the tool frame, and the friction law of ``forgepath.robots.dynamics``
+(viscous + tanh-smoothed Coulomb, joint side). Many samples at once go through
+``chain_dynamics.SerialChain`` (the same recursion, vectorized over the samples); single
+samples, and models it does not handle, through ``pin.rnea``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import pinocchio as pin
 
 import forgepath.robots as fr
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
+
+from .chain_dynamics import SerialChain
 
 PAYLOAD_SIZE = 10  # Pinocchio dynamic parameters [m, m c, I_origin(6)]
 
@@ -33,27 +38,42 @@ def payload_parameters(payload: fr.Payload | np.ndarray | None) -> np.ndarray:
 class InverseDynamics:
     """tau = RNEA(q, qd, qdd; payload) + friction(qd) for one robot, N m joint side.
 
-    Holds one numeric Pinocchio model per payload seen (models are cached by their 10
-    parameters), so evaluating the same payload again costs no model copy.
+    Holds one numeric Pinocchio model (and its SerialChain) per payload seen, cached by the 10
+    parameters, so evaluating the same payload again costs no model copy.
     """
 
     def __init__(self, robot: fr.Robot, friction: bool = True):
         self.robot = robot
         self.friction = friction
-        self._models: dict[bytes, tuple[pin.Model, pin.Data]] = {}
+        self._models: dict[bytes, tuple[pin.Model, pin.Data, SerialChain | None]] = {}
 
-    def _model(self, params: np.ndarray) -> tuple[pin.Model, pin.Data]:
+    def _model(self, params: np.ndarray) -> tuple[pin.Model, pin.Data, SerialChain | None]:
         key = np.round(params, 12).tobytes()
         if key not in self._models:
             payload = fr.Payload.none() if params[0] == 0.0 else fr.Payload.from_dynamic_parameters(params)
             model = self.robot.model_with_payload(payload)
-            self._models[key] = (model, model.createData())
+            self._models[key] = (model, model.createData(), SerialChain.from_model(model))
         return self._models[key]
 
     def rnea_function(self, payload: fr.Payload | np.ndarray | None):
         """(q, qd, qdd) -> rigid-body torque with `payload`, no friction (toppra's inv_dyn)."""
-        model, data = self._model(payload_parameters(payload))
+        model, data, _ = self._model(payload_parameters(payload))
         return lambda q, qd, qdd: pin.rnea(model, data, q, qd, qdd).copy()
+
+    def rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, payload: fr.Payload | np.ndarray | None = None):
+        """Rigid-body torques (m, n) for samples (m, n) with one payload, no friction."""
+        model, data, chain = self._model(payload_parameters(payload))
+        q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+        if chain is not None and len(q) > 1:
+            return chain.rnea(q, qd, qdd)
+        return np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd)]).reshape(q.shape)
+
+    def rnea_terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, payload=None):
+        """Along a path q(s): the rigid-body torque is A sddot + B sdot^2 + C with A = RNEA(q, 0,
+        q') - C, B = RNEA(q, q', q'') - C, C = RNEA(q, 0, 0) (gravity); each (m, n)."""
+        zero = np.zeros_like(q)
+        c = self.rnea(q, zero, zero, payload)
+        return self.rnea(q, zero, dq, payload) - c, self.rnea(q, dq, ddq, payload) - c, c
 
     def friction_torque(self, qd: np.ndarray) -> np.ndarray:
         """Viscous + smoothed Coulomb friction torque for joint velocities qd (..., n), N m."""
@@ -69,10 +89,8 @@ class InverseDynamics:
         payload: fr.Payload | np.ndarray | None = None,
     ) -> np.ndarray:
         """Joint torques (m, n) for samples q, qd, qdd (m, n) carrying one payload."""
-        model, data = self._model(payload_parameters(payload))
-        q, qd, qdd = (np.atleast_2d(x) for x in (q, qd, qdd))
-        tau = np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd)])
-        return tau + self.friction_torque(qd)
+        qd = np.atleast_2d(qd)
+        return self.rnea(q, qd, qdd, payload) + self.friction_torque(qd)
 
     def torque_varying_payload(
         self,

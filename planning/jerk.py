@@ -93,14 +93,7 @@ def third_derivative_range(path, grid: np.ndarray) -> tuple[np.ndarray, np.ndarr
 def jerk_path_data(path, grid, robot: fr.Robot, payloads, tool_speed_cap, tool_tangent, dynamics) -> JerkPathData:
     """Path derivatives, torque coefficients and speed caps on the NLP grid."""
     q, dq, ddq = path(grid), path(grid, 1), path(grid, 2)
-    zero = np.zeros(robot.nq)
-    torque = []
-    for payload in payloads:
-        rnea = dynamics.rnea_function(payload)
-        c = np.array([rnea(x, zero, zero) for x in q])
-        a = np.array([rnea(x, zero, v) for x, v in zip(q, dq)]) - c
-        b = np.array([rnea(x, v, w) for x, v, w in zip(q, dq, ddq)]) - c
-        torque.append((a, b, c))
+    torque = [dynamics.rnea_terms(q, dq, ddq, payload) for payload in payloads]
     low, high = third_derivative_range(path, grid)
     inside = grid[:-1, None] + np.diff(grid)[:, None] * np.array(SPEED_FRACTIONS)[None, :]
     caps = _speed_caps(path, grid, robot, tool_speed_cap, tool_tangent)

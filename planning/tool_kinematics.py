@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .chain_dynamics import SerialChain
+
 TCP_FRAME_NAME = "forgepath_tcp"
 
 
@@ -48,6 +50,7 @@ class ToolKinematics:
         )
         self.data = self.model.createData()
         self.tool = tool
+        self._chain = SerialChain.from_model(self.model)
 
     @classmethod
     def for_robot(cls, robot, tcp: tuple[str, pin.SE3] | None = None) -> "ToolKinematics":
@@ -74,6 +77,21 @@ class ToolKinematics:
             positions[k] = placement.translation
             rotations[k] = placement.rotation
         return positions, rotations
+
+    def speeds(self, qs: np.ndarray, qds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TCP linear speed (N,) and tool angular speed (N,), m/s and rad/s, at joint positions
+        and velocities (N, nq): the norms of the two halves of J(q) qd (any frame: norms do not
+        depend on it), all samples at once."""
+        qs, qds = np.atleast_2d(qs), np.atleast_2d(qds)
+        frame = self.model.frames[self.frame_id]
+        if self._chain is not None:
+            return self._chain.point_speeds(frame.parentJoint - 1, frame.placement.translation, qs, qds)
+        linear, angular = np.empty(len(qs)), np.empty(len(qs))
+        for k, (q, qd) in enumerate(zip(qs, qds)):
+            pin.forwardKinematics(self.model, self.data, q, qd)
+            twist = pin.getFrameVelocity(self.model, self.data, self.frame_id, pin.LOCAL)
+            linear[k], angular[k] = np.linalg.norm(twist.linear), np.linalg.norm(twist.angular)
+        return linear, angular
 
     def pose_and_jacobian(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
         """TCP pose and its LOCAL_WORLD_ALIGNED Jacobian (6 x nv) at q."""

@@ -2,7 +2,7 @@
 
 Independent of how the trajectory was made: it samples q, qd, qdd (and jerk where the piece
 limits it) in time, computes the joint torque with the robot's dynamics and the payload carried
-at that instant, and the tool speed from the robot's Jacobian, and divides each by its limit.
+at that instant, and the tool speed from the robot's kinematics, and divides each by its limit.
 Planning uses it to tighten its own solutions; tests and control use it to check a trajectory.
 
 Limits (joint side): position range, velocity_max, acceleration_max (skipped where inf),
@@ -26,7 +26,7 @@ from .constraints import (
     TORQUE,
     VELOCITY,
     ToolSpeedCap,
-    tool_twist,
+    tool_speeds,
 )
 from .inverse_dynamics import InverseDynamics
 from .trajectory import Piece, Trajectory
@@ -115,9 +115,9 @@ def limit_usage(
     linear = np.zeros((m, 1))
     angular = np.zeros((m, 1))
     if tool_speed_cap is not None and tool_speed_cap.is_capped:
-        twist = tool_twist(robot, q, qd, tool_speed_cap.tcp)
-        linear = (np.linalg.norm(twist[:, :3], axis=1) / tool_speed_cap.linear)[:, None]
-        angular = (np.linalg.norm(twist[:, 3:], axis=1) / tool_speed_cap.angular)[:, None]
+        linear_speed, angular_speed = tool_speeds(robot, q, qd, tool_speed_cap.tcp)
+        linear = (linear_speed / tool_speed_cap.linear)[:, None]
+        angular = (angular_speed / tool_speed_cap.angular)[:, None]
     return LimitUsage(
         time=np.asarray(t, dtype=float),
         position=np.abs(q - centre) / half_range,
