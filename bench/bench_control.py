@@ -1,0 +1,103 @@
+"""Closed-loop figures of the hybrid controller against the joint PID and computed torque.
+
+    python bench/bench_control.py [--json OUT] [--quick]
+
+On the deburring scenario (scenarios/deburr_casting.yaml) with the spindle replaced by a
+20 kg payload that the controllers do not know, and the controllers' model links 20 % heavier
+than the simulated robot's (``model_mass_scale=1.2``):
+
+1. hybrid vs PID vs CTC on the same plan and seed: RMS/max tool position error along the path,
+   RMS normal-force error (% of the 150 N setpoint), force overshoot at impact, torque
+   saturation, controller step p50/p99, QP solve p50/p99, real-time factor.
+   Targets: hybrid RMS position error <= 0.5 mm, RMS force error <= 5 % of the setpoint, no
+   torque beyond Table 1; PID >= 10x worse in RMS position error.
+2. hybrid with payload 0, 10 and 20 kg: the errors must differ by less than 2x.
+3. hybrid with the assumed environment stiffness k_e off by -50 % and +50 %: stable, force
+   error reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+
+import forgepath as fp
+from forgepath.scenario import parse_scenario
+
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "deburr_casting.yaml"
+SETPOINT_N = 150.0
+MODEL_ERROR = {"model_mass_scale": 1.2}
+KEYS = ("rms_position_error_mm", "max_position_error_mm", "rms_orientation_error_deg", "rms_force_error_N",
+        "force_overshoot_pct", "torque_saturation_s", "joint_limit_violations", "step_us_p50", "step_us_p99",
+        "qp_solve_us_p50", "qp_solve_us_p99", "realtime_factor")  # fmt: skip
+
+
+def scenario_with_payload(mass_kg: float):
+    """The deburring scenario with the carried spindle's mass replaced by `mass_kg`."""
+    text = SCENARIO.read_text()
+    if mass_kg == 0.0:  # nothing carried: the start state holds no payload
+        text, count = re.subn(r"\n\s*payload: spindle", "", text)
+    else:
+        text, count = re.subn(r"mass: 6 kg", f"mass: {mass_kg:g} kg", text)
+    assert count == 1, "the deburring scenario's spindle lines changed"
+    return parse_scenario(text, source=SCENARIO)
+
+
+def run(plan, controller: str, **options) -> dict:
+    tic = time.perf_counter()
+    result = fp.simulate(None, controller=controller, plan=plan, seed=0, **options)
+    metrics = {k: float(result.metrics.get(k, np.nan)) for k in KEYS}
+    metrics["force_error_pct_of_setpoint"] = 100 * metrics["rms_force_error_N"] / SETPOINT_N
+    metrics["wall_s"] = time.perf_counter() - tic
+    return metrics
+
+
+def table(results: dict[str, dict], title: str) -> None:
+    print(f"\n{title}")
+    names = list(results)
+    print(f"{'metric':32s}" + "".join(f"{n:>14s}" for n in names))
+    for key in next(iter(results.values())):
+        print(f"{key:32s}" + "".join(f"{results[n][key]:14.3f}" for n in names))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", help="write the results here")
+    parser.add_argument("--quick", action="store_true", help="plan without jerk limits (faster planning)")
+    args = parser.parse_args()
+    jerk = not args.quick
+    out: dict[str, dict] = {}
+
+    plan20 = fp.plan(scenario_with_payload(20.0), jerk_limited=jerk, progress=False)
+    # The joint PID has no model, so no model error to give it.
+    baseline = {name: run(plan20, name, **({} if name == "pid" else MODEL_ERROR)) for name in ("hybrid", "pid", "ctc")}
+    table(baseline, "20 kg payload unknown to the controllers, model link masses +20 %")
+    ratio = baseline["pid"]["rms_position_error_mm"] / baseline["hybrid"]["rms_position_error_mm"]
+    print(f"PID / hybrid RMS position error: {ratio:.1f}x (target >= 10x)")
+    out["controllers"] = baseline
+    out["pid_over_hybrid_rms_position"] = ratio
+
+    payloads = {}
+    for mass in (0.0, 10.0, 20.0):
+        plan = plan20 if mass == 20.0 else fp.plan(scenario_with_payload(mass), jerk_limited=jerk, progress=False)
+        payloads[f"{mass:g} kg"] = run(plan, "hybrid", **MODEL_ERROR)
+    table(payloads, "hybrid, payload 0 / 10 / 20 kg (unknown), model link masses +20 %")
+    for key in ("rms_position_error_mm", "rms_force_error_N"):
+        values = [p[key] for p in payloads.values()]
+        print(f"{key}: max/min across payloads = {max(values) / max(min(values), 1e-12):.2f}x (target < 2x)")
+    out["payloads"] = payloads
+
+    stiffness = {f"k_e x{s:g}": run(plan20, "hybrid", stiffness_scale=s, **MODEL_ERROR) for s in (0.5, 1.0, 1.5)}
+    table(stiffness, "hybrid, assumed k_e off by -50 % / 0 / +50 %")
+    out["stiffness"] = stiffness
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
