@@ -45,16 +45,28 @@ class ObserverSettings:
     limit_fraction: float = 0.3
 
 
-def model_torque_function(robot: Robot) -> casadi.Function:
-    """casadi.Function ``model_torque(q, v, a, wrench_sensor) -> rnea(q, v, a) + friction(v) - J^T w``
-    on the nominal model (w: the wrist reading moved to the TCP, world axes)."""
-    n = robot.nq
-    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
-    wrench = casadi.SX.sym("wrench_sensor", 6)
-    terms = model_terms(robot, q, v, wrench)
+def model_torque(robot: Robot, q, v, a, wrench_sensor):
+    """rnea(q, v, a) + friction(v) - J^T w on the nominal model (CasADi expressions; w: the
+    wrist reading moved to the TCP, world axes): the torque the model says `a` needed."""
+    terms = model_terms(robot, q, v, wrench_sensor)
     dyn = robot.dynamics()
-    tau = dyn.rnea(q, v, a, casadi.DM.zeros(PAYLOAD_SIZE)) + dyn.friction(v) - terms.jacobian.T @ terms.wrench
-    return casadi.Function("model_torque", [q, v, a, wrench], [tau], ["q", "v", "a", "wrench_sensor"], ["tau"])
+    return dyn.rnea(q, v, a, casadi.DM.zeros(PAYLOAD_SIZE)) + dyn.friction(v) - terms.jacobian.T @ terms.wrench
+
+
+def observer_update_function(robot: Robot, filter_time: float, bound: np.ndarray) -> casadi.Function:
+    """casadi.Function ``observer_update(q0, v0, wrench0, v, dt, tau, estimate) -> estimate_next``:
+    one step of the filtered estimate from the previous sample (q0, v0, wrench0), the velocity
+    now and the torque applied over the dt (s) between them."""
+    n = robot.nq
+    q0, v0, v = casadi.SX.sym("q0", n), casadi.SX.sym("v0", n), casadi.SX.sym("v", n)
+    wrench0, dt = casadi.SX.sym("wrench0", 6), casadi.SX.sym("dt")
+    tau, estimate = casadi.SX.sym("tau", n), casadi.SX.sym("estimate", n)
+    raw = tau - model_torque(robot, q0, v0, (v - v0) / dt, wrench0)
+    updated = estimate + dt / (filter_time + dt) * (raw - estimate)
+    limit = casadi.DM(bound)
+    updated = casadi.fmin(casadi.fmax(updated, -limit), limit)
+    return casadi.Function("observer_update", [q0, v0, wrench0, v, dt, tau, estimate], [updated],
+                           ["q0", "v0", "wrench0", "v", "dt", "tau", "estimate"], ["estimate_next"])  # fmt: skip
 
 
 class DisturbanceObserver:
@@ -64,45 +76,42 @@ class DisturbanceObserver:
         robot: the model the controller runs on.
         torque_max: joint torque limits, N m (n,).
         settings: see ObserverSettings.
-        compile: evaluate the model compiled to C (cached).
+        compile: evaluate the update compiled to C (cached).
     """
 
     def __init__(self, robot: Robot, torque_max: np.ndarray, settings: ObserverSettings = ObserverSettings(),
                  compile: bool = True):  # fmt: skip
         self.settings = settings
         self.bound = settings.limit_fraction * np.asarray(torque_max, dtype=float)
-        symbolic = model_torque_function(robot)
+        symbolic = observer_update_function(robot, settings.filter_time, self.bound)
         self.function = compiled(symbolic) if compile else symbolic
         n = robot.nq
-        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6)]
-        self._tau = np.zeros(n)
+        self.n = n
+        # inputs: the previous sample (q0, v0, wrench0), then v, dt, tau, estimate
+        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(n), np.zeros(1), np.zeros(n), np.zeros(n)]
+        self._next = np.zeros(n)
         self._buffer, self._trigger = self.function.buffer()
         for i, arg in enumerate(self._inputs):
             self._buffer.set_arg(i, memoryview(arg))
-        self._buffer.set_res(0, memoryview(self._tau))
-        self.n = n
+        self._buffer.set_res(0, memoryview(self._next))
         self.reset()
 
     def reset(self) -> None:
         self.estimate = np.zeros(self.n)
-        self._previous: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._previous_t: float | None = None
 
     def update(self, t: float, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray, tau_applied: np.ndarray | None):
         """Take the sample at t (joint state, wrist reading) and the torque applied since the
         previous one (None: unknown, no update); returns the estimate (n,), N m."""
-        previous, self._previous = self._previous, (t, q.copy(), qd.copy(), wrench.copy())
-        if not self.settings.enabled or previous is None or tau_applied is None:
-            return self.estimate
-        t0, q0, qd0, wrench0 = previous
-        dt = t - t0
-        if not dt > 0.0:
-            return self.estimate
-        q_in, v_in, a_in, w_in = self._inputs
-        q_in[:], v_in[:], w_in[:] = q0, qd0, wrench0
-        a_in[:] = (qd - qd0) / dt
-        self._trigger()
-        raw = tau_applied - self._tau
-        if np.all(np.isfinite(raw)):
-            self.estimate = self.estimate + dt / (self.settings.filter_time + dt) * (raw - self.estimate)
-            self.estimate = np.clip(self.estimate, -self.bound, self.bound)
+        q0, v0, w0, v, dt, tau, estimate = self._inputs
+        if self.settings.enabled and self._previous_t is not None and tau_applied is not None and t > self._previous_t:
+            v[:] = qd
+            dt[0] = t - self._previous_t
+            tau[:] = tau_applied
+            estimate[:] = self.estimate
+            self._trigger()
+            if np.isfinite(self._next).all():
+                self.estimate = self._next.copy()
+        self._previous_t = t
+        q0[:], v0[:], w0[:] = q, qd, wrench
         return self.estimate

@@ -1,0 +1,83 @@
+"""Step time of the hybrid controller in Python: whole step and OSQP solve, p50 / p99.
+
+    python bench/bench_hybrid_step.py [--seconds 4] [--repeats 3]
+
+Records `--seconds` of the deburring plan in the MuJoCo cell (fast free move, descent, guarded
+approach, force ramp, tangential motion under 150 N), then replays the recorded measurements
+and references into a fresh controller `--repeats` times, timing only ``compute``. Replays are
+identical (the controller is deterministic), so the per-step minimum over the replays removes
+the time the process spent preempted by other load on the machine; both figures are printed,
+with the load average. Target: p99 <= 200 us.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+import forgepath as fp
+from forgepath.control.cell import build_cell
+from forgepath.control.reference import ReferenceGenerator
+from forgepath.control.registry import factory
+from forgepath.control.simulation import run
+
+SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "deburr_casting.yaml"
+
+
+class Recording:
+    """Passes compute through to a controller and keeps its inputs."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.inputs = []
+
+    def reset(self):
+        self.controller.reset()
+
+    def compute(self, t, measurement, reference):
+        self.inputs.append((t, measurement, reference))
+        return self.controller.compute(t, measurement, reference)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=4.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+
+    plan = fp.plan(SCENARIO, jerk_limited=False, progress=False)
+    recording = Recording(factory("hybrid")(plan, {}))
+    log = run(build_cell(plan.robot, plan.scenario.surfaces), recording, ReferenceGenerator(plan), args.seconds,
+              payload_schedule=plan.trajectory.payload)  # fmt: skip
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {len(recording.inputs)} steps")
+    print(f"in the closed loop: step p50 {np.percentile(log['step_us'], 50):.0f} us, "
+          f"p99 {np.percentile(log['step_us'], 99):.0f} us")  # fmt: skip
+
+    controller = factory("hybrid")(plan, {})
+    steps, solves = [], []
+    for _ in range(args.repeats):
+        controller.reset()
+        step, solve = [], []
+        for t, measurement, reference in recording.inputs:
+            tic = time.perf_counter()
+            controller.compute(t, measurement, reference)
+            step.append(time.perf_counter() - tic)
+            solve.append(controller.last_info["qp_solve_us"])
+        steps.append(np.array(step) * 1e6)
+        solves.append(np.array(solve))
+    for k, (step, solve) in enumerate(zip(steps, solves)):
+        print(f"replay {k}: step p50 {np.percentile(step, 50):.0f} us, p99 {np.percentile(step, 99):.0f} us; "
+              f"OSQP solve p50 {np.percentile(solve, 50):.0f} us, p99 {np.percentile(solve, 99):.0f} us")  # fmt: skip
+    best = np.min(steps, axis=0)
+    best_solve = np.min(solves, axis=0)
+    print(f"per-step best of {args.repeats}: step p50 {np.percentile(best, 50):.0f} us, "
+          f"p99 {np.percentile(best, 99):.0f} us; OSQP solve p50 {np.percentile(best_solve, 50):.0f} us, "
+          f"p99 {np.percentile(best_solve, 99):.0f} us (target p99 <= 200 us)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
