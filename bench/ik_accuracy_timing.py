@@ -1,6 +1,6 @@
 """Measure the path IK: time per sample and accuracy at samples and between them.
 
-    python bench/ik_accuracy_timing.py
+    python bench/ik_accuracy_timing.py [--max-step-length M] [--max-step-angle DEG]
 
 For a line, an arc, a blended polyline and a pouring tilt on smec6 and the UR5: number of IK
 samples, wall time per sample (march + spline refinement), Gauss-Newton iterations per
@@ -9,15 +9,17 @@ sample, and the largest TCP errors of the JointPath at 10x the sample density.
 
 from __future__ import annotations
 
+import argparse
 import importlib.metadata
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 import forgepath.planning.ik as ik_module
 import forgepath.robots as fr
-from forgepath.planning.ik import solve_path_ik
+from forgepath.planning.ik import IKSettings, solve_path_ik
 from forgepath.planning.path_builder import PathBuilder
 from forgepath.planning.tool_kinematics import ToolKinematics
 
@@ -73,6 +75,16 @@ def smec6_wrist_line(robot, yaw_deg: float):
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--max-step-length", type=float, help="IK sample spacing, m (default IKSettings')")
+    parser.add_argument("--max-step-angle", type=float, help="IK sample rotation, deg (default IKSettings')")
+    args = parser.parse_args()
+    settings = IKSettings()
+    if args.max_step_length is not None:
+        settings = replace(settings, max_step_length=args.max_step_length)
+    if args.max_step_angle is not None:
+        settings = replace(settings, max_step_angle=np.radians(args.max_step_angle))
+    print(f"IK samples at most {1e3 * settings.max_step_length:g} mm and {np.degrees(settings.max_step_angle):g} deg apart")
     cases = [("smec6", fr.load("smec6"), np.array([0.2, 0.3, 0.4, 0.3, 0.6, 0.2]), 1.0),
              ("ur5", ur5(), np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4]), 0.6)]  # fmt: skip
     print(f"{'robot':6} {'path':9} {'samples':>7} {'solves':>6} {'iter/solve':>10} {'ms/sample':>9} {'total s':>8} "
@@ -86,10 +98,10 @@ def main() -> None:
             q0_here = start[0] if start else q0
             counter = IterationCounter()
             ik_module.solve_sample = counter
-            solve_path_ik(robot, path, q0_here)  # counts, and warms up caches
+            solve_path_ik(robot, path, q0_here, settings=settings)  # counts, and warms up caches
             ik_module.solve_sample = counter._solve
             t0 = time.perf_counter()
-            joint_path = solve_path_ik(robot, path, q0_here)
+            joint_path = solve_path_ik(robot, path, q0_here, settings=settings)
             elapsed = time.perf_counter() - t0
             s = np.linspace(0.0, path.length, 10 * joint_path.s_grid.size)
             positions, rotations = kinematics.poses(joint_path.q(s))

@@ -1,7 +1,7 @@
 """Inverse kinematics: Cartesian paths to joint paths, and single Cartesian goals to joint positions.
 
 Method (per-sample damped Gauss-Newton, warm-started along the path, see `damped_ik`):
-the path is sampled at most `max_step_length` (2 mm) and `max_step_angle` (0.5 deg) apart;
+the path is sampled at most `max_step_length` (10 mm) and `max_step_angle` (2 deg) apart;
 each sample starts from the previous solution extrapolated along the path, which keeps the
 arm on the configuration of `q_start` (branches are separated by singularities, and a
 solution that changes branch is reported, not followed). Steps that would move a joint by
@@ -38,6 +38,10 @@ from .orientation import RotationSweep
 from .tool_kinematics import ToolKinematics
 
 __all__ = ["IKError", "IKSettings", "solve_path_ik", "solve_pose_ik"]
+
+# Extra samples on both sides of every join of two moves, m (spacing growing away from it).
+JOIN_OFFSETS = np.array([-8e-3, -4e-3, -2e-3, 2e-3, 4e-3, 8e-3])
+MIN_SAMPLE_GAP = 1e-6  # m: samples closer than this to a knot or to each other are dropped
 
 
 class IKError(ValueError):
@@ -157,8 +161,17 @@ class _Tracker:
                 pieces.append(start + np.linspace(0.0, move.length, count + 1))
             grid = np.concatenate(pieces)
         knots = np.concatenate([path.breakpoints, [path.length]])
-        near_knot = np.min(np.abs(grid[:, None] - knots[None, :]), axis=1) < 1e-9
-        return np.unique(np.concatenate([grid[~near_knot], knots]))
+        # Where two moves join, the path's curvature jumps (a line into a blend arc), which the
+        # C2 joint spline can only smooth over: samples closer together there keep its slope
+        # dq/ds true to the path's tangent, not only its positions.
+        joins = path.breakpoints[1:]
+        graded = (joins[:, None] + JOIN_OFFSETS[None, :]).ravel()
+        graded = graded[(graded > 0.0) & (graded < path.length)]
+        others = np.unique(np.concatenate([grid, graded]))
+        near_knot = np.min(np.abs(others[:, None] - knots[None, :]), axis=1) < MIN_SAMPLE_GAP
+        samples = np.unique(np.concatenate([others[~near_knot], knots]))
+        crowded = np.concatenate([[False], np.diff(samples) < MIN_SAMPLE_GAP]) & ~np.isin(samples, knots)
+        return samples[~crowded]
 
     def target(self, s: float) -> pin.SE3:
         """The TCP pose at s; those of the initial grid come from one vectorised evaluation."""

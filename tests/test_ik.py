@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from forgepath.planning.cartesian_path import CartesianPath
-from forgepath.planning.ik import IKError, solve_path_ik, solve_pose_ik
+from forgepath.planning.ik import IKError, IKSettings, solve_path_ik, solve_pose_ik
 from forgepath.planning.joint_path import JointPath
 from forgepath.planning.path_builder import PathBuilder
 from forgepath.planning.tool_kinematics import ToolKinematics
@@ -103,13 +103,14 @@ def test_joint_path_follows_cartesian_path(arm, kind):
     assert np.all(q >= robot.limits.position_min) and np.all(q <= robot.limits.position_max)
     labels = branches(name, np.vstack([q_start, q]))
     assert np.all(labels == labels[0]), "the arm changed configuration along the path"
-    # Sampling: at most 2 mm and 0.5 deg apart.
+    # Sampling: at most max_step_length and max_step_angle apart.
+    sampling = IKSettings()
     steps = np.diff(joint_path.s_grid)
-    assert steps.max() <= 2e-3 + 1e-12
+    assert steps.max() <= sampling.max_step_length + 1e-12
     rotation_steps = Rotation.from_matrix(path.rotations(joint_path.s_grid[1:])) * Rotation.from_matrix(
         path.rotations(joint_path.s_grid[:-1])
     ).inv()
-    assert rotation_steps.magnitude().max() <= np.radians(0.5) + 1e-9
+    assert rotation_steps.magnitude().max() <= sampling.max_step_angle + 1e-9
     assert joint_path.deviations == ()
 
 
@@ -260,7 +261,8 @@ def test_through_wrist_singularity_is_damped_and_reported(smec6):
     # Damped: bounded joint rates (the bound is 50 rad/m; the spline may overshoot a little),
     # continuous joints, the q5 > 0 branch kept, and the error stays at the millimetre level.
     assert np.abs(joint_path.dq(s)).max() < 60.0
-    assert np.abs(np.diff(q, axis=0)).max() < np.radians(1.0)
+    fine = np.linspace(0.0, joint_path.length, int(joint_path.length / 2e-4) + 1)  # 0.2 mm apart
+    assert np.abs(np.diff(joint_path.q(fine), axis=0)).max() < np.radians(1.0)
     assert np.all(q[:, 4] > 0)
     position_error, _ = tcp_errors(smec6_kinematics(smec6), path, joint_path, s)
     assert POSITION_TOLERANCE < position_error < 2e-3
