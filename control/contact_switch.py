@@ -111,6 +111,8 @@ class SwitchOutput:
 
 
 _ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+_FREE = SwitchOutput(ContactPhase.FREE, None, _ZERO3, _ZERO3, _ZERO3)  # free motion, no release blend
 
 
 class ContactSwitch:
@@ -259,7 +261,7 @@ class ContactSwitch:
         T = self.settings.release_time
         elapsed = t - self._release_start
         if T <= 0.0 or elapsed >= T:
-            return SwitchOutput(ContactPhase.FREE, None, _ZERO3, _ZERO3, _ZERO3)
+            return _FREE
         sigma, dsigma, ddsigma = smoothstep(elapsed / T)
         e0 = self._release_offset
         return SwitchOutput(ContactPhase.FREE, None, e0 * (1.0 - sigma), -e0 * dsigma / T, -e0 * ddsigma / T**2)

@@ -138,6 +138,7 @@ class HybridController:
         self.dynamics = RigidBodyDynamics(n)
         self.limits = list(default_limits(robot, settings) if limits is None else limits)
         self.torque_max = np.asarray(robot.limits.torque_max, dtype=float)
+        self._trust_bound = self.torque_max * (1.0 + TORQUE_LIMIT_SLACK)
 
         # The measured state is a Parameter of the compiled QP like the tasks' targets.
         self.q = Parameter("q", n)
@@ -173,23 +174,26 @@ class HybridController:
         self.fallback.reset()
         self._last_tau: np.ndarray | None = None
         self._last_t: float | None = None
-        self._last_qd: np.ndarray | None = None
-        self._qdd_filtered: np.ndarray | None = None
+        self._last_qd = np.zeros(self.robot.nq)
+        self._qdd_raw = np.zeros(self.robot.nq)
+        self._qdd_filtered = np.zeros(self.robot.nq)
         self.last_info: dict = {}
         self.last_solution = None  # the last QpSolution (None when no QP was solved)
 
     def _acceleration_estimate(self, t: float, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint acceleration from differences of the velocity readings, raw and low-pass
-        filtered, rad/s^2 (zeros on the first step)."""
-        if self._qdd_filtered is None:
-            self._qdd_filtered = np.zeros_like(qd)
-        raw = np.zeros_like(qd)
+        filtered, rad/s^2 (zeros on the first step). The arrays are reused each step."""
+        raw, filtered = self._qdd_raw, self._qdd_filtered
         if self._last_t is not None and t > self._last_t:
             dt = t - self._last_t
-            raw = (qd - self._last_qd) / dt
-            self._qdd_filtered += dt / (self.settings.acceleration_filter_time + dt) * (raw - self._qdd_filtered)
-        self._last_t, self._last_qd = t, qd.copy()
-        return raw, self._qdd_filtered.copy()
+            np.subtract(qd, self._last_qd, out=raw)
+            raw /= dt
+            filtered += dt / (self.settings.acceleration_filter_time + dt) * (raw - filtered)
+        else:
+            raw[:] = 0.0
+        self._last_t = t
+        self._last_qd[:] = qd
+        return raw, filtered
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
@@ -233,11 +237,7 @@ class HybridController:
             self.qp_data.evaluate()
             solution = self.qp.solve(self.qp_data)
         self.last_solution = solution
-        ok = (
-            solution is not None
-            and solution.solved
-            and bool((np.abs(solution.tau) <= self.torque_max * (1.0 + TORQUE_LIMIT_SLACK)).all())
-        )
+        ok = solution is not None and solution.solved and bool((np.abs(solution.tau) <= self._trust_bound).all())
         if ok:
             self.fallback.record_success()
             tau = np.clip(solution.tau, -self.torque_max, self.torque_max)

@@ -81,6 +81,7 @@ class TangentialMotionTask(Task):
         self.velocity = Parameter("tangential_velocity", 3)
         self.acceleration = Parameter("tangential_acceleration", 3)
         self.projector = Parameter("tangential_projector", 3, 3, np.eye(3))
+        self._all_directions = True
         self.parameters = (self.position, self.velocity, self.acceleration, self.projector)
 
     def set_target(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
@@ -91,7 +92,13 @@ class TangentialMotionTask(Task):
 
     def set_normal(self, normal: np.ndarray | None) -> None:
         """The force-controlled direction (unit, world) to leave out, or None to track all."""
-        self.projector.set(np.eye(3) if normal is None else np.eye(3) - np.outer(normal, normal))
+        if normal is None:
+            if self._all_directions:
+                return  # already I (this is every free-motion step)
+            self.projector.set(np.eye(3))
+        else:
+            self.projector.set(np.eye(3) - np.outer(normal, normal))
+        self._all_directions = normal is None
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
         return self.projector.symbol @ terms.jacobian[:3, :]
@@ -173,10 +180,11 @@ class NormalForceTask(Task):
         self.command: NormalCommand | None = None
 
     def set_command(self, command: NormalCommand | None) -> None:
-        self.command = command
+        previous, self.command = self.command, command
         if command is None:
-            self.mode.set(0.0)
-            self.stiffness.set(1.0)  # keeps the (unused) force law finite
+            if previous is not None or self.mode.buffer[0] != 0.0:
+                self.mode.set(0.0)
+                self.stiffness.set(1.0)  # keeps the (unused) force law finite
             return
         self.normal.set(command.normal)
         self.stiffness.set(command.stiffness)

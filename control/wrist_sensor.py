@@ -44,8 +44,3 @@ class WristSensor:
         """The sensor reading (6,) as the same wrench in the tool frame, torque about the TCP."""
         return self.to_tool_matrix @ wrench
 
-
-def tool_to_world(wrench: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """A wrench in tool axes (about the TCP) in world axes, still about the TCP
-    (LOCAL_WORLD_ALIGNED, what J^T multiplies)."""
-    return (rotation @ wrench.reshape(2, 3).T).T.reshape(6)
