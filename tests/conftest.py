@@ -39,6 +39,25 @@ def random_state(robot: fr.Robot, rng: np.random.Generator):
     return q, v, a, tau
 
 
+def rel_err(actual, expected) -> float:
+    """Max abs difference over the reference's magnitude (floored at 1 to avoid 0/0)."""
+    expected = np.asarray(expected, dtype=float)
+    actual = np.asarray(actual, dtype=float)  # casadi.DM -> column or matrix
+    assert actual.size == expected.size
+    actual = actual.reshape(expected.shape)
+    return float(np.max(np.abs(actual - expected)) / max(np.max(np.abs(expected)), 1.0))
+
+
+def dynamics_cases(seed: int):
+    """(robot fixture name, label, payload): smec6 with none, 20 kg and a random payload; UR5."""
+    rng = np.random.default_rng(seed)
+    yield "smec6", "none", fr.Payload.none()
+    yield "smec6", "20kg", fr.Payload(mass=20.0, com=(0.0, 0.0, 0.12))
+    yield "smec6", "random", random_payload(rng)
+    yield "ur5", "none", fr.Payload.none()
+    yield "ur5", "random", random_payload(rng)
+
+
 @pytest.fixture(scope="session")
 def smec6() -> fr.Robot:
     return fr.load("smec6")

@@ -8,31 +8,16 @@ import pytest
 
 import forgepath.robots as fr
 
-from conftest import random_payload, random_state
+from conftest import dynamics_cases, random_payload, random_state, rel_err
 
 N_STATES = 100
 RTOL = 1e-9
 
 
-def rel_err(actual, expected) -> float:
-    """Max abs difference over the reference's magnitude (floored at 1 to avoid 0/0)."""
-    expected = np.asarray(expected, dtype=float)
-    actual = np.asarray(actual, dtype=float)  # casadi.DM -> column or matrix
-    assert actual.size == expected.size
-    actual = actual.reshape(expected.shape)
-    return float(np.max(np.abs(actual - expected)) / max(np.max(np.abs(expected)), 1.0))
+CASES = list(dynamics_cases(seed=7))
 
 
-def cases():
-    rng = np.random.default_rng(7)
-    yield "smec6", "none", fr.Payload.none()
-    yield "smec6", "20kg", fr.Payload(mass=20.0, com=(0.0, 0.0, 0.12))
-    yield "smec6", "random", random_payload(rng)
-    yield "ur5", "none", fr.Payload.none()
-    yield "ur5", "random", random_payload(rng)
-
-
-@pytest.mark.parametrize("robot_name,label,payload", list(cases()), ids=[f"{r}-{l}" for r, l, _ in cases()])
+@pytest.mark.parametrize("robot_name,label,payload", CASES, ids=[f"{r}-{l}" for r, l, _ in CASES])
 def test_generated_functions_match_numeric_pinocchio(request, robot_name, label, payload):
     robot: fr.Robot = request.getfixturevalue(robot_name)
     dyn = robot.dynamics()
