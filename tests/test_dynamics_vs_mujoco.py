@@ -13,7 +13,7 @@ import pytest
 
 import forgepath.robots as fr
 
-from conftest import dynamics_cases, random_payload, random_state, rel_err
+from conftest import dynamics_cases, random_state, rel_err
 
 N_STATES = 100
 RTOL = 1e-6
