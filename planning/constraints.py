@@ -31,6 +31,7 @@ import toppra.constraint as tc
 from toppra.constants import JVEL_MAXSD
 
 import forgepath.robots as fr
+from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
 from .inverse_dynamics import InverseDynamics, payload_parameters
 
@@ -257,7 +258,30 @@ class PerIntervalRowsConstraint(LimitConstraint):
     """Base of constraints whose rows are +-value_j <= limit_j (toppra's row layout: per grid
     point [+joint 1..n, -joint 1..n], and with the interpolation discretization the same again
     for the interval's far end). The tightening (N + 1, dof) lowers the limit of joint j on
-    grid interval i, as a fraction of the nominal limit, at both ends of the interval."""
+    grid interval i, as a fraction of the nominal limit, at both ends of the interval.
+
+    The rows are handed to toppra in its "identical" form: a' u + b' x + c' <= 0 with a' = F a,
+    c' = F c - g folded in per grid point, and F = I, g = 0 the same at every point. toppra's
+    seidel wrapper multiplies out an identical F for all points at once, but a per-point F
+    (which a per-point tightening of g would otherwise need) row by row in Python: about 15 ms
+    per solve at 1 000 grid points."""
+
+    def __init__(self, family: str, dof: int, evidence_families: tuple[str, ...]):
+        super().__init__(family, dof, evidence_families)
+        self.identical = True
+
+    def _rows(self, a, b, c, F, g, ubound=None, xbound=None):
+        """(a, b, c, F, g), F (k, m) or (N + 1, k, m) and g (k,) or (N + 1, k), in toppra's
+        identical form, the tightening applied and rows without a finite limit dropped."""
+        n = len(a)
+        g = self._tightened_g(np.asarray(g, dtype=float), n)
+        keep = np.isfinite(g[0])
+        if F.ndim == 2:
+            rows = [x @ F[keep].T for x in (a, b, c)]
+        else:
+            rows = [np.einsum("nkm,nm->nk", F[:, keep], x) for x in (a, b, c)]
+        k = int(np.count_nonzero(keep))
+        return rows[0], rows[1], rows[2] - g[:, keep], np.eye(k), np.zeros(k), ubound, xbound
 
     def _tightened_g(self, g: np.ndarray, n_gridpoints: int) -> np.ndarray:
         g = np.broadcast_to(g, (n_gridpoints, g.shape[-1]))
@@ -296,12 +320,7 @@ class RowConstraint(PerIntervalRowsConstraint):
 
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
         a, b, c, F, g, ubound, xbound = self.inner.compute_constraint_params(path, gridpoints)
-        n = len(gridpoints)
-        if F.ndim == 2:  # toppra's "identical" form: the same F, g at every grid point
-            F = np.broadcast_to(F, (n, *F.shape))
-        g = self._tightened_g(g, n)
-        keep = np.isfinite(g[0])
-        return a, b, c, np.ascontiguousarray(F[:, keep]), np.ascontiguousarray(g[:, keep]), ubound, xbound
+        return self._rows(a, b, c, F, g, ubound, xbound)
 
 
 def joint_velocity_constraint(velocity_max: np.ndarray) -> SpeedConstraint:
@@ -333,8 +352,9 @@ class TorqueConstraint(PerIntervalRowsConstraint):
     sqrt at the reference speed x_ref (sqrt(x) <= (x + x_ref) / (2 sqrt(x_ref))), exact at
     x_ref; for the row where it subtracts, the chord over [0, x_cap] (sqrt(x) >= x /
     sqrt(x_cap)), x_cap the joint velocity limit's bound on x. Coulomb friction fc tanh(qd/eps)
-    is bounded by fc where it adds to |tau| and counted as -fc where it subtracts (exact except
-    below a few hundredths of a rad/s, which the dense check covers).
+    is bounded by fc where it adds to |tau|; where it subtracts, it is counted at the reference
+    speed, fc tanh(|q'| sqrt(x_ref) / eps): nothing at rest, where every path starts and ends,
+    and fc once the joint moves (below a few hundredths of a rad/s the dense check decides).
 
     The reference x_ref (``reference_x``, one value per grid point) is set by the caller, e.g.
     to the previous solution (forgepath.planning.topp does); by default x_cap.
@@ -376,18 +396,22 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         with np.errstate(divide="ignore"):
             x_cap = np.min(np.where(dq != 0, (self.velocity_max / np.abs(dq)) ** 2, np.inf), axis=1)
         x_cap = np.minimum(x_cap, _X_CEILING)[:, None]
-        x_ref = x_cap if self.reference_x is None else np.asarray(self.reference_x, dtype=float).reshape(-1, 1)
-        x_ref = np.clip(x_ref, 1e-6 * x_cap, x_cap)
+        x_given = x_cap if self.reference_x is None else np.asarray(self.reference_x, dtype=float).reshape(-1, 1)
+        x_ref = np.clip(x_given, 1e-6 * x_cap, x_cap)  # the tangent of sqrt needs x_ref > 0
         viscous = self.viscous * dq  # friction per unit sdot, N m s
         tangent_b, tangent_c = viscous / (2 * np.sqrt(x_ref)), viscous * np.sqrt(x_ref) / 2
         chord_b = viscous / np.sqrt(x_cap)
         adds = np.sign(dq)  # the sign friction has: +1 where it adds to +tau
+        # Coulomb friction fc tanh(qd / eps): at most fc where it adds to |tau|; where it
+        # subtracts, only what the reference speed gives (none at rest, where the path starts
+        # and ends: counting on fc there overshot the torque limit by fc at every stop).
         coulomb = self.coulomb * adds
+        coulomb_at_reference = coulomb * np.tanh(np.abs(dq) * np.sqrt(np.clip(x_given, 0.0, x_cap)) / FRICTION_SMOOTHING)
         # Upper model of tau (for tau <= tau_max) and lower model (for -tau <= tau_max).
         b_up = b + np.where(adds > 0, tangent_b, chord_b)
-        c_up = c + np.where(adds > 0, tangent_c, 0.0) + coulomb
+        c_up = c + np.where(adds > 0, tangent_c, 0.0) + np.where(adds > 0, coulomb, coulomb_at_reference)
         b_lo = b + np.where(adds < 0, tangent_b, chord_b)
-        c_lo = c + np.where(adds < 0, tangent_c, 0.0) + coulomb
+        c_lo = c + np.where(adds < 0, tangent_c, 0.0) + np.where(adds < 0, coulomb, coulomb_at_reference)
         F = np.zeros((2 * dof, 2 * dof))
         F[:dof, :dof] = np.eye(dof)
         F[dof:, dof:] = -np.eye(dof)
@@ -396,9 +420,7 @@ class TorqueConstraint(PerIntervalRowsConstraint):
             np.hstack([a, a]), np.hstack([b_up, b_lo]), np.hstack([c_up, c_lo]), F, g, None, None,
             gridpoints, identical=True,
         )  # fmt: skip
-        # Per grid point form (F repeated) so that both ends of interval i get its tightening.
-        F_i = np.ascontiguousarray(np.broadcast_to(F_i, (n, *F_i.shape)))
-        return a_i, b_i, c_i, F_i, self._tightened_g(g_i, n), None, None
+        return self._rows(a_i, b_i, c_i, F_i, g_i)
 
 
 def joint_torque_constraint(

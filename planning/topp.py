@@ -160,33 +160,41 @@ def dense_check(
     dynamics: InverseDynamics,
     jerk_max: np.ndarray | None = None,
 ) -> DenseCheck:
-    """Sample `piece` evenly in time and inside every grid interval; attribute samples to
-    intervals by time."""
+    """Sample `piece` evenly in time (`samples`), at the ends of every grid interval, at the
+    path's breakpoints, and inside every grid interval that fewer than `samples_per_interval`
+    of the even samples fall into; attribute samples to intervals by time.
+
+    Inside, an interval gets `samples_per_interval` - 2 evenly spaced samples, which with its
+    ends are length / (samples_per_interval - 1) apart. One that holds `samples_per_interval`
+    even samples already has them at most that far apart (the even spacing times
+    samples_per_interval - 1 fits into it), so leaving its interior samples out never makes
+    the check coarser; on long, slow intervals it saves most of them.
+    """
     breaks = piece.grid_times
     n = len(breaks) - 1
-    # Inside each interval, ends included: the left end of the next interval has another path
-    # acceleration, so the right end is sampled just before it.
-    fractions = np.linspace(0.0, 1.0 - 1e-9, samples_per_interval)
-    inner = (breaks[:-1, None] + np.diff(breaks)[:, None] * fractions[None, :]).ravel()
-    inner_index = np.repeat(np.arange(n), samples_per_interval)
-    is_end = np.tile((fractions == fractions[0]) | (fractions == fractions[-1]), n)
     # Evenly in time, and where the path's own pieces meet (the joint acceleration can have a
     # corner there, with its peak between any two even samples).
     knots = piece.time_at(path_breakpoints(piece.path))
     even = np.concatenate([np.linspace(0.0, piece.duration, samples), knots])
     even_index = np.clip(np.searchsorted(breaks, even, side="right") - 1, 0, n - 1)
-    t = np.concatenate([inner, even])
-    index = np.concatenate([inner_index, even_index])
+    # Both ends of each interval: the left end of the next interval has another path
+    # acceleration, so the right end is sampled just before it.
+    lengths = np.diff(breaks)
+    ends = np.column_stack([breaks[:-1], breaks[:-1] + lengths * (1.0 - 1e-9)]).ravel()
+    inside_fractions = np.linspace(0.0, 1.0, samples_per_interval)[1:-1]
+    sparse = np.flatnonzero(np.bincount(even_index, minlength=n) < samples_per_interval)
+    inside = (breaks[sparse, None] + lengths[sparse, None] * inside_fractions[None, :]).ravel()
+    t = np.concatenate([ends, inside, even])
+    index = np.concatenate([np.repeat(np.arange(n), 2), np.repeat(sparse, len(inside_fractions)), even_index])
     usage = piece_usage(robot, piece, t, jerk_max, dynamics)
-    peak, ends = {}, {}
+    order = np.argsort(index, kind="stable")
+    starts = np.searchsorted(index[order], np.arange(n))  # every interval has its two ends
+    peak, end_peaks = {}, {}
     for family in ("velocity", "acceleration", "torque", "jerk", "tool_linear_speed", "tool_angular_speed"):
         values = usage.of(family)
-        p = np.zeros((n, values.shape[1]))
-        np.maximum.at(p, index, values)
-        e = np.zeros((n, values.shape[1]))
-        np.maximum.at(e, inner_index[is_end], values[: len(inner)][is_end])
-        peak[family], ends[family] = p, e
-    return DenseCheck(usage, peak, ends)
+        peak[family] = np.maximum.reduceat(values[order], starts, axis=0)
+        end_peaks[family] = values[: 2 * n].reshape(n, 2, -1).max(axis=1)
+    return DenseCheck(usage, peak, end_peaks)
 
 
 def active_per_interval(check: DenseCheck, families: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
