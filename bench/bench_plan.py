@@ -9,6 +9,8 @@
    plain TOPP-RA alone (toppra's own constraint classes, same limits) against forgepath's
    end-to-end plan of that path (IK + TOPP-RA + refinement + dense verification), the ratio
    (target: <= 5x at 1 000 points) and the cost per grid point (linear growth: roughly flat).
+   Each time is the best of 5 runs (the machine is shared); forgepath's stages (plain
+   TOPP-RA reference, tightened solves, dense verification) are those of that run.
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import toppra.constraint as tc
 
 import forgepath as fp
 from forgepath.planner import _tcp_pose, cartesian_path
 from forgepath.planning import solve_path_ik
 from forgepath.planning.constraints import ToolSpeedCap, ToolTangent, plain_toppra_constraints
+from forgepath.planning.inverse_dynamics import InverseDynamics, payload_parameters
 from forgepath.planning.topp import ToppSettings, parametrize_path, toppra_piece, uniform_gridpoints
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -40,7 +44,7 @@ def bench_scenarios(jerk: bool) -> list[dict]:
     return rows
 
 
-def _carry(repeats: int = 3) -> tuple:
+def _carry() -> tuple:
     scenario = fp.load_scenario(SCENARIOS / "billet_transfer.yaml")
     plan = fp.plan(scenario, jerk_limited=False, progress=False)
     index = next(i for i, s in enumerate(scenario.segments) if s.name == "carry")
@@ -51,33 +55,58 @@ def _carry(repeats: int = 3) -> tuple:
     return plan.robot, segment, q0, carried.at(0.0)
 
 
-def bench_scaling(resolutions=(100, 1000, 10000)) -> list[dict]:
+def _best(repeats: int, run):
+    """The fastest of `repeats` runs of `run()` (the machine is shared: the minimum is the
+    run least disturbed), as (seconds, result of that run)."""
+    best = None
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        result = run()
+        seconds = time.perf_counter() - tic
+        if best is None or seconds < best[0]:
+            best = (seconds, result)
+    return best
+
+
+def toppra_user_constraints(robot, payload, cap, tangent) -> list:
+    """The limits as a toppra user writes them: plain_toppra_constraints, but with toppra's own
+    JointTorqueConstraint (RNEA per grid point from Python) instead of forgepath's batched
+    copy of it, so that "TOPP-RA alone" is what toppra itself costs."""
+    dynamics = InverseDynamics(robot)
+    torque_max = robot.limits.torque_max
+    own = tc.JointTorqueConstraint(dynamics.rnea_function(payload_parameters(payload)),
+                                   np.column_stack([-torque_max, torque_max]), robot.friction_coulomb)  # fmt: skip
+    plain = plain_toppra_constraints(robot, payload, cap, tangent, dynamics=dynamics)
+    return [own if isinstance(c, tc.JointTorqueConstraint) else c for c in plain]
+
+
+def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict]:
     robot, segment, q0, payload = _carry()
     cap = ToolSpeedCap(float(segment.speed.linear), float(segment.speed.angular))
     rows = []
+    ik_s, joint_path = _best(repeats, lambda: solve_path_ik(robot, cartesian_path(segment, _tcp_pose(robot, q0)), q0))
+    runs = joint_path.runs()
     for n in resolutions:
-        tic = time.perf_counter()
-        cart = cartesian_path(segment, _tcp_pose(robot, q0))
-        joint_path = solve_path_ik(robot, cart, q0)
-        ik_s = time.perf_counter() - tic
-        runs = joint_path.runs()
-        toppra_s, forgepath_s, d_plain, d_fp = 0.0, 0.0, 0.0, 0.0
+        toppra_s = forgepath_s = d_plain = d_fp = 0.0
+        stages = {"reference": 0.0, "solve": 0.0, "verify": 0.0}
         for run in runs:
             path = run.as_toppra_path()
             grid = uniform_gridpoints(path, max(2, int(n * run.length / joint_path.length)))
-            plain = plain_toppra_constraints(robot, payload, cap, ToolTangent.from_kinematics(robot, path))
-            tic = time.perf_counter()
-            piece = toppra_piece(path, plain, grid)
-            toppra_s += time.perf_counter() - tic
+            plain = toppra_user_constraints(robot, payload, cap, ToolTangent.from_kinematics(robot, path))
+            seconds, piece = _best(repeats, lambda: toppra_piece(path, plain, grid))
+            toppra_s += seconds
             d_plain += piece.duration
-            tic = time.perf_counter()
             settings = ToppSettings(gridpoints=len(grid), max_gridpoints=max(2000, 2 * len(grid)))
-            fixed = parametrize_path(path, robot, payload, tool_speed_cap=cap, gridpoints=len(grid), settings=settings)
-            forgepath_s += time.perf_counter() - tic
+            seconds, fixed = _best(repeats, lambda: parametrize_path(
+                path, robot, payload, tool_speed_cap=cap, gridpoints=len(grid), settings=settings))  # fmt: skip
+            forgepath_s += seconds
             d_fp += fixed.duration
+            for stage in stages:
+                stages[stage] += fixed.report.stats.stage_seconds[stage]
         end_to_end = ik_s + forgepath_s
         rows.append({
             "gridpoints": n, "ik_s": ik_s, "toppra_alone_s": toppra_s, "forgepath_topp_s": forgepath_s,
+            **{f"{stage}_s": value for stage, value in stages.items()},
             "end_to_end_s": end_to_end, "ratio_end_to_end_over_toppra": end_to_end / toppra_s,
             "us_per_gridpoint_end_to_end": 1e6 * end_to_end / n, "duration_toppra_s": d_plain,
             "duration_forgepath_s": d_fp, "duration_ratio": d_fp / d_plain,

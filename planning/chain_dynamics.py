@@ -4,16 +4,17 @@ Planning evaluates the torque and the tool speed at every sample of its dense ch
 and more per check, several checks per path). One ``pin.rnea`` call is fast in C++, but a
 Python loop over the samples costs 1.5-2.5 us per sample, and the tool speed through the
 Jacobian (``ToolKinematics.pose_and_jacobian``) about 5 us. This module runs the same recursive
-Newton-Euler algorithm on all samples at once with numpy (measured on a 6-axis arm: about 1 us
-per sample for torques, 0.5 us for tool speeds), on the same Pinocchio model (link inertias
-with the payload, armature), so the results agree with Pinocchio to round-off
+Newton-Euler algorithm on all samples at once with numpy (measured on a 6-axis arm: about 0.7
+us per sample for torques, 0.25 us for tool speeds), on the same Pinocchio model (link
+inertias with the payload, armature), so the results agree with Pinocchio to round-off
 (tests/test_chain_dynamics.py).
 
 Every vector is a (3, kinds, m) array, one column per sample, in the frame of its joint.
-Rotations by a revolute joint are Rodrigues' formula folded into constant 9 x 3 matrices
-([R P; R (I - P); R K] for R the joint placement, P = a a^T, K = [a]x for the axis a), so
-moving all the vectors of a joint across it is one small matrix product and two scalings.
-Samples go in chunks of a few thousand, so the working arrays stay in the cache.
+Joints about a coordinate axis (RX, RY, RZ: most arms) rotate two components into each other;
+other axes use Rodrigues' formula folded into constant 9 x 3 matrices ([R P; R (I - P); R K]
+for R the joint placement, P = a a^T, K = [a]x for the axis a), one small matrix product and
+two scalings. Samples go in chunks of a couple of thousand, so the working arrays stay in the
+cache; cross products are written in place (each numpy call costs about a microsecond).
 
 Only chains of 1-dof revolute and prismatic joints (any axis) are handled; ``from_model``
 returns None for other models, and callers fall back to per-sample Pinocchio.
@@ -50,8 +51,21 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise cross product of (3, m) arrays."""
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    """Column-wise cross product of (3, m) arrays (in place into one output: ~40 % faster
+    than stacking three fresh rows)."""
+    out = np.empty_like(a)
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
+
+
+def _double_cross(w: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """w x (w x r) for (3, m) w and a constant (3,) r: w (w . r) - r |w|^2."""
+    return w * (r @ w) - r[:, None] * np.einsum("im,im->m", w, w)
 
 
 def _across(parts: np.ndarray, x: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
@@ -63,20 +77,51 @@ def _across(parts: np.ndarray, x: np.ndarray, cos: np.ndarray, sin: np.ndarray) 
     return out
 
 
+def _rotate_about_axis(x: np.ndarray, k: int, cos: np.ndarray, sin: np.ndarray, inverse: bool) -> np.ndarray:
+    """Rot(e_k, q) x (or its transpose, `inverse`) for x (3, kinds, m): two components mix."""
+    a, b = (k + 1) % 3, (k + 2) % 3
+    s = -sin if inverse else sin
+    out = np.empty_like(x)
+    out[k] = x[k]
+    np.multiply(x[a], cos, out=out[a])
+    out[a] -= x[b] * s
+    np.multiply(x[b], cos, out=out[b])
+    out[b] += x[a] * s
+    return out
+
+
 @dataclass(frozen=True)
 class _Joint:
     parent: int  # index of the parent joint, -1 for the base
     revolute: bool
     axis: np.ndarray  # (3,) in the joint frame
+    axis_index: int  # k if the axis is the unit vector e_k (RX, RY, RZ joints), else -1
     translation: np.ndarray  # (3,) joint origin in the parent joint's frame
-    to_child: np.ndarray  # (9, 3): parent-frame vector -> [1, cos, sin] parts in the joint frame
-    to_parent: np.ndarray  # (9, 3): joint-frame vector -> the same parts in the parent's frame
+    to_child_parts: np.ndarray  # (9, 3): parent-frame vector -> [1, cos, sin] parts in the joint frame
+    to_parent_parts: np.ndarray  # (9, 3): joint-frame vector -> the same parts in the parent's frame
     translation_cross: np.ndarray  # (3, 3): x -> translation x x
     mass: float
     com: np.ndarray  # (3,) centre of mass in the joint frame
     com_cross: np.ndarray  # (3, 3): x -> com x x
     inertia: np.ndarray  # (3, 3) rotational inertia about the centre of mass
     armature: float
+    rotation: np.ndarray  # (3, 3) of the joint placement
+    rotated: bool  # whether that rotation is not the identity
+
+    def to_child(self, x: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+        """Vectors x (3, kinds, m) in the parent's frame, expressed in this joint's frame."""
+        if not (self.revolute and self.axis_index >= 0):
+            return _across(self.to_child_parts, x, cos, sin)
+        if self.rotated:
+            x = (self.rotation.T @ x.reshape(3, -1)).reshape(x.shape)
+        return _rotate_about_axis(x, self.axis_index, cos, sin, inverse=True)
+
+    def to_parent(self, x: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+        """Vectors x (3, kinds, m) in this joint's frame, expressed in the parent's frame."""
+        if not (self.revolute and self.axis_index >= 0):
+            return _across(self.to_parent_parts, x, cos, sin)
+        out = _rotate_about_axis(x, self.axis_index, cos, sin, inverse=False)
+        return (self.rotation @ out.reshape(3, -1)).reshape(x.shape) if self.rotated else out
 
 
 @dataclass(frozen=True)
@@ -110,10 +155,13 @@ class SerialChain:
             inertia = model.inertias[j]
             com = np.array(inertia.lever)
             joints.append(_Joint(
-                parent=model.parents[j] - 1, revolute=revolute, axis=axis, translation=np.array(translation),
-                to_child=to_child, to_parent=to_parent, translation_cross=_skew(translation),
+                parent=model.parents[j] - 1, revolute=revolute, axis=axis,
+                axis_index=int(np.argmax(axis)) if np.count_nonzero(axis) == 1 and axis.max() == 1.0 else -1,
+                translation=np.array(translation),
+                to_child_parts=to_child, to_parent_parts=to_parent, translation_cross=_skew(translation),
                 mass=float(inertia.mass), com=com, com_cross=_skew(com), inertia=np.array(inertia.inertia),
-                armature=float(model.armature[j - 1]),
+                armature=float(model.armature[j - 1]), rotation=np.array(rotation),
+                rotated=not np.allclose(rotation, np.eye(3), rtol=0.0, atol=1e-15),
             ))  # fmt: skip
         return cls(tuple(joints), np.array(model.gravity.linear, dtype=float))
 
@@ -141,15 +189,26 @@ class SerialChain:
                 w_p = p[:, 0]
                 parent[:, 0] = w_p
                 # r x w = -(w x r): cross products with constant vectors are matrix products.
-                w_lever = -(joint.translation_cross @ w_p)
                 if qdd is None:
-                    parent[:, 1] = p[:, 1] + w_lever
+                    parent[:, 1] = p[:, 1] - joint.translation_cross @ w_p
                 else:
                     parent[:, 1] = p[:, 1]
-                    parent[:, 2] = p[:, 2] - joint.translation_cross @ p[:, 1] + _cross(w_p, w_lever)
-            state = _across(joint.to_child, parent, cos[i], sin[i])
+                    parent[:, 2] = (p[:, 2] - joint.translation_cross @ p[:, 1]
+                                    + _double_cross(w_p, joint.translation))  # fmt: skip
+            state = joint.to_child(parent, cos[i], sin[i])
             axis = joint.axis[:, None]
-            if joint.revolute:
+            if joint.revolute and joint.axis_index >= 0:
+                # About e_k: w += e_k qd, dw += e_k qdd + w x e_k qd, component by component.
+                k = joint.axis_index
+                a, b = (k + 1) % 3, (k + 2) % 3
+                w = state[:, 0]
+                w[k] += qd[:, i]
+                if qdd is not None:
+                    dw = state[:, 1]
+                    dw[k] += qdd[:, i]
+                    dw[a] += w[b] * qd[:, i]
+                    dw[b] -= w[a] * qd[:, i]
+            elif joint.revolute:
                 w = state[:, 0]
                 w += axis * qd[:, i]
                 if qdd is not None:
@@ -188,17 +247,19 @@ class SerialChain:
             w, dw, acc = state[:, 0], state[:, 1], state[:, 2]
             out = np.empty_like(state[:, :2])
             # m (a_origin + dw x c + w x (w x c)) at the centre of mass c
-            out[:, 0] = joint.mass * (acc - joint.com_cross @ dw + _cross(w, -(joint.com_cross @ w)))
+            out[:, 0] = joint.mass * (acc - joint.com_cross @ dw + _double_cross(w, joint.com))
             out[:, 1] = joint.inertia @ dw + _cross(w, joint.inertia @ w) + joint.com_cross @ out[:, 0]
             wrench.append(out)
         tau = np.empty_like(q)
         for i in range(self.nq - 1, -1, -1):
             joint, out = self.joints[i], wrench[i]
-            tau[:, i] = joint.axis @ (out[:, 1] if joint.revolute else out[:, 0]) + joint.armature * qdd[:, i]
+            load = out[:, 1] if joint.revolute else out[:, 0]  # moment about / force along the axis
+            along = load[joint.axis_index] if joint.axis_index >= 0 else joint.axis @ load
+            tau[:, i] = along + joint.armature * qdd[:, i]
             if joint.parent >= 0:
                 if not joint.revolute:  # moment about the placement's origin, d = axis q behind
                     out[:, 1] += _cross(joint.axis[:, None] * q[:, i], out[:, 0])
-                moved = _across(joint.to_parent, out, cos[i], sin[i])
+                moved = joint.to_parent(out, cos[i], sin[i])
                 parent = wrench[joint.parent]
                 parent += moved
                 parent[:, 1] += joint.translation_cross @ moved[:, 0]

@@ -446,6 +446,35 @@ def tool_speed_constraint(cap: ToolSpeedCap, tangent: ToolTangent, dof: int) -> 
     return SpeedConstraint(TOOL_SPEED, dof, (TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED), rates, limits)
 
 
+class _BatchedJointTorqueConstraint(tc.JointTorqueConstraint):
+    """toppra's JointTorqueConstraint, its RNEA terms computed for all grid points at once.
+
+    The same constraint and numbers (collocation, Coulomb friction fc sign(q')); toppra's own
+    compute_constraint_params calls inv_dyn three times per grid point from Python, which is
+    as long as the solve itself at 1 000 grid points."""
+
+    def __init__(self, dynamics: InverseDynamics, payload: np.ndarray, tau_lim: np.ndarray, fs_coef: np.ndarray):
+        super().__init__(dynamics.rnea_function(payload), tau_lim, fs_coef)
+        self._dynamics = dynamics
+        self._payload = payload
+        self._terms_on_grid = _GridCache()
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+        if path.dof != self.get_dof():
+            raise ValueError(f"wrong dimension: constraint dof {self.get_dof()}, path dof {path.dof}")
+        dof = path.dof
+        dq = path(gridpoints, 1)
+        a, b, c = self._terms_on_grid.get(
+            path, gridpoints, lambda: self._dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self._payload)
+        )
+        F = np.vstack([np.eye(dof), -np.eye(dof)])
+        g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
+        c = c + self.fs_coef * np.sign(dq)
+        if self.discretization_type == tc.DiscretizationType.Interpolation:
+            return tc.canlinear_colloc_to_interpolate(a, b, c, F, g, None, None, gridpoints, identical=True)
+        return a, b, c, F, g, None, None
+
+
 def plain_toppra_constraints(
     robot: fr.Robot,
     payload: fr.Payload | np.ndarray | None = None,
@@ -463,12 +492,12 @@ def plain_toppra_constraints(
     torque_max = robot.limits.torque_max
     constraints = [
         tc.JointVelocityConstraint(robot.limits.velocity_max),
-        tc.JointTorqueConstraint(
-            dynamics.rnea_function(payload_parameters(payload)),
+        _BatchedJointTorqueConstraint(
+            dynamics, payload_parameters(payload),
             np.column_stack([-torque_max, torque_max]),
             robot.friction_coulomb if dynamics.friction else np.zeros(robot.nq),
         ),
-    ]
+    ]  # fmt: skip
     if np.all(np.isfinite(accel)):
         constraints.append(tc.JointAccelerationConstraint(accel, tc.DiscretizationType.Interpolation))
     elif np.any(np.isfinite(accel)):
