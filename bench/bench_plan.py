@@ -7,7 +7,9 @@
 2. One Cartesian path (the billet carry of scenarios/billet_transfer.yaml: a blended polyline
    with the 20 kg billet and tool speed caps) at 100, 1 000 and 10 000 grid points:
    plain TOPP-RA alone (toppra's own constraint classes, same limits) against forgepath's
-   end-to-end plan of that path (IK + TOPP-RA + refinement + dense verification), the ratio
+   end-to-end plan of that path (IK + TOPP-RA + refinement + dense verification) on a grid of
+   as many points (the path's knots, which forgepath's grid holds, plus evenly spaced ones;
+   ``forgepath_grid`` is the final count), the ratio
    (target: <= 5x at 1 000 points) and the cost per grid point (linear growth: roughly flat).
    Each time is the best of 5 runs (the machine is shared); forgepath's stages (plain
    TOPP-RA reference, tightened solves, dense verification) are those of that run.
@@ -29,6 +31,7 @@ from forgepath.planning import solve_path_ik
 from forgepath.planning.constraints import ToolSpeedCap, ToolTangent, plain_toppra_constraints
 from forgepath.planning.inverse_dynamics import InverseDynamics, payload_parameters
 from forgepath.planning.topp import ToppSettings, parametrize_path, toppra_piece, uniform_gridpoints
+from forgepath.planning.trajectory import path_breakpoints
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -88,6 +91,7 @@ def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict
     runs = joint_path.runs()
     for n in resolutions:
         toppra_s = forgepath_s = d_plain = d_fp = 0.0
+        grid_fp = 0
         stages = {"reference": 0.0, "solve": 0.0, "verify": 0.0}
         for run in runs:
             path = run.as_toppra_path()
@@ -96,16 +100,20 @@ def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict
             seconds, piece = _best(repeats, lambda: toppra_piece(path, plain, grid))
             toppra_s += seconds
             d_plain += piece.duration
-            settings = ToppSettings(gridpoints=len(grid), max_gridpoints=max(2000, 2 * len(grid)))
+            # The same number of grid points in all: forgepath's grid holds the path's knots
+            # (IK samples), so it gets that many fewer evenly spaced ones.
+            even = max(2, len(grid) - len(path_breakpoints(path)))
+            settings = ToppSettings(gridpoints=even, max_gridpoints=max(2000, 2 * len(grid)))
             seconds, fixed = _best(repeats, lambda: parametrize_path(
-                path, robot, payload, tool_speed_cap=cap, gridpoints=len(grid), settings=settings))  # fmt: skip
+                path, robot, payload, tool_speed_cap=cap, gridpoints=even, settings=settings))  # fmt: skip
             forgepath_s += seconds
             d_fp += fixed.duration
+            grid_fp += fixed.report.stats.gridpoints
             for stage in stages:
                 stages[stage] += fixed.report.stats.stage_seconds[stage]
         end_to_end = ik_s + forgepath_s
         rows.append({
-            "gridpoints": n, "ik_s": ik_s, "toppra_alone_s": toppra_s, "forgepath_topp_s": forgepath_s,
+            "gridpoints": n, "forgepath_grid": grid_fp, "ik_s": ik_s, "toppra_alone_s": toppra_s, "forgepath_topp_s": forgepath_s,
             **{f"{stage}_s": value for stage, value in stages.items()},
             "end_to_end_s": end_to_end, "ratio_end_to_end_over_toppra": end_to_end / toppra_s,
             "us_per_gridpoint_end_to_end": 1e6 * end_to_end / n, "duration_toppra_s": d_plain,

@@ -1,7 +1,7 @@
 """Inverse kinematics: Cartesian paths to joint paths, and single Cartesian goals to joint positions.
 
 Method (per-sample damped Gauss-Newton, warm-started along the path, see `damped_ik`):
-the path is sampled at most `max_step_length` (10 mm) and `max_step_angle` (2 deg) apart;
+the path is sampled at most `max_step_length` (20 mm) and `max_step_angle` (3 deg) apart;
 each sample starts from the previous solution extrapolated along the path, which keeps the
 arm on the configuration of `q_start` (branches are separated by singularities, and a
 solution that changes branch is reported, not followed). Steps that would move a joint by

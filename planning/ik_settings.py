@@ -14,11 +14,11 @@ class IKSettings:
     Attributes:
         position_tolerance: largest TCP position error accepted, m.
         orientation_tolerance: largest tool orientation error accepted (SO(3) log), rad.
-        max_step_length: largest path-parameter step between IK samples, m. 10 mm: the C2
-            joint spline through the samples then stays within 1e-5 mm of straight lines and
-            arcs, and where it would not (blend junctions, near singularities) the midpoint
-            check inserts samples (bench/ik_accuracy_timing.py); every sample costs about
-            0.2 ms, the IK's whole cost.
+        max_step_length: largest path-parameter step between IK samples, m. 20 mm: the C2
+            joint spline through the samples then stays within 1e-3 of the position tolerance
+            on lines and arcs, and where it would not (blend junctions, near singularities)
+            the midpoint check inserts samples (bench/ik_accuracy_timing.py); every sample
+            costs about 0.2 ms, the IK's whole cost.
         max_step_angle: largest tool rotation between IK samples, rad.
         max_joint_step: largest change of any joint between samples, rad; larger changes make
             the sampler halve the step (fast joint motion), down to `min_step_length`, m.
@@ -43,8 +43,8 @@ class IKSettings:
 
     position_tolerance: float = 1e-4
     orientation_tolerance: float = float(np.radians(0.1))
-    max_step_length: float = 1e-2
-    max_step_angle: float = float(np.radians(2.0))
+    max_step_length: float = 2e-2
+    max_step_angle: float = float(np.radians(3.0))
     max_joint_step: float = float(np.radians(2.0))
     min_step_length: float = 1e-5
     max_joint_rate: float = 50.0
