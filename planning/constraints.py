@@ -119,9 +119,24 @@ def tool_speeds(
     """Linear speed (m,) of the tool point `tcp` (default the robot's tool frame) and angular
     speed (m,) of the tool, m/s and rad/s: the norms of tool_twist's halves, for all samples
     (m, n) at once."""
+    return _speed_kinematics(robot, tcp).speeds(q, qd)
+
+
+_SPEED_KINEMATICS: dict[tuple, tuple[fr.Robot, object]] = {}  # a dense check asks again and again
+
+
+def _speed_kinematics(robot: fr.Robot, tcp: tuple[str, pin.SE3] | None):
+    """ToolKinematics of `tcp` on `robot`, kept for the last few (robot, tcp) pairs (building
+    one copies the model: about 2 ms, as long as the speeds of 5 000 samples)."""
     from .tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
 
-    return ToolKinematics.for_robot(robot, tcp).speeds(q, qd)
+    key = (id(robot), None if tcp is None else (tcp[0], tcp[1].homogeneous.tobytes()))
+    cached = _SPEED_KINEMATICS.get(key)
+    if cached is None or cached[0] is not robot:
+        if len(_SPEED_KINEMATICS) >= 8:
+            _SPEED_KINEMATICS.pop(next(iter(_SPEED_KINEMATICS)))
+        cached = _SPEED_KINEMATICS[key] = (robot, ToolKinematics.for_robot(robot, tcp))
+    return cached[1]
 
 
 def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, pin.SE3] | None = None) -> np.ndarray:

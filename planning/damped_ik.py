@@ -78,8 +78,11 @@ def bounded_step(jacobian: np.ndarray, error: np.ndarray, damping: float, pull: 
     only when their solution leaves the box.
     """
     n = jacobian.shape[1]
-    normal = jacobian.T @ jacobian + (damping + 1e-12) * np.eye(n)
-    step = np.linalg.solve(normal, jacobian.T @ error - damping * pull)
+    if damping == 0.0 and jacobian.shape[0] == n:
+        step = np.linalg.solve(jacobian, error)  # square and well conditioned: the Newton step
+    else:
+        normal = jacobian.T @ jacobian + (damping + 1e-12) * np.eye(n)
+        step = np.linalg.solve(normal, jacobian.T @ error - damping * pull)
     if np.all(step >= lower - 1e-15) and np.all(step <= upper + 1e-15):
         return step
     root = np.sqrt(damping + 1e-12)

@@ -89,7 +89,8 @@ class LimitUsage:
 
 def _ratio(value: np.ndarray, limit: np.ndarray) -> np.ndarray:
     limit = np.broadcast_to(np.asarray(limit, dtype=float), value.shape[-1:])
-    return np.where(np.isfinite(limit), np.abs(value) / limit, 0.0)
+    # 1 / inf = 0: an infinite limit is never used
+    return np.abs(value) * (1.0 / limit)
 
 
 def limit_usage(
