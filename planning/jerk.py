@@ -175,10 +175,11 @@ def jerk_limited_piece(
     reference_duration = warm_start.duration if warm_start is not None else float("nan")
     nlp = None
     for iteration in range(1, settings.max_iterations + 1):
-        tic = time.perf_counter()
         if nlp is None:
+            tic = time.perf_counter()
             nlp = JerkNLP(data, limits, table, include, settings.ipopt_max_iter, settings.ipopt_print_level)
             seconds["setup"] += time.perf_counter() - tic
+        tic = time.perf_counter()
         x, success, status = nlp.solve(x0, scale)
         seconds["solve"] += time.perf_counter() - tic
         if not success:

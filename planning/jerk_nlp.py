@@ -4,8 +4,9 @@ Unknowns: b_k = sdot^2 and a_k = sddot at the inner grid points (``jerk_profile`
 each row as a fraction of its limit:
 
 - speed-type limits (joint velocity |q'| sdot, tool speeds |dp/ds| sdot, |omega_s| sdot) are
-  upper bounds on b: variable bounds at the grid points, and linear rows at a few points
-  inside each interval, where b is quadratic in s and can bulge above its values at the ends;
+  upper bounds on b: variable bounds at the grid points, and linear rows every quarter of an
+  interval that also bound how far the parabola b(s) can bulge between them (``_b_inside``;
+  without that allowance the optimizer put the bulge between the points: +0.5 % tool speed);
 - joint acceleration q' a + q'' b (linear) and torque A a + B b + C + friction(q' sdot), for
   each payload at the ends of the piece, at the inner grid points;
 - joint jerk sdot (q''' b + 3 q'' a) + q' sdddot at both ends of every interval (it jumps at
@@ -42,7 +43,8 @@ import numpy as np
 from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
 
 FAMILIES = (VELOCITY, ACCELERATION, TORQUE, JERK, TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED)
-SPEED_FRACTIONS = (0.25, 0.5, 0.75)  # where inside each interval b is bounded by the speed caps
+SPEED_STEP = 0.25  # b is bounded by the speed caps at points this fraction of an interval apart
+SPEED_FRACTIONS = tuple(np.arange(0.0, 1.0 + 1e-9, SPEED_STEP))
 B_MIN = 1e-10  # (path units / s)^2: keeps sdot away from 0 inside the path
 A_MIN = 1e-9  # path units / s^2: the motion starts (a_1 >= A_MIN) and stops (a_N-1 <= -A_MIN)
 SCREEN_BELOW = 0.9  # rows whose a-priori usage stays below this fraction of the limit are left out
@@ -188,7 +190,7 @@ def row_table(data: JerkPathData, limits: JointLimitsForNLP) -> RowTable:
 class _Built:
     """The included rows' expressions, in the order of `rows` (indices into the RowTable)."""
 
-    expression: ca.SX
+    expression: ca.MX
     rows: np.ndarray
 
 
@@ -205,8 +207,11 @@ class JerkNLP:
         self.include = np.array(include, dtype=bool)
         n_int, h = data.intervals, data.h
         self.n_inner = n_int - 1
-        b = ca.SX.sym("b", n_int - 1)
-        a = ca.SX.sym("a", n_int - 1)
+        # MX: each row block is one vector operation in the graph, so CasADi derives the
+        # Jacobian and Hessian in 0.04 s instead of 0.4 s on an SX graph of every row's scalar
+        # operations (the solve takes as long either way: Ipopt's linear algebra dominates).
+        b = ca.MX.sym("b", n_int - 1)
+        a = ca.MX.sym("a", n_int - 1)
         bb, aa = ca.vertcat(0, b, 0), ca.vertcat(0, a, 0)
         k = np.arange(1, n_int - 1)
         consistency = ca.vertcat(
@@ -253,7 +258,9 @@ class JerkNLP:
             b_max = np.minimum(b_max, cap[1:-1] * np.minimum(scale[:-1, f], scale[1:, f]) ** 2)
             b_inside_max = np.minimum(b_inside_max, self.data.speed_caps_inside[name] * scale[:, f, None] ** 2)
         b_inside_max = b_inside_max.T.ravel()  # rows by fraction, then by interval
-        lbg = np.concatenate([np.zeros(self._n_eq), lower, np.full(b_inside_max.size, B_MIN)])
+        b_inside_min = np.full((len(SPEED_FRACTIONS), self.data.intervals), B_MIN)
+        b_inside_min[0, 0] = b_inside_min[-1, -1] = -np.inf  # the rest at either end: b = 0 there
+        lbg = np.concatenate([np.zeros(self._n_eq), lower, b_inside_min.ravel()])
         ubg = np.concatenate([np.zeros(self._n_eq), upper, b_inside_max])
         lbx = np.concatenate([np.full(n_inner, B_MIN), np.full(n_inner, -np.inf)])
         ubx = np.concatenate([b_max, np.full(n_inner, np.inf)])
@@ -275,22 +282,29 @@ class JerkNLP:
         return np.concatenate([[0.0], x[:n], [0.0]]), np.concatenate([[0.0], x[n:], [0.0]])
 
 
-def _b_inside(b: ca.SX, bb: ca.SX, aa: ca.SX, h: float, fraction: float) -> ca.SX:
-    """b at `fraction` of every interval (N x 1), linear in the unknowns: b(s) = b_1 (s / h)^(4/3)
-    on the first interval (constant path jerk from rest), mirrored on the last, and
-    b_k + 2 a_k sigma + (a_k+1 - a_k) sigma^2 / h inside."""
+def _b_inside(b: ca.MX, bb: ca.MX, aa: ca.MX, h: float, fraction: float) -> ca.MX:
+    """An upper bound of b near `fraction` of every interval (N x 1), linear in the unknowns.
+
+    Inside, b(sigma) = b_k + 2 a_k sigma + r sigma^2 with r = (a_k+1 - a_k) / h is a parabola:
+    between two points delta apart it rises above the chord by at most |r| delta^2 / 4 where
+    it is concave (r < 0). So b(sigma_i) - r delta^2 / 4 at points delta = h / 4 apart bounds b
+    on the whole interval from above where the optimizer would bulge it between the points
+    (and from below, for b >= B_MIN, where r > 0). The end intervals' b = b_1 (s / h)^(4/3)
+    (constant path jerk from rest, mirrored on the last) is monotone."""
     n = bb.shape[0] - 1
     k = np.arange(1, n - 1)
     sigma = fraction * h
+    slope = (aa[k + 1] - aa[k]) / h
+    delta = h * SPEED_STEP
     return ca.vertcat(
         b[0] * fraction ** (4.0 / 3.0),
-        bb[k] + 2 * aa[k] * sigma + (aa[k + 1] - aa[k]) * sigma**2 / h,
+        bb[k] + 2 * aa[k] * sigma + slope * sigma**2 - slope * delta**2 / 4,
         b[-1] * (1.0 - fraction) ** (4.0 / 3.0),
     )
 
 
 def _limit_rows(data: JerkPathData, limits: JointLimitsForNLP, table: RowTable, include: np.ndarray,
-                b: ca.SX, a: ca.SX) -> _Built:  # fmt: skip
+                b: ca.MX, a: ca.MX) -> _Built:  # fmt: skip
     """Expressions of the included rows, built per (family, joint, kind) block."""
     n_int, h = data.intervals, data.h
     bb, aa = ca.vertcat(0, b, 0), ca.vertcat(0, a, 0)
@@ -332,5 +346,5 @@ def _limit_rows(data: JerkPathData, limits: JointLimitsForNLP, table: RowTable, 
         expressions.append(expression)
         order.append(rows)
     if not expressions:
-        return _Built(ca.SX(0, 1), np.zeros(0, dtype=int))
+        return _Built(ca.MX(0, 1), np.zeros(0, dtype=int))
     return _Built(ca.vertcat(*expressions), np.concatenate(order))
