@@ -9,21 +9,44 @@ Paths and IK (one concept per module):
             .build())                                     # cartesian_path: CartesianPath
     joint_path = solve_path_ik(robot, path, q_start)      # ik -> joint_path: JointPath
     toppra_path = joint_path.as_toppra_path()
+
+Time parametrization, moves and checks:
+
+    cap = ToolSpeedCap(linear=0.5, angular=1.0)           # constraints: the segment's caps
+    piece = parametrize_path(toppra_path, robot, payload, tool_speed_cap=cap)   # topp: TOPP-RA
+    piece = jerk_limited_piece(toppra_path, robot, payload_start=payload,       # jerk: Ipopt
+                               tool_speed_cap=cap, warm_start=piece)
+    approach = move(robot, q_home, q_start, payload)      # ruckig_moves: move, stop, rejoin
+    trajectory = Trajectory((approach, piece, Dwell(q_end, 1.0, payload)))     # trajectory
+    usage = verify_trajectory(robot, trajectory, 20_000,  # verify: every limit, densely
+                              jerk_max=default_motion_limits(robot, payload).jerk_max)
+    report = trajectory_report(robot, trajectory)         # report: JSON-ready peaks per piece
 """
 
 from .arc import Arc
 from .cartesian_path import CartesianPath
 from .configuration import ArmConfiguration
+from .constraints import ToolSpeedCap, ToolTangent
 from .deviation import Deviation
 from .ik import IKError, solve_path_ik, solve_pose_ik
 from .ik_settings import IKSettings
+from .jerk import jerk_limited_piece
 from .joint_path import JointPath
 from .line import Line
+from .motion_limits import default_motion_limits
 from .move import ORIENTATION_RADIUS, Move, PathDerivatives
 from .orientation import FixedOrientation, RotationSweep, slerp_orientation, tilt_orientation
 from .path_builder import PathBuilder
 from .polyline import blended_polyline, blended_polyline_moves
+from .report import trajectory_report
+# `move` here is the Ruckig move; the module of the Cartesian `Move` stays importable as
+# `from forgepath.planning.move import Move` (only `import forgepath.planning.move as m` now
+# finds the function).
+from .ruckig_moves import JointState, MotionError, move, rejoin, stop
 from .tool_kinematics import ToolKinematics, ToolPoint
+from .topp import TimeParametrizationError, parametrize_path
+from .trajectory import Dwell, PathPiece, RuckigPiece, Trajectory
+from .verify import verify_trajectory
 
 __all__ = [
     "ORIENTATION_RADIUS",
@@ -31,21 +54,38 @@ __all__ = [
     "ArmConfiguration",
     "CartesianPath",
     "Deviation",
+    "Dwell",
     "FixedOrientation",
     "IKError",
     "IKSettings",
     "JointPath",
+    "JointState",
     "Line",
+    "MotionError",
     "Move",
     "PathBuilder",
     "PathDerivatives",
+    "PathPiece",
     "RotationSweep",
+    "RuckigPiece",
+    "TimeParametrizationError",
     "ToolKinematics",
     "ToolPoint",
+    "ToolSpeedCap",
+    "ToolTangent",
+    "Trajectory",
     "blended_polyline",
     "blended_polyline_moves",
+    "default_motion_limits",
+    "jerk_limited_piece",
+    "move",
+    "parametrize_path",
+    "rejoin",
     "slerp_orientation",
     "solve_path_ik",
     "solve_pose_ik",
+    "stop",
     "tilt_orientation",
+    "trajectory_report",
+    "verify_trajectory",
 ]
