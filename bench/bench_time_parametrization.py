@@ -13,8 +13,9 @@ points, re-sampled at --samples instants:
   plain TOPP-RA's on the N-point grid ("ratio") and on forgepath's initial grid, the N points
   plus the path's breakpoints ("ratio*"; the bound is 1.02 for both), largest usage (<= 0 % is
   required), solves, final grid points, time per stage;
-- the jerk-limited re-timing (``jerk_limited_piece``, 100 intervals, jerk = acceleration /
-  0.05 s) warm-started from the 400-point result: its duration over TOPP-RA's, time;
+- the jerk-limited re-timing (``jerk_limited_piece`` with its default JerkSettings, jerk =
+  reachable acceleration / 0.05 s) warm-started from the 400-point result: its duration over
+  TOPP-RA's, solves, time per stage;
 - for smec6, which constraint is active where (grid interval spans).
 
 With forgepath's Cartesian path and IK available, a blended polyline on smec6 with tool speed
@@ -172,9 +173,10 @@ def main() -> None:
                                      warm_start=fixed_400, acceleration_max=accel)  # fmt: skip
         jerk_seconds = time.perf_counter() - tic
         jerk_usage = V.verify_piece(checked, jerky, args.samples, jerk_max=jerk_max)
+        stages = ", ".join(f"{k} {v:.3f}" for k, v in jerky.report.stats.stage_seconds.items())
         print(f"jerk-limited: {jerky.duration:.4f} s = {jerky.duration / fixed_400.duration:.4f} x TOPP-RA (400), "
-              f"worst {100 * (jerk_usage.max_ratio - 1):+.4f} % ({jerk_usage.worst()[0]}), {jerk_seconds:.2f} s, "
-              f"stages {jerky.report.stats.stage_seconds}")  # fmt: skip
+              f"worst {100 * (jerk_usage.max_ratio - 1):+.4f} % ({jerk_usage.worst()[0]}), "
+              f"{jerky.report.stats.iterations} solves, {jerk_seconds:.2f} s ({stages})")  # fmt: skip
         spans = [(a.constraint, round(a.s_start, 3), round(a.s_end, 3)) for a in fixed_400.report.active_spans]
         print("active (400 grid points):", spans)
         print("peak |qd|/v_max:", np.round(fixed_400.report.peak_velocity_ratio, 3),
