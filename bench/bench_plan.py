@@ -113,7 +113,8 @@ def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict
                 stages[stage] += fixed.report.stats.stage_seconds[stage]
         end_to_end = ik_s + forgepath_s
         rows.append({
-            "gridpoints": n, "forgepath_grid": grid_fp, "ik_s": ik_s, "toppra_alone_s": toppra_s, "forgepath_topp_s": forgepath_s,
+            "gridpoints": n, "forgepath_grid": grid_fp, "ik_s": ik_s, "toppra_alone_s": toppra_s,
+            "forgepath_topp_s": forgepath_s,
             **{f"{stage}_s": value for stage, value in stages.items()},
             "end_to_end_s": end_to_end, "ratio_end_to_end_over_toppra": end_to_end / toppra_s,
             "us_per_gridpoint_end_to_end": 1e6 * end_to_end / n, "duration_toppra_s": d_plain,

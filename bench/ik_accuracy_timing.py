@@ -84,7 +84,8 @@ def main() -> None:
         settings = replace(settings, max_step_length=args.max_step_length)
     if args.max_step_angle is not None:
         settings = replace(settings, max_step_angle=np.radians(args.max_step_angle))
-    print(f"IK samples at most {1e3 * settings.max_step_length:g} mm and {np.degrees(settings.max_step_angle):g} deg apart")
+    step_mm, step_deg = 1e3 * settings.max_step_length, np.degrees(settings.max_step_angle)
+    print(f"IK samples at most {step_mm:g} mm and {step_deg:g} deg apart")
     cases = [("smec6", fr.load("smec6"), np.array([0.2, 0.3, 0.4, 0.3, 0.6, 0.2]), 1.0),
              ("ur5", ur5(), np.array([0.3, -1.2, 1.5, -1.8, -1.4, 0.4]), 0.6)]  # fmt: skip
     print(f"{'robot':6} {'path':9} {'samples':>7} {'solves':>6} {'iter/solve':>10} {'ms/sample':>9} {'total s':>8} "

@@ -265,7 +265,9 @@ class SerialChain:
                 parent[:, 1] += joint.translation_cross @ moved[:, 0]
         return tau
 
-    def point_speeds(self, joint: int, point: np.ndarray, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def point_speeds(
+        self, joint: int, point: np.ndarray, q: np.ndarray, qd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Linear speed (m,) of a point fixed to `joint`'s body (`point` in that joint's frame)
         and the body's angular speed (m,), for samples (m, n) of q and qd."""
         q, qd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd))

@@ -240,9 +240,10 @@ class SpeedConstraint(LimitConstraint):
         self._rates_on_grid = _GridCache()  # shared by the tightened copies
 
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-        rate = self._rates_on_grid.get(
-            path, gridpoints, lambda: np.abs(np.asarray(self.rates(path, gridpoints), dtype=float)).reshape(len(gridpoints), -1)
-        )
+        def rates() -> np.ndarray:
+            return np.abs(np.asarray(self.rates(path, gridpoints), dtype=float)).reshape(len(gridpoints), -1)
+
+        rate = self._rates_on_grid.get(path, gridpoints, rates)
         with np.errstate(divide="ignore", invalid="ignore"):
             x_max = np.min(np.where(rate > 0, (self.limits / rate) ** 2, np.inf), axis=1)
         if self.tightening is not None:
@@ -421,7 +422,8 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         # subtracts, only what the reference speed gives (none at rest, where the path starts
         # and ends: counting on fc there overshot the torque limit by fc at every stop).
         coulomb = self.coulomb * adds
-        coulomb_at_reference = coulomb * np.tanh(np.abs(dq) * np.sqrt(np.clip(x_given, 0.0, x_cap)) / FRICTION_SMOOTHING)
+        speed_at_reference = np.abs(dq) * np.sqrt(np.clip(x_given, 0.0, x_cap))
+        coulomb_at_reference = coulomb * np.tanh(speed_at_reference / FRICTION_SMOOTHING)
         # Upper model of tau (for tau <= tau_max) and lower model (for -tau <= tau_max).
         b_up = b + np.where(adds > 0, tangent_b, chord_b)
         c_up = c + np.where(adds > 0, tangent_c, 0.0) + np.where(adds > 0, coulomb, coulomb_at_reference)
@@ -480,8 +482,9 @@ class _BatchedJointTorqueConstraint(tc.JointTorqueConstraint):
         dof = path.dof
         dq = path(gridpoints, 1)
         a, b, c = self._terms_on_grid.get(
-            path, gridpoints, lambda: self._dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self._payload)
-        )
+            path, gridpoints,
+            lambda: self._dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self._payload),
+        )  # fmt: skip
         F = np.vstack([np.eye(dof), -np.eye(dof)])
         g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
         c = c + self.fs_coef * np.sign(dq)

@@ -194,7 +194,6 @@ def jerk_limited_piece(
         _, sd, _ = piece.path_state(check.usage.time)
         if np.min(sd) < -1e-9:
             raise JerkRetimingError("the quintic time scaling runs backwards along the path")
-        families = nlp.families
         peak = np.column_stack([np.max(check.peak[f], axis=1) for f in FAMILIES])
         logger.debug(
             "NLP %d (%d rows): T = %.4f s, worst usage %.6f (%s), %d Ipopt iterations",

@@ -174,7 +174,8 @@ def row_table(data: JerkPathData, limits: JointLimitsForNLP) -> RowTable:
             add(TORQUE, j, p, POINT, inner, inner - 1, inner, usage[inner])
     intervals = np.arange(n_int)
     dddq = np.maximum(np.abs(data.dddq_low), np.abs(data.dddq_high))
-    for points, kinds in ((intervals, (JERK_LEFT_HIGH, JERK_LEFT_LOW)), (intervals + 1, (JERK_RIGHT_HIGH, JERK_RIGHT_LOW))):
+    ends = ((intervals, (JERK_LEFT_HIGH, JERK_LEFT_LOW)), (intervals + 1, (JERK_RIGHT_HIGH, JERK_RIGHT_LOW)))
+    for points, kinds in ends:
         other = sd[points, None] * (dddq * b_max[points, None] + 3 * ddq[points] * a_bar[points, None])
         with np.errstate(divide="ignore", invalid="ignore"):
             path_jerk = np.min(np.where(dq[points] > 0, (limits.jerk_max + other) / dq[points], np.inf), axis=1)
@@ -227,8 +228,6 @@ class JerkNLP:
         self._n_eq = consistency.shape[0]
         self._rows = built.rows
         self.rows = g.shape[0]
-        present = set(table.family[self._rows].tolist())
-        self.families = [f for i, f in enumerate(FAMILIES) if f in data.speed_caps or i in present]
         options = {
             "ipopt.print_level": ipopt_print_level,
             "print_time": ipopt_print_level > 0,

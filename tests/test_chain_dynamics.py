@@ -19,7 +19,8 @@ SAMPLES = 3000  # more than one chunk of the batched recursion
 
 def random_samples(robot_nq: int, seed: int):
     rng = np.random.default_rng(seed)
-    return rng.uniform(-3, 3, (SAMPLES, robot_nq)), rng.normal(0, 2, (SAMPLES, robot_nq)), rng.normal(0, 20, (SAMPLES, robot_nq))
+    shape = (SAMPLES, robot_nq)
+    return rng.uniform(-3, 3, shape), rng.normal(0, 2, shape), rng.normal(0, 20, shape)
 
 
 def pinocchio_rnea(model: pin.Model, q, qd, qdd) -> np.ndarray:
@@ -57,7 +58,8 @@ def test_batched_rnea_handles_prismatic_and_unaligned_joints():
     model = prismatic_and_unaligned_model()
     q, qd, qdd = random_samples(model.nq, 6)
     expected = pinocchio_rnea(model, q, qd, qdd)
-    np.testing.assert_allclose(SerialChain.from_model(model).rnea(q, qd, qdd), expected, atol=1e-10 * np.abs(expected).max())
+    tau = SerialChain.from_model(model).rnea(q, qd, qdd)
+    np.testing.assert_allclose(tau, expected, atol=1e-10 * np.abs(expected).max())
 
 
 def test_unsupported_joints_give_no_chain():
@@ -72,7 +74,8 @@ def test_point_speeds_are_pinocchio_frame_velocities():
     frame_id = model.getFrameId("tip")
     frame = model.frames[frame_id]
     q, qd, _ = random_samples(model.nq, 7)
-    linear, angular = SerialChain.from_model(model).point_speeds(frame.parentJoint - 1, frame.placement.translation, q, qd)
+    chain = SerialChain.from_model(model)
+    linear, angular = chain.point_speeds(frame.parentJoint - 1, frame.placement.translation, q, qd)
     for k in range(0, SAMPLES, 97):
         pin.forwardKinematics(model, data, q[k], qd[k])
         twist = pin.getFrameVelocity(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
@@ -96,5 +99,6 @@ def test_inverse_dynamics_agrees_for_one_sample_and_many(smec6):
     payload = random_payload(np.random.default_rng(9)).dynamic_parameters()
     q, qd, qdd = random_samples(smec6.nq, 10)
     many = dynamics.torque(q, qd, qdd, payload)
-    one = np.array([dynamics.torque(a[None], b[None], c[None], payload)[0] for a, b, c in zip(q[:50], qd[:50], qdd[:50])])
+    one = np.array([dynamics.torque(a[None], b[None], c[None], payload)[0]
+                    for a, b, c in zip(q[:50], qd[:50], qdd[:50])])  # fmt: skip
     np.testing.assert_allclose(many[:50], one, atol=1e-10 * np.abs(one).max())
