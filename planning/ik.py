@@ -320,7 +320,7 @@ class _Tracker:
         settings = self.settings
         for _ in range(settings.max_refinements):
             joint_path = self.joint_path()
-            bad, mids, q_mids = self.interpolation_misses(joint_path, settings.verify_fraction)
+            bad, mids, q_mids = self.interpolation_misses(joint_path, settings.verify_fraction, slopes=True)
             if bad.size == 0:
                 return joint_path
             for k, s_mid, q_mid in sorted(zip(bad, mids, q_mids), key=lambda item: -item[0]):
@@ -340,8 +340,14 @@ class _Tracker:
             raise IKError(f"IK cannot follow the path at {misses[0]}", misses[0])
         return self.joint_path(misses)
 
-    def interpolation_misses(self, joint_path: JointPath, fraction: float):
-        """Intervals (by left sample index) whose midpoint misses `fraction` of the tolerance.
+    def interpolation_misses(self, joint_path: JointPath, fraction: float, slopes: bool = False):
+        """Intervals (by left sample index) whose midpoint misses `fraction` of the tolerance,
+        or with `slopes`, whose TCP velocity there, J(q) dq/ds, misses the path's tangent and
+        rotation rate by more than `tangent_tolerance` (weighted like the pose errors).
+
+        The slope matters beyond the position: where J dq/ds is longer than the path's unit
+        tangent, a tool speed cap holds the whole piece back by that much (with a long tool,
+        0.1 mm of position error can come with 1 % of speed error).
 
         Intervals next to a troubled sample are skipped (their error is already reported), and
         with fraction < 1 also those between history-dependent samples (they are not refined).
@@ -356,6 +362,8 @@ class _Tracker:
         miss = (position_error > fraction * self.settings.position_tolerance) | (
             orientation_error > fraction * self.settings.orientation_tolerance
         )
+        if slopes:
+            miss |= self.slope_errors(joint_path, mids, q_mids, wanted) > self.settings.tangent_tolerance
         troubled = np.array([t is not None for t in self.troubles])
         miss &= ~(troubled[:-1] | troubled[1:])
         if fraction < 1.0:
@@ -363,6 +371,14 @@ class _Tracker:
             miss &= ~(held[:-1] & held[1:])
         bad = np.flatnonzero(miss)
         return bad, mids[bad], q_mids[bad]
+
+    def slope_errors(self, joint_path: JointPath, s: np.ndarray, q: np.ndarray, wanted) -> np.ndarray:
+        """|W (J(q) dq/ds - [dp/ds, omega_s])| at path positions s (joint positions q)."""
+        weights = self.settings.error_weights
+        dq = joint_path.dq(s)
+        twist = np.array([self.kinematics.pose_and_jacobian(x)[1] @ v for x, v in zip(q, dq)]).reshape(-1, 6)
+        target = np.column_stack([wanted.tangent, wanted.angular_rate])
+        return np.linalg.norm((twist - target) * weights, axis=1)
 
     def interpolation_deviation(self, joint_path: JointPath, s_mid: float) -> Deviation:
         position, rotation = self.kinematics.poses(joint_path.q(np.array([s_mid])))

@@ -39,6 +39,9 @@ class IKSettings:
         max_refinements: rounds of inserting samples where the joint spline leaves the tolerance.
         verify_fraction: the joint spline between samples must stay within this fraction of
             the tolerances (the rest is margin for what midpoint checks can miss).
+        tangent_tolerance: largest error of the spline's TCP velocity per unit s, J dq/ds,
+            against the path's [dp/ds, rho omega_s] (dimensionless, 1e-3 = 0.1 % of the tool
+            speed) midway between samples; samples are inserted where it is larger.
     """
 
     position_tolerance: float = 1e-4
@@ -55,6 +58,7 @@ class IKSettings:
     max_iteration_step: float = 0.3
     max_refinements: int = 8
     verify_fraction: float = 0.5
+    tangent_tolerance: float = 1e-3
 
     @property
     def error_weights(self) -> np.ndarray:
