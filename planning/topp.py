@@ -92,10 +92,24 @@ def uniform_gridpoints(path, n: int) -> np.ndarray:
     return np.linspace(lo, hi, n)
 
 
+END_REFINEMENT = 6  # grid points halving the first and the last interval towards the path's ends
+
+
 def initial_gridpoints(path, n: int, max_breakpoints: int) -> np.ndarray:
     """n evenly spaced grid points plus the path's breakpoints, as toppra's own grid proposal
-    has them (unless the path has more than max_breakpoints of them)."""
+    has them (unless the path has more than max_breakpoints of them), plus points at h / 2,
+    h / 4, ... h / 2^END_REFINEMENT from both ends (h the even spacing).
+
+    Why the ends: a piece starts and ends at rest, and TOPP-RA's path acceleration is constant
+    on each interval, so the speed cannot reach a cap before the first grid point; with an
+    even spacing of 10 mm, a 0.4 m/s tool speed cap was reached after 50 ms instead of 12 ms.
+    """
     grid = uniform_gridpoints(path, n)
+    if n >= 2:
+        lo, hi = path.path_interval
+        h = (hi - lo) / (n - 1)
+        offsets = h * 0.5 ** np.arange(1, END_REFINEMENT + 1)
+        grid = np.unique(np.concatenate([grid, lo + offsets, hi - offsets]))
     breakpoints = path_breakpoints(path)
     if 0 < len(breakpoints) <= max_breakpoints:
         inside = np.union1d(grid[1:-1], breakpoints)
