@@ -91,7 +91,7 @@ def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict
     runs = joint_path.runs()
     for n in resolutions:
         toppra_s = forgepath_s = d_plain = d_fp = 0.0
-        grid_fp = 0
+        grid_fp = solves = 0
         stages = {"reference": 0.0, "solve": 0.0, "verify": 0.0}
         for run in runs:
             path = run.as_toppra_path()
@@ -109,11 +109,12 @@ def bench_scaling(resolutions=(100, 1000, 10000), repeats: int = 5) -> list[dict
             forgepath_s += seconds
             d_fp += fixed.duration
             grid_fp += fixed.report.stats.gridpoints
+            solves += fixed.report.stats.iterations
             for stage in stages:
                 stages[stage] += fixed.report.stats.stage_seconds[stage]
         end_to_end = ik_s + forgepath_s
         rows.append({
-            "gridpoints": n, "forgepath_grid": grid_fp, "ik_s": ik_s, "toppra_alone_s": toppra_s,
+            "gridpoints": n, "forgepath_grid": grid_fp, "solves": solves, "ik_s": ik_s, "toppra_alone_s": toppra_s,
             "forgepath_topp_s": forgepath_s,
             **{f"{stage}_s": value for stage, value in stages.items()},
             "end_to_end_s": end_to_end, "ratio_end_to_end_over_toppra": end_to_end / toppra_s,

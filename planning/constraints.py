@@ -292,7 +292,14 @@ class PerIntervalRowsConstraint(LimitConstraint):
         n = len(a)
         g = self._tightened_g(np.asarray(g, dtype=float), n)
         keep = np.isfinite(g[0])
-        if F.ndim == 2:
+        if F.ndim == 2 and np.all(np.count_nonzero(F[keep], axis=1) == 1):
+            # +-unit rows (toppra's and forgepath's row constraints): pick and sign columns
+            # instead of a matrix product, which OpenBLAS runs multithreaded from about 1 000
+            # grid points on and which then waits for busy cores (10 ms instead of 20 us).
+            column = np.argmax(F[keep] != 0, axis=1)
+            sign = F[keep][np.arange(len(column)), column]
+            rows = [x[:, column] * sign for x in (a, b, c)]
+        elif F.ndim == 2:
             rows = [x @ F[keep].T for x in (a, b, c)]
         else:
             rows = [np.einsum("nkm,nm->nk", F[:, keep], x) for x in (a, b, c)]
