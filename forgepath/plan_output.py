@@ -14,9 +14,10 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
+from forgepath.planning.constraints import tool_speeds
 from forgepath.planning.inverse_dynamics import InverseDynamics
+from forgepath.planning.tool_kinematics import ToolKinematics
 
 from . import plots
 from .planner import Plan
@@ -66,18 +67,12 @@ def sampled(plan: Plan, period: float = SAMPLE_PERIOD) -> dict[str, np.ndarray]:
             q[mask], qd[mask], qdd[mask], piece.payload_start, piece.payload_end,
             _fraction(piece, t[mask] - traj.start_times[k]),
         )  # fmt: skip
-    model, data, fid = plan.robot.model, plan.robot.model.createData(), plan.robot.tool_frame_id
-    tool_pos = np.zeros((len(t), 3))
-    tool_twist = np.zeros((len(t), 6))
-    for i in range(len(t)):
-        pin.forwardKinematics(model, data, q[i], qd[i])
-        pin.updateFramePlacements(model, data)
-        tool_pos[i] = data.oMf[fid].translation
-        tool_twist[i] = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+    # The same tool kinematics the planner's dense check uses (speeds batched over all samples).
+    tool_pos, _ = ToolKinematics.for_robot(plan.robot).poses(q)
+    linear_speed, angular_speed = tool_speeds(plan.robot, q, qd)
     return {
         "t": t, "q": q, "qd": qd, "qdd": qdd, "tau": tau, "payload": payload, "tool_pos": tool_pos,
-        "tool_linear_speed": np.linalg.norm(tool_twist[:, :3], axis=1),
-        "tool_angular_speed": np.linalg.norm(tool_twist[:, 3:], axis=1),
+        "tool_linear_speed": linear_speed, "tool_angular_speed": angular_speed,
     }  # fmt: skip
 
 
