@@ -96,10 +96,12 @@ class ToolMeasurementModel:
             self._buffer.set_res(i, memoryview(out))
 
     def __call__(self, q, qd, qdd, qdd_filtered, wrench, payload) -> ToolMeasurement:
-        """At joints q (rad), qd (rad/s), acceleration qdd and its filtered value (rad/s^2),
+        """The measurement (arrays valid until the next call) at joints q (rad), qd (rad/s), acceleration qdd and its filtered value (rad/s^2),
         wrist reading `wrench` (sensor frame) and assumed `payload` (10 parameters, tool frame)."""
         for buffer, value in zip(self._inputs, (q, qd, qdd, qdd_filtered, wrench, payload)):
             buffer[:] = value
         self._trigger()
         o = self._outputs
-        return ToolMeasurement(o[0].copy(), o[1].T.copy(), o[2].copy(), o[3].T.copy(), o[4].copy(), o[5].copy())
+        # Views of the output buffers (no copies: this runs every control step); the next call
+        # overwrites them.
+        return ToolMeasurement(o[0], o[1].T, o[2], o[3].T, o[4], o[5])

@@ -138,6 +138,7 @@ class HybridController:
         self.dynamics = RigidBodyDynamics(n)
         self.limits = list(default_limits(robot, settings) if limits is None else limits)
         self.torque_max = np.asarray(robot.limits.torque_max, dtype=float)
+        self._torque_min = -self.torque_max
         self._trust_bound = self.torque_max * (1.0 + TORQUE_LIMIT_SLACK)
 
         # The measured state is a Parameter of the compiled QP like the tasks' targets.
@@ -240,7 +241,7 @@ class HybridController:
         ok = solution is not None and solution.solved and bool((np.abs(solution.tau) <= self._trust_bound).all())
         if ok:
             self.fallback.record_success()
-            tau = np.clip(solution.tau, -self.torque_max, self.torque_max)
+            tau = np.minimum(np.maximum(solution.tau, self._torque_min), self.torque_max)  # np.clip: 3x slower
         else:
             terms = self.model(q, qd, wrench)
             tau = self.fallback.torque(t, terms, terms.wrench, qdd_measured, payload)
@@ -254,10 +255,10 @@ class HybridController:
             "stopping": int(self.fallback.stopping),
             "phase": int(switch.phase),
             "normal_force": command.measured_force if command is not None else 0.0,
-            "contact_force": tool.contact_force,
+            "contact_force": tool.contact_force.copy(),
             "force_command": command.force if command is not None and not command.approach else 0.0,
             "payload_mass": float(payload[0]),
-            "disturbance": disturbance.copy(),
+            "disturbance": disturbance,  # the observer replaces (never edits) its estimate
             "step_us": (time.perf_counter() - tic) * 1e6,
         }
         return tau

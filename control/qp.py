@@ -21,6 +21,7 @@ down (median 130 instead of 30 iterations while torque bounds are active).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -150,6 +151,7 @@ class QpData:
         self.nv = nv
         scale = np.ones(2 * nv) if torque_scale is None else np.concatenate([np.ones(nv), torque_scale])
         self.column_scale = scale
+        self.scaled = torque_scale is not None
         S = casadi.DM(scale)
         P = problem.P * (S @ S.T)  # diag(S) P diag(S)
         A = problem.A * casadi.repmat(S.T, problem.A.shape[0], 1)
@@ -246,7 +248,7 @@ class TaskQp:
         try:
             # OSQP 1.1's extension rejects l > u by printing "Problem data validation" and
             # keeping the previous data, without raising: solving would answer the old problem.
-            if (data.l > data.u).any():
+            if np.greater(data.l, data.u).any():
                 raise ValueError("a lower bound is above its upper bound")
             if self._solver is None:
                 self._setup(data)
@@ -256,12 +258,13 @@ class TaskQp:
         except (ValueError, osqp.OSQPException) as exc:
             nan = np.full(nv, np.nan)
             return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
-        x = x * data.column_scale
+        if data.scaled:
+            x = x * data.column_scale
         usable = status in ACCEPTED_STATUSES or (
             status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
             and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
         )
-        solved = usable and bool(np.isfinite(x).all())
+        solved = usable and math.isfinite(x.sum())  # NaN or inf anywhere: not finite
         return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
 
     # OSQP's Python wrapper (osqp/interface.py, 1.x) spends about as long on bookkeeping as the

@@ -14,6 +14,8 @@ import numpy as np
 
 from .signals import Measurement
 
+NOISE_BLOCK = 1000  # samples of noise drawn at once
+
 
 @dataclass(frozen=True)
 class SensorNoise:
@@ -54,21 +56,35 @@ class MeasurementChannel:
         self.noise = noise
         self.delay_samples = int(delay_samples)
         self._seed = seed
+        self._wrench_std = np.repeat([noise.force, noise.torque], 3)
         self.reset()
 
     def reset(self) -> None:
         """Forget the buffered samples and restart the noise sequence from the seed."""
         self._rng = np.random.default_rng(self._seed)
         self._buffer: deque[Measurement] = deque(maxlen=self.delay_samples + 1)
+        self._block = np.zeros((0, 0))
+        self._row = 0
+
+    def _noise_row(self, n: int) -> np.ndarray:
+        """Standard normal draws for one sample: n for q, n for qd, 6 for the wrench. Drawn
+        NOISE_BLOCK samples at a time (one generator call per sample costs ~3 us); always
+        drawn, even for zero noise, so that one channel's noise does not depend on whether
+        another is noisy (same seed: same q noise with or without F/T noise)."""
+        if self._row >= len(self._block) or self._block.shape[1] != 2 * n + 6:
+            self._block = self._rng.standard_normal((NOISE_BLOCK, 2 * n + 6))
+            self._row = 0
+        row = self._block[self._row]
+        self._row += 1
+        return row
 
     def _noisy(self, true: Measurement) -> Measurement:
-        n = self.noise
-        rng = self._rng
-        # Always draw, even for zero noise, so that one channel's noise does not depend on
-        # whether another channel is noisy (same seed: same q noise with or without F/T noise).
-        q = true.q + n.q * rng.standard_normal(true.q.shape)
-        qd = true.qd + n.qd * rng.standard_normal(true.qd.shape)
-        wrench = true.wrench + np.repeat([n.force, n.torque], 3) * rng.standard_normal(6)
+        noise = self.noise
+        n = len(true.q)
+        z = self._noise_row(n)
+        q = true.q + noise.q * z[:n]
+        qd = true.qd + noise.qd * z[n : 2 * n]
+        wrench = true.wrench + self._wrench_std * z[2 * n :]
         return Measurement(true.t, q, qd, wrench)
 
     def sample(self, true: Measurement) -> Measurement:

@@ -20,6 +20,7 @@ Usage::
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -130,6 +131,7 @@ class _Recorder:
         for key in ("segment", "contact_surface"):
             self.arrays[key] = np.zeros(steps, dtype=np.int64)
         self.info: dict[str, np.ndarray] = {}
+        self._skipped: set[str] = set()  # info keys that are not numeric
 
     def info_entry(self, k: int, info: dict | None) -> None:
         """Record the numeric entries (numbers, bools, numeric arrays) of a controller's info;
@@ -137,15 +139,18 @@ class _Recorder:
         if not info:
             return
         for key, value in info.items():
-            if isinstance(value, str):
+            if key in self._skipped:
                 continue
-            value = np.asarray(value)
-            if value.dtype.kind not in "biuf":
-                continue
-            if key not in self.info:
-                self.info[key] = np.full((self.steps, *value.shape), np.nan)
-            if value.shape == self.info[key].shape[1:]:
-                self.info[key][k] = value
+            column = self.info.get(key)
+            if column is None:
+                if isinstance(value, str) or (array := np.asarray(value)).dtype.kind not in "biuf":
+                    self._skipped.add(key)
+                    continue
+                column = self.info[key] = np.full((self.steps, *array.shape), np.nan)
+            try:
+                column[k] = value  # a value of another shape than the first is left NaN
+            except (ValueError, TypeError):
+                pass
 
     def truncated(self, rows: int) -> tuple[dict, dict]:
         return ({k: v[:rows] for k, v in self.arrays.items()}, {k: v[:rows] for k, v in self.info.items()})
@@ -156,8 +161,11 @@ def _hold_damping(cell: Cell, fraction: float) -> np.ndarray:
     return np.asarray(limits.torque_max) / (fraction * np.asarray(limits.velocity_max))
 
 
+_DIVERGENCE_INDEX = np.array([int(w) for w in DIVERGENCE_WARNINGS])
+
+
 def _diverged(cell: Cell) -> bool:
-    return any(cell.data.warning[int(w)].number > 0 for w in DIVERGENCE_WARNINGS)
+    return bool(cell.data.warning.number[_DIVERGENCE_INDEX].any())
 
 
 def run(
@@ -200,6 +208,11 @@ def run(
     else:
         payloads = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
 
+    # Rows at which the payload changes: set_payload (a comparison of 10 numbers and, on a
+    # change, mj_setConst) runs only there.
+    payload_changes = np.ones(len(payloads), dtype=bool)
+    payload_changes[1:] = np.any(payloads[1:] != payloads[:-1], axis=1)
+
     first = reference(0.0)
     q0 = np.asarray(first.q if initial_q is None else initial_q, dtype=float)
     cell.set_payload(payloads[0] if len(payloads) else np.zeros(PAYLOAD_SIZE))
@@ -218,7 +231,8 @@ def run(
     wall_start = time.perf_counter()
     for k in range(steps):
         t = k * dt
-        cell.set_payload(payloads[k * sub])
+        if payload_changes[k * sub]:
+            cell.set_payload(payloads[k * sub])
         cell.forward()
         q, qd = cell.encoders()
         wrench = cell.wrist_wrench()
@@ -233,7 +247,7 @@ def run(
             raise ValueError(f"controller returned torques of shape {tau_cmd.shape}, expected ({n},)")
 
         # A NaN (or inf) must never reach MuJoCo: it would poison the whole state.
-        if np.all(np.isfinite(tau_cmd)):
+        if math.isfinite(tau_cmd.sum()):  # a NaN or inf anywhere makes the sum non-finite
             tau_sent = tau_cmd
             last_finite = tau_cmd
         else:
@@ -260,7 +274,7 @@ def run(
         a["payload_mass"][k] = cell.payload[0]
 
         for j in range(sub):
-            if j > 0:
+            if j > 0 and payload_changes[k * sub + j]:
                 cell.set_payload(payloads[k * sub + j])
             cell.step()
             if j == 0:  # qfrc_actuator of the step just taken: the torque held over this period
