@@ -83,8 +83,8 @@ class DisturbanceObserver:
                  compile: bool = True):  # fmt: skip
         self.settings = settings
         self.bound = settings.limit_fraction * np.asarray(torque_max, dtype=float)
-        symbolic = observer_update_function(robot, settings.filter_time, self.bound)
-        self.function = compiled(symbolic) if compile else symbolic
+        self.symbolic = observer_update_function(robot, settings.filter_time, self.bound)
+        self.function = compiled(self.symbolic) if compile else self.symbolic
         n = robot.nq
         self.n = n
         # inputs: the previous sample (q0, v0, wrench0), then v, dt, tau, estimate

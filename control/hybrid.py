@@ -46,7 +46,7 @@ from .contact_force import ToolMeasurementModel
 from .model_terms import ControllerModel, model_terms
 from .parameter import Parameter
 from .payload_estimation import EstimatorSettings, PayloadEstimator
-from .qp import QpData, QpSettings, TaskQp, assemble_qp
+from .qp import QpData, QpSettings, QpSnapshot, TaskQp, assemble_qp
 from .signals import ContactReference, Measurement, Reference
 from .tasks import NormalForceTask, OrientationTask, PostureTask, TangentialMotionTask
 
@@ -156,7 +156,8 @@ class HybridController:
         parameters = state + [p for task in self.tasks for p in task.parameters]
         torque_scale = self.torque_max if settings.qp.scale_torques else None
         self.qp_data = QpData(problem, parameters, torque_scale, compile=compile)
-        self.qp = TaskQp(settings.qp)
+        self.initial_qp = self._initial_qp()
+        self.qp = TaskQp(settings.qp, initial=self.initial_qp)
 
         self.model = ControllerModel(robot, compile=compile)  # numeric terms for the fallback
         self.measurement = ToolMeasurementModel(robot, compile=compile)
@@ -164,7 +165,36 @@ class HybridController:
         self.estimator = PayloadEstimator(settings.estimator)
         self.observer = DisturbanceObserver(robot, self.torque_max, settings.observer, compile=compile)
         self.fallback = SafeFallback(robot, self.torque_max, settings.fallback)
+        self._payload_override: np.ndarray | None = None
         self.reset()
+
+    def _initial_qp(self) -> QpSnapshot | None:
+        """The QP at the robot's neutral pose, at rest, every target there: the data the
+        solver is set up with before the first step loads its own (so that the exported C
+        controller, whose solver OSQP generates from the same set-up, takes the same steps)."""
+        n = self.robot.nq
+        neutral = np.asarray(self.robot.neutral, dtype=float)
+        self.q.set(neutral)
+        self.posture.q.set(neutral)
+        self.qp_data.evaluate()
+        snapshot = self.qp_data.snapshot()
+        self.q.set(np.zeros(n))
+        self.posture.q.set(np.zeros(n))
+        if (snapshot.l > snapshot.u).any() or not all(np.isfinite(x).all() for x in vars(snapshot).values()):
+            return None  # (limits that contradict each other) the solver is set up with the first step's QP
+        return snapshot
+
+    def set_payload(self, parameters: np.ndarray) -> None:
+        """The payload assumed from now on (10 dynamic parameters, tool frame, Pinocchio's
+        order): with online estimation the estimator restarts from it, with a known payload
+        it replaces the plan's. Kept over ``reset()``."""
+        parameters = np.asarray(parameters, dtype=float).reshape(10)
+        if not np.isfinite(parameters).all():
+            raise ValueError(f"payload parameters must be finite, got {parameters}")
+        if self.settings.known_payload:
+            self._payload_override = parameters.copy()
+        else:
+            self.estimator.restart_from(parameters)
 
     def reset(self) -> None:
         """Back to the state before the first step (phase, estimates, warm start, fallback)."""
@@ -206,7 +236,10 @@ class HybridController:
 
         # The contact force: the wrist reading without the payload's own wrench.
         known = self.settings.known_payload
-        payload = reference.payload if known else self.estimator.estimate
+        if known:
+            payload = reference.payload if self._payload_override is None else self._payload_override
+        else:
+            payload = self.estimator.estimate
         tool = self.measurement(q, qd, qdd_raw, qdd_measured, wrench, payload)
 
         upcoming = None

@@ -173,8 +173,8 @@ class PayloadEstimator:
         self._prior_covariance = np.diag(np.array([m_std] + [c_std] * 3 + [i_std] * 6) ** 2)
         noise = np.array([settings.force_noise] * 3 + [settings.torque_noise] * 3)
         self._row_weight = 1.0 / noise
-        function = rls_update_function()
-        self._function = compiled(function) if compile else function
+        self.symbolic = rls_update_function()
+        self._function = compiled(self.symbolic) if compile else self.symbolic
         # Buffers of the compiled step (matrices column-major: stored transposed).
         self._in = [np.zeros(PAYLOAD_SIZE), np.zeros((PAYLOAD_SIZE, PAYLOAD_SIZE)), np.zeros((PAYLOAD_SIZE, 6)),
                     np.zeros(6), np.zeros(1), np.array([np.trace(self._prior_covariance)])]  # fmt: skip
@@ -185,6 +185,28 @@ class PayloadEstimator:
         for i, res in enumerate(self._out):
             self._buffer.set_res(i, memoryview(res))
         self.reset()
+
+    @property
+    def prior_covariance(self) -> np.ndarray:
+        """Covariance of the prior, (10, 10) diagonal."""
+        return self._prior_covariance.copy()
+
+    @property
+    def row_weight(self) -> np.ndarray:
+        """Weights of the 6 wrench rows in the regression, 1 / noise (1/N, 1/(N m))."""
+        return self._row_weight.copy()
+
+    @property
+    def trace_limit(self) -> float:
+        """Bound of the covariance's trace (the prior's)."""
+        return float(np.trace(self._prior_covariance))
+
+    def restart_from(self, parameters: np.ndarray) -> None:
+        """Take `parameters` (10, tool frame) as the estimate with the prior's covariance, and
+        warm up the outlier rejection again (a payload the cell says was just picked)."""
+        self.estimate = np.asarray(parameters, dtype=float).reshape(PAYLOAD_SIZE).copy()
+        self.covariance = self._prior_covariance.copy()
+        self.accepted_time = 0.0
 
     def reset(self) -> None:
         self.estimate = self.prior.copy()

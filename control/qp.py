@@ -55,6 +55,9 @@ class QpSettings:
         max_iter: iteration cap (bounded step time); an iterate at the cap is used if its
             primal residual is small (MAX_ITER_RESIDUAL_FACTOR), else the solve failed.
         check_termination: OSQP checks convergence every this many iterations.
+        adaptive_rho_interval: iterations between OSQP's step-size (rho) updates; 0: OSQP 1.x
+            picks 4 * check_termination at setup (no timing involved, so the exported C
+            solver, generated from the same set-up, adapts rho at the same iterations).
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
         scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
@@ -64,6 +67,7 @@ class QpSettings:
     eps_rel: float = 1e-5
     max_iter: int = 1000
     check_termination: int = 5
+    adaptive_rho_interval: int = 0
     torque_regularization: float = 1e-9
     scale_torques: bool = False
 
@@ -182,6 +186,10 @@ class QpData:
         """Compute the QP for the Parameters' current values."""
         self._trigger()
 
+    def snapshot(self) -> "QpSnapshot":
+        """Copies of the last evaluated data (Px, q, Ax, l, u) in OSQP's form."""
+        return QpSnapshot(self.Px.copy(), self.q.copy(), self.Ax.copy(), self.l.copy(), self.u.copy())
+
     def problem(self) -> QpProblem:
         """The last evaluated QP as dense numpy arrays, unscaled (x = [qdd, tau])."""
         n2 = 2 * self.nv
@@ -193,6 +201,17 @@ class QpData:
         inv = 1.0 / self.column_scale
         return QpProblem(P * np.outer(inv, inv), self.q * inv, A * inv, self.l.copy(), self.u.copy(),
                          self.structure, self.nv)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class QpSnapshot:
+    """One QP's data in OSQP's form (the arrays QpData holds after ``evaluate``)."""
+
+    Px: np.ndarray
+    q: np.ndarray
+    Ax: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -219,28 +238,49 @@ class QpSolution:
 
 
 class TaskQp:
-    """OSQP solver of the controller's QP, set up on the first solve and warm-started after."""
+    """OSQP solver of the controller's QP, set up on the first solve and warm-started after.
 
-    def __init__(self, settings: QpSettings = QpSettings()):
+    Args:
+        settings: OSQP settings.
+        initial: data to set the solver up with before the first problem is loaded into it
+            by an update, as the exported C controller's solver is (OSQP's code generation
+            dumps a solver set up with these data): the two then take the same steps.
+            None: set up with the first problem itself.
+    """
+
+    def __init__(self, settings: QpSettings = QpSettings(), initial: QpSnapshot | None = None):
         self.settings = settings
+        self.initial = initial
         self._solver: osqp.OSQP | None = None
 
     def reset(self) -> None:
         """Forget the solver (and its warm start); the next solve sets it up again."""
         self._solver = None
 
-    def _setup(self, data: QpData) -> None:
-        n2 = 2 * data.nv
-        P = sp.csc_matrix((np.ones(len(data.Px)), data.p_index), shape=(n2, n2))
-        A = sp.csc_matrix((np.ones(len(data.Ax)), data.a_index), shape=data.structure.shape)
-        # Assigned after construction so that entries that are 0 right now stay stored.
-        P.data[:] = data.Px
-        A.data[:] = data.Ax
+    def setup_settings(self) -> dict:
+        """The keyword settings the solver is set up with (also those of the C export)."""
         s = self.settings
+        return dict(verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
+                    check_termination=s.check_termination, polishing=False, warm_starting=True,
+                    adaptive_rho_interval=s.adaptive_rho_interval)  # fmt: skip
+
+    def setup_matrices(self, data: QpData, values: QpSnapshot) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+        """P (upper triangle) and A at the fixed sparsity of `data`, with the given values."""
+        n2 = 2 * data.nv
+        P = sp.csc_matrix((np.ones(len(values.Px)), data.p_index), shape=(n2, n2))
+        A = sp.csc_matrix((np.ones(len(values.Ax)), data.a_index), shape=data.structure.shape)
+        # Assigned after construction so that entries that are 0 right now stay stored.
+        P.data[:] = values.Px
+        A.data[:] = values.Ax
+        return P, A
+
+    def _setup(self, data: QpData) -> None:
+        values = self.initial if self.initial is not None else data.snapshot()
+        P, A = self.setup_matrices(data, values)
         self._solver = osqp.OSQP()
-        self._solver.setup(P, data.q, A, data.l, data.u, verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
-                           max_iter=s.max_iter, check_termination=s.check_termination, polishing=False,
-                           warm_starting=True)  # fmt: skip
+        self._solver.setup(P, values.q, A, values.l, values.u, **self.setup_settings())
+        if self.initial is not None:
+            self._update(data)
 
     def solve(self, data: QpData) -> QpSolution:
         """Solve the QP last evaluated in `data`, warm-started from the previous solution."""
@@ -251,7 +291,7 @@ class TaskQp:
             if np.greater(data.l, data.u).any():
                 raise ValueError("a lower bound is above its upper bound")
             if self._solver is None:
-                self._setup(data)
+                self._setup(data)  # and loads `data` when set up with `initial`
             else:
                 self._update(data)
             x, status, status_text, iterations, run_time, residual = self._run()
