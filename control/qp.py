@@ -58,6 +58,10 @@ class QpSettings:
         adaptive_rho_interval: iterations between OSQP's step-size (rho) updates; 0: OSQP 1.x
             picks 4 * check_termination at setup (no timing involved, so the exported C
             solver, generated from the same set-up, adapts rho at the same iterations).
+        scaling: Ruiz equilibration passes OSQP makes over the data (at setup and at every
+            matrix update, so at every step). 3 instead of OSQP's 10: on the deburring run
+            the iterations drop from 16.5 to 14.1 on average and from 30 to 20 at the 99th
+            percentile, the passes themselves cost less, and the torques change by < 0.2 N m.
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
         scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
@@ -68,6 +72,7 @@ class QpSettings:
     max_iter: int = 1000
     check_termination: int = 5
     adaptive_rho_interval: int = 0
+    scaling: int = 3
     torque_regularization: float = 1e-9
     scale_torques: bool = False
 
@@ -262,7 +267,7 @@ class TaskQp:
         s = self.settings
         return dict(verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
                     check_termination=s.check_termination, polishing=False, warm_starting=True,
-                    adaptive_rho_interval=s.adaptive_rho_interval)  # fmt: skip
+                    adaptive_rho_interval=s.adaptive_rho_interval, scaling=s.scaling)  # fmt: skip
 
     def setup_matrices(self, data: QpData, values: QpSnapshot) -> tuple[sp.csc_matrix, sp.csc_matrix]:
         """P (upper triangle) and A at the fixed sparsity of `data`, with the given values."""

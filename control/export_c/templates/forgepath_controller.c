@@ -722,6 +722,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
 
     /* The contact force: the wrist reading without the payload's own wrench. */
     payload = c->known_payload ? c->payload : c->estimate;
+    memcpy(c->info.payload, payload, sizeof c->info.payload); /* the one this step compensates */
     arg[0] = q;
     arg[1] = qd;
     arg[2] = c->qdd_raw;
@@ -794,7 +795,6 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     c->info.phase = c->phase;
     c->info.normal_force = s.has_command ? s.measured : 0.0;
     c->info.force_command = (s.has_command && !s.approach) ? s.force : 0.0;
-    memcpy(c->info.payload, payload, sizeof c->info.payload);
     memcpy(c->info.disturbance, c->disturbance, sizeof c->info.disturbance);
     return status;
 }

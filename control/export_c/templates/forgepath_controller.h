@@ -84,7 +84,7 @@ typedef struct {
     int qp_iterations;     /* ADMM iterations */
     double normal_force;   /* payload-compensated normal force measured, N */
     double force_command;  /* normal force commanded, N (0 outside force control) */
-    double payload[10];    /* payload the controller assumes (estimate), tool frame */
+    double payload[10];    /* payload the step compensated the wrench with (estimate), tool frame */
     double disturbance[FP_NQ]; /* model error the observer compensates, N m */
 } fp_step_info;
 
