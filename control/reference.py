@@ -4,8 +4,10 @@
     ref = reference(t)          # a control.signals.Reference
 
 Joint values come from ``plan.trajectory``; the tool's pose, twist and classical acceleration
-(LOCAL_WORLD_ALIGNED, at the TCP) from numeric Pinocchio forward kinematics of those, so they
-are independent of the CasADi functions the controllers use (tests compare the two). The
+(LOCAL_WORLD_ALIGNED, at the TCP) from the robot's generated kinematics of those
+(control/tool_motion.py), the function the exported C controller evaluates on its joint table,
+so that both controllers get the same reference to the last bit (tests compare it with
+numeric Pinocchio). The
 desired contact is the scenario's: the segment active at t says which surface is pressed and
 with which force profile (time since the segment start); free-motion segments give None.
 """
@@ -21,6 +23,7 @@ import pinocchio as pin
 from forgepath.scenario.schema import ForceHold, ForceRamp
 
 from .signals import ContactReference, Reference
+from .tool_motion import ToolMotion
 
 # The trajectory is sampled in chunks of this many control periods at once: one vectorized
 # sample per chunk costs about what one scalar sample does (~50-150 us).
@@ -72,9 +75,7 @@ class ReferenceGenerator:
         self.trajectory = plan.trajectory
         self.robot = plan.robot
         self.period = period
-        self._model = plan.robot.model
-        self._data = self._model.createData()
-        self._frame = plan.robot.tool_frame_id
+        self._tool_motion = ToolMotion(plan.robot)
         self._segment_starts = [s.t_start for s in plan.segments]
         self._contacts = [self._contact_of(i) for i in range(len(plan.segments))]
         self._chunk_index: int | None = None
@@ -133,12 +134,8 @@ class ReferenceGenerator:
 
     def tool_motion(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[pin.SE3, np.ndarray, np.ndarray]:
         """TCP pose (world), twist and classical acceleration (LOCAL_WORLD_ALIGNED) of a joint state."""
-        model, data, frame = self._model, self._data, self._frame
-        pin.forwardKinematics(model, data, q, qd, qdd)
-        pose = pin.SE3(pin.updateFramePlacement(model, data, frame))
-        twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector.copy()
-        accel = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector.copy()
-        return pose, twist, accel
+        position, rotation, twist, accel = self._tool_motion(q, qd, qdd)
+        return pin.SE3(rotation, position), twist, accel
 
     def __call__(self, t: float) -> Reference:
         q, qd, qdd, payload = self.joint_sample(t)

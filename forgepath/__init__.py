@@ -9,11 +9,13 @@ Public API::
     plan = fp.plan(sc)              # plan.trajectory, plan.robot, plan.summary()
     fp.write_plan(plan, "out/deburr")   # CSV, NPZ, JSON summary, PNG plots
     res = fp.simulate(sc, controller="hybrid", plan=plan)   # MuJoCo closed loop: res.log, res.metrics
+    fp.export_c(sc, "build/controller", plan=plan)          # self-contained C99 controller
 """
 
 from importlib import metadata
 
 from . import robots
+from .export import export_c
 from .plan_output import write_plan
 from .planner import Plan, plan
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -30,6 +32,7 @@ __all__ = [
     "ScenarioError",
     "SimulationResult",
     "__version__",
+    "export_c",
     "load_scenario",
     "plan",
     "robots",

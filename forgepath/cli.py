@@ -168,6 +168,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_c(args: argparse.Namespace) -> int:
+    from .export import export_c
+
+    output = Path(args.output)
+    if output.exists() and (not output.is_dir() or any(output.iterdir())):
+        raise FileExistsError(f"{output} exists and is not empty: choose a new folder")
+    exported = export_c(args.scenario, output, control_dt=args.control_dt, progress=True)
+    sizes = exported.source_bytes()
+    print(f"exported the hybrid controller of {args.scenario} to {output}")
+    print(f"  reference: {exported.reference.samples} samples every {exported.reference.period * 1e3:g} ms "
+          f"({exported.reference.duration:.2f} s); QP {exported.qp.n} variables x {exported.qp.m} rows")  # fmt: skip
+    print("  sources: " + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in sizes.items()))
+    print(f"  build: make -C {output}   (or: cmake -S {output} -B {output}/build && cmake --build {output}/build)")
+    print(f"  API: {exported.header}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="forgepath",
@@ -199,6 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="report folder (default out/<scenario name>)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("export-c", help="write the scenario's hybrid controller as a self-contained C99 library")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("-o", "--output", required=True, help="folder to create (must not exist or be empty)")
+    p.add_argument("--control-dt", type=float, default=0.001, help="control period, s (default 0.001)")
+    p.set_defaults(func=cmd_export_c)
     p = sub.add_parser("schema", help="print the JSON Schema of the scenario file format")
     p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
     p.set_defaults(func=cmd_schema)
@@ -209,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (RobotError, DynamicsBuildError, ScenarioError, FileNotFoundError) as exc:
+    except (RobotError, DynamicsBuildError, ScenarioError, FileNotFoundError, FileExistsError) as exc:
         print(f"forgepath: error: {exc}", file=sys.stderr)
         return 2
 

@@ -55,16 +55,19 @@ def critically_damped(t, w):
     return (1.0 + w * t) * np.exp(-w * t)
 
 
-def test_reference_generator_agrees_with_the_generated_kinematics_and_the_scenario(plan):
+def test_reference_generator_agrees_with_numeric_pinocchio_and_the_scenario(plan):
     reference = ReferenceGenerator(plan)
-    dyn = plan.robot.dynamics()
+    model, frame = plan.robot.model, plan.robot.tool_frame_id
+    data = model.createData()
     for t in (0.1, 1.0, 2.5, 5.0, 25.0):
         r = reference(t)
-        pose = np.array(dyn.fk(r.q))
-        J = np.array(dyn.jacobian(r.q))
-        np.testing.assert_allclose(r.pose.homogeneous, pose, atol=1e-12)
-        np.testing.assert_allclose(r.twist, J @ r.qd, atol=1e-12)
-        np.testing.assert_allclose(r.accel, J @ r.qdd + np.array(dyn.jacobian_dot_v(r.q, r.qd)).ravel(), atol=1e-10)
+        pin.forwardKinematics(model, data, r.q, r.qd, r.qdd)
+        pose = pin.updateFramePlacement(model, data, frame)
+        twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+        accel = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+        np.testing.assert_allclose(r.pose.homogeneous, pose.homogeneous, atol=1e-12)
+        np.testing.assert_allclose(r.twist, twist, atol=1e-12)
+        np.testing.assert_allclose(r.accel, accel, atol=1e-10)
         q, qd, qdd = (x[0] for x in plan.trajectory.sample(np.array([t])))
         np.testing.assert_array_equal(r.q, q)
         np.testing.assert_array_equal(r.qdd, qdd)

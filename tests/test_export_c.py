@@ -232,7 +232,10 @@ print(json.dumps({{"steps": len(log["t"]), "finite": bool(np.isfinite(log["tau_c
     # finds no real one when a C++ extension (matplotlib's) throws.
     cxx = subprocess.run([cc, "-print-file-name=libstdc++.so"], capture_output=True, text=True).stdout.strip()
     preload = " ".join([runtime] + ([cxx] if os.path.isabs(cxx) and Path(cxx).exists() else []))
-    env = dict(os.environ, LD_PRELOAD=preload, ASAN_OPTIONS="detect_leaks=0:abort_on_error=1",
+    # FORGEPATH_NO_COMPILE: the Python side (reference, logging) runs CasADi's virtual machine
+    # instead of dlopen-ing compiled functions, which CasADi does with RTLD_DEEPBIND, and
+    # that the sanitizer runtime refuses.
+    env = dict(os.environ, LD_PRELOAD=preload, FORGEPATH_NO_COMPILE="1", ASAN_OPTIONS="detect_leaks=0:abort_on_error=1",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")  # fmt: skip
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=1200,
                           cwd=Path(__file__).parent.parent)  # fmt: skip
@@ -241,3 +244,24 @@ print(json.dumps({{"steps": len(log["t"]), "finite": bool(np.isfinite(log["tau_c
     assert "runtime error" not in report and "AddressSanitizer" not in report, report[-4000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["steps"] > 20000 and result["finite"] and result["statuses"] == [3, 3]
+
+
+def test_cli_export_c_writes_the_folder_and_refuses_to_overwrite(tmp_path):
+    out = tmp_path / "press"
+    scenario = Path(__file__).parent.parent / "scenarios" / "press_tending.yaml"
+    done = subprocess.run([sys.executable, "-m", "forgepath", "export-c", str(scenario), "-o", str(out)],
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"forgepath_controller.h", "forgepath_controller.c", "fp_casadi.c", "fp_reference_table.c", "osqp",
+            "Makefile", "CMakeLists.txt", "demo.c", "README.md"} <= names  # fmt: skip
+    assert "fp_controller_step" in (out / "forgepath_controller.h").read_text()
+    assert "make -C" in done.stdout
+
+    again = subprocess.run([sys.executable, "-m", "forgepath", "export-c", str(scenario), "-o", str(out)],
+                           capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert again.returncode == 2 and "Traceback" not in again.stderr and "not empty" in again.stderr
+    missing = subprocess.run([sys.executable, "-m", "forgepath", "export-c", str(tmp_path / "nope.yaml"), "-o",
+                              str(tmp_path / "never")], capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr and "nope.yaml" in missing.stderr
+    assert not (tmp_path / "never").exists()

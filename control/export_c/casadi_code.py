@@ -19,8 +19,6 @@ from typing import Sequence
 import casadi
 import numpy as np
 
-from forgepath.robots import Robot
-
 SOURCE = "fp_casadi.c"
 HEADER = "fp_casadi.h"
 PREFIX = "fp_"
@@ -41,20 +39,6 @@ class CasadiCode:
     sz_res: int
     sz_iw: int
     sz_w: int
-
-
-def reference_tool_motion_function(robot: Robot) -> casadi.Function:
-    """``reference_tool_motion(q, qd, qdd) -> (position, rotation, twist, accel)``: the TCP's
-    pose, twist and classical acceleration (LOCAL_WORLD_ALIGNED) of a joint reference, as
-    control/reference.py computes them with numeric Pinocchio (tests compare the two)."""
-    n = robot.nq
-    q, qd, qdd = (casadi.SX.sym(name, n) for name in ("q", "qd", "qdd"))
-    dyn = robot.dynamics()
-    pose = dyn.fk(q)
-    jacobian = dyn.jacobian(q)
-    accel = jacobian @ qdd + dyn.jacobian_dot_v(q, qd)
-    return casadi.Function("reference_tool_motion", [q, qd, qdd], [pose[:3, 3], pose[:3, :3], jacobian @ qd, accel],
-                           ["q", "qd", "qdd"], ["position", "rotation", "twist", "accel"])  # fmt: skip
 
 
 def prefixed(function: casadi.Function) -> casadi.Function:

@@ -29,12 +29,14 @@ from pathlib import Path
 
 from forgepath.control.hybrid import HybridController
 
-from .casadi_code import CasadiCode, reference_tool_motion_function, write_casadi_code
+from forgepath.control.tool_motion import reference_tool_motion_function
+
+from .casadi_code import CasadiCode, write_casadi_code
 from .headers import write_config, write_memory, write_sizes
 from .osqp_embedded import EmbeddedQp, generate_embedded_qp
 from .reference_table import ReferenceTable, sample_plan, write_reference_table
 
-TEMPLATES = ("forgepath_controller.h", "forgepath_controller.c", "demo.c")
+TEMPLATES = ("forgepath_controller.h", "forgepath_controller.c", "demo.c", "README.md")
 LIBRARY_SOURCES = ("forgepath_controller.c", "fp_casadi.c", "fp_reference_table.c")
 
 

@@ -3,8 +3,8 @@
 ``fp_ref_joint[k]`` holds [q, qd, qdd] at t_k = min(k * period, duration), sampled from
 ``plan.trajectory`` exactly as control/reference.py samples it on the control grid, so the C
 controller and the Python one see the same joint reference; the tool's pose, twist and
-acceleration are computed from it in C (``fp_reference_tool_motion``), as the Python
-reference computes them with Pinocchio. ``fp_segments[i]`` says for plan segment i when it
+acceleration are computed from it in C (``fp_reference_tool_motion``) with the function the
+Python reference uses (control/tool_motion.py). ``fp_segments[i]`` says for plan segment i when it
 starts, which surface it presses on with which force profile, and which contact the next
 segment will ask for (control/reference.py ``upcoming_contacts``). Numbers are written with
 Python's shortest round-trip repr, which C compilers read back to the same double.

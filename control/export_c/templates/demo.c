@@ -1,8 +1,9 @@
 /*
- * demo.c -- the exported controller in a plain C program: it holds the plan's first
- * sample (no robot attached: the measured state is the reference, the wrench the tool's
- * weight left at zero), steps the controller for one second at its control rate and
- * prints the torques and the step time. Build with `make` (or CMake) and run ./demo.
+ * demo.c -- the exported controller in a plain C program. No robot is attached: the
+ * measured state stays at the plan's first sample (and the wrench at zero), so after the
+ * first step the controller's observer sees torque without motion and winds up; the demo
+ * prints the first step's torques (what holds the arm at the start pose) and the step time
+ * over 1000 steps. Build with `make` (or CMake) and run ./demo.
  */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 #include <stdio.h>
@@ -22,7 +23,7 @@ int main(void)
     static fp_controller controller; /* static storage: no heap anywhere */
     fp_reference reference;
     double wrench[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    double tau[FP_NQ];
+    double tau[FP_NQ], first[FP_NQ];
     double worst = 0.0, total = 0.0;
     int k, i, status = FP_OK, steps = 1000;
     const double period = fp_reference_period();
@@ -36,6 +37,11 @@ int main(void)
         double start = seconds(), elapsed;
         status = fp_controller_step(&controller, k * period, reference.q, reference.qd, wrench, tau);
         elapsed = seconds() - start;
+        if (k == 0) {
+            for (i = 0; i < FP_NQ; ++i) {
+                first[i] = tau[i];
+            }
+        }
         total += elapsed;
         worst = elapsed > worst ? elapsed : worst;
         if (status != FP_OK && status != FP_QP_FAILED) {
@@ -44,9 +50,9 @@ int main(void)
         }
     }
     printf("controller: %zu bytes, reference %.3f s long\n", fp_controller_size(), fp_reference_duration());
-    printf("last status %d, torques (N m):", status);
+    printf("torques of the first step (N m):");
     for (i = 0; i < FP_NQ; ++i) {
-        printf(" %.3f", tau[i]);
+        printf(" %.3f", first[i]);
     }
     printf("\nstep time: mean %.2f us, max %.2f us over %d steps\n", 1e6 * total / steps, 1e6 * worst, steps);
     return 0;

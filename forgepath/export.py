@@ -1,0 +1,55 @@
+"""`export_c`: a scenario's hybrid controller as a self-contained C99 library.
+
+    import forgepath as fp
+    exported = fp.export_c("scenarios/deburr_casting.yaml", "build/controller")
+    # build/controller: forgepath_controller.h + sources, Makefile, CMakeLists.txt, demo.c
+
+The scenario is planned as ``simulate`` plans it (so the exported controller tracks the same
+reference), the hybrid controller is built by its registry factory with the given options
+(gains, ``model_mass_scale``, ...), and forgepath.control.export_c writes it out.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from forgepath.control.export_c.export import ExportedController, export_controller
+from forgepath.control.registry import factory
+
+from .planner import Plan, plan as make_plan
+from .scenario import Scenario, load_scenario
+
+
+def export_c(
+    scenario: Scenario | str | Path | None,
+    directory: str | Path,
+    plan: Plan | None = None,
+    control_dt: float = 0.001,
+    progress: bool = False,
+    **controller_options: Any,
+) -> ExportedController:
+    """Plan `scenario` (unless `plan` is given) and write its hybrid controller as C99 sources.
+
+    Args:
+        scenario: a Scenario, a scenario file, or None when `plan` is given.
+        directory: the folder to create (must not exist or be empty); written atomically.
+        plan: a plan of the scenario, to skip planning.
+        control_dt: s, the control period the embedded reference is sampled at.
+        progress: show the planner's progress bar.
+        **controller_options: options of the hybrid controller's factory
+            (``forgepath.control.hybrid.make_hybrid``).
+
+    Raises:
+        FileExistsError: `directory` exists and is not empty.
+        ScenarioError: the scenario file is invalid.
+    """
+    if plan is None:
+        if scenario is None:
+            raise ValueError("give a scenario or a plan")
+        plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario), progress=progress)
+    controller = factory("hybrid")(plan, dict(controller_options))
+    return export_controller(controller, plan, directory, control_period=control_dt)
+
+
+__all__ = ["ExportedController", "export_c"]
