@@ -116,6 +116,7 @@ def assemble_qp(
     regularization = casadi.DM(np.broadcast_to(np.asarray(torque_regularization, dtype=float), (nv,)).copy())
     P = casadi.diagcat(H, casadi.diag(regularization))
     q = casadi.vertcat(c, casadi.SX.zeros(nv, 1))
+    constraints = merge_constant_rows(constraints)
     return QpProblem(
         P=P,
         q=q,
@@ -125,6 +126,28 @@ def assemble_qp(
         structure=np.vstack([c.pattern() for c in constraints]),
         nv=nv,
     )
+
+
+def merge_constant_rows(constraints: Sequence[Constraint]) -> list[Constraint]:
+    """The constraints with those of the same constant G (a numpy array, e.g. the joint
+    position and velocity limits, both bounds on qdd) merged into one: their bounds
+    intersected (max of the lowers, min of the uppers). The same feasible set in fewer rows,
+    so a smaller KKT system for every ADMM iteration; contradicting bounds give a row with
+    lower > upper, which the solver refuses (the controller then falls back)."""
+    merged: list[Constraint] = []
+    for constraint in constraints:
+        G = constraint.G
+        match = None
+        if isinstance(G, np.ndarray) and constraint.structure is None:
+            match = next((i for i, m in enumerate(merged) if isinstance(m.G, np.ndarray) and m.structure is None
+                          and m.G.shape == G.shape and np.array_equal(m.G, G)), None)  # fmt: skip
+        if match is None:
+            merged.append(constraint)
+            continue
+        other = merged[match]
+        merged[match] = Constraint(G, casadi.fmax(casadi.SX(other.lower), casadi.SX(constraint.lower)),
+                                   casadi.fmin(casadi.SX(other.upper), casadi.SX(constraint.upper)))  # fmt: skip
+    return merged
 
 
 def _csc_indices(pattern: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
