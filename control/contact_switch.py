@@ -176,10 +176,15 @@ class ContactSwitch:
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         self._last_t = t
         target = contact if contact is not None else upcoming
-        measured = 0.0 if target is None else float(np.asarray(target.normal) @ contact_force)
+        measured = 0.0  # normal force, N
         height = 0.0  # of the TCP above the (undeformed) surface, m
         if target is not None:
-            height = float(np.asarray(target.normal) @ (tool_position - np.asarray(target.point)))
+            # written out (not numpy dot products): summed in the order the C export sums them
+            n, p = target.normal, target.point
+            f = contact_force
+            measured = float(n[0] * f[0] + n[1] * f[1] + n[2] * f[2])
+            height = float(n[0] * (tool_position[0] - p[0]) + n[1] * (tool_position[1] - p[1])
+                           + n[2] * (tool_position[2] - p[2]))  # fmt: skip
         if contact is not None:
             self._contact_transition(t, contact, measured, height)
         else:
@@ -241,8 +246,8 @@ class ContactSwitch:
             self.phase = ContactPhase.FREE
             self._early = False
             self._release_start = t
-            normal = self._normal
-            self._release_offset = normal * float(normal @ (tool_position - reference_position))
+            n, d = self._normal, tool_position - reference_position
+            self._release_offset = n * float(n[0] * d[0] + n[1] * d[1] + n[2] * d[2])  # summed as in the C export
 
     def _command(self, t: float, target: ContactReference) -> tuple[float, float, float]:
         """Force command: the profile plus the handover offset fading out (N, N/s, N/s^2)."""

@@ -57,6 +57,12 @@ def force_sample(profile, elapsed: float) -> ForceSample:
     raise TypeError(f"unknown force profile {profile!r}")
 
 
+def _frozen(values) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
 class ReferenceGenerator:
     """``reference(t) -> Reference`` for a ``forgepath.Plan``.
 
@@ -78,6 +84,9 @@ class ReferenceGenerator:
         self._tool_motion = ToolMotion(plan.robot)
         self._segment_starts = [s.t_start for s in plan.segments]
         self._contacts = [self._contact_of(i) for i in range(len(plan.segments))]
+        # per segment: the surface normal and point as read-only arrays, built once (not per call)
+        self._surface_arrays = [None if c is None else (_frozen(c[0].normal), _frozen(c[0].position))
+                                for c in self._contacts]  # fmt: skip
         self._chunk_index: int | None = None
         self._chunk: tuple[np.ndarray, ...] = ()
 
@@ -101,19 +110,15 @@ class ReferenceGenerator:
 
     def contact_at(self, t: float) -> ContactReference | None:
         """The desired contact at time t, or None in free motion."""
-        contact = self._contacts[self.segment_at(t)]
+        index = self.segment_at(t)
+        contact = self._contacts[index]
         if contact is None:
             return None
         surface, profile, t_start = contact
+        normal, point = self._surface_arrays[index]
         f = force_sample(profile, t - t_start)
-        return ContactReference(
-            normal=np.array(surface.normal, dtype=float),
-            point=np.array(surface.position, dtype=float),
-            stiffness=float(surface.stiffness),
-            force=f.force,
-            force_rate=f.rate,
-            force_accel=f.accel,
-        )
+        return ContactReference(normal=normal, point=point, stiffness=float(surface.stiffness), force=f.force,
+                                force_rate=f.rate, force_accel=f.accel)  # fmt: skip
 
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""

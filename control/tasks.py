@@ -81,7 +81,7 @@ class TangentialMotionTask(Task):
         self.velocity = Parameter("tangential_velocity", 3)
         self.acceleration = Parameter("tangential_acceleration", 3)
         self.projector = Parameter("tangential_projector", 3, 3, np.eye(3))
-        self._all_directions = True
+        self._normal_key: tuple[float, float, float] | None = None  # the projector's normal (None: I)
         self.parameters = (self.position, self.velocity, self.acceleration, self.projector)
 
     def set_target(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
@@ -92,13 +92,11 @@ class TangentialMotionTask(Task):
 
     def set_normal(self, normal: np.ndarray | None) -> None:
         """The force-controlled direction (unit, world) to leave out, or None to track all."""
-        if normal is None:
-            if self._all_directions:
-                return  # already I (this is every free-motion step)
-            self.projector.set(np.eye(3))
-        else:
-            self.projector.set(np.eye(3) - np.outer(normal, normal))
-        self._all_directions = normal is None
+        key = None if normal is None else (float(normal[0]), float(normal[1]), float(normal[2]))
+        if key == self._normal_key:
+            return  # the projector is already this one (every step of a free motion or a contact)
+        self.projector.set(np.eye(3) if normal is None else np.eye(3) - np.outer(normal, normal))
+        self._normal_key = key
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
         return self.projector.symbol @ terms.jacobian[:3, :]

@@ -265,3 +265,16 @@ def test_cli_export_c_writes_the_folder_and_refuses_to_overwrite(tmp_path):
                               str(tmp_path / "never")], capture_output=True, text=True, timeout=600)  # fmt: skip
     assert missing.returncode == 2 and "Traceback" not in missing.stderr and "nope.yaml" in missing.stderr
     assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.parametrize("name", ["billet_transfer", "press_tending", "ladle_pouring"])
+def test_the_other_scenarios_export_and_agree_too(name, tmp_path):
+    """Payloads picked and poured, a force ramp on a press die: the same law, other data."""
+    import forgepath as fp
+
+    plan = fp.plan(Path(__file__).parent.parent / "scenarios" / f"{name}.yaml", progress=False, jerk_limited=False)
+    exported = export_controller(factory("hybrid")(plan, {}), plan, tmp_path / "controller")
+    library = build_shared_library(exported)
+    log, rows, relative = shadow_run(plan, library, plan.trajectory.duration)
+    assert relative.max() <= AGREEMENT, f"worst step {relative.argmax()}: {relative.max():.2e}"
+    assert [r[2] for r in rows] == [r[3] for r in rows]
