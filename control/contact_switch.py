@@ -18,8 +18,9 @@ Transitions:
     FREE -> CONTACT        the reference asks for contact and the reading already shows it; or
                            the tool touches the surface the next segment will press on before
                            the free segment ends (the surface is higher than planned, within
-                           ``early_contact_distance``): the force then goes to the next
-                           segment's initial force instead of growing with the position error.
+                           ``early_contact_distance``, the touch read for ``early_contact_time``):
+                           the force then goes to the next segment's initial force instead of
+                           growing with the position error.
     APPROACH -> CONTACT    the reading reaches ``detect_force``.
     CONTACT -> APPROACH    the reading drops below ``lost_force`` while the command is well
                            above detection (contact lost, e.g. past an edge).
@@ -66,6 +67,7 @@ class GuardedApproach:
         early_contact_distance: m, in free motion a touch of the next segment's surface is
             only believed when the TCP is within this distance of it (the wrist reading
             during fast free moves carries payload-compensation errors of several N).
+        early_contact_time: s, and only when the touch has been read that long without a break.
         integral_limit: N s, bound of the force-error integral (used when the force loop
             has an integral gain, HybridGains.force_integral).
     """
@@ -77,6 +79,7 @@ class GuardedApproach:
     handover_time: float = 0.1
     release_time: float = 0.2
     early_contact_distance: float = 0.005
+    early_contact_time: float = 0.005
     integral_limit: float = 20.0
 
 
@@ -136,6 +139,7 @@ class ContactSwitch:
         self._release_start = -np.inf
         self._release_offset = _ZERO3
         self._early = False  # in contact during free motion, with the next segment's surface
+        self._early_touch_since: float | None = None  # since when the early touch has been read
         self._normal = np.array([0.0, 0.0, 1.0])  # of the surface last approached or pressed
         self._approach_start = 0.0
         self._approach_height = 0.0  # TCP height above the surface when the approach began, m
@@ -239,9 +243,20 @@ class ContactSwitch:
             if self.phase == ContactPhase.CONTACT and self._early:
                 return  # pressing early on the coming segment's surface, stay
             if measured >= self.settings.detect_force and height <= self.settings.early_contact_distance:
-                self._enter_contact(t, measured, upcoming.force)
-                self._early = True
-                return
+                # Believed once it has lasted early_contact_time: braking at the end of a fast
+                # move leaves a payload-compensation error that crosses detect_force for a
+                # sample or two (with 20 kg: +-10 N for ~10 ms).
+                if self._early_touch_since is None:
+                    self._early_touch_since = t
+                if t - self._early_touch_since >= self.settings.early_contact_time:
+                    self._early_touch_since = None
+                    self._enter_contact(t, measured, upcoming.force)
+                    self._early = True
+                    return
+            else:
+                self._early_touch_since = None
+        else:
+            self._early_touch_since = None
         if self.phase != ContactPhase.FREE:
             self.phase = ContactPhase.FREE
             self._early = False

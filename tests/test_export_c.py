@@ -77,8 +77,8 @@ class Shadow:
         return tau_python
 
 
-def shadow_run(plan, library, duration, events=None):
-    shadow = Shadow(factory("hybrid")(plan, {}), CController(library, plan.robot.nq), events)
+def shadow_run(plan, library, duration, events=None, options=None):
+    shadow = Shadow(factory("hybrid")(plan, dict(options or {})), CController(library, plan.robot.nq), events)
     log = run(build_cell(plan.robot, plan.scenario.surfaces), shadow, ReferenceGenerator(plan), duration,
               payload_schedule=plan.trajectory.payload)  # fmt: skip
     rows = shadow.rows
@@ -127,6 +127,29 @@ def test_the_library_has_no_writable_globals_and_needs_only_libc_and_libm(export
 
 def test_c_and_python_controllers_agree_at_every_step_over_the_deburring_run(plan, library):
     log, rows, relative = shadow_run(plan, library, plan.trajectory.duration)
+    check_agreement(log, rows, relative)
+
+
+def test_they_agree_with_a_20_kg_payload_unknown_and_link_masses_off_by_20_percent(tmp_path):
+    """The benchmark's case: braking with 20 kg leaves force transients the contact switch
+    must see alike, and the observer works against a model 20 % heavy."""
+    import re
+
+    import forgepath as fp
+    from forgepath.scenario import parse_scenario
+
+    source = Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml"
+    text, count = re.subn(r"mass: 6 kg", "mass: 20 kg", source.read_text())
+    assert count == 1
+    plan = fp.plan(parse_scenario(text, source=source), progress=False, jerk_limited=False)
+    options = {"model_mass_scale": 1.2}
+    exported = export_controller(factory("hybrid")(plan, options), plan, tmp_path / "controller")
+    library = build_shared_library(exported)
+    log, rows, relative = shadow_run(plan, library, plan.trajectory.duration, options=options)
+    check_agreement(log, rows, relative)
+
+
+def check_agreement(log, rows, relative):
     assert len(rows) == len(log["t"]) > 20000
     assert relative.max() <= AGREEMENT, f"worst step {relative.argmax()}: {relative.max():.2e}"
     assert [r[2] for r in rows] == [r[3] for r in rows], "contact phases differ"

@@ -92,9 +92,9 @@ typedef struct fp_controller {{
     /* tool measurement */
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
     /* contact switch */
-    int phase, early, has_release, switch_has_last_t, normal_command_active;
+    int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active;
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
-    double approach_start, approach_height, force_integral, switch_last_t;
+    double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
     /* payload estimator */
     double estimate[10], covariance[100], filtered_regressor[60], filtered_wrench[6];
     int estimator_has_filter, estimator_has_last_t, estimator_has_update;
@@ -151,6 +151,7 @@ def write_config(directory: Path, controller: HybridController) -> None:
         f"#define FP_HANDOVER_TIME {_number(a.handover_time)} /* s */",
         f"#define FP_RELEASE_TIME {_number(a.release_time)} /* s */",
         f"#define FP_EARLY_CONTACT_DISTANCE {_number(a.early_contact_distance)} /* m */",
+        f"#define FP_EARLY_CONTACT_TIME {_number(a.early_contact_time)} /* s */",
         f"#define FP_INTEGRAL_LIMIT {_number(a.integral_limit)} /* N s */",
         "/* payload estimator (control/payload_estimation.py EstimatorSettings) */",
         f"#define FP_ESTIMATOR_FORGETTING_TIME {_number(e.forgetting_time)} /* s */",

@@ -191,6 +191,8 @@ static void reset_state(fp_controller *c)
     c->release_start = 0.0;
     memset(c->release_offset, 0, sizeof c->release_offset);
     c->early = 0;
+    c->has_early_touch = 0;
+    c->early_touch_since = 0.0;
     c->switch_normal[0] = 0.0;
     c->switch_normal[1] = 0.0;
     c->switch_normal[2] = 1.0;
@@ -384,10 +386,22 @@ static void free_transition(fp_controller *c, double t, const contact_view *upco
             return;
         }
         if (measured >= FP_DETECT_FORCE && height <= FP_EARLY_CONTACT_DISTANCE) {
-            enter_contact(c, t, measured, upcoming->force);
-            c->early = 1;
-            return;
+            /* believed once it has lasted FP_EARLY_CONTACT_TIME (braking transients) */
+            if (!c->has_early_touch) {
+                c->has_early_touch = 1;
+                c->early_touch_since = t;
+            }
+            if (t - c->early_touch_since >= FP_EARLY_CONTACT_TIME) {
+                c->has_early_touch = 0;
+                enter_contact(c, t, measured, upcoming->force);
+                c->early = 1;
+                return;
+            }
+        } else {
+            c->has_early_touch = 0;
         }
+    } else {
+        c->has_early_touch = 0;
     }
     if (c->phase != 0) {
         double d[3], along;
