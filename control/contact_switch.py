@@ -209,8 +209,8 @@ class ContactSwitch:
                                     approach_height=target_height - height, approach_speed=speed)  # fmt: skip
         else:
             force, rate, accel = self._command(t, target)
-            self._force_integral = float(np.clip(self._force_integral + (force - measured) * dt,
-                                                 -s.integral_limit, s.integral_limit))  # fmt: skip
+            integral = self._force_integral + (force - measured) * dt
+            self._force_integral = min(max(integral, -s.integral_limit), s.integral_limit)  # floats: no np.clip
             command = NormalCommand(self._normal, stiffness, force, rate, accel, measured_force=measured,
                                     force_integral=self._force_integral)  # fmt: skip
         return SwitchOutput(self.phase, command, _ZERO3, _ZERO3, _ZERO3, self._normal)

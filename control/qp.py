@@ -280,6 +280,7 @@ class TaskQp:
         self.settings = settings
         self.initial = initial
         self._solver: osqp.OSQP | None = None
+        self._raw = None
 
     def reset(self) -> None:
         """Forget the solver (and its warm start); the next solve sets it up again."""
@@ -307,6 +308,10 @@ class TaskQp:
         P, A = self.setup_matrices(data, values)
         self._solver = osqp.OSQP()
         self._solver.setup(P, values.q, A, values.l, values.u, **self.setup_settings())
+        # the extension's solver object when it offers what _update and _run call, else None
+        raw = getattr(self._solver, "_solver", None)
+        usable = all(hasattr(raw, name) for name in ("update_data_vec", "update_data_mat", "solution", "info"))
+        self._raw = raw if usable else None
         if self.initial is not None:
             self._update(data)
 
@@ -341,16 +346,16 @@ class TaskQp:
     # extension's solver object, which is called directly when it is there (the bounds here
     # are always finite, so the wrapper's clipping to OSQP_INFTY is not needed).
     def _update(self, data: QpData) -> None:
-        raw = getattr(self._solver, "_solver", None)
-        if raw is None or not hasattr(raw, "update_data_vec"):
+        raw = self._raw
+        if raw is None:
             self._solver.update(q=data.q, l=data.l, u=data.u, Px=data.Px, Ax=data.Ax)
             return
         raw.update_data_vec(q=data.q, l=data.l, u=data.u)
         raw.update_data_mat(P_x=data.Px, P_i=None, A_x=data.Ax, A_i=None)
 
     def _run(self):
-        raw = getattr(self._solver, "_solver", None)
-        if raw is None or not hasattr(raw, "solution"):
+        raw = self._raw
+        if raw is None:
             result = self._solver.solve(raise_error=False)
             i = result.info
             return np.asarray(result.x, dtype=float), i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
