@@ -301,3 +301,33 @@ def test_the_other_scenarios_export_and_agree_too(name, tmp_path):
     log, rows, relative = shadow_run(plan, library, plan.trajectory.duration)
     assert relative.max() <= AGREEMENT, f"worst step {relative.argmax()}: {relative.max():.2e}"
     assert [r[2] for r in rows] == [r[3] for r in rows]
+
+
+def test_the_embedded_reference_is_the_python_reference(plan, library):
+    c = CController(library, plan.robot.nq)
+    python = ReferenceGenerator(plan)
+    assert c.period == 1e-3 and c.duration == pytest.approx(plan.trajectory.duration)
+    for t in (0.0, 0.5, 2.4, 2.9, 7.0, 15.0, 25.0, plan.trajectory.duration + 1.0):
+        r, e = python(t), c.embedded_reference(t)
+        for name in ("q", "qd", "qdd", "twist", "accel"):
+            np.testing.assert_array_equal(e[name], getattr(r, name), err_msg=f"{name} at {t}")
+        np.testing.assert_array_equal(e["position"], r.pose.translation)
+        np.testing.assert_array_equal(e["rotation"], r.pose.rotation)
+        assert e["in_contact"] == (r.contact is not None)
+        if r.contact is not None:
+            assert (e["force"], e["force_rate"], e["stiffness"]) == (r.contact.force, r.contact.force_rate,
+                                                                     r.contact.stiffness)  # fmt: skip
+            np.testing.assert_array_equal(e["normal"], r.contact.normal)
+
+
+def test_references_fed_sample_by_sample_give_the_same_torques(plan, library):
+    from forgepath.control.reference import upcoming_contacts
+
+    fed = CController(library, plan.robot.nq, feed_reference=True, upcoming_contact=upcoming_contacts(plan).get)
+    shadow = Shadow(factory("hybrid")(plan, {}), fed)
+    run(build_cell(plan.robot, plan.scenario.surfaces), shadow, ReferenceGenerator(plan), 8.0,
+        payload_schedule=plan.trajectory.payload)  # fmt: skip
+    tau_python = np.array([r[0] for r in shadow.rows])
+    tau_c = np.array([r[1] for r in shadow.rows])
+    assert np.abs(tau_c - tau_python).max() <= AGREEMENT * np.abs(tau_python).max()
+    assert {r[3] for r in shadow.rows} == {0, 1, 2}
