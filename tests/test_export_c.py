@@ -249,7 +249,9 @@ log = run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceG
           payload_schedule=plan.trajectory.payload)
 nan = np.full(6, np.nan)
 statuses = [controller.step(0.0, nan, nan, nan).status, controller.set_payload(np.full(10, np.inf))]
-print(json.dumps({{"steps": len(log["t"]), "finite": bool(np.isfinite(log["tau_cmd"]).all()), "statuses": statuses}}))
+far = [controller.step(t, log["q"][-1], np.zeros(6), np.zeros(6)).tau for t in (1e300, -1e300, 5e18)]
+finite = bool(np.isfinite(log["tau_cmd"]).all() and np.isfinite(far).all())
+print(json.dumps({{"steps": len(log["t"]), "finite": finite, "statuses": statuses}}))
 """)
     # The ASan runtime must come first; libstdc++ with it, or ASan's __cxa_throw interceptor
     # finds no real one when a C++ extension (matplotlib's) throws.

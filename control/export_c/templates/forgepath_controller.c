@@ -121,9 +121,15 @@ int fp_reference_at(fp_controller *c, double t, fp_reference *r)
         return FP_NONFINITE_INPUT;
     }
     /* The nearest sample (control/reference.py clamps t to [0, duration] the same way). */
-    k = t <= 0.0 ? 0 : (long)floor(t / FP_REF_PERIOD + 0.5);
-    if (k > FP_REF_SAMPLES - 1) {
-        k = FP_REF_SAMPLES - 1;
+    if (t <= 0.0) {
+        k = 0;
+    } else if (t >= FP_REF_DURATION) {
+        k = FP_REF_SAMPLES - 1; /* (also keeps the conversion to long in range) */
+    } else {
+        k = (long)floor(t / FP_REF_PERIOD + 0.5);
+        if (k > FP_REF_SAMPLES - 1) {
+            k = FP_REF_SAMPLES - 1;
+        }
     }
     row = fp_ref_joint[k];
     memcpy(r->q, row, sizeof r->q);
