@@ -350,8 +350,9 @@ class TaskQp:
         if raw is None:
             self._solver.update(q=data.q, l=data.l, u=data.u, Px=data.Px, Ax=data.Ax)
             return
-        raw.update_data_vec(q=data.q, l=data.l, u=data.u)
-        raw.update_data_mat(P_x=data.Px, P_i=None, A_x=data.Ax, A_i=None)
+        # positional: pybind11 parses keyword arguments in ~3 us, longer than the update itself
+        raw.update_data_vec(data.q, data.l, data.u)  # (q, l, u)
+        raw.update_data_mat(data.Px, None, data.Ax, None)  # (P_x, P_i, A_x, A_i)
 
     def _run(self):
         raw = self._raw
