@@ -104,7 +104,7 @@ typedef struct fp_controller {{
     double disturbance[FP_NQ], observer_q0[FP_NQ], observer_v0[FP_NQ], observer_wrench0[6], observer_previous_t;
     int observer_has_previous;
     /* torque history, fallback */
-    int has_last_tau, consecutive_failures, holding, has_last_finite_q, qp_fresh;
+    int has_last_tau, consecutive_failures, holding, has_last_finite_q;
     long total_failures;
     double last_tau[FP_NQ], last_finite_q[FP_NQ];
     /* the QP */

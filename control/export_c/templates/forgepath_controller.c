@@ -183,7 +183,6 @@ static void reset_state(fp_controller *c)
 {
     int i;
     fpqp_memory_init(&c->qp);
-    c->qp_fresh = 1;
     c->has_last_t = 0;
     c->last_t = 0.0;
     memset(c->last_qd, 0, sizeof c->last_qd);
@@ -652,7 +651,6 @@ static int solve_qp(fp_controller *c, double *tau)
     osqp_update_data_vec(solver, c->q_linear, c->lower, c->upper);
     osqp_update_data_mat(solver, c->P_x, OSQP_NULL, FP_P_NNZ, c->A_x, OSQP_NULL, FP_A_NNZ);
     osqp_solve(solver);
-    c->qp_fresh = 0;
     status = (int)solver->info->status_val;
     c->info.qp_status = status;
     c->info.qp_iterations = (int)solver->info->iter;
