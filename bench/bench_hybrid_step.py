@@ -50,12 +50,16 @@ def main() -> None:
     args = parser.parse_args()
 
     plan = fp.plan(SCENARIO, jerk_limited=False, progress=False)
+    # The closed loop timed on its own: recording keeps every step's objects alive, and the
+    # garbage collector's passes over them would be timed too.
+    log = run(build_cell(plan.robot, plan.scenario.surfaces), factory("hybrid")(plan, {}), ReferenceGenerator(plan),
+              args.seconds, payload_schedule=plan.trajectory.payload)  # fmt: skip
     recording = Recording(factory("hybrid")(plan, {}))
-    log = run(build_cell(plan.robot, plan.scenario.surfaces), recording, ReferenceGenerator(plan), args.seconds,
-              payload_schedule=plan.trajectory.payload)  # fmt: skip
+    run(build_cell(plan.robot, plan.scenario.surfaces), recording, ReferenceGenerator(plan), args.seconds,
+        payload_schedule=plan.trajectory.payload)  # fmt: skip
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {len(recording.inputs)} steps")
     print(f"in the closed loop: step p50 {np.percentile(log['step_us'], 50):.0f} us, "
-          f"p99 {np.percentile(log['step_us'], 99):.0f} us")  # fmt: skip
+          f"p99 {np.percentile(log['step_us'], 99):.0f} us; {log.realtime_factor:.2f}x real time")  # fmt: skip
 
     controller = factory("hybrid")(plan, {})
     steps, solves = [], []
