@@ -15,7 +15,7 @@ sides of its regression must pass through the same filter).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi
 import numpy as np
@@ -27,8 +27,7 @@ from .model_terms import PAYLOAD_SIZE, model_terms
 from .payload_estimation import payload_wrench_regressor
 
 
-@dataclass(frozen=True)
-class ToolMeasurement:
+class ToolMeasurement(NamedTuple):
     """The measurement as the force loop sees it (world frame unless said otherwise).
 
     Attributes:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -93,8 +94,7 @@ def smoothstep(s: float) -> tuple[float, float, float]:
     return s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * (1.0 - s) ** 2, 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
 
 
-@dataclass(frozen=True)
-class SwitchOutput:
+class SwitchOutput(NamedTuple):
     """What the contact switch decides for one control step.
 
     Attributes:

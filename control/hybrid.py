@@ -245,8 +245,9 @@ class HybridController:
         upcoming = None
         if reference.contact is None and self.upcoming_contact is not None:
             upcoming = self.upcoming_contact(reference.segment)
+        reference_position = reference.pose.translation  # (a property: a new array each access)
         switch = self.switch.update(t, reference.contact, upcoming, tool.contact_force, tool.position,
-                                    reference.pose.translation)  # fmt: skip
+                                    reference_position)  # fmt: skip
         if switch.phase == ContactPhase.FREE and reference.contact is None and not known:
             self.estimator.observe(t, tool.regressor, tool.wrench_tool)
 
@@ -256,7 +257,7 @@ class HybridController:
         disturbance = self.observer.update(t, q, qd, wrench, self._last_tau)
         self.disturbance.set(disturbance)
         self.tangential.set_target(
-            reference.pose.translation + switch.position_offset,
+            reference_position + switch.position_offset,
             reference.twist[:3] + switch.velocity_offset,
             reference.accel[:3] + switch.acceleration_offset,
         )

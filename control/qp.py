@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import casadi
 import numpy as np
@@ -242,8 +242,7 @@ class QpSnapshot:
     u: np.ndarray
 
 
-@dataclass(frozen=True)
-class QpSolution:
+class QpSolution(NamedTuple):
     """The QP's answer.
 
     Attributes:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi
 import numpy as np
@@ -111,8 +111,7 @@ class TangentialMotionTask(Task):
         return self.projector.symbol @ (y - terms.jacobian_dot_v[:3])
 
 
-@dataclass(frozen=True)
-class NormalCommand:
+class NormalCommand(NamedTuple):
     """What the normal (force-controlled) direction should do this step.
 
     Attributes:
