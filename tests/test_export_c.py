@@ -9,6 +9,7 @@ inputs every step), and on its own (the C torques drive the cell).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -25,6 +26,7 @@ from forgepath.control.export_c.library import SANITIZERS, CController, build_sh
 from forgepath.control.metrics import compute_metrics
 from forgepath.control.reference import ReferenceGenerator
 from forgepath.control.registry import factory
+from forgepath.control.signals import Measurement
 from forgepath.control.simulation import run
 
 from sim_helpers import deburr_plan
@@ -205,6 +207,11 @@ def test_non_finite_inputs_give_a_status_and_a_safe_finite_torque_without_touchi
         assert good.status == reference_good.status
         np.testing.assert_array_equal(good.tau, reference_good.tau)
     assert c.set_payload(np.full(10, np.nan)) == 3
+    # a reference fed sample by sample is an input too
+    fed = CController(library, plan.robot.nq, feed_reference=True)
+    bad_reference = dataclasses.replace(reference(0.01), twist=np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]))
+    tau = fed.compute(0.01, Measurement(0.01, q, qd, wrench), bad_reference)
+    assert fed.last_status == 3 and np.isfinite(tau).all() and (np.abs(tau) <= tau_max).all()
 
 
 def test_a_payload_set_at_run_time_is_taken_by_both_controllers_alike(plan, library):

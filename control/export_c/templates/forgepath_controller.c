@@ -695,6 +695,17 @@ static void damped_hold(fp_controller *c, const double *q, const double *qd, con
     }
 }
 
+/* Every number of a reference is finite. */
+static int reference_finite(const fp_reference *r)
+{
+    const double scalars[] = {r->stiffness, r->force, r->force_rate, r->force_accel, r->upcoming_stiffness,
+                              r->upcoming_force, r->upcoming_force_rate, r->upcoming_force_accel};
+    return all_finite(r->q, N) && all_finite(r->qd, N) && all_finite(r->qdd, N) && all_finite(r->position, 3) &&
+           all_finite(r->rotation, 9) && all_finite(r->twist, 6) && all_finite(r->accel, 6) &&
+           all_finite(r->normal, 3) && all_finite(r->point, 3) && all_finite(r->upcoming_normal, 3) &&
+           all_finite(r->upcoming_point, 3) && all_finite(scalars, (int)(sizeof scalars / sizeof scalars[0]));
+}
+
 /* The safe torque for a non-finite input (see FP_NONFINITE_INPUT). */
 static void safe_torque(fp_controller *c, const double *q, const double *qd, double *tau)
 {
@@ -728,7 +739,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         memset(tau, 0, sizeof(double) * N);
         return FP_NOT_INITIALIZED;
     }
-    if (!isfinite(t) || !all_finite(q, N) || !all_finite(qd, N) || !all_finite(wrench, 6)) {
+    if (!isfinite(t) || !all_finite(q, N) || !all_finite(qd, N) || !all_finite(wrench, 6) || !reference_finite(r)) {
         safe_torque(c, q, qd, tau);
         c->info.status = FP_NONFINITE_INPUT;
         return FP_NONFINITE_INPUT;

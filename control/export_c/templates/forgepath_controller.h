@@ -46,7 +46,8 @@ enum fp_status {
      * solved any more) until fp_controller_reset. (The Python controller plans a Ruckig stop
      * trajectory at this point; Ruckig is C++, so the C export keeps braking with the hold.) */
     FP_HOLDING = 2,
-    /* A non-finite (NaN or Inf) input. Nothing of the controller's state is updated. tau is
+    /* A non-finite (NaN or Inf) input (t, q, qd, the wrench, or a number of a reference fed
+     * with fp_controller_step_reference). Nothing of the controller's state is updated. tau is
      * the safe torque: the damped hold with the wrench taken as zero when q and qd are
      * finite, else the model's gravity torque at the last finite q (zero before any),
      * clipped to the torque limits. */
