@@ -1,0 +1,13 @@
+"""The hybrid controller as a self-contained C99 library (docs/export-c.md).
+
+    from forgepath.control.export_c import export_controller, build_shared_library, CController
+    exported = export_controller(controller, plan, "build/controller")   # sources, Makefile, ...
+    controller_c = CController(build_shared_library(exported))           # ctypes, for tests/benchmarks
+
+``forgepath.export_c(scenario, directory)`` plans a scenario and does the first line.
+"""
+
+from .export import ExportedController, export_controller
+from .library import CController, build_shared_library
+
+__all__ = ["CController", "ExportedController", "build_shared_library", "export_controller"]
