@@ -37,29 +37,10 @@ from forgepath.control.reference import ReferenceGenerator
 from forgepath.control.registry import factory
 from forgepath.control.simulation import run
 
+from bench_hybrid_step import Recording  # (bench/ is on sys.path when this runs as a script)
+
 HERE = Path(__file__).resolve().parent
 SCENARIO = HERE.parent / "scenarios" / "deburr_casting.yaml"
-
-
-class Recording:
-    """Passes compute through to a controller and keeps its inputs and outputs."""
-
-    def __init__(self, controller):
-        self.controller = controller
-        self.inputs, self.taus = [], []
-
-    def reset(self):
-        self.controller.reset()
-
-    @property
-    def last_info(self):
-        return self.controller.last_info
-
-    def compute(self, t, measurement, reference):
-        tau = self.controller.compute(t, measurement, reference)
-        self.inputs.append((t, measurement, reference))
-        self.taus.append(np.array(tau))
-        return tau
 
 
 def percentiles(x: np.ndarray) -> tuple[float, float, float]:

@@ -29,18 +29,25 @@ SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "deburr_castin
 
 
 class Recording:
-    """Passes compute through to a controller and keeps its inputs."""
+    """Passes compute through to a controller and keeps its inputs and torques (also used by
+    bench_export_c.py)."""
 
     def __init__(self, controller):
         self.controller = controller
-        self.inputs = []
+        self.inputs, self.taus = [], []
 
     def reset(self):
         self.controller.reset()
 
+    @property
+    def last_info(self):
+        return self.controller.last_info
+
     def compute(self, t, measurement, reference):
+        tau = self.controller.compute(t, measurement, reference)
         self.inputs.append((t, measurement, reference))
-        return self.controller.compute(t, measurement, reference)
+        self.taus.append(np.array(tau))
+        return tau
 
 
 def main() -> None:

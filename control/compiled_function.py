@@ -30,7 +30,8 @@ logger = logging.getLogger(__name__)
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 
-def _compiler() -> str | None:
+def find_c_compiler() -> str | None:
+    """The C compiler to use: $CC, else cc / gcc / clang on the PATH; None if there is none."""
     for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
         if candidate and shutil.which(candidate):
             return candidate
@@ -40,7 +41,7 @@ def _compiler() -> str | None:
 def compiled(function: casadi.Function) -> casadi.Function:
     """`function` as compiled C (``casadi.external`` of a cached shared library), or
     `function` itself when no C compiler is available or compilation fails."""
-    compiler = _compiler()
+    compiler = find_c_compiler()
     if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
         return function
     version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout

@@ -171,9 +171,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_export_c(args: argparse.Namespace) -> int:
     from .export import export_c
 
+    from forgepath.control.export_c.new_directory import check_new_directory
+
     output = Path(args.output)
-    if output.exists() and (not output.is_dir() or any(output.iterdir())):
-        raise FileExistsError(f"{output} exists and is not empty: choose a new folder")
+    check_new_directory(output)  # before planning, which takes seconds
     exported = export_c(args.scenario, output, control_dt=args.control_dt, progress=True)
     sizes = exported.source_bytes()
     print(f"exported the hybrid controller of {args.scenario} to {output}")

@@ -20,9 +20,6 @@ leaves nothing behind.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -33,6 +30,7 @@ from forgepath.control.tool_motion import reference_tool_motion_function
 
 from .casadi_code import CasadiCode, write_casadi_code
 from .headers import write_config, write_memory, write_sizes
+from .new_directory import new_directory
 from .osqp_embedded import EmbeddedQp, generate_embedded_qp
 from .reference_table import ReferenceTable, sample_plan, write_reference_table
 
@@ -121,18 +119,8 @@ def export_controller(
     if controller.initial_qp is None:
         raise ValueError("the controller's QP is not valid at the robot's neutral pose: nothing to generate OSQP from")
     directory = Path(directory).absolute()
-    if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
-        raise FileExistsError(f"{directory} exists and is not an empty directory")
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
-    try:
+    with new_directory(directory) as staging:
         exported = _write(controller, plan, staging, float(control_period))
-        if directory.exists():
-            directory.rmdir()  # empty (checked above)
-        os.rename(staging, directory)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return ExportedController(directory, exported.sources, exported.include_dirs, exported.reference,
                               exported.casadi, _moved(exported.qp, staging, directory))  # fmt: skip
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import shutil
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from forgepath.control.compiled_function import find_c_compiler
 from forgepath.control.signals import Measurement, Reference
 
 from .export import ExportedController
@@ -29,16 +29,11 @@ from .export import ExportedController
 WARNINGS = ("-std=c99", "-Wall", "-Wextra", "-Werror")
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
 
-# fp_status (forgepath_controller.h)
-STATUS_NAMES = {0: "ok", 1: "qp failed (damped hold)", 2: "holding", 3: "non-finite input",
-                4: "not initialized", 5: "bad argument"}  # fmt: skip
-
-
 def compiler() -> str:
-    """The C compiler: $CC, else cc / gcc / clang."""
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
-            return candidate
+    """The C compiler: $CC, else cc / gcc / clang (control/compiled_function.py)."""
+    found = find_c_compiler()
+    if found is not None:
+        return found
     raise RuntimeError("no C compiler found (install gcc, e.g. `apt install gcc`, or set CC)")
 
 
@@ -155,11 +150,19 @@ class CController:
         p = np.ascontiguousarray(parameters, dtype=float).reshape(10)
         return int(self.lib.fp_controller_set_payload(self._handle, p.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
 
+    def _step(self, t: float, q, qd, wrench, reference: Reference | None = None) -> int:
+        """One C step into the torque buffer: with the embedded reference, or with `reference`
+        (fp_controller_step_reference); returns the status."""
+        self._q[:], self._qd[:], self._wrench[:] = q, qd, wrench
+        if reference is None:
+            return int(self.lib.fp_controller_step(self._handle, float(t), *self._pointers))
+        self._fill_reference(reference)
+        return int(self.lib.fp_controller_step_reference(self._handle, float(t), ctypes.byref(self._reference),
+                                                         *self._pointers))  # fmt: skip
+
     def step(self, t: float, q, qd, wrench) -> StepResult:
         """fp_controller_step with the embedded reference."""
-        self._q[:], self._qd[:], self._wrench[:] = q, qd, wrench
-        status = self.lib.fp_controller_step(self._handle, float(t), *self._pointers)
-        return StepResult(int(status), self._tau.copy())
+        return StepResult(self._step(t, q, qd, wrench), self._tau.copy())
 
     def embedded_reference(self, t: float) -> dict[str, np.ndarray]:
         """fp_reference_at: the embedded reference at t as arrays (rotation 3x3)."""
@@ -194,14 +197,9 @@ class CController:
 
     def compute(self, t: float, measurement: Measurement, reference: Reference | None = None) -> np.ndarray:
         """Joint torques (N m) from the C controller for this measurement."""
-        self._q[:], self._qd[:], self._wrench[:] = measurement.q, measurement.qd, measurement.wrench
-        if self.feed_reference:
-            self._fill_reference(reference)
-            status = self.lib.fp_controller_step_reference(self._handle, float(t), ctypes.byref(self._reference),
-                                                           *self._pointers)  # fmt: skip
-        else:
-            status = self.lib.fp_controller_step(self._handle, float(t), *self._pointers)
-        self.last_status = int(status)
+        status = self._step(t, measurement.q, measurement.qd, measurement.wrench,
+                            reference if self.feed_reference else None)  # fmt: skip
+        self.last_status = status
         self.lib.fp_controller_info(self._handle, ctypes.byref(self._info))
         info = self._info
         self.last_info = {

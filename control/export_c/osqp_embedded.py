@@ -96,11 +96,9 @@ otherwise FileExistsError.
 from __future__ import annotations
 
 import codecs
-import os
 import re
 import shutil
 import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -108,6 +106,10 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import osqp
 import scipy.sparse as sp
+
+from forgepath.control.compiled_function import find_c_compiler
+
+from .new_directory import new_directory
 
 # OSQP's "infinite" bound (osqp_api_constants.h); osqp.OSQP clips l and u to it.
 OSQP_INFTY = 1e30
@@ -189,19 +191,8 @@ def generate_embedded_qp(
     setup_settings = check_settings(settings)
     P, q, A, l, u = _checked_problem(P, q, A, l, u)
     directory = Path(directory).absolute()
-    if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
-        raise FileExistsError(f"{directory} exists and is not an empty directory")
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
-    try:
+    with new_directory(directory) as staging:
         _write(staging, P, q, A, l, u, setup_settings, prefix)
-        try:
-            os.rename(staging, directory)
-        except OSError as exc:  # another writer got there first (ENOTEMPTY / EEXIST)
-            raise FileExistsError(f"{directory} appeared while generating") from exc
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     sources = tuple(sorted((directory / "src").glob("*.c"))) + (directory / f"{prefix}memory.c",)
     include_dirs = (directory, directory / "inc" / "public", directory / "inc" / "private")
     return EmbeddedQp(directory, sources, include_dirs, prefix, P.shape[0], A.shape[0], P.nnz, A.nnz)
@@ -412,9 +403,9 @@ def _complete_initializer(init: str, fields: Sequence[str], type_name: str) -> s
 
 
 def _c_compiler() -> str:
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
-            return candidate
+    compiler = find_c_compiler()
+    if compiler is not None:
+        return compiler
     raise RuntimeError("no C compiler ($CC, cc, gcc, clang): its preprocessor reads OSQP's struct members")
 
 

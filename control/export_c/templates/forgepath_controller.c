@@ -179,65 +179,30 @@ size_t fp_controller_size(void)
     return sizeof(fp_controller);
 }
 
+/* Everything back to zero but the settings kept over a reset, then the few values that do
+ * not start at zero (as the Python controller's reset and its tasks' initial values). */
 static void reset_state(fp_controller *c)
 {
+    const unsigned long initialized = c->initialized;
+    const int known_payload = c->known_payload;
+    double payload[10];
     int i;
+    memcpy(payload, c->payload, sizeof payload);
+    memset(c, 0, sizeof *c);
+    c->initialized = initialized;
+    c->known_payload = known_payload;
+    memcpy(c->payload, payload, sizeof c->payload);
+
     fpqp_memory_init(&c->qp);
-    c->has_last_t = 0;
-    c->last_t = 0.0;
-    memset(c->last_qd, 0, sizeof c->last_qd);
-    memset(c->qdd_raw, 0, sizeof c->qdd_raw);
-    memset(c->qdd_filtered, 0, sizeof c->qdd_filtered);
-    /* contact switch */
-    c->phase = 0;
-    c->handover_start = 0.0;
-    c->handover_offset = 0.0;
-    c->has_release = 0;
-    c->release_start = 0.0;
-    memset(c->release_offset, 0, sizeof c->release_offset);
-    c->early = 0;
-    c->has_early_touch = 0;
-    c->early_touch_since = 0.0;
-    c->switch_normal[0] = 0.0;
-    c->switch_normal[1] = 0.0;
     c->switch_normal[2] = 1.0;
-    c->approach_start = 0.0;
-    c->approach_height = 0.0;
-    c->force_integral = 0.0;
-    c->switch_has_last_t = 0;
-    c->switch_last_t = 0.0;
-    /* payload estimator */
     memcpy(c->estimate, fp_estimator_prior, sizeof c->estimate);
     memcpy(c->covariance, fp_estimator_prior_covariance, sizeof c->covariance);
-    c->estimator_has_filter = 0;
-    c->estimator_has_last_t = 0;
-    c->estimator_last_t = 0.0;
-    c->estimator_has_update = 0;
-    c->estimator_last_update = 0.0;
-    c->accepted_time = 0.0;
-    c->rejected = 0;
-    /* observer */
-    memset(c->disturbance, 0, sizeof c->disturbance);
-    c->observer_has_previous = 0;
-    c->observer_previous_t = 0.0;
-    /* torque history and fallback */
-    c->has_last_tau = 0;
-    memset(c->last_tau, 0, sizeof c->last_tau);
-    c->consecutive_failures = 0;
-    c->total_failures = 0;
-    c->holding = 0;
-    c->has_last_finite_q = 0;
-    memset(c->last_finite_q, 0, sizeof c->last_finite_q);
-    /* the QP's parameters: the values the Python tasks start with */
-    memset(&c->p, 0, sizeof c->p);
     for (i = 0; i < 3; ++i) {
         c->p.tangential_projector[4 * i] = 1.0;
         c->p.orientation_rotation[4 * i] = 1.0;
     }
     c->p.normal[2] = 1.0;
     c->p.stiffness[0] = 1.0;
-    c->normal_command_active = 0;
-    memset(&c->info, 0, sizeof c->info);
 }
 
 int fp_controller_init(fp_controller *c)
@@ -245,11 +210,10 @@ int fp_controller_init(fp_controller *c)
     if (c == NULL) {
         return FP_BAD_ARGUMENT;
     }
-    memset(c, 0, sizeof *c);
+    c->initialized = FP_INITIALIZED_MAGIC;
     c->known_payload = FP_KNOWN_PAYLOAD;
     memcpy(c->payload, fp_estimator_prior, sizeof c->payload);
     reset_state(c);
-    c->initialized = FP_INITIALIZED_MAGIC;
     return FP_OK;
 }
 
