@@ -795,20 +795,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
 int fp_controller_step(fp_controller *c, double t, const double q[FP_NQ], const double qd[FP_NQ],
                        const double wrench[6], double tau[FP_NQ])
 {
-    int status;
-    if (c == NULL || tau == NULL) {
-        if (tau != NULL) {
-            memset(tau, 0, sizeof(double) * N);
-        }
-        return FP_BAD_ARGUMENT;
+    /* The step with the embedded reference; fp_controller_step_reference checks the arguments
+     * (and a non-finite t, looked up as 0 here, is refused there). */
+    if (c != NULL && c->initialized == FP_INITIALIZED_MAGIC) {
+        fp_reference_at(c, isfinite(t) ? t : 0.0, &c->reference);
     }
-    if (c->initialized != FP_INITIALIZED_MAGIC) {
-        memset(tau, 0, sizeof(double) * N);
-        return FP_NOT_INITIALIZED;
-    }
-    status = fp_reference_at(c, isfinite(t) ? t : 0.0, &c->reference);
-    if (status != FP_OK) {
-        return status;
-    }
-    return fp_controller_step_reference(c, t, &c->reference, q, qd, wrench, tau);
+    return fp_controller_step_reference(c, t, c != NULL ? &c->reference : NULL, q, qd, wrench, tau);
 }
