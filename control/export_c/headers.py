@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ import numpy as np
 from forgepath.control.hybrid import TORQUE_LIMIT_SLACK, HybridController
 from forgepath.control.qp import MAX_ITER_RESIDUAL_FACTOR
 
+from .c_literal import c_double
 from .casadi_code import CasadiCode
 from .osqp_embedded import EmbeddedQp
 
@@ -28,16 +28,9 @@ INITIALIZED_MAGIC = 0x46504331  # "FPC1"
 _TERMS_OUTPUTS = ("mass_matrix", "bias", "jacobian", "wrench")
 
 
-def _number(x: float) -> str:
-    x = float(x)
-    if not math.isfinite(x):
-        raise ValueError(f"non-finite constant {x}")
-    return repr(x)
-
-
 def _array(name: str, values) -> str:
     values = np.asarray(values, dtype=float).reshape(-1)
-    return f"static const double {name}[{len(values)}] = {{{', '.join(_number(v) for v in values)}}};"
+    return f"static const double {name}[{len(values)}] = {{{', '.join(c_double(v) for v in values)}}};"
 
 
 def write_sizes(directory: Path, controller: HybridController, qp: EmbeddedQp) -> None:
@@ -139,35 +132,35 @@ def write_config(directory: Path, controller: HybridController) -> None:
         "",
         f"#define FP_INITIALIZED_MAGIC {INITIALIZED_MAGIC}UL",
         f"#define FP_KNOWN_PAYLOAD {int(bool(s.known_payload))}",
-        f"#define FP_STIFFNESS_SCALE {_number(s.stiffness_scale)}",
-        f"#define FP_ACCELERATION_FILTER_TIME {_number(s.acceleration_filter_time)} /* s */",
-        f"#define FP_TORQUE_LIMIT_SLACK {_number(TORQUE_LIMIT_SLACK)}",
-        f"#define FP_MAX_ITER_RESIDUAL {_number(MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs)}",
+        f"#define FP_STIFFNESS_SCALE {c_double(s.stiffness_scale)}",
+        f"#define FP_ACCELERATION_FILTER_TIME {c_double(s.acceleration_filter_time)} /* s */",
+        f"#define FP_TORQUE_LIMIT_SLACK {c_double(TORQUE_LIMIT_SLACK)}",
+        f"#define FP_MAX_ITER_RESIDUAL {c_double(MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs)}",
         "/* guarded approach and switching (control/contact_switch.py GuardedApproach) */",
-        f"#define FP_DETECT_FORCE {_number(a.detect_force)} /* N */",
-        f"#define FP_LOST_FORCE {_number(a.lost_force)} /* N */",
-        f"#define FP_APPROACH_SPEED {_number(a.approach_speed)} /* m/s */",
-        f"#define FP_MAX_DEPTH {_number(a.max_depth)} /* m */",
-        f"#define FP_HANDOVER_TIME {_number(a.handover_time)} /* s */",
-        f"#define FP_RELEASE_TIME {_number(a.release_time)} /* s */",
-        f"#define FP_EARLY_CONTACT_DISTANCE {_number(a.early_contact_distance)} /* m */",
-        f"#define FP_EARLY_CONTACT_TIME {_number(a.early_contact_time)} /* s */",
-        f"#define FP_INTEGRAL_LIMIT {_number(a.integral_limit)} /* N s */",
+        f"#define FP_DETECT_FORCE {c_double(a.detect_force)} /* N */",
+        f"#define FP_LOST_FORCE {c_double(a.lost_force)} /* N */",
+        f"#define FP_APPROACH_SPEED {c_double(a.approach_speed)} /* m/s */",
+        f"#define FP_MAX_DEPTH {c_double(a.max_depth)} /* m */",
+        f"#define FP_HANDOVER_TIME {c_double(a.handover_time)} /* s */",
+        f"#define FP_RELEASE_TIME {c_double(a.release_time)} /* s */",
+        f"#define FP_EARLY_CONTACT_DISTANCE {c_double(a.early_contact_distance)} /* m */",
+        f"#define FP_EARLY_CONTACT_TIME {c_double(a.early_contact_time)} /* s */",
+        f"#define FP_INTEGRAL_LIMIT {c_double(a.integral_limit)} /* N s */",
         "/* payload estimator (control/payload_estimation.py EstimatorSettings) */",
-        f"#define FP_ESTIMATOR_FORGETTING_TIME {_number(e.forgetting_time)} /* s */",
-        f"#define FP_ESTIMATOR_FILTER_TIME {_number(e.filter_time)} /* s */",
-        f"#define FP_ESTIMATOR_FORCE_NOISE {_number(e.force_noise)} /* N */",
-        f"#define FP_ESTIMATOR_OUTLIER_FORCE {_number(e.outlier_force)} /* N */",
-        f"#define FP_ESTIMATOR_WARMUP_TIME {_number(e.warmup_time)} /* s */",
-        f"#define FP_ESTIMATOR_UPDATE_PERIOD {_number(e.update_period)} /* s */",
-        f"#define FP_ESTIMATOR_TRACE_LIMIT {_number(estimator.trace_limit)}",
+        f"#define FP_ESTIMATOR_FORGETTING_TIME {c_double(e.forgetting_time)} /* s */",
+        f"#define FP_ESTIMATOR_FILTER_TIME {c_double(e.filter_time)} /* s */",
+        f"#define FP_ESTIMATOR_FORCE_NOISE {c_double(e.force_noise)} /* N */",
+        f"#define FP_ESTIMATOR_OUTLIER_FORCE {c_double(e.outlier_force)} /* N */",
+        f"#define FP_ESTIMATOR_WARMUP_TIME {c_double(e.warmup_time)} /* s */",
+        f"#define FP_ESTIMATOR_UPDATE_PERIOD {c_double(e.update_period)} /* s */",
+        f"#define FP_ESTIMATOR_TRACE_LIMIT {c_double(estimator.trace_limit)}",
         _array("fp_estimator_prior", estimator.prior),
         _array("fp_estimator_prior_covariance", estimator.prior_covariance.T),
         _array("fp_estimator_row_weight", estimator.row_weight),
         "/* disturbance observer (its filter and bound are in fp_observer_update) */",
         f"#define FP_OBSERVER_ENABLED {int(bool(s.observer.enabled))}",
         "/* fallback */",
-        f"#define FP_HOLD_DAMPING {_number(f.hold_damping)} /* 1/s */",
+        f"#define FP_HOLD_DAMPING {c_double(f.hold_damping)} /* 1/s */",
         f"#define FP_FAILURES_BEFORE_HOLD {int(f.failures_before_stop)}",
         "/* joint torque limits, N m (Table 1 maximum through the reducers) */",
         _array("fp_torque_max", controller.torque_max),

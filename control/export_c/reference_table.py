@@ -21,6 +21,8 @@ import numpy as np
 from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
 from forgepath.scenario.schema import ForceHold, ForceRamp
 
+from .c_literal import c_double
+
 SOURCE = "fp_reference_table.c"
 HEADER = "fp_reference_table.h"
 
@@ -97,9 +99,7 @@ def sample_plan(plan, period: float) -> ReferenceTable:
 
 
 def _number(x: float) -> str:
-    if not math.isfinite(x):
-        raise ValueError(f"non-finite value {x} in the reference table")
-    return repr(float(x))
+    return c_double(x, "value in the reference table")
 
 
 _SEGMENT_STRUCT = """typedef struct {
