@@ -54,14 +54,31 @@ class QpSettings:
         eps_abs, eps_rel: OSQP's absolute and relative tolerances (on the scaled problem).
         max_iter: iteration cap (bounded step time); an iterate at the cap is used if its
             primal residual is small (MAX_ITER_RESIDUAL_FACTOR), else the solve failed.
-        check_termination: OSQP checks convergence every this many iterations.
-        adaptive_rho_interval: iterations between OSQP's step-size (rho) updates; 0: OSQP 1.x
-            picks 4 * check_termination at setup (no timing involved, so the exported C
-            solver, generated from the same set-up, adapts rho at the same iterations).
-        scaling: Ruiz equilibration passes OSQP makes over the data (at setup and at every
-            matrix update, so at every step). 3 instead of OSQP's 10: on the deburring run
-            the iterations drop from 16.5 to 14.1 on average and from 30 to 20 at the 99th
-            percentile, the passes themselves cost less, and the torques change by < 0.2 N m.
+        check_termination: OSQP checks convergence every this many iterations. A check costs
+            about as much as an iteration (residual norms, unscaling); with the predicted
+            start most solves converge within 6 iterations, so 3 wastes little.
+        check_dualgap: also require a small duality gap to stop. Off: the gap's dual
+            objective costs a further pass over the data at every check, and the primal and
+            dual residuals alone give the same torques here (see below).
+        adaptive_rho_interval: iterations between OSQP's step-size (rho) updates (each a KKT
+            refactorisation). A fixed count, not 0 (OSQP's "4 * check_termination"), so that
+            rho is not re-estimated every few iterations of the hard solves. No timing is
+            involved, so the exported C solver adapts rho at the same iterations.
+        alpha: ADMM over-relaxation; 1.4 instead of OSQP's 1.6, which overshoots from a
+            start this close to the solution.
+        predict_warm_start: start each solve from the linear extrapolation 2 s_k - s_{k-1} of
+            the last two accepted solutions (primal and dual). The QP moves smoothly at the
+            control rate, so the prediction is O(dt^2) off where the last solution is O(dt).
+        scaling: Ruiz equilibration passes OSQP makes over the data, at setup and at every
+            matrix update (so at every step). One pass gives the same iterations as 3 or 10
+            on this QP; each pass costs ~0.3 us in the C export.
+
+    Measured on the deburring run (20 kg unknown, model masses +20 %, 27 046 QPs): OSQP's
+    defaults with warm start (check 5, alpha 1.6, scaling 3) took 15 / 25 iterations at the
+    median / 99th percentile; these settings take 6 / 12, and the torques stay as close to a
+    1e-10 solution (1.0e-5 relative at the 99th percentile; 16 QPs beyond 1e-3 in both, the
+    start and the last step). The exported C step went from 10.4 / 14.5 us to 6.8 / 9.7 us
+    (p50 / p99, bench/bench_export_c.py).
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
         scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
@@ -70,9 +87,12 @@ class QpSettings:
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
     max_iter: int = 1000
-    check_termination: int = 5
-    adaptive_rho_interval: int = 0
-    scaling: int = 3
+    check_termination: int = 3
+    check_dualgap: bool = False
+    adaptive_rho_interval: int = 25
+    alpha: float = 1.4
+    predict_warm_start: bool = True
+    scaling: int = 1
     torque_regularization: float = 1e-9
     scale_torques: bool = False
 
@@ -280,17 +300,21 @@ class TaskQp:
         self.initial = initial
         self._solver: osqp.OSQP | None = None
         self._raw = None
+        # the last two accepted solutions (x, y) of consecutive solves, oldest first
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []
 
     def reset(self) -> None:
         """Forget the solver (and its warm start); the next solve sets it up again."""
         self._solver = None
+        self._history = []
 
     def setup_settings(self) -> dict:
         """The keyword settings the solver is set up with (also those of the C export)."""
         s = self.settings
         return dict(verbose=False, eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
                     check_termination=s.check_termination, polishing=False, warm_starting=True,
-                    adaptive_rho_interval=s.adaptive_rho_interval, scaling=s.scaling)  # fmt: skip
+                    check_dualgap=s.check_dualgap, adaptive_rho_interval=s.adaptive_rho_interval, alpha=s.alpha,
+                    scaling=s.scaling)  # fmt: skip
 
     def setup_matrices(self, data: QpData, values: QpSnapshot) -> tuple[sp.csc_matrix, sp.csc_matrix]:
         """P (upper triangle) and A at the fixed sparsity of `data`, with the given values."""
@@ -326,17 +350,24 @@ class TaskQp:
                 self._setup(data)  # and loads `data` when set up with `initial`
             else:
                 self._update(data)
-            x, status, status_text, iterations, run_time, residual = self._run()
+            if len(self._history) == 2:
+                self._warm_start_predicted()
+            x, y, status, status_text, iterations, run_time, residual = self._run()
         except (ValueError, osqp.OSQPException) as exc:
+            self._history = []
             nan = np.full(nv, np.nan)
             return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
-        if data.scaled:
-            x = x * data.column_scale
         usable = status in ACCEPTED_STATUSES or (
             status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
             and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
         )
         solved = usable and math.isfinite(x.sum())  # NaN or inf anywhere: not finite
+        if solved and self.settings.predict_warm_start and math.isfinite(y.sum()):
+            self._history = [self._history[-1], (x, y)] if self._history else [(x, y)]
+        else:
+            self._history = []
+        if data.scaled:
+            x = x * data.column_scale
         return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
 
     # OSQP's Python wrapper (osqp/interface.py, 1.x) spends about as long on bookkeeping as the
@@ -353,12 +384,24 @@ class TaskQp:
         raw.update_data_vec(data.q, data.l, data.u)  # (q, l, u)
         raw.update_data_mat(data.Px, None, data.Ax, None)  # (P_x, P_i, A_x, A_i)
 
+    def _warm_start_predicted(self) -> None:
+        # 2 s1 - s0 in this order, as the C export computes it (bit-identical torques)
+        (x0, y0), (x1, y1) = self._history
+        x, y = 2.0 * x1 - x0, 2.0 * y1 - y0
+        if self._raw is None:
+            self._solver.warm_start(x=x, y=y)
+        else:
+            self._raw.warm_start(x, y)
+
     def _run(self):
         raw = self._raw
         if raw is None:
             result = self._solver.solve(raise_error=False)
             i = result.info
-            return np.asarray(result.x, dtype=float), i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
+            x, y = np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float)
+            return x, y, i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
         raw.solve()
         i = raw.info
-        return np.array(raw.solution.x, dtype=float), i.status_val, i.status, int(i.iter), i.run_time, i.prim_res
+        solution = raw.solution
+        x, y = np.array(solution.x, dtype=float), np.array(solution.y, dtype=float)
+        return x, y, i.status_val, i.status, int(i.iter), i.run_time, i.prim_res

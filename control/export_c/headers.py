@@ -103,6 +103,9 @@ typedef struct fp_controller {{
     /* the QP */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];
+    /* the last two accepted solutions (primal, dual; [0] the older) and their prediction */
+    int qp_history;
+    double qp_x[2][FP_QP_VARIABLES], qp_y[2][FP_QP_ROWS], qp_guess_x[FP_QP_VARIABLES], qp_guess_y[FP_QP_ROWS];
     /* damped hold terms */
     double terms_mass_matrix[FP_NQ * FP_NQ], terms_bias[FP_NQ], terms_jacobian[6 * FP_NQ], terms_wrench[6];
     /* reference of the current step, what it did */
@@ -136,6 +139,7 @@ def write_config(directory: Path, controller: HybridController) -> None:
         f"#define FP_ACCELERATION_FILTER_TIME {c_double(s.acceleration_filter_time)} /* s */",
         f"#define FP_TORQUE_LIMIT_SLACK {c_double(TORQUE_LIMIT_SLACK)}",
         f"#define FP_MAX_ITER_RESIDUAL {c_double(MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs)}",
+        f"#define FP_PREDICT_WARM_START {int(bool(s.qp.predict_warm_start))}",
         "/* guarded approach and switching (control/contact_switch.py GuardedApproach) */",
         f"#define FP_DETECT_FORCE {c_double(a.detect_force)} /* N */",
         f"#define FP_LOST_FORCE {c_double(a.lost_force)} /* N */",

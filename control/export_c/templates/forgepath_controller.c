@@ -591,6 +591,36 @@ static void set_task_targets(fp_controller *c, const fp_reference *r, const swit
     memcpy(p->posture_qdd, r->qdd, sizeof p->posture_qdd);
 }
 
+/* Starts OSQP from 2 s1 - s0, the linear extrapolation of the last two accepted solutions
+ * (primal and dual): the QP moves smoothly at the control rate (QpSettings.predict_warm_start). */
+static void warm_start_predicted(fp_controller *c, OSQPSolver *solver)
+{
+    int i;
+    for (i = 0; i < FP_QP_VARIABLES; ++i) {
+        c->qp_guess_x[i] = 2.0 * c->qp_x[1][i] - c->qp_x[0][i];
+    }
+    for (i = 0; i < FP_QP_ROWS; ++i) {
+        c->qp_guess_y[i] = 2.0 * c->qp_y[1][i] - c->qp_y[0][i];
+    }
+    osqp_warm_start(solver, c->qp_guess_x, c->qp_guess_y);
+}
+
+/* Keeps an accepted solution for the next prediction, or forgets them all. */
+static void remember_solution(fp_controller *c, const OSQPSolution *solution, int accepted)
+{
+    if (!FP_PREDICT_WARM_START || !accepted) {
+        c->qp_history = 0;
+        return;
+    }
+    memcpy(c->qp_x[0], c->qp_x[1], sizeof c->qp_x[0]);
+    memcpy(c->qp_y[0], c->qp_y[1], sizeof c->qp_y[0]);
+    memcpy(c->qp_x[1], solution->x, sizeof c->qp_x[1]);
+    memcpy(c->qp_y[1], solution->y, sizeof c->qp_y[1]);
+    if (c->qp_history < 2) {
+        ++c->qp_history;
+    }
+}
+
 /* The QP: data from fp_hybrid_qp_data, OSQP re-solve; returns whether x is usable. */
 static int solve_qp(fp_controller *c, double *tau)
 {
@@ -609,21 +639,27 @@ static int solve_qp(fp_controller *c, double *tau)
     c->info.qp_iterations = 0;
     for (i = 0; i < FP_QP_ROWS; ++i) {
         if (c->lower[i] > c->upper[i]) {
+            c->qp_history = 0;
             return 0; /* the Python controller's OSQP refuses such data */
         }
     }
     osqp_update_data_vec(solver, c->q_linear, c->lower, c->upper);
     osqp_update_data_mat(solver, c->P_x, OSQP_NULL, FP_P_NNZ, c->A_x, OSQP_NULL, FP_A_NNZ);
+    if (c->qp_history == 2) {
+        warm_start_predicted(c, solver);
+    }
     osqp_solve(solver);
     status = (int)solver->info->status_val;
     c->info.qp_status = status;
     c->info.qp_iterations = (int)solver->info->iter;
-    usable = status == OSQP_SOLVED || status == OSQP_SOLVED_INACCURATE ||
-             (status == OSQP_MAX_ITER_REACHED && solver->info->prim_res <= FP_MAX_ITER_RESIDUAL);
+    usable = (status == OSQP_SOLVED || status == OSQP_SOLVED_INACCURATE ||
+              (status == OSQP_MAX_ITER_REACHED && solver->info->prim_res <= FP_MAX_ITER_RESIDUAL)) &&
+             all_finite(solver->solution->x, 2 * N);
+    remember_solution(c, solver->solution, usable && all_finite(solver->solution->y, FP_QP_ROWS));
     for (i = 0; i < N; ++i) {
         tau[i] = solver->solution->x[N + i];
     }
-    return usable && all_finite(solver->solution->x, 2 * N);
+    return usable;
 }
 
 /* Damped hold tau = h - J^T w - M kd qd, non-finite entries replaced by h, then by 0, clipped. */
