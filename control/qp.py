@@ -64,8 +64,9 @@ class QpSettings:
             refactorisation). A fixed count, not 0 (OSQP's "4 * check_termination"), so that
             rho is not re-estimated every few iterations of the hard solves. No timing is
             involved, so the exported C solver adapts rho at the same iterations.
-        alpha: ADMM over-relaxation; 1.4 instead of OSQP's 1.6, which overshoots from a
-            start this close to the solution.
+        alpha: ADMM over-relaxation; 1.3 instead of OSQP's 1.6, which overshoots from a
+            start this close to the solution (1.2-1.5 tried: 1.3 converges within 3
+            iterations in 57 % of the solves, 1.4 in 22 %, with the same accuracy).
         predict_warm_start: start each solve from the linear extrapolation 2 s_k - s_{k-1} of
             the last two accepted solutions (primal and dual). The QP moves smoothly at the
             control rate, so the prediction is O(dt^2) off where the last solution is O(dt).
@@ -75,9 +76,9 @@ class QpSettings:
 
     Measured on the deburring run (20 kg unknown, model masses +20 %, 27 046 QPs): OSQP's
     defaults with warm start (check 5, alpha 1.6, scaling 3) took 15 / 25 iterations at the
-    median / 99th percentile; these settings take 6 / 12, and the torques stay as close to a
-    1e-10 solution (1.0e-5 relative at the 99th percentile; 16 QPs beyond 1e-3 in both, the
-    start and the last step). The exported C step went from 10.4 / 14.5 us to 6.8 / 9.7 us
+    median / 99th percentile; these settings take 3 / 9, and the torques stay as close to a
+    1e-10 solution (1.0e-5 relative at the 99th percentile; 16 and 17 QPs beyond 1e-3, the
+    first ones and the last). The exported C step went from 10.4 / 14.5 us to 5.5 / 9.0 us
     (p50 / p99, bench/bench_export_c.py).
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
@@ -90,7 +91,7 @@ class QpSettings:
     check_termination: int = 3
     check_dualgap: bool = False
     adaptive_rho_interval: int = 25
-    alpha: float = 1.4
+    alpha: float = 1.3
     predict_warm_start: bool = True
     scaling: int = 1
     torque_regularization: float = 1e-9

@@ -20,7 +20,7 @@ from forgepath.control.contact_switch import ContactPhase
 from forgepath.control.hybrid import HybridController, HybridSettings, default_limits
 from forgepath.control.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
 from forgepath.control.payload_estimation import body_wrench_regressor
-from forgepath.control.qp import QpSettings
+from forgepath.control.qp import QpSettings, QpSnapshot, TaskQp
 from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
 from forgepath.control.signals import Measurement
 from forgepath.control.so3 import log3
@@ -255,3 +255,52 @@ def test_joint_limits_become_qdd_bounds_that_a_planned_stop_satisfies():
         assert stop <= upper + 1e-9
         c = velocity.compute_qp_inequalities(terms)
         assert float(c.lower) < 0.0 < float(c.upper)
+
+
+
+def test_the_predicted_warm_start_needs_fewer_iterations_for_the_same_torques(plan):
+    """QpSettings.predict_warm_start on the QPs of free motion, impact and contact: solved from
+    the extrapolated last two solutions, from the last solution alone (OSQP's warm start) and
+    to 1e-10 (the reference), each QP the same in all three."""
+    load = next(s for s in plan.segments if s.name == "load_force")
+    controller = HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get)
+    recorded = []
+    solve = controller.qp.solve
+
+    def recording_solve(data):
+        snapshot = data.snapshot()
+        solution = solve(data)
+        recorded.append((snapshot, solution))
+        return solution
+
+    controller.qp.solve = recording_solve
+    closed_loop(plan, controller, 0.0, load.t_end + 0.3)
+    data = controller.qp_data
+    plain = TaskQp(QpSettings(predict_warm_start=False), initial=controller.initial_qp)
+    exact = TaskQp(QpSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000, check_termination=1, scaling=10))
+    predicted_iterations, plain_iterations, errors = [], [], []
+    for snapshot, solution in recorded:
+        step = SnapshotData(data, snapshot)
+        reference = exact.solve(step)
+        assert solution.solved and reference.solved
+        plain_iterations.append(plain.solve(step).iterations)
+        predicted_iterations.append(solution.iterations)
+        errors.append(np.abs(solution.tau - reference.tau).max() / np.abs(reference.tau).max())
+    errors = np.array(errors)
+    mean_predicted, mean_plain = np.mean(predicted_iterations), np.mean(plain_iterations)
+    print(f"iterations: predicted {mean_predicted:.2f}, plain {mean_plain:.2f} (mean of {len(recorded)}); "
+          f"torque error against 1e-10: p99 {np.percentile(errors, 99):.1e}, max {errors.max():.1e}")
+    assert mean_predicted <= 0.7 * mean_plain
+    assert np.percentile(errors, 99) <= 1e-4 and np.median(errors) <= 1e-5
+
+
+class SnapshotData:
+    """A recorded QP in the form TaskQp.solve reads (the arrays of a QpData after evaluate)."""
+
+    def __init__(self, data, snapshot):
+        self.nv, self.structure, self.p_index, self.a_index = data.nv, data.structure, data.p_index, data.a_index
+        self.scaled, self.column_scale = data.scaled, data.column_scale
+        self.Px, self.q, self.Ax, self.l, self.u = snapshot.Px, snapshot.q, snapshot.Ax, snapshot.l, snapshot.u
+
+    def snapshot(self):
+        return QpSnapshot(self.Px, self.q, self.Ax, self.l, self.u)
