@@ -1,6 +1,6 @@
 """Closed-loop figures of the hybrid controller against the joint PID and computed torque.
 
-    python bench/bench_control.py [--json OUT] [--quick]
+    python bench/bench_control.py [--json OUT] [--quick] [--timing-runs 5]
 
 On the deburring scenario (scenarios/deburr_casting.yaml) with the spindle replaced by a
 20 kg payload that the controllers do not know, and the controllers' model links 20 % heavier
@@ -14,6 +14,10 @@ than the simulated robot's (``model_mass_scale=1.2``):
 2. hybrid with payload 0, 10 and 20 kg: the errors must differ by less than 2x.
 3. hybrid with the assumed environment stiffness k_e off by -50 % and +50 %: stable, force
    error reported.
+4. timing: the hybrid run of 1. repeated `--timing-runs` times; its controller step p99
+   (target <= 200 us) and real-time factor (target >= 5x) in each run, their median and
+   best. The runs are identical but for the time the shared machine gives them, so the
+   spread between them is that machine's, not the controller's.
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", help="write the results here")
     parser.add_argument("--quick", action="store_true", help="plan without jerk limits (faster planning)")
+    parser.add_argument("--timing-runs", type=int, default=5, help="repeats of the hybrid run for timing")
     args = parser.parse_args()
     jerk = not args.quick
     out: dict[str, dict] = {}
@@ -95,6 +100,18 @@ def main() -> None:
     stiffness = {f"k_e x{s:g}": run(plan20, "hybrid", stiffness_scale=s, **MODEL_ERROR) for s in (0.5, 1.0, 1.5)}
     table(stiffness, "hybrid, assumed k_e off by -50 % / 0 / +50 %")
     out["stiffness"] = stiffness
+
+    runs = [run(plan20, "hybrid", **MODEL_ERROR) for _ in range(args.timing_runs)]
+    p99 = np.array([r["step_us_p99"] for r in runs])
+    realtime = np.array([r["realtime_factor"] for r in runs])
+    p50 = np.array([r["step_us_p50"] for r in runs])
+    print(f"\ntiming, hybrid run of 1. repeated {len(runs)} times")
+    print("step p50 us:     " + " ".join(f"{v:7.1f}" for v in p50))
+    print("step p99 us:     " + " ".join(f"{v:7.1f}" for v in p99)
+          + f"   median {np.median(p99):.1f}, best {p99.min():.1f} (target <= 200)")  # fmt: skip
+    print("real-time factor:" + " ".join(f"{v:7.2f}" for v in realtime)
+          + f"   median {np.median(realtime):.2f}, best {realtime.max():.2f} (target >= 5)")  # fmt: skip
+    out["timing"] = {"step_us_p50": p50.tolist(), "step_us_p99": p99.tolist(), "realtime_factor": realtime.tolist()}
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
 
