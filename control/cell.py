@@ -10,6 +10,8 @@ Frames: world z up. Wrenches are [force (N), torque (N m)].
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -89,6 +91,12 @@ class Cell:
         self.actuator_ids = np.array([a.id for a in actuators])
         self.gear = np.array([float(a.gear[0]) for a in actuators])
         self.ctrl_range = np.array([a.ctrlrange for a in actuators], dtype=float)
+        # what command_torque uses every control step, precomputed: the ctrl entries as a slice
+        # when the motors are numbered in joint order (as generated), the range as two arrays
+        ids = self.actuator_ids
+        contiguous = len(ids) > 0 and np.array_equal(ids, np.arange(ids[0], ids[0] + len(ids)))
+        self._ctrl_entries = slice(int(ids[0]), int(ids[0]) + len(ids)) if contiguous else ids
+        self._ctrl_low, self._ctrl_high = self.ctrl_range[:, 0].copy(), self.ctrl_range[:, 1].copy()
         self._q_index = np.array([_sensor_slice(m, f"{name}_pos").start for name in robot.joint_names])
         self._qd_index = np.array([_sensor_slice(m, f"{name}_vel").start for name in robot.joint_names])
         self._force = _sensor_slice(m, FT_FORCE_SENSOR)
@@ -192,10 +200,10 @@ class Cell:
                 state (the simulation loop replaces such commands before they get here).
         """
         ctrl = np.asarray(tau, dtype=float) / self.gear
-        if not np.all(np.isfinite(ctrl)):
+        if not math.isfinite(ctrl.sum()):  # a NaN or inf anywhere makes the sum non-finite
             raise ValueError(f"non-finite joint torque command {tau}")
-        self.data.ctrl[self.actuator_ids] = ctrl
-        return (ctrl < self.ctrl_range[:, 0]) | (ctrl > self.ctrl_range[:, 1])
+        self.data.ctrl[self._ctrl_entries] = ctrl
+        return (ctrl < self._ctrl_low) | (ctrl > self._ctrl_high)
 
     def applied_torque(self) -> np.ndarray:
         """Joint torques the motors applied in the last computation of the dynamics, N m (n,)."""
