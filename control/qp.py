@@ -71,18 +71,18 @@ class QpSettings:
             the last two accepted solutions (primal and dual). The QP moves smoothly at the
             control rate, so the prediction is O(dt^2) off where the last solution is O(dt).
         scaling: Ruiz equilibration passes OSQP makes over the data, at setup and at every
-            matrix update (so at every step). One pass gives the same iterations as 3 or 10
-            on this QP; each pass costs ~0.3 us in the C export.
+            matrix update (so at every step). One pass gives the same iterations and
+            accuracy as 3 or 10 on this QP, and costs less.
+        torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
+            makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
+        scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
 
     Measured on the deburring run (20 kg unknown, model masses +20 %, 27 046 QPs): OSQP's
     defaults with warm start (check 5, alpha 1.6, scaling 3) took 15 / 25 iterations at the
     median / 99th percentile; these settings take 3 / 9, and the torques stay as close to a
-    1e-10 solution (1.0e-5 relative at the 99th percentile; 16 and 17 QPs beyond 1e-3, the
-    first ones and the last). The exported C step went from 10.4 / 14.5 us to 5.5 / 9.0 us
-    (p50 / p99, bench/bench_export_c.py).
-        torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
-            makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
-        scale_torques: solve for tau / tau_max instead of tau (see the module docstring).
+    1e-10 solution (1.0e-5 relative at the 99th percentile; 16 and 17 QPs beyond 1e-3, all
+    among the first steps and the last). The exported C step went from 10.4 / 14.5 us to
+    5.5 / 9.0 us (p50 / p99, bench/bench_export_c.py, quiet machine).
     """
 
     eps_abs: float = 1e-5
