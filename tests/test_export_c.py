@@ -299,6 +299,21 @@ def test_cli_export_c_writes_the_folder_and_refuses_to_overwrite(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+def test_without_the_predicted_qp_start_they_agree_too(plan, library, tmp_path):
+    """QpSettings.predict_warm_start off reaches the C solver too (FP_PREDICT_WARM_START 0):
+    both then start from the last solution alone, their iterations still equal, and more of
+    them than with the prediction (the default export)."""
+    options = {"qp": {"predict_warm_start": False}}
+    exported = export_controller(factory("hybrid")(plan, options), plan, tmp_path / "controller")
+    assert "#define FP_PREDICT_WARM_START 0" in (exported.directory / "fp_config.h").read_text()
+    log, rows, relative = shadow_run(plan, build_shared_library(exported), 3.0, options=options)
+    assert relative.max() <= AGREEMENT, f"worst step {relative.argmax()}: {relative.max():.2e}"
+    assert [r[4] for r in rows] == [r[5] for r in rows], "QP iterations differ"
+    _, predicted_rows, _ = shadow_run(plan, library, 3.0)
+    plain, predicted = np.mean([r[5] for r in rows]), np.mean([r[5] for r in predicted_rows])
+    assert predicted <= 0.8 * plain, f"C iterations: {predicted:.2f} predicted, {plain:.2f} plain"
+
+
 @pytest.mark.parametrize("name", ["billet_transfer", "press_tending", "ladle_pouring"])
 def test_the_other_scenarios_export_and_agree_too(name, tmp_path):
     """Payloads picked and poured, a force ramp on a press die: the same law, other data."""
