@@ -20,7 +20,11 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import casadi
+import numpy as np
 from filelock import FileLock
 
 from forgepath.robots.codegen import cache_dir
@@ -72,3 +76,29 @@ def _build(function: casadi.Function, compiler: str, library: Path) -> None:
         subprocess.run([compiler, *COMPILE_FLAGS, str(Path(work) / source), "-o", str(partial), "-lm"],
                        check=True, capture_output=True)  # fmt: skip
         os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing
+
+
+def output_arrays(function: casadi.Function) -> list[np.ndarray]:
+    """Zeroed arrays for `function`'s outputs in CasADi's layout: (rows,) for a vector, and for
+    a (rows, cols) matrix a C-contiguous (cols, rows) array (column-major), whose transpose is
+    the matrix as numpy reads it."""
+    arrays = []
+    for i in range(function.n_out()):
+        rows, cols = function.size_out(i)
+        arrays.append(np.zeros((cols, rows)) if cols > 1 else np.zeros(rows))
+    return arrays
+
+
+def bind_buffers(
+    function: casadi.Function, inputs: Sequence[np.ndarray], outputs: Sequence[np.ndarray]
+) -> tuple[Any, Callable[[], None]]:
+    """Bind `inputs` and `outputs` (C-contiguous float arrays, kept by the caller) as the
+    argument and result memory of `function` (``Function.buffer``): calling the returned
+    trigger evaluates it in place, a copy per argument instead of a call with conversions.
+    Returns (the buffer object, which must be kept alive too, the trigger)."""
+    buffer, trigger = function.buffer()
+    for i, array in enumerate(inputs):
+        buffer.set_arg(i, memoryview(array))
+    for i, array in enumerate(outputs):
+        buffer.set_res(i, memoryview(array))
+    return buffer, trigger

@@ -22,7 +22,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled, output_arrays
 from .model_terms import PAYLOAD_SIZE, model_terms
 from .payload_estimation import payload_wrench_regressor
 
@@ -84,15 +84,8 @@ class ToolMeasurementModel:
         self.function = compiled(self.symbolic) if compile else self.symbolic
         n = robot.nq
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(PAYLOAD_SIZE)]
-        self._outputs = []
-        for i in range(self.symbolic.n_out()):
-            rows, cols = self.symbolic.size_out(i)
-            self._outputs.append(np.zeros((cols, rows)) if cols > 1 else np.zeros(rows))
-        self._buffer, self._trigger = self.function.buffer()
-        for i, arg in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(arg))
-        for i, out in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(out))
+        self._outputs = output_arrays(self.symbolic)
+        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, self._outputs)
 
     def __call__(self, q, qd, qdd, qdd_filtered, wrench, payload) -> ToolMeasurement:
         """The measurement (arrays valid until the next call) at joints q (rad), qd (rad/s), acceleration qdd and its filtered value (rad/s^2),

@@ -15,7 +15,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled
 from .gains import JointPdGains
 from .model_terms import PAYLOAD_SIZE
 from .signals import Measurement, Reference
@@ -53,10 +53,7 @@ class ComputedTorque:
         n = robot.nq
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(PAYLOAD_SIZE)]
         self._tau = np.zeros(n)
-        self._buffer, self._trigger = self.function.buffer()
-        for i, arg in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(arg))
-        self._buffer.set_res(0, memoryview(self._tau))
+        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, [self._tau])
         self.last_info: dict = {}
 
     def reset(self) -> None:

@@ -27,7 +27,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled
 from .model_terms import PAYLOAD_SIZE, model_terms
 
 
@@ -90,10 +90,7 @@ class DisturbanceObserver:
         # inputs: the previous sample (q0, v0, wrench0), then v, dt, tau, estimate
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(n), np.zeros(1), np.zeros(n), np.zeros(n)]
         self._next = np.zeros(n)
-        self._buffer, self._trigger = self.function.buffer()
-        for i, arg in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(arg))
-        self._buffer.set_res(0, memoryview(self._next))
+        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, [self._next])
         self.reset()
 
     def reset(self) -> None:

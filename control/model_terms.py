@@ -22,7 +22,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled, output_arrays
 from .wrist_sensor import WristSensor
 
 PAYLOAD_SIZE = 10
@@ -122,15 +122,8 @@ class ControllerModel:
         self._names = self.symbolic.name_out()
         # CasADi writes matrices column-major into C-contiguous buffers of shape (cols, rows);
         # their transposes are the matrices as numpy reads them.
-        self._outputs = []
-        for i, name in enumerate(self._names):
-            rows, cols = self.symbolic.size_out(i)
-            self._outputs.append(np.zeros((cols, rows)) if cols > 1 else np.zeros(rows))
-        self._buffer, self._trigger = self.function.buffer()
-        for i, arg in enumerate((self._q, self._v, self._wrench)):
-            self._buffer.set_arg(i, memoryview(arg))
-        for i, out in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(out))
+        self._outputs = output_arrays(self.symbolic)
+        self._buffer, self._trigger = bind_buffers(self.function, (self._q, self._v, self._wrench), self._outputs)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray | None = None) -> ModelTerms:
         """The terms at joint positions `q` (rad), velocities `qd` (rad/s) and the wrist

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled
 
 
 PAYLOAD_SIZE = 10
@@ -179,11 +179,7 @@ class PayloadEstimator:
         self._in = [np.zeros(PAYLOAD_SIZE), np.zeros((PAYLOAD_SIZE, PAYLOAD_SIZE)), np.zeros((PAYLOAD_SIZE, 6)),
                     np.zeros(6), np.zeros(1), np.array([np.trace(self._prior_covariance)])]  # fmt: skip
         self._out = [np.zeros(PAYLOAD_SIZE), np.zeros((PAYLOAD_SIZE, PAYLOAD_SIZE)), np.zeros(6)]
-        self._buffer, self._trigger = self._function.buffer()
-        for i, arg in enumerate(self._in):
-            self._buffer.set_arg(i, memoryview(arg))
-        for i, res in enumerate(self._out):
-            self._buffer.set_res(i, memoryview(res))
+        self._buffer, self._trigger = bind_buffers(self._function, self._in, self._out)
         self.reset()
 
     @property

@@ -30,7 +30,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled
 from .limits import Constraint
 from .model_terms import ModelTerms
 from .parameter import Parameter
@@ -225,11 +225,8 @@ class QpData:
         m = problem.structure.shape[0]
         self.Px, self.q, self.Ax = np.zeros(len(self.p_index[0])), np.zeros(2 * nv), np.zeros(len(self.a_index[0]))
         self.l, self.u = np.zeros(m), np.zeros(m)
-        self._buffer, self._trigger = self.function.buffer()
-        for i, p in enumerate(self.parameters):
-            self._buffer.set_arg(i, memoryview(p.buffer))
-        for i, out in enumerate((self.Px, self.q, self.Ax, self.l, self.u)):
-            self._buffer.set_res(i, memoryview(out))
+        self._buffer, self._trigger = bind_buffers(self.function, [p.buffer for p in self.parameters],
+                                                   (self.Px, self.q, self.Ax, self.l, self.u))  # fmt: skip
 
     def evaluate(self) -> None:
         """Compute the QP for the Parameters' current values."""

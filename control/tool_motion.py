@@ -17,7 +17,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import compiled
+from .compiled_function import bind_buffers, compiled, output_arrays
 
 
 def reference_tool_motion_function(robot: Robot) -> casadi.Function:
@@ -42,12 +42,8 @@ class ToolMotion:
         self.function = compiled(self.symbolic) if compile else self.symbolic
         n = robot.nq
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n)]
-        self._outputs = [np.zeros(3), np.zeros((3, 3)), np.zeros(6), np.zeros(6)]
-        self._buffer, self._trigger = self.function.buffer()
-        for i, arg in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(arg))
-        for i, out in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(out))
+        self._outputs = output_arrays(self.symbolic)  # position (3,), rotation, twist (6,), accel (6,)
+        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, self._outputs)
 
     def __call__(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(position (3,), rotation (3, 3), twist (6,), accel (6,)), new arrays."""
