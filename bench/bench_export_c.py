@@ -92,11 +92,9 @@ def main() -> None:
         exported = export_controller(python, plan, work / "controller")
         export_s = time.perf_counter() - tic
         loop = work / "export_c_loop"
-        root = exported.directory
         tic = time.perf_counter()
-        subprocess.run([compiler(), *WARNINGS, *args.flags.split(), *(f"-I{root / d}" for d in exported.include_dirs),
-                        str(HERE / "export_c_loop.c"), *(str(root / s) for s in exported.sources), "-o", str(loop),
-                        "-lm"], check=True)  # fmt: skip
+        subprocess.run([compiler(), *WARNINGS, *args.flags.split(), str(HERE / "export_c_loop.c"),
+                        *exported.compiler_inputs(), "-o", str(loop), "-lm"], check=True)  # fmt: skip
         build_s = time.perf_counter() - tic
         rows = np.array([[t, *m.q, *m.qd, *m.wrench] for t, m, _ in recording.inputs], dtype=float)
         with open(work / "inputs.bin", "wb") as out:

@@ -62,6 +62,11 @@ class ExportedController:
     def header(self) -> Path:
         return self.directory / "forgepath_controller.h"
 
+    def compiler_inputs(self) -> list[str]:
+        """The -I options and the library's source files (absolute) for a compiler command."""
+        root = self.directory
+        return [*(f"-I{root / d}" for d in self.include_dirs), *(str(root / s) for s in self.sources)]
+
     def source_bytes(self) -> dict[str, int]:
         """Size of the generated sources (.c and .h) by part, bytes."""
         parts = {"controller law": 0, "CasADi terms": 0, "reference table": 0, "OSQP": 0, "headers": 0}

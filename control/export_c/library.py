@@ -51,9 +51,7 @@ def build_shared_library(
     build.mkdir(exist_ok=True)
     output = build / name
     partial = build / f".{name}.partial"
-    command = [compiler(), *WARNINGS, *flags, "-fPIC", "-shared",
-               *(f"-I{root / d}" for d in exported.include_dirs),
-               *(str(root / s) for s in exported.sources), "-o", str(partial), "-lm"]  # fmt: skip
+    command = [compiler(), *WARNINGS, *flags, "-fPIC", "-shared", *exported.compiler_inputs(), "-o", str(partial), "-lm"]
     subprocess.run(command, check=True, capture_output=True, text=True)
     os.replace(partial, output)
     return output
