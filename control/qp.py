@@ -51,7 +51,8 @@ class QpSettings:
     """OSQP settings of the controller's QP.
 
     Attributes:
-        eps_abs, eps_rel: OSQP's absolute and relative tolerances (on the scaled problem).
+        eps_abs, eps_rel: OSQP's absolute and relative tolerances, on the residuals of the
+            unscaled problem (OSQP's scaled_termination is left off).
         max_iter: iteration cap (bounded step time); an iterate at the cap is used if its
             primal residual is small (MAX_ITER_RESIDUAL_FACTOR), else the solve failed.
         check_termination: OSQP checks convergence every this many iterations. A check costs
