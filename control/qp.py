@@ -299,8 +299,9 @@ class TaskQp:
         self.initial = initial
         self._solver: osqp.OSQP | None = None
         self._raw = None
-        # the last two accepted solutions (x, y) of consecutive solves, oldest first
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []
+        self._nx = 0  # number of variables (x is the first _nx entries of a solution, y the rest)
+        # the last two accepted solutions [x; y] of consecutive solves, oldest first
+        self._history: list[np.ndarray] = []
 
     def reset(self) -> None:
         """Forget the solver (and its warm start); the next solve sets it up again."""
@@ -327,13 +328,12 @@ class TaskQp:
 
     def _setup(self, data: QpData) -> None:
         values = self.initial if self.initial is not None else data.snapshot()
+        _refuse_crossed_bounds(values.l, values.u)
         P, A = self.setup_matrices(data, values)
         self._solver = osqp.OSQP()
         self._solver.setup(P, values.q, A, values.l, values.u, **self.setup_settings())
-        # the extension's solver object when it offers what _update and _run call, else None
-        raw = getattr(self._solver, "_solver", None)
-        usable = all(hasattr(raw, name) for name in ("update_data_vec", "update_data_mat", "solution", "info"))
-        self._raw = raw if usable else None
+        self._nx = P.shape[0]
+        self._raw = _extension_solver(self._solver)
         if self.initial is not None:
             self._update(data)
 
@@ -341,17 +341,13 @@ class TaskQp:
         """Solve the QP last evaluated in `data`, warm-started from the previous solution."""
         nv = data.nv
         try:
-            # OSQP 1.1's extension rejects l > u by printing "Problem data validation" and
-            # keeping the previous data, without raising: solving would answer the old problem.
-            if np.greater(data.l, data.u).any():
-                raise ValueError("a lower bound is above its upper bound")
             if self._solver is None:
                 self._setup(data)  # and loads `data` when set up with `initial`
             else:
                 self._update(data)
             if len(self._history) == 2:
                 self._warm_start_predicted()
-            x, y, status, status_text, iterations, run_time, residual = self._run()
+            solution, status, status_text, iterations, run_time, residual = self._run()
         except (ValueError, osqp.OSQPException) as exc:
             self._history = []
             nan = np.full(nv, np.nan)
@@ -360,9 +356,12 @@ class TaskQp:
             status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
             and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
         )
-        solved = usable and math.isfinite(x.sum())  # NaN or inf anywhere: not finite
-        if solved and self.settings.predict_warm_start and math.isfinite(y.sum()):
-            self._history = [self._history[-1], (x, y)] if self._history else [(x, y)]
+        nx = self._nx
+        x = solution[:nx]
+        # NaN or inf anywhere makes the sum non-finite (one reduction instead of a mask)
+        solved = usable and math.isfinite(x.sum())
+        if solved and self.settings.predict_warm_start and math.isfinite(solution[nx:].sum()):
+            self._history = [self._history[-1], solution] if self._history else [solution]
         else:
             self._history = []
         if data.scaled:
@@ -377,30 +376,51 @@ class TaskQp:
     def _update(self, data: QpData) -> None:
         raw = self._raw
         if raw is None:
+            _refuse_crossed_bounds(data.l, data.u)
             self._solver.update(q=data.q, l=data.l, u=data.u, Px=data.Px, Ax=data.Ax)
             return
-        # positional: pybind11 parses keyword arguments in ~3 us, longer than the update itself
-        raw.update_data_vec(data.q, data.l, data.u)  # (q, l, u)
+        # positional: pybind11 parses keyword arguments in ~3 us, longer than the update itself.
+        # A crossed bound (l > u) makes OSQP keep the previous data and return 1 (after printing
+        # "Problem data validation"): solving then would answer the old problem.
+        if raw.update_data_vec(data.q, data.l, data.u) != 0:  # (q, l, u)
+            raise ValueError("a lower bound is above its upper bound")
         raw.update_data_mat(data.Px, None, data.Ax, None)  # (P_x, P_i, A_x, A_i)
 
     def _warm_start_predicted(self) -> None:
         # 2 s1 - s0 in this order, as the C export computes it (bit-identical torques)
-        (x0, y0), (x1, y1) = self._history
-        x, y = 2.0 * x1 - x0, 2.0 * y1 - y0
+        s0, s1 = self._history
+        guess = 2.0 * s1 - s0
+        nx = self._nx
         if self._raw is None:
-            self._solver.warm_start(x=x, y=y)
+            self._solver.warm_start(x=guess[:nx], y=guess[nx:])
         else:
-            self._raw.warm_start(x, y)
+            self._raw.warm_start(guess[:nx], guess[nx:])
 
     def _run(self):
+        """Solve; returns ([x; y] as a new array, status value, status text, iterations,
+        run time (s), primal residual)."""
         raw = self._raw
         if raw is None:
             result = self._solver.solve(raise_error=False)
             i = result.info
-            x, y = np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float)
-            return x, y, i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
+            solution = np.concatenate((np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float)))
+            return solution, i.status_val, str(i.status), int(i.iter), i.run_time, i.prim_res
         raw.solve()
         i = raw.info
         solution = raw.solution
-        x, y = np.array(solution.x, dtype=float), np.array(solution.y, dtype=float)
-        return x, y, i.status_val, i.status, int(i.iter), i.run_time, i.prim_res
+        return np.concatenate((solution.x, solution.y)), i.status_val, i.status, int(i.iter), i.run_time, i.prim_res
+
+
+def _refuse_crossed_bounds(lower: np.ndarray, upper: np.ndarray) -> None:
+    # OSQP 1.1 rejects l > u by printing "Problem data validation" and keeping the previous
+    # data, without raising: solving would answer the old problem.
+    if np.greater(lower, upper).any():
+        raise ValueError("a lower bound is above its upper bound")
+
+
+def _extension_solver(solver: osqp.OSQP):
+    """The extension's solver object under OSQP's Python wrapper when it offers what
+    ``TaskQp._update`` and ``_run`` call, else None."""
+    raw = getattr(solver, "_solver", None)
+    usable = all(hasattr(raw, name) for name in ("update_data_vec", "update_data_mat", "solution", "info"))
+    return raw if usable else None
