@@ -245,7 +245,7 @@ class HybridController:
         upcoming = None
         if reference.contact is None and self.upcoming_contact is not None:
             upcoming = self.upcoming_contact(reference.segment)
-        reference_position = reference.pose.translation  # (a property: a new array each access)
+        reference_position = reference.position
         switch = self.switch.update(t, reference.contact, upcoming, tool.contact_force, tool.position,
                                     reference_position)  # fmt: skip
         if switch.phase == ContactPhase.FREE and reference.contact is None and not known:
@@ -264,7 +264,7 @@ class HybridController:
         command = switch.normal_command
         self.tangential.set_normal(None if command is None else command.normal)
         self.normal.set_command(command)
-        self.orientation.set_target(reference.pose.rotation, reference.twist[3:], reference.accel[3:])
+        self.orientation.set_target(reference.rotation, reference.twist[3:], reference.accel[3:])
         self.posture.set_target(reference.q, reference.qd, reference.qdd)
 
         solution = None

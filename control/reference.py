@@ -25,8 +25,9 @@ from forgepath.scenario.schema import ForceHold, ForceRamp
 from .signals import ContactReference, Reference
 from .tool_motion import ToolMotion
 
-# The trajectory is sampled in chunks of this many control periods at once: one vectorized
-# sample per chunk costs about what one scalar sample does (~50-150 us).
+# The trajectory and its tool motion are sampled in chunks of this many control periods at
+# once: one vectorized sample per chunk costs about what one scalar sample does (~50-150 us),
+# and a control step then only picks its rows.
 CHUNK_PERIODS = 500
 # A time is "on the grid" when it is this close to a multiple of the period (relative).
 GRID_TOLERANCE = 1e-9
@@ -120,20 +121,33 @@ class ReferenceGenerator:
         return ContactReference(normal=normal, point=point, stiffness=float(surface.stiffness), force=f.force,
                                 force_rate=f.rate, force_accel=f.accel)  # fmt: skip
 
+    def _chunk_rows(self, t: float) -> tuple[np.ndarray, ...] | None:
+        """(q, qd, qdd, payload, position, rotation, twist, accel) at t, read-only rows of the
+        pre-sampled chunk, when t (clamped) is on the control grid; else None."""
+        if not self.period:
+            return None
+        k = round(t / self.period)
+        if abs(t - k * self.period) > GRID_TOLERANCE * max(1.0, t):
+            return None
+        chunk, offset = divmod(k, CHUNK_PERIODS)
+        if chunk != self._chunk_index:
+            grid = (chunk * CHUNK_PERIODS + np.arange(CHUNK_PERIODS)) * self.period
+            grid = np.minimum(grid, self.duration)
+            q, qd, qdd = (np.ascontiguousarray(x, dtype=float) for x in self.trajectory.sample(grid))
+            payload = np.ascontiguousarray(self.trajectory.payload(grid), dtype=float)
+            joint = (q, qd, qdd, payload)
+            for array in joint:
+                array.setflags(write=False)
+            self._chunk = joint + self._tool_motion.samples(q, qd, qdd)
+            self._chunk_index = chunk
+        return tuple(x[offset] for x in self._chunk)
+
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""
         t = min(max(float(t), 0.0), self.duration)
-        if self.period:
-            k = round(t / self.period)
-            if abs(t - k * self.period) <= GRID_TOLERANCE * max(1.0, t):
-                chunk, offset = divmod(k, CHUNK_PERIODS)
-                if chunk != self._chunk_index:
-                    grid = (chunk * CHUNK_PERIODS + np.arange(CHUNK_PERIODS)) * self.period
-                    grid = np.minimum(grid, self.duration)
-                    q, qd, qdd = self.trajectory.sample(grid)
-                    self._chunk = (q, qd, qdd, self.trajectory.payload(grid))
-                    self._chunk_index = chunk
-                return tuple(x[offset].copy() for x in self._chunk)  # type: ignore[return-value]
+        rows = self._chunk_rows(t)
+        if rows is not None:
+            return tuple(x.copy() for x in rows[:4])  # type: ignore[return-value]
         q, qd, qdd = (x[0] for x in self.trajectory.sample(np.array([t])))
         return q, qd, qdd, self.trajectory.payload(np.array([t]))[0]
 
@@ -143,15 +157,20 @@ class ReferenceGenerator:
         return pin.SE3(rotation, position), twist, accel
 
     def __call__(self, t: float) -> Reference:
-        q, qd, qdd, payload = self.joint_sample(t)
-        pose, twist, accel = self.tool_motion(q, qd, qdd)
+        clamped = min(max(float(t), 0.0), self.duration)
+        rows = self._chunk_rows(clamped)
+        if rows is None:
+            q, qd, qdd, payload = self.joint_sample(clamped)
+            rows = (q, qd, qdd, payload, *self._tool_motion(q, qd, qdd))
+        q, qd, qdd, payload, position, rotation, twist, accel = rows
         segment = self.segment_at(t)
         return Reference(
             t=float(t),
             q=q,
             qd=qd,
             qdd=qdd,
-            pose=pose,
+            position=position,
+            rotation=rotation,
             twist=twist,
             accel=accel,
             contact=self.contact_at(t),

@@ -67,22 +67,33 @@ class Reference:
     Attributes:
         t: time, s.
         q, qd, qdd: joint reference, rad, rad/s, rad/s^2 (n,).
-        pose: desired tool pose (TCP) in the world frame.
+        position: desired TCP position in the world frame, m (3,).
+        rotation: desired TCP rotation in the world frame (3, 3); with ``position``, the pose
+            (``pose`` gives it as a pin.SE3).
         twist: desired tool twist [v (m/s), omega (rad/s)] (6,), LOCAL_WORLD_ALIGNED.
         accel: desired tool acceleration [a (m/s^2), alpha (rad/s^2)] (6,), classical.
         contact: the desired contact, or None in free motion.
         payload: the 10 payload parameters the plan assumes carried (tool frame); a robust
             controller does not rely on it (the scenario says when it may).
         segment: index of the scenario segment being executed.
+
+    The arrays may be read-only views into the reference generator's tables: copy before
+    editing.
     """
 
     t: float
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
-    pose: pin.SE3
+    position: np.ndarray
+    rotation: np.ndarray
     twist: np.ndarray
     accel: np.ndarray
     contact: ContactReference | None = None
     payload: np.ndarray = field(default_factory=lambda: np.zeros(10))
     segment: int = 0
+
+    @property
+    def pose(self) -> pin.SE3:
+        """The desired TCP pose in the world frame (a new pin.SE3 each access)."""
+        return pin.SE3(np.array(self.rotation), np.array(self.position))

@@ -261,7 +261,7 @@ def run(
         a["wrench"][k], a["wrench_true"][k] = measured.wrench, wrench
         a["tau_cmd"][k] = tau_cmd
         a["tool_pos"][k], a["tool_rot"][k] = cell.tool_pose()
-        a["tool_pos_ref"][k], a["tool_rot_ref"][k] = ref.pose.translation, ref.pose.rotation
+        a["tool_pos_ref"][k], a["tool_rot_ref"][k] = ref.position, ref.rotation
         contact = cell.tool_contact()
         a["force_n"][k] = contact.force_n
         a["in_contact"][k] = contact.in_contact

@@ -44,6 +44,24 @@ class ToolMotion:
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n)]
         self._outputs = output_arrays(self.symbolic)  # position (3,), rotation, twist (6,), accel (6,)
         self._buffer, self._trigger = bind_buffers(self.function, self._inputs, self._outputs)
+        self._maps: dict[int, casadi.Function] = {}
+
+    def samples(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The motion of N joint samples at once ((N, n) each), one call of the mapped function:
+        (position (N, 3), rotation (N, 3, 3), twist (N, 6), accel (N, 6)), new read-only
+        arrays; each row equals what ``__call__`` gives for that sample, to the last bit (the
+        same compiled function, evaluated sample by sample)."""
+        count = len(q)
+        if count not in self._maps:
+            self._maps[count] = self.function.map(count)
+        # (N, n) C-ordered is (n, N) column-major: each column one sample, as map wants them
+        position, rotation, twist, accel = (np.asarray(out) for out in self._maps[count](q.T, qd.T, qdd.T))
+        # the rotation output is (3, 3N), one 3x3 block per sample
+        rotations = rotation.reshape(3, count, 3).transpose(1, 0, 2)
+        out = tuple(np.ascontiguousarray(x) for x in (position.T, rotations, twist.T, accel.T))
+        for array in out:
+            array.setflags(write=False)
+        return out
 
     def __call__(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(position (3,), rotation (3, 3), twist (6,), accel (6,)), new arrays."""

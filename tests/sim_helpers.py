@@ -46,7 +46,8 @@ class PlanJointReference:
             contact = ContactReference(np.array(surface.normal), np.array(surface.position),
                                        float(surface.stiffness), float(segment.contact.force.at(t_local)))
         payload = self.plan.trajectory.payload(np.array([t]))[0]
-        return Reference(t, q, qd, qdd, pose, J @ qd, np.zeros(6), contact, payload, index)
+        return Reference(t, q, qd, qdd, pose.translation.copy(), pose.rotation.copy(), J @ qd, np.zeros(6), contact,
+                         payload, index)
 
 
 class JointPDGravity:

@@ -177,8 +177,8 @@ class CController:
         r = self._reference
         for name in ("q", "qd", "qdd"):
             getattr(r, name)[:] = np.asarray(getattr(reference, name), dtype=float)
-        r.position[:] = reference.pose.translation
-        r.rotation[:] = np.asarray(reference.pose.rotation).reshape(-1)
+        r.position[:] = reference.position
+        r.rotation[:] = np.asarray(reference.rotation).reshape(-1)
         r.twist[:], r.accel[:] = reference.twist, reference.accel
         contact = reference.contact
         r.in_contact = int(contact is not None)
