@@ -113,9 +113,11 @@ class SwitchOutput(NamedTuple):
     surface_normal: np.ndarray | None = None
 
 
-_ZERO3 = np.zeros(3)
-_ZERO3.setflags(write=False)
-_FREE = SwitchOutput(ContactPhase.FREE, None, _ZERO3, _ZERO3, _ZERO3)  # free motion, no release blend
+# The offsets of a step without release blending (the same read-only object, so that a caller
+# can skip adding them by identity).
+NO_OFFSET = np.zeros(3)
+NO_OFFSET.setflags(write=False)
+_FREE = SwitchOutput(ContactPhase.FREE, None, NO_OFFSET, NO_OFFSET, NO_OFFSET)  # free motion, no release blend
 
 
 class ContactSwitch:
@@ -137,7 +139,7 @@ class ContactSwitch:
         self._handover_start = 0.0
         self._handover_offset = 0.0  # measured minus desired force at the switch, N
         self._release_start = -np.inf
-        self._release_offset = _ZERO3
+        self._release_offset = NO_OFFSET
         self._early = False  # in contact during free motion, with the next segment's surface
         self._early_touch_since: float | None = None  # since when the early touch has been read
         self._normal = np.array([0.0, 0.0, 1.0])  # of the surface last approached or pressed
@@ -213,7 +215,7 @@ class ContactSwitch:
             self._force_integral = min(max(integral, -s.integral_limit), s.integral_limit)  # floats: no np.clip
             command = NormalCommand(self._normal, stiffness, force, rate, accel, measured_force=measured,
                                     force_integral=self._force_integral)  # fmt: skip
-        return SwitchOutput(self.phase, command, _ZERO3, _ZERO3, _ZERO3, self._normal)
+        return SwitchOutput(self.phase, command, NO_OFFSET, NO_OFFSET, NO_OFFSET, self._normal)
 
     def _contact_transition(self, t: float, contact: ContactReference, measured: float, height: float) -> None:
         s = self.settings

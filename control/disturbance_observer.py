@@ -20,6 +20,8 @@ fast it follows a changing disturbance (and how much velocity noise it passes).
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import casadi
@@ -107,7 +109,7 @@ class DisturbanceObserver:
             tau[:] = tau_applied
             estimate[:] = self.estimate
             self._trigger()
-            if np.isfinite(self._next).all():
+            if math.isfinite(self._next.sum()):  # a NaN or inf anywhere makes the sum non-finite
                 self.estimate = self._next.copy()
         self._previous_t = t
         q0[:], v0[:], w0[:] = q, qd, wrench

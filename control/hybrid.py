@@ -36,7 +36,7 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .contact_switch import ContactPhase, ContactSwitch, GuardedApproach
+from .contact_switch import NO_OFFSET, ContactPhase, ContactSwitch, GuardedApproach
 from .disturbance_observer import DisturbanceObserver, ObserverSettings
 from .dynamics_constraint import RigidBodyDynamics
 from .fallback import FallbackSettings, SafeFallback
@@ -160,7 +160,12 @@ class HybridController:
         self.qp = TaskQp(settings.qp, initial=self.initial_qp)
 
         self.model = ControllerModel(robot, compile=compile)  # numeric terms for the fallback
-        self.measurement = ToolMeasurementModel(robot, compile=compile)
+        # The acceleration estimate's arrays, written in place each step (_acceleration_estimate);
+        # the tool measurement reads them and the state Parameters' buffers directly.
+        self._qdd_raw = np.zeros(n)
+        self._qdd_filtered = np.zeros(n)
+        self.measurement = ToolMeasurementModel(robot, compile=compile, shared=(
+            self.q.buffer, self.qd.buffer, self._qdd_raw, self._qdd_filtered, self.wrench.buffer))
         self.switch = ContactSwitch(settings.approach, settings.stiffness_scale)
         self.estimator = PayloadEstimator(settings.estimator)
         self.observer = DisturbanceObserver(robot, self.torque_max, settings.observer, compile=compile)
@@ -206,8 +211,8 @@ class HybridController:
         self._last_tau: np.ndarray | None = None
         self._last_t: float | None = None
         self._last_qd = np.zeros(self.robot.nq)
-        self._qdd_raw = np.zeros(self.robot.nq)
-        self._qdd_filtered = np.zeros(self.robot.nq)
+        self._qdd_raw[:] = 0.0
+        self._qdd_filtered[:] = 0.0
         self.last_info: dict = {}
         self.last_solution = None  # the last QpSolution (None when no QP was solved)
 
@@ -232,6 +237,9 @@ class HybridController:
         q = np.asarray(state.q, dtype=float)
         qd = np.asarray(state.qd, dtype=float)
         wrench = np.asarray(state.wrench, dtype=float)
+        self.q.set(q)
+        self.qd.set(qd)
+        self.wrench.set(wrench)
         qdd_raw, qdd_measured = self._acceleration_estimate(t, qd)
 
         # The contact force: the wrist reading without the payload's own wrench.
@@ -240,7 +248,7 @@ class HybridController:
             payload = reference.payload if self._payload_override is None else self._payload_override
         else:
             payload = self.estimator.estimate
-        tool = self.measurement(q, qd, qdd_raw, qdd_measured, wrench, payload)
+        tool = self.measurement.evaluate(payload)  # at q, qd, wrench and the accelerations just written
 
         upcoming = None
         if reference.contact is None and self.upcoming_contact is not None:
@@ -251,16 +259,16 @@ class HybridController:
         if switch.phase == ContactPhase.FREE and reference.contact is None and not known:
             self.estimator.observe(t, tool.regressor, tool.wrench_tool)
 
-        self.q.set(q)
-        self.qd.set(qd)
-        self.wrench.set(wrench)
         disturbance = self.observer.update(t, q, qd, wrench, self._last_tau)
         self.disturbance.set(disturbance)
-        self.tangential.set_target(
-            reference_position + switch.position_offset,
-            reference.twist[:3] + switch.velocity_offset,
-            reference.accel[:3] + switch.acceleration_offset,
-        )
+        if switch.position_offset is NO_OFFSET:  # (no release blending out: most steps)
+            self.tangential.set_target(reference_position, reference.twist[:3], reference.accel[:3])
+        else:
+            self.tangential.set_target(
+                reference_position + switch.position_offset,
+                reference.twist[:3] + switch.velocity_offset,
+                reference.accel[:3] + switch.acceleration_offset,
+            )
         command = switch.normal_command
         self.tangential.set_normal(None if command is None else command.normal)
         self.normal.set_command(command)
