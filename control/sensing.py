@@ -57,6 +57,9 @@ class MeasurementChannel:
         self.delay_samples = int(delay_samples)
         self._seed = seed
         self._wrench_std = np.repeat([noise.force, noise.torque], 3)
+        # Without noise a sample is delivered as it was taken: nothing drawn, nothing added
+        # (~10 us a control period less in the closed loop).
+        self._noiseless = noise.q == 0.0 and noise.qd == 0.0 and noise.force == 0.0 and noise.torque == 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -91,5 +94,5 @@ class MeasurementChannel:
         """Take the sample `true` (time of sampling, true values) and return what the controller
         receives now: the noisy sample of `delay_samples` periods ago (its ``t`` is the time it
         was taken)."""
-        self._buffer.append(self._noisy(true))
+        self._buffer.append(true if self._noiseless else self._noisy(true))
         return self._buffer[0]
