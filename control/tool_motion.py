@@ -44,7 +44,7 @@ class ToolMotion:
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n)]
         self._outputs = output_arrays(self.symbolic)  # position (3,), rotation, twist (6,), accel (6,)
         self._buffer, self._trigger = bind_buffers(self.function, self._inputs, self._outputs)
-        self._maps: dict[int, casadi.Function] = {}
+        self._maps: dict[int, tuple] = {}  # sample count -> mapped function's buffers and trigger
 
     def samples(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
         """The motion of N joint samples at once ((N, n) each), one call of the mapped function:
@@ -53,12 +53,19 @@ class ToolMotion:
         same compiled function, evaluated sample by sample)."""
         count = len(q)
         if count not in self._maps:
-            self._maps[count] = self.function.map(count)
-        # (N, n) C-ordered is (n, N) column-major: each column one sample, as map wants them
-        position, rotation, twist, accel = (np.asarray(out) for out in self._maps[count](q.T, qd.T, qdd.T))
-        # the rotation output is (3, 3N), one 3x3 block per sample
-        rotations = rotation.reshape(3, count, 3).transpose(1, 0, 2)
-        out = tuple(np.ascontiguousarray(x) for x in (position.T, rotations, twist.T, accel.T))
+            mapped = self.function.map(count)
+            # (N, n) C-ordered is (n, N) column-major: each column one sample, as map wants them
+            inputs = [np.zeros((count, len(q[0]))) for _ in range(3)]
+            outputs = output_arrays(mapped)
+            self._maps[count] = (inputs, outputs, *bind_buffers(mapped, inputs, outputs))
+        inputs, outputs, _, trigger = self._maps[count]
+        for buffer, value in zip(inputs, (q, qd, qdd)):
+            buffer[:] = value
+        trigger()
+        position, rotation, twist, accel = outputs
+        # rotation holds the (3, 3N) output column-major: per sample its 3x3 block transposed
+        rotations = rotation.reshape(count, 3, 3).transpose(0, 2, 1)
+        out = tuple(np.array(x) for x in (position, rotations, twist, accel))  # copies: the buffers are reused
         for array in out:
             array.setflags(write=False)
         return out
