@@ -139,10 +139,10 @@ class _Recorder:
         if not info:
             return
         for key, value in info.items():
-            if key in self._skipped:
-                continue
             column = self.info.get(key)
-            if column is None:
+            if column is None:  # a key not seen yet, or one that is not logged
+                if key in self._skipped:
+                    continue
                 if isinstance(value, str) or (array := np.asarray(value)).dtype.kind not in "biuf":
                     self._skipped.add(key)
                     continue
