@@ -16,8 +16,9 @@ than the simulated robot's (``model_mass_scale=1.2``):
    error reported.
 4. timing: the hybrid run of 1. repeated `--timing-runs` times; its controller step p99
    (target <= 200 us) and real-time factor (target >= 5x) in each run, their median and
-   best. The runs are identical but for the time the shared machine gives them, so the
-   spread between them is that machine's, not the controller's.
+   best, and how many runs meet each target. The runs are identical but for the time the
+   shared machine gives them, so the spread between them is that machine's, not the
+   controller's.
 """
 
 from __future__ import annotations
@@ -108,9 +109,11 @@ def main() -> None:
     print(f"\ntiming, hybrid run of 1. repeated {len(runs)} times")
     print("step p50 us:     " + " ".join(f"{v:7.1f}" for v in p50))
     print("step p99 us:     " + " ".join(f"{v:7.1f}" for v in p99)
-          + f"   median {np.median(p99):.1f}, best {p99.min():.1f} (target <= 200)")  # fmt: skip
+          + f"   median {np.median(p99):.1f}, best {p99.min():.1f} (target <= 200: met in "
+          + f"{int((p99 <= 200.0).sum())} / {len(runs)} runs)")  # fmt: skip
     print("real-time factor:" + " ".join(f"{v:7.2f}" for v in realtime)
-          + f"   median {np.median(realtime):.2f}, best {realtime.max():.2f} (target >= 5)")  # fmt: skip
+          + f"   median {np.median(realtime):.2f}, best {realtime.max():.2f} (target >= 5: met in "
+          + f"{int((realtime >= 5.0).sum())} / {len(runs)} runs)")  # fmt: skip
     out["timing"] = {"step_us_p50": p50.tolist(), "step_us_p99": p99.tolist(), "realtime_factor": realtime.tolist()}
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
