@@ -356,11 +356,12 @@ class TaskQp:
             status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
             and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
         )
-        nx = self._nx
-        x = solution[:nx]
-        # NaN or inf anywhere makes the sum non-finite (one reduction instead of a mask)
-        solved = usable and math.isfinite(x.sum())
-        if solved and self.settings.predict_warm_start and math.isfinite(solution[nx:].sum()):
+        x = solution[: self._nx]
+        # NaN or inf anywhere makes a sum non-finite (one reduction instead of a mask); x and y
+        # both finite is the usual case, checked with one sum of the whole solution
+        finite = math.isfinite(solution.sum())
+        solved = usable and (finite or math.isfinite(x.sum()))
+        if solved and finite and self.settings.predict_warm_start:
             self._history = [self._history[-1], solution] if self._history else [solution]
         else:
             self._history = []
