@@ -15,7 +15,6 @@ sides of its regression must pass through the same filter).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import casadi
@@ -23,7 +22,6 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import bind_buffers, compiled, output_arrays
 from .model_terms import PAYLOAD_SIZE, model_terms
 from .payload_estimation import payload_wrench_regressor
 
@@ -75,43 +73,3 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
     }
     return casadi.Function("tool_measurement", [q, v, a, a_filtered, wrench, payload], list(outputs.values()),
                            ["q", "v", "a", "a_filtered", "wrench_sensor", "payload"], list(outputs))  # fmt: skip
-
-
-class ToolMeasurementModel:
-    """Evaluates ``tool_measurement`` (compiled) through preallocated buffers.
-
-    Args:
-        robot: the model the controller runs on.
-        compile: evaluate it compiled to C (cached).
-        shared: arrays (q, qd, qdd, qdd_filtered, wrench) that a caller keeps up to date itself
-            (a controller's own state buffers), read in place by ``evaluate`` instead of
-            copied in each step; None: buffers of its own, filled by ``__call__``.
-    """
-
-    def __init__(self, robot: Robot, compile: bool = True, shared: Sequence[np.ndarray] | None = None):
-        self.symbolic = tool_measurement_function(robot)
-        self.function = compiled(self.symbolic) if compile else self.symbolic
-        n = robot.nq
-        q, qd, qdd, qdd_filtered, wrench = (
-            (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(6)) if shared is None else shared
-        )
-        self._inputs = [q, qd, qdd, qdd_filtered, wrench, np.zeros(PAYLOAD_SIZE)]
-        self._outputs = output_arrays(self.symbolic)
-        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, self._outputs)
-
-    def __call__(self, q, qd, qdd, qdd_filtered, wrench, payload) -> ToolMeasurement:
-        """The measurement (arrays valid until the next call) at joints q (rad), qd (rad/s), acceleration qdd and its filtered value (rad/s^2),
-        wrist reading `wrench` (sensor frame) and assumed `payload` (10 parameters, tool frame)."""
-        for buffer, value in zip(self._inputs, (q, qd, qdd, qdd_filtered, wrench)):
-            buffer[:] = value
-        return self.evaluate(payload)
-
-    def evaluate(self, payload) -> ToolMeasurement:
-        """The measurement for the joint state, accelerations and wrist reading now in the input
-        buffers (``shared``, or the last ``__call__``'s) and the assumed `payload`."""
-        self._inputs[5][:] = payload
-        self._trigger()
-        o = self._outputs
-        # Views of the output buffers (no copies: this runs every control step); the next call
-        # overwrites them.
-        return ToolMeasurement(o[0], o[1].T, o[2], o[3].T, o[4], o[5])

@@ -20,8 +20,6 @@ fast it follows a changing disturbance (and how much velocity noise it passes).
 
 from __future__ import annotations
 
-import math
-
 from dataclasses import dataclass
 
 import casadi
@@ -29,7 +27,6 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .compiled_function import bind_buffers, compiled
 from .model_terms import PAYLOAD_SIZE, model_terms
 
 
@@ -69,48 +66,3 @@ def observer_update_function(robot: Robot, filter_time: float, bound: np.ndarray
     updated = casadi.fmin(casadi.fmax(updated, -limit), limit)
     return casadi.Function("observer_update", [q0, v0, wrench0, v, dt, tau, estimate], [updated],
                            ["q0", "v0", "wrench0", "v", "dt", "tau", "estimate"], ["estimate_next"])  # fmt: skip
-
-
-class DisturbanceObserver:
-    """Low-pass estimate of tau - tau_model (state: the previous sample and the estimate).
-
-    Args:
-        robot: the model the controller runs on.
-        torque_max: joint torque limits, N m (n,).
-        settings: see ObserverSettings.
-        compile: evaluate the update compiled to C (cached).
-    """
-
-    def __init__(self, robot: Robot, torque_max: np.ndarray, settings: ObserverSettings = ObserverSettings(),
-                 compile: bool = True):  # fmt: skip
-        self.settings = settings
-        self.bound = settings.limit_fraction * np.asarray(torque_max, dtype=float)
-        self.symbolic = observer_update_function(robot, settings.filter_time, self.bound)
-        self.function = compiled(self.symbolic) if compile else self.symbolic
-        n = robot.nq
-        self.n = n
-        # inputs: the previous sample (q0, v0, wrench0), then v, dt, tau, estimate
-        self._inputs = [np.zeros(n), np.zeros(n), np.zeros(6), np.zeros(n), np.zeros(1), np.zeros(n), np.zeros(n)]
-        self._next = np.zeros(n)
-        self._buffer, self._trigger = bind_buffers(self.function, self._inputs, [self._next])
-        self.reset()
-
-    def reset(self) -> None:
-        self.estimate = np.zeros(self.n)
-        self._previous_t: float | None = None
-
-    def update(self, t: float, q: np.ndarray, qd: np.ndarray, wrench: np.ndarray, tau_applied: np.ndarray | None):
-        """Take the sample at t (joint state, wrist reading) and the torque applied since the
-        previous one (None: unknown, no update); returns the estimate (n,), N m."""
-        q0, v0, w0, v, dt, tau, estimate = self._inputs
-        if self.settings.enabled and self._previous_t is not None and tau_applied is not None and t > self._previous_t:
-            v[:] = qd
-            dt[0] = t - self._previous_t
-            tau[:] = tau_applied
-            estimate[:] = self.estimate
-            self._trigger()
-            if math.isfinite(self._next.sum()):  # a NaN or inf anywhere makes the sum non-finite
-                self.estimate = self._next.copy()
-        self._previous_t = t
-        q0[:], v0[:], w0[:] = q, qd, wrench
-        return self.estimate

@@ -4,7 +4,8 @@ Each control step:
 
 1. the wrist wrench moved to the TCP and the payload's own wrench (known, or estimated online
    in free motion, control/payload_estimation.py) subtracted to get the contact force
-   (control/contact_force.py);
+   (control/contact_force.py), in one compiled call with the joint acceleration estimate and
+   the disturbance observer's update (control/sensor_readout.py);
 2. the contact switch (control/contact_switch.py) decides whether the surface normal is
    position controlled, approached, or force controlled, and with which command;
 3. the tasks (control/tasks.py) get their targets from the reference: tangential motion
@@ -37,16 +38,16 @@ import numpy as np
 from forgepath.robots import Robot
 
 from .contact_switch import NO_OFFSET, ContactPhase, ContactSwitch, GuardedApproach
-from .disturbance_observer import DisturbanceObserver, ObserverSettings
+from .disturbance_observer import ObserverSettings
 from .dynamics_constraint import RigidBodyDynamics
 from .fallback import FallbackSettings, SafeFallback
 from .gains import HybridGains
 from .limits import JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
-from .contact_force import ToolMeasurementModel
 from .model_terms import ControllerModel, model_terms
 from .parameter import Parameter
 from .payload_estimation import EstimatorSettings, PayloadEstimator
 from .qp import QpData, QpSettings, QpSnapshot, TaskQp, assemble_qp
+from .sensor_readout import SensorReadout
 from .signals import ContactReference, Measurement, Reference
 from .tasks import NormalForceTask, OrientationTask, PostureTask, TangentialMotionTask
 
@@ -160,15 +161,12 @@ class HybridController:
         self.qp = TaskQp(settings.qp, initial=self.initial_qp)
 
         self.model = ControllerModel(robot, compile=compile)  # numeric terms for the fallback
-        # The acceleration estimate's arrays, written in place each step (_acceleration_estimate);
-        # the tool measurement reads them and the state Parameters' buffers directly.
-        self._qdd_raw = np.zeros(n)
-        self._qdd_filtered = np.zeros(n)
-        self.measurement = ToolMeasurementModel(robot, compile=compile, shared=(
-            self.q.buffer, self.qd.buffer, self._qdd_raw, self._qdd_filtered, self.wrench.buffer))
+        # acceleration, tool measurement and observer in one call, reading the state Parameters'
+        # buffers in place
+        self.readout = SensorReadout(robot, self.torque_max, settings.observer, settings.acceleration_filter_time,
+                                     (self.q.buffer, self.qd.buffer, self.wrench.buffer), compile=compile)  # fmt: skip
         self.switch = ContactSwitch(settings.approach, settings.stiffness_scale)
         self.estimator = PayloadEstimator(settings.estimator)
-        self.observer = DisturbanceObserver(robot, self.torque_max, settings.observer, compile=compile)
         self.fallback = SafeFallback(robot, self.torque_max, settings.fallback)
         self._payload_override: np.ndarray | None = None
         self.reset()
@@ -206,30 +204,11 @@ class HybridController:
         self.qp.reset()
         self.switch.reset()
         self.estimator.reset()
-        self.observer.reset()
+        self.readout.reset()
         self.fallback.reset()
         self._last_tau: np.ndarray | None = None
-        self._last_t: float | None = None
-        self._last_qd = np.zeros(self.robot.nq)
-        self._qdd_raw[:] = 0.0
-        self._qdd_filtered[:] = 0.0
         self.last_info: dict = {}
         self.last_solution = None  # the last QpSolution (None when no QP was solved)
-
-    def _acceleration_estimate(self, t: float, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint acceleration from differences of the velocity readings, raw and low-pass
-        filtered, rad/s^2 (zeros on the first step). The arrays are reused each step."""
-        raw, filtered = self._qdd_raw, self._qdd_filtered
-        if self._last_t is not None and t > self._last_t:
-            dt = t - self._last_t
-            np.subtract(qd, self._last_qd, out=raw)
-            raw /= dt
-            filtered += dt / (self.settings.acceleration_filter_time + dt) * (raw - filtered)
-        else:
-            raw[:] = 0.0
-        self._last_t = t
-        self._last_qd[:] = qd
-        return raw, filtered
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
@@ -240,7 +219,6 @@ class HybridController:
         self.q.set(q)
         self.qd.set(qd)
         self.wrench.set(wrench)
-        qdd_raw, qdd_measured = self._acceleration_estimate(t, qd)
 
         # The contact force: the wrist reading without the payload's own wrench.
         known = self.settings.known_payload
@@ -248,7 +226,8 @@ class HybridController:
             payload = reference.payload if self._payload_override is None else self._payload_override
         else:
             payload = self.estimator.estimate
-        tool = self.measurement.evaluate(payload)  # at q, qd, wrench and the accelerations just written
+        readout = self.readout.update(t, payload, self._last_tau)  # at the q, qd, wrench just written
+        tool, qdd_measured, disturbance = readout.tool, readout.qdd_filtered, readout.disturbance
 
         upcoming = None
         if reference.contact is None and self.upcoming_contact is not None:
@@ -259,7 +238,6 @@ class HybridController:
         if switch.phase == ContactPhase.FREE and reference.contact is None and not known:
             self.estimator.observe(t, tool.regressor, tool.wrench_tool)
 
-        disturbance = self.observer.update(t, q, qd, wrench, self._last_tau)
         self.disturbance.set(disturbance)
         if switch.position_offset is NO_OFFSET:  # (no release blending out: most steps)
             self.tangential.set_target(reference_position, reference.twist[:3], reference.accel[:3])

@@ -141,8 +141,8 @@ def _moved(qp: EmbeddedQp, old: Path, new: Path) -> EmbeddedQp:
 def _write(controller: HybridController, plan, root: Path, control_period: float) -> ExportedController:
     functions = [
         controller.qp_data.symbolic,
-        controller.measurement.symbolic,
-        controller.observer.symbolic,
+        controller.readout.measurement_function,
+        controller.readout.observer_function,
         controller.estimator.symbolic,
         controller.model.symbolic,
         reference_tool_motion_function(plan.robot),
