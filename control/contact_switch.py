@@ -120,6 +120,11 @@ NO_OFFSET.setflags(write=False)
 _FREE = SwitchOutput(ContactPhase.FREE, None, NO_OFFSET, NO_OFFSET, NO_OFFSET)  # free motion, no release blend
 
 
+def _floats(vector) -> list[float]:
+    """A 3-vector (numpy array, or any sequence a caller built a ContactReference with) as floats."""
+    return vector.tolist() if isinstance(vector, np.ndarray) else [float(x) for x in vector]
+
+
 class ContactSwitch:
     """The phase of the normal direction and its command (state: phase and blend origins).
 
@@ -185,12 +190,14 @@ class ContactSwitch:
         measured = 0.0  # normal force, N
         height = 0.0  # of the TCP above the (undeformed) surface, m
         if target is not None:
-            # written out (not numpy dot products): summed in the order the C export sums them
-            n, p = target.normal, target.point
-            f = contact_force
-            measured = float(n[0] * f[0] + n[1] * f[1] + n[2] * f[2])
-            height = float(n[0] * (tool_position[0] - p[0]) + n[1] * (tool_position[1] - p[1])
-                           + n[2] * (tool_position[2] - p[2]))  # fmt: skip
+            # written out on Python floats (not numpy dot products, nor numpy scalars, which cost
+            # several times more per operation): summed in the order the C export sums them
+            n0, n1, n2 = _floats(target.normal)
+            p0, p1, p2 = _floats(target.point)
+            f0, f1, f2 = contact_force.tolist()
+            x0, x1, x2 = tool_position.tolist()
+            measured = n0 * f0 + n1 * f1 + n2 * f2
+            height = n0 * (x0 - p0) + n1 * (x1 - p1) + n2 * (x2 - p2)
         if contact is not None:
             self._contact_transition(t, contact, measured, height)
         else:

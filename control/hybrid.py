@@ -213,12 +213,10 @@ class HybridController:
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
         tic = time.perf_counter()
-        q = np.asarray(state.q, dtype=float)
-        qd = np.asarray(state.qd, dtype=float)
-        wrench = np.asarray(state.wrench, dtype=float)
-        self.q.set(q)
-        self.qd.set(qd)
-        self.wrench.set(wrench)
+        # The readings go straight into the buffers the compiled functions read.
+        self.q.set(state.q)
+        self.qd.set(state.qd)
+        self.wrench.set(state.wrench)
 
         # The contact force: the wrist reading without the payload's own wrench.
         known = self.settings.known_payload
@@ -263,7 +261,7 @@ class HybridController:
             self.fallback.record_success()
             tau = np.minimum(np.maximum(solution.tau, self._torque_min), self.torque_max)  # np.clip: 3x slower
         else:
-            terms = self.model(q, qd, wrench)
+            terms = self.model(self.q.buffer, self.qd.buffer, self.wrench.buffer)
             tau = self.fallback.torque(t, terms, terms.wrench, qdd_measured, payload)
         self._last_tau = tau.copy()
 
