@@ -90,6 +90,8 @@ class ReferenceGenerator:
                                 for c in self._contacts]  # fmt: skip
         self._chunk_index: int | None = None
         self._chunk: tuple[np.ndarray, ...] = ()
+        self._chunk_times: list[float] = []
+        self._chunk_references: list[Reference] = []
 
     @property
     def duration(self) -> float:
@@ -130,17 +132,27 @@ class ReferenceGenerator:
         if abs(t - k * self.period) > GRID_TOLERANCE * max(1.0, t):
             return None
         chunk, offset = divmod(k, CHUNK_PERIODS)
-        if chunk != self._chunk_index:
-            grid = (chunk * CHUNK_PERIODS + np.arange(CHUNK_PERIODS)) * self.period
-            grid = np.minimum(grid, self.duration)
-            q, qd, qdd = (np.ascontiguousarray(x, dtype=float) for x in self.trajectory.sample(grid))
-            payload = np.ascontiguousarray(self.trajectory.payload(grid), dtype=float)
-            joint = (q, qd, qdd, payload)
-            for array in joint:
-                array.setflags(write=False)
-            self._chunk = joint + self._tool_motion.samples(q, qd, qdd)
-            self._chunk_index = chunk
+        self._load_chunk(chunk)
         return tuple(x[offset] for x in self._chunk)
+
+    def _load_chunk(self, chunk: int) -> None:
+        """Sample chunk `chunk` of the grid: its joint and tool rows, and the references at its
+        grid times, all built at once (a control step then only looks one up, and the work of
+        building them does not come between the controller's steps)."""
+        if chunk == self._chunk_index:
+            return
+        times = (chunk * CHUNK_PERIODS + np.arange(CHUNK_PERIODS)) * self.period
+        grid = np.minimum(times, self.duration)
+        q, qd, qdd = (np.ascontiguousarray(x, dtype=float) for x in self.trajectory.sample(grid))
+        payload = np.ascontiguousarray(self.trajectory.payload(grid), dtype=float)
+        joint = (q, qd, qdd, payload)
+        for array in joint:
+            array.setflags(write=False)
+        self._chunk = joint + self._tool_motion.samples(q, qd, qdd)
+        self._chunk_index = chunk
+        self._chunk_times = times.tolist()
+        self._chunk_references = [self._build(t, tuple(x[i] for x in self._chunk))
+                                  for i, t in enumerate(self._chunk_times)]  # fmt: skip
 
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""
@@ -157,15 +169,25 @@ class ReferenceGenerator:
         return pin.SE3(rotation, position), twist, accel
 
     def __call__(self, t: float) -> Reference:
-        clamped = min(max(float(t), 0.0), self.duration)
+        t = float(t)
+        if self.period and 0.0 <= t <= self.duration:
+            chunk, offset = divmod(round(t / self.period), CHUNK_PERIODS)
+            self._load_chunk(chunk)
+            if t == self._chunk_times[offset]:  # a grid time: built with its chunk
+                return self._chunk_references[offset]
+        clamped = min(max(t, 0.0), self.duration)
         rows = self._chunk_rows(clamped)
         if rows is None:
             q, qd, qdd, payload = self.joint_sample(clamped)
             rows = (q, qd, qdd, payload, *self._tool_motion(q, qd, qdd))
+        return self._build(t, rows)
+
+    def _build(self, t: float, rows: tuple[np.ndarray, ...]) -> Reference:
+        """The reference at time t (s, unclamped) from its joint and tool rows."""
         q, qd, qdd, payload, position, rotation, twist, accel = rows
         segment = self.segment_at(t)
         return Reference(
-            t=float(t),
+            t=t,
             q=q,
             qd=qd,
             qdd=qdd,
