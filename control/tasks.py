@@ -184,11 +184,14 @@ class NormalForceTask(Task):
                 self.stiffness.set(1.0)  # keeps the (unused) force law finite
             return
         self.normal.set(command.normal)
-        self.stiffness.set(command.stiffness)
-        self.force.set((command.force, command.force_rate, command.force_accel))
-        self.measured_force.set((command.measured_force, command.force_integral))
-        self.mode.set((1.0, 1.0 if command.approach else 0.0))
-        self.approach.set((command.approach_height, command.approach_speed))
+        # scalars written element by element: a tuple copied into a numpy slice costs 3x more
+        force, measured = self.force.buffer, self.measured_force.buffer
+        mode, approach = self.mode.buffer, self.approach.buffer
+        self.stiffness.buffer[0] = command.stiffness
+        force[0], force[1], force[2] = command.force, command.force_rate, command.force_accel
+        measured[0], measured[1] = command.measured_force, command.force_integral
+        mode[0], mode[1] = 1.0, 1.0 if command.approach else 0.0
+        approach[0], approach[1] = command.approach_height, command.approach_speed
 
     def normal_acceleration(self, terms: ModelTerms) -> Any:
         """Desired n . x'' (m/s^2) for the current command."""
