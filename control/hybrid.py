@@ -158,7 +158,8 @@ class HybridController:
         torque_scale = self.torque_max if settings.qp.scale_torques else None
         self.qp_data = QpData(problem, parameters, torque_scale, compile=compile)
         self.initial_qp = self._initial_qp()
-        self.qp = TaskQp(settings.qp, initial=self.initial_qp)
+        self.qp = TaskQp(settings.qp, initial=self.initial_qp, embedded=compile)
+        self.qp.prepare(self.qp_data)  # compiles the embedded QP step now (cached), not in the first step
 
         self.model = ControllerModel(robot, compile=compile)  # numeric terms for the fallback
         # acceleration, tool measurement and observer in one call, reading the state Parameters'

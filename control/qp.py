@@ -22,6 +22,7 @@ down (median 130 instead of 30 iterations while torque bounds are active).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Sequence
 
@@ -31,6 +32,7 @@ import osqp
 import scipy.sparse as sp
 
 from .compiled_function import bind_buffers, compiled
+from .embedded_osqp import EmbeddedOsqpStep, build_step_library
 from .limits import Constraint
 from .model_terms import ModelTerms
 from .parameter import Parameter
@@ -271,7 +273,8 @@ class QpSolution(NamedTuple):
         status: OSQP's status text (or the error when the update was refused).
         status_value: OSQP's status number (0 when no solve happened).
         iterations: ADMM iterations.
-        solve_us: OSQP's own run time, us.
+        solve_us: OSQP's own run time (Python extension), or the whole compiled step (embedded
+            code: data update, prediction, solve, copies), us.
     """
 
     qdd: np.ndarray
@@ -292,21 +295,56 @@ class TaskQp:
             by an update, as the exported C controller's solver is (OSQP's code generation
             dumps a solver set up with these data): the two then take the same steps.
             None: set up with the first problem itself.
+        embedded: solve with OSQP's embedded code generated and compiled for this QP (one
+            call a step, control/embedded_osqp.py) when it can be built, else with OSQP's
+            Python extension. Both give the same iterates to the bit; the embedded step costs
+            about half as much. Needs ``initial``.
     """
 
-    def __init__(self, settings: QpSettings = QpSettings(), initial: QpSnapshot | None = None):
+    def __init__(self, settings: QpSettings = QpSettings(), initial: QpSnapshot | None = None, embedded: bool = True):
         self.settings = settings
         self.initial = initial
+        self.embedded = embedded
         self._solver: osqp.OSQP | None = None
         self._raw = None
         self._nx = 0  # number of variables (x is the first _nx entries of a solution, y the rest)
         # the last two accepted solutions [x; y] of consecutive solves, oldest first
         self._history: list[np.ndarray] = []
+        # OSQP's embedded code compiled for this QP (control/embedded_osqp.py), once prepared
+        self._step: EmbeddedOsqpStep | None = None
+        self._step_data: QpData | None = None  # the data whose arrays it reads
+        self._prepared = False
+        self._remember = False  # the embedded step is to keep its last solution
+
+    @property
+    def backend(self) -> str:
+        """"embedded" (OSQP's embedded code, one compiled call a step) or "extension" (OSQP's
+        Python extension)."""
+        return "embedded" if self._step is not None else "extension"
+
+    def prepare(self, data: QpData) -> None:
+        """Build the embedded step for `data` now (compiled once per QP and settings, cached on
+        disk; about a second the first time) rather than on the first solve. Without a set-up
+        QP (``initial``), a C compiler, or with settings under which the embedded code would
+        differ from the extension, the extension is used."""
+        if self._prepared:
+            return
+        self._prepared = True
+        if not self.embedded or self.initial is None:
+            return
+        P, A = self.setup_matrices(data, self.initial)
+        i = self.initial
+        library = build_step_library(P, i.q, A, i.l, i.u, self.setup_settings())
+        if library is not None:
+            self._step = EmbeddedOsqpStep(library, (P.shape[0], A.shape[0], P.nnz, A.nnz))
 
     def reset(self) -> None:
         """Forget the solver (and its warm start); the next solve sets it up again."""
         self._solver = None
         self._history = []
+        if self._step is not None:
+            self._step.reset()  # back to right after set-up, as a new extension solver would be
+        self._remember = False
 
     def setup_settings(self) -> dict:
         """The keyword settings the solver is set up with (also those of the C export)."""
@@ -339,6 +377,9 @@ class TaskQp:
 
     def solve(self, data: QpData) -> QpSolution:
         """Solve the QP last evaluated in `data`, warm-started from the previous solution."""
+        self.prepare(data)
+        if self._step is not None:
+            return self._solve_embedded(data)
         nv = data.nv
         try:
             if self._solver is None:
@@ -368,6 +409,30 @@ class TaskQp:
         if data.scaled:
             x = x * data.column_scale
         return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
+
+    def _solve_embedded(self, data: QpData) -> QpSolution:
+        step = self._step
+        if data is not self._step_data:  # (the controller's QpData: bound once)
+            step.bind(data.q, data.l, data.u, data.Px, data.Ax)
+            self._step_data = data
+        tic = time.perf_counter()
+        step.step(self._remember)
+        elapsed = time.perf_counter() - tic
+        nv = data.nv
+        if step.refused:
+            self._remember = False
+            nan = np.full(nv, np.nan)
+            return QpSolution(nan, nan.copy(), False, "update refused: a lower bound is above its upper bound", 0, 0,
+                              elapsed * 1e6)  # fmt: skip
+        status, iterations, residual, x_finite, y_finite = step.info()
+        usable = status in ACCEPTED_STATUSES or (
+            status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+            and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
+        )
+        solved = usable and x_finite
+        self._remember = solved and y_finite and self.settings.predict_warm_start
+        x = step.x * data.column_scale if data.scaled else step.x.copy()
+        return QpSolution(x[:nv], x[nv:], solved, _status_text(status), status, iterations, elapsed * 1e6)
 
     # OSQP's Python wrapper (osqp/interface.py, 1.x) spends about as long on bookkeeping as the
     # solver on this small QP: update() looks OSQP_INFTY up twice and refreshes a cache kept for
@@ -410,6 +475,14 @@ class TaskQp:
         i = raw.info
         solution = raw.solution
         return np.concatenate((solution.x, solution.y)), i.status_val, i.status, int(i.iter), i.run_time, i.prim_res
+
+
+def _status_text(status: int) -> str:
+    """OSQP's status as text ("solved", "solved inaccurate", "max iter reached", ...)."""
+    try:
+        return osqp.SolverStatus(status).name.removeprefix("OSQP_").replace("_", " ").lower()
+    except ValueError:
+        return f"status {status}"
 
 
 def _refuse_crossed_bounds(lower: np.ndarray, upper: np.ndarray) -> None:

@@ -304,3 +304,56 @@ class SnapshotData:
 
     def snapshot(self):
         return QpSnapshot(self.Px, self.q, self.Ax, self.l, self.u)
+
+
+def recorded_qps(plan, duration: float):
+    """The QPs (snapshots) of a closed-loop run of the hybrid controller from t = 0."""
+    controller = HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get)
+    recorded = []
+    solve = controller.qp.solve
+
+    def recording_solve(data):
+        recorded.append(data.snapshot())
+        return solve(data)
+
+    controller.qp.solve = recording_solve
+    closed_loop(plan, controller, 0.0, duration)
+    return controller, recorded
+
+
+def test_the_embedded_step_gives_the_python_extensions_iterates_to_the_bit(plan):
+    """OSQP's embedded code compiled for the QP (one call a step) against OSQP's Python
+    extension, on the same sequence of QPs: free motion, impact, contact."""
+    load = next(s for s in plan.segments if s.name == "load_force")
+    controller, recorded = recorded_qps(plan, load.t_end + 0.3)
+    embedded = TaskQp(controller.settings.qp, initial=controller.initial_qp)
+    extension = TaskQp(controller.settings.qp, initial=controller.initial_qp, embedded=False)
+    results = []
+    for snapshot in recorded:
+        step = SnapshotData(controller.qp_data, snapshot)
+        results.append((embedded.solve(step), extension.solve(step)))
+    assert embedded.backend == "embedded" and extension.backend == "extension"
+    for a, b in results:
+        assert a.solved and b.solved
+        assert np.array_equal(a.qdd, b.qdd) and np.array_equal(a.tau, b.tau)
+        assert a.iterations == b.iterations and a.status_value == b.status_value
+    # the prediction is in use: most solves take few iterations
+    assert np.median([a.iterations for a, _ in results]) <= 6
+
+
+def test_the_embedded_step_refuses_crossed_bounds_then_solves_again_as_the_extension(plan):
+    controller, recorded = recorded_qps(plan, 0.05)
+    embedded = TaskQp(controller.settings.qp, initial=controller.initial_qp)
+    extension = TaskQp(controller.settings.qp, initial=controller.initial_qp, embedded=False)
+    crossed = QpSnapshot(recorded[20].Px, recorded[20].q, recorded[20].Ax, recorded[20].l.copy(), recorded[20].u.copy())
+    crossed.l[-1] = crossed.u[-1] + 1.0
+    sequence = recorded[:20] + [crossed] + recorded[21:]
+    for k, snapshot in enumerate(sequence):
+        step = SnapshotData(controller.qp_data, snapshot)
+        a, b = embedded.solve(step), extension.solve(step)
+        if k == 20:
+            assert not a.solved and not b.solved and "refused" in a.status and "refused" in b.status
+            assert np.isnan(a.tau).all()
+        else:
+            assert a.solved and np.array_equal(a.tau, b.tau) and a.iterations == b.iterations, k
+    assert embedded.backend == "embedded"
