@@ -216,7 +216,8 @@ class EmbeddedOsqpStep:
         self._call.argtypes = (ctypes.c_void_p, ctypes.c_void_p)
         self._call.restype = None
         self._call_args = (ctypes.addressof(self._state), ctypes.addressof(self._args))
-        self._info = self._args.info
+        # a numpy view of the info block: one tolist() reads it (ctypes reads a value at a time)
+        self._info = np.ctypeslib.as_array(self._args.info)
         self.reset()
 
     def bind(self, q: np.ndarray, l: np.ndarray, u: np.ndarray, Px: np.ndarray, Ax: np.ndarray) -> None:
@@ -254,5 +255,5 @@ class EmbeddedOsqpStep:
 
     def info(self) -> tuple[int, int, float, bool, bool]:
         """(status value, iterations, primal residual, x finite, y finite) of the last step."""
-        status, iterations, residual, x_finite, y_finite = self._info
+        status, iterations, residual, x_finite, y_finite = self._info.tolist()
         return int(status), int(iterations), residual, x_finite != 0.0, y_finite != 0.0

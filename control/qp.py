@@ -477,12 +477,12 @@ class TaskQp:
         return np.concatenate((solution.x, solution.y)), i.status_val, i.status, int(i.iter), i.run_time, i.prim_res
 
 
+_STATUS_TEXT = {int(s): s.name.removeprefix("OSQP_").replace("_", " ").lower() for s in osqp.SolverStatus}
+
+
 def _status_text(status: int) -> str:
     """OSQP's status as text ("solved", "solved inaccurate", "max iter reached", ...)."""
-    try:
-        return osqp.SolverStatus(status).name.removeprefix("OSQP_").replace("_", " ").lower()
-    except ValueError:
-        return f"status {status}"
+    return _STATUS_TEXT.get(status) or f"status {status}"
 
 
 def _refuse_crossed_bounds(lower: np.ndarray, upper: np.ndarray) -> None:
