@@ -111,6 +111,10 @@ class SensorReadout:
                   self._filtered_previous, self._tau, self._estimate_in]  # fmt: skip
         self._outputs = output_arrays(self.symbolic)
         self._buffer, self._trigger = bind_buffers(self.function, inputs, self._outputs)
+        o = self._outputs
+        # views of the output buffers, the same every step (matrices come column-major: their
+        # transposes are the numpy matrices)
+        self._tool = ToolMeasurement(o[2], o[3].T, o[4], o[5].T, o[6], o[7])
         self.reset()
 
     def reset(self) -> None:
@@ -145,6 +149,4 @@ class SensorReadout:
             self.estimate = o[8].copy()
         self._previous_t = t
         q0[:], v0[:], wrench0[:] = self._q, self._qd, self._wrench
-        # (matrices come column-major: their transposes are the numpy matrices)
-        tool = ToolMeasurement(o[2], o[3].T, o[4], o[5].T, o[6], o[7])
-        return Readout(tool, o[0], o[1], self.estimate)
+        return Readout(self._tool, o[0], o[1], self.estimate)
