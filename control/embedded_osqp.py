@@ -3,8 +3,8 @@
 On this small QP (12 variables, 18 rows) OSQP's Python extension spends about as long in its
 bindings as in solving: a step is six calls into it (update q/l/u, update the matrices, warm
 start, solve, read the info, read the solution), each converting its numpy arguments, and the
-prediction and finiteness checks around them are numpy calls too (together ~8 us of a ~15 us
-QP step). The same solver, generated as embedded C code for this QP shape by OSQP's own code
+prediction and finiteness checks around them are numpy calls too (about 5 us of a 15 us QP
+step in the controller). The same solver, generated as embedded C code for this QP shape by OSQP's own code
 generator (control/export_c/osqp_embedded.py, what the C export contains) and compiled once
 (cached on disk), does all of it in one ctypes call whose arguments are bound once:
 

@@ -112,8 +112,10 @@ class HybridController:
             ask for (None if none), so that touching that surface early switches to force
             control; None: no look-ahead.
         limits: the QP's limits; default: ``default_limits(robot, settings)``.
-        compile: compile the QP's data to C (cached; ~1 s the first time for a model and
-            gains) rather than evaluate it in CasADi's virtual machine (~10x slower per step).
+        compile: compile the QP's data and the sensor readout to C, and OSQP's embedded code
+            for the QP (cached; a few s the first time for a model and gains), rather than
+            evaluate them in CasADi's virtual machine and solve with OSQP's Python extension
+            (~10x slower per step).
 
     ``compute(t, state, reference) -> tau`` (N m, joint side); ``last_info`` describes the step.
     """

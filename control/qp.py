@@ -298,7 +298,7 @@ class TaskQp:
         embedded: solve with OSQP's embedded code generated and compiled for this QP (one
             call a step, control/embedded_osqp.py) when it can be built, else with OSQP's
             Python extension. Both give the same iterates to the bit; the embedded step costs
-            about half as much. Needs ``initial``.
+            about 5 us less per solve (a third of the extension's). Needs ``initial``.
     """
 
     def __init__(self, settings: QpSettings = QpSettings(), initial: QpSnapshot | None = None, embedded: bool = True):
@@ -393,10 +393,7 @@ class TaskQp:
             self._history = []
             nan = np.full(nv, np.nan)
             return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
-        usable = status in ACCEPTED_STATUSES or (
-            status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
-            and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
-        )
+        usable = self._usable(status, residual)
         x = solution[: self._nx]
         # NaN or inf anywhere makes a sum non-finite (one reduction instead of a mask); x and y
         # both finite is the usual case, checked with one sum of the whole solution
@@ -409,6 +406,13 @@ class TaskQp:
         if data.scaled:
             x = x * data.column_scale
         return QpSolution(x[:nv], x[nv:], solved, status_text, int(status), iterations, run_time * 1e6)
+
+    def _usable(self, status: int, primal_residual: float) -> bool:
+        """Whether a solve's x may be used (before its finiteness is checked)."""
+        return status in ACCEPTED_STATUSES or (
+            status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+            and primal_residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
+        )
 
     def _solve_embedded(self, data: QpData) -> QpSolution:
         step = self._step
@@ -425,10 +429,7 @@ class TaskQp:
             return QpSolution(nan, nan.copy(), False, "update refused: a lower bound is above its upper bound", 0, 0,
                               elapsed * 1e6)  # fmt: skip
         status, iterations, residual, x_finite, y_finite = step.info()
-        usable = status in ACCEPTED_STATUSES or (
-            status == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
-            and residual <= MAX_ITER_RESIDUAL_FACTOR * self.settings.eps_abs
-        )
+        usable = self._usable(status, residual)
         solved = usable and x_finite
         self._remember = solved and y_finite and self.settings.predict_warm_start
         x = step.x * data.column_scale if data.scaled else step.x.copy()
