@@ -5,7 +5,7 @@ bindings as in solving: a step is six calls into it (update q/l/u, update the ma
 start, solve, read the info, read the solution), each converting its numpy arguments, and the
 prediction and finiteness checks around them are numpy calls too (about 5 us of a 15 us QP
 step in the controller). The same solver, generated as embedded C code for this QP shape by OSQP's own code
-generator (control/export_c/osqp_embedded.py, what the C export contains) and compiled once
+generator (control/osqp_embedded.py, what the C export contains) and compiled once
 (cached on disk), does all of it in one ctypes call whose arguments are bound once:
 
     remember the previous solution or forget the history (as the caller decided from it),
@@ -38,6 +38,7 @@ from filelock import FileLock
 from forgepath.robots.codegen import cache_dir
 
 from .compiled_function import find_c_compiler
+from .osqp_embedded import check_settings, generate_embedded_qp
 
 logger = logging.getLogger(__name__)
 
@@ -147,8 +148,6 @@ def build_step_library(P: sp.csc_matrix, q, A: sp.csc_matrix, l, u, settings: Ma
     version and the compiler), or None when it cannot be built here (no C compiler,
     FORGEPATH_NO_COMPILE, settings under which the embedded code would differ from the
     extension, or a failed build: the caller then uses the extension)."""
-    from .export_c.osqp_embedded import check_settings, generate_embedded_qp  # (export_c imports control)
-
     compiler = find_c_compiler()
     if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
         return None
@@ -169,14 +168,14 @@ def build_step_library(P: sp.csc_matrix, q, A: sp.csc_matrix, l, u, settings: Ma
         if not library.exists():
             with FileLock(str(library) + ".lock"):
                 if not library.exists():
-                    _build(P, q, A, l, u, settings, compiler, library, generate_embedded_qp)
+                    _build(P, q, A, l, u, settings, compiler, library)
     except (OSError, RuntimeError, ValueError, subprocess.CalledProcessError) as exc:
         logger.warning("building the embedded OSQP step failed (%s); using OSQP's Python extension", exc)
         return None
     return library
 
 
-def _build(P, q, A, l, u, settings, compiler: str, library: Path, generate_embedded_qp) -> None:
+def _build(P, q, A, l, u, settings, compiler: str, library: Path) -> None:
     with tempfile.TemporaryDirectory(dir=library.parent) as work:
         qp = generate_embedded_qp(P, q, A, l, u, settings, Path(work) / "osqp", prefix=PREFIX)
         step = Path(work) / "fpqp_step.c"

@@ -171,7 +171,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_export_c(args: argparse.Namespace) -> int:
     from .export import export_c
 
-    from forgepath.control.export_c.new_directory import check_new_directory
+    from forgepath.control.new_directory import check_new_directory
 
     output = Path(args.output)
     check_new_directory(output)  # before planning, which takes seconds

@@ -1,4 +1,4 @@
-/* Harness of tests/test_osqp_embedded.py for the code of control/export_c/osqp_embedded.py
+/* Harness of tests/test_osqp_embedded.py for the code of control/osqp_embedded.py
  * (prefix fpqp_): a ctypes API, and with -DHARNESS_MAIN a program that runs problem sequences
  * from a file (to run under the sanitizers, and to time re-solves).
  *

@@ -1,4 +1,4 @@
-"""OSQP's embedded code with its workspace in a caller-owned struct (control/export_c/osqp_embedded.py).
+"""OSQP's embedded code with its workspace in a caller-owned struct (control/osqp_embedded.py).
 
 The QP has the controller's shape: x = [qdd (6), tau (6)], P a dense upper 6x6 block for qdd
 and 1e-9 on the tau diagonal; A = dynamics rows [M, -I] (l = u), torque bounds on tau,
@@ -22,7 +22,7 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
-from forgepath.control.export_c.osqp_embedded import EmbeddedQp, check_settings, generate_embedded_qp
+from forgepath.control.osqp_embedded import EmbeddedQp, check_settings, generate_embedded_qp
 
 HARNESS = Path(__file__).with_name("osqp_embedded_harness.c")
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror")

@@ -30,8 +30,8 @@ from forgepath.control.tool_motion import reference_tool_motion_function
 
 from .casadi_code import CasadiCode, write_casadi_code
 from .headers import write_config, write_memory, write_sizes
-from .new_directory import new_directory
-from .osqp_embedded import EmbeddedQp, generate_embedded_qp
+from ..new_directory import new_directory
+from ..osqp_embedded import EmbeddedQp, generate_embedded_qp
 from .reference_table import ReferenceTable, sample_plan, write_reference_table
 
 TEMPLATES = ("forgepath_controller.h", "forgepath_controller.c", "demo.c", "README.md")

@@ -19,7 +19,7 @@ from forgepath.control.qp import MAX_ITER_RESIDUAL_FACTOR
 
 from .c_literal import c_double
 from .casadi_code import CasadiCode
-from .osqp_embedded import EmbeddedQp
+from ..osqp_embedded import EmbeddedQp
 
 # fp_controller.initialized holds this after fp_controller_init (an arbitrary, unlikely value).
 INITIALIZED_MAGIC = 0x46504331  # "FPC1"
