@@ -12,6 +12,7 @@ Without a C compiler (or with FORGEPATH_NO_COMPILE=1) the Function is used as it
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -42,24 +43,40 @@ def find_c_compiler() -> str | None:
     return None
 
 
+@functools.cache
+def compiler_version(compiler: str) -> str:
+    """``compiler --version`` (asked once per process: part of every cache key)."""
+    return subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
+
+
+def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None]) -> Path | None:
+    """The shared library ``<cache>/control/<stem>-<hash>.so`` for `key` (everything the
+    build depends on: sources or their inputs, flags; the compiler's version is added here),
+    built by ``build(compiler, path)`` the first time, under a file lock so that concurrent
+    processes build it once. None when there is no C compiler or FORGEPATH_NO_COMPILE is set.
+    Raises what `build` raises (the caller falls back)."""
+    compiler = find_c_compiler()
+    if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
+        return None
+    digest = hashlib.sha256(key + compiler_version(compiler).encode()).hexdigest()[:20]
+    directory = cache_dir() / "control"
+    directory.mkdir(parents=True, exist_ok=True)
+    library = directory / f"{stem}-{digest}.so"
+    if not library.exists():
+        with FileLock(str(library) + ".lock"):
+            if not library.exists():
+                build(compiler, library)
+    return library
+
+
 def compiled(function: casadi.Function) -> casadi.Function:
     """`function` as compiled C (``casadi.external`` of a cached shared library), or
     `function` itself when no C compiler is available or compilation fails."""
-    compiler = find_c_compiler()
-    if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
-        return function
-    version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
-    key = hashlib.sha256(
-        function.serialize().encode() + version.encode() + " ".join(COMPILE_FLAGS).encode()
-    ).hexdigest()[:20]
-    directory = cache_dir() / "control"
-    directory.mkdir(parents=True, exist_ok=True)
-    library = directory / f"{function.name()}-{key}.so"
     try:
-        if not library.exists():
-            with FileLock(str(library) + ".lock"):
-                if not library.exists():
-                    _build(function, compiler, library)
+        library = cached_library(function.name(), function.serialize().encode() + " ".join(COMPILE_FLAGS).encode(),
+                                 lambda compiler, path: _build(function, compiler, path))  # fmt: skip
+        if library is None:
+            return function
         return casadi.external(function.name(), str(library))
     except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
         logger.warning("compiling %s failed (%s); using CasADi's virtual machine", function.name(), exc)

@@ -21,7 +21,6 @@ same iterates to the bit (tests/test_qp.py). What to accept stays with the calle
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
 import os
 import shutil
@@ -33,11 +32,8 @@ from typing import Any, Mapping
 import numpy as np
 import osqp
 import scipy.sparse as sp
-from filelock import FileLock
 
-from forgepath.robots.codegen import cache_dir
-
-from .compiled_function import find_c_compiler
+from .compiled_function import cached_library
 from .osqp_embedded import check_settings, generate_embedded_qp
 
 logger = logging.getLogger(__name__)
@@ -148,31 +144,18 @@ def build_step_library(P: sp.csc_matrix, q, A: sp.csc_matrix, l, u, settings: Ma
     version and the compiler), or None when it cannot be built here (no C compiler,
     FORGEPATH_NO_COMPILE, settings under which the embedded code would differ from the
     extension, or a failed build: the caller then uses the extension)."""
-    compiler = find_c_compiler()
-    if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
-        return None
     try:
         check_settings(settings)
     except ValueError:
         return None
-    version = subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
-    digest = hashlib.sha256()
-    for array in (P.indptr, P.indices, P.data, q, A.indptr, A.indices, A.data, l, u):
-        digest.update(np.ascontiguousarray(array).tobytes())
-    digest.update(repr(sorted(settings.items())).encode() + osqp.__version__.encode() + version.encode()
-                  + " ".join(COMPILE_FLAGS).encode() + STEP_SOURCE.encode())  # fmt: skip
-    directory = cache_dir() / "control"
-    directory.mkdir(parents=True, exist_ok=True)
-    library = directory / f"osqp_step-{digest.hexdigest()[:20]}.so"
+    digest = b"".join(np.ascontiguousarray(a).tobytes() for a in (P.indptr, P.indices, P.data, q, A.indptr,
+                                                                    A.indices, A.data, l, u))  # fmt: skip
+    key = digest + (repr(sorted(settings.items())) + osqp.__version__ + " ".join(COMPILE_FLAGS) + STEP_SOURCE).encode()
     try:
-        if not library.exists():
-            with FileLock(str(library) + ".lock"):
-                if not library.exists():
-                    _build(P, q, A, l, u, settings, compiler, library)
+        return cached_library("osqp_step", key, lambda compiler, path: _build(P, q, A, l, u, settings, compiler, path))
     except (OSError, RuntimeError, ValueError, subprocess.CalledProcessError) as exc:
         logger.warning("building the embedded OSQP step failed (%s); using OSQP's Python extension", exc)
         return None
-    return library
 
 
 def _build(P, q, A, l, u, settings, compiler: str, library: Path) -> None:
