@@ -26,6 +26,17 @@ def check_new_directory(directory: str | Path) -> Path:
     return directory
 
 
+def staging_directory(destination: Path) -> Path:
+    """A new, empty folder next to `destination` (created with its parents) under a hidden
+    temporary name, with an ordinary folder's permissions, to be renamed into place."""
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+    return staging
+
+
 @contextmanager
 def new_directory(directory: str | Path) -> Iterator[Path]:
     """Yield a staging folder next to `directory` that becomes `directory` when the block
@@ -36,11 +47,7 @@ def new_directory(directory: str | Path) -> Iterator[Path]:
             (another writer got there first).
     """
     directory = check_new_directory(directory)
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+    staging = staging_directory(directory)
     try:
         yield staging
         try:

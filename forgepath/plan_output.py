@@ -9,12 +9,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
+from forgepath.control.new_directory import staging_directory
 from forgepath.planning.constraints import tool_speeds
 from forgepath.planning.inverse_dynamics import InverseDynamics
 from forgepath.planning.tool_kinematics import ToolKinematics
@@ -30,11 +30,7 @@ SAMPLE_PERIOD = 0.001  # s: the output is sampled at the 1 kHz control rate
 def atomic_directory(destination: Path):
     """Yield a temporary folder that replaces `destination` only if the block succeeds."""
     destination = Path(destination)
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    work.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+    work = staging_directory(destination)
     try:
         yield work
         if destination.exists():
