@@ -46,6 +46,7 @@ ACCEPTED_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVE
 # iterations than a control period affords, and its last iterate is then still a consistent,
 # limited torque, better than a damped hold. Infeasible problems never get there.
 MAX_ITER_RESIDUAL_FACTOR = 100.0
+CROSSED_BOUNDS = "a lower bound is above its upper bound"
 
 
 @dataclass(frozen=True)
@@ -391,8 +392,7 @@ class TaskQp:
             solution, status, status_text, iterations, run_time, residual = self._run()
         except (ValueError, osqp.OSQPException) as exc:
             self._history = []
-            nan = np.full(nv, np.nan)
-            return QpSolution(nan, nan.copy(), False, f"update refused: {exc}", 0, 0, 0.0)
+            return _refused(nv, str(exc), 0.0)
         usable = self._usable(status, residual)
         x = solution[: self._nx]
         # NaN or inf anywhere makes a sum non-finite (one reduction instead of a mask); x and y
@@ -425,9 +425,7 @@ class TaskQp:
         nv = data.nv
         if step.refused:
             self._remember = False
-            nan = np.full(nv, np.nan)
-            return QpSolution(nan, nan.copy(), False, "update refused: a lower bound is above its upper bound", 0, 0,
-                              elapsed * 1e6)  # fmt: skip
+            return _refused(nv, CROSSED_BOUNDS, elapsed * 1e6)
         status, iterations, residual, x_finite, y_finite = step.info()
         usable = self._usable(status, residual)
         solved = usable and x_finite
@@ -450,7 +448,7 @@ class TaskQp:
         # A crossed bound (l > u) makes OSQP keep the previous data and return 1 (after printing
         # "Problem data validation"): solving then would answer the old problem.
         if raw.update_data_vec(data.q, data.l, data.u) != 0:  # (q, l, u)
-            raise ValueError("a lower bound is above its upper bound")
+            raise ValueError(CROSSED_BOUNDS)
         raw.update_data_mat(data.Px, None, data.Ax, None)  # (P_x, P_i, A_x, A_i)
 
     def _warm_start_predicted(self) -> None:
@@ -486,11 +484,17 @@ def _status_text(status: int) -> str:
     return _STATUS_TEXT.get(status) or f"status {status}"
 
 
+def _refused(nv: int, reason: str, solve_us: float) -> QpSolution:
+    """The answer when the solver refused the data: NaN, not solved."""
+    nan = np.full(nv, np.nan)
+    return QpSolution(nan, nan.copy(), False, f"update refused: {reason}", 0, 0, solve_us)
+
+
 def _refuse_crossed_bounds(lower: np.ndarray, upper: np.ndarray) -> None:
     # OSQP 1.1 rejects l > u by printing "Problem data validation" and keeping the previous
     # data, without raising: solving would answer the old problem.
     if np.greater(lower, upper).any():
-        raise ValueError("a lower bound is above its upper bound")
+        raise ValueError(CROSSED_BOUNDS)
 
 
 def _extension_solver(solver: osqp.OSQP):
