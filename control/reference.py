@@ -160,6 +160,10 @@ class ReferenceGenerator:
         rows = self._chunk_rows(t)
         if rows is not None:
             return tuple(x.copy() for x in rows[:4])  # type: ignore[return-value]
+        return self._sample_one(t)
+
+    def _sample_one(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q, qd, qdd and payload at t (in [0, duration]), sampled on their own."""
         q, qd, qdd = (x[0] for x in self.trajectory.sample(np.array([t])))
         return q, qd, qdd, self.trajectory.payload(np.array([t]))[0]
 
@@ -177,8 +181,8 @@ class ReferenceGenerator:
                 return self._chunk_references[offset]
         clamped = min(max(t, 0.0), self.duration)
         rows = self._chunk_rows(clamped)
-        if rows is None:
-            q, qd, qdd, payload = self.joint_sample(clamped)
+        if rows is None:  # off the grid
+            q, qd, qdd, payload = self._sample_one(clamped)
             rows = (q, qd, qdd, payload, *self._tool_motion(q, qd, qdd))
         return self._build(t, rows)
 
