@@ -79,7 +79,7 @@ def main() -> None:
     jerk = not args.quick
     out: dict[str, dict] = {}
 
-    plan20 = fp.plan(scenario_with_payload(20.0), jerk_limited=jerk, progress=False)
+    plan20 = fp.plan(scenario_with_payload(20.0), jerk_limited=jerk)
     # The joint PID has no model, so no model error to give it.
     baseline = {name: run(plan20, name, **({} if name == "pid" else MODEL_ERROR)) for name in ("hybrid", "pid", "ctc")}
     table(baseline, "20 kg payload unknown to the controllers, model link masses +20 %")
@@ -90,7 +90,7 @@ def main() -> None:
 
     payloads = {}
     for mass in (0.0, 10.0, 20.0):
-        plan = plan20 if mass == 20.0 else fp.plan(scenario_with_payload(mass), jerk_limited=jerk, progress=False)
+        plan = plan20 if mass == 20.0 else fp.plan(scenario_with_payload(mass), jerk_limited=jerk)
         payloads[f"{mass:g} kg"] = run(plan, "hybrid", **MODEL_ERROR)
     table(payloads, "hybrid, payload 0 / 10 / 20 kg (unknown), model link masses +20 %")
     for key in ("rms_position_error_mm", "rms_force_error_N"):

@@ -78,7 +78,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
 
-    plan = fp.plan(SCENARIO, jerk_limited=False, progress=False)
+    plan = fp.plan(SCENARIO, jerk_limited=False)
     seconds = plan.trajectory.duration if args.seconds is None else args.seconds
     python = factory("hybrid")(plan, {})
     recording = Recording(python)

@@ -56,7 +56,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
 
-    plan = fp.plan(SCENARIO, jerk_limited=False, progress=False)
+    plan = fp.plan(SCENARIO, jerk_limited=False)
     # The closed loop timed on its own: recording keeps every step's objects alive, and the
     # garbage collector's passes over them would be timed too.
     log = run(build_cell(plan.robot, plan.scenario.surfaces), factory("hybrid")(plan, {}), ReferenceGenerator(plan),

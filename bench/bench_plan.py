@@ -40,7 +40,7 @@ def bench_scenarios(jerk: bool) -> list[dict]:
     rows = []
     for path in sorted(SCENARIOS.glob("*.yaml")):
         tic = time.perf_counter()
-        plan = fp.plan(path, jerk_limited=jerk, progress=False)
+        plan = fp.plan(path, jerk_limited=jerk)
         total = time.perf_counter() - tic
         rows.append({"scenario": path.stem, "duration_s": plan.trajectory.duration, "total_s": total,
                      **{f"{k}_s": v for k, v in plan.stage_seconds.items()}})  # fmt: skip
@@ -49,7 +49,7 @@ def bench_scenarios(jerk: bool) -> list[dict]:
 
 def _carry() -> tuple:
     scenario = fp.load_scenario(SCENARIOS / "billet_transfer.yaml")
-    plan = fp.plan(scenario, jerk_limited=False, progress=False)
+    plan = fp.plan(scenario, jerk_limited=False)
     index = next(i for i, s in enumerate(scenario.segments) if s.name == "carry")
     timing = plan.segments[index]
     q0 = plan.trajectory.sample(np.array([timing.t_start]))[0][0]

@@ -42,6 +42,11 @@ def register(name: str) -> Callable[[ControllerFactory], ControllerFactory]:
     return decorate
 
 
+def controller_names() -> list[str]:
+    """Every name `factory` accepts: the built-in controllers and those registered so far."""
+    return sorted(set(CONTROLLERS) | set(BUILTIN_MODULES))
+
+
 def factory(name: str) -> ControllerFactory:
     """The factory registered as `name`, importing the built-in controller's module if needed.
 

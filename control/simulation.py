@@ -36,6 +36,7 @@ from .signals import Measurement, Reference
 from .simulation_log import SimulationLog
 
 MAX_PHYSICS_DT = 0.001  # s: the physics step may not exceed 1 ms
+PROGRESS_EVERY_S = 0.25  # s of simulated time between progress reports
 # MuJoCo warnings meaning the state blew up (MuJoCo then resets the data and goes on silently).
 DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -177,6 +178,7 @@ def run(
     payload_schedule: PayloadSchedule | None = None,
     initial_q: np.ndarray | None = None,
     initial_qd: np.ndarray | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> SimulationLog:
     """Run `controller` on `cell` for `duration` seconds, tracking `reference`.
 
@@ -190,6 +192,8 @@ def run(
         payload_schedule: payload over time (e.g. ``plan.trajectory.payload``); None: nothing
             carried. Applied at every physics step.
         initial_q, initial_qd: start state (rad, rad/s); default the reference at t = 0, at rest.
+        progress: optional ``progress(t, duration)`` (simulated seconds), called every
+            PROGRESS_EVERY_S of simulated time and once at the end.
 
     Returns:
         The log. If MuJoCo reports a diverging state, the run stops there and the log says when
@@ -228,9 +232,12 @@ def run(
     rows = steps
     diverged_at = None
 
+    report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
     wall_start = time.perf_counter()
     for k in range(steps):
         t = k * dt
+        if progress is not None and k % report_every == 0:
+            progress(t, duration)
         if payload_changes[k * sub]:
             cell.set_payload(payloads[k * sub])
         cell.forward()
@@ -283,6 +290,8 @@ def run(
             rows, diverged_at = k + 1, t + dt
             break
     wall = time.perf_counter() - wall_start
+    if progress is not None:
+        progress(rows * dt, duration)
 
     arrays, info = log.truncated(rows)
     return SimulationLog(

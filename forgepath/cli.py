@@ -1,18 +1,60 @@
-"""The `forgepath` command line: a thin layer over the Python API."""
+"""The `forgepath` command line: a thin layer over the Python API.
+
+Every user error is one line on stderr naming what is wrong and where, and each kind of outcome
+has its exit code (``forgepath.exit_codes``). Progress goes to stderr, results to stdout, and
+``-v`` / ``-q`` set how much is logged.
+"""
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
+import logging
 import sys
+import traceback
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .exit_codes import ExitCode, describe
+from .output_folder import OutputExistsError, check_output_folder
+from .progress import PlanProgress, SimulationProgress
 from .robots import RobotError, builtin_names, load
 from .robots.errors import DynamicsBuildError
-from .scenario import ScenarioError, load_scenario, scenario_json_schema
+from .scenario import Scenario, ScenarioError, load_scenario, scenario_json_schema
+
+_log = logging.getLogger("forgepath")
+
+DEFAULT_SCENARIO = "deburr_casting.yaml"
+METRIC_ROWS = (
+    ("rms_position_error_mm", "RMS position error [mm]", 3),
+    ("max_position_error_mm", "max position error [mm]", 3),
+    ("rms_orientation_error_deg", "RMS orientation error [deg]", 3),
+    ("rms_force_error_N", "RMS normal force error [N]", 2),
+    ("force_overshoot_pct", "force overshoot at impact [%]", 1),
+    ("torque_saturation_s", "torque saturation [s]", 3),
+    ("joint_limit_violations", "joint limit violations", 0),
+    ("qp_solve_us_p50", "QP solve p50 [us]", 1),
+    ("qp_solve_us_p99", "QP solve p99 [us]", 1),
+    ("step_us_p99", "controller step p99 [us]", 1),
+    ("realtime_factor", "real-time factor", 1),
+)
+
+
+class UsageError(Exception):
+    """The command line asks for something that does not exist (exit code USAGE)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (with a pointer to --help), exit code USAGE."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(int(ExitCode.USAGE), f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# -- small helpers ------------------------------------------------------------------------------
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -27,10 +69,100 @@ def _fmt(x: float, digits: int = 1) -> str:
     return "inf" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def cmd_robots(args: argparse.Namespace) -> int:
+def _default_scenario() -> Path:
+    """scenarios/deburr_casting.yaml of the working directory, else of the forgepath checkout."""
+    for root in (Path.cwd(), Path(__file__).resolve().parent.parent):
+        candidate = root / "scenarios" / DEFAULT_SCENARIO
+        if candidate.exists():
+            return candidate
+    raise ScenarioError(Path("scenarios") / DEFAULT_SCENARIO, "", None, "no default scenario here; name a scenario file")
+
+
+def _check_controllers(names: list[str]) -> None:
+    """Unknown controller names are usage errors, found before any planning."""
+    from forgepath.control.registry import controller_names
+
+    known = controller_names()
+    for name in names:
+        if name not in known:
+            guess = difflib.get_close_matches(name, known, n=1)
+            hint = f"; did you mean '{guess[0]}'?" if guess else ""
+            raise UsageError(f"unknown controller '{name}' (choose from {', '.join(known)}){hint}")
+
+
+def _plan(args: argparse.Namespace, scenario, jerk_limited: bool = True):
+    from .planner import plan
+
+    loaded = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    bar = PlanProgress(f"planning {loaded.name}", enabled=not args.quiet)
+    try:
+        return plan(loaded, jerk_limited=jerk_limited, progress=bar)
+    finally:
+        bar.close()
+
+
+def _simulate(args: argparse.Namespace, planned, controller: str):
+    from .simulate import simulate
+
+    bar = SimulationProgress(f"simulating {controller}", enabled=not args.quiet)
+    try:
+        duration = getattr(args, "duration", None)
+        return simulate(None, controller=controller, seed=args.seed, plan=planned, duration=duration, progress=bar)
+    finally:
+        bar.close()
+
+
+def _safety_problems(result) -> list[str]:
+    """What went wrong in a simulated run, in words (empty: nothing)."""
+    m = result.metrics
+    problems = []
+    if m.get("diverged"):
+        problems.append(f"the simulation diverged at t = {result.log.diverged_at:.3f} s")
+    if m.get("nan_hold_s", 0.0) > 0:
+        problems.append(f"non-finite torque commands for {m['nan_hold_s']:.3f} s (held and damped)")
+    if m.get("joint_limit_violations", 0) > 0:
+        problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
+    return problems
+
+
+def _report_safety(results: dict) -> ExitCode:
+    code = ExitCode.OK
+    for name, result in results.items():
+        for problem in _safety_problems(result):
+            _log.error("%s: %s", name, problem)
+            code = ExitCode.LIMITS_OR_SAFETY
+    return code
+
+
+def _metrics_table(results: dict) -> str:
+    rows = []
+    for key, label, digits in METRIC_ROWS:
+        row = [label]
+        for result in results.values():
+            value = result.metrics.get(key, float("nan"))
+            row.append("n/a" if value is None or not np.isfinite(value) else f"{value:.{digits}f}")
+        rows.append(row)
+    return _table(rows, ["metric", *results.keys()])
+
+
+def _render_video(args: argparse.Namespace, result, path: Path) -> None:
+    from .video import render_simulation_video
+
+    _log.info("rendering %s", path.name)
+    render_simulation_video(result, path, progress=not args.quiet)
+
+
+# -- commands -----------------------------------------------------------------------------------
+
+
+def cmd_robots(args: argparse.Namespace) -> ExitCode:
     names = args.names or builtin_names()
+    if (args.urdf or args.mjcf) and len(names) != 1:
+        raise UsageError("--urdf / --mjcf write one robot's description: name exactly one robot")
     for name in names:
         robot = load(name)
+        if args.urdf or args.mjcf:
+            return _write_descriptions(robot, args)
         lim = robot.limits
         print(f"{robot.name}: {robot.nq} joints, tool frame '{robot.tool_frame}'")
         if robot.source is not None:
@@ -57,184 +189,279 @@ def cmd_robots(args: argparse.Namespace) -> int:
     if robot.drives is not None:
         print("Joint-side limits from Table 1: max speed = motor max speed / N; torque = N * eta * motor torque;")
         print("acceleration = max torque / armature (the unloaded rotor: a hard bound; torque binds first); armature = N^2 J_rotor.")
-    return 0
+    return ExitCode.OK
 
 
-def cmd_schema(args: argparse.Namespace) -> int:
+def _write_descriptions(robot, args: argparse.Namespace) -> ExitCode:
+    """`robots NAME --urdf FILE --mjcf FILE`: the descriptions the robot object holds."""
+    from .plan_output import write_text_atomically
+
+    targets = [(args.urdf, robot.urdf, "URDF"), (args.mjcf, robot.mjcf, "MJCF")]
+    for path, text, kind in targets:
+        if path is None:
+            continue
+        if text is None:
+            raise RobotError(f"robot '{robot.name}' has no {kind} description (it was loaded from {robot.source})")
+        path = Path(path)
+        if path.exists() and not args.force:
+            raise OutputExistsError(f"{path} exists: choose another file, or pass --force to replace it")
+        write_text_atomically(path, text)
+        print(f"{robot.name}: {kind} written to {path}")
+    return ExitCode.OK
+
+
+def cmd_schema(args: argparse.Namespace) -> ExitCode:
     """Print the JSON Schema of scenario files (for editors and validators), or check files."""
     if not args.check:
         print(json.dumps(scenario_json_schema(), indent=2))
-        return 0
+        return ExitCode.OK
     for path in args.check:  # the first bad file raises ScenarioError: main reports it
         scenario = load_scenario(path)
         print(f"{path}: ok ({len(scenario.segments)} segments)")
-    return 0
+    return ExitCode.OK
 
 
-def cmd_plan(args: argparse.Namespace) -> int:
+def cmd_plan(args: argparse.Namespace) -> ExitCode:
     from .plan_output import write_plan
-    from .planner import plan
 
-    result = plan(args.scenario, jerk_limited=not args.no_jerk_limit, progress=True)
-    out = write_plan(result, args.output)
+    output = check_output_folder(args.output, args.force)
+    result = _plan(args, args.scenario, jerk_limited=not args.no_jerk_limit)
+    out = write_plan(result, output)
     summary = result.summary()
+    within = summary["within_limits"]
     print(f"{summary['scenario']}: {summary['duration_s']:.3f} s, "
-          f"{'within' if summary['within_limits'] else 'BEYOND'} the limits; written to {out}")  # fmt: skip
+          f"{'within' if within else 'BEYOND'} the limits; written to {out}")  # fmt: skip
     peaks = summary["peak_percent_of_limit"]
     rows = [[j, f"{peaks['velocity'][j]:.0f}", f"{peaks['acceleration'][j]:.0f}", f"{peaks['torque'][j]:.0f}"]
             for j in result.robot.joint_names]  # fmt: skip
     print(_table(rows, ["joint", "peak speed %", "peak accel %", "peak torque %"]))
-    return 0
+    if not within:
+        _log.error("%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"])
+        return ExitCode.LIMITS_OR_SAFETY
+    return ExitCode.OK
 
 
-DEFAULT_SCENARIO = "deburr_casting.yaml"
-METRIC_ROWS = (
-    ("rms_position_error_mm", "RMS position error [mm]", 3),
-    ("max_position_error_mm", "max position error [mm]", 3),
-    ("rms_orientation_error_deg", "RMS orientation error [deg]", 3),
-    ("rms_force_error_N", "RMS normal force error [N]", 2),
-    ("force_overshoot_pct", "force overshoot at impact [%]", 1),
-    ("torque_saturation_s", "torque saturation [s]", 3),
-    ("joint_limit_violations", "joint limit violations", 0),
-    ("qp_solve_us_p50", "QP solve p50 [us]", 1),
-    ("qp_solve_us_p99", "QP solve p99 [us]", 1),
-    ("step_us_p99", "controller step p99 [us]", 1),
-    ("realtime_factor", "real-time factor", 1),
-)
+def cmd_simulate(args: argparse.Namespace) -> ExitCode:
+    from .plan_output import atomic_directory
+    from .simulation_output import write_simulation_files
 
-
-def _default_scenario() -> Path:
-    """scenarios/deburr_casting.yaml of the working directory, else of the forgepath checkout."""
-    for root in (Path.cwd(), Path(__file__).resolve().parent.parent):
-        candidate = root / "scenarios" / DEFAULT_SCENARIO
-        if candidate.exists():
-            return candidate
-    raise FileNotFoundError(f"no scenarios/{DEFAULT_SCENARIO} here; name a scenario file")
-
-
-def _metrics_table(results: dict) -> str:
-    rows = []
-    for key, label, digits in METRIC_ROWS:
-        row = [label]
-        for result in results.values():
-            value = result.metrics.get(key, float("nan"))
-            row.append("n/a" if value is None or not np.isfinite(value) else f"{value:.{digits}f}")
-        rows.append(row)
-    return _table(rows, ["metric", *results.keys()])
-
-
-def cmd_simulate(args: argparse.Namespace) -> int:
-    from .simulate import simulate
-    from .simulation_output import write_simulation
-
-    result = simulate(args.scenario, controller=args.controller, seed=args.seed)
-    write_simulation(result, args.output, label=f"{result.plan.scenario.name} / {args.controller}")
+    _check_controllers([args.controller])
+    output = check_output_folder(args.output, args.force)
+    planned = _plan(args, args.scenario)
+    result = _simulate(args, planned, args.controller)
+    with atomic_directory(output) as out:
+        write_simulation_files(out, result, f"{planned.scenario.name} / {args.controller}")
+        if args.video:
+            _render_video(args, result, out / "video.mp4")
     print(_metrics_table({args.controller: result}))
-    print(f"written to {args.output}")
-    return 0
+    print(f"written to {output}")
+    return _report_safety({args.controller: result})
 
 
-def cmd_compare(args: argparse.Namespace) -> int:
-    from .planner import plan
-    from .simulate import simulate
-
-    planned = plan(args.scenario, progress=True)
-    results = {name: simulate(None, controller=name, seed=args.seed, plan=planned) for name in args.controllers}
+def cmd_compare(args: argparse.Namespace) -> ExitCode:
+    _check_controllers(args.controllers)
+    planned = _plan(args, args.scenario)
+    results = {name: _simulate(args, planned, name) for name in args.controllers}
     print(f"{planned.scenario.name}: {planned.trajectory.duration:.2f} s, seed {args.seed}")
     print(_metrics_table(results))
-    return 0
+    return _report_safety(results)
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def cmd_run(args: argparse.Namespace) -> ExitCode:
     from .plan_output import atomic_directory, write_plan_files
-    from .planner import plan
-    from .simulate import simulate
+    from .report_html import write_html_report
     from .simulation_output import _json_ready, write_simulation_files
 
-    scenario = args.scenario or _default_scenario()
-    planned = plan(scenario, progress=True)
-    results = {name: simulate(None, controller=name, seed=args.seed, plan=planned) for name in ("hybrid", "pid")}
-    output = Path(args.output or Path("out") / planned.scenario.name)
+    scenario = load_scenario(args.scenario or _default_scenario())
+    name = scenario.name
+    output = check_output_folder(args.output or Path("out") / name, args.force)
+    planned = _plan(args, scenario)
+    results = {controller: _simulate(args, planned, controller) for controller in ("hybrid", "pid")}
     with atomic_directory(output) as out:
         (out / "plan").mkdir()
         write_plan_files(planned, out / "plan")
-        for name, result in results.items():
-            (out / name).mkdir()
-            write_simulation_files(out / name, result, f"{planned.scenario.name} / {name}")
-        comparison = {name: _json_ready(r.metrics) for name, r in results.items()}
+        for controller, result in results.items():
+            (out / controller).mkdir()
+            write_simulation_files(out / controller, result, f"{planned.scenario.name} / {controller}")
+            if not args.no_video:
+                _render_video(args, result, out / controller / "video.mp4")
+        comparison = {controller: _json_ready(r.metrics) for controller, r in results.items()}
         (out / "comparison.json").write_text(json.dumps(comparison, indent=2) + "\n")
-    print(f"{planned.scenario.name}: planned {planned.trajectory.duration:.2f} s; report in {output}")
+        write_html_report(out, planned, results)
+    print(f"{planned.scenario.name}: planned {planned.trajectory.duration:.2f} s; report in {output / 'index.html'}")
     print(_metrics_table(results))
-    return 0
+    code = _report_safety(results)
+    if not planned.summary()["within_limits"]:
+        _log.error("%s: the plan goes beyond the limits (plan/summary.json says where)", name)
+        code = ExitCode.LIMITS_OR_SAFETY
+    return code
 
 
-def cmd_export_c(args: argparse.Namespace) -> int:
+def cmd_view(args: argparse.Namespace) -> ExitCode:
+    from .viewer import require_display, view_simulation
+
+    _check_controllers([args.controller])
+    require_display()  # before planning and simulating: say at once when there is no display
+    planned = _plan(args, args.scenario)
+    result = _simulate(args, planned, args.controller)
+    view_simulation(result)
+    return _report_safety({args.controller: result})
+
+
+def cmd_export_c(args: argparse.Namespace) -> ExitCode:
     from .export import export_c
+    from .plan_output import atomic_directory
 
-    from forgepath.control.new_directory import check_new_directory
-
-    output = Path(args.output)
-    check_new_directory(output)  # before planning, which takes seconds
-    exported = export_c(args.scenario, output, control_dt=args.control_dt, progress=True)
+    output = check_output_folder(args.output, args.force)  # before planning, which takes seconds
+    planned = _plan(args, args.scenario)
+    with atomic_directory(output) as staging:
+        exported = export_c(None, staging, plan=planned, control_dt=args.control_dt)
     sizes = exported.source_bytes()
     print(f"exported the hybrid controller of {args.scenario} to {output}")
     print(f"  reference: {exported.reference.samples} samples every {exported.reference.period * 1e3:g} ms "
           f"({exported.reference.duration:.2f} s); QP {exported.qp.n} variables x {exported.qp.m} rows")  # fmt: skip
     print("  sources: " + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in sizes.items()))
     print(f"  build: make -C {output}   (or: cmake -S {output} -B {output}/build && cmake --build {output}/build)")
-    print(f"  API: {exported.header}")
-    return 0
+    print(f"  API: {output / Path(exported.header).name}")
+    return ExitCode.OK
+
+
+# -- the parser ---------------------------------------------------------------------------------
+
+
+def _output_options(p: argparse.ArgumentParser, required: bool = True, what: str = "output folder") -> None:
+    p.add_argument("-o", "--output", required=required, metavar="FOLDER",
+                   help=f"{what}: must be new or empty, unless --force (written whole, then renamed into place)")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="replace the output folder if it exists")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="forgepath",
         description="Trajectory planning and hybrid position/force control for robots in forging and casting cells.",
+        epilog="exit codes:\n" + describe(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"forgepath {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("robots", help="list the built-in robots and their joint limits")
+    common = argparse.ArgumentParser(add_help=False)
+    loudness = common.add_mutually_exclusive_group()
+    loudness.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v: steps, -vv: debug, tracebacks)")
+    loudness.add_argument("-q", "--quiet", action="store_true", help="only errors: no progress bars, no warnings")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def command(name: str, help_text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help_text, description=help_text, parents=[common])
+
+    p = command("robots", "list the built-in robots and their joint limits, or write one's URDF/MJCF")
     p.add_argument("names", nargs="*", help="robot names or URDF/MJCF files (default: all built-in robots)")
+    p.add_argument("--urdf", metavar="FILE", help="write the robot's URDF (Pinocchio's description) to FILE")
+    p.add_argument("--mjcf", metavar="FILE", help="write the robot's MJCF (MuJoCo's description) to FILE")
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     p.set_defaults(func=cmd_robots)
-    p = sub.add_parser("plan", help="plan a scenario: trajectory CSV/NPZ, JSON summary and plots")
+
+    p = command("plan", "plan a scenario: trajectory CSV/NPZ, JSON summary and plots")
     p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("-o", "--output", required=True, help="output folder (replaced as a whole when done)")
+    _output_options(p)
     p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
     p.set_defaults(func=cmd_plan)
-    p = sub.add_parser("simulate", help="plan a scenario and track it with a controller in MuJoCo")
+
+    p = command("simulate", "plan a scenario and track it with a controller in MuJoCo")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
-    p.add_argument("-o", "--output", required=True, help="output folder (replaced as a whole when done)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulate only the first S seconds (default: the whole plan)")
+    p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps, real time)")
+    _output_options(p)
     p.set_defaults(func=cmd_simulate)
-    p = sub.add_parser("compare", help="run several controllers on the same plan and print a table")
+
+    p = command("compare", "run several controllers on the same plan and print a table")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--controllers", nargs="+", default=["hybrid", "pid", "ctc"])
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_compare)
-    p = sub.add_parser("run", help="the main job: plan, simulate hybrid and PID, write the report folder")
+
+    p = command("run", "the main job: plan, simulate hybrid and PID, write the report folder with index.html")
     p.add_argument("scenario", nargs="?", help=f"scenario YAML file (default scenarios/{DEFAULT_SCENARIO})")
-    p.add_argument("-o", "--output", help="report folder (default out/<scenario name>)")
+    _output_options(p, required=False, what="report folder (default out/<scenario name>)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-video", action="store_true", help="skip rendering the videos")
     p.set_defaults(func=cmd_run)
-    p = sub.add_parser("export-c", help="write the scenario's hybrid controller as a self-contained C99 library")
+
+    p = command("view", "simulate a scenario and replay it in MuJoCo's interactive viewer (needs a display)")
     p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("-o", "--output", required=True, help="folder to create (must not exist or be empty)")
+    p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_view)
+
+    p = command("export-c", "write the scenario's hybrid controller as a self-contained C99 library")
+    p.add_argument("scenario", help="scenario YAML file")
+    _output_options(p)
     p.add_argument("--control-dt", type=float, default=0.001, help="control period, s (default 0.001)")
     p.set_defaults(func=cmd_export_c)
-    p = sub.add_parser("schema", help="print the JSON Schema of the scenario file format")
+
+    p = command("schema", "print the JSON Schema of the scenario file format, or check scenario files")
     p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
     p.set_defaults(func=cmd_schema)
     return parser
 
 
+def configure_logging(verbose: int, quiet: bool) -> None:
+    """forgepath's loggers to stderr: WARNING by default, INFO with -v, DEBUG with -vv, ERROR with -q."""
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("forgepath: %(message)s" if verbose < 2 else "%(name)s: %(levelname)s: %(message)s"))
+    root = logging.getLogger("forgepath")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
+
+
+def _exit_code_of(exc: BaseException) -> ExitCode | None:
+    """The exit code of an expected error (one line to the user), or None for a bug."""
+    if isinstance(exc, UsageError):
+        return ExitCode.USAGE
+    if isinstance(exc, (ScenarioError, RobotError, OutputExistsError, FileNotFoundError)):
+        return ExitCode.BAD_INPUT
+    if isinstance(exc, DynamicsBuildError):
+        return ExitCode.ENVIRONMENT
+    try:
+        from .video import RenderingUnavailableError
+        from .viewer import NoDisplayError
+    except ImportError:  # pragma: no cover - the optional modules are part of the package
+        return None
+    if isinstance(exc, (NoDisplayError, RenderingUnavailableError)):
+        return ExitCode.ENVIRONMENT
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    configure_logging(args.verbose, args.quiet)
     try:
-        return args.func(args)
-    except (RobotError, DynamicsBuildError, ScenarioError, FileNotFoundError, FileExistsError) as exc:
-        print(f"forgepath: error: {exc}", file=sys.stderr)
-        return 2
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print("forgepath: interrupted; no output was written", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - every failure becomes one line and an exit code
+        code = _exit_code_of(exc)
+        if code is None:
+            if args.verbose:
+                traceback.print_exc()
+            where = ""
+            tb = traceback.extract_tb(exc.__traceback__)
+            if tb:
+                where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}"
+            hint = "" if args.verbose else "; run with -v for the traceback"
+            print(f"forgepath: internal error: {type(exc).__name__}{where}: {exc}{hint}", file=sys.stderr)
+            return int(ExitCode.INTERNAL_ERROR)
+        text = str(exc).strip()
+        first, _, details = text.partition("\n")
+        if details and args.verbose:
+            first += "\n" + details
+        elif details:
+            first += " (run with -v for the details)"
+        print(f"forgepath: error: {first}", file=sys.stderr)
+        return int(code)
 
 
 if __name__ == "__main__":

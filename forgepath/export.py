@@ -17,7 +17,7 @@ from typing import Any
 from forgepath.control.export_c.export import ExportedController, export_controller
 from forgepath.control.registry import factory
 
-from .planner import Plan, plan as make_plan
+from .planner import Plan, Progress, plan as make_plan
 from .scenario import Scenario, load_scenario
 
 
@@ -26,7 +26,7 @@ def export_c(
     directory: str | Path,
     plan: Plan | None = None,
     control_dt: float = 0.001,
-    progress: bool = False,
+    progress: "Progress | None" = None,
     **controller_options: Any,
 ) -> ExportedController:
     """Plan `scenario` (unless `plan` is given) and write its hybrid controller as C99 sources.
@@ -36,7 +36,7 @@ def export_c(
         directory: the folder to create (must not exist or be empty); written atomically.
         plan: a plan of the scenario, to skip planning.
         control_dt: s, the control period the embedded reference is sampled at.
-        progress: show the planner's progress bar.
+        progress: the planner's ``progress(done, total, what)`` callback, if any.
         **controller_options: options of the hybrid controller's factory
             (``forgepath.control.hybrid.make_hybrid``).
 

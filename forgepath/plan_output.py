@@ -45,6 +45,19 @@ def atomic_directory(destination: Path):
             shutil.rmtree(work, ignore_errors=True)
 
 
+def write_text_atomically(path: Path, text: str) -> None:
+    """Write `text` to `path` through a temporary file in the same folder and a rename, so the
+    file is either complete or not there (or still the old one)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def sampled(plan: Plan, period: float = SAMPLE_PERIOD) -> dict[str, np.ndarray]:
     """The trajectory at a fixed period: t, q, qd, qdd, tau (joint side, with payload and
     friction), payload (10 parameters), tool position (m) and tool linear/angular speed."""

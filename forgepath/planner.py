@@ -9,19 +9,20 @@ robot program with fine zones), which is what contact and pick/place segments ne
 
 from __future__ import annotations
 
+import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from tqdm import tqdm
 
 import forgepath.robots as fr
 from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_ik
 from forgepath.planning.constraints import ToolSpeedCap
 from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
-from forgepath.planning.motion_limits import default_motion_limits
+from forgepath.planning.motion_limits import PayloadTooHeavyError, default_motion_limits, torque_based_acceleration_max
 from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
 from forgepath.planning.ruckig_moves import MotionError, move
 from forgepath.planning.topp import TimeParametrizationError, parametrize_path
@@ -29,6 +30,8 @@ from forgepath.planning.trajectory import Dwell, Trajectory
 
 from .scenario import Scenario, ScenarioError, load_scenario
 from .scenario import schema as sc
+
+_log = logging.getLogger(__name__)
 
 VERIFY_SAMPLES = 20_000  # dense re-sampling of the whole trajectory for the summary
 # Usage ratios are |value| / limit in floating point; phases that ride a limit exactly (Ruckig's
@@ -266,30 +269,78 @@ class _Planner:
         return {"toppra_duration": toppra_total, "path_length": float(path.length)}
 
 
-def plan(scenario: Scenario | str | Path, jerk_limited: bool = True, progress: bool = True) -> Plan:
+Progress = Callable[[int, int, str], None]
+"""progress(done, total, what): called as planning advances (segments done of total)."""
+
+
+def _check_payloads_holdable(planner: "_Planner") -> None:
+    """Every payload the task carries can be held against gravity: a clear error before any work.
+
+    Raises:
+        ScenarioError: at the payload's mass, naming the payload, the joint and by how much.
+    """
+    checked: set[tuple[str, float]] = set()
+    for i in range(len(planner.scenario.segments)):
+        carried = planner.scenario.payload_on(i)
+        if carried is None:
+            continue
+        for fraction in (0.0, 1.0):
+            payload = carried.at(fraction)
+            key = (carried.name, round(float(payload.mass), 9))
+            if key in checked:
+                continue
+            checked.add(key)
+            try:
+                torque_based_acceleration_max(planner.robot, payload)
+            except PayloadTooHeavyError as exc:
+                raise planner.scenario.error_at_key(
+                    ("payloads", carried.name, "mass"), f"payload '{carried.name}' ({payload.mass:g} kg): {exc}"
+                ) from None
+
+
+def plan(
+    scenario: Scenario | str | Path,
+    jerk_limited: bool = True,
+    progress: Progress | None = None,
+) -> Plan:
     """Plan a scenario: one joint trajectory through all its segments within the limits.
+
+    Quiet: it logs each segment at INFO on the ``forgepath.planner`` logger and prints nothing.
 
     Args:
         scenario: a Scenario or the path of a scenario file.
         jerk_limited: re-time path segments with joint jerk limits (after TOPP-RA); moves are
             always jerk-limited (Ruckig).
-        progress: show a progress bar over the segments (stderr).
+        progress: optional ``progress(done, total, what)`` callback, called before each
+            segment and once at the end (the CLI draws its progress bar with it).
 
     Raises:
         ScenarioError: naming the file, the segment's YAML line and the reason when a segment
-            cannot be followed (unreachable pose, joint limit, singularity, no feasible timing).
+            cannot be followed (unreachable pose, joint limit, singularity, no feasible timing)
+            or a payload is too heavy to hold.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     planner = _Planner(scenario, jerk_limited)
-    segments = list(enumerate(scenario.segments))
-    for i, segment in tqdm(segments, desc=f"planning {scenario.name}", unit="segment", disable=not progress or None):
+    _check_payloads_holdable(planner)
+    total = len(scenario.segments) + 1  # + the dense verification at the end
+    for i, segment in enumerate(scenario.segments):
+        name = segment.name or f"segment {i}"
+        if progress is not None:
+            progress(i, total, f"planning {name}")
+        tic = time.perf_counter()
         planner.plan_segment(i, segment)
+        _log.info("%s: segment %d (%s, %s) planned in %.2f s", scenario.name, i, name, segment.type,
+                  time.perf_counter() - tic)  # fmt: skip
+    if progress is not None:
+        progress(total - 1, total, "verifying limits")
     trajectory = Trajectory(tuple(planner.pieces))
     tic = time.perf_counter()
     jerk_max = default_motion_limits(planner.robot).jerk_max
     report = trajectory_report(planner.robot, trajectory, samples=VERIFY_SAMPLES, jerk_max=jerk_max)
     planner.seconds["verify"] = time.perf_counter() - tic
+    if progress is not None:
+        progress(total, total, "planned")
     return Plan(scenario, planner.robot, trajectory, tuple(planner.timings), report, planner.seconds)
 
 

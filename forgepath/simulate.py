@@ -12,6 +12,7 @@ The same scenario, settings and seed give the same log (up to the wall-clock tim
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,7 @@ def simulate(
     seed: int = 0,
     plan: Plan | None = None,
     duration: float | None = None,
+    progress: "Callable[[float, float], None] | None" = None,
     **overrides: Any,
 ) -> SimulationResult:
     """Plan `scenario` (unless `plan` is given) and run `controller` on it in MuJoCo.
@@ -88,6 +90,8 @@ def simulate(
         seed: seed of the measurement noise.
         plan: a plan of the scenario, to skip planning (planning with jerk limits takes ~20 s).
         duration: simulated time, s; default the trajectory's duration.
+        progress: optional ``progress(t, duration)`` callback in simulated seconds (the CLI's
+            progress bar); the library itself prints nothing.
         **overrides: ``SimulationSettings`` fields (physics_dt, control_dt, noise_q, noise_qd,
             noise_wrench, delay_samples, hold_speed_fraction), ``CellOptions`` fields
             (tip_radius, friction, surface_frequency_hz, ...); any other keyword is a controller
@@ -101,7 +105,7 @@ def simulate(
     if plan is None:
         if scenario is None:
             raise ValueError("give a scenario or a plan")
-        plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario), progress=False)
+        plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario))
     elif scenario is not None:
         name = scenario.name if isinstance(scenario, Scenario) else load_scenario(scenario).name
         if name != plan.scenario.name:
@@ -121,7 +125,7 @@ def simulate(
     cell = build_cell(plan.robot, plan.scenario.surfaces, cell_options)
     reference = _reference(plan, settings.control_dt)
     log = run(cell, controller, reference, plan.trajectory.duration if duration is None else float(duration),
-              settings, payload_schedule=plan.trajectory.payload)  # fmt: skip
+              settings, payload_schedule=plan.trajectory.payload, progress=progress)  # fmt: skip
     metrics = compute_metrics(log, plan.robot, plan.segments)
     return SimulationResult(plan.robot, metrics, log, plan, settings, cell_options, controller)
 

@@ -32,6 +32,30 @@ JERK_RISE_TIME = 0.05  # s, time to build up the full acceleration
 _CONFIGURATION_SAMPLES = 256  # configurations for the torque-based acceleration estimate
 
 
+class PayloadTooHeavyError(ValueError):
+    """The robot cannot hold its payload against gravity somewhere in its joint range.
+
+    Attributes:
+        robot: the robot's name.
+        joint: the joint whose torque limit gravity exceeds the most.
+        gravity_torque: that joint's largest gravity torque over the sampled configurations, N m.
+        torque_max: its torque limit, N m.
+    """
+
+    def __init__(self, robot: str, joint: str, gravity_torque: float, torque_max: float):
+        super().__init__(robot, joint, gravity_torque, torque_max)  # pickles intact
+        self.robot, self.joint = robot, joint
+        self.gravity_torque, self.torque_max = gravity_torque, torque_max
+
+    def __str__(self) -> str:
+        excess = self.gravity_torque - self.torque_max
+        return (
+            f"robot '{self.robot}' cannot hold this payload against gravity: joint {self.joint} needs up to "
+            f"{self.gravity_torque:.0f} N m, {excess:.0f} N m ({100 * excess / self.torque_max:.0f} %) more than "
+            f"its {self.torque_max:.0f} N m limit"
+        )
+
+
 @dataclass(frozen=True)
 class MotionLimits:
     """Symmetric joint-side kinematic limits, one entry per joint.
@@ -81,12 +105,17 @@ def torque_based_acceleration_max(
     hi = np.minimum(robot.limits.position_max, np.pi)
     rng = np.random.default_rng(0)
     best = np.full(robot.nq, np.inf)
+    worst_gravity = np.zeros(robot.nq)
     for q in rng.uniform(lo, hi, size=(samples, robot.nq)):
         inertia = np.diag(pin.crba(model, data, q))
         gravity = np.abs(pin.computeGeneralizedGravity(model, data, q))
         best = np.minimum(best, (robot.limits.torque_max - gravity) / inertia)
+        worst_gravity = np.maximum(worst_gravity, gravity)
     if np.any(best <= 0):
-        raise ValueError(f"robot '{robot.name}' cannot hold its payload against gravity (margins {best})")
+        joint = int(np.argmax(worst_gravity - robot.limits.torque_max))
+        raise PayloadTooHeavyError(
+            robot.name, robot.joint_names[joint], float(worst_gravity[joint]), float(robot.limits.torque_max[joint])
+        )
     return best
 
 

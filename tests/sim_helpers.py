@@ -74,7 +74,7 @@ class JointPDGravity:
 @functools.lru_cache(maxsize=None)
 def deburr_plan():
     """The deburring scenario planned without jerk re-timing (~3 s; shared by the test modules)."""
-    return fp.plan("scenarios/deburr_casting.yaml", progress=False, jerk_limited=False)
+    return fp.plan("scenarios/deburr_casting.yaml", jerk_limited=False)
 
 
 def tcp_pose(robot: fr.Robot, q: np.ndarray) -> pin.SE3:

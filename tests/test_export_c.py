@@ -143,7 +143,7 @@ def test_they_agree_with_a_20_kg_payload_unknown_and_link_masses_off_by_20_perce
     source = Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml"
     text, count = re.subn(r"mass: 6 kg", "mass: 20 kg", source.read_text())
     assert count == 1
-    plan = fp.plan(parse_scenario(text, source=source), progress=False, jerk_limited=False)
+    plan = fp.plan(parse_scenario(text, source=source), jerk_limited=False)
     options = {"model_mass_scale": 1.2}
     exported = export_controller(factory("hybrid")(plan, options), plan, tmp_path / "controller")
     library = build_shared_library(exported)
@@ -292,10 +292,10 @@ def test_cli_export_c_writes_the_folder_and_refuses_to_overwrite(tmp_path):
 
     again = subprocess.run([sys.executable, "-m", "forgepath", "export-c", str(scenario), "-o", str(out)],
                            capture_output=True, text=True, timeout=600)  # fmt: skip
-    assert again.returncode == 2 and "Traceback" not in again.stderr and "not empty" in again.stderr
+    assert again.returncode == 3 and "Traceback" not in again.stderr and "not empty" in again.stderr
     missing = subprocess.run([sys.executable, "-m", "forgepath", "export-c", str(tmp_path / "nope.yaml"), "-o",
                               str(tmp_path / "never")], capture_output=True, text=True, timeout=600)  # fmt: skip
-    assert missing.returncode == 2 and "Traceback" not in missing.stderr and "nope.yaml" in missing.stderr
+    assert missing.returncode == 3 and "Traceback" not in missing.stderr and "nope.yaml" in missing.stderr
     assert not (tmp_path / "never").exists()
 
 
@@ -319,7 +319,7 @@ def test_the_other_scenarios_export_and_agree_too(name, tmp_path):
     """Payloads picked and poured, a force ramp on a press die: the same law, other data."""
     import forgepath as fp
 
-    plan = fp.plan(Path(__file__).parent.parent / "scenarios" / f"{name}.yaml", progress=False, jerk_limited=False)
+    plan = fp.plan(Path(__file__).parent.parent / "scenarios" / f"{name}.yaml", jerk_limited=False)
     exported = export_controller(factory("hybrid")(plan, {}), plan, tmp_path / "controller")
     library = build_shared_library(exported)
     log, rows, relative = shadow_run(plan, library, plan.trajectory.duration)

@@ -22,7 +22,7 @@ FLOAT_SLACK = 1e-9  # ratios of exactly-at-limit Ruckig phases may round to 1 + 
 
 @pytest.fixture(scope="module", params=[p.stem for p in SCENARIOS])
 def planned(request) -> fp.Plan:
-    return fp.plan(Path(__file__).parent.parent / "scenarios" / f"{request.param}.yaml", progress=False)
+    return fp.plan(Path(__file__).parent.parent / "scenarios" / f"{request.param}.yaml")
 
 
 def test_dense_resampling_keeps_every_limit(planned):
@@ -97,7 +97,7 @@ def test_payload_follows_the_scenario(planned):
 
 
 def test_time_optimal_plan_is_within_two_percent_of_toppra():
-    plan = fp.plan(SCENARIOS[0], jerk_limited=False, progress=False)
+    plan = fp.plan(SCENARIOS[0], jerk_limited=False)
     for seg in plan.segments:
         for k in seg.pieces:
             stats = plan.report.pieces[k].stats
@@ -111,7 +111,7 @@ def test_unreachable_pose_is_a_scenario_error_naming_file_and_line(tmp_path):
     bad = tmp_path / "far.yaml"
     bad.write_text(text)
     with pytest.raises(fp.ScenarioError) as info:
-        fp.plan(bad, progress=False)
+        fp.plan(bad)
     message = str(info.value)
     assert "far.yaml" in message and "segments[3]" in message
 
@@ -134,7 +134,7 @@ def test_cli_plan_writes_outputs_and_fails_cleanly(tmp_path):
     bad.write_text(text)
     failed = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(bad), "-o", str(tmp_path / "never")],
                             capture_output=True, text=True, timeout=600)  # fmt: skip
-    assert failed.returncode == 2
+    assert failed.returncode == 3  # ExitCode.BAD_INPUT
     assert "Traceback" not in failed.stderr and "bad.yaml" in failed.stderr
     assert not (tmp_path / "never").exists()
     assert [p for p in tmp_path.iterdir() if p.name.startswith(".never")] == []

@@ -562,7 +562,7 @@ def test_shipped_scenarios_validate_against_the_json_schema(path):
 def test_cli_reports_a_bad_scenario_in_one_line_without_traceback(tmp_path):
     path = write(tmp_path, BASE.replace("    blend_radius: 20 mm\n", "    blend_radius: 80 mm\n"), "bad_cell.yaml")
     result = run_cli("schema", "--check", str(path))
-    assert result.returncode == 2
+    assert result.returncode == 3  # ExitCode.BAD_INPUT
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1

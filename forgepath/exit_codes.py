@@ -1,0 +1,36 @@
+"""The exit codes of the ``forgepath`` command, one per kind of outcome.
+
+Scripts and cell controllers branch on them, so they are stable and documented (README,
+``forgepath --help``).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ExitCode(IntEnum):
+    """What a ``forgepath`` command's exit status means (see MEANING)."""
+
+    OK = 0
+    INTERNAL_ERROR = 1
+    USAGE = 2
+    BAD_INPUT = 3
+    LIMITS_OR_SAFETY = 4
+    ENVIRONMENT = 5
+
+
+MEANING = {
+    ExitCode.OK: "done, and every limit and safety check held",
+    ExitCode.INTERNAL_ERROR: "a bug or unexpected failure in forgepath (-v shows the traceback)",
+    ExitCode.USAGE: "the command line is wrong (unknown command, option or choice); nothing was run",
+    ExitCode.BAD_INPUT: "a scenario, robot file or output folder cannot be used as given",
+    ExitCode.LIMITS_OR_SAFETY: "the job ran but breaks a limit or safety check (plan beyond the limits, "
+    "diverged or unsafe simulation); its outputs are written for inspection",
+    ExitCode.ENVIRONMENT: "this machine lacks something the command needs (C++ compiler, display, offscreen rendering)",
+}
+
+
+def describe() -> str:
+    """One line per code, for ``--help``."""
+    return "\n".join(f"  {int(code)}  {MEANING[code]}" for code in ExitCode)
