@@ -5,6 +5,10 @@ Cartesian path (``PathBuilder``), a joint path (``solve_path_ik``) and a time sc
 (``parametrize_path``, then ``jerk_limited_piece``), or a Ruckig move, or a dwell; the pieces
 are joined into one ``Trajectory``. Every segment starts and ends at rest (exact stops, as a
 robot program with fine zones), which is what contact and pick/place segments need.
+
+The scenario's surfaces and contacts become the planning layer's plain values here
+(``cell_task``: ``SurfacePatch``, ``SegmentContact``, ``ForceRamp``/``ForceHold``), carried
+as ``plan.task``; the control layer reads those and never the scenario.
 """
 
 from __future__ import annotations
@@ -20,11 +24,16 @@ import pinocchio as pin
 
 import forgepath.robots as fr
 from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_ik
+from forgepath.planning.cell_task import CellTask
 from forgepath.planning.constraints import ToolSpeedCap
+from forgepath.planning.force_profile import ForceHold, ForceProfile, ForceRamp
 from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.motion_limits import PayloadTooHeavyError, default_motion_limits, torque_based_acceleration_max
 from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
 from forgepath.planning.ruckig_moves import MotionError, move
+from forgepath.planning.segment_contact import SegmentContact
+from forgepath.planning.segment_timing import SegmentTiming
+from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.planning.topp import TimeParametrizationError, parametrize_path
 from forgepath.planning.trajectory import Dwell, Trajectory
 
@@ -40,46 +49,48 @@ RATIO_ROUNDING = 1e-9
 
 
 @dataclass(frozen=True)
-class SegmentTiming:
-    """Where one scenario segment sits in the trajectory.
-
-    Attributes:
-        index, name, kind: the segment (kind: move, line, arc, via, dwell).
-        t_start, t_end: s from the start of the trajectory.
-        pieces: indices of its pieces in ``trajectory.pieces``.
-        toppra_duration: time-optimal duration without jerk limits (path segments), s.
-        path_length: Cartesian path length (path segments), m.
-    """
-
-    index: int
-    name: str
-    kind: str
-    t_start: float
-    t_end: float
-    pieces: tuple[int, ...]
-    toppra_duration: float | None = None
-    path_length: float | None = None
-
-
-@dataclass(frozen=True)
 class Plan:
     """A planned scenario.
 
     Attributes:
         scenario: the scenario planned.
-        robot: the robot, its tool frame moved to the scenario's TCP.
-        trajectory: the joint trajectory (``duration``, ``sample(t)``, ``payload(t)``).
-        segments: the timing of each scenario segment.
+        task: what the controllers need of it, as plain values of the planning layer
+            (``forgepath.planning.CellTask``): robot, trajectory, segment timings, contacts
+            and surfaces. ``robot``, ``trajectory``, ``segments``, ``contacts`` and
+            ``surfaces`` read it.
         report: limit usage of the trajectory re-sampled at ``VERIFY_SAMPLES`` points.
         stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify), s.
     """
 
     scenario: Scenario
-    robot: fr.Robot
-    trajectory: Trajectory
-    segments: tuple[SegmentTiming, ...]
+    task: CellTask
     report: TrajectoryReport
     stage_seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def robot(self) -> fr.Robot:
+        """The robot, its tool frame moved to the scenario's TCP."""
+        return self.task.robot
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The joint trajectory (``duration``, ``sample(t)``, ``payload(t)``)."""
+        return self.task.trajectory
+
+    @property
+    def segments(self) -> tuple[SegmentTiming, ...]:
+        """The timing of each scenario segment (``index`` is its place in ``scenario.segments``)."""
+        return self.task.segments
+
+    @property
+    def contacts(self) -> tuple[SegmentContact | None, ...]:
+        """Per entry of ``segments``: the contact it asks for, or None in free motion."""
+        return self.task.contacts
+
+    @property
+    def surfaces(self) -> dict[str, SurfacePatch]:
+        """The scenario's surfaces as ``SurfacePatch`` values, by name."""
+        return self.task.surfaces  # type: ignore[return-value]
 
     def summary(self) -> dict:
         """JSON-ready summary: duration, per-joint peaks as % of limit, active constraints."""
@@ -147,6 +158,38 @@ class Plan:
                 if ratio is not None and ratio >= ACTIVE_THRESHOLD:
                     reached.setdefault(family, set()).add("tool")
         return {family: sorted(names) for family, names in reached.items()}
+
+
+def surface_patch(name: str, surface: sc.Surface) -> SurfacePatch:
+    """The scenario surface `name` as a planning-layer ``SurfacePatch`` (same frame, SI values)."""
+    x_axis = surface.rotation()[:, 0]
+    return SurfacePatch(name, surface.position, surface.normal, tuple(float(v) for v in x_axis),
+                        float(surface.stiffness), surface.size)  # fmt: skip
+
+
+def force_profile(force) -> ForceProfile:
+    """A scenario force profile (ramp or hold) as a planning-layer one."""
+    if isinstance(force, sc.ForceRamp):
+        return ForceRamp(float(force.initial), float(force.final), float(force.duration))
+    if isinstance(force, sc.ForceHold):
+        return ForceHold(float(force.value))
+    raise TypeError(f"unknown force profile {force!r}")
+
+
+def segment_contact(segment) -> SegmentContact | None:
+    """The contact a scenario segment asks for, or None in free motion."""
+    contact = getattr(segment, "contact", None)
+    if contact is None:
+        return None
+    return SegmentContact(contact.surface, force_profile(contact.force))
+
+
+def cell_task(scenario: Scenario, robot: fr.Robot, trajectory: Trajectory,
+              timings: tuple[SegmentTiming, ...]) -> CellTask:  # fmt: skip
+    """The plain values of a planned scenario: its contacts and surfaces with the trajectory."""
+    contacts = tuple(segment_contact(scenario.segments[t.index]) for t in timings)
+    surfaces = {name: surface_patch(name, surface) for name, surface in scenario.surfaces.items()}
+    return CellTask(robot, trajectory, tuple(timings), contacts, surfaces)
 
 
 def _tcp_robot(scenario: Scenario) -> fr.Robot:
@@ -341,7 +384,8 @@ def plan(
     planner.seconds["verify"] = time.perf_counter() - tic
     if progress is not None:
         progress(total, total, "planned")
-    return Plan(scenario, planner.robot, trajectory, tuple(planner.timings), report, planner.seconds)
+    task = cell_task(scenario, planner.robot, trajectory, tuple(planner.timings))
+    return Plan(scenario, task, report, planner.seconds)
 
 
-__all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path"]
+__all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path", "cell_task"]

@@ -21,13 +21,21 @@ Time parametrization, moves and checks:
     usage = verify_trajectory(robot, trajectory, 20_000,  # verify: every limit, densely
                               jerk_max=default_motion_limits(robot, payload).jerk_max)
     report = trajectory_report(robot, trajectory)         # report: JSON-ready peaks per piece
+
+The planned task as plain values (what control reads; the face builds them from a scenario):
+
+    die = SurfacePatch("die", position, normal, x_axis, stiffness=2e6, size=(0.4, 0.4))   # surface_patch
+    press = SegmentContact("die", ForceRamp(initial=0.0, final=150.0, duration=0.5))     # segment_contact, force_profile
+    task = CellTask(robot, trajectory, timings, contacts=(None, press), surfaces={"die": die})   # cell_task, segment_timing
 """
 
 from .arc import Arc
 from .cartesian_path import CartesianPath
+from .cell_task import CellTask
 from .configuration import ArmConfiguration
 from .constraints import ToolSpeedCap, ToolTangent
 from .deviation import Deviation
+from .force_profile import ForceHold, ForceProfile, ForceRamp
 from .ik import IKError, solve_path_ik, solve_pose_ik
 from .ik_settings import IKSettings
 from .jerk import jerk_limited_piece
@@ -43,6 +51,9 @@ from .report import trajectory_report
 # `from forgepath.planning.move import Move` (only `import forgepath.planning.move as m` now
 # finds the function).
 from .ruckig_moves import JointState, MotionError, move, rejoin, stop
+from .segment_contact import SegmentContact
+from .segment_timing import SegmentTiming
+from .surface_patch import SurfacePatch
 from .tool_kinematics import ToolKinematics, ToolPoint
 from .topp import TimeParametrizationError, parametrize_path
 from .trajectory import Dwell, PathPiece, RuckigPiece, Trajectory
@@ -53,9 +64,13 @@ __all__ = [
     "Arc",
     "ArmConfiguration",
     "CartesianPath",
+    "CellTask",
     "Deviation",
     "Dwell",
     "FixedOrientation",
+    "ForceHold",
+    "ForceProfile",
+    "ForceRamp",
     "IKError",
     "IKSettings",
     "JointPath",
@@ -68,6 +83,9 @@ __all__ = [
     "PathPiece",
     "RotationSweep",
     "RuckigPiece",
+    "SegmentContact",
+    "SegmentTiming",
+    "SurfacePatch",
     "TimeParametrizationError",
     "ToolKinematics",
     "ToolPoint",
