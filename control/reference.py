@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from forgepath.scenario.schema import ForceHold, ForceRamp
+from forgepath.planning.force_profile import ForceHold, ForceRamp
 
 from .signals import ContactReference, Reference
 from .tool_motion import ToolMotion
@@ -99,11 +99,10 @@ class ReferenceGenerator:
 
     def _contact_of(self, index: int):
         """(surface, force profile, segment start) of segment `index`, or None in free motion."""
-        segment = self.plan.scenario.segments[self.plan.segments[index].index]
-        contact = getattr(segment, "contact", None)
+        contact = self.plan.contacts[index]
         if contact is None:
             return None
-        return self.plan.scenario.surfaces[contact.surface], contact.force, self.plan.segments[index].t_start
+        return self.plan.surfaces[contact.surface], contact.force, self.plan.segments[index].t_start
 
     def segment_at(self, t: float) -> int:
         """Position in ``plan.segments`` of the segment playing at t (a boundary belongs to the

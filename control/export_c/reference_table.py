@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
-from forgepath.scenario.schema import ForceHold, ForceRamp
+from forgepath.planning.force_profile import ForceHold, ForceRamp
 
 from .c_literal import c_double
 
