@@ -1,6 +1,6 @@
 """The simulated cell: a compiled MuJoCo model of the scene and its state.
 
-``build_cell(robot, scenario.surfaces)`` compiles the scene of :mod:`.scene` and returns a
+``build_cell(robot, plan.surfaces)`` compiles the scene of :mod:`.scene` and returns a
 :class:`Cell`, which reads the robot's sensors (encoders, wrist F/T), applies joint torques
 through the motors, carries a payload that can change while running, and reports the true
 contact between tool and surfaces (what a real cell cannot measure, for logging and metrics).
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.robots import Robot
-from forgepath.scenario.schema import Surface
 
 from .scene import (
     FT_FORCE_SENSOR,
@@ -67,7 +67,7 @@ class Cell:
 
     Attributes:
         robot: the robot simulated (its tool frame is the ``tool`` site).
-        surfaces: the scenario surfaces in the scene, by name.
+        surfaces: the surfaces in the scene (``SurfacePatch``), by name.
         options: the modelling choices.
         xml: MJCF text of the scene.
         model, data: MuJoCo's ``MjModel`` and ``MjData``.
@@ -75,7 +75,7 @@ class Cell:
         ctrl_range: motor torque range of each actuator (Table 1 max torque), N m, (n, 2).
     """
 
-    def __init__(self, robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions, spec: mujoco.MjSpec):
+    def __init__(self, robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions, spec: mujoco.MjSpec):
         self.robot = robot
         self.surfaces = dict(surfaces)
         self.options = options
@@ -269,9 +269,9 @@ def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
     return pin.Inertia.FromDynamicParameters(np.asarray(parameters, dtype=float)).inertia.copy()
 
 
-def build_cell(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> Cell:
+def build_cell(robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()) -> Cell:
     """Compile the cell of `robot` (tool frame at the TCP, e.g. ``plan.robot``) with
-    `surfaces` (``scenario.surfaces``). The robot starts at its neutral pose."""
+    `surfaces` (``plan.surfaces``: ``SurfacePatch`` by name). The robot starts at its neutral pose."""
     cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options))
     cell.reset(robot.neutral)
     return cell

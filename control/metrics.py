@@ -29,7 +29,7 @@ POSE_SEGMENT_KINDS = ("line", "arc", "via", "dwell")
 
 
 class SegmentKind(Protocol):
-    """What metrics need of a segment (``forgepath.planner.SegmentTiming`` has it)."""
+    """What metrics need of a segment (``forgepath.planning.SegmentTiming`` has it)."""
 
     index: int
     kind: str

@@ -11,7 +11,7 @@ Built with MuJoCo's model editing API (``mujoco.MjSpec``) from the robot's gener
         └── body payload     at the TCP, tool-frame axes; mass, com and inertia set at run time
 
     world
-    └── surface_<name>       one per scenario surface: a plate on a slide joint along its normal
+    └── surface_<name>       one per surface (SurfacePatch): a plate on a slide joint along its normal
 
 Why a spring-mounted plate: MuJoCo's soft contact is not a force-per-penetration spring. Its
 force per penetration depends on the impedance d, the reference time constant and the effective
@@ -37,9 +37,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.robots import Robot
 from forgepath.robots.mjcf import tool_site_location
-from forgepath.scenario.schema import Surface
 
 TOOL_BODY = "tool_body"
 PAYLOAD_BODY = "payload"
@@ -182,7 +182,7 @@ def _add_encoders(spec: mujoco.MjSpec, robot: Robot) -> None:
                         objname=name)  # fmt: skip
 
 
-def _add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, options: CellOptions) -> None:
+def _add_surface(spec: mujoco.MjSpec, name: str, surface: SurfacePatch, options: CellOptions) -> None:
     k = float(surface.stiffness)
     body = spec.worldbody.add_body(name=SURFACE_PREFIX + name, pos=surface.position,
                                    quat=_quat_wxyz(surface.rotation()), gravcomp=1.0)  # fmt: skip
@@ -204,12 +204,14 @@ def _add_surface(spec: mujoco.MjSpec, name: str, surface: Surface, options: Cell
     _contact_parameters(geom, options)
 
 
-def scene_spec(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> mujoco.MjSpec:
+def scene_spec(
+    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()
+) -> mujoco.MjSpec:
     """The cell as an editable ``mujoco.MjSpec`` (compile with ``.compile()``, save with ``.to_xml()``).
 
     Args:
         robot: the robot, its tool frame at the scenario's TCP (``plan.robot``).
-        surfaces: the scenario's surfaces by name (``scenario.surfaces``).
+        surfaces: the cell's surfaces by name (``plan.surfaces``, planning-layer ``SurfacePatch``).
         options: modelling choices (tip, plates, contact).
     """
     spec = mujoco.MjSpec.from_string(robot.mjcf)
@@ -229,6 +231,6 @@ def scene_spec(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptio
     return spec
 
 
-def scene_xml(robot: Robot, surfaces: Mapping[str, Surface], options: CellOptions = CellOptions()) -> str:
+def scene_xml(robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()) -> str:
     """MJCF text of the cell (what :func:`scene_spec` builds), e.g. to open in MuJoCo's viewer."""
     return scene_spec(robot, surfaces, options).to_xml()

@@ -49,7 +49,7 @@ def export_c(
             raise ValueError("give a scenario or a plan")
         plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario), progress=progress)
     controller = factory("hybrid")(plan, dict(controller_options))
-    return export_controller(controller, plan, directory, control_period=control_dt)
+    return export_controller(controller, plan.task, directory, control_period=control_dt)
 
 
 __all__ = ["ExportedController", "export_c"]

@@ -24,6 +24,7 @@ from forgepath.control.registry import factory
 from forgepath.control.scene import CellOptions
 from forgepath.control.simulation import SimulationSettings, run
 from forgepath.control.simulation_log import SimulationLog
+from forgepath.planning.cell_task import CellTask
 from forgepath.robots import Robot
 
 from .planner import Plan, plan as make_plan
@@ -63,12 +64,12 @@ def _split_overrides(overrides: dict[str, Any]) -> tuple[dict, dict, dict]:
     return settings, cell, controller
 
 
-def _reference(plan: Plan, control_dt: float):
+def _reference(task: CellTask, control_dt: float):
     try:
         from forgepath.control.reference import ReferenceGenerator
     except ImportError as exc:
         raise RuntimeError(f"forgepath.control.reference.ReferenceGenerator is not available ({exc})") from None
-    return ReferenceGenerator(plan, period=control_dt)
+    return ReferenceGenerator(task, period=control_dt)
 
 
 def simulate(
@@ -114,7 +115,7 @@ def simulate(
     settings_overrides, cell_overrides, controller_options = _split_overrides(overrides)
     settings = replace(SimulationSettings(seed=seed), **settings_overrides)
     cell_options = CellOptions(**cell_overrides)
-    if isinstance(controller, str):
+    if isinstance(controller, str):  # a factory gets the whole Plan (its CellTask attributes and more)
         controller = factory(controller)(plan, controller_options)
     elif controller_options:
         raise TypeError(
@@ -122,11 +123,12 @@ def simulate(
             "controller's factory; configure a controller object yourself"
         )
 
-    cell = build_cell(plan.robot, plan.scenario.surfaces, cell_options)
-    reference = _reference(plan, settings.control_dt)
-    log = run(cell, controller, reference, plan.trajectory.duration if duration is None else float(duration),
-              settings, payload_schedule=plan.trajectory.payload, progress=progress)  # fmt: skip
-    metrics = compute_metrics(log, plan.robot, plan.segments)
+    task = plan.task  # the cell, reference and metrics get the plan's plain values, not the scenario
+    cell = build_cell(task.robot, task.surfaces, cell_options)
+    reference = _reference(task, settings.control_dt)
+    log = run(cell, controller, reference, task.trajectory.duration if duration is None else float(duration),
+              settings, payload_schedule=task.trajectory.payload, progress=progress)  # fmt: skip
+    metrics = compute_metrics(log, task.robot, task.segments)
     return SimulationResult(plan.robot, metrics, log, plan, settings, cell_options, controller)
 
 

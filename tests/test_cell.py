@@ -21,7 +21,7 @@ from forgepath.control.scene import (
     CellOptions,
     scene_spec,
 )
-from forgepath.scenario.schema import Surface
+from forgepath.planning import SurfacePatch
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -39,7 +39,7 @@ def contact_start(plan):
 
 
 def test_tool_body_holds_sensor_tool_and_payload_at_the_flange(plan):
-    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    cell = build_cell(plan.robot, plan.surfaces)
     m, d = cell.model, cell.data
     tool_body = m.body(TOOL_BODY)
     assert m.body(int(tool_body.parentid[0])).name == "link6"
@@ -66,9 +66,9 @@ def test_tool_body_holds_sensor_tool_and_payload_at_the_flange(plan):
 
 
 def test_only_the_tool_tip_collides_and_only_with_surfaces(plan):
-    m = build_cell(plan.robot, plan.scenario.surfaces).model
+    m = build_cell(plan.robot, plan.surfaces).model
     tip = m.geom(TIP_GEOM).id
-    surfaces = {m.geom(f"surface_{name}_geom").id for name in plan.scenario.surfaces}
+    surfaces = {m.geom(f"surface_{name}_geom").id for name in plan.surfaces}
 
     def collide(a: int, b: int) -> bool:
         return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
@@ -80,7 +80,7 @@ def test_only_the_tool_tip_collides_and_only_with_surfaces(plan):
 
 
 def test_actuators_are_table1_torque_motors(plan):
-    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    cell = build_cell(plan.robot, plan.surfaces)
     np.testing.assert_allclose(cell.gear * cell.ctrl_range[:, 1], plan.robot.limits.torque_max)
     armature = cell.model.dof_armature[cell.dof_adr]
     np.testing.assert_allclose(armature, plan.robot.model.armature)
@@ -123,11 +123,11 @@ def test_tool_sees_the_scenario_stiffness(plan, contact_start, case, depths, cap
     robot = plan.robot
     touch = tcp_pose(robot, contact_start)
     if case == "workpiece":
-        surfaces = plan.scenario.surfaces
+        surfaces = plan.surfaces
         surface = surfaces["workpiece"]
     else:  # a 2e6 N/m die (billet_transfer's) right under the same tool pose
         x, y, z = touch.translation
-        surface = Surface(position=f"[{x}, {y}, {z}] m", normal=[0, 0, 1], stiffness="2e6 N/m", size="[0.3, 0.3] m")
+        surface = SurfacePatch("die", (x, y, z), normal=(0, 0, 1), x_axis=(1, 0, 0), stiffness=2e6, size=(0.3, 0.3))
         surfaces = {"die": surface}
     assert abs(surface.signed_distance(touch.translation)) < 1e-9
     cell = build_cell(robot, surfaces)
@@ -143,7 +143,7 @@ def test_tool_sees_the_scenario_stiffness(plan, contact_start, case, depths, cap
 
 def test_static_wrench_is_the_payload_weight(plan):
     """Held still, the F/T sensor reads the payload's weight acting at its centre of mass."""
-    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    cell = build_cell(plan.robot, plan.surfaces)
     rng = np.random.default_rng(7)
     payload = fr.Payload(mass=17.0, com=(0.05, 0.12, -0.03), inertia=np.diag([0.09, 0.1, 0.12]))
     cell.set_payload(payload.dynamic_parameters())
@@ -169,7 +169,7 @@ def _set_spec_payload(spec: mujoco.MjSpec, payload: fr.Payload) -> None:
 
 
 def _scene_with_payload_compiled(plan, payload: fr.Payload) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    spec = scene_spec(plan.robot, plan.scenario.surfaces, CellOptions())
+    spec = scene_spec(plan.robot, plan.surfaces, CellOptions())
     _set_spec_payload(spec, payload)
     model = spec.compile()
     return model, mujoco.MjData(model)
@@ -179,7 +179,7 @@ def test_payload_changed_at_run_time_gives_the_dynamics_of_a_compiled_one(plan):
     """Setting body mass, com and inertia at run time (no mj_setConst) gives the mass matrix,
     bias forces and sensor readings of a model compiled with that payload, and both agree with
     numeric Pinocchio's model with the payload appended."""
-    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    cell = build_cell(plan.robot, plan.surfaces)
     rng = np.random.default_rng(11)
     inertia = np.array([[0.2, 0.03, -0.01], [0.03, 0.15, 0.02], [-0.01, 0.02, 0.1]])
     payload = fr.Payload(mass=25.0, com=(0.05, 0.12, -0.02), inertia=inertia)
@@ -217,11 +217,11 @@ def test_closed_loop_with_a_run_time_payload_is_that_with_the_payload_compiled_i
     compiler derives from the masses (dof_invweight0, ...); the cell recomputes them, so the
     whole run is the same as with a model compiled with the payload."""
     spindle = plan.trajectory.payload(np.array([0.0]))[0]
-    spec = scene_spec(plan.robot, plan.scenario.surfaces, CellOptions())
+    spec = scene_spec(plan.robot, plan.surfaces, CellOptions())
     _set_spec_payload(spec, fr.Payload.from_dynamic_parameters(spindle))
-    compiled = Cell(plan.robot, plan.scenario.surfaces, CellOptions(), spec)
+    compiled = Cell(plan.robot, plan.surfaces, CellOptions(), spec)
     compiled._payload = spindle.copy()  # already carried: the run must not touch the model
-    at_run_time = build_cell(plan.robot, plan.scenario.surfaces)
+    at_run_time = build_cell(plan.robot, plan.surfaces)
     schedule = plan.trajectory.payload
     logs = [run(cell, JointPDGravity(plan.robot), PlanJointReference(plan), 1.0, payload_schedule=schedule)
             for cell in (compiled, at_run_time)]  # fmt: skip
@@ -232,7 +232,7 @@ def test_closed_loop_with_a_run_time_payload_is_that_with_the_payload_compiled_i
 
 
 def test_a_non_finite_torque_is_refused_before_it_reaches_mujoco(plan):
-    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    cell = build_cell(plan.robot, plan.surfaces)
     ctrl = cell.data.ctrl.copy()
     with pytest.raises(ValueError, match="non-finite"):
         cell.command_torque(np.array([0, np.nan, 0, 0, 0, 0]))
@@ -244,8 +244,8 @@ def test_a_pressed_surface_follows_a_retracting_tool_without_losing_contact(plan
     penetration at every step (a contact dropped for a step lets the plate spring back and
     strike the tip: force spikes far above k_e * penetration)."""
     robot = plan.robot
-    surface = plan.scenario.surfaces["workpiece"]
-    cell = build_cell(robot, plan.scenario.surfaces)
+    surface = plan.surfaces["workpiece"]
+    cell = build_cell(robot, plan.surfaces)
     payload = plan.trajectory.payload(np.array([0.0]))[0]
     model = robot.model_with_payload(fr.Payload.from_dynamic_parameters(payload))
     data = model.createData()
@@ -270,3 +270,26 @@ def test_a_pressed_surface_follows_a_retracting_tool_without_losing_contact(plan
     forces, springs = np.array(forces)[300:], np.array(springs)[300:]
     assert np.min(springs) > 20.0  # always pressed
     assert np.max(np.abs(forces - springs)) < 0.02 * np.max(springs)
+
+
+def test_the_cell_is_built_from_the_plans_surface_patches(plan):
+    """plan.surfaces are the scenario's surfaces as planning-layer values, in the same frame."""
+    assert set(plan.surfaces) == set(plan.scenario.surfaces)
+    for name, surface in plan.scenario.surfaces.items():
+        patch = plan.surfaces[name]
+        assert isinstance(patch, SurfacePatch) and patch.name == name
+        assert patch.position == surface.position and patch.normal == surface.normal
+        assert patch.stiffness == surface.stiffness and patch.size == surface.size
+        assert np.array_equal(patch.rotation(), surface.rotation())
+    assert build_cell(plan.robot, plan.surfaces).xml == build_cell(plan.robot, plan.scenario.surfaces).xml
+
+
+def test_a_surface_patch_needs_a_unit_normal_an_in_plane_axis_and_a_stiffness():
+    with pytest.raises(ValueError, match="unit"):
+        SurfacePatch("s", (0, 0, 0), normal=(0, 0, 2), x_axis=(1, 0, 0), stiffness=1e5)
+    with pytest.raises(ValueError, match="in the plane"):
+        SurfacePatch("s", (0, 0, 0), normal=(0, 0, 1), x_axis=(0, 1, 0.1) / np.linalg.norm((0, 1, 0.1)), stiffness=1e5)
+    with pytest.raises(ValueError, match="stiffness"):
+        SurfacePatch("s", (0, 0, 0), normal=(0, 0, 1), x_axis=(1, 0, 0), stiffness=0.0)
+    patch = SurfacePatch("s", (0, 0, 1), normal=(0, 0, 1), x_axis=(1, 0, 0), stiffness=1e5)
+    assert patch.y_axis == (0.0, 1.0, 0.0) and patch.signed_distance((3, 4, 1.5)) == pytest.approx(0.5)
