@@ -97,3 +97,26 @@ def test_unsupported_joint_type_is_a_robot_error(tmp_path):
     robot = fr.load(path)
     with pytest.raises(fr.RobotError, match="joint 'j'.*revolute and prismatic"):
         codegen.model_text(robot.model, robot.tool_frame)
+
+
+def test_first_build_names_each_unit_and_warns_once(tmp_path, caplog, capsys):
+    """_build logs every unit as it starts and finishes (INFO) and the start of the compile
+    (the one WARNING); nothing goes to stdout. A fake compiler stands in for g++."""
+    cxx = tmp_path / "fake-cxx"
+    cxx.write_text('#!/bin/sh\nwhile [ $# -gt 0 ]; do if [ "$1" = -o ]; then echo obj > "$2"; fi; shift; done\n')
+    cxx.chmod(0o755)
+    objects = tmp_path / "objects"
+    objects.mkdir()
+    units = {src: f"k{i}" for i, src in enumerate(codegen.SOURCES)}
+    (objects / "crba-k3.o").write_text("obj")  # one unit already compiled
+    with caplog.at_level("INFO", logger="forgepath.robots.codegen"):
+        codegen._build(str(cxx), units, objects, tmp_path / "gen" / codegen.EXECUTABLE)
+    assert (tmp_path / "gen" / codegen.EXECUTABLE).exists()
+    records = [r for r in caplog.records if r.name == "forgepath.robots.codegen"]
+    warnings = [r.getMessage() for r in records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and "5 units (1 already compiled)" in warnings[0] and "few minutes" in warnings[0]
+    infos = [r.getMessage() for r in records if r.levelname == "INFO"]
+    for k, src in enumerate([s for s in codegen.SOURCES if s != "crba.cpp"], 1):
+        assert f"compiling the dynamics generator: unit {k}/5 {src} ..." in infos
+        assert any(m.startswith(f"compiling the dynamics generator: unit {k}/5 {src} done") for m in infos)
+    assert capsys.readouterr().out == ""

@@ -10,13 +10,14 @@ then generated in seconds and cached by a hash of its model.
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from importlib import metadata
 from pathlib import Path
 
@@ -26,8 +27,11 @@ import pinocchio as pin
 from filelock import FileLock
 from platformdirs import user_cache_dir
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..errors import DynamicsBuildError, RobotError
+
+log = logging.getLogger(__name__)  # forgepath.robots.codegen
 
 SOURCE_DIR = Path(__file__).parent
 SOURCES = ("main.cpp", "kinematics.cpp", "rnea.cpp", "crba.cpp", "aba.cpp", "regressor.cpp")
@@ -158,42 +162,55 @@ def generator_executable() -> Path:
 
 
 def _build(cxx: str, units: dict[str, str], objects: Path, exe: Path) -> None:
+    """Compile the missing units (each logged at INFO as it starts and finishes, with a tqdm bar
+    on stderr if it is a terminal) and link the generator; the start of a multi-minute compile
+    is the one WARNING."""
     flags, link_flags = _flags()
     todo = [(src, objects / f"{Path(src).stem}-{k}.o") for src, k in units.items()]
     missing = [(src, obj) for src, obj in todo if not obj.exists()]
     jobs = _parallel_jobs()
+    total = len(missing)
     if missing:
-        print(
-            f"forgepath: compiling the dynamics generator once ({len(missing)} units, {jobs} at a time; "
-            "Pinocchio's templates on casadi::SX take a few minutes and ~3 GB per unit) ...",
-            file=sys.stderr,
-        )
+        cached = len(todo) - total
+        log.warning(
+            "compiling the dynamics generator once: %d unit%s%s, %d at a time; Pinocchio's templates "
+            "on casadi::SX take a few minutes and ~3 GB of memory per unit",
+            total, "" if total == 1 else "s", f" ({cached} already compiled)" if cached else "", jobs,
+        )  # fmt: skip
     start = time.monotonic()
 
-    def compile_unit(item: tuple[str, Path]) -> tuple[str, subprocess.CompletedProcess]:
-        src, obj = item
+    def compile_unit(number: int, src: str, obj: Path) -> subprocess.CompletedProcess:
+        log.info("compiling the dynamics generator: unit %d/%d %s ...", number, total, src)
+        began = time.monotonic()
         tmp = obj.with_suffix(f".{os.getpid()}.tmp")
         result = subprocess.run([cxx, *flags, "-c", str(SOURCE_DIR / src), "-o", str(tmp)], capture_output=True, text=True)
         if result.returncode == 0:
             os.replace(tmp, obj)
-        return src, result
+            log.info("compiling the dynamics generator: unit %d/%d %s done (%.0f s)", number, total, src, time.monotonic() - began)
+        return result
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
-        total=len(missing), desc="dynamics generator", unit="unit", file=sys.stderr, disable=None if missing else True
-    ) as bar:
-        for src, result in pool.map(compile_unit, missing):
-            if result.returncode != 0:
-                raise DynamicsBuildError(f"compiling {src} failed (exit {result.returncode}):\n{result.stderr[-4000:]}")
-            bar.set_postfix_str(src)
-            bar.update(1)
+    if missing:
+        with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
+            total=total, desc="dynamics generator", unit="unit", file=sys.stderr, disable=None
+        ) as bar, logging_redirect_tqdm([logging.root, logging.getLogger("forgepath")]):
+            futures = {pool.submit(compile_unit, k, src, obj): src for k, (src, obj) in enumerate(missing, 1)}
+            for future in as_completed(futures):
+                src, result = futures[future], future.result()
+                if result.returncode != 0:
+                    for other in futures:
+                        other.cancel()
+                    raise DynamicsBuildError(f"compiling {src} failed (exit {result.returncode}):\n{result.stderr[-4000:]}")
+                bar.set_postfix_str(src)
+                bar.update(1)
     exe.parent.mkdir(parents=True, exist_ok=True)
     tmp = exe.with_suffix(f".{os.getpid()}.tmp")
+    log.info("linking the dynamics generator")
     result = subprocess.run([cxx, *(str(o) for _, o in todo), "-o", str(tmp), *link_flags], capture_output=True, text=True)
     if result.returncode != 0:
         raise DynamicsBuildError(f"linking the dynamics generator failed:\n{result.stderr[-4000:]}")
     os.replace(tmp, exe)
     if missing:
-        print(f"forgepath: dynamics generator built in {time.monotonic() - start:.0f} s", file=sys.stderr)
+        log.info("dynamics generator built in %.0f s", time.monotonic() - start)
 
 
 _JOINT_TYPES = {
