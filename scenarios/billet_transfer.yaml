@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./scenario.schema.json
 # Billet transfer: take a hot 20 kg steel billet from the furnace hearth and put it on the
 # press die, as fast as the robot can (a forging cycle is limited by how long the billet
 # cools between furnace and press). Speed caps are set above what the arm can reach, so the
@@ -20,37 +21,38 @@ payloads:
   billet:
     # Steel billet 100 mm diameter x 320 mm (20 kg), held across the jaws along tool x.
     mass: 20 kg
-    com: [0, 0, 0] mm
-    inertia: [0.025, 0.183, 0.183] kg m^2   # solid cylinder about its axis (x) and across
+    com: [0 mm, 0 mm, 0 mm]
+    # Solid cylinder: about its axis (x) and across.
+    inertia: [0.025 kg m^2, 0.183 kg m^2, 0.183 kg m^2]
 
 start:
-  joints: [0, 0, 0, 0, 90, 0] deg   # home: arm up, tongs pointing down
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]   # home: arm up, tongs pointing down
 
 surfaces:
   hearth:                            # furnace floor the billet lies on
-    position: [0.55, -0.95, 0.60] m
+    position: [0.55 m, -0.95 m, 0.60 m]
     normal: [0, 0, 1]
     stiffness: 1e6 N/m
-    size: [0.60, 0.40] m
+    size: [0.60 m, 0.40 m]
   die:                               # lower die of the press
-    position: [1.10, 0.0, 0.50] m
+    position: [1.10 m, 0.0 m, 0.50 m]
     normal: [0, 0, 1]
     stiffness: 2e6 N/m
-    size: [0.40, 0.40] m
+    size: [0.40 m, 0.40 m]
 
 segments:
   - type: move
     name: to_furnace
-    to: {pose: {position: [0.55, -0.95, 0.90] m, rpy: [180, 0, 120] deg}}
+    to: {pose: {position: [0.55 m, -0.95 m, 0.90 m], rpy: [180 deg, 0 deg, 120 deg]}}
 
   - type: line
     name: enter_furnace
-    to: [0.55, -0.95, 0.70] m
+    to: [0.55 m, -0.95 m, 0.70 m]
     speed: {linear: 2.0 m/s, angular: 180 deg/s}
 
   - type: line
     name: reach_billet
-    to: [0.55, -0.95, 0.65] m        # billet axis: 50 mm above the hearth
+    to: [0.55 m, -0.95 m, 0.65 m]    # billet axis: 50 mm above the hearth
     speed: {linear: 200 mm/s, angular: 90 deg/s}
 
   - type: dwell
@@ -61,16 +63,16 @@ segments:
     name: carry
     attach: billet                   # lifted off the hearth from here on
     points:
-      - [0.55, -0.95, 0.95] m        # straight up out of the furnace
-      - [1.10, 0.00, 0.95] m         # across to above the die
-      - [1.10, 0.00, 0.60] m         # down to 50 mm above the seat
+      - [0.55 m, -0.95 m, 0.95 m]    # straight up out of the furnace
+      - [1.10 m, 0.00 m, 0.95 m]     # across to above the die
+      - [1.10 m, 0.00 m, 0.60 m]     # down to 50 mm above the seat
     blend_radius: 120 mm
     speed: {linear: 2.5 m/s, angular: 180 deg/s}
-    orientation: {mode: slerp, rpy: [180, 0, 180] deg}
+    orientation: {mode: slerp, rpy: [180 deg, 0 deg, 180 deg]}
 
   - type: line
     name: seat_billet
-    to: [1.10, 0.0, 0.55] m          # billet resting on the die
+    to: [1.10 m, 0.0 m, 0.55 m]      # billet resting on the die
     speed: {linear: 200 mm/s, angular: 90 deg/s}
 
   - type: dwell
@@ -80,9 +82,9 @@ segments:
 
   - type: line
     name: clear_press
-    to: [1.10, 0.0, 0.95] m
+    to: [1.10 m, 0.0 m, 0.95 m]
     speed: {linear: 2.5 m/s, angular: 180 deg/s}
 
   - type: move
     name: home
-    to: {joints: [0, 0, 0, 0, 90, 0] deg}
+    to: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}

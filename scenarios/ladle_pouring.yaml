@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./scenario.schema.json
 # Ladle pouring: a robot-mounted ladle scoops molten aluminium from the holding furnace,
 # carries it level to the mould, pours by tipping over its lip (the ladle rotates about a
 # horizontal axis through the lip, so the stream stays on the sprue) while its mass falls
@@ -7,8 +8,8 @@
 # front (+x). As on most ladle robots the ladle's arm sticks out along the flange axis, which
 # is horizontal and points away from the robot, and the bowl hangs below it; the pour is
 # mostly a J6 rotation. The TCP is the pouring lip; its axes are the flange's (tool z along
-# the flange axis, tool x down when level), so "level" is rpy [0, 90, yaw] deg with yaw the
-# direction the ladle points in (-90 deg at the furnace, 0 at the mould).
+# the flange axis, tool x down when level), so "level" is rpy [0 deg, 90 deg, yaw] with yaw the
+# direction the ladle points in (-90 deg at the furnace, 0 deg at the mould).
 
 version: 1
 name: ladle_pouring
@@ -21,34 +22,35 @@ robot: smec6
 # Lip in the flange frame: 250 mm out along the ladle arm (flange z), 100 mm below the axis
 # (flange x, down when level) and 120 mm to the right (flange -y).
 tool:
-  offset: {position: [100, -120, 250] mm, rpy: [0, 0, 0] deg}
+  offset: {position: [100 mm, -120 mm, 250 mm], rpy: [0 deg, 0 deg, 0 deg]}
 
 payloads:
   ladle:
     mass: 8 kg                       # empty: steel bowl with refractory lining, and its arm
-    com: [50, 120, 0] mm             # TCP frame: the bowl's centre, beside and below the lip
-    inertia: [0.09, 0.09, 0.12] kg m^2   # at 8 kg; scales with the mass as it fills/empties
+    com: [50 mm, 120 mm, 0 mm]       # TCP frame: the bowl's centre, beside and below the lip
+    # At 8 kg; scales with the mass as it fills/empties.
+    inertia: [0.09 kg m^2, 0.09 kg m^2, 0.12 kg m^2]
 
 start:
   # Rest with the ladle level (flange horizontal): lip at (1.25, -0.12, 1.18) m.
-  joints: [0, -10, 30, 0, -20, 0] deg
+  joints: [0 deg, -10 deg, 30 deg, 0 deg, -20 deg, 0 deg]
   payload: ladle                     # mounted on the flange
 
 surfaces:
   mould:                             # top of the sand mould, the sprue at its centre
-    position: [1.25, 0.0, 0.60] m
+    position: [1.25 m, 0.0 m, 0.60 m]
     normal: [0, 0, 1]
     stiffness: 5e4 N/m               # bonded sand
-    size: [0.50, 0.40] m
+    size: [0.50 m, 0.40 m]
 
 segments:
   - type: move
     name: over_furnace
-    to: {pose: {position: [0.0, -1.25, 0.95] m, rpy: [0, 90, -90] deg}}
+    to: {pose: {position: [0.0 m, -1.25 m, 0.95 m], rpy: [0 deg, 90 deg, -90 deg]}}
 
   - type: line
     name: dip
-    to: [0.0, -1.25, 0.62] m         # lip below the bath surface (at 0.65 m)
+    to: [0.0 m, -1.25 m, 0.62 m]     # lip below the bath surface (at 0.65 m)
     speed: {linear: 300 mm/s, angular: 45 deg/s}
 
   - type: dwell
@@ -58,26 +60,26 @@ segments:
 
   - type: line
     name: lift_full
-    to: [0.0, -1.25, 0.95] m
+    to: [0.0 m, -1.25 m, 0.95 m]
     speed: {linear: 200 mm/s, angular: 30 deg/s}   # slow: the melt must not slosh
 
   - type: arc
     name: carry_level
     # About the robot's base axis: the ladle turns with the arm and stays level.
-    center: [0.0, 0.0, 0.95] m
+    center: [0.0 m, 0.0 m, 0.95 m]
     axis: [0, 0, 1]
     angle: 90 deg
-    orientation: {mode: slerp, rpy: [0, 90, 0] deg}
+    orientation: {mode: slerp, rpy: [0 deg, 90 deg, 0 deg]}
     speed: {linear: 400 mm/s, angular: 30 deg/s}
 
   - type: line
     name: lower_to_sprue
-    to: [1.25, 0.0, 0.80] m
+    to: [1.25 m, 0.0 m, 0.80 m]
     speed: {linear: 200 mm/s, angular: 30 deg/s}
 
   - type: line
     name: pour
-    to: [1.25, 0.0, 0.78] m          # the lip follows the falling stream down by 20 mm
+    to: [1.25 m, 0.0 m, 0.78 m]      # the lip follows the falling stream down by 20 mm
     # Right-handed about +x (along the ladle arm): the bowl, on the lip's left (+y), rises
     # and the melt runs over the lip.
     orientation: {mode: tilt, axis: [1, 0, 0], angle: 95 deg}
@@ -86,10 +88,10 @@ segments:
 
   - type: line
     name: level_back
-    to: [1.25, 0.0, 0.90] m
-    orientation: {mode: slerp, rpy: [0, 90, 0] deg}
+    to: [1.25 m, 0.0 m, 0.90 m]
+    orientation: {mode: slerp, rpy: [0 deg, 90 deg, 0 deg]}
     speed: {linear: 300 mm/s, angular: 90 deg/s}
 
   - type: move
     name: rest
-    to: {joints: [0, -10, 30, 0, -20, 0] deg}
+    to: {joints: [0 deg, -10 deg, 30 deg, 0 deg, -20 deg, 0 deg]}

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./scenario.schema.json
 # Press tending: the robot holds a 12 kg preform on the lower die while the press closes,
 # pressing it down with a force that ramps up to 400 N (so the part seats flat and does not
 # shift when the upper die strikes), then unloads, lifts the forged part out and drops it on
@@ -16,45 +17,45 @@ robot: smec6
 
 # Forging tongs 200 mm + the part's lower half (60 mm): the TCP is at the part's underside.
 tool:
-  offset: {position: [0, 0, 260] mm, rpy: [0, 0, 0] deg}
+  offset: {position: [0 mm, 0 mm, 260 mm], rpy: [0 deg, 0 deg, 0 deg]}
 
 payloads:
   preform:
     mass: 12 kg
-    com: [0, 0, -60] mm              # the part's centre, 60 mm above its underside (TCP)
+    com: [0 mm, 0 mm, -60 mm]        # the part's centre, 60 mm above its underside (TCP)
     # Upright steel cylinder 130 mm diameter x 120 mm: about its axis (tool z) and across.
-    inertia: [0.027, 0.027, 0.025] kg m^2
+    inertia: [0.027 kg m^2, 0.027 kg m^2, 0.025 kg m^2]
 
 start:
-  joints: [0, 0, 0, 0, 90, 0] deg
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
   payload: preform                   # handed over by the feeder: already in the tongs
 
 surfaces:
   die:
-    position: [1.10, 0.0, 0.50] m
+    position: [1.10 m, 0.0 m, 0.50 m]
     normal: [0, 0, 1]
     # Hot part on a steel die, seen through the tongs' compliance.
     stiffness: 3e5 N/m
-    size: [0.40, 0.40] m
+    size: [0.40 m, 0.40 m]
   chute:
-    position: [0.40, 0.90, 0.40] m
+    position: [0.40 m, 0.90 m, 0.40 m]
     normal: [0, 0, 1]
     stiffness: 1e5 N/m
-    size: [0.40, 0.60] m
+    size: [0.40 m, 0.60 m]
 
 segments:
   - type: move
     name: over_die
-    to: {pose: {position: [1.10, 0.0, 0.80] m, rpy: [180, 0, 180] deg}}
+    to: {pose: {position: [1.10 m, 0.0 m, 0.80 m], rpy: [180 deg, 0 deg, 180 deg]}}
 
   - type: line
     name: lower_to_die
-    to: [1.10, 0.0, 0.52] m
+    to: [1.10 m, 0.0 m, 0.52 m]
     speed: {linear: 1.0 m/s, angular: 90 deg/s}
 
   - type: line
     name: touch_down
-    to: [1.10, 0.0, 0.50] m          # part underside on the die
+    to: [1.10 m, 0.0 m, 0.50 m]      # part underside on the die
     speed: {linear: 20 mm/s, angular: 30 deg/s}
 
   - type: dwell
@@ -73,12 +74,12 @@ segments:
 
   - type: line
     name: lift_out
-    to: [1.10, 0.0, 0.85] m
+    to: [1.10 m, 0.0 m, 0.85 m]
     speed: {linear: 1.0 m/s, angular: 90 deg/s}
 
   - type: move
     name: over_chute
-    to: {pose: {position: [0.40, 0.90, 0.60] m, rpy: [180, 0, -114] deg}}
+    to: {pose: {position: [0.40 m, 0.90 m, 0.60 m], rpy: [180 deg, 0 deg, -114 deg]}}
 
   - type: dwell
     name: release
@@ -87,4 +88,4 @@ segments:
 
   - type: move
     name: home
-    to: {joints: [0, 0, 0, 0, 90, 0] deg}
+    to: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}

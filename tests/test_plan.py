@@ -107,7 +107,7 @@ def test_time_optimal_plan_is_within_two_percent_of_toppra():
 
 def test_unreachable_pose_is_a_scenario_error_naming_file_and_line(tmp_path):
     text = (Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml").read_text()
-    text = text.replace("to: [1.25, -0.20, 0.60] m", "to: [2.95, -0.20, 0.60] m")
+    text = text.replace("to: [1.25 m, -0.20 m, 0.60 m]", "to: [2.95 m, -0.20 m, 0.60 m]")
     bad = tmp_path / "far.yaml"
     bad.write_text(text)
     with pytest.raises(fp.ScenarioError) as info:
@@ -129,7 +129,7 @@ def test_cli_plan_writes_outputs_and_fails_cleanly(tmp_path):
     data = np.load(out / "trajectory.npz")
     assert data["q"].shape[1] == 6 and np.all(np.diff(data["t"]) > 0)
 
-    text = scenario.read_text().replace("segments:", "segments:\n  - {type: line, to: [9, 9, 9] m}", 1)
+    text = scenario.read_text().replace("segments:", "segments:\n  - {type: line, to: [9 m, 9 m, 9 m]}", 1)
     bad = tmp_path / "bad.yaml"
     bad.write_text(text)
     failed = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(bad), "-o", str(tmp_path / "never")],

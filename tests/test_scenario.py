@@ -13,7 +13,9 @@ from pathlib import Path, PosixPath
 
 import numpy as np
 import pinocchio as pin
+import jsonschema
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
@@ -23,7 +25,7 @@ from forgepath.scenario import Arc, Dwell, ForceHold, ForceRamp, Line, Move, Til
 from forgepath.scenario import parse_scenario, scenario_json_schema
 from forgepath.scenario.geometry import arc_around_center, arc_through_points
 from forgepath.scenario.units import ANGLE, LENGTH, STIFFNESS, UnitError, format_list, format_scalar
-from forgepath.scenario.units import parse_scalar, parse_vector
+from forgepath.scenario.units import parse_list, parse_scalar, parse_vector
 from forgepath.scenario.yaml_source import read_yaml
 
 from conftest import ur5_urdf_path
@@ -207,7 +209,7 @@ def write(tmp_path: Path, text: str, name: str = "cell.yaml") -> Path:
 
 MINIMAL = """\
 name: minimal
-start: {joints: [0, 0, 0, 0, 90, 0] deg}
+start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}
 segments:
   - type: dwell
     duration: 1 s
@@ -217,15 +219,15 @@ segments:
 def test_units_convert_to_si_at_load(tmp_path):
     text = """\
 name: units
-tool: {offset: {position: [0, 0, 250] mm, rpy: [0, 0, 90] deg}}
-start: {joints: [0, 0, 0, 0, 90, 0] deg}
+tool: {offset: {position: [0 mm, 0 mm, 250 mm], rpy: [0 deg, 0 deg, 90 deg]}}
+start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}
 payloads:
   part: {mass: 2500 g, com: [10 mm, 0 m, 2 cm]}
 surfaces:
-  die: {position: [1100, 0, 500] mm, normal: [0, 0, 5], stiffness: 100 N/mm, size: [40, 40] cm}
+  die: {position: [1100 mm, 0 mm, 500 mm], normal: [0, 0, 5], stiffness: 100 N/mm, size: [40 cm, 40 cm]}
 segments:
   - type: line
-    to: [1200, 0, 800] mm
+    to: [1200 mm, 0 mm, 800 mm]
     speed: {linear: 250 mm/s, angular: 45 deg/s}
     attach: part
   - type: dwell
@@ -248,7 +250,7 @@ segments:
     assert dwell.duration == pytest.approx(0.5)
     assert dwell.contact.force.final == pytest.approx(200.0) and dwell.contact.force.duration == pytest.approx(0.2)
     # Defaults: fixed orientation, 0.25 m/s and 90 deg/s.
-    sc = parse_scenario(MINIMAL.replace("  - type: dwell\n    duration: 1 s", "  - type: line\n    to: [1, 0, 1] m"))
+    sc = parse_scenario(MINIMAL.replace("  - type: dwell\n    duration: 1 s", "  - type: line\n    to: [1 m, 0 m, 1 m]"))
     assert sc.segments[0].orientation.mode == "fixed"
     assert (sc.segments[0].speed.linear, sc.segments[0].speed.angular) == pytest.approx((0.25, math.pi / 2))
 
@@ -268,44 +270,96 @@ def test_written_si_reads_back_exactly(x):
     assert parse_scalar(format_scalar(x, LENGTH), LENGTH) == x
 
 
+def _flow(items: list[str]) -> str:
+    return "[" + ", ".join(items) + "]"
+
+
 @given(st.lists(finite, min_size=1, max_size=6))
 def test_vectors_through_the_yaml_reader_read_back_exactly(values):
-    document = read_yaml(f"a: {format_list(values, ANGLE)}\nb: {{c: {format_list(values, LENGTH)}}}\n")
+    angles, lengths = format_list(values, ANGLE), format_list(values, LENGTH)
+    assert all(isinstance(item, str) and item.endswith((" rad", " m")) for item in angles + lengths)
+    document = read_yaml(f"a: {_flow(angles)}\nb: {{c: {_flow(lengths)}}}\n")
+    assert document.data == yaml.safe_load(f"a: {_flow(angles)}\nb: {{c: {_flow(lengths)}}}\n")
     assert parse_vector(document.data["a"], ANGLE) == tuple(values)
     assert parse_vector(document.data["b"]["c"], LENGTH) == tuple(values)
     assert document.lines[("b", "c")] == 2
 
 
-def test_the_yaml_reader_reads_unit_lists_and_keeps_everything_else():
+def test_the_yaml_reader_reads_what_safe_load_reads_and_remembers_lines():
     text = """\
 name: robot's cell [1, 2] m
-points: [[1, 2, 3],
-         [4, 5, 6]] mm   # a comment [7] m
+points: [[1 m, 2 m, 3 m],
+         [4 mm, 5 mm, 6 mm]]   # a comment [7] m
 block: |
   text [1, 2] m
 plain: [1, 2, 3]
 quoted: '[1, 2] m'
 items:
-  - [1, 2, 3] m
-  - {position: [0, 0, 200] mm, rpy: [0, 0, 90] deg}
+  - [1 m, 2 m, 3 m]
+  - {position: [0 mm, 0 mm, 200 mm], rpy: [0 deg, 0 deg, 90 deg]}
+inertia: [0.03 kg m^2, 0.18 kg*m^2, 180 g*mm^2]
 """
     document = read_yaml(text)
-    assert document.data == {
-        "name": "robot's cell [1, 2] m",
-        "points": "[[1, 2, 3], [4, 5, 6]] mm",
-        "block": "text [1, 2] m\n",
-        "plain": [1, 2, 3],
-        "quoted": "[1, 2] m",
-        "items": ["[1, 2, 3] m", {"position": "[0, 0, 200] mm", "rpy": "[0, 0, 90] deg"}],
-    }
+    assert document.data == yaml.safe_load(text)
+    assert document.data["points"] == [["1 m", "2 m", "3 m"], ["4 mm", "5 mm", "6 mm"]]
+    assert document.data["items"][1] == {"position": ["0 mm", "0 mm", "200 mm"], "rpy": ["0 deg", "0 deg", "90 deg"]}
     assert document.lines[("block",)] == 4 and document.lines[("plain",)] == 6
-    assert document.lines[("items", 1, "rpy")] == 10
+    assert document.lines[("items", 1, "rpy")] == 10 and document.lines[("points", 1)] == 3
 
 
-@pytest.mark.parametrize("value", [0.45, 450, "0.45", "1e5", [1.2, 0, 0.8], "[1.2, 0, 0.8]"])
+@pytest.mark.parametrize(
+    "line, key_path, suggestion",
+    [
+        ("tool: {offset: {position: [0, 0, 250] mm, rpy: [0, 0, 90] deg}}", "tool.offset.position",
+         "[0 mm, 0 mm, 250 mm] and [0 deg, 0 deg, 90 deg]"),
+        ("start: {joints: [0, 0, 0, 0, 90, 0] deg}   # home", "start.joints",
+         "[0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]"),
+        ("payloads: {p: {mass: 2 kg, inertia: [0.025, 0.183, 0.183] kg m^2}}", "payloads.p.inertia",
+         "[0.025 kg m^2, 0.183 kg m^2, 0.183 kg m^2]"),
+    ],
+)
+def test_a_unit_after_the_brackets_is_refused_with_the_list_to_write(tmp_path, line, key_path, suggestion):
+    text = f"name: old\n{line}\nsegments: [{{type: dwell, duration: 1 s}}]\n"
+    path = write(tmp_path, text, "old.yaml")
+    with pytest.raises(fp.ScenarioError) as caught:
+        fp.load_scenario(path)
+    assert str(caught.value) == (
+        f"{path}:2: {key_path}: a unit after the brackets is not YAML: write each component with its unit, "
+        f"e.g. {suggestion}"
+    )
+
+
+def test_a_unit_after_the_brackets_of_a_block_list_item_or_a_multi_line_list(tmp_path):
+    text = BASE.replace("      - [1.2 m, 0.1 m, 0.6 m]\n", "      - [1.2, 0.1,\n         0.6] m\n")
+    with pytest.raises(fp.ScenarioError) as caught:
+        fp.load_scenario(write(tmp_path, text))
+    assert (caught.value.key_path, caught.value.line) == ("segments[3].points[1]", 19)
+    assert caught.value.reason.endswith("e.g. [1.2 m, 0.1 m, 0.6 m]")
+
+
+@pytest.mark.parametrize("value", [0.45, 450, "0.45", "1e5", [1.2, 0, 0.8], [1.2, "0 m", "0.8 m"], [[1, 2, 3]]])
 def test_a_bare_number_is_a_missing_unit(value):
     with pytest.raises(UnitError, match="missing unit"):
-        (parse_vector if isinstance(value, list) or str(value).startswith("[") else parse_scalar)(value, LENGTH)
+        (parse_list if isinstance(value, list) else parse_scalar)(value, LENGTH)
+
+
+def test_a_bare_number_list_is_shown_with_a_unit_on_each_component():
+    with pytest.raises(UnitError, match=re.escape("[0, 0, 250] needs a unit on each component, e.g. [0 m, 0 m, 250 m]")):
+        parse_vector([0, 0, 250], LENGTH)
+    with pytest.raises(UnitError, match=re.escape("e.g. [0 mm, 0 mm, 250 mm]")):
+        parse_vector([0, 0, "250 mm"], LENGTH)
+    with pytest.raises(UnitError, match=re.escape("e.g. [0 deg, 90 deg]")):
+        parse_vector([0, 90], ANGLE)
+
+
+@pytest.mark.parametrize(
+    "text, suggestion",
+    [("[1.2, 0.0, 0.8] m", "[1.2 m, 0.0 m, 0.8 m]"), ("[[1, 2, 3], [4, 5, 6]] mm", "[[1 mm, 2 mm, 3 mm], [4 mm, 5 mm, 6 mm]]"),
+     ("[1.2, 0, 0.8]", "[1.2 m, 0 m, 0.8 m]")],
+)
+def test_a_list_in_a_string_is_not_a_list(text, suggestion):
+    with pytest.raises(UnitError, match=re.escape(f"is text, not a list: write each component with its unit, e.g. {suggestion}")):
+        parse_list(text, LENGTH)
 
 
 def test_a_unit_of_the_wrong_kind_is_named():
@@ -318,27 +372,27 @@ def test_a_unit_of_the_wrong_kind_is_named():
 
 BASE = """\
 name: cell
-start: {joints: [0, 0, 0, 0, 90, 0] deg}
+start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}
 payloads:
-  billet: {mass: 20 kg, com: [0, 0, 60] mm}
+  billet: {mass: 20 kg, com: [0 mm, 0 mm, 60 mm]}
   tongs: {mass: 3 kg}
 surfaces:
-  die: {position: [1.1, 0, 0.5] m, normal: [0, 0, 1], stiffness: 1e5 N/m}
+  die: {position: [1.1 m, 0 m, 0.5 m], normal: [0, 0, 1], stiffness: 1e5 N/m}
 segments:
   - type: move
-    to: {pose: {position: [1.1, 0, 0.8] m, rpy: [180, 0, 180] deg}}
+    to: {pose: {position: [1.1 m, 0 m, 0.8 m], rpy: [180 deg, 0 deg, 180 deg]}}
   - type: line
-    to: [1.1, 0, 0.6] m
+    to: [1.1 m, 0 m, 0.6 m]
   - type: dwell
     duration: 1 s
   - type: via
     points:
-      - [1.2, 0, 0.6] m
-      - [1.2, 0.1, 0.6] m
+      - [1.2 m, 0 m, 0.6 m]
+      - [1.2 m, 0.1 m, 0.6 m]
     blend_radius: 20 mm
   - type: arc
-    via: [1.25, 0.15, 0.6] m
-    to: [1.2, 0.2, 0.6] m
+    via: [1.25 m, 0.15 m, 0.6 m]
+    to: [1.2 m, 0.2 m, 0.6 m]
   - type: dwell
     duration: 1 s
     contact: {surface: die, force: {profile: hold, value: 100 N}}
@@ -349,24 +403,25 @@ BAD_CASES = [
     ("unknown key", "    blend_radius: 20 mm\n", "    blend_radius: 20 mm\n    blend_radious: 20 mm  #!\n",
      "segments[3].blend_radious", "unknown key 'blend_radious'"),
     ("unknown top-level key", "name: cell\n", "name: cell\nsurface: {}  #!\n", "surface", "did you mean 'surfaces'"),
-    ("missing unit in a list", "    to: [1.1, 0, 0.6] m\n", "    to: [1.1, 0, 0.6]  #!\n", "segments[1].to", "missing unit"),
+    ("missing unit in a list", "    to: [1.1 m, 0 m, 0.6 m]\n", "    to: [1.1, 0, 0.6]  #!\n", "segments[1].to", "missing unit"),
     ("missing unit in a scalar", "    blend_radius: 20 mm\n", "    blend_radius: 20  #!\n",
      "segments[3].blend_radius", "missing unit"),
-    ("missing unit in joints", "start: {joints: [0, 0, 0, 0, 90, 0] deg}\n", "start: {joints: [0, 0, 0, 0, 90, 0]}  #!\n",
-     "start.joints", "missing unit"),
+    ("missing unit in joints", "start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}\n",
+     "start: {joints: [0, 0, 0, 0, 90, 0]}  #!\n", "start.joints", "missing unit"),
     ("wrong unit", "    duration: 1 s\n    contact", "    duration: 1 m  #!\n    contact", "segments[5].duration",
      "unit of length, expected a time"),
-    ("zero-length line", "    to: [1.1, 0, 0.6] m\n", "    to: [1.1, 0, 0.8] m  #!\n", "segments[1].to", "zero-length line"),
-    ("zero-length via leg", "      - [1.2, 0.1, 0.6] m\n", "      - [1.2, 0, 0.6] m  #!\n",
+    ("zero-length line", "    to: [1.1 m, 0 m, 0.6 m]\n", "    to: [1.1 m, 0 m, 0.8 m]  #!\n", "segments[1].to",
+     "zero-length line"),
+    ("zero-length via leg", "      - [1.2 m, 0.1 m, 0.6 m]\n", "      - [1.2 m, 0 m, 0.6 m]  #!\n",
      "segments[3].points[1]", "zero-length leg"),
-    ("zero-length arc", "    via: [1.25, 0.15, 0.6] m\n", "    via: [1.2, 0.1, 0.6] m  #!\n", "segments[4].via",
+    ("zero-length arc", "    via: [1.25 m, 0.15 m, 0.6 m]\n", "    via: [1.2 m, 0.1 m, 0.6 m]  #!\n", "segments[4].via",
      "coincide"),
-    ("collinear arc", "    via: [1.25, 0.15, 0.6] m\n", "    via: [1.2, 0.15, 0.6] m  #!\n", "segments[4].via",
+    ("collinear arc", "    via: [1.25 m, 0.15 m, 0.6 m]\n", "    via: [1.2 m, 0.15 m, 0.6 m]  #!\n", "segments[4].via",
      "collinear"),
     ("blend radius larger than its legs", "    blend_radius: 20 mm\n", "    blend_radius: 80 mm  #!\n",
      "segments[3].blend_radius", "larger than half the shorter leg"),
-    ("via turning back", "      - [1.2, 0, 0.6] m\n      - [1.2, 0.1, 0.6] m\n",
-     "      - [1.2, 0, 0.6] m  #!\n      - [1.1, 0, 0.6] m\n      - [1.1, 0.1, 0.6] m\n",
+    ("via turning back", "      - [1.2 m, 0 m, 0.6 m]\n      - [1.2 m, 0.1 m, 0.6 m]\n",
+     "      - [1.2 m, 0 m, 0.6 m]  #!\n      - [1.1 m, 0 m, 0.6 m]\n      - [1.1 m, 0.1 m, 0.6 m]\n",
      "segments[3].points[0]", "turns back on itself"),
     ("contact without surface", "    contact: {surface: die, force:", "    contact: {force:", "segments[5].contact.surface",
      "missing key 'surface'"),
@@ -383,13 +438,13 @@ BAD_CASES = [
      "  - type: dwell\n    payload_change: {payload: billet, mass_to: 2 kg}  #!\n    duration: 1 s\n  - type: via",
      "segments[2].payload_change", "not carried"),
     ("unknown segment type", "  - type: arc\n", "  - type: circle  #!\n", "segments[4].type", "unknown type 'circle'"),
-    ("unknown orientation mode", "    to: [1.1, 0, 0.6] m\n", "    to: [1.1, 0, 0.6] m\n    orientation: {mode: spin}  #!\n",
-     "segments[1].orientation.mode", "unknown mode 'spin'"),
+    ("unknown orientation mode", "    to: [1.1 m, 0 m, 0.6 m]\n",
+     "    to: [1.1 m, 0 m, 0.6 m]\n    orientation: {mode: spin}  #!\n", "segments[1].orientation.mode",
+     "unknown mode 'spin'"),
     ("unknown robot", "name: cell\n", "name: cell\nrobot: smec7  #!\n", "robot", "unknown robot 'smec7'"),
-    ("joint count", "start: {joints: [0, 0, 0, 0, 90, 0] deg}", "start: {joints: [0, 0, 0, 90, 0] deg}  #!",
-     "start.joints", "5 joint values"),
-    ("joint out of range", "start: {joints: [0, 0, 0, 0, 90, 0] deg}", "start: {joints: [0, 0, 0, 0, 190, 0] deg}  #!",
-     "start.joints", "outside its range"),
+    ("joint count", "0 deg, 0 deg, 90 deg, 0 deg]}", "0 deg, 90 deg, 0 deg]}  #!", "start.joints", "5 joint values"),
+    ("joint out of range", "0 deg, 0 deg, 90 deg, 0 deg]}", "0 deg, 0 deg, 190 deg, 0 deg]}  #!", "start.joints",
+     "outside its range"),
     ("zero normal", "normal: [0, 0, 1]", "normal: [0, 0, 0]", "surfaces.die.normal", "cannot be zero"),
     ("ramp longer than dwell", "force: {profile: hold, value: 100 N}",
      "force: {profile: ramp, from: 0 N, to: 100 N, duration: 2 s}", "segments[5].contact.force.duration",
@@ -490,8 +545,9 @@ def test_boundary_frames_follow_forward_kinematics(smec6):
 
 def test_a_urdf_robot_file_is_resolved_against_the_scenario_folder(tmp_path, ur5):
     shutil.copy(ur5_urdf_path(), tmp_path / "ur5.urdf")
-    text = MINIMAL.replace("name: minimal\n", "name: ur5\nrobot: {file: ur5.urdf}\ntool: {offset: {position: [0, 0, 100] mm, rpy: [0, 0, 0] deg}}\n")
-    text = text.replace("[0, 0, 0, 0, 90, 0] deg", "[0, -90, 90, 0, 90, 0] deg")
+    tool = "tool: {offset: {position: [0 mm, 0 mm, 100 mm], rpy: [0 deg, 0 deg, 0 deg]}}\n"
+    text = MINIMAL.replace("name: minimal\n", f"name: ur5\nrobot: {{file: ur5.urdf}}\n{tool}")
+    text = text.replace("[0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]", "[0 deg, -90 deg, 90 deg, 0 deg, 90 deg, 0 deg]")
     sc = fp.load_scenario(write(tmp_path, text))
     assert sc.robot.file == tmp_path / "ur5.urdf"
     # No 'flange' frame on the UR5: the offset is from its tool frame (tool0).
@@ -551,11 +607,10 @@ def test_schema_command_prints_json_schema_with_the_segment_types():
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_shipped_scenarios_validate_against_the_json_schema(path):
-    jsonschema = pytest.importorskip("jsonschema")
     validator = jsonschema.Draft202012Validator(scenario_json_schema())
-    data = read_yaml(path.read_text()).data
+    data = yaml.safe_load(path.read_text())
     assert [e.message for e in validator.iter_errors(data)] == []
-    bad = read_yaml(path.read_text().replace(" N/m", "", 1)).data  # a stiffness without unit
+    bad = yaml.safe_load(path.read_text().replace(" N/m", "", 1))  # a stiffness without unit
     assert list(validator.iter_errors(bad))
 
 

@@ -110,7 +110,7 @@ def _check_via(scenario: "Scenario", i: int, segment: Via, start: Frame) -> None
 
 
 def _position(frame: Frame) -> str:
-    return "[" + ", ".join(f"{c:.4g}" for c in frame.position) + "] m"
+    return "[" + ", ".join(f"{c:.4g} m" for c in frame.position) + "]"
 
 
 def check_scenario(scenario: "Scenario", robot: "Robot") -> None:

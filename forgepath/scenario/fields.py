@@ -1,13 +1,16 @@
 """Pydantic field types for quantities with units.
 
-Each type reads the text form of :mod:`.units` (``'450 mm'``, ``'[1.2, 0, 0.8] m'``), stores the
-SI value as a plain float or tuple of floats, writes it back as SI text (so a dumped scenario is
-a valid scenario again), and describes the text form in the JSON Schema.
+Each type reads the form of :mod:`.units` (a quantity ``'450 mm'``; a vector, a list of
+quantities each with its unit, ``['1.2 m', '0 m', '800 mm']``), stores the SI value as a plain
+float or tuple of floats, writes it back in the same form in SI (``'0.45 m'``,
+``['1.2 m', '0.0 m', '0.8 m']``, so a dumped scenario is a valid scenario again), and describes
+that form in the JSON Schema: strings checked by a pattern, and arrays of them.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Any, Callable
 
 from pydantic import BeforeValidator, PlainSerializer, WithJsonSchema
@@ -32,9 +35,16 @@ def _as_validation_error(parse: Callable[[Any], Any]) -> Callable[[Any], Any]:
     return validate
 
 
+def _spelling_pattern(symbol: str) -> str:
+    """A regex for every spelling of `symbol` that units._normalise_unit accepts:
+    'kg*m^2' also as 'kg m^2', 'kg·m²', 'kg*m2'; 'deg/s' also as 'deg / s', '°/s'."""
+    parts = {"*": r"(?:\s*[*·]\s*|\s+)", "/": r"\s*/\s*", "^2": r"(?:\^2|²|2)", "deg": "(?:deg|°)"}
+    return "".join(parts.get(token, re.escape(token)) for token in re.split(r"(\*|/|\^2|deg)", symbol) if token)
+
+
 def _unit_pattern(dimension: Dimension) -> str:
     spellings = sorted(dimension.units, key=len, reverse=True)
-    return "|".join(s.replace("^", r"\^").replace("*", r"[* ]") for s in spellings)
+    return "|".join(_spelling_pattern(s) for s in spellings)
 
 
 def _scalar_schema(dimension: Dimension, extra: str = "") -> dict[str, Any]:
@@ -46,20 +56,19 @@ def _scalar_schema(dimension: Dimension, extra: str = "") -> dict[str, Any]:
     }
 
 
-def _list_schema(dimension: Dimension, size: int | None, extra: str = "") -> dict[str, Any]:
+def _list_schema(dimension: Dimension, size: int | None, extra: str = "", example: list[str] | None = None) -> dict[str, Any]:
+    """A YAML list of `size` (any number if None) quantities of `dimension`, each with its unit."""
     what = f"{size} {dimension.name}s" if size else f"{dimension.name}s"
-    example = f"[{', '.join(['0.0'] * (size or 3))}] {dimension.si_unit}"
-    items: dict[str, Any] = {"type": "array", "items": _scalar_schema(dimension)}
-    if size:
-        items |= {"minItems": size, "maxItems": size}
-    return {
-        "description": f"{what}{extra}: a list with one unit after the brackets, e.g. '{example}' "
-        f"(in YAML unquoted: {example}), or a list of quantities each with its unit",
-        "anyOf": [
-            {"type": "string", "pattern": rf"^\s*\[.*\]\s*({_unit_pattern(dimension)})\s*$"},
-            items,
-        ],
+    example = example or units.example_items(dimension, size or 3)
+    schema: dict[str, Any] = {
+        "type": "array",
+        "items": _scalar_schema(dimension),
+        "description": f"{what}{extra}, each a number and its unit, e.g. [{', '.join(example)}]",
+        "examples": [example],
     }
+    if size:
+        schema |= {"minItems": size, "maxItems": size}
+    return schema
 
 
 def quantity(dimension: Dimension, minimum: float | None = None, exclusive: bool = False, extra: str = "") -> Any:
@@ -80,8 +89,9 @@ def quantity(dimension: Dimension, minimum: float | None = None, exclusive: bool
     ]
 
 
-def vector(dimension: Dimension, size: int | None = 3, extra: str = "") -> Any:
-    """A list of quantities of `dimension` (tuple of SI floats); `size` components if given."""
+def vector(dimension: Dimension, size: int | None = 3, extra: str = "", example: list[str] | None = None) -> Any:
+    """A list of quantities of `dimension`, each with its unit (tuple of SI floats); `size`
+    components if given. `example` is the schema's example value."""
 
     def parse(value: Any) -> tuple[float, ...]:
         return units.parse_vector(value, dimension, size)
@@ -89,8 +99,8 @@ def vector(dimension: Dimension, size: int | None = 3, extra: str = "") -> Any:
     return Annotated[
         Vec3 if size == 3 else tuple[float, ...],
         BeforeValidator(_as_validation_error(parse)),
-        PlainSerializer(lambda x: units.format_list(x, dimension), return_type=str),
-        WithJsonSchema(_list_schema(dimension, size, extra)),
+        PlainSerializer(lambda x: units.format_list(x, dimension), return_type=list[str]),
+        WithJsonSchema(_list_schema(dimension, size, extra, example)),
     ]
 
 
@@ -133,31 +143,37 @@ Stiffness = quantity(units.STIFFNESS, minimum=0.0, exclusive=True)
 Mass = quantity(units.MASS, minimum=0.0)
 Duration = quantity(units.TIME, minimum=0.0, exclusive=True)
 
-Position = vector(units.LENGTH, 3, " (x, y, z)")
-Rpy = vector(units.ANGLE, 3, " (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll)")
-JointAngles = vector(units.ANGLE, None, ", one per joint")
-Size2 = vector(units.LENGTH, 2, " (extent along the surface's x and y axes)")
+_POSITION_EXAMPLE = ["1.2 m", "0 m", "800 mm"]
+Position = vector(units.LENGTH, 3, " (x, y, z)", _POSITION_EXAMPLE)
+Rpy = vector(units.ANGLE, 3, " (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll)", ["180 deg", "0 deg", "180 deg"])
+JointAngles = vector(units.ANGLE, None, ", one per joint", ["0 deg", "0 deg", "0 deg", "0 deg", "90 deg", "0 deg"])
+Size2 = vector(units.LENGTH, 2, " (extent along the surface's x and y axes)", ["0.4 m", "0.4 m"])
+
+
+_POINTS_EXAMPLE = "[[1.0 m, 0.2 m, 0.5 m], [1.1 m, 0.2 m, 0.5 m]]"
 
 
 def _parse_points(value: Any) -> tuple[Vec3, ...]:
     points = units.parse_list(value, units.LENGTH)
-    if not all(isinstance(p, list) and len(p) == 3 for p in points):
-        raise UnitError("points are a list of [x, y, z] positions, e.g. '[[1.0, 0.2, 0.5], [1.1, 0.2, 0.5]] m'")
+    for k, point in enumerate(points):
+        if not isinstance(point, list) or len(point) != 3:
+            found = f"{len(point)} components" if isinstance(point, list) else "a single length"
+            raise UnitError(
+                f"points are a list of [x, y, z] positions, e.g. {_POINTS_EXAMPLE}; point {k} is {found}"
+            )
     return tuple(tuple(float(c) for c in p) for p in points)  # type: ignore[misc]
 
 
 PointList = Annotated[
     tuple[Vec3, ...],
     BeforeValidator(_as_validation_error(_parse_points)),
-    PlainSerializer(lambda x: units.format_list(x, units.LENGTH), return_type=str),
+    PlainSerializer(lambda x: units.format_list(x, units.LENGTH), return_type=list[list[str]]),
     WithJsonSchema(
         {
-            "description": "positions (x, y, z) with one unit after the outer brackets, e.g. "
-            "'[[1.0, 0.2, 0.5], [1.1, 0.2, 0.5]] m' (in YAML unquoted), or a list of positions",
-            "anyOf": [
-                {"type": "string", "pattern": rf"^\s*\[.*\]\s*({_unit_pattern(units.LENGTH)})\s*$"},
-                {"type": "array", "items": _list_schema(units.LENGTH, 3)},
-            ],
+            "type": "array",
+            "items": _list_schema(units.LENGTH, 3, " (x, y, z)", _POSITION_EXAMPLE),
+            "minItems": 2,  # a via segment's: the only place a point list is used
+            "description": f"positions (x, y, z), at least 2, each a list of 3 lengths with their units, e.g. {_POINTS_EXAMPLE}",
         }
     ),
 ]
@@ -169,19 +185,33 @@ def _parse_inertia(value: Any) -> tuple[Vec3, Vec3, Vec3]:
     if len(rows) == 3 and not any(isinstance(r, list) for r in rows):
         rows = [[rows[0], 0.0, 0.0], [0.0, rows[1], 0.0], [0.0, 0.0, rows[2]]]
     if len(rows) != 3 or not all(isinstance(r, list) and len(r) == 3 for r in rows):
-        raise UnitError("inertia is 3 principal moments '[Ixx, Iyy, Izz] kg*m^2' or a 3x3 matrix")
+        raise UnitError(
+            "inertia is 3 principal moments [Ixx, Iyy, Izz], e.g. [0.03 kg m^2, 0.18 kg m^2, 0.18 kg m^2], "
+            "or a 3x3 matrix (3 lists of 3 moments)"
+        )
     return tuple(tuple(float(c) for c in r) for r in rows)  # type: ignore[return-value]
 
+
+_MOMENTS_EXAMPLE = ["0.03 kg m^2", "0.18 kg m^2", "0.18 kg m^2"]
 
 Inertia = Annotated[
     tuple[Vec3, Vec3, Vec3],
     BeforeValidator(_as_validation_error(_parse_inertia)),
-    PlainSerializer(lambda x: units.format_list(x, units.INERTIA), return_type=str),
+    PlainSerializer(lambda x: units.format_list(x, units.INERTIA), return_type=list[list[str]]),
     WithJsonSchema(
         {
-            "description": "rotational inertia about the centre of mass in tool axes: 3 principal "
-            "moments '[0.03, 0.18, 0.18] kg*m^2' or a 3x3 matrix '[[..], [..], [..]] kg*m^2'",
-            "type": "string",
+            "description": "rotational inertia about the centre of mass in tool axes: 3 principal moments "
+            "[0.03 kg m^2, 0.18 kg m^2, 0.18 kg m^2] or a 3x3 matrix, 3 lists of 3 moments",
+            "anyOf": [
+                _list_schema(units.INERTIA, 3, " (principal moments Ixx, Iyy, Izz)", _MOMENTS_EXAMPLE),
+                {
+                    "type": "array",
+                    "items": _list_schema(units.INERTIA, 3, " (a row of the matrix)", ["0.03 kg m^2", "0 kg m^2", "0 kg m^2"]),
+                    "minItems": 3,
+                    "maxItems": 3,
+                    "description": "3x3 matrix, symmetric, 3 rows of 3 rotational inertias",
+                },
+            ],
         }
     ),
 ]

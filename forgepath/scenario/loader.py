@@ -26,7 +26,7 @@ _UNION_TAG = re.compile(r"^(type|mode|profile|goal):")
 _MISSING_HINTS = {
     "surface": "a contact segment must name the surface it presses on",
     "segments": "the task, an ordered list of move/line/arc/via/dwell segments",
-    "start": "the joint positions at t = 0, e.g. start: {joints: [0, 10, -20, 0, 60, 0] deg}",
+    "start": "the joint positions at t = 0, e.g. start: {joints: [0 deg, 10 deg, -20 deg, 0 deg, 60 deg, 0 deg]}",
     "blend_radius": "e.g. blend_radius: 20 mm (0 mm for sharp corners)",
 }
 

@@ -491,7 +491,7 @@ MoveGoal = Annotated[
     Discriminator(
         _goal_tag,
         custom_error_type="move_goal",
-        custom_error_message="a move goal is either {joints: [...] deg} or {pose: {position: ..., rpy: ...}}",
+        custom_error_message="a move goal is either {joints: [0 deg, 10 deg, ...]} or {pose: {position: ..., rpy: ...}}",
     ),
 ]
 

@@ -1,15 +1,16 @@
 """Reading scenario YAML while remembering the line of every key and list item.
 
-Two things plain ``yaml.safe_load`` does not do:
+Scenario files are plain YAML (what ``yaml.safe_load``, yamllint, yq and editors read): a
+quantity is a string ``450 mm``, a vector a list of quantities ``[1.2 m, 0 m, 800 mm]``. This
+reader parses exactly as SafeLoader does, and adds two things:
 
 * Line numbers. Errors found long after parsing (by the schema, the geometric checks, or IK
   finding a pose unreachable) must point at the line in the file. We compose the YAML node
   tree, construct the data from it as SafeLoader does, and walk the same nodes to record
   ``key path -> line`` (``('segments', 3, 'to') -> 42``).
-* Lists with a unit after the brackets. ``position: [1.2, 0.0, 0.8] m`` is how people write a
-  vector quantity, but it is not valid YAML (a flow sequence cannot be followed by text). Before
-  parsing, such a list is quoted (``'[1.2, 0.0, 0.8] m'``), which only inserts characters and
-  never newlines, so line numbers stay those of the file. :mod:`.units` parses the string.
+* A helpful error for a unit after the brackets, ``position: [1.2, 0.0, 0.8] m``: that is not
+  YAML (a flow sequence cannot be followed by text), so parsing stops on that line; the error
+  then shows the list to write instead, ``[1.2 m, 0.0 m, 0.8 m]``, and names the key.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from . import units
 from .errors import ScenarioError
 
 KeyPath = tuple["str | int", ...]
@@ -28,9 +30,8 @@ KeyPath = tuple["str | int", ...]
 # A unit after a closing bracket: one or more space-separated tokens ('m', 'deg/s', 'kg m^2'),
 # then the end of the value (a comma or bracket in flow context, a comment, or the line end).
 _UNIT_AFTER_LIST = re.compile(
-    r"[ \t]+([^\s,\[\]{}#'\"]+(?:[ \t]+[^\s,\[\]{}#'\"]+)*?)(?=[ \t]*(?:[,\]}]|\n|\r|$|[ \t]#))"
+    r"\][ \t]*([^\s,\[\]{}#'\"]+(?:[ \t]+[^\s,\[\]{}#'\"]+)*?)(?=[ \t]*(?:[,\]}]|\n|\r|$|[ \t]#))"
 )
-_BLOCK_SCALAR_HEADER = re.compile(r"[|>][-+0-9]*[ \t]*(?:#[^\n]*)?(?=\n|$)")
 
 
 @dataclass(frozen=True)
@@ -50,95 +51,106 @@ class YamlDocument:
         return self.lines.get((), None)
 
 
-def _matching_bracket(text: str, start: int) -> int | None:
-    """Index of the ']' closing the '[' at `start`, if the list holds only plain numbers/words.
+def _blank_comments(text: str) -> str:
+    """`text` with every comment replaced by spaces (same length: offsets stay valid)."""
+    out = []
+    for line in text.split("\n"):
+        quote = None
+        for i, c in enumerate(line):
+            if quote:
+                quote = None if c == quote else quote
+            elif c in "'\"" and (i == 0 or line[i - 1] in " \t[{,:-"):
+                quote = c
+            elif c == "#" and (i == 0 or line[i - 1] in " \t"):
+                line = line[:i] + " " * (len(line) - i)
+                break
+        out.append(line)
+    return "\n".join(out)
 
-    Lists containing quotes, comments or mappings are left alone (returns None): they are not
-    vector quantities, and quoting them would change their meaning.
-    """
+
+def _opening_bracket(code: str, close: int) -> int | None:
+    """Offset of the '[' matching the ']' at `close` (searching backwards), if any."""
     depth = 0
-    for i in range(start, len(text)):
-        c = text[i]
-        if c == "[":
+    for i in range(close, -1, -1):
+        if code[i] == "]":
             depth += 1
-        elif c == "]":
+        elif code[i] == "[":
             depth -= 1
             if depth == 0:
                 return i
-        elif c in "'\"{}#":
-            return None
     return None
 
 
-def _starts_value(text: str, pos: int) -> bool:
-    """Whether the character at `pos` begins a YAML value (not the middle of a plain scalar)."""
-    before = text[:pos].rstrip(" \t")
-    return not before or before[-1] in "\n:-,[{"
+@dataclass(frozen=True)
+class _UnitAfterList:
+    """A list written ``[0, 0, 250] mm``: where it opens, where it ends, and its rewrite."""
+
+    start: int
+    end: int
+    rewritten: str
 
 
-def _line_indent(text: str, pos: int) -> int:
-    line_start = text.rfind("\n", 0, pos) + 1
-    line = text[line_start:pos]
-    return len(line) - len(line.lstrip(" "))
+def _units_after_lists(code: str, begin: int = 0, end: int | None = None) -> list[_UnitAfterList]:
+    """Every ``[numbers] unit`` whose unit lies in code[begin:end] (comments blanked)."""
+    found = []
+    for match in _UNIT_AFTER_LIST.finditer(code, begin, len(code) if end is None else end):
+        unit = match.group(1)
+        start = _opening_bracket(code, match.start())
+        if start is None or units.unit_of(unit) is None:
+            continue
+        rewritten = units.with_unit_on_each(code[start : match.start() + 1], unit)
+        if rewritten is not None:
+            found.append(_UnitAfterList(start, match.end(1), rewritten))
+    return found
 
 
-def _skip_block_scalar(text: str, pos: int, key_indent: int) -> int:
-    """End of the block scalar (``|`` / ``>``) whose header ends at `pos`: its lines are text."""
-    while pos < len(text):
-        end = text.find("\n", pos + 1)
-        end = len(text) if end < 0 else end
-        line = text[pos + 1 : end]
-        if line.strip() and len(line) - len(line.lstrip(" ")) <= key_indent:
-            return pos
-        pos = end
-    return pos
+def _key_path_at(node: yaml.Node, line: int, column: int, path: KeyPath = ()) -> KeyPath | None:
+    """Key path of the node starting at (0-based) `line`, `column`, if any."""
+    if (node.start_mark.line, node.start_mark.column) == (line, column) and path:
+        return path
+    if isinstance(node, yaml.MappingNode):
+        children = [(key.value, value) for key, value in node.value if isinstance(key, yaml.ScalarNode)]
+    elif isinstance(node, yaml.SequenceNode):
+        children = list(enumerate(node.value))
+    else:
+        return None
+    for key, child in children:
+        found = _key_path_at(child, line, column, (*path, key))
+        if found is not None:
+            return found
+    return None
 
 
-def quote_unit_lists(text: str) -> str:
-    """Quote every ``[ ... ] unit`` in `text` so YAML reads it as one string. Keeps line numbers."""
-    out: list[str] = []
-    i = 0
-    n = len(text)
-    while i < n:
-        c = text[i]
-        previous = text[i - 1] if i else "\n"
-        if c == "#" and previous in " \t\n":  # a comment runs to the end of the line
-            end = text.find("\n", i)
-            end = n if end < 0 else end
-            out.append(text[i:end])
-            i = end
-        elif c in "'\"" and previous in " \t\n[{,:-":  # a quoted scalar: copy it unchanged
-            end = i + 1
-            while end < n:
-                if text[end] == "\\" and c == '"':
-                    end += 2
-                    continue
-                if text[end] == c:
-                    if c == "'" and end + 1 < n and text[end + 1] == "'":  # '' escapes ' in '...'
-                        end += 2
-                        continue
-                    break
-                end += 1
-            out.append(text[i : end + 1])
-            i = end + 1
-        elif c in "|>" and previous in " \t" and _BLOCK_SCALAR_HEADER.match(text, i):
-            header_end = _BLOCK_SCALAR_HEADER.match(text, i).end()
-            end = _skip_block_scalar(text, header_end, _line_indent(text, i))
-            out.append(text[i:end])
-            i = end
-        elif c == "[" and _starts_value(text, i):
-            close = _matching_bracket(text, i)
-            unit = _UNIT_AFTER_LIST.match(text, close + 1) if close is not None else None
-            if unit is not None:
-                out.append("'" + text[i : unit.end(1)] + "'")
-                i = unit.end(1)
-            else:
-                out.append(c)
-                i += 1
-        else:
-            out.append(c)
-            i += 1
-    return "".join(out)
+def _unit_after_list_error(text: str, line: int, source: Path | None) -> ScenarioError | None:
+    """The error for YAML that stopped at `line` (1-based) on a unit after the brackets."""
+    code = _blank_comments(text)
+    line_start = 0
+    for _ in range(line - 1):
+        line_start = code.index("\n", line_start) + 1
+    line_end = code.find("\n", line_start)
+    here = _units_after_lists(code, line_start, None if line_end < 0 else line_end)
+    if not here:
+        return None
+    # The key: parse the file with every such list rewritten (the rewrites start where the
+    # lists start, so the first list of this line still starts at the same line and column).
+    fixed, last = [], 0
+    for old in _units_after_lists(code):
+        fixed += [text[last : old.start], old.rewritten]
+        last = old.end
+    fixed.append(text[last:])
+    key_path: KeyPath = ()
+    try:
+        node = yaml.compose("".join(fixed), Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        node = None
+    if node is not None:
+        first_line = code.count("\n", 0, here[0].start)
+        column = here[0].start - (code.rfind("\n", 0, here[0].start) + 1)
+        key_path = _key_path_at(node, first_line, column) or ()
+    lists = " and ".join(found.rewritten for found in here)
+    return ScenarioError(
+        source, key_path, line, f"a unit after the brackets is not YAML: write each component with its unit, e.g. {lists}"
+    )
 
 
 def _record_lines(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int], source: Path | None, active: set[int]) -> None:
@@ -173,13 +185,16 @@ def read_yaml(text: str, source: Path | None = None) -> YamlDocument:
     Raises:
         ScenarioError: for malformed YAML (with the line the parser stopped at) and duplicate keys.
     """
-    loader = yaml.SafeLoader(quote_unit_lists(text))
+    loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
         data = loader.construct_document(node) if node is not None else None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
+        unit_after_list = _unit_after_list_error(text, line, source) if line is not None else None
+        if unit_after_list is not None:
+            raise unit_after_list from None
         context = exc.context
         if context and exc.context_mark is not None and exc.context_mark.line + 1 != line:
             context += f" started on line {exc.context_mark.line + 1},"  # where the open bracket is
