@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import Dynamics, load_dynamics
+from .dynamics import Dynamics
 from .limits import Drive, JointLimits
 from .payload import Payload
 
@@ -93,14 +93,15 @@ class Robot:
         return model
 
     def dynamics(self) -> Dynamics:
-        """The casadi.Functions of this arm (generated on first use, then cached on disk)."""
+        """The casadi.Functions of this arm: shipped with forgepath for the built-in robots (any
+        tool offset), else generated on first use and cached on disk."""
         return self._dynamics
 
     @cached_property
     def _dynamics(self) -> Dynamics:
-        from .codegen import generate  # the generator is only needed when dynamics are
+        from .codegen import load_generated  # the generator is only needed when dynamics are
 
-        return load_dynamics(generate(self.model, self.tool_frame), self.friction_coulomb, self.friction_viscous)
+        return load_generated(self.model, self.tool_frame, self.friction_coulomb, self.friction_viscous)
 
     def mujoco_model(self, payload: Payload | None = None):
         """A compiled ``mujoco.MjModel`` of the arm, with `payload` (default: the robot's)."""

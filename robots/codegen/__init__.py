@@ -5,6 +5,16 @@ all headers and libraries needed to instantiate Pinocchio's templated algorithms
 ``casadi::SX``. The generator (the C++ files next to this module) is compiled once per
 (forgepath, pin, casadi, compiler) version into the user's cache; each robot's functions are
 then generated in seconds and cached by a hash of its model.
+
+The functions are generated for the arm with its tool frame at the origin of the tool's parent
+joint; ``load_generated`` composes the actual tool placement onto them in CasADi (see
+``forgepath.robots.dynamics``). The generated functions therefore depend only on the arm, not on
+a scenario's TCP offset, which is what lets forgepath ship them for its built-in robots:
+``robots/data/generated/<model hash>/`` holds the serialized functions, the model text they were
+generated from and a manifest, keyed by ``model_hash`` of that text (not by the generator's key,
+which depends on the local compiler). Lookup order: the shipped folder, then the cache, then the
+generator (compiled first if needed). ``python -m forgepath.robots.codegen.ship`` regenerates the
+shipped folders.
 """
 
 from __future__ import annotations
@@ -29,11 +39,16 @@ from platformdirs import user_cache_dir
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from ..dynamics import Dynamics, load_dynamics
 from ..errors import DynamicsBuildError, RobotError
 
 log = logging.getLogger(__name__)  # forgepath.robots.codegen
 
 SOURCE_DIR = Path(__file__).parent
+# Generated functions of the built-in robots, shipped as package data: SHIPPED_DIR/<model_hash>/.
+SHIPPED_DIR = SOURCE_DIR.parent / "data" / "generated"
+MODEL_FILE = "model.txt"
+MANIFEST_FILE = "manifest.json"
 SOURCES = ("main.cpp", "kinematics.cpp", "rnea.cpp", "crba.cpp", "aba.cpp", "regressor.cpp")
 HEADERS = ("generator.hpp",)
 EXECUTABLE = "forgepath-dyngen"
@@ -260,8 +275,66 @@ def model_text(model: pin.Model, tool_frame: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tool_at_joint(model: pin.Model, tool_frame: str) -> tuple[pin.Model, pin.SE3]:
+    """A copy of `model` whose tool frame sits at the origin of its parent joint, and the tool
+    frame's placement in that joint's frame: the model the functions are generated for and
+    the placement ``load_generated`` composes onto them."""
+    base = model.copy()
+    frame_id = base.getFrameId(tool_frame)
+    frame = base.frames[frame_id]
+    placement = pin.SE3(frame.placement)
+    frame.placement = pin.SE3.Identity()
+    base.frames[frame_id] = frame
+    return base, placement
+
+
+def model_hash(text: str) -> str:
+    """Key of generated functions that does not depend on the local compiler: a hash of the
+    model text alone (the shipped folders are named by it)."""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def shipped_directory(text: str, root: Path | None = None) -> Path | None:
+    """The shipped folder of functions generated from model text `text`, or None."""
+    folder = (SHIPPED_DIR if root is None else root) / model_hash(text)
+    model_file = folder / MODEL_FILE
+    if not model_file.is_file() or model_file.read_text() != text:
+        return None
+    if any(not (folder / f"{n}.casadi").is_file() for n in FUNCTION_NAMES):
+        return None
+    return folder
+
+
+def load_generated(model: pin.Model, tool_frame: str, coulomb: np.ndarray, viscous: np.ndarray) -> Dynamics:
+    """The Dynamics of `model` with its tool at `tool_frame`: the functions generated for the
+    tool's parent joint, from the shipped folder if there is one for this arm, else from the
+    cache or the generator, with the tool placement composed onto them."""
+    base, placement = tool_at_joint(model, tool_frame)
+    text = model_text(base, tool_frame)
+    shipped = shipped_directory(text)
+    if shipped is not None:
+        try:
+            return load_dynamics(shipped, coulomb, viscous, placement)
+        except RuntimeError as exc:  # e.g. serialized by a casadi this one cannot read
+            log.warning("cannot load the shipped dynamics in %s (%s); generating them instead", shipped, exc)
+    return load_dynamics(generate(base, tool_frame), coulomb, viscous, placement)
+
+
+def run_generator(exe: Path, text: str, out: Path) -> None:
+    """Run the generator on model text `text`, writing model.txt and the functions into `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MODEL_FILE).write_text(text)
+    result = subprocess.run([str(exe), str(out / MODEL_FILE), str(out)], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise DynamicsBuildError(f"generating the dynamics failed:\n{result.stderr[-4000:]}")
+    missing = [n for n in FUNCTION_NAMES if not (out / f"{n}.casadi").exists()]
+    if missing:
+        raise DynamicsBuildError(f"the generator did not write {missing}")
+
+
 def generate(model: pin.Model, tool_frame: str) -> Path:
-    """Directory of the robot's serialized casadi.Functions, generating them if needed."""
+    """Directory of the robot's serialized casadi.Functions (for the tool frame exactly where
+    `model` has it), generating them into the cache if needed."""
     text = model_text(model, tool_frame)
     exe = generator_executable()
     key = hashlib.sha256((exe.parent.name + "\n" + text).encode()).hexdigest()[:20]
@@ -274,13 +347,7 @@ def generate(model: pin.Model, tool_frame: str) -> Path:
             return final
         work = Path(tempfile.mkdtemp(prefix=f"{key}-", dir=final.parent))
         try:
-            (work / "model.txt").write_text(text)
-            result = subprocess.run([str(exe), str(work / "model.txt"), str(work)], capture_output=True, text=True)
-            if result.returncode != 0:
-                raise DynamicsBuildError(f"generating the dynamics failed:\n{result.stderr[-4000:]}")
-            missing = [n for n in FUNCTION_NAMES if not (work / f"{n}.casadi").exists()]
-            if missing:
-                raise DynamicsBuildError(f"the generator did not write {missing}")
+            run_generator(exe, text, work)
             (work / "complete").write_text("ok\n")
             if final.exists():
                 shutil.rmtree(final)
