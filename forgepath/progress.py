@@ -1,8 +1,8 @@
 """Progress bars for the command line, built on the library's progress callbacks.
 
 The library never prints: ``plan`` and ``simulate`` take ``progress=`` callbacks, and these
-classes draw them as tqdm bars on stderr (hidden with -q, and when stderr is not a terminal
-tqdm draws no animation, only the final state).
+classes draw them as tqdm bars on stderr: hidden with -q, and when stderr is not a terminal
+(a log file or CI), where -v's log lines say what is happening instead.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ class PlanProgress:
         if not self._enabled:
             return
         if self._bar is None:
-            self._bar = tqdm(total=total, desc=self._label, unit="step", file=sys.stderr, leave=True)
+            self._bar = tqdm(total=total, desc=self._label, unit="step", file=sys.stderr, disable=None)
         self._bar.set_postfix_str(what, refresh=False)
         self._bar.update(done - self._bar.n)
         if done >= total:
@@ -48,7 +48,7 @@ class SimulationProgress:
         if not self._enabled:
             return
         if self._bar is None:
-            self._bar = tqdm(total=round(duration, 2), desc=self._label, unit="s sim", file=sys.stderr,
+            self._bar = tqdm(total=round(duration, 2), desc=self._label, unit="s sim", file=sys.stderr, disable=None,
                              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]")  # fmt: skip
         self._bar.update(round(t, 2) - self._bar.n)
         if t >= duration - 1e-9:
