@@ -322,3 +322,32 @@ def test_the_cli_agrees_and_reports_the_old_form_in_one_line(tmp_path):
     assert len(lines) == 1
     assert f"old_form.yaml:{line}: segments[1].to: a unit after the brackets is not YAML" in lines[0]
     assert lines[0].endswith("e.g. [1.1 m, 0 m, 0.6 m]")
+
+
+def test_every_default_in_the_schema_is_valid_where_it_stands():
+    """An editor offers a schema default as a completion: it must validate there (a default
+    of a quantity is written with its unit, '0.25 m/s', not as the SI float)."""
+    from jsonschema import validators
+
+    schema = scenario_json_schema()
+    resolver_schema = validators.validator_for(schema)(schema)
+    checked = 0
+
+    def walk(node):
+        nonlocal checked
+        if isinstance(node, dict):
+            if "default" in node and node["default"] is not None:
+                sub = {k: v for k, v in node.items() if k != "default"}
+                sub["$defs"] = schema.get("$defs", {})
+                errors = list(validators.validator_for(schema)(sub).iter_errors(node["default"]))
+                assert not errors, (node, errors[0].message)
+                checked += 1
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    assert resolver_schema is not None
+    walk(schema)
+    assert checked >= 3

@@ -673,9 +673,33 @@ class Scenario(ScenarioModel):
         return self._boundaries
 
 
+def _without_nulls(value: Any) -> Any:
+    """A default as a user would write it: unset optional keys (None) left out."""
+    if isinstance(value, dict):
+        return {k: _without_nulls(v) for k, v in value.items() if v is not None}
+    return value
+
+
+def _written_defaults(schema: Any, serialized: Any) -> None:
+    """Copy every 'default' of `serialized` into `schema` where both have one (in place)."""
+    if isinstance(schema, dict) and isinstance(serialized, dict):
+        if "default" in schema and "default" in serialized:
+            schema["default"] = _without_nulls(serialized["default"])
+        for key, value in schema.items():
+            if key != "default" and key in serialized:
+                _written_defaults(value, serialized[key])
+    elif isinstance(schema, list) and isinstance(serialized, list) and len(schema) == len(serialized):
+        for a, b in zip(schema, serialized):
+            _written_defaults(a, b)
+
+
 def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of scenario files, as they are written (with units)."""
     schema = Scenario.model_json_schema(by_alias=True)
+    # Defaults as they are written ('0.25 m/s', not the SI float 0.25, which editors would
+    # offer as a completion that the schema itself rejects): the serialization schema has them
+    # through the fields' serializers, at the same places.
+    _written_defaults(schema, Scenario.model_json_schema(by_alias=True, mode="serialization"))
     schema = {"$schema": schema.pop("$schema"), **schema}
     schema["title"] = "forgepath scenario"
     return schema
