@@ -1,19 +1,21 @@
-"""PNG plots of a planned trajectory: joints against their limits, tool path, tool speed."""
+"""PNG plots of a planned trajectory: joints against their limits, tool path, tool speed.
+
+Drawn on ``matplotlib.figure.Figure`` objects saved straight to files: no pyplot state, no
+figure left open and the user's backend untouched (files need no display).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; never needs a display
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 
 def _joint_grid(n: int):
-    fig, axes = plt.subplots(n, 1, figsize=(9, 1.7 * n + 0.8), sharex=True, constrained_layout=True)
-    return fig, np.atleast_1d(axes)
+    fig = Figure(figsize=(9, 1.7 * n + 0.8), layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, axes
 
 
 def plot_joint_quantity(
@@ -39,12 +41,11 @@ def plot_joint_quantity(
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_tool_path(path: Path, positions: np.ndarray, waypoints: np.ndarray | None = None) -> None:
     """The tool centre point path in 3D (world frame, m), start and end marked."""
-    fig = plt.figure(figsize=(7, 6), constrained_layout=True)
+    fig = Figure(figsize=(7, 6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     ax.plot(*positions.T, lw=1.5, color="C0", label="tool path")
     ax.scatter(*positions[0], color="C2", s=30, label="start")
@@ -61,13 +62,13 @@ def plot_tool_path(path: Path, positions: np.ndarray, waypoints: np.ndarray | No
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title("tool centre point path (world frame)")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_tool_speed(path: Path, t: np.ndarray, linear: np.ndarray, angular: np.ndarray,
                     linear_cap: np.ndarray | None = None, angular_cap: np.ndarray | None = None) -> None:
     """Tool linear (m/s) and angular (deg/s) speed against time, with the segments' caps."""
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(9, 5), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.plot(t, linear, color="C0")
     if linear_cap is not None:
         ax1.plot(t, linear_cap, color="C3", ls="--", lw=0.9, label="cap")
@@ -82,4 +83,3 @@ def plot_tool_speed(path: Path, t: np.ndarray, linear: np.ndarray, angular: np.n
         ax.grid(alpha=0.3)
     fig.suptitle("tool speed")
     fig.savefig(path, dpi=110)
-    plt.close(fig)

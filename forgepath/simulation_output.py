@@ -2,7 +2,8 @@
 
 The plots mirror the paper's figures: joints 1 and 2 position and velocity tracking with their
 errors (Figs. 6-9, panels a-d), the torques of joints 1-3 (Figs. 10-12), the Cartesian path
-desired against actual (Fig. 13), and the normal force desired against actual.
+desired against actual (Fig. 13), and the normal force desired against actual. They are drawn
+on ``matplotlib.figure.Figure`` objects saved to files: no pyplot state, the backend untouched.
 """
 
 from __future__ import annotations
@@ -10,14 +11,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .plan_output import atomic_directory  # noqa: E402
-from .simulate import SimulationResult  # noqa: E402
+from .plan_output import atomic_directory
+from .simulate import SimulationResult
 
 
 def _json_ready(metrics: dict) -> dict:
@@ -40,7 +38,8 @@ def plot_joint_tracking(path: Path, result: SimulationResult, joint: int, label:
     t = log["t"]
     q_ref, qd_ref = joint_reference(result)
     q, qd = log["q"][:, joint], log["qd"][:, joint]
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
     (a, b), (c, d) = axes
     a.plot(t, np.rad2deg(q_ref[:, joint]), "k--", lw=1, label="desired")
     a.plot(t, np.rad2deg(q), "C0", lw=1, label="actual")
@@ -60,14 +59,14 @@ def plot_joint_tracking(path: Path, result: SimulationResult, joint: int, label:
     d.set_xlabel("time [s]")
     fig.suptitle(f"{label}: joint {joint + 1} position and velocity tracking")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_torques(path: Path, result: SimulationResult, label: str, joints=(0, 1, 2)) -> None:
     """Paper Figs. 10-12: torque of joints 1-3 against the Table 1 limits."""
     log = result.log
     lim = result.robot.limits.torque_max
-    fig, axes = plt.subplots(len(joints), 1, figsize=(10, 2.2 * len(joints)), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(10, 2.2 * len(joints)), layout="constrained")
+    axes = fig.subplots(len(joints), 1, sharex=True)
     for ax, j in zip(np.atleast_1d(axes), joints):
         ax.plot(log["t"], log["tau"][:, j], "C0", lw=1, label="applied")
         ax.axhline(lim[j], color="C3", ls="--", lw=0.8)
@@ -78,13 +77,12 @@ def plot_torques(path: Path, result: SimulationResult, label: str, joints=(0, 1,
     np.atleast_1d(axes)[-1].set_xlabel("time [s]")
     fig.suptitle(f"{label}: joint torques")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_cartesian_path(path: Path, result: SimulationResult, label: str) -> None:
     """Paper Fig. 13: desired against actual tool path (3D, and the tracking error)."""
     log = result.log
-    fig = plt.figure(figsize=(12, 5), constrained_layout=True)
+    fig = Figure(figsize=(12, 5), layout="constrained")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.plot(*log["tool_pos_ref"].T, "k--", lw=1, label="desired")
     ax.plot(*log["tool_pos"].T, "C0", lw=1, label="actual")
@@ -99,12 +97,12 @@ def plot_cartesian_path(path: Path, result: SimulationResult, label: str) -> Non
     err.grid(alpha=0.3)
     fig.suptitle(f"{label}: working path, desired vs actual")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:
     log = result.log
-    fig, ax = plt.subplots(figsize=(10, 3.5), constrained_layout=True)
+    fig = Figure(figsize=(10, 3.5), layout="constrained")
+    ax = fig.subplots()
     ax.plot(log["t"], log["force_n_ref"], "k--", lw=1, label="desired")
     ax.plot(log["t"], log["force_n"], "C0", lw=1, label="actual")
     ax.set_xlabel("time [s]")
@@ -113,7 +111,6 @@ def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:
     ax.legend(fontsize=8)
     fig.suptitle(f"{label}: normal contact force")
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 LOG_CSV_KEYS = ("q", "qd", "tau", "tool_pos", "tool_pos_ref", "force_n", "force_n_ref", "in_contact")
