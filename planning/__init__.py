@@ -24,9 +24,9 @@ Time parametrization, moves and checks:
 
 The planned task as plain values (what control reads; the face builds them from a scenario):
 
-    die = SurfacePatch("die", position, normal, x_axis, stiffness=2e6, size=(0.4, 0.4))   # surface_patch
-    press = SegmentContact("die", ForceRamp(initial=0.0, final=150.0, duration=0.5))     # segment_contact, force_profile
-    task = CellTask(robot, trajectory, timings, contacts=(None, press), surfaces={"die": die})   # cell_task, segment_timing
+    die = SurfacePatch("die", position, normal, x_axis, stiffness=2e6, size=(0.4, 0.4))  # surface_patch
+    press = SegmentContact("die", ForceRamp(initial=0.0, final=150.0, duration=0.5))    # segment_contact
+    task = CellTask(robot, trajectory, timings, (None, press), {"die": die})             # cell_task
 """
 
 from .arc import Arc

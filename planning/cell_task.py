@@ -46,14 +46,14 @@ class CellTask:
         object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "surfaces", dict(self.surfaces))
         if len(self.contacts) != len(self.segments):
-            raise ValueError(f"{len(self.contacts)} contacts for {len(self.segments)} segments: give one per segment")
+            raise ValueError(f"{len(self.contacts)} contacts for {len(self.segments)} segments (one per segment)")
         for name, patch in self.surfaces.items():
             if patch.name != name:
                 raise ValueError(f"surface '{patch.name}' is listed under the name '{name}'")
         for timing, contact in zip(self.segments, self.contacts):
             if contact is not None and contact.surface not in self.surfaces:
-                raise ValueError(f"segment '{timing.name}' presses on surface '{contact.surface}', "
-                                 f"which is not one of the surfaces ({', '.join(self.surfaces) or 'none'})")  # fmt: skip
+                known = ", ".join(self.surfaces) or "none"
+                raise ValueError(f"segment '{timing.name}' presses on '{contact.surface}', not a surface ({known})")
 
     __hash__ = None  # type: ignore[assignment]  # surfaces is a dict
 

@@ -68,7 +68,8 @@ class SurfacePatch:
     @property
     def y_axis(self) -> tuple[float, float, float]:
         """The second in-plane axis, normal x x_axis (unit), world frame."""
-        return tuple(float(v) for v in np.cross(np.array(self.normal), np.array(self.x_axis)))  # type: ignore[return-value]
+        y = np.cross(np.array(self.normal), np.array(self.x_axis))
+        return (float(y[0]), float(y[1]), float(y[2]))
 
     def rotation(self) -> np.ndarray:
         """3x3 rotation of the patch frame in the world frame: columns x_axis, y_axis, normal."""
