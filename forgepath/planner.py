@@ -274,7 +274,8 @@ class _Planner:
         if isinstance(segment.to, sc.JointGoal):
             goal = np.array(segment.to.joints, dtype=float)
         else:
-            goal = solve_pose_ik(self.robot, segment.to.pose.se3(), self.q)
+            # A move is joint-space: any arm configuration will do, the nearest one is taken.
+            goal = solve_pose_ik(self.robot, segment.to.pose.se3(), self.q, search="global")
         self.seconds["ik"] += time.perf_counter() - tic
         tic = time.perf_counter()
         p0, p1 = self.payloads(i)

@@ -19,6 +19,7 @@ stretches listed in `JointPath.deviations`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -458,18 +459,36 @@ def solve_pose_ik(
     tcp: tuple[str, pin.SE3] | None = None,
     settings: IKSettings | None = None,
     keep_configuration: bool = True,
+    search: Literal["local", "global"] = "local",
+    is_valid: Callable[[np.ndarray], bool] | None = None,
 ) -> np.ndarray:
     """Joint positions (rad) that put the TCP at `target` (world frame), near `q_seed`.
 
-    Solves directly from the seed (damped Gauss-Newton inside the joint range); if that fails
-    or lands on another arm configuration while `keep_configuration` is set, follows the
-    straight line and slerp from the seed's TCP pose to the target instead, which stays on
+    With search="local": solves directly from the seed (damped Gauss-Newton inside the joint
+    range); if that fails or lands on another arm configuration while `keep_configuration` is
+    set, follows the straight line and slerp from the seed's TCP pose to the target instead,
+    which stays on the seed's branch. For the start of a Cartesian path that must stay on
     the seed's branch.
+
+    With search="global" (joint-space moves to a pose): every arm configuration, shoulder,
+    elbow and wrist branches and 2 pi equivalents (`global_ik`: analytic for 6R arms with a
+    spherical wrist such as smec6, multi-start numeric otherwise), inside the joint range and
+    accepted by the optional `is_valid(q)` (e.g. collision-free); the one nearest the seed in
+    joint distance weighted by the joint speed limits. `keep_configuration` does not apply.
 
     Raises:
         IKError: why the target cannot be reached (out of reach, joint limit, singularity,
-            only on another configuration).
+            only on another configuration); with search="global" an `UnreachablePoseError`
+            (a subclass) with the closest pose reached, only when no configuration reaches it.
     """
+    if search == "global":
+        from .global_ik import solve_pose_ik_global  # global_ik imports this module
+
+        return solve_pose_ik_global(robot, target, q_seed, tcp=tcp, is_valid=is_valid, settings=settings)
+    if search != "local":
+        raise ValueError(f"search must be 'local' or 'global', got {search!r}")
+    if is_valid is not None:
+        raise ValueError("is_valid needs search='global'")
     settings = IKSettings() if settings is None else settings
     kinematics = ToolKinematics.for_robot(robot, tcp)
     lower, upper = joint_bounds(robot)
