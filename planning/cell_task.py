@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 from forgepath.robots import Robot
 
+from .collision.checker import DEFAULT_CLEARANCE
+from .collision.shapes import AttachedSolid, Obstacle
 from .segment_contact import SegmentContact
 from .segment_timing import SegmentTiming
 from .surface_patch import SurfacePatch
@@ -33,6 +35,12 @@ class CellTask:
         contacts: one entry per entry of `segments`: the contact that segment asks for, or
             None in free motion.
         surfaces: the cell's surfaces by name (world frame); every contact's surface is one.
+            Each has a solid behind it (``thickness``; ``planning.collision.surface_solid``).
+        obstacles: the cell's other solids by name (``planning.collision.Obstacle``, world frame).
+        tool_shapes: the tool's solids (``planning.collision.AttachedSolid``, TCP frame).
+        payload_shapes: per payload name, its solids while carried (AttachedSolid, TCP frame).
+        carried: one entry per entry of `segments`: the payload carried (name) or None.
+        clearance: m, the distance the plan keeps between bodies outside intended contacts.
     """
 
     robot: Robot
@@ -40,11 +48,23 @@ class CellTask:
     segments: tuple[SegmentTiming, ...]
     contacts: tuple[SegmentContact | None, ...]
     surfaces: Mapping[str, SurfacePatch] = field(default_factory=dict)
+    obstacles: Mapping[str, Obstacle] = field(default_factory=dict)
+    tool_shapes: tuple[AttachedSolid, ...] = ()
+    payload_shapes: Mapping[str, tuple[AttachedSolid, ...]] = field(default_factory=dict)
+    carried: tuple[str | None, ...] | None = None
+    clearance: float = DEFAULT_CLEARANCE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "segments", tuple(self.segments))
         object.__setattr__(self, "contacts", tuple(self.contacts))
         object.__setattr__(self, "surfaces", dict(self.surfaces))
+        object.__setattr__(self, "obstacles", dict(self.obstacles))
+        object.__setattr__(self, "tool_shapes", tuple(self.tool_shapes))
+        object.__setattr__(self, "payload_shapes", {k: tuple(v) for k, v in self.payload_shapes.items()})
+        carried = (None,) * len(self.segments) if self.carried is None else tuple(self.carried)
+        object.__setattr__(self, "carried", carried)
+        if len(carried) != len(self.segments):
+            raise ValueError(f"{len(carried)} carried entries for {len(self.segments)} segments (one per segment)")
         if len(self.contacts) != len(self.segments):
             raise ValueError(f"{len(self.contacts)} contacts for {len(self.segments)} segments (one per segment)")
         for name, patch in self.surfaces.items():

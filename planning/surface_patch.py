@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 UNIT_TOLERANCE = 1e-9  # |norm - 1| and |x . normal| accepted for the unit, orthogonal axes
+DEFAULT_THICKNESS = 0.05  # m: the solid behind a surface patch (a die face, a fixture plate)
 
 
 def _vector(values, size: int, what: str) -> tuple[float, ...]:
@@ -37,6 +38,8 @@ class SurfacePatch:
             `normal`; the frame is (x_axis, y_axis = normal x x_axis, normal).
         stiffness: environment stiffness k_e, N/m: contact force f = k_e * penetration (> 0).
         size: extent (m) along x_axis and y_axis, centred on `position`; None = unbounded.
+        thickness: m, depth of the solid behind the patch, along -normal (for collision
+            checking, ``planning.collision.surface_solid``; > 0).
     """
 
     name: str
@@ -45,6 +48,7 @@ class SurfacePatch:
     x_axis: tuple[float, float, float]
     stiffness: float
     size: tuple[float, float] | None = None
+    thickness: float = DEFAULT_THICKNESS
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -59,6 +63,9 @@ class SurfacePatch:
             raise ValueError(f"surface '{self.name}': x_axis must lie in the plane (orthogonal to the normal)")
         if not self.stiffness > 0.0:
             raise ValueError(f"surface '{self.name}': stiffness must be > 0 N/m, got {self.stiffness}")
+        set_(self, "thickness", float(self.thickness))
+        if not (math.isfinite(self.thickness) and self.thickness > 0.0):
+            raise ValueError(f"surface '{self.name}': thickness must be > 0 m, got {self.thickness}")
         if self.size is not None:
             size = _vector(self.size, 2, "size")
             if not min(size) > 0.0:

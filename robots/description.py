@@ -15,6 +15,7 @@ import pinocchio as pin
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .collision import LinkShape, segment_placement
 from .errors import RobotError
 from .limits import RPM, Drive, JointLimits, Motor
 from .payload import check_rotational_inertia
@@ -51,6 +52,63 @@ class JointSpec(_Strict):
         return self
 
 
+class SegmentSolid(_Strict):
+    """A capsule or cylinder between two points of the link frame (m), of `radius` (m)."""
+
+    start: Vec3 = Field(alias="from")
+    to: Vec3
+    radius: float = Field(gt=0.0)
+
+
+class SphereSolid(_Strict):
+    center: Vec3
+    radius: float = Field(gt=0.0)
+
+
+class BoxSolid(_Strict):
+    """A box of full edge lengths `size` (m) centred at `origin` in the link frame."""
+
+    size: Vec3
+    origin: Origin = Origin()
+
+
+class CollisionSpec(_Strict):
+    """One collision solid of a link: exactly one of capsule, cylinder, sphere, box.
+
+    Used for collision checking only (planning/collision), not for the inertia (``shape``)."""
+
+    capsule: SegmentSolid | None = None
+    cylinder: SegmentSolid | None = None
+    sphere: SphereSolid | None = None
+    box: BoxSolid | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> "CollisionSpec":
+        given = [k for k in ("capsule", "cylinder", "sphere", "box") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"a collision solid is one of capsule, cylinder, sphere, box; got {given or 'none'}")
+        if self.capsule or self.cylinder:
+            seg = self.capsule or self.cylinder
+            if np.linalg.norm(np.subtract(seg.to, seg.start)) <= 0.0:
+                raise ValueError("a capsule or cylinder needs 'from' and 'to' apart")
+        return self
+
+    def link_shape(self, link: str) -> LinkShape:
+        def rows(r: np.ndarray) -> tuple:
+            return tuple(tuple(float(v) for v in row) for row in r)
+
+        if self.capsule is not None or self.cylinder is not None:
+            seg = self.capsule or self.cylinder
+            centre, rotation, length = segment_placement(seg.start, seg.to)
+            kind = "capsule" if self.capsule is not None else "cylinder"
+            return LinkShape(link, kind, (seg.radius, length), tuple(float(v) for v in centre), rows(rotation))
+        if self.sphere is not None:
+            return LinkShape(link, "sphere", (self.sphere.radius,), tuple(float(v) for v in self.sphere.center))
+        placement = self.box.origin.se3()
+        return LinkShape(link, "box", tuple(float(v) for v in self.box.size),
+                         tuple(float(v) for v in placement.translation), rows(placement.rotation))  # fmt: skip
+
+
 class LinkSpec(_Strict):
     name: str
     joint: JointSpec
@@ -59,6 +117,7 @@ class LinkSpec(_Strict):
     inertia_diag: Vec3
     shape: dict
     visual: dict
+    collision: list[CollisionSpec] = []
 
     def inertia(self) -> pin.Inertia:
         """Inertia of the link about its centre of mass, expressed in the joint frame."""
@@ -127,6 +186,7 @@ class RobotSpec(_Strict):
     tool: ToolSpec
     gravity: Vec3 = [0.0, 0.0, -9.81]
     kind: Literal["serial"] = "serial"
+    base_collision: list[CollisionSpec] = []
 
     @model_validator(mode="after")
     def _consistent(self) -> "RobotSpec":
@@ -165,6 +225,13 @@ class RobotSpec(_Strict):
     def limits(self) -> JointLimits:
         ranges = np.deg2rad([link.joint.range_deg for link in self.links])
         return JointLimits.from_drives(ranges[:, 0], ranges[:, 1], self.drive_list())
+
+    def link_shapes(self) -> tuple[LinkShape, ...]:
+        """The collision solids of the arm (``base_collision`` on ``base_link``, then each link's)."""
+        shapes = [c.link_shape("base_link") for c in self.base_collision]
+        for link in self.links:
+            shapes += [c.link_shape(link.name) for c in link.collision]
+        return tuple(shapes)
 
     def tool_in_last_link(self) -> pin.SE3:
         """Tool centre point in the last link's frame."""

@@ -80,6 +80,7 @@ def from_spec(spec: RobotSpec, path: Path | None = None) -> Robot:
         friction_viscous=np.array(spec.friction.viscous_Nms_per_rad, dtype=float),
         source=path,
         urdf=urdf,
+        link_shapes=spec.link_shapes(),
     )
 
 

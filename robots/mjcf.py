@@ -14,6 +14,12 @@ import pinocchio as pin
 from .description import RobotSpec
 from .urdf import FLANGE_FRAME, TOOL_FRAME
 
+# contype of the arm's collision geoms (group 3). Their conaffinity is 0: MuJoCo reports their
+# contacts only with geoms whose conaffinity has this bit (cell obstacles); the arm's own
+# self-collision is checked by the planner (planning/collision), not simulated.
+ROBOT_COLLISION_BIT = 4
+COLLISION_GROUP = 3
+
 
 def _fmt(values) -> str:
     return " ".join(repr(float(v)) for v in np.asarray(values, dtype=float).reshape(-1))
@@ -29,6 +35,22 @@ def _place(element: ET.Element, placement: pin.SE3) -> None:
     element.set("quat", _fmt(_quat_wxyz(placement.rotation)))
 
 
+def _collision_geoms(body: ET.Element, link: str, shapes) -> None:
+    """The collision solids of `link` (robots.collision.LinkShape) as geoms of `body`."""
+    for k, shape in enumerate(s for s in shapes if s.link == link):
+        kind = {"capsule": "capsule", "cylinder": "cylinder", "sphere": "sphere", "box": "box"}[shape.kind]
+        if shape.kind in ("capsule", "cylinder"):
+            size = [shape.dims[0], 0.5 * shape.dims[1]]  # MuJoCo: radius, half length
+        elif shape.kind == "sphere":
+            size = [shape.dims[0]]
+        else:
+            size = 0.5 * np.asarray(shape.dims)  # MuJoCo: half sizes
+        geom = ET.SubElement(body, "geom", name=f"{link}_collision{k}", type=kind, size=_fmt(size),
+                             contype=str(ROBOT_COLLISION_BIT), conaffinity="0", group=str(COLLISION_GROUP),
+                             mass="0", rgba="0.2 0.6 0.9 0.3")  # fmt: skip
+        _place(geom, shape.placement())
+
+
 def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
     """MJCF text for `spec`.
 
@@ -36,7 +58,10 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
     as ``damping`` and Coulomb friction as ``frictionloss``. Each actuator is a torque motor
     whose control is the motor torque (``ctrlrange`` = Table 1 maximum torque) and whose gear
     is N * eta, so the joint receives the reducer's output torque. Sites ``flange`` and ``tool``
-    mark those frames; robot geoms are visual only (no contacts), the cell adds its own.
+    mark those frames; the drawn robot geoms are visual only (no contacts). The parameter
+    file's collision solids are geoms of group ``COLLISION_GROUP`` named ``<link>_collision<k>``
+    with ``contype = ROBOT_COLLISION_BIT`` and ``conaffinity = 0`` (no mass: the bodies'
+    ``inertial`` is explicit), so a cell's obstacle geoms with that conaffinity bit touch them.
     """
     drives = spec.drive_list()
     limits = spec.limits()
@@ -50,6 +75,8 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
     base = ET.SubElement(world, "body", name="base_link")
     first = spec.links[0].joint.origin.xyz
     ET.SubElement(base, "geom", type="cylinder", fromto=_fmt([0, 0, 0, *first]), size="0.22", rgba="0.3 0.3 0.3 1")
+    shapes = spec.link_shapes()
+    _collision_geoms(base, "base_link", shapes)
 
     parent = base
     for i, link in enumerate(spec.links):
@@ -71,6 +98,7 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
         )
         end = spec.links[i + 1].joint.origin.xyz if i + 1 < len(spec.links) else spec.flange.origin.xyz
         ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *end]), size=repr(link.visual["radius"]))
+        _collision_geoms(body, link.name, shapes)
         parent = body
 
     flange = ET.SubElement(parent, "site", name=FLANGE_FRAME, size="0.02")

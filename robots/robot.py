@@ -30,6 +30,10 @@ class Robot:
         friction_coulomb, friction_viscous: joint-side friction (N m, N m s/rad).
         payload: the payload carried by default.
         source: the file the robot came from.
+        urdf: URDF text of the arm, when it has one.
+        link_shapes: the arm's collision solids (``robots.collision.LinkShape``), for robots
+            from a parameter file; None: the URDF's ``<collision>`` elements (or the MJCF's
+            colliding geoms) are used, see :meth:`collision_model`.
     """
 
     name: str
@@ -43,6 +47,7 @@ class Robot:
     payload: Payload = field(default_factory=Payload.none)
     source: Path | None = None
     urdf: str | None = None
+    link_shapes: tuple | None = None
 
     @property
     def nq(self) -> int:
@@ -112,6 +117,28 @@ class Robot:
         payload = self.payload if payload is None else payload
         xml = self.mjcf if payload.mass == 0 else attach_payload(self.mjcf, payload)
         return mujoco.MjModel.from_xml_string(xml)
+
+    def collision_model(self) -> pin.GeometryModel:
+        """The arm's collision geometry on :attr:`model` (a new ``pinocchio.GeometryModel``,
+        coal shapes, one object per solid; no collision pairs): the parameter file's solids for
+        built-in robots, else the URDF's ``<collision>`` elements or the MJCF's geoms. Empty if
+        the file has none.
+
+        Raises:
+            ValueError: when the file's collision geometry cannot be read (e.g. a missing mesh).
+        """
+        from . import collision
+
+        if self.link_shapes is not None:
+            return collision.geometry_from_shapes(self.model, self.link_shapes)
+        try:
+            if self.urdf is not None:
+                return collision.geometry_from_urdf(self.model, self.urdf, self.source)
+            if self.source is not None and self.source.suffix.lower() in (".xml", ".mjcf"):
+                return collision.geometry_from_mjcf(self.model, self.source)
+        except (RuntimeError, ValueError) as exc:
+            raise ValueError(f"{self.source or self.name}: cannot read its collision geometry ({exc})") from None
+        return pin.GeometryModel()
 
     def motor_speed(self, joint_speed: np.ndarray) -> np.ndarray:
         """Motor speeds (rad/s) for joint speeds (rad/s), per joint (last axis)."""

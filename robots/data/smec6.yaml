@@ -67,6 +67,8 @@ links:
     inertia_diag: [2.7188, 3.4688, 3.7875]
     shape: {box: [0.55, 0.45, 0.40]}
     visual: {radius: 0.20}
+    collision:                       # turret: J1 housing up to the shoulder (J2)
+      - capsule: {from: [0.0, 0.0, 0.10], to: [0.15, 0.0, 0.30], radius: 0.20}
   - name: link2
     joint: {name: joint2, axis: [0, 1, 0], origin: {xyz: [0.15, 0.0, 0.30]}, range_deg: [-80, 120]}
     mass: 50.0
@@ -74,6 +76,8 @@ links:
     inertia_diag: [3.2121, 3.1454, 0.3367]
     shape: {box: [0.18, 0.22, 0.85]}
     visual: {radius: 0.11}
+    collision:                       # upper arm, J2 to J3
+      - capsule: {from: [0.0, 0.0, 0.0], to: [0.0, 0.0, 0.70], radius: 0.11}
   - name: link3
     joint: {name: joint3, axis: [0, 1, 0], origin: {xyz: [0.0, 0.0, 0.70]}, range_deg: [-120, 150]}
     mass: 40.0
@@ -81,6 +85,8 @@ links:
     inertia_diag: [0.5253, 0.8333, 0.7587]
     shape: {box: [0.40, 0.26, 0.30]}
     visual: {radius: 0.13}
+    collision:                       # elbow housing, J3 to the forearm root (J4)
+      - capsule: {from: [0.0, 0.0, 0.0], to: [0.25, 0.0, 0.12], radius: 0.13}
   - name: link4
     joint: {name: joint4, axis: [1, 0, 0], origin: {xyz: [0.25, 0.0, 0.12]}, range_deg: [-350, 350]}
     mass: 20.0
@@ -88,6 +94,8 @@ links:
     inertia_diag: [0.064, 0.632, 0.632]
     shape: {cylinder_x: {radius: 0.08, length: 0.60}}
     visual: {radius: 0.08}
+    collision:                       # forearm tube; stops short of the wrist housing
+      - capsule: {from: [0.0, 0.0, 0.0], to: [0.35, 0.0, 0.0], radius: 0.08}
   - name: link5
     joint: {name: joint5, axis: [0, 1, 0], origin: {xyz: [0.55, 0.0, 0.0]}, range_deg: [-125, 125]}
     mass: 7.0
@@ -95,6 +103,8 @@ links:
     inertia_diag: [0.0275, 0.0172, 0.0275]
     shape: {cylinder_y: {radius: 0.07, length: 0.18}}
     visual: {radius: 0.07}
+    collision:                       # wrist housing across the J5 axis
+      - cylinder: {from: [0.0, -0.09, 0.0], to: [0.0, 0.09, 0.0], radius: 0.07}
   - name: link6
     joint: {name: joint6, axis: [1, 0, 0], origin: {xyz: [0.10, 0.0, 0.0]}, range_deg: [-350, 350]}
     mass: 2.0
@@ -102,6 +112,18 @@ links:
     inertia_diag: [0.0036, 0.0024, 0.0024]
     shape: {cylinder_x: {radius: 0.06, length: 0.06}}
     visual: {radius: 0.06}
+    collision:                       # J6 flange disc, up to the mounting face
+      - cylinder: {from: [0.0, 0.0, 0.0], to: [0.08, 0.0, 0.0], radius: 0.06}
+
+# Collision solids (planning/collision checks them with coal; the URDF gets them as <collision>,
+# the MJCF as geoms of group 3). Why these: capsules along each link from its joint to the next,
+# with the radii of `visual`, so they cover the arm as drawn; they are shortened where a wrist
+# joint folds (the forearm capsule ends 0.13 m before J5, the wrist housing is a cylinder across
+# the J5 axis, the flange a disc), so that links two apart do not touch anywhere in the joint
+# ranges of J5. Links next to each other (joint parent and child) always overlap at their joint
+# and are never checked against each other. Only for collisions: inertias come from `shape`.
+base_collision:                      # the pedestal, floor to J1
+  - cylinder: {from: [0.0, 0.0, 0.0], to: [0.0, 0.0, 0.45], radius: 0.22}
 
 # The flange frame (ISO 9409 mounting face) in link6's frame: 0.08 m out along the J6 axis, its
 # z axis along the J6 axis (rotated +90 deg about y) so tools are specified with z = approach.

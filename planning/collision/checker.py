@@ -1,0 +1,173 @@
+"""CollisionChecker: distance and validity queries on the cell's collision model (coal, through
+Pinocchio's GeometryModel/GeometryData).
+
+    checker = CollisionChecker(CollisionModel.build(robot, obstacles, (tool,)), clearance=0.01)
+    checker.is_valid(q)          # True when every checked pair is at least `clearance` apart
+    checker.clearance(q)         # the smallest distance (m) between checked bodies; < 0: penetration
+    checker.distance_pairs(q)    # PairDistance per pair of bodies, closest first
+    checker.carry("billet")      # the payload's solids are checked from now on (None: nothing)
+    report = checker.check_trajectory(trajectory)   # dense check, see trajectory_check
+
+``is_valid(q) -> bool`` and ``clearance(q) -> float`` are the validity callables a sampling
+planner (OMPL) or a global IK takes; they check the current carried payload and exemptions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import CollisionModel, PAYLOAD
+
+DEFAULT_CLEARANCE = 0.01  # m
+
+
+@dataclass(frozen=True)
+class PairDistance:
+    """The distance between two bodies (m; negative: penetration depth) and their closest points
+    (world frame, m)."""
+
+    body_a: str
+    body_b: str
+    distance: float
+    point_a: tuple[float, float, float]
+    point_b: tuple[float, float, float]
+
+
+class CollisionChecker:
+    """Distance queries on a :class:`CollisionModel` at joint positions q.
+
+    Attributes:
+        model: the collision model. required_clearance: m, what ``is_valid`` asks for.
+    """
+
+    def __init__(self, model: CollisionModel, clearance: float = DEFAULT_CLEARANCE, carried: str | None = None):
+        self.model = model
+        self.required_clearance = float(clearance)
+        self._data = model.robot.model.createData()
+        self._geometry_data = pin.GeometryData(model.geometry)
+        n = len(model.pair_bodies)
+        self._payload_pairs = np.array([any(model.bodies[b].role == PAYLOAD for b in pair) for pair in model.pair_bodies], dtype=bool)
+        self._pair_of_payload = {
+            name: np.array([name in pair for pair in model.pair_bodies], dtype=bool)
+            for name, body in model.bodies.items() if body.role == PAYLOAD
+        }  # fmt: skip
+        self._exempt = np.zeros(n, dtype=bool)
+        self._active = np.ones(n, dtype=bool)  # GeometryData starts with every pair active
+        self.carried: str | None = None
+        self.carry(carried)
+
+    # -- what is checked ---------------------------------------------------------------------
+
+    def carry(self, payload: str | None) -> None:
+        """Check the solids of `payload` (its name as in the scenario) from now on; None: no payload."""
+        name = None if payload is None else f"payload {payload}"
+        active = ~self._payload_pairs
+        if name is not None and name in self._pair_of_payload:
+            active = active | self._pair_of_payload[name]
+        self.carried = payload
+        self._set_base(active)
+
+    def exempt(self, pairs: Iterable[tuple[str, str]] = ()) -> None:
+        """Do not check these pairs of bodies (until the next call); () checks all again."""
+        wanted = {frozenset(p) for p in pairs}
+        self._exempt = np.array([frozenset(p) in wanted for p in self.model.pair_bodies], dtype=bool)
+        self._apply()
+
+    def _set_base(self, active: np.ndarray) -> None:
+        self._base = active
+        self._apply()
+
+    def _apply(self) -> None:
+        self._set_active(self._base & ~self._exempt)
+
+    def _set_active(self, mask: np.ndarray) -> None:
+        """Check exactly the pairs of `mask` (GeometryData's active pairs)."""
+        gd = self._geometry_data
+        previous = self._active
+        for k in np.flatnonzero(mask != previous) if len(previous) == len(mask) else range(len(mask)):
+            if mask[k]:
+                gd.activateCollisionPair(int(k))
+            else:
+                gd.deactivateCollisionPair(int(k))
+        self._active = mask.copy()
+
+    @property
+    def active_pairs(self) -> np.ndarray:
+        """Boolean mask over ``model.pair_bodies`` of the pairs checked now."""
+        return self._active.copy()
+
+    # -- queries -----------------------------------------------------------------------------
+
+    def _update(self, q) -> None:
+        pin.updateGeometryPlacements(self.model.robot.model, self._data, self.model.geometry, self._geometry_data,
+                                     np.asarray(q, dtype=float))  # fmt: skip
+
+    def nearest(self, q) -> tuple[float, int]:
+        """(distance, pair index) of the closest checked pair at q; (inf, -1) if none is checked.
+        The fast query: one ``pin.computeDistances`` and one result read."""
+        if not self._active.any():
+            return float("inf"), -1
+        self._update(q)
+        k = int(pin.computeDistances(self.model.geometry, self._geometry_data))
+        return float(self._geometry_data.distanceResults[k].min_distance), k
+
+    def pair_distances(self, q, pairs=None) -> np.ndarray:
+        """Distance (m) of every collision pair at q (inf for pairs not checked now), or of the
+        pair indices `pairs` only."""
+        self._update(q)
+        pin.computeDistances(self.model.geometry, self._geometry_data)
+        results = self._geometry_data.distanceResults
+        if pairs is not None:
+            return np.array([results[int(k)].min_distance if self._active[k] else np.inf for k in pairs])
+        out = np.full(len(self._active), np.inf)
+        for k in np.flatnonzero(self._active):
+            out[k] = results[int(k)].min_distance
+        return out
+
+    def clearance(self, q) -> float:
+        """The smallest distance (m) between any two checked bodies at q; negative: the deepest
+        penetration. inf if nothing is checked."""
+        return self.nearest(q)[0]
+
+    def is_valid(self, q) -> bool:
+        """True when every checked pair is at least ``required_clearance`` apart at q."""
+        return self.clearance(q) >= self.required_clearance
+
+    def in_collision(self, q) -> bool:
+        """True when two checked bodies touch or penetrate at q (``pin.computeCollisions``)."""
+        self._update(q)
+        return bool(pin.computeCollisions(self.model.geometry, self._geometry_data, False))
+
+    def distance_pairs(self, q) -> list[PairDistance]:
+        """Per pair of bodies checked now, their distance and closest points, closest first."""
+        d = self.pair_distances(q)
+        best: dict[tuple[str, str], int] = {}
+        for k in np.flatnonzero(np.isfinite(d)):
+            pair = self.model.pair_bodies[k]
+            if pair not in best or d[k] < d[best[pair]]:
+                best[pair] = k
+        results = self._geometry_data.distanceResults
+        out = [
+            PairDistance(a, b, float(d[k]), tuple(float(v) for v in results[int(k)].getNearestPoint1()),
+                         tuple(float(v) for v in results[int(k)].getNearestPoint2()))  # fmt: skip
+            for (a, b), k in best.items()
+        ]
+        return sorted(out, key=lambda p: p.distance)
+
+    def closest(self, q) -> PairDistance | None:
+        """The closest pair of bodies at q (None if nothing is checked)."""
+        pairs = self.distance_pairs(q)
+        return pairs[0] if pairs else None
+
+    def check_trajectory(self, trajectory, windows=None, **kwargs):
+        """Dense check of a trajectory: see :func:`.trajectory_check.check_trajectory`."""
+        from .trajectory_check import check_trajectory
+
+        return check_trajectory(self, trajectory, windows, **kwargs)
+
+
+__all__ = ["DEFAULT_CLEARANCE", "CollisionChecker", "PairDistance"]

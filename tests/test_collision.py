@@ -1,0 +1,119 @@
+"""Collision geometry and checking (issue 13): the arm's solids, the pair rule, the dense check by
+conservative advancement, the scenario's obstacles and shapes, and collision-checked plans.
+Real coal and Pinocchio, no mocks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import forgepath.robots as fr
+from forgepath.planning.collision import (AttachedSolid, CheckWindow, CollisionChecker, CollisionModel, Obstacle,
+                                          flange_to_tcp_solid)  # fmt: skip
+from forgepath.planning.collision.model import adjacent
+from forgepath.planning.ruckig_moves import move
+from forgepath.planning.trajectory import Trajectory
+
+SAMPLE_PERIOD = 0.001  # s: the trajectory's output rate
+
+
+@pytest.fixture(scope="module")
+def smec6():
+    return fr.load("smec6")
+
+
+def _move(robot, q0, q1) -> Trajectory:
+    return Trajectory((move(robot, np.asarray(q0, float), np.asarray(q1, float), np.zeros(10), np.zeros(10)),))
+
+
+def _tcp(robot, q) -> np.ndarray:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    return data.oMf[robot.tool_frame_id].translation.copy()
+
+
+# -- the arm's geometry ---------------------------------------------------------------------
+
+
+def test_smec6_collision_solids_are_the_same_in_pinocchio_urdf_and_mujoco(smec6):
+    import mujoco
+
+    geometry = smec6.collision_model()
+    assert geometry.ngeoms == 7  # pedestal + one per link
+    from_urdf = pin.buildGeomFromUrdfString(smec6.model, smec6.urdf, pin.GeometryType.COLLISION)
+    assert from_urdf.ngeoms == 15  # 5 capsules as cylinder + 2 spheres, 2 cylinders
+    mj = smec6.mujoco_model()
+    q = np.array([0.4, -0.3, 0.7, 1.1, -0.6, 2.0])
+    data = mujoco.MjData(mj)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(mj, data)
+    gd = pin.GeometryData(geometry)
+    pin.updateGeometryPlacements(smec6.model, smec6.model.createData(), geometry, gd, q)
+    for k, obj in enumerate(geometry.geometryObjects):
+        link, n = obj.name.split("/")
+        g = mj.geom(f"{link}_collision{n}")
+        assert mj.geom_contype[g.id] == fr.mjcf.ROBOT_COLLISION_BIT and mj.geom_conaffinity[g.id] == 0
+        np.testing.assert_allclose(data.geom_xpos[g.id], gd.oMg[k].translation, atol=1e-12)
+        np.testing.assert_allclose(data.geom_xmat[g.id].reshape(3, 3), gd.oMg[k].rotation, atol=1e-12)
+
+
+def test_adjacent_links_are_never_checked_others_are(smec6):
+    model = CollisionModel.build(smec6, [], [flange_to_tcp_solid((0, 0, -0.2), 0.04)])
+    pairs = {frozenset(p) for p in model.pair_bodies}
+    links = ["base_link"] + [f"link{j}" for j in range(1, 7)]
+    for a in range(len(links)):
+        for b in range(a + 1, len(links)):
+            expected = b - a > 1  # joints a and b are parent and child when b = a + 1
+            assert (frozenset((links[a], links[b])) in pairs) == expected, (links[a], links[b])
+            assert adjacent(smec6.model, a, b) == (not expected)
+    # The tool is fixed to link6: not checked against it, but against link5 and the rest.
+    assert frozenset(("tool", "link6")) not in pairs
+    assert {frozenset(("tool", f"link{j}")) for j in range(1, 6)} <= pairs
+    # At home nothing touches, and no adjacent pair is reported.
+    checker = CollisionChecker(model)
+    assert checker.is_valid(smec6.neutral)
+
+
+def test_a_self_colliding_pose_is_found(smec6):
+    checker = CollisionChecker(CollisionModel.build(smec6))
+    folded = np.radians([0, 17, 90, 0, 0, 0])  # forearm folded down onto the turret
+    closest = checker.closest(folded)
+    assert closest.distance < -0.05
+    assert {closest.body_a, closest.body_b} == {"link1", "link4"}
+    assert checker.in_collision(folded) and not checker.is_valid(folded)
+    assert not checker.in_collision(smec6.neutral)
+
+
+def test_a_thin_plate_between_two_samples_is_found(smec6):
+    """A 2 mm plate that the tool tip crosses between two 1 kHz samples: sampling misses it,
+    conservative advancement does not."""
+    tip = AttachedSolid("tool", "sphere", (0.001,))  # a 1 mm ball at the TCP
+    trajectory = _move(smec6, [-0.3, 0, 0, 0, 0, 0], [1.5, 0, 0, 0, 0, 0])
+    t = np.arange(0.0, trajectory.duration, SAMPLE_PERIOD)
+    q = trajectory.sample(t)[0]
+    tcp = np.array([_tcp(smec6, qk) for qk in q])
+    k = int(np.argmax(np.linalg.norm(np.diff(tcp, axis=0), axis=1)))
+    step = tcp[k + 1] - tcp[k]
+    assert np.linalg.norm(step) > 0.004  # the tip moves more than plate + ball per sample
+    x = step / np.linalg.norm(step)
+    z = np.array([0.0, 0.0, 1.0])
+    rotation = np.column_stack([x, np.cross(z, x), z])
+    plate = Obstacle("plate", "box", (0.002, 0.02, 0.02), tuple(0.5 * (tcp[k] + tcp[k + 1])), rotation)
+    checker = CollisionChecker(CollisionModel.build(smec6, [plate], [tip]), clearance=0.0)
+    checker.exempt([(a, b) for a, b in checker.model.pair_bodies if "obstacle plate" not in (a, b)])
+    sampled = [checker.clearance(qk) for qk in q]
+    assert min(sampled) > 0.0  # plain sampling at the output rate sees nothing
+    report = checker.check_trajectory(trajectory)
+    seg = report.segments[0]
+    assert seg.min_clearance < 0.0
+    assert {seg.body_a, seg.body_b} == {"tool", "obstacle plate"}
+    assert abs(seg.time - (t[k] + 0.5 * SAMPLE_PERIOD)) < SAMPLE_PERIOD
+
+
+def test_a_dwell_is_checked_at_its_ends_only(smec6):
+    from forgepath.planning.trajectory import Dwell
+
+    trajectory = Trajectory((Dwell(smec6.neutral, 2.0, np.zeros(10), np.zeros(10)),))
+    report = CollisionChecker(CollisionModel.build(smec6)).check_trajectory(trajectory)
+    assert report.segments[0].checks == 2 and report.collision_free
