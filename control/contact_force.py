@@ -22,7 +22,9 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .model_terms import PAYLOAD_SIZE, model_terms
+from forgepath.robots.payload import PAYLOAD_SIZE
+
+from .model_terms import model_terms
 from .payload_estimation import payload_wrench_regressor
 
 

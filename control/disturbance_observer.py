@@ -23,11 +23,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi
-import numpy as np
 
 from forgepath.robots import Robot
 
-from .model_terms import PAYLOAD_SIZE, model_terms
+from forgepath.robots.payload import PAYLOAD_SIZE
+
+from .model_terms import model_terms
 
 
 @dataclass(frozen=True)
@@ -52,17 +53,19 @@ def model_torque(robot: Robot, q, v, a, wrench_sensor):
     return dyn.rnea(q, v, a, casadi.DM.zeros(PAYLOAD_SIZE)) + dyn.friction(v) - terms.jacobian.T @ terms.wrench
 
 
-def observer_update_function(robot: Robot, filter_time: float, bound: np.ndarray) -> casadi.Function:
-    """casadi.Function ``observer_update(q0, v0, wrench0, v, dt, tau, estimate) -> estimate_next``:
-    one step of the filtered estimate from the previous sample (q0, v0, wrench0), the velocity
-    now and the torque applied over the dt (s) between them."""
+def observer_update_function(robot: Robot) -> casadi.Function:
+    """casadi.Function ``observer_update(q0, v0, wrench0, v, dt, tau, estimate, filter_time, bound)
+    -> estimate_next``: one step of the filtered estimate from the previous sample (q0, v0,
+    wrench0), the velocity now and the torque applied over the dt (s) between them, bounded
+    by +-bound (n,); filter_time (s) and bound are the settings (ObserverSettings)."""
     n = robot.nq
     q0, v0, v = casadi.SX.sym("q0", n), casadi.SX.sym("v0", n), casadi.SX.sym("v", n)
     wrench0, dt = casadi.SX.sym("wrench0", 6), casadi.SX.sym("dt")
     tau, estimate = casadi.SX.sym("tau", n), casadi.SX.sym("estimate", n)
+    filter_time, bound = casadi.SX.sym("filter_time"), casadi.SX.sym("bound", n)
     raw = tau - model_torque(robot, q0, v0, (v - v0) / dt, wrench0)
     updated = estimate + dt / (filter_time + dt) * (raw - estimate)
-    limit = casadi.DM(bound)
-    updated = casadi.fmin(casadi.fmax(updated, -limit), limit)
-    return casadi.Function("observer_update", [q0, v0, wrench0, v, dt, tau, estimate], [updated],
-                           ["q0", "v0", "wrench0", "v", "dt", "tau", "estimate"], ["estimate_next"])  # fmt: skip
+    updated = casadi.fmin(casadi.fmax(updated, -bound), bound)
+    names = ["q0", "v0", "wrench0", "v", "dt", "tau", "estimate", "filter_time", "bound"]
+    return casadi.Function("observer_update", [q0, v0, wrench0, v, dt, tau, estimate, filter_time, bound], [updated],
+                           names, ["estimate_next"])  # fmt: skip

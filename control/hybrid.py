@@ -1,30 +1,29 @@
 """The QP-resolved hybrid position/force controller (paper section 3, eq. 6-21).
 
-Each control step:
+Each control step, in C (control/controller_c/forgepath_controller.c, the one implementation,
+which ``forgepath export-c`` ships too):
 
 1. the wrist wrench moved to the TCP and the payload's own wrench (known, or estimated online
-   in free motion, control/payload_estimation.py) subtracted to get the contact force
-   (control/contact_force.py), in one compiled call with the joint acceleration estimate and
-   the disturbance observer's update (control/sensor_readout.py);
-2. the contact switch (control/contact_switch.py) decides whether the surface normal is
-   position controlled, approached, or force controlled, and with which command;
+   in free motion by recursive least squares, control/payload_estimation.py) subtracted to
+   get the contact force (control/contact_force.py);
+2. the contact switch decides whether the surface normal is position controlled, approached,
+   or force controlled, and with which command (control/contact_switch.py);
 3. the tasks (control/tasks.py) get their targets from the reference: tangential motion
    (eq. 12), normal force (eq. 19), orientation (SO(3) log) and posture;
 4. one QP over (qdd, tau) (control/qp.py): the tasks' least-squares costs, the rigid-body
    dynamics with the measured wrench as equality (eq. 6, control/dynamics_constraint.py),
    corrected by the model error a disturbance observer estimates from the last period's
-   torque and acceleration (control/disturbance_observer.py; zero with the exact model), and
-   the torque, joint position and joint velocity limits as bounds (control/limits.py), on
-   the model terms at the measured state (control/model_terms.py). Tasks, constraints and
-   model are CasADi expressions compiled into one C function at construction; a step writes
-   the state and targets into its inputs and reads OSQP's data out. When no limit is active,
-   the QP's solution is the feedback-linearizing torque of eq. 8, so each task coordinate
+   torque and acceleration (control/disturbance_observer.py), and the torque, joint position
+   and joint velocity limits as bounds (control/limits.py), solved by OSQP's embedded code
+   warm-started from the prediction of its last two solutions. When no limit is active, the
+   QP's solution is the feedback-linearizing torque of eq. 8, so each task coordinate
    follows e'' + kv e' + kp e = 0 (eq. 13 and eq. 20);
-5. a failed QP falls back to a damped hold, then a stop within limits (control/fallback.py).
+5. a failed QP falls back to a damped hold, then a jerk-limited stop (control/fallback.py).
 
-The controller runs on the nominal model of the arm up to the wrist sensor; the payload
-enters the motion loop only through the measured wrench, so it need not be known, and the
-arm's own model errors (link masses, friction) are compensated by the observer.
+What Python does: write the tasks, limits and model as CasADi expressions, have them
+generated and compiled with the C step into one library (cached, control/controller_library.py),
+fill its settings from HybridSettings, and each step hand it the measurement and the
+reference (``compute``).
 """
 
 from __future__ import annotations
@@ -37,17 +36,18 @@ import numpy as np
 
 from forgepath.robots import Robot
 
-from .contact_switch import NO_OFFSET, ContactPhase, ContactSwitch, GuardedApproach
-from .disturbance_observer import ObserverSettings
+from .contact_force import tool_measurement_function
+from .contact_switch import GuardedApproach
+from .controller_library import ControllerBinding, ControllerCode, build_library
+from .disturbance_observer import ObserverSettings, observer_update_function
 from .dynamics_constraint import RigidBodyDynamics
-from .fallback import FallbackSettings, SafeFallback
+from .fallback import FallbackSettings, stop_limits
 from .gains import HybridGains
 from .limits import JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
-from .model_terms import ControllerModel, model_terms
-from .parameter import Parameter
-from .payload_estimation import EstimatorSettings, PayloadEstimator
-from .qp import QpData, QpSettings, QpSnapshot, TaskQp, assemble_qp
-from .sensor_readout import SensorReadout
+from .model_terms import model_terms, model_terms_function
+from .parameter import Parameter, constant
+from .payload_estimation import EstimatorSettings, prior_covariance, rls_update_function, row_weight
+from .qp import MAX_ITER_RESIDUAL_FACTOR, QpData, QpSettings, QpSnapshot, assemble_qp, osqp_settings
 from .signals import ContactReference, Measurement, Reference
 from .tasks import NormalForceTask, OrientationTask, PostureTask, TangentialMotionTask
 
@@ -102,22 +102,21 @@ def default_limits(robot: Robot, settings: HybridSettings) -> list[Limit]:
 
 
 class HybridController:
-    """Hybrid position/force control resolved by a QP over (qdd, tau).
+    """Hybrid position/force control resolved by a QP over (qdd, tau): the C step, bound.
 
     Args:
         robot: the model the controller runs on (the nominal arm, or a perturbed one); its
             tool frame is the TCP the reference describes.
-        settings: gains and the rest (HybridSettings).
+        settings: gains and the rest (HybridSettings); run-time values of the C step, so
+            other settings reuse the compiled library.
         upcoming_contact: maps a free-motion segment index to the contact its successor will
             ask for (None if none), so that touching that surface early switches to force
             control; None: no look-ahead.
         limits: the QP's limits; default: ``default_limits(robot, settings)``.
-        compile: compile the QP's data and the sensor readout to C, and OSQP's embedded code
-            for the QP (cached; a few s the first time for a model and gains), rather than
-            evaluate them in CasADi's virtual machine and solve with OSQP's Python extension
-            (~10x slower per step).
 
     ``compute(t, state, reference) -> tau`` (N m, joint side); ``last_info`` describes the step.
+    The C library is built (a C compiler is needed) once per robot model and QP shape and
+    cached on disk.
     """
 
     def __init__(
@@ -126,69 +125,27 @@ class HybridController:
         settings: HybridSettings = HybridSettings(),
         upcoming_contact: Callable[[int], ContactReference | None] | None = None,
         limits: Sequence[Limit] | None = None,
-        compile: bool = True,
     ):
         self.robot = robot
         self.settings = settings
         self.upcoming_contact = upcoming_contact
         n = robot.nq
-        g, w = settings.gains, settings.gains.weights
-        self.tangential = TangentialMotionTask(g.translation, w.tangential)
-        self.normal = NormalForceTask(g.force, w.normal, approach_gains=g.translation, integral_gain=g.force_integral)
-        self.orientation = OrientationTask(g.orientation, w.orientation)
-        self.posture = PostureTask(n, g.posture, w.posture)
-        self.tasks = (self.tangential, self.normal, self.orientation, self.posture)
-        self.dynamics = RigidBodyDynamics(n)
-        self.limits = list(default_limits(robot, settings) if limits is None else limits)
         self.torque_max = np.asarray(robot.limits.torque_max, dtype=float)
-        self._torque_min = -self.torque_max
-        self._trust_bound = self.torque_max * (1.0 + TORQUE_LIMIT_SLACK)
-
-        # The measured state is a Parameter of the compiled QP like the tasks' targets.
-        self.q = Parameter("q", n)
-        self.qd = Parameter("qd", n)
-        self.wrench = Parameter("wrench", 6)
-        self.disturbance = Parameter("disturbance", n)
-        terms = model_terms(robot, self.q.symbol, self.qd.symbol, self.wrench.symbol)
-        constraints = [self.dynamics.compute_qp_equality(terms, self.disturbance.symbol)]
-        constraints += [limit.compute_qp_inequalities(terms) for limit in self.limits]
-        # Hessian diagonal of the tau block: torque_regularization * sum (tau_i / tau_max_i)^2.
-        regularization = settings.qp.torque_regularization / self.torque_max**2
-        problem = assemble_qp(self.tasks, constraints, terms, regularization)
-        state = [self.q, self.qd, self.wrench, self.disturbance]
-        parameters = state + [p for task in self.tasks for p in task.parameters]
-        torque_scale = self.torque_max if settings.qp.scale_torques else None
-        self.qp_data = QpData(problem, parameters, torque_scale, compile=compile)
-        self.initial_qp = self._initial_qp()
-        self.qp = TaskQp(settings.qp, initial=self.initial_qp, embedded=compile)
-        self.qp.prepare(self.qp_data)  # compiles the embedded QP step now (cached), not in the first step
-
-        self.model = ControllerModel(robot, compile=compile)  # numeric terms for the fallback
-        # acceleration, tool measurement and observer in one call, reading the state Parameters'
-        # buffers in place
-        self.readout = SensorReadout(robot, self.torque_max, settings.observer, settings.acceleration_filter_time,
-                                     (self.q.buffer, self.qd.buffer, self.wrench.buffer), compile=compile)  # fmt: skip
-        self.switch = ContactSwitch(settings.approach, settings.stiffness_scale)
-        self.estimator = PayloadEstimator(settings.estimator)
-        self.fallback = SafeFallback(robot, self.torque_max, settings.fallback)
+        self.limits = list(default_limits(robot, settings) if limits is None else limits)
+        self.qp_data = _qp_data(robot, settings, self.limits)
+        self.code = ControllerCode(
+            n, self.qp_data,
+            (self.qp_data.function, tool_measurement_function(robot), observer_update_function(robot),
+             rls_update_function(), model_terms_function(robot)),
+            osqp_settings(settings.qp), _equality_rows(robot, self.qp_data),
+        )  # fmt: skip
+        self.binding = ControllerBinding(build_library(self.code), n, self.code.constants, upcoming_contact)
+        self.c_settings = c_settings(self)
+        self.binding.init(self.c_settings)
+        m = self.qp_data.structure.shape[0]
+        self._qp = self.binding.qp_view(m, len(self.qp_data.p_index[0]), len(self.qp_data.a_index[0]))
         self._payload_override: np.ndarray | None = None
         self.reset()
-
-    def _initial_qp(self) -> QpSnapshot | None:
-        """The QP at the robot's neutral pose, at rest, every target there: the data the
-        solver is set up with before the first step loads its own (so that the exported C
-        controller, whose solver OSQP generates from the same set-up, takes the same steps)."""
-        n = self.robot.nq
-        neutral = np.asarray(self.robot.neutral, dtype=float)
-        self.q.set(neutral)
-        self.posture.q.set(neutral)
-        self.qp_data.evaluate()
-        snapshot = self.qp_data.snapshot()
-        self.q.set(np.zeros(n))
-        self.posture.q.set(np.zeros(n))
-        if (snapshot.l > snapshot.u).any() or not all(np.isfinite(x).all() for x in vars(snapshot).values()):
-            return None  # (limits that contradict each other) the solver is set up with the first step's QP
-        return snapshot
 
     def set_payload(self, parameters: np.ndarray) -> None:
         """The payload assumed from now on (10 dynamic parameters, tool frame, Pinocchio's
@@ -199,90 +156,116 @@ class HybridController:
             raise ValueError(f"payload parameters must be finite, got {parameters}")
         if self.settings.known_payload:
             self._payload_override = parameters.copy()
-        else:
-            self.estimator.restart_from(parameters)
+        self.binding.set_payload(parameters)
 
     def reset(self) -> None:
-        """Back to the state before the first step (phase, estimates, warm start, fallback)."""
-        self.qp.reset()
-        self.switch.reset()
-        self.estimator.reset()
-        self.readout.reset()
-        self.fallback.reset()
-        self._last_tau: np.ndarray | None = None
+        """Back to the state before the first step (phase, estimates, warm start, stop)."""
+        self.binding.reset()
+        self._payload: np.ndarray | None = None  # the reference's payload last set (known_payload)
+        if self._payload_override is not None:
+            self.binding.set_payload(self._payload_override)
         self.last_info: dict = {}
-        self.last_solution = None  # the last QpSolution (None when no QP was solved)
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
         tic = time.perf_counter()
-        # The readings go straight into the buffers the compiled functions read.
-        self.q.set(state.q)
-        self.qd.set(state.qd)
-        self.wrench.set(state.wrench)
+        b = self.binding
+        b.load(state, reference)
+        if self.settings.known_payload and self._payload_override is None and reference.payload is not self._payload:
+            if self._payload is None or not np.array_equal(reference.payload, self._payload):
+                b.set_payload(reference.payload)
+            self._payload = reference.payload
+        b.step(t)
+        info = b.info()
+        info["step_us"] = (time.perf_counter() - tic) * 1e6
+        self.last_info = info
+        return b.tau.copy()
 
-        # The contact force: the wrist reading without the payload's own wrench.
-        known = self.settings.known_payload
-        if known:
-            payload = reference.payload if self._payload_override is None else self._payload_override
+    @property
+    def payload_estimate(self) -> np.ndarray:
+        """The payload the last step compensated the wrench with (10, tool frame)."""
+        return self.binding.info_doubles[5:15].copy()
+
+    def qp_solution(self) -> tuple[np.ndarray, np.ndarray]:
+        """(qdd, tau) of the last step's QP solution (NaN when it was refused)."""
+        n = self.robot.nq
+        return self._qp["x"][:n].copy(), self._qp["x"][n:].copy()
+
+    def qp_snapshot(self) -> QpSnapshot:
+        """The last step's QP data (copies), in OSQP's form."""
+        q = self._qp
+        return QpSnapshot(q["P_x"].copy(), q["q"].copy(), q["A_x"].copy(), q["l"].copy(), q["u"].copy())
+
+
+def _qp_data(robot: Robot, settings: HybridSettings, limits: Sequence[Limit]) -> QpData:
+    """The QP (tasks, dynamics, limits) as one CasADi function of its parameters."""
+    n = robot.nq
+    g, w = settings.gains, settings.gains.weights
+    tasks = (
+        TangentialMotionTask(g.translation, w.tangential),
+        NormalForceTask(g.force, w.normal, approach_gains=g.translation, integral_gain=g.force_integral),
+        OrientationTask(g.orientation, w.orientation),
+        PostureTask(n, g.posture, w.posture),
+    )
+    state = [Parameter("q", n), Parameter("qd", n), Parameter("wrench", 6), Parameter("disturbance", n)]
+    q, qd, wrench, disturbance = (p.symbol for p in state)
+    terms = model_terms(robot, q, qd, wrench)
+    constraints = [RigidBodyDynamics(n).compute_qp_equality(terms, disturbance)]
+    constraints += [limit.compute_qp_inequalities(terms) for limit in limits]
+    # Hessian diagonal of the tau block: torque_regularization * sum (tau_i / tau_max_i)^2.
+    torque_max = np.asarray(robot.limits.torque_max, dtype=float)
+    regularization = constant("torque_regularization", settings.qp.torque_regularization / torque_max**2)
+    problem = assemble_qp(tasks, constraints, terms, regularization.symbol)
+    parameters = state + [p for task in tasks for p in task.parameters]
+    parameters += [p for limit in limits for p in limit.parameters] + [regularization]
+    return QpData(problem, parameters)
+
+
+def _equality_rows(robot: Robot, data: QpData) -> np.ndarray:
+    """The QP rows with l == u at the neutral pose (the dynamics: structural)."""
+    n = robot.nq
+    values = {"q": np.asarray(robot.neutral, dtype=float), "qd": np.zeros(n), "wrench": np.zeros(6),
+              "disturbance": np.zeros(n), "stiffness": np.ones(1), "normal": np.array([0.0, 0.0, 1.0])}  # fmt: skip
+    for p in data.parameters:
+        if not p.constant and p.name not in values:
+            values[p.name] = np.eye(3) if p.shape == (3, 3) else np.zeros(p.shape[0])
+    snapshot = data.evaluate(values)
+    return np.asarray(snapshot.l == snapshot.u)
+
+
+def c_settings(controller: HybridController):
+    """The controller's settings as the C step's fp_settings (what fp_controller_init takes)."""
+    s = controller.settings
+    a, e, f, o = s.approach, s.estimator, s.fallback, s.observer
+    n = controller.robot.nq
+    struct = controller.binding.settings_type()
+    covariance = prior_covariance(e)
+    velocity, acceleration, jerk = stop_limits(controller.robot, f)
+    values = dict(
+        known_payload=int(bool(s.known_payload)), observer_enabled=int(bool(o.enabled)),
+        predict_warm_start=int(bool(s.qp.predict_warm_start)), failures_before_stop=int(f.failures_before_stop),
+        stiffness_scale=s.stiffness_scale, acceleration_filter_time=s.acceleration_filter_time,
+        torque_limit_slack=TORQUE_LIMIT_SLACK, max_iter_residual=MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs,
+        detect_force=a.detect_force, lost_force=a.lost_force, approach_speed=a.approach_speed,
+        max_depth=a.max_depth, handover_time=a.handover_time, release_time=a.release_time,
+        early_contact_distance=a.early_contact_distance, early_contact_time=a.early_contact_time,
+        integral_limit=a.integral_limit, estimator_forgetting_time=e.forgetting_time,
+        estimator_filter_time=e.filter_time, estimator_force_noise=e.force_noise,
+        estimator_outlier_force=e.outlier_force, estimator_warmup_time=e.warmup_time,
+        estimator_update_period=e.update_period, estimator_trace_limit=float(np.trace(covariance)),
+        estimator_prior=np.zeros(10), estimator_prior_covariance=covariance.T.reshape(-1),
+        estimator_row_weight=row_weight(e), observer_filter_time=o.filter_time,
+        observer_bound=o.limit_fraction * controller.torque_max, hold_damping=f.hold_damping,
+        stop_kp=f.stop_gains.kp, stop_kv=f.stop_gains.kv, brake_velocity_max=velocity,
+        brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
+        qp_constants=np.concatenate([p.flat_value() for p in controller.qp_data.constants] or [np.zeros(1)]),
+    )  # fmt: skip
+    for name, value in values.items():
+        if isinstance(value, np.ndarray):
+            getattr(struct, name)[:] = value.tolist()
         else:
-            payload = self.estimator.estimate
-        readout = self.readout.update(t, payload, self._last_tau)  # at the q, qd, wrench just written
-        tool, qdd_measured, disturbance = readout.tool, readout.qdd_filtered, readout.disturbance
-
-        upcoming = None
-        if reference.contact is None and self.upcoming_contact is not None:
-            upcoming = self.upcoming_contact(reference.segment)
-        reference_position = reference.position
-        switch = self.switch.update(t, reference.contact, upcoming, tool.contact_force, tool.position,
-                                    reference_position)  # fmt: skip
-        if switch.phase == ContactPhase.FREE and reference.contact is None and not known:
-            self.estimator.observe(t, tool.regressor, tool.wrench_tool)
-
-        self.disturbance.set(disturbance)
-        if switch.position_offset is NO_OFFSET:  # (no release blending out: most steps)
-            self.tangential.set_target(reference_position, reference.twist[:3], reference.accel[:3])
-        else:
-            self.tangential.set_target(
-                reference_position + switch.position_offset,
-                reference.twist[:3] + switch.velocity_offset,
-                reference.accel[:3] + switch.acceleration_offset,
-            )
-        command = switch.normal_command
-        self.tangential.set_normal(None if command is None else command.normal)
-        self.normal.set_command(command)
-        self.orientation.set_target(reference.rotation, reference.twist[3:], reference.accel[3:])
-        self.posture.set_target(reference.q, reference.qd, reference.qdd)
-
-        solution = None
-        if not self.fallback.stopping:
-            self.qp_data.evaluate()
-            solution = self.qp.solve(self.qp_data)
-        self.last_solution = solution
-        ok = solution is not None and solution.solved and bool((np.abs(solution.tau) <= self._trust_bound).all())
-        if ok:
-            self.fallback.record_success()
-            tau = np.minimum(np.maximum(solution.tau, self._torque_min), self.torque_max)  # np.clip: 3x slower
-        else:
-            terms = self.model(self.q.buffer, self.qd.buffer, self.wrench.buffer)
-            tau = self.fallback.torque(t, terms, terms.wrench, qdd_measured, payload)
-        self._last_tau = tau.copy()
-
-        self.last_info = {
-            "qp_solve_us": solution.solve_us if solution is not None else 0.0,
-            "qp_iterations": solution.iterations if solution is not None else 0,
-            "qp_status": solution.status if solution is not None else "not solved (stopping)",
-            "fallback": 0 if ok else 1,
-            "stopping": int(self.fallback.stopping),
-            "phase": int(switch.phase),
-            "normal_force": command.measured_force if command is not None else 0.0,
-            "contact_force": tool.contact_force.copy(),
-            "force_command": command.force if command is not None and not command.approach else 0.0,
-            "payload_mass": float(payload[0]),
-            "disturbance": disturbance,  # the observer replaces (never edits) its estimate
-            "step_us": (time.perf_counter() - tic) * 1e6,
-        }
-        return tau
+            setattr(struct, name, value)
+    return struct
 
 
 def make_hybrid(plan, options: dict) -> HybridController:

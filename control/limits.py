@@ -18,10 +18,10 @@ import abc
 from dataclasses import dataclass, field
 from typing import Any
 
-import casadi
 import numpy as np
 
 from .model_terms import ModelTerms
+from .parameter import Parameter, constant
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,14 @@ def _select(n: int, block: int) -> np.ndarray:
 
 
 class Limit(abc.ABC):
-    """A set of inequalities on x = [qdd, tau] that depends on the measured state."""
+    """A set of inequalities on x = [qdd, tau] that depends on the measured state.
+
+    ``parameters``: the constant Parameters its expressions read (its bounds, set at init
+    from their values, so that other bounds need no recompiling); a limit may also write its
+    numbers into the expressions (then they are part of the compiled library).
+    """
+
+    parameters: tuple[Parameter, ...] = ()
 
     @abc.abstractmethod
     def compute_qp_inequalities(self, terms: ModelTerms) -> Constraint:
@@ -65,11 +72,12 @@ class TorqueLimit(Limit):
 
     def __init__(self, torque_max: np.ndarray):
         self.torque_max = np.asarray(torque_max, dtype=float)
-        n = len(self.torque_max)
-        self._constraint = Constraint(_select(n, 1), casadi.DM(-self.torque_max), casadi.DM(self.torque_max))
+        self.bound = constant("torque_limit", self.torque_max)
+        self.parameters = (self.bound,)
 
     def compute_qp_inequalities(self, terms: ModelTerms) -> Constraint:
-        return self._constraint
+        bound = self.bound.symbol
+        return Constraint(_select(len(self.torque_max), 1), -bound, bound)
 
 
 class JointPositionLimit(Limit):
@@ -87,13 +95,16 @@ class JointPositionLimit(Limit):
         self.position_max = np.asarray(position_max, dtype=float)
         self.horizon = float(horizon)
         self._G = _select(len(self.position_min), 0)
+        self.bounds = (constant("position_min", self.position_min), constant("position_max", self.position_max),
+                       constant("position_horizon", self.horizon))  # fmt: skip
+        self.parameters = self.bounds
 
     def compute_qp_inequalities(self, terms: ModelTerms) -> Constraint:
-        h = self.horizon
+        low, high, h = (p.symbol for p in self.bounds)
         drift = terms.q + terms.qd * h
         scale = 2.0 / (h * h)
-        lower = scale * (casadi.DM(self.position_min) - drift)
-        upper = scale * (casadi.DM(self.position_max) - drift)
+        lower = scale * (low - drift)
+        upper = scale * (high - drift)
         return Constraint(self._G, lower, upper)
 
 
@@ -106,8 +117,9 @@ class JointVelocityLimit(Limit):
         self.velocity_max = np.asarray(velocity_max, dtype=float)
         self.horizon = float(horizon)
         self._G = _select(len(self.velocity_max), 0)
+        self.bounds = (constant("velocity_max", self.velocity_max), constant("velocity_horizon", self.horizon))
+        self.parameters = self.bounds
 
     def compute_qp_inequalities(self, terms: ModelTerms) -> Constraint:
-        h = self.horizon
-        v_max = casadi.DM(self.velocity_max)
+        v_max, h = (p.symbol for p in self.bounds)
         return Constraint(self._G, (-v_max - terms.qd) / h, (v_max - terms.qd) / h)

@@ -21,11 +21,12 @@ import casadi
 import numpy as np
 
 from forgepath.robots import Robot
+from forgepath.robots.payload import PAYLOAD_SIZE
 
 from .compiled_function import bind_buffers, compiled, output_arrays
 from .wrist_sensor import WristSensor
 
-PAYLOAD_SIZE = 10
+__all__ = ["PAYLOAD_SIZE", "ControllerModel", "ModelTerms", "model_terms", "model_terms_function"]
 
 
 @dataclass(frozen=True)

@@ -31,10 +31,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from .compiled_function import bind_buffers, compiled
-
-
-PAYLOAD_SIZE = 10
+from forgepath.robots.payload import PAYLOAD_SIZE
 
 
 def _skew(x):
@@ -131,7 +128,7 @@ def rls_update_function() -> casadi.Function:
         K = P Phi^T (lambda I + Phi P Phi^T)^-1,   p += K (y - Phi p),   P = (P - K Phi P) / lambda,
 
     P symmetrized and scaled down to `trace_limit` when its trace exceeds it. Written as CasADi
-    expressions so that the step is one compiled call (~2 us, numpy takes ~25 us)."""
+    expressions: the C step calls it compiled (fp_rls_update)."""
     estimate = casadi.SX.sym("estimate", PAYLOAD_SIZE)
     P = casadi.SX.sym("covariance", PAYLOAD_SIZE, PAYLOAD_SIZE)
     Phi = casadi.SX.sym("Phi", 6, PAYLOAD_SIZE)
@@ -152,99 +149,12 @@ def rls_update_function() -> casadi.Function:
                            ["estimate_next", "covariance_next", "residual"])  # fmt: skip
 
 
-class PayloadEstimator:
-    """Recursive least-squares estimate of the payload's 10 dynamic parameters (tool frame).
+def prior_covariance(settings: EstimatorSettings) -> np.ndarray:
+    """Covariance of the prior, (10, 10) diagonal: how far the payload may be from the prior."""
+    m_std, c_std, i_std = settings.prior_std
+    return np.diag(np.array([m_std] + [c_std] * 3 + [i_std] * 6) ** 2)
 
-    Call :meth:`observe` every control step in free motion with the regressor and the sensor
-    wrench (both tool frame); :attr:`estimate` is the current estimate.
 
-    Args:
-        settings: see EstimatorSettings.
-        prior: the parameters assumed before any data (default: no payload).
-        compile: run the RLS step compiled to C (cached) rather than in CasADi's VM.
-    """
-
-    def __init__(
-        self, settings: EstimatorSettings = EstimatorSettings(), prior: np.ndarray | None = None, compile: bool = True
-    ):
-        self.settings = settings
-        self.prior = np.zeros(PAYLOAD_SIZE) if prior is None else np.asarray(prior, dtype=float).copy()
-        m_std, c_std, i_std = settings.prior_std
-        self._prior_covariance = np.diag(np.array([m_std] + [c_std] * 3 + [i_std] * 6) ** 2)
-        noise = np.array([settings.force_noise] * 3 + [settings.torque_noise] * 3)
-        self._row_weight = 1.0 / noise
-        self.symbolic = rls_update_function()
-        self._function = compiled(self.symbolic) if compile else self.symbolic
-        # Buffers of the compiled step (matrices column-major: stored transposed).
-        self._in = [np.zeros(PAYLOAD_SIZE), np.zeros((PAYLOAD_SIZE, PAYLOAD_SIZE)), np.zeros((PAYLOAD_SIZE, 6)),
-                    np.zeros(6), np.zeros(1), np.array([np.trace(self._prior_covariance)])]  # fmt: skip
-        self._out = [np.zeros(PAYLOAD_SIZE), np.zeros((PAYLOAD_SIZE, PAYLOAD_SIZE)), np.zeros(6)]
-        self._buffer, self._trigger = bind_buffers(self._function, self._in, self._out)
-        self.reset()
-
-    @property
-    def prior_covariance(self) -> np.ndarray:
-        """Covariance of the prior, (10, 10) diagonal."""
-        return self._prior_covariance.copy()
-
-    @property
-    def row_weight(self) -> np.ndarray:
-        """Weights of the 6 wrench rows in the regression, 1 / noise (1/N, 1/(N m))."""
-        return self._row_weight.copy()
-
-    @property
-    def trace_limit(self) -> float:
-        """Bound of the covariance's trace (the prior's)."""
-        return float(np.trace(self._prior_covariance))
-
-    def restart_from(self, parameters: np.ndarray) -> None:
-        """Take `parameters` (10, tool frame) as the estimate with the prior's covariance, and
-        warm up the outlier rejection again (a payload the cell says was just picked)."""
-        self.estimate = np.asarray(parameters, dtype=float).reshape(PAYLOAD_SIZE).copy()
-        self.covariance = self._prior_covariance.copy()
-        self.accepted_time = 0.0
-
-    def reset(self) -> None:
-        self.estimate = self.prior.copy()
-        self.covariance = self._prior_covariance.copy()
-        self._filtered_regressor: np.ndarray | None = None
-        self._filtered_wrench: np.ndarray | None = None
-        self._last_t: float | None = None
-        self._last_update: float = -np.inf
-        self.accepted_time = 0.0
-        self.rejected = 0
-
-    def observe(self, t: float, regressor: np.ndarray, wrench: np.ndarray) -> bool:
-        """Feed one sample (t in s, regressor (6, 10), wrench (6,) tool frame); returns whether
-        the estimate was updated."""
-        s = self.settings
-        dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
-        self._last_t = t
-        if self._filtered_regressor is None:
-            # in the regressor's own memory layout (the controller's is a transposed view):
-            # the filter's elementwise operations then run twice as fast
-            self._filtered_regressor = np.array(regressor, dtype=float, order="K")
-            self._filtered_wrench = np.array(wrench, dtype=float)
-        else:
-            k = dt / (s.filter_time + dt)
-            self._filtered_regressor += k * (regressor - self._filtered_regressor)
-            self._filtered_wrench += k * (wrench - self._filtered_wrench)
-        if t - self._last_update < s.update_period:
-            return False
-        elapsed = t - self._last_update if np.isfinite(self._last_update) else s.update_period
-        self._last_update = t
-        estimate, covariance, Phi, y, forgetting, _ = self._in
-        estimate[:] = self.estimate
-        covariance[:] = self.covariance  # symmetric: its own transpose
-        Phi[:] = (self._filtered_regressor * self._row_weight[:, None]).T
-        y[:] = self._filtered_wrench * self._row_weight
-        forgetting[0] = max(1.0 - elapsed / s.forgetting_time, 0.5)
-        self._trigger()
-        residual = self._out[2]
-        if self.accepted_time >= s.warmup_time and np.linalg.norm(residual[:3]) * s.force_noise > s.outlier_force:
-            self.rejected += 1
-            return False
-        self.estimate = self._out[0].copy()
-        self.covariance = self._out[1].copy()
-        self.accepted_time += elapsed
-        return True
+def row_weight(settings: EstimatorSettings) -> np.ndarray:
+    """Weights of the 6 wrench rows in the regression, 1 / noise (1/N, 1/(N m))."""
+    return 1.0 / np.array([settings.force_noise] * 3 + [settings.torque_noise] * 3)

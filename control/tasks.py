@@ -6,9 +6,9 @@ loop wants, minus the drift dJ/dt qd) and contributes the weighted least-squares
     weight * || jacobian @ qdd - target ||^2     ->     Objective(H, c) over qdd
 
 to the controller's QP. ``compute_jacobian`` and ``compute_target`` are written once as
-CasADi expressions of the model terms and of the task's Parameters (control/parameter.py);
-the controller compiles all tasks into one function, and each step only writes the new
-targets with ``set_target`` / ``set_command``. With feedback linearization (the QP's dynamics
+CasADi expressions of the model terms and of the task's Parameters (control/parameter.py):
+targets the C step writes every step, and the gains and weight as one constant Parameter
+(``<task>_gains``, set at init from the settings, so that gains change without recompiling). With feedback linearization (the QP's dynamics
 equality, eq. 8) a task met exactly gives its coordinate the closed loop of the paper:
 e'' + kv e' + kp e = 0 (eq. 13, 20).
 
@@ -19,14 +19,12 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import casadi
-import numpy as np
-
 from .gains import PdGains
 from .model_terms import ModelTerms
-from .parameter import Parameter
+from .parameter import Parameter, constant
 from .so3 import log3
 
 
@@ -42,12 +40,19 @@ class Task(abc.ABC):
     """An acceleration task: ``compute_jacobian(terms) @ qdd ~ compute_target(terms)``.
 
     Attributes:
-        weight: cost weight (constant, compiled in).
-        parameters: the inputs the task's expressions read (targets, commands).
+        gains: the constant Parameter [weight, kp, kv, ...] the expressions read.
+        parameters: the inputs the task's expressions read (targets, commands, gains).
     """
 
-    weight: float
+    gains: Parameter
     parameters: tuple[Parameter, ...] = ()
+
+    @property
+    def weight(self):
+        return self.gains.symbol[0]
+
+    def _gain(self, k: int):
+        return self.gains.symbol[k]
 
     @abc.abstractmethod
     def compute_jacobian(self, terms: ModelTerms) -> Any:
@@ -75,71 +80,24 @@ class TangentialMotionTask(Task):
     """
 
     def __init__(self, gains: PdGains, weight: float = 1.0):
-        self.gains = gains
-        self.weight = float(weight)
+        self.gains = constant("tangential_gains", [weight, gains.kp, gains.kv])
         self.position = Parameter("tangential_position", 3)
         self.velocity = Parameter("tangential_velocity", 3)
         self.acceleration = Parameter("tangential_acceleration", 3)
-        self.projector = Parameter("tangential_projector", 3, 3, np.eye(3))
-        self._normal_key: tuple[float, float, float] | None = None  # the projector's normal (None: I)
-        self.parameters = (self.position, self.velocity, self.acceleration, self.projector)
-
-    def set_target(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
-        """Desired TCP position (m), velocity (m/s) and acceleration (m/s^2), world frame."""
-        self.position.set(position)
-        self.velocity.set(velocity)
-        self.acceleration.set(acceleration)
-
-    def set_normal(self, normal: np.ndarray | None) -> None:
-        """The force-controlled direction (unit, world) to leave out, or None to track all."""
-        key = None if normal is None else (float(normal[0]), float(normal[1]), float(normal[2]))
-        if key == self._normal_key:
-            return  # the projector is already this one (every step of a free motion or a contact)
-        self.projector.set(np.eye(3) if normal is None else np.eye(3) - np.outer(normal, normal))
-        self._normal_key = key
+        self.projector = Parameter("tangential_projector", 3, 3)
+        self.parameters = (self.position, self.velocity, self.acceleration, self.projector, self.gains)
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
         return self.projector.symbol @ terms.jacobian[:3, :]
 
     def compute_target(self, terms: ModelTerms) -> Any:
-        g = self.gains
+        kp, kv = self._gain(1), self._gain(2)
         y = (
             self.acceleration.symbol
-            + g.kv * (self.velocity.symbol - terms.tool_twist[:3])
-            + g.kp * (self.position.symbol - terms.tool_position)
+            + kv * (self.velocity.symbol - terms.tool_twist[:3])
+            + kp * (self.position.symbol - terms.tool_position)
         )
         return self.projector.symbol @ (y - terms.jacobian_dot_v[:3])
-
-
-class NormalCommand(NamedTuple):
-    """What the normal (force-controlled) direction should do this step.
-
-    Attributes:
-        normal: unit surface normal, world frame, pointing out of the surface; the tool
-            presses along -normal.
-        stiffness: environment stiffness k_e the controller assumes, N/m (eq. 16).
-        force, force_rate, force_accel: commanded normal force f_Nd and its derivatives,
-            N, N/s, N/s^2 (used when ``approach`` is False).
-        measured_force: normal force the tool exerts on the surface now, N (payload
-            compensated wrist reading).
-        force_integral: integral of (commanded - measured) force since contact, N s (used with
-            an integral gain).
-        approach: True while approaching a surface not touched yet: the normal direction then
-            tracks a position ramp towards the surface instead of a force: its target lies
-            ``approach_height`` (m) along the normal from the TCP now (negative: below) and
-            moves at ``approach_speed`` (m/s) towards the surface.
-    """
-
-    normal: np.ndarray
-    stiffness: float
-    force: float = 0.0
-    force_rate: float = 0.0
-    force_accel: float = 0.0
-    measured_force: float = 0.0
-    force_integral: float = 0.0
-    approach: bool = False
-    approach_height: float = 0.0
-    approach_speed: float = 0.0
 
 
 class NormalForceTask(Task):
@@ -163,35 +121,16 @@ class NormalForceTask(Task):
 
     def __init__(self, gains: PdGains, weight: float = 1.0, approach_gains: PdGains | None = None,
                  integral_gain: float = 0.0):  # fmt: skip
-        self.gains = gains
-        self.approach_gains = gains if approach_gains is None else approach_gains
-        self.integral_gain = float(integral_gain)
-        self.weight = float(weight)
-        self.normal = Parameter("normal", 3, value=np.array([0.0, 0.0, 1.0]))
-        self.stiffness = Parameter("stiffness", 1, value=1.0)
+        approach = gains if approach_gains is None else approach_gains
+        self.gains = constant("normal_gains", [weight, gains.kp, gains.kv, integral_gain, approach.kp, approach.kv])
+        self.normal = Parameter("normal", 3)
+        self.stiffness = Parameter("stiffness", 1)
         self.force = Parameter("force_command", 3)  # f, f', f''
         self.measured_force = Parameter("measured_force", 2)  # [f, int(f_d - f) dt]
         self.mode = Parameter("normal_mode", 2)  # [active, approaching], 0 or 1 each
         self.approach = Parameter("approach", 2)  # [target height above the TCP (m), speed (m/s)]
-        self.parameters = (self.normal, self.stiffness, self.force, self.measured_force, self.mode, self.approach)
-        self.command: NormalCommand | None = None
-
-    def set_command(self, command: NormalCommand | None) -> None:
-        previous, self.command = self.command, command
-        if command is None:
-            if previous is not None or self.mode.buffer[0] != 0.0:
-                self.mode.set(0.0)
-                self.stiffness.set(1.0)  # keeps the (unused) force law finite
-            return
-        self.normal.set(command.normal)
-        # scalars written element by element: a tuple copied into a numpy slice costs 3x more
-        force, measured = self.force.buffer, self.measured_force.buffer
-        mode, approach = self.mode.buffer, self.approach.buffer
-        self.stiffness.buffer[0] = command.stiffness
-        force[0], force[1], force[2] = command.force, command.force_rate, command.force_accel
-        measured[0], measured[1] = command.measured_force, command.force_integral
-        mode[0], mode[1] = 1.0, 1.0 if command.approach else 0.0
-        approach[0], approach[1] = command.approach_height, command.approach_speed
+        self.parameters = (self.normal, self.stiffness, self.force, self.measured_force, self.mode, self.approach,
+                           self.gains)  # fmt: skip
 
     def normal_acceleration(self, terms: ModelTerms) -> Any:
         """Desired n . x'' (m/s^2) for the current command."""
@@ -200,12 +139,11 @@ class NormalForceTask(Task):
         normal_velocity = n.T @ terms.tool_twist[:3]
         approaching = self.mode.symbol[1]
         height, speed = self.approach.symbol[0], self.approach.symbol[1]
-        a = self.approach_gains
-        approach = a.kp * height + a.kv * (-speed - normal_velocity)
-        g = self.gains
+        kp, kv, ki, approach_kp, approach_kv = (self._gain(k) for k in range(1, 6))
+        approach = approach_kp * height + approach_kv * (-speed - normal_velocity)
         rate = -k * normal_velocity
         measured, integral = self.measured_force.symbol[0], self.measured_force.symbol[1]
-        bracket = f[2] + g.kv * (f[1] - rate) + g.kp * (f[0] - measured) + self.integral_gain * integral
+        bracket = f[2] + kv * (f[1] - rate) + kp * (f[0] - measured) + ki * integral
         return approaching * approach + (1.0 - approaching) * (-bracket / k)
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
@@ -224,18 +162,11 @@ class OrientationTask(Task):
     """
 
     def __init__(self, gains: PdGains, weight: float = 1.0):
-        self.gains = gains
-        self.weight = float(weight)
-        self.rotation = Parameter("orientation_rotation", 3, 3, np.eye(3))
+        self.gains = constant("orientation_gains", [weight, gains.kp, gains.kv])
+        self.rotation = Parameter("orientation_rotation", 3, 3)
         self.angular_velocity = Parameter("orientation_angular_velocity", 3)
         self.angular_acceleration = Parameter("orientation_angular_acceleration", 3)
-        self.parameters = (self.rotation, self.angular_velocity, self.angular_acceleration)
-
-    def set_target(self, rotation: np.ndarray, angular_velocity: np.ndarray, angular_acceleration: np.ndarray) -> None:
-        """Desired tool rotation (world), angular velocity (rad/s), acceleration (rad/s^2)."""
-        self.rotation.set(rotation)
-        self.angular_velocity.set(angular_velocity)
-        self.angular_acceleration.set(angular_acceleration)
+        self.parameters = (self.rotation, self.angular_velocity, self.angular_acceleration, self.gains)
 
     def error(self, terms: ModelTerms) -> Any:
         """log(R_d R^T), rad, world axes."""
@@ -245,11 +176,11 @@ class OrientationTask(Task):
         return terms.jacobian[3:, :]
 
     def compute_target(self, terms: ModelTerms) -> Any:
-        g = self.gains
+        kp, kv = self._gain(1), self._gain(2)
         y = (
             self.angular_acceleration.symbol
-            + g.kv * (self.angular_velocity.symbol - terms.tool_twist[3:])
-            + g.kp * self.error(terms)
+            + kv * (self.angular_velocity.symbol - terms.tool_twist[3:])
+            + kp * self.error(terms)
         )
         return y - terms.jacobian_dot_v[3:]
 
@@ -263,22 +194,15 @@ class PostureTask(Task):
     """
 
     def __init__(self, nv: int, gains: PdGains, weight: float = 1e-4):
-        self.gains = gains
-        self.weight = float(weight)
+        self.gains = constant("posture_gains", [weight, gains.kp, gains.kv])
         self.q = Parameter("posture_q", nv)
         self.qd = Parameter("posture_qd", nv)
         self.qdd = Parameter("posture_qdd", nv)
-        self.parameters = (self.q, self.qd, self.qdd)
-
-    def set_target(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
-        """Desired joint positions (rad), velocities (rad/s), accelerations (rad/s^2)."""
-        self.q.set(q)
-        self.qd.set(qd)
-        self.qdd.set(qdd)
+        self.parameters = (self.q, self.qd, self.qdd, self.gains)
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
         return casadi.DM.eye(terms.nv)
 
     def compute_target(self, terms: ModelTerms) -> Any:
-        g = self.gains
-        return self.qdd.symbol + g.kv * (self.qd.symbol - terms.qd) + g.kp * (self.q.symbol - terms.q)
+        kp, kv = self._gain(1), self._gain(2)
+        return self.qdd.symbol + kv * (self.qd.symbol - terms.qd) + kp * (self.q.symbol - terms.q)

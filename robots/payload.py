@@ -9,6 +9,9 @@ import pinocchio as pin
 
 from .errors import RobotError
 
+# Payload inertial parameters, Pinocchio's dynamic-parameter order [m, m c (3), I (6)].
+PAYLOAD_SIZE = 10
+
 
 @dataclass(frozen=True)
 class Payload:

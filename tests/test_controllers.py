@@ -84,7 +84,7 @@ def test_reference_generator_agrees_with_numeric_pinocchio_and_the_scenario(plan
     assert reference(descend.t_start + 0.5).contact is None
     assert reference(descend.t_start).segment == descend.index  # a boundary belongs to the later one
     assert set(upcoming_contacts(plan)) == {descend.index}
-    assert force_sample(plan.scenario.segments[load.index].contact.force, 0.6).force == 150.0
+    assert force_sample(plan.contacts[load.index].force, 0.6).force == 150.0
     # off the control grid the same values, sampled directly
     off = ReferenceGenerator(plan, period=None)(1.0)
     np.testing.assert_allclose(off.q, reference(1.0).q, atol=1e-12)
@@ -167,7 +167,7 @@ def test_payload_estimate_from_the_wrist_wrench_converges_in_free_motion(plan):
     controller = factory("hybrid")(plan, {})
     run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 1.0,
         payload_schedule=plan.trajectory.payload)  # fmt: skip
-    estimate = controller.estimator.estimate
+    estimate = controller.payload_estimate
     print(f"payload estimate: mass {estimate[0]:.4f} kg (true {true[0]}), "
           f"m c {np.round(estimate[1:4], 4)} kg m (true {true[1:4]})")  # fmt: skip
     assert estimate[0] == pytest.approx(true[0], rel=0.01)
@@ -221,8 +221,10 @@ def test_registry_options_reach_the_controller(plan):
     nominal = plan.robot.model
     assert hybrid.robot.model.inertias[2].mass == pytest.approx(1.2 * nominal.inertias[2].mass)
     assert hybrid.robot.model.armature[1] == nominal.armature[1]
-    assert hybrid.switch.stiffness_scale == 0.5 and hybrid.settings.known_payload
+    assert hybrid.c_settings.stiffness_scale == 0.5 and hybrid.c_settings.known_payload == 1
     assert hybrid.settings.gains.force.kp == pytest.approx(900.0)
+    normal_gains = next(p for p in hybrid.qp_data.constants if p.name == "normal_gains").value
+    assert normal_gains[1] == pytest.approx(900.0)  # what the C step's QP reads (fp_settings.qp_constants)
     assert hybrid.settings.gains.translation.natural_frequency == pytest.approx(15.0)
     assert hybrid.settings.gains.translation.damping_ratio == pytest.approx(0.9)
     with pytest.raises(ValueError, match="unknown option"):

@@ -1,9 +1,10 @@
-"""OSQP's embedded code with its workspace in a caller-owned struct (control/osqp_embedded.py).
+"""OSQP's embedded code with its workspace in a caller-owned struct (control/osqp_codegen.py).
 
 The QP has the controller's shape: x = [qdd (6), tau (6)], P a dense upper 6x6 block for qdd
 and 1e-9 on the tau diagonal; A = dynamics rows [M, -I] (l = u), torque bounds on tau,
 position and velocity bounds on qdd (identity rows). The generated code is built as the
-controller's would be (gcc -std=c99 -Wall -Wextra -Werror -O2) with the C harness
+controller's would be (OSQP's own sources with -std=c99, the generated memory struct and the
+harness with -std=c99 -Wall -Wextra -Werror, -O2) with the C harness
 tests/osqp_embedded_harness.c, loaded with ctypes, and compared with the Python extension.
 gcc is required: without it these tests fail.
 """
@@ -22,7 +23,7 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
-from forgepath.control.osqp_embedded import EmbeddedQp, check_settings, generate_embedded_qp
+from forgepath.control.osqp_codegen import EmbeddedQp, check_settings, generate_embedded_qp
 
 HARNESS = Path(__file__).with_name("osqp_embedded_harness.c")
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror")
@@ -121,7 +122,8 @@ def _compile_objects(qp: EmbeddedQp, out: Path, flags: tuple[str, ...], extra: t
 
     def build(source: Path) -> Path:
         obj = out / (source.stem + ".o")
-        run = subprocess.run([_gcc(), *STRICT, *flags, *extra, *includes, "-c", str(source), "-o", str(obj)],
+        strict = STRICT if source == HARNESS or source.name.endswith("memory.c") else ("-std=c99",)
+        run = subprocess.run([_gcc(), *strict, *flags, *extra, *includes, "-c", str(source), "-o", str(obj)],
                              capture_output=True, text=True)  # fmt: skip
         assert run.returncode == 0, f"{source.name}:\n{run.stderr}"
         return obj

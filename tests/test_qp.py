@@ -1,26 +1,30 @@
-"""The hybrid controller's QP: dynamics equality and torque bounds met, feedback linearization
-(eq. 8) recovered when no limit is active, a failed QP falling back to finite torques, the
-compiled CasADi pieces against Pinocchio, and determinism.
+"""The hybrid controller's QP and fallback: dynamics equality and torque bounds met, feedback
+linearization (eq. 8) recovered when no limit is active, the predicted warm start, a failed QP
+falling back to a damped hold and a jerk-limited stop, the CasADi pieces, determinism.
 
-Every check computes what it compares against independently of the controller's compiled
-path: the dynamics with the generated casadi.Functions called on numpy values, the Jacobian
-and the SO(3) log with numeric Pinocchio, the wrench transform with pinocchio.SE3.
+The controller is its C step (control/controller_c/); every check computes what it compares
+against independently of it: the dynamics with the generated casadi.Functions called on numpy
+values, the Jacobian and the SO(3) log with numeric Pinocchio, the wrench transform with
+pinocchio.SE3, the QPs with OSQP's Python interface (``osqp``) on the step's own QP data, the
+stop profile against its closed form and finite differences.
 """
 
 from __future__ import annotations
 
 import casadi
 import numpy as np
+import osqp
 import pinocchio as pin
 import pytest
 from sim_helpers import deburr_plan
 
 from forgepath.control.cell import build_cell
 from forgepath.control.contact_switch import ContactPhase
+from forgepath.control.controller_library import ControllerBinding
 from forgepath.control.hybrid import HybridController, HybridSettings, default_limits
 from forgepath.control.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
 from forgepath.control.payload_estimation import body_wrench_regressor
-from forgepath.control.qp import QpSettings, QpSnapshot, TaskQp
+from forgepath.control.qp import QpSettings, osqp_settings
 from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
 from forgepath.control.signals import Measurement
 from forgepath.control.so3 import log3
@@ -30,6 +34,18 @@ from forgepath.control.wrist_sensor import sensor_in_tool
 @pytest.fixture(scope="module")
 def plan():
     return deburr_plan()
+
+
+class Solution:
+    """The QP part of one step: (qdd, tau) of the QP and its data."""
+
+    def __init__(self, controller):
+        self.qdd, self.tau = controller.qp_solution()
+        self.snapshot = controller.qp_snapshot()
+        info = controller.last_info
+        self.solved = info["fallback"] == 0
+        self.iterations = info["qp_iterations"]
+        self.status = info["qp_status"]
 
 
 class Recorder:
@@ -48,7 +64,7 @@ class Recorder:
 
     def compute(self, t, measurement, reference):
         tau = self.controller.compute(t, measurement, reference)
-        self.steps.append((measurement, reference, tau, self.controller.last_solution, dict(self.controller.last_info)))
+        self.steps.append((measurement, reference, tau, Solution(self.controller), dict(self.controller.last_info)))
         return tau
 
 
@@ -141,7 +157,7 @@ def test_without_active_limits_the_qp_gives_the_feedback_linearizing_torque_of_e
     qd = reference.qd + rng.normal(scale=0.05, size=6)
     wrench = np.array([1.0, -2.0, -60.0, 0.5, -0.3, 0.1])
     controller.compute(0.1, Measurement(0.1, q, qd, wrench), reference)
-    solution = controller.last_solution
+    solution = Solution(controller)
     assert solution.solved
 
     model, data = plan.robot.model, plan.robot.model.createData()
@@ -199,18 +215,66 @@ def test_a_failed_qp_falls_back_to_a_damped_hold_then_a_stop_with_finite_torques
     log = closed_loop(plan, controller, 0.1, 0.3)  # starts mid-move, at speed
     infos = [info for *_, info in controller.steps]
     assert all(info["fallback"] == 1 for info in infos)
-    first = controller.steps[0][3]
-    assert not first.solved and ("infeasible" in first.status or "refused" in first.status)
+    refused = -100  # FP_QP_REFUSED
+    first = infos[0]["qp_status"]
+    assert first in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, refused), first  # (rows merged: bounds crossed)
     taus = np.array([tau for _, _, tau, _, _ in controller.steps])
     assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= tau_max * (1 + 1e-12))
-    # Damped hold for the first failures, then the stop (latched).
+    # Damped hold for the first failures, then the stop (latched, no QP solved any more).
     k = settings.fallback.failures_before_stop
     assert [info["stopping"] for info in infos[: k - 1]] == [0] * (k - 1)
-    assert all(info["stopping"] == 1 for info in infos[k:])
-    piece = controller.controller.fallback.stop_piece
-    assert piece is not None and piece.duration < 0.3
+    assert all(info["stopping"] == 1 and info["qp_iterations"] == 0 for info in infos[k:])
+    # The stop brings the arm to rest well within the run, and it stays there.
     assert np.linalg.norm(log["qd"][-1]) < 0.05, "the arm should stand still at the end of the stop"
+    assert np.abs(log["qd"][-50:]).max() < 0.05
     assert not np.any(log["nan_hold"])
+
+
+@pytest.fixture(scope="module")
+def stop_library(plan):
+    return HybridController(plan.robot).binding
+
+
+def stop_profile(binding: ControllerBinding, q0, v0, a0, v_max, a_max, j_max):
+    """fp_stop_plan of the C step, and a sampler of it (fp_stop_sample)."""
+    import ctypes
+
+    lib = binding.lib
+    profile = (ctypes.c_double * 10)()  # fp_stop_profile: 10 doubles, duration last
+    lib.fp_stop_plan.argtypes = [ctypes.c_double] * 6 + [ctypes.c_void_p]
+    lib.fp_stop_sample.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    assert lib.fp_stop_plan(q0, v0, a0, v_max, a_max, j_max, profile) == 0
+    out = (ctypes.c_double * 3)()
+
+    def sample(t):
+        lib.fp_stop_sample(profile, float(t), out)
+        return np.array(out)
+
+    return profile[9], sample
+
+
+@pytest.mark.parametrize("v0, a0", [(2.0, 0.0), (0.05, 0.0), (-1.5, 3.0), (1.0, 8.0), (0.3, -10.0), (-3.9, -1.0)])
+def test_the_stop_is_jerk_limited_within_the_limits_and_reaches_rest(stop_library, v0, a0):
+    """Finite differences of the sampled profile stay within velocity, acceleration and jerk
+    limits; the joint ends at rest; from a0 = 0 the duration is the closed form
+    v/A + A/J (acceleration limit reached) or 2 sqrt(v/J) (not reached)."""
+    v_max, a_max, j_max = 4.0, 10.0, 100.0
+    duration, sample = stop_profile(stop_library, 0.3, v0, a0, v_max, a_max, j_max)
+    dt = 1e-4
+    t = np.arange(0.0, duration + 0.05, dt)
+    x = np.array([sample(tk) for tk in t])
+    q, v, a = x.T
+    np.testing.assert_allclose(np.diff(q) / dt, 0.5 * (v[1:] + v[:-1]), atol=1e-6)  # consistent
+    np.testing.assert_allclose(np.diff(v) / dt, 0.5 * (a[1:] + a[:-1]), atol=j_max * dt)  # (kinks of a)
+    assert np.abs(v).max() <= max(v_max, abs(v0)) + 1e-9
+    assert np.abs(a).max() <= a_max + 1e-9
+    assert np.abs(np.diff(a) / dt).max() <= j_max * (1 + 1e-6)
+    assert sample(duration + 1.0)[1] == 0.0 and sample(duration + 1.0)[2] == 0.0
+    assert abs(sample(duration)[1]) < 1e-9 and abs(sample(duration)[2]) < 1e-9
+    if a0 == 0.0:
+        speed = abs(v0)
+        expected = speed / a_max + a_max / j_max if speed >= a_max**2 / j_max else 2.0 * np.sqrt(speed / j_max)
+        assert duration == pytest.approx(expected, rel=1e-12)
 
 
 def test_same_inputs_give_identical_outputs(plan):
@@ -247,45 +311,68 @@ def test_compiled_model_pieces_match_pinocchio():
 def test_joint_limits_become_qdd_bounds_that_a_planned_stop_satisfies():
     limit = JointPositionLimit(np.array([-1.0]), np.array([1.0]), horizon=0.1)
     velocity = JointVelocityLimit(np.array([2.0]), horizon=0.02)
+    q, qd = casadi.SX.sym("q"), casadi.SX.sym("qd")
+    terms = type("T", (), {"q": q, "qd": qd})()
+
+    def bounds(lim):
+        c = lim.compute_qp_inequalities(terms)
+        f = casadi.Function("f", [q, qd] + [p.symbol for p in lim.parameters], [c.lower, c.upper])
+        return lambda x, v: [float(b) for b in f(x, v, *[p.value for p in lim.parameters])]
+
+    position_bounds, velocity_bounds = bounds(limit), bounds(velocity)
     for distance, speed in [(0.5, 1.0), (0.05, 1.0), (0.01, 0.3)]:
-        q = casadi.DM([1.0 - distance])
-        terms = type("T", (), {"q": q, "qd": casadi.DM([speed])})()
-        upper = float(limit.compute_qp_inequalities(terms).upper)
+        upper = position_bounds(1.0 - distance, speed)[1]
         stop = -(speed**2) / (2 * distance)  # braking to rest exactly at the limit
         assert stop <= upper + 1e-9
-        c = velocity.compute_qp_inequalities(terms)
-        assert float(c.lower) < 0.0 < float(c.upper)
+        lower, upper = velocity_bounds(1.0 - distance, speed)
+        assert lower < 0.0 < upper
 
+
+class PythonOsqp:
+    """OSQP's Python interface on recorded QPs of the controller (same sparsity, settings)."""
+
+    def __init__(self, data, settings: dict, setup):
+        self.data = data
+        P, A = data.matrices(setup)
+        self.solver = osqp.OSQP()
+        self.solver.setup(P, setup.q, A, setup.l, setup.u, **settings)
+
+    def solve(self, snapshot, start=None):
+        s = snapshot
+        self.solver.update(q=s.q, l=s.l, u=s.u, Px=s.Px, Ax=s.Ax)
+        if start is not None:
+            self.solver.warm_start(x=start[0], y=start[1])
+        result = self.solver.solve(raise_error=False)
+        return np.array(result.x), np.array(result.y), int(result.info.iter), int(result.info.status_val)
+
+
+def recorded_qps(plan, duration: float):
+    """The QPs, solutions and iterations of a closed-loop run of the hybrid controller from t = 0."""
+    controller = Recorder(HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get))
+    closed_loop(plan, controller, 0.0, duration)
+    return controller.controller, [step[3] for step in controller.steps]
 
 
 def test_the_predicted_warm_start_needs_fewer_iterations_for_the_same_torques(plan):
-    """QpSettings.predict_warm_start on the QPs of free motion, impact and contact: solved from
-    the extrapolated last two solutions, from the last solution alone (OSQP's warm start) and
-    to 1e-10 (the reference), each QP the same in all three."""
+    """The C step's QPs of free motion, impact and contact, solved by OSQP's Python interface
+    from the last solution alone (OSQP's warm start) and to 1e-10 (the reference): the step,
+    starting from the extrapolated last two solutions, needs fewer iterations and its torques
+    are as close to the reference as the tolerance allows."""
     load = next(s for s in plan.segments if s.name == "load_force")
-    controller = HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get)
-    recorded = []
-    solve = controller.qp.solve
-
-    def recording_solve(data):
-        snapshot = data.snapshot()
-        solution = solve(data)
-        recorded.append((snapshot, solution))
-        return solution
-
-    controller.qp.solve = recording_solve
-    closed_loop(plan, controller, 0.0, load.t_end + 0.3)
+    controller, recorded = recorded_qps(plan, load.t_end + 0.3)
     data = controller.qp_data
-    plain = TaskQp(QpSettings(predict_warm_start=False), initial=controller.initial_qp)
-    exact = TaskQp(QpSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000, check_termination=1, scaling=10))
+    setup = data.setup_data(controller.code.equality_rows)
+    plain = PythonOsqp(data, osqp_settings(QpSettings()), setup)
+    exact = PythonOsqp(data, osqp_settings(QpSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=100000,
+                                                      check_termination=1, scaling=10)), setup)  # fmt: skip
+    n = plan.robot.nq
     predicted_iterations, plain_iterations, errors = [], [], []
-    for snapshot, solution in recorded:
-        step = SnapshotData(data, snapshot)
-        reference = exact.solve(step)
-        assert solution.solved and reference.solved
-        plain_iterations.append(plain.solve(step).iterations)
+    for solution in recorded:
+        x, _, _, status = exact.solve(solution.snapshot)
+        assert solution.solved and status == osqp.SolverStatus.OSQP_SOLVED
+        plain_iterations.append(plain.solve(solution.snapshot)[2])
         predicted_iterations.append(solution.iterations)
-        errors.append(np.abs(solution.tau - reference.tau).max() / np.abs(reference.tau).max())
+        errors.append(np.abs(solution.tau - x[n:]).max() / np.abs(x[n:]).max())
     errors = np.array(errors)
     mean_predicted, mean_plain = np.mean(predicted_iterations), np.mean(plain_iterations)
     print(f"iterations: predicted {mean_predicted:.2f}, plain {mean_plain:.2f} (mean of {len(recorded)}); "
@@ -294,66 +381,20 @@ def test_the_predicted_warm_start_needs_fewer_iterations_for_the_same_torques(pl
     assert np.percentile(errors, 99) <= 1e-4 and np.median(errors) <= 1e-5
 
 
-class SnapshotData:
-    """A recorded QP in the form TaskQp.solve reads (the arrays of a QpData after evaluate)."""
-
-    def __init__(self, data, snapshot):
-        self.nv, self.structure, self.p_index, self.a_index = data.nv, data.structure, data.p_index, data.a_index
-        self.scaled, self.column_scale = data.scaled, data.column_scale
-        self.Px, self.q, self.Ax, self.l, self.u = snapshot.Px, snapshot.q, snapshot.Ax, snapshot.l, snapshot.u
-
-    def snapshot(self):
-        return QpSnapshot(self.Px, self.q, self.Ax, self.l, self.u)
-
-
-def recorded_qps(plan, duration: float):
-    """The QPs (snapshots) of a closed-loop run of the hybrid controller from t = 0."""
-    controller = HybridController(plan.robot, upcoming_contact=upcoming_contacts(plan).get)
-    recorded = []
-    solve = controller.qp.solve
-
-    def recording_solve(data):
-        recorded.append(data.snapshot())
-        return solve(data)
-
-    controller.qp.solve = recording_solve
-    closed_loop(plan, controller, 0.0, duration)
-    return controller, recorded
-
-
-def test_the_embedded_step_gives_the_python_extensions_iterates_to_the_bit(plan):
-    """OSQP's embedded code compiled for the QP (one call a step) against OSQP's Python
-    extension, on the same sequence of QPs: free motion, impact, contact."""
-    load = next(s for s in plan.segments if s.name == "load_force")
-    controller, recorded = recorded_qps(plan, load.t_end + 0.3)
-    embedded = TaskQp(controller.settings.qp, initial=controller.initial_qp)
-    extension = TaskQp(controller.settings.qp, initial=controller.initial_qp, embedded=False)
-    results = []
-    for snapshot in recorded:
-        step = SnapshotData(controller.qp_data, snapshot)
-        results.append((embedded.solve(step), extension.solve(step)))
-    assert embedded.backend == "embedded" and extension.backend == "extension"
-    for a, b in results:
-        assert a.solved and b.solved
-        assert np.array_equal(a.qdd, b.qdd) and np.array_equal(a.tau, b.tau)
-        assert a.iterations == b.iterations and a.status_value == b.status_value
-    # the prediction is in use: most solves take few iterations
-    assert np.median([a.iterations for a, _ in results]) <= 6
-
-
-def test_the_embedded_step_refuses_crossed_bounds_then_solves_again_as_the_extension(plan):
-    controller, recorded = recorded_qps(plan, 0.05)
-    embedded = TaskQp(controller.settings.qp, initial=controller.initial_qp)
-    extension = TaskQp(controller.settings.qp, initial=controller.initial_qp, embedded=False)
-    crossed = QpSnapshot(recorded[20].Px, recorded[20].q, recorded[20].Ax, recorded[20].l.copy(), recorded[20].u.copy())
-    crossed.l[-1] = crossed.u[-1] + 1.0
-    sequence = recorded[:20] + [crossed] + recorded[21:]
-    for k, snapshot in enumerate(sequence):
-        step = SnapshotData(controller.qp_data, snapshot)
-        a, b = embedded.solve(step), extension.solve(step)
-        if k == 20:
-            assert not a.solved and not b.solved and "refused" in a.status and "refused" in b.status
-            assert np.isnan(a.tau).all()
-        else:
-            assert a.solved and np.array_equal(a.tau, b.tau) and a.iterations == b.iterations, k
-    assert embedded.backend == "embedded"
+def test_the_step_runs_osqps_iterations_on_its_qp_data(plan):
+    """OSQP's Python interface, set up with the data the step's solver was generated from and
+    fed the step's QPs with the start 2 s1 - s0 computed here: the same iterations, status
+    and solution as the C step (the embedded solver is OSQP's own code)."""
+    controller, recorded = recorded_qps(plan, 0.3)
+    data = controller.qp_data
+    python = PythonOsqp(data, osqp_settings(controller.settings.qp), controller.qp_data.setup_data(
+        controller.code.equality_rows))  # fmt: skip
+    history = []
+    n = plan.robot.nq
+    for k, solution in enumerate(recorded):
+        start = None if len(history) < 2 else tuple(2.0 * b - a for a, b in zip(*history))
+        x, y, iterations, status = python.solve(solution.snapshot, start)
+        assert iterations == solution.iterations and status == solution.status, k
+        np.testing.assert_allclose(x[n:], solution.tau, rtol=0, atol=1e-9 * np.abs(x[n:]).max())
+        history = (history + [(x, y)])[-2:]
+    assert np.median([s.iterations for s in recorded]) <= 6

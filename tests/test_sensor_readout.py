@@ -1,23 +1,28 @@
-"""The hybrid controller's one-call sensor readout against its parts evaluated on their own.
+"""What the hybrid controller's C step reads off its sensors, against independent computations.
 
-The readout (control/sensor_readout.py) inlines ``tool_measurement`` and ``observer_update``
-and differentiates the velocity readings itself. Here each output is compared with the part
-it stands for, evaluated separately: the acceleration with numpy's difference quotient and
-first-order filter, the measurement and the observer update with the two CasADi functions
-run in CasADi's virtual machine on the same inputs (the readout runs compiled C).
+The step differentiates the velocity readings, moves the wrist reading to the TCP, takes the
+payload's own wrench out (the contact force) and updates the model-error observer from the
+previous sample and the torque applied since. Here the contact force is computed with numeric
+Pinocchio (frame placement, pinocchio.SE3 action, body regressor) and the observer's update
+with the robot's generated dynamics functions on numpy values and numpy's filter.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import forgepath.robots as fr
 from forgepath.control.disturbance_observer import ObserverSettings
-from forgepath.control.sensor_readout import SensorReadout
+from forgepath.control.hybrid import HybridController, HybridSettings
+from forgepath.control.signals import ContactReference, Measurement, Reference
+from forgepath.control.wrist_sensor import sensor_in_tool
 
-FILTER_TIME = 0.01
 PAYLOAD = np.array([20.0, 0.0, 0.0, 2.4, 0.5, 0.0, 0.0, 0.5, 0.0, 0.2])  # 20 kg, com 0.12 m along z
+DT = 0.001
 
 
 @pytest.fixture(scope="module")
@@ -25,76 +30,102 @@ def robot() -> fr.Robot:
     return fr.load("smec6")
 
 
-def make_readout(robot, enabled=True):
+def make_controller(robot, enabled=True):
+    settings = HybridSettings(known_payload=True, observer=ObserverSettings(enabled=enabled))
+    controller = HybridController(robot, settings)
+    controller.set_payload(PAYLOAD)
+    return controller
+
+
+def state(robot, seed):
+    rng = np.random.default_rng(seed)
+    q = np.asarray(robot.neutral, dtype=float) + rng.normal(scale=0.2, size=robot.nq)
+    return q, rng.normal(scale=0.3, size=robot.nq), np.array([5.0, -3.0, -190.0, 2.0, -1.0, 0.5])
+
+
+def reference_at(robot, q, contact=None):
+    """A reference at the measured state (pressing on a horizontal surface under the TCP)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    pose = data.oMf[robot.tool_frame_id]
+    if contact is not None:
+        contact = ContactReference(np.array([0.0, 0.0, 1.0]), pose.translation - [0, 0, 0.001], 1e5, 50.0)
     n = robot.nq
-    state = (np.zeros(n), np.zeros(n), np.zeros(6))
-    torque_max = np.asarray(robot.limits.torque_max, dtype=float)
-    return SensorReadout(robot, torque_max, ObserverSettings(enabled=enabled), FILTER_TIME, state), state
+    return Reference(0.0, q, np.zeros(n), np.zeros(n), pose.translation.copy(), pose.rotation.copy(), np.zeros(6),
+                     np.zeros(6), contact, PAYLOAD)  # fmt: skip
 
 
-def write(state, q, qd, wrench):
-    for buffer, value in zip(state, (q, qd, wrench)):
-        buffer[:] = value
+def contact_force_at_rest(robot, q, wrench):
+    """The payload-compensated force the surface exerts on the tool, world axes, for a tool at
+    rest (the payload's wrench is its weight only): numeric Pinocchio."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    R = data.oMf[robot.tool_frame_id].rotation
+    in_tool = sensor_in_tool(robot).act(pin.Force(wrench))
+    gravity = pin.Motion(np.concatenate([R.T @ np.array([0.0, 0.0, 9.81]), np.zeros(3)]))
+    own = -pin.bodyRegressor(pin.Motion.Zero(), gravity) @ PAYLOAD  # the payload's wrench on the sensor side
+    return R @ (in_tool.linear - own[:3])
 
 
-def test_the_first_sample_has_no_acceleration_and_leaves_the_estimate(robot):
-    readout, state = make_readout(robot)
-    rng = np.random.default_rng(0)
-    write(state, rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-50, 50, 6))
-    r = readout.update(0.0, PAYLOAD, tau_applied=rng.uniform(-100, 100, 6))
-    np.testing.assert_array_equal(r.qdd, np.zeros(6))
-    np.testing.assert_array_equal(r.qdd_filtered, np.zeros(6))
-    np.testing.assert_array_equal(r.disturbance, np.zeros(6))
+def test_the_contact_force_is_the_wrist_reading_without_the_payloads_weight(robot):
+    """First step (no acceleration yet: the payload's wrench is its weight), pressing on a
+    surface: the normal force the step reports is the independent contact force's."""
+    controller = make_controller(robot)
+    q, _, wrench = state(robot, 1)
+    qd = np.zeros(robot.nq)
+    controller.compute(0.0, Measurement(0.0, q, qd, wrench), reference_at(robot, q, contact=True))
+    expected = contact_force_at_rest(robot, q, wrench)
+    np.testing.assert_allclose(controller.last_info["contact_force"], expected, atol=1e-9 * np.abs(wrench).max())
+    # the surface's normal is +z: the normal force is the force's z component
+    assert controller.last_info["normal_force"] == pytest.approx(expected[2], abs=1e-9)
 
 
-def test_each_output_equals_its_part_evaluated_on_its_own(robot):
-    readout, state = make_readout(robot)
-    rng = np.random.default_rng(1)
-    samples = [(k * 1e-3, rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-50, 50, 6)) for k in range(4)]
-    taus = [None] + [rng.uniform(-200, 200, 6) for _ in samples[1:]]
-    filtered, estimate = np.zeros(6), np.zeros(6)
-    previous = None
-    for (t, q, qd, wrench), tau in zip(samples, taus):
-        write(state, q, qd, wrench)
-        r = readout.update(t, PAYLOAD, tau)
-        if previous is None:
-            qdd = np.zeros(6)
-        else:
-            t0, q0, qd0, wrench0 = previous
-            dt = t - t0
-            qdd = (qd - qd0) / dt
-            filtered = filtered + dt / (FILTER_TIME + dt) * (qdd - filtered)
-            observed = readout.observer_function(q0, qd0, wrench0, qd, dt, tau, estimate)
-            estimate = np.asarray(observed).ravel()
-        np.testing.assert_allclose(r.qdd, qdd, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(r.qdd_filtered, filtered, rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(r.disturbance, estimate, rtol=1e-10, atol=1e-9)
-        parts = readout.measurement_function(q, qd, qdd, filtered, wrench, PAYLOAD)
-        for got, expected in zip(r.tool, parts):
-            np.testing.assert_allclose(got, np.asarray(expected).reshape(got.shape), rtol=1e-10, atol=1e-9)
-        previous = (t, q, qd, wrench)
-    assert np.abs(estimate).max() > 0.0  # the observer did run
+def model_error(robot, q0, v0, wrench0, v, tau, dt):
+    """tau - (rnea(q0, v0, (v - v0) / dt) + friction(v0) - J^T w): the generated dynamics
+    functions on numpy values, the wrench moved with pinocchio.SE3."""
+    dyn = robot.dynamics()
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q0)
+    R = data.oMf[robot.tool_frame_id].rotation
+    in_tool = sensor_in_tool(robot).act(pin.Force(wrench0))
+    w = np.concatenate([R @ in_tool.linear, R @ in_tool.angular])
+    J = np.array(dyn.jacobian(q0))
+    model = np.array(dyn.rnea(q0, v0, (v - v0) / dt, np.zeros(10))).ravel() + np.array(dyn.friction(v0)).ravel()
+    return tau - (model - J.T @ w)
 
 
-def test_the_estimate_waits_for_a_torque_and_a_later_instant(robot):
-    readout, state = make_readout(robot)
-    rng = np.random.default_rng(2)
-    q, qd, wrench = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-50, 50, 6)
-    write(state, q, qd, wrench)
-    readout.update(0.0, PAYLOAD, None)
-    readout.update(1e-3, PAYLOAD, None)  # no torque known yet: no update
-    np.testing.assert_array_equal(readout.estimate, np.zeros(6))
-    readout.update(2e-3, PAYLOAD, rng.uniform(-200, 200, 6))
-    kept = readout.estimate.copy()
-    assert np.abs(kept).max() > 0.0
-    readout.update(2e-3, PAYLOAD, rng.uniform(-200, 200, 6))  # the same instant again: no update
-    np.testing.assert_array_equal(readout.estimate, kept)
+def test_the_observer_filters_the_model_error_of_the_last_period(robot):
+    settings = ObserverSettings()
+    controller = make_controller(robot)
+    q0, v0, w0 = state(robot, 2)
+    reference = reference_at(robot, q0)
+    tau0 = controller.compute(0.0, Measurement(0.0, q0, v0, w0), reference)
+    np.testing.assert_array_equal(controller.last_info["disturbance"], 0.0)  # nothing to compare yet
+    q1, v1, w1 = q0 + v0 * DT, v0 + 0.01, w0 + 1.0
+    controller.compute(DT, Measurement(DT, q1, v1, w1), reference)
+    raw = model_error(robot, q0, v0, w0, v1, tau0, DT)
+    bound = settings.limit_fraction * np.asarray(robot.limits.torque_max)
+    expected = np.clip(DT / (settings.filter_time + DT) * raw, -bound, bound)
+    np.testing.assert_allclose(controller.last_info["disturbance"], expected, rtol=1e-9, atol=1e-9)
+    # the same instant again: no period has passed, the estimate stays
+    before = controller.last_info["disturbance"]
+    controller.compute(DT, Measurement(DT, q1, v1, w1), reference)
+    np.testing.assert_array_equal(controller.last_info["disturbance"], before)
 
 
 def test_a_disabled_observer_keeps_zero(robot):
-    readout, state = make_readout(robot, enabled=False)
-    rng = np.random.default_rng(3)
-    for k in range(3):
-        write(state, rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-50, 50, 6))
-        readout.update(k * 1e-3, PAYLOAD, rng.uniform(-200, 200, 6))
-    np.testing.assert_array_equal(readout.estimate, np.zeros(6))
+    controller = make_controller(robot, enabled=False)
+    q, qd, wrench = state(robot, 3)
+    reference = reference_at(robot, q)
+    for k in range(5):
+        controller.compute(k * DT, Measurement(k * DT, q + k * DT * qd, qd + 0.01 * k, wrench), reference)
+        np.testing.assert_array_equal(controller.last_info["disturbance"], 0.0)
+
+
+def test_settings_change_without_a_new_library(robot):
+    """Other gains and thresholds are run-time settings of the same compiled step."""
+    a = HybridController(robot, HybridSettings())
+    gains = dataclasses.replace(HybridSettings().gains, force_integral=5.0)
+    b = HybridController(robot, HybridSettings(gains=gains, stiffness_scale=0.5, acceleration_filter_time=0.02))
+    assert a.binding.library == b.binding.library
+    assert list(a.c_settings.qp_constants) != list(b.c_settings.qp_constants)

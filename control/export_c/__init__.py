@@ -2,7 +2,7 @@
 
     from forgepath.control.export_c import export_controller, build_shared_library, CController
     exported = export_controller(controller, plan, "build/controller")   # sources, Makefile, ...
-    controller_c = CController(build_shared_library(exported))           # ctypes, for tests/benchmarks
+    controller_c = CController(build_shared_library(exported), exported.nq, exported.constants)  # ctypes
 
 ``forgepath.export_c(scenario, directory)`` plans a scenario and does the first line.
 """

@@ -1,18 +1,15 @@
 """Write a hybrid controller and its plan as a self-contained C99 library.
 
     exported = export_controller(controller, plan, "build/controller")
-    # build/controller/: forgepath_controller.h/.c (the law), fp_casadi.c (CasADi terms),
-    # fp_reference_table.c (the plan), osqp/ (OSQP embedded), Makefile, CMakeLists.txt, demo.c
+    # build/controller/: forgepath_controller.h/.c (the step), fp_casadi.c (CasADi terms),
+    # osqp/ (OSQP embedded), fp_reference.c + fp_reference_table.c (the plan) and
+    # fp_scenario_settings.c (the settings), Makefile, CMakeLists.txt, demo.c
 
-Pieces and where they come from:
-
-- the controller law: ``templates/forgepath_controller.c``, a C port of control/hybrid.py
-  and the files it uses, reading every constant from the generated ``fp_config.h``;
-- the model terms, tasks, limits and QP data: the controller's own CasADi functions, written
-  by casadi.CodeGenerator (casadi_code.py);
-- the QP solver: OSQP's embedded code generation from the controller's initial QP with its
-  OSQP settings, its workspace moved into the controller struct (osqp_embedded.py);
-- the reference: the plan sampled at the control period (reference_table.py).
+The controller's sources are the ones its Python binding runs (control/controller_library.py
+``write_sources``: the same C step, CasADi functions and OSQP code); the export adds the
+reference tool motion to fp_casadi.c, the plan sampled at the control period
+(reference_table.py), ``fp_controller_step`` with the embedded reference (templates/
+fp_reference.c), the controller's fp_settings as an initializer, build files and a demo.
 
 The folder is written next to its destination and renamed into place, so a failed export
 leaves nothing behind.
@@ -24,18 +21,17 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from forgepath.control.controller_library import Sources, write_sources
 from forgepath.control.hybrid import HybridController
-
+from forgepath.control.new_directory import new_directory
+from forgepath.control.osqp_codegen import EmbeddedQp
 from forgepath.control.tool_motion import reference_tool_motion_function
 
-from .casadi_code import CasadiCode, write_casadi_code
-from .headers import write_config, write_memory, write_sizes
-from ..new_directory import new_directory
-from ..osqp_embedded import EmbeddedQp, generate_embedded_qp
+from .c_literal import c_double
 from .reference_table import ReferenceTable, sample_plan, write_reference_table
 
-TEMPLATES = ("forgepath_controller.h", "forgepath_controller.c", "demo.c", "README.md")
-LIBRARY_SOURCES = ("forgepath_controller.c", "fp_casadi.c", "fp_reference_table.c")
+TEMPLATES = ("fp_reference.c", "fp_reference.h", "demo.c", "README.md")
+PLAN_SOURCES = ("fp_reference.c", "fp_reference_table.c", "fp_scenario_settings.c")
 
 
 @dataclass(frozen=True)
@@ -44,19 +40,26 @@ class ExportedController:
 
     Attributes:
         directory: the folder.
-        sources: the library's .c files, relative to `directory`.
+        own: the controller's .c files (built with -std=c99 -Wall -Wextra -Werror), relative.
+        solver: OSQP's .c files (its own flags), relative.
         include_dirs: folders for -I, relative to `directory`.
         reference: the embedded reference table.
-        casadi: the CasADi part (function names and work sizes).
-        qp: the OSQP part.
+        nq, constants: joints, and the QP constants of its fp_settings.
+        qp: the OSQP part (sizes; its paths inside `directory`).
     """
 
     directory: Path
-    sources: tuple[str, ...]
+    own: tuple[str, ...]
+    solver: tuple[str, ...]
     include_dirs: tuple[str, ...]
     reference: ReferenceTable
-    casadi: CasadiCode
+    nq: int
+    constants: int
     qp: EmbeddedQp
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        return self.own + self.solver
 
     @property
     def header(self) -> Path:
@@ -74,8 +77,7 @@ class ExportedController:
             if path.suffix not in (".c", ".h") or path.name == "demo.c":
                 continue
             size = path.stat().st_size
-            relative = path.relative_to(self.directory)
-            if relative.parts[0] == "osqp":
+            if path.relative_to(self.directory).parts[0] == "osqp":
                 parts["OSQP"] += size
             elif path.name.startswith("fp_casadi"):
                 parts["CasADi terms"] += size
@@ -92,13 +94,27 @@ def _template(name: str) -> str:
     return resources.files("forgepath.control.export_c").joinpath("templates", name).read_text()
 
 
-def _write_build_files(root: Path, sources: tuple[str, ...], include_dirs: tuple[str, ...]) -> None:
-    make = _template("Makefile.in")
-    make = make.replace("@SOURCES@", " \\\n\t".join(sources))
-    make = make.replace("@INCLUDES@", " ".join(f"-I{d}" for d in include_dirs))
-    (root / "Makefile").write_text(make)
+def settings_initializer(settings) -> str:
+    """fp_scenario_settings.c: a ctypes fp_settings as a C99 designated initializer."""
+    lines = ["/* The scenario's controller settings (generated by forgepath). */", '#include "fp_reference.h"', "",
+             "const fp_settings fp_scenario_settings = {"]  # fmt: skip
+    for name, ctype in settings._fields_:
+        value = getattr(settings, name)
+        if hasattr(value, "__len__"):
+            text = "{" + ", ".join(c_double(v, name) for v in value) + "}"
+        else:
+            text = str(int(value)) if ctype.__name__ == "c_int" else c_double(value, name)
+        lines.append(f"    .{name} = {text},")
+    return "\n".join(lines + ["};", ""])
+
+
+def _write_build_files(root: Path, own: tuple[str, ...], solver: tuple[str, ...], include_dirs: tuple[str, ...]) -> None:
+    join = " \\\n\t".join
+    make = _template("Makefile.in").replace("@SOURCES@", join(own)).replace("@SOLVER_SOURCES@", join(solver))
+    (root / "Makefile").write_text(make.replace("@INCLUDES@", " ".join(f"-I{d}" for d in include_dirs)))
     cmake = _template("CMakeLists.txt.in")
-    cmake = cmake.replace("@SOURCES@", "\n".join(f"  {s}" for s in sources))
+    cmake = cmake.replace("@SOURCES@", "\n".join(f"  {s}" for s in own))
+    cmake = cmake.replace("@SOLVER_SOURCES@", "\n".join(f"  {s}" for s in solver))
     cmake = cmake.replace("@INCLUDES@", "\n".join(f"  ${{CMAKE_CURRENT_SOURCE_DIR}}/{d}" for d in include_dirs))
     (root / "CMakeLists.txt").write_text(cmake)
 
@@ -106,7 +122,7 @@ def _write_build_files(root: Path, sources: tuple[str, ...], include_dirs: tuple
 def export_controller(
     controller: HybridController, plan, directory: str | Path, control_period: float = 0.001
 ) -> ExportedController:
-    """Write `controller` (its settings, model and QP) with `plan`'s reference as C99 sources.
+    """Write `controller` (its C step, settings, model and QP) with `plan`'s reference as C99 sources.
 
     Args:
         controller: the hybrid controller to export (as ``make_hybrid`` builds it for `plan`).
@@ -116,53 +132,26 @@ def export_controller(
 
     Raises:
         FileExistsError: `directory` exists and is not empty.
-        ValueError: the controller cannot be exported (its limits contradict each other at
-            the neutral pose, so there is no QP to generate the solver from).
     """
     if not isinstance(controller, HybridController):
         raise TypeError(f"only the hybrid controller can be exported, not {type(controller).__name__}")
-    if controller.initial_qp is None:
-        raise ValueError("the controller's QP is not valid at the robot's neutral pose: nothing to generate OSQP from")
     directory = Path(directory).absolute()
     with new_directory(directory) as staging:
-        exported = _write(controller, plan, staging, float(control_period))
-    return ExportedController(directory, exported.sources, exported.include_dirs, exported.reference,
-                              exported.casadi, _moved(exported.qp, staging, directory))  # fmt: skip
+        sources = write_sources(controller.code, staging, [reference_tool_motion_function(plan.robot)])
+        table = sample_plan(plan, float(control_period))
+        write_reference_table(table, staging)
+        (staging / "fp_scenario_settings.c").write_text(settings_initializer(controller.c_settings))
+        for name in TEMPLATES:
+            (staging / name).write_text(_template(name))
+        own = sources.own + PLAN_SOURCES
+        _write_build_files(staging, own, sources.solver, sources.include_dirs)
+    qp = sources.qp
+    moved = EmbeddedQp(*(directory / p.relative_to(staging) for p in (qp.directory,)),
+                       tuple(directory / p.relative_to(staging) for p in qp.sources),
+                       tuple(directory / p.relative_to(staging) for p in qp.include_dirs),
+                       qp.prefix, qp.n, qp.m, qp.P_nnz, qp.A_nnz)  # fmt: skip
+    return ExportedController(directory, own, sources.solver, sources.include_dirs, table, controller.robot.nq,
+                              controller.code.constants, moved)  # fmt: skip
 
 
-def _moved(qp: EmbeddedQp, old: Path, new: Path) -> EmbeddedQp:
-    def move(path: Path) -> Path:
-        return new / path.relative_to(old)
-
-    return EmbeddedQp(move(qp.directory), tuple(move(p) for p in qp.sources), tuple(move(p) for p in qp.include_dirs),
-                      qp.prefix, qp.n, qp.m, qp.P_nnz, qp.A_nnz)  # fmt: skip
-
-
-def _write(controller: HybridController, plan, root: Path, control_period: float) -> ExportedController:
-    functions = [
-        controller.qp_data.symbolic,
-        controller.readout.measurement_function,
-        controller.readout.observer_function,
-        controller.estimator.symbolic,
-        controller.model.symbolic,
-        reference_tool_motion_function(plan.robot),
-    ]
-    casadi = write_casadi_code(functions, root)
-
-    initial = controller.initial_qp
-    P, A = controller.qp.setup_matrices(controller.qp_data, initial)
-    qp = generate_embedded_qp(P, initial.q, A, initial.l, initial.u, controller.qp.setup_settings(), root / "osqp")
-
-    table = sample_plan(plan, control_period)
-    write_reference_table(table, root)
-    write_sizes(root, controller, qp)
-    write_memory(root, controller, casadi, qp)
-    write_config(root, controller)
-    for name in TEMPLATES:
-        (root / name).write_text(_template(name))
-
-    sources = LIBRARY_SOURCES + tuple(str(p.relative_to(root)) for p in qp.sources)
-    include_dirs = (".",) + tuple(str(p.relative_to(root)) or "." for p in qp.include_dirs if p != root)
-    _write_build_files(root, sources, include_dirs)
-    return ExportedController(root, sources, include_dirs, table, casadi, qp)
-
+__all__ = ["ExportedController", "Sources", "export_controller", "settings_initializer"]

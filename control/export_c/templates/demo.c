@@ -9,7 +9,7 @@
 #include <stdio.h>
 #include <time.h>
 
-#include "forgepath_controller.h"
+#include "fp_reference.h"
 
 static double seconds(void)
 {
@@ -28,7 +28,7 @@ int main(void)
     int k, i, status = FP_OK, steps = 1000;
     const double period = fp_reference_period();
 
-    if (fp_controller_init(&controller) != FP_OK) {
+    if (fp_controller_init(&controller, &fp_scenario_settings) != FP_OK) {
         fprintf(stderr, "init failed\n");
         return 1;
     }
@@ -44,7 +44,7 @@ int main(void)
         }
         total += elapsed;
         worst = elapsed > worst ? elapsed : worst;
-        if (status != FP_OK && status != FP_QP_FAILED) {
+        if (status == FP_NONFINITE_INPUT || status >= FP_NOT_INITIALIZED) {
             fprintf(stderr, "step %d: status %d\n", k, status);
             return 1;
         }

@@ -1,7 +1,7 @@
 /*
- * forgepath_controller.c -- the hybrid controller's law, step by step as in forgepath's
- * Python controller (control/hybrid.py and the files it names), which it must agree with
- * to 1e-6 at every step (tests/test_export_c.py runs both in the same MuJoCo loop).
+ * forgepath_controller.c -- the hybrid position/force controller's step: the one
+ * implementation, run by forgepath's simulation through ctypes (control/hybrid.py) and
+ * shipped by `forgepath export-c`.
  *
  * Each step:
  *   1. joint acceleration from differentiated velocities, raw and low-pass filtered;
@@ -11,19 +11,24 @@
  *   4. in free motion, recursive least squares on the payload (fp_rls_update);
  *   5. the disturbance observer (fp_observer_update);
  *   6. the task targets written into the QP's parameters, fp_hybrid_qp_data (CasADi) gives
- *      OSQP's data, OSQP's embedded solver re-solves warm-started;
- *   7. a failed QP: damped hold (fp_controller_terms), latched after repeated failures.
- * Every constant comes from fp_config.h, which forgepath wrote from the scenario.
+ *      OSQP's data, OSQP's embedded solver re-solves from the predicted start;
+ *   7. a failed QP: damped hold; after repeated failures a jerk-limited stop (latched).
+ * Settings come from the fp_settings given to fp_controller_init (no compile-time gains).
  */
+#if defined(FP_STEP_TIMER) && !defined(_POSIX_C_SOURCE)
+#define _POSIX_C_SOURCE 199309L /* clock_gettime */
+#endif
 #include <math.h>
 #include <string.h>
+#ifdef FP_STEP_TIMER
+#include <time.h>
+#endif
 
 #include "forgepath_controller.h"
-#include "fp_config.h"
 #include "fp_casadi.h"
-#include "fp_reference_table.h"
 
 #define N FP_NQ
+#define INITIALIZED_MAGIC 0x46504332UL /* "FPC2" */
 
 /* ------------------------------------------------------------------ small helpers */
 
@@ -48,10 +53,20 @@ static double clamp(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/* max(a, b) as Python's max() for numbers: the first when equal. */
 static double max2(double a, double b)
 {
     return b > a ? b : a;
+}
+
+static double now_us(void)
+{
+#ifdef FP_STEP_TIMER
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e6 * (double)ts.tv_sec + 1e-3 * (double)ts.tv_nsec;
+#else
+    return 0.0;
+#endif
 }
 
 typedef int (*casadi_function)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
@@ -61,7 +76,7 @@ static int call(fp_controller *c, casadi_function f, const double **arg, double 
     return f(arg, res, c->iw, c->w, 0);
 }
 
-/* Quintic blend 0 -> 1 on s in [0, 1] and its two derivatives (control/contact_switch.py). */
+/* Quintic blend 0 -> 1 on s in [0, 1] and its two derivatives (zero at both ends). */
 static void smoothstep(double s, double out[3])
 {
     double s2;
@@ -80,123 +95,127 @@ static void smoothstep(double s, double out[3])
     out[2] = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s);
 }
 
-/* ------------------------------------------------------------------ reference */
+/* ------------------------------------------------------------------ jerk-limited stop */
 
-double fp_reference_duration(void)
+int fp_stop_plan(double q0, double v0, double a0, double velocity_max, double acceleration_max, double jerk_max,
+                 fp_stop_profile *p)
 {
-    return FP_REF_DURATION;
-}
-
-double fp_reference_period(void)
-{
-    return FP_REF_PERIOD;
-}
-
-static double force_profile(const fp_segment_data *s, double elapsed, double *rate)
-{
-    double x;
-    if (s->profile == FP_PROFILE_RAMP) {
-        int inside = 0.0 <= elapsed && elapsed < s->ramp_duration;
-        *rate = inside ? (s->force_final - s->force_initial) / s->ramp_duration : 0.0;
-        x = clamp(elapsed / s->ramp_duration, 0.0, 1.0);
-        return s->force_initial + x * (s->force_final - s->force_initial);
-    }
-    *rate = 0.0;
-    return s->force_initial; /* hold */
-}
-
-int fp_reference_at(fp_controller *c, double t, fp_reference *r)
-{
-    const double *row;
-    const double *arg[FP_CASADI_SZ_ARG];
-    double *res[FP_CASADI_SZ_RES];
-    double rotation[9];
-    long k;
-    int i, j, segment;
-    const fp_segment_data *s;
-    if (c == NULL || r == NULL) {
+    double v_ramp, s, v, a, peak2, peak, room;
+    if (p == NULL) {
         return FP_BAD_ARGUMENT;
     }
-    if (!isfinite(t)) {
+    if (!(isfinite(q0) && isfinite(v0) && isfinite(a0) && velocity_max > 0.0 && acceleration_max > 0.0 &&
+          jerk_max > 0.0 && isfinite(velocity_max) && isfinite(acceleration_max) && isfinite(jerk_max))) {
         return FP_NONFINITE_INPUT;
     }
-    /* The nearest sample (control/reference.py clamps t to [0, duration] the same way). */
-    if (t <= 0.0) {
-        k = 0;
-    } else if (t >= FP_REF_DURATION) {
-        k = FP_REF_SAMPLES - 1; /* (also keeps the conversion to long in range) */
+    /* The start's acceleration within the limits, and not so large along the motion that
+     * taking it away at jerk_max (a velocity change of a^2 / 2 j) passes velocity_max. */
+    a0 = clamp(a0, -acceleration_max, acceleration_max);
+    room = max2(velocity_max - fabs(v0), 0.0);
+    if (a0 * v0 > 0.0 && a0 * a0 > 2.0 * jerk_max * room) {
+        a0 = (a0 > 0.0 ? 1.0 : -1.0) * sqrt(2.0 * jerk_max * room);
+    }
+    p->q0 = q0;
+    p->v0 = v0;
+    p->a0 = a0;
+    /* The velocity reached when the acceleration is taken to zero right away at jerk_max. */
+    v_ramp = v0 + a0 * fabs(a0) / (2.0 * jerk_max);
+    if (v_ramp == 0.0) {
+        p->jerk1 = 0.0;
+        p->t1 = p->t2 = 0.0;
+        p->a_peak = a0;
+        p->jerk3 = a0 > 0.0 ? -jerk_max : jerk_max;
+        p->t3 = fabs(a0) / jerk_max;
     } else {
-        k = (long)floor(t / FP_REF_PERIOD + 0.5);
-        if (k > FP_REF_SAMPLES - 1) {
-            k = FP_REF_SAMPLES - 1;
+        /* In the frame where the stop decelerates (s v_ramp > 0): jerk -j from a to -peak,
+         * constant -peak for t2, jerk +j back to 0, with
+         *   v + (a^2 - peak^2) / 2j - peak t2 - peak^2 / 2j = 0. */
+        s = v_ramp > 0.0 ? 1.0 : -1.0;
+        v = s * v0;
+        a = s * a0;
+        peak2 = jerk_max * v + 0.5 * a * a;
+        peak = sqrt(max2(peak2, 0.0));
+        p->t2 = 0.0;
+        if (peak > acceleration_max) {
+            peak = acceleration_max;
+            p->t2 = (v + a * a / (2.0 * jerk_max) - peak * peak / jerk_max) / peak;
         }
+        p->t1 = (a + peak) / jerk_max;
+        p->t3 = peak / jerk_max;
+        p->jerk1 = -s * jerk_max;
+        p->a_peak = -s * peak;
+        p->jerk3 = s * jerk_max;
     }
-    row = fp_ref_joint[k];
-    memcpy(r->q, row, sizeof r->q);
-    memcpy(r->qd, row + N, sizeof r->qd);
-    memcpy(r->qdd, row + 2 * N, sizeof r->qdd);
-    arg[0] = r->q;
-    arg[1] = r->qd;
-    arg[2] = r->qdd;
-    res[0] = r->position;
-    res[1] = rotation;
-    res[2] = r->twist;
-    res[3] = r->accel;
-    call(c, fp_reference_tool_motion, arg, res);
-    for (i = 0; i < 3; ++i) {
-        for (j = 0; j < 3; ++j) {
-            r->rotation[3 * i + j] = rotation[i + 3 * j]; /* CasADi is column-major */
-        }
-    }
-    /* The segment playing at t: the last that starts at or before t. */
-    segment = 0;
-    while (segment + 1 < FP_SEGMENTS && fp_segments[segment + 1].t_start <= t) {
-        ++segment;
-    }
-    s = &fp_segments[segment];
-    r->in_contact = s->contact;
-    memcpy(r->normal, s->normal, sizeof r->normal);
-    memcpy(r->point, s->point, sizeof r->point);
-    r->stiffness = s->stiffness;
-    r->force = r->force_rate = r->force_accel = 0.0;
-    if (s->contact) {
-        r->force = force_profile(s, t - s->t_start, &r->force_rate);
-    }
-    r->upcoming = s->upcoming;
-    memcpy(r->upcoming_normal, s->upcoming_normal, sizeof r->upcoming_normal);
-    memcpy(r->upcoming_point, s->upcoming_point, sizeof r->upcoming_point);
-    r->upcoming_stiffness = s->upcoming_stiffness;
-    r->upcoming_force = s->upcoming_force;
-    r->upcoming_force_rate = s->upcoming_force_rate;
-    r->upcoming_force_accel = 0.0;
+    p->duration = p->t1 + p->t2 + p->t3;
     return FP_OK;
 }
 
-/* ------------------------------------------------------------------ init / reset */
+/* Advances (q, v, a) by time dt at constant jerk j. */
+static void advance(double *q, double *v, double *a, double j, double dt)
+{
+    *q += dt * (*v + dt * (0.5 * *a + dt * j / 6.0));
+    *v += dt * (*a + 0.5 * dt * j);
+    *a += dt * j;
+}
+
+void fp_stop_sample(const fp_stop_profile *p, double t, double out[3])
+{
+    double q = p->q0, v = p->v0, a = p->a0, dt;
+    t = max2(t, 0.0);
+    dt = t < p->t1 ? t : p->t1;
+    advance(&q, &v, &a, p->jerk1, dt);
+    t -= dt;
+    if (t > 0.0) {
+        a = p->a_peak;
+        dt = t < p->t2 ? t : p->t2;
+        advance(&q, &v, &a, 0.0, dt);
+        t -= dt;
+    }
+    if (t > 0.0) {
+        dt = t < p->t3 ? t : p->t3;
+        advance(&q, &v, &a, p->jerk3, dt);
+        t -= dt;
+    }
+    if (t > 0.0) { /* at rest */
+        v = 0.0;
+        a = 0.0;
+    }
+    out[0] = q;
+    out[1] = v;
+    out[2] = a;
+}
+
+/* ------------------------------------------------------------------ init / reset / settings */
 
 size_t fp_controller_size(void)
 {
     return sizeof(fp_controller);
 }
 
-/* Everything back to zero but the settings kept over a reset, then the few values that do
- * not start at zero (as the Python controller's reset and its tasks' initial values). */
+/* The settings into the QP's constant parameters (gains, weights, limits). */
+static void apply_settings(fp_controller *c)
+{
+    FP_QP_SET_CONSTANTS(&c->p, c->s.qp_constants);
+}
+
+/* Everything back to zero but the settings and the payload set, then the few values that
+ * do not start at zero. */
 static void reset_state(fp_controller *c)
 {
-    const unsigned long initialized = c->initialized;
-    const int known_payload = c->known_payload;
     double payload[10];
+    fp_settings settings = c->s;
     int i;
     memcpy(payload, c->payload, sizeof payload);
     memset(c, 0, sizeof *c);
-    c->initialized = initialized;
-    c->known_payload = known_payload;
+    c->initialized = INITIALIZED_MAGIC;
+    c->s = settings;
     memcpy(c->payload, payload, sizeof c->payload);
+    apply_settings(c);
 
     fpqp_memory_init(&c->qp);
     c->switch_normal[2] = 1.0;
-    memcpy(c->estimate, fp_estimator_prior, sizeof c->estimate);
-    memcpy(c->covariance, fp_estimator_prior_covariance, sizeof c->covariance);
+    memcpy(c->estimate, c->s.estimator_prior, sizeof c->estimate);
+    memcpy(c->covariance, c->s.estimator_prior_covariance, sizeof c->covariance);
     for (i = 0; i < 3; ++i) {
         c->p.tangential_projector[4 * i] = 1.0;
         c->p.orientation_rotation[4 * i] = 1.0;
@@ -205,15 +224,37 @@ static void reset_state(fp_controller *c)
     c->p.stiffness[0] = 1.0;
 }
 
-int fp_controller_init(fp_controller *c)
+static int settings_valid(const fp_settings *s)
 {
-    if (c == NULL) {
+    return all_finite(s->torque_max, N) && all_finite(s->qp_constants, FP_QP_CONSTANTS) &&
+           all_finite(s->brake_velocity_max, N) && all_finite(s->brake_acceleration_max, N) &&
+           all_finite(s->brake_jerk_max, N) && all_finite(s->observer_bound, N) &&
+           all_finite(s->estimator_prior, 10) && all_finite(s->estimator_prior_covariance, 100) &&
+           s->acceleration_filter_time >= 0.0 && s->observer_filter_time >= 0.0 &&
+           s->estimator_filter_time >= 0.0 && s->estimator_forgetting_time > 0.0 && s->failures_before_stop >= 1;
+}
+
+int fp_controller_init(fp_controller *c, const fp_settings *settings)
+{
+    if (c == NULL || settings == NULL || !settings_valid(settings)) {
         return FP_BAD_ARGUMENT;
     }
-    c->initialized = FP_INITIALIZED_MAGIC;
-    c->known_payload = FP_KNOWN_PAYLOAD;
-    memcpy(c->payload, fp_estimator_prior, sizeof c->payload);
+    c->s = *settings;
+    memcpy(c->payload, settings->estimator_prior, sizeof c->payload);
     reset_state(c);
+    return FP_OK;
+}
+
+int fp_controller_set_settings(fp_controller *c, const fp_settings *settings)
+{
+    if (c == NULL || settings == NULL || !settings_valid(settings)) {
+        return FP_BAD_ARGUMENT;
+    }
+    if (c->initialized != INITIALIZED_MAGIC) {
+        return FP_NOT_INITIALIZED;
+    }
+    c->s = *settings;
+    apply_settings(c);
     return FP_OK;
 }
 
@@ -222,7 +263,7 @@ int fp_controller_reset(fp_controller *c)
     if (c == NULL) {
         return FP_BAD_ARGUMENT;
     }
-    if (c->initialized != FP_INITIALIZED_MAGIC) {
+    if (c->initialized != INITIALIZED_MAGIC) {
         return FP_NOT_INITIALIZED;
     }
     reset_state(c);
@@ -234,7 +275,7 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10])
     if (c == NULL || payload == NULL) {
         return FP_BAD_ARGUMENT;
     }
-    if (c->initialized != FP_INITIALIZED_MAGIC) {
+    if (c->initialized != INITIALIZED_MAGIC) {
         return FP_NOT_INITIALIZED;
     }
     if (!all_finite(payload, 10)) {
@@ -243,7 +284,7 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10])
     memcpy(c->payload, payload, sizeof c->payload);
     /* The estimator restarts from it: prior covariance, outlier rejection warming up again. */
     memcpy(c->estimate, payload, sizeof c->estimate);
-    memcpy(c->covariance, fp_estimator_prior_covariance, sizeof c->covariance);
+    memcpy(c->covariance, c->s.estimator_prior_covariance, sizeof c->covariance);
     c->accepted_time = 0.0;
     return FP_OK;
 }
@@ -257,7 +298,23 @@ int fp_controller_info(const fp_controller *c, fp_step_info *info)
     return FP_OK;
 }
 
+int fp_controller_qp(fp_controller *c, fp_qp_view *view)
+{
+    if (c == NULL || view == NULL) {
+        return FP_BAD_ARGUMENT;
+    }
+    view->P_x = c->P_x;
+    view->q = c->q_linear;
+    view->A_x = c->A_x;
+    view->l = c->lower;
+    view->u = c->upper;
+    view->x = c->qp_solution;
+    view->y = c->qp_dual;
+    return FP_OK;
+}
+
 /* ------------------------------------------------------------------ step parts */
+
 
 /* Joint acceleration from velocity differences, raw and first-order filtered. */
 static void acceleration_estimate(fp_controller *c, double t, const double *qd)
@@ -265,7 +322,7 @@ static void acceleration_estimate(fp_controller *c, double t, const double *qd)
     int i;
     if (c->has_last_t && t > c->last_t) {
         double dt = t - c->last_t;
-        double k = dt / (FP_ACCELERATION_FILTER_TIME + dt);
+        double k = dt / (c->s.acceleration_filter_time + dt);
         for (i = 0; i < N; ++i) {
             c->qdd_raw[i] = (qd[i] - c->last_qd[i]) / dt;
             c->qdd_filtered[i] += k * (c->qdd_raw[i] - c->qdd_filtered[i]);
@@ -284,7 +341,7 @@ typedef struct {
     double stiffness, force, force_rate, force_accel;
 } contact_view;
 
-/* What the switch decides this step (control/contact_switch.py SwitchOutput). */
+/* What the switch decides this step . */
 typedef struct {
     int has_command;
     int approach;
@@ -311,7 +368,7 @@ static void enter_contact(fp_controller *c, double t, double measured, double de
 /* Force command: the profile plus the handover offset fading out. */
 static void force_command(const fp_controller *c, double t, const contact_view *target, double out[3])
 {
-    double T = FP_HANDOVER_TIME, sigma[3], e0;
+    double T = c->s.handover_time, sigma[3], e0;
     if (T <= 0.0) {
         out[0] = target->force;
         out[1] = target->force_rate;
@@ -331,15 +388,15 @@ static void contact_transition(fp_controller *c, double t, const contact_view *c
     if (c->phase == 2 && c->early) {
         enter_contact(c, t, measured, contact->force);
     } else if (c->phase != 2) {
-        if (measured >= FP_DETECT_FORCE) {
+        if (measured >= c->s.detect_force) {
             enter_contact(c, t, measured, contact->force);
         } else if (c->phase == 0) {
             enter_approach(c, t, height);
         }
-    } else if (measured < FP_LOST_FORCE) {
+    } else if (measured < c->s.lost_force) {
         double command[3];
         force_command(c, t, contact, command);
-        if (command[0] > 2.0 * FP_DETECT_FORCE) {
+        if (command[0] > 2.0 * c->s.detect_force) {
             enter_approach(c, t, height);
         }
     }
@@ -354,13 +411,13 @@ static void free_transition(fp_controller *c, double t, const contact_view *upco
         if (c->phase == 2 && c->early) {
             return;
         }
-        if (measured >= FP_DETECT_FORCE && height <= FP_EARLY_CONTACT_DISTANCE) {
-            /* believed once it has lasted FP_EARLY_CONTACT_TIME (braking transients) */
+        if (measured >= c->s.detect_force && height <= c->s.early_contact_distance) {
+            /* believed once it has lasted c->s.early_contact_time (braking transients) */
             if (!c->has_early_touch) {
                 c->has_early_touch = 1;
                 c->early_touch_since = t;
             }
-            if (t - c->early_touch_since >= FP_EARLY_CONTACT_TIME) {
+            if (t - c->early_touch_since >= c->s.early_contact_time) {
                 c->has_early_touch = 0;
                 enter_contact(c, t, measured, upcoming->force);
                 c->early = 1;
@@ -413,7 +470,7 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     }
     memset(out, 0, sizeof *out);
     if (c->phase == 0) {
-        double T = FP_RELEASE_TIME, sigma[3];
+        double T = c->s.release_time, sigma[3];
         double elapsed = t - c->release_start;
         if (!c->has_release || T <= 0.0 || elapsed >= T) {
             return;
@@ -430,14 +487,14 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     memcpy(c->switch_normal, target->normal, sizeof c->switch_normal);
     out->has_command = 1;
     memcpy(out->normal, c->switch_normal, sizeof out->normal);
-    out->stiffness = target->stiffness * FP_STIFFNESS_SCALE;
+    out->stiffness = target->stiffness * c->s.stiffness_scale;
     out->measured = measured;
     if (c->phase == 1) {
-        double travelled = FP_APPROACH_SPEED * (t - c->approach_start);
+        double travelled = c->s.approach_speed * (t - c->approach_start);
         double target_height = c->approach_height - travelled;
-        double speed = FP_APPROACH_SPEED;
-        if (target_height <= -FP_MAX_DEPTH) {
-            target_height = -FP_MAX_DEPTH;
+        double speed = c->s.approach_speed;
+        if (target_height <= -c->s.max_depth) {
+            target_height = -c->s.max_depth;
             speed = 0.0;
         }
         out->approach = 1;
@@ -446,8 +503,8 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     } else {
         double command[3];
         force_command(c, t, target, command);
-        c->force_integral = clamp(c->force_integral + (command[0] - measured) * dt, -FP_INTEGRAL_LIMIT,
-                                  FP_INTEGRAL_LIMIT);
+        c->force_integral = clamp(c->force_integral + (command[0] - measured) * dt, -c->s.integral_limit,
+                                  c->s.integral_limit);
         out->force = command[0];
         out->force_rate = command[1];
         out->force_accel = command[2];
@@ -455,13 +512,13 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     }
 }
 
-/* One recursive least-squares observation (control/payload_estimation.py). */
+/* One recursive least-squares observation of the payload (fp_rls_update), free motion only. */
 static void estimator_observe(fp_controller *c, double t, const double *regressor, const double *wrench_tool)
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
     double dt = c->estimator_has_last_t ? max2(t - c->estimator_last_t, 0.0) : 0.0;
-    double elapsed, forgetting, trace_limit = FP_ESTIMATOR_TRACE_LIMIT;
+    double elapsed, forgetting, trace_limit = c->s.estimator_trace_limit;
     double Phi[6 * 10], y[6], estimate[10], covariance[100], residual[6];
     int i, j;
     c->estimator_has_last_t = 1;
@@ -471,7 +528,7 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
         memcpy(c->filtered_wrench, wrench_tool, sizeof c->filtered_wrench);
         c->estimator_has_filter = 1;
     } else {
-        double k = dt / (FP_ESTIMATOR_FILTER_TIME + dt);
+        double k = dt / (c->s.estimator_filter_time + dt);
         for (i = 0; i < 60; ++i) {
             c->filtered_regressor[i] += k * (regressor[i] - c->filtered_regressor[i]);
         }
@@ -479,21 +536,21 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
             c->filtered_wrench[i] += k * (wrench_tool[i] - c->filtered_wrench[i]);
         }
     }
-    if (c->estimator_has_update && t - c->estimator_last_update < FP_ESTIMATOR_UPDATE_PERIOD) {
+    if (c->estimator_has_update && t - c->estimator_last_update < c->s.estimator_update_period) {
         return;
     }
-    elapsed = c->estimator_has_update ? t - c->estimator_last_update : FP_ESTIMATOR_UPDATE_PERIOD;
+    elapsed = c->estimator_has_update ? t - c->estimator_last_update : c->s.estimator_update_period;
     c->estimator_has_update = 1;
     c->estimator_last_update = t;
     for (j = 0; j < 10; ++j) {
         for (i = 0; i < 6; ++i) {
-            Phi[i + 6 * j] = c->filtered_regressor[i + 6 * j] * fp_estimator_row_weight[i];
+            Phi[i + 6 * j] = c->filtered_regressor[i + 6 * j] * c->s.estimator_row_weight[i];
         }
     }
     for (i = 0; i < 6; ++i) {
-        y[i] = c->filtered_wrench[i] * fp_estimator_row_weight[i];
+        y[i] = c->filtered_wrench[i] * c->s.estimator_row_weight[i];
     }
-    forgetting = max2(1.0 - elapsed / FP_ESTIMATOR_FORGETTING_TIME, 0.5);
+    forgetting = max2(1.0 - elapsed / c->s.estimator_forgetting_time, 0.5);
     arg[0] = c->estimate;
     arg[1] = c->covariance;
     arg[2] = Phi;
@@ -504,8 +561,8 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
     res[1] = covariance;
     res[2] = residual;
     call(c, fp_rls_update, arg, res);
-    if (c->accepted_time >= FP_ESTIMATOR_WARMUP_TIME &&
-        sqrt(dot3(residual, residual)) * FP_ESTIMATOR_FORCE_NOISE > FP_ESTIMATOR_OUTLIER_FORCE) {
+    if (c->accepted_time >= c->s.estimator_warmup_time &&
+        sqrt(dot3(residual, residual)) * c->s.estimator_force_noise > c->s.estimator_outlier_force) {
         c->rejected += 1;
         return;
     }
@@ -517,7 +574,7 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
 /* Disturbance observer: filtered tau - tau_model over the last period. */
 static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
-    if (FP_OBSERVER_ENABLED && c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
+    if (c->s.observer_enabled && c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
         const double *arg[FP_CASADI_SZ_ARG];
         double *res[FP_CASADI_SZ_RES];
         double dt = t - c->observer_previous_t, next[N];
@@ -528,6 +585,8 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
         arg[4] = &dt;
         arg[5] = c->last_tau;
         arg[6] = c->disturbance;
+        arg[7] = &c->s.observer_filter_time;
+        arg[8] = c->s.observer_bound;
         res[0] = next;
         call(c, fp_observer_update, arg, res);
         if (all_finite(next, N)) {
@@ -541,7 +600,7 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
     memcpy(c->observer_wrench0, wrench, sizeof c->observer_wrench0);
 }
 
-/* The tasks' targets into the QP's parameters (control/tasks.py set_target/set_command). */
+/* The tasks' targets into the QP's parameters . */
 static void set_task_targets(fp_controller *c, const fp_reference *r, const switch_output *s)
 {
     fp_qp_parameters *p = &c->p;
@@ -591,37 +650,26 @@ static void set_task_targets(fp_controller *c, const fp_reference *r, const swit
     memcpy(p->posture_qdd, r->qdd, sizeof p->posture_qdd);
 }
 
-/* Starts OSQP from 2 s1 - s0, the linear extrapolation of the last two accepted solutions
- * (primal and dual): the QP moves smoothly at the control rate (QpSettings.predict_warm_start). */
-static void warm_start_predicted(fp_controller *c, OSQPSolver *solver)
-{
-    int i;
-    for (i = 0; i < FP_QP_VARIABLES; ++i) {
-        c->qp_guess_x[i] = 2.0 * c->qp_x[1][i] - c->qp_x[0][i];
-    }
-    for (i = 0; i < FP_QP_ROWS; ++i) {
-        c->qp_guess_y[i] = 2.0 * c->qp_y[1][i] - c->qp_y[0][i];
-    }
-    osqp_warm_start(solver, c->qp_guess_x, c->qp_guess_y);
-}
 
 /* Keeps an accepted solution for the next prediction, or forgets them all. */
-static void remember_solution(fp_controller *c, const OSQPSolution *solution, int accepted)
+static void remember_solution(fp_controller *c, int accepted)
 {
-    if (!FP_PREDICT_WARM_START || !accepted) {
+    if (!c->s.predict_warm_start || !accepted) {
         c->qp_history = 0;
         return;
     }
     memcpy(c->qp_x[0], c->qp_x[1], sizeof c->qp_x[0]);
     memcpy(c->qp_y[0], c->qp_y[1], sizeof c->qp_y[0]);
-    memcpy(c->qp_x[1], solution->x, sizeof c->qp_x[1]);
-    memcpy(c->qp_y[1], solution->y, sizeof c->qp_y[1]);
+    memcpy(c->qp_x[1], c->qp_solution, sizeof c->qp_x[1]);
+    memcpy(c->qp_y[1], c->qp_dual, sizeof c->qp_y[1]);
     if (c->qp_history < 2) {
         ++c->qp_history;
     }
 }
 
-/* The QP: data from fp_hybrid_qp_data, OSQP re-solve; returns whether x is usable. */
+/* The QP: data from fp_hybrid_qp_data, OSQP re-solve from the prediction 2 s1 - s0 of the
+ * last two accepted solutions (primal and dual; the QP moves smoothly at the control rate);
+ * returns whether x is usable. */
 static int solve_qp(fp_controller *c, double *tau)
 {
     const double *arg[FP_CASADI_SZ_ARG];
@@ -635,39 +683,53 @@ static int solve_qp(fp_controller *c, double *tau)
     res[3] = c->lower;
     res[4] = c->upper;
     call(c, fp_hybrid_qp_data, arg, res);
-    c->info.qp_status = 0;
-    c->info.qp_iterations = 0;
     for (i = 0; i < FP_QP_ROWS; ++i) {
-        if (c->lower[i] > c->upper[i]) {
+        if (!(c->lower[i] <= c->upper[i])) {
+            /* crossed (or NaN) bounds: OSQP would keep its old data and answer the old problem */
             c->qp_history = 0;
-            return 0; /* the Python controller's OSQP refuses such data */
+            c->info.qp_status = FP_QP_REFUSED;
+            for (i = 0; i < FP_QP_VARIABLES; ++i) {
+                c->qp_solution[i] = NAN;
+            }
+            return 0;
         }
     }
     osqp_update_data_vec(solver, c->q_linear, c->lower, c->upper);
     osqp_update_data_mat(solver, c->P_x, OSQP_NULL, FP_P_NNZ, c->A_x, OSQP_NULL, FP_A_NNZ);
     if (c->qp_history == 2) {
-        warm_start_predicted(c, solver);
+        double guess_x[FP_QP_VARIABLES], guess_y[FP_QP_ROWS];
+        for (i = 0; i < FP_QP_VARIABLES; ++i) {
+            guess_x[i] = 2.0 * c->qp_x[1][i] - c->qp_x[0][i];
+        }
+        for (i = 0; i < FP_QP_ROWS; ++i) {
+            guess_y[i] = 2.0 * c->qp_y[1][i] - c->qp_y[0][i];
+        }
+        osqp_warm_start(solver, guess_x, guess_y);
     }
     osqp_solve(solver);
+    memcpy(c->qp_solution, solver->solution->x, sizeof c->qp_solution);
+    memcpy(c->qp_dual, solver->solution->y, sizeof c->qp_dual);
     status = (int)solver->info->status_val;
     c->info.qp_status = status;
     c->info.qp_iterations = (int)solver->info->iter;
+    /* "solved inaccurate": OSQP stopped at a looser tolerance (the torques are checked
+     * anyway); at the iteration cap the last iterate is used when its primal residual is small */
     usable = (status == OSQP_SOLVED || status == OSQP_SOLVED_INACCURATE ||
-              (status == OSQP_MAX_ITER_REACHED && solver->info->prim_res <= FP_MAX_ITER_RESIDUAL)) &&
-             all_finite(solver->solution->x, 2 * N);
-    remember_solution(c, solver->solution, usable && all_finite(solver->solution->y, FP_QP_ROWS));
+              (status == OSQP_MAX_ITER_REACHED && solver->info->prim_res <= c->s.max_iter_residual)) &&
+             all_finite(c->qp_solution, FP_QP_VARIABLES);
+    remember_solution(c, usable && all_finite(c->qp_dual, FP_QP_ROWS));
     for (i = 0; i < N; ++i) {
-        tau[i] = solver->solution->x[N + i];
+        tau[i] = c->qp_solution[N + i];
     }
     return usable;
 }
 
-/* Damped hold tau = h - J^T w - M kd qd, non-finite entries replaced by h, then by 0, clipped. */
-static void damped_hold(fp_controller *c, const double *q, const double *qd, const double *wrench, double *tau)
+/* The model terms at (q, qd, wrench) into the controller's buffers. */
+static void model_terms(fp_controller *c, const double *q, const double *qd, const double *wrench)
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
-    int i, j;
+    int i;
     arg[0] = q;
     arg[1] = qd;
     arg[2] = wrench;
@@ -679,20 +741,66 @@ static void damped_hold(fp_controller *c, const double *q, const double *qd, con
     res[FP_TERMS_JACOBIAN] = c->terms_jacobian;
     res[FP_TERMS_WRENCH] = c->terms_wrench;
     call(c, fp_controller_terms, arg, res);
+}
+
+/* tau = M command + h - J^T w (terms of model_terms), non-finite entries replaced by h, then
+ * by 0, clipped to the torque limits. */
+static void computed_torque(const fp_controller *c, const double *command, double *tau)
+{
+    int i, j;
     for (i = 0; i < N; ++i) {
-        double brake = 0.0, jtw = 0.0, value;
+        double inertial = 0.0, jtw = 0.0, value;
         for (j = 0; j < N; ++j) {
-            brake += c->terms_mass_matrix[i + N * j] * (-FP_HOLD_DAMPING * qd[j]);
+            inertial += c->terms_mass_matrix[i + N * j] * command[j];
         }
         for (j = 0; j < 6; ++j) {
             jtw += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
         }
-        value = c->terms_bias[i] - jtw + brake;
+        value = c->terms_bias[i] - jtw + inertial;
         if (!isfinite(value)) {
             value = isfinite(c->terms_bias[i]) ? c->terms_bias[i] : 0.0;
         }
-        tau[i] = clamp(value, -fp_torque_max[i], fp_torque_max[i]);
+        tau[i] = clamp(value, -c->s.torque_max[i], c->s.torque_max[i]);
     }
+}
+
+/* Damped hold tau = h - J^T w - M kd qd. */
+static void damped_hold(fp_controller *c, const double *q, const double *qd, const double *wrench, double *tau)
+{
+    double command[N];
+    int i;
+    model_terms(c, q, qd, wrench);
+    for (i = 0; i < N; ++i) {
+        command[i] = -c->s.hold_damping * qd[i];
+    }
+    computed_torque(c, command, tau);
+}
+
+/* Plans the stop from the measured state (each joint its own jerk-limited braking profile). */
+static void engage_stop(fp_controller *c, double t, const double *q, const double *qd)
+{
+    int i;
+    for (i = 0; i < N; ++i) {
+        double a = isfinite(c->qdd_filtered[i]) ? c->qdd_filtered[i] : 0.0;
+        fp_stop_plan(q[i], qd[i], a, c->s.brake_velocity_max[i], c->s.brake_acceleration_max[i],
+                     c->s.brake_jerk_max[i], &c->stop[i]);
+    }
+    c->stopping = 1;
+    c->stop_start = t;
+}
+
+/* Tracks the stop by computed torque (then holds where it ended). */
+static void track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
+                       double *tau)
+{
+    double command[N], sample[3];
+    int i;
+    model_terms(c, q, qd, wrench);
+    for (i = 0; i < N; ++i) {
+        fp_stop_sample(&c->stop[i], t - c->stop_start, sample);
+        command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
+    }
+    computed_torque(c, command, tau);
 }
 
 /* Every number of a reference is finite. */
@@ -728,6 +836,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     contact_view contact, upcoming;
     switch_output s;
     int i, ok, status;
+    double start = now_us(), qp_start;
 
     if (c == NULL || tau == NULL || r == NULL || q == NULL || qd == NULL || wrench == NULL) {
         if (tau != NULL) {
@@ -735,7 +844,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         }
         return FP_BAD_ARGUMENT;
     }
-    if (c->initialized != FP_INITIALIZED_MAGIC) {
+    if (c->initialized != INITIALIZED_MAGIC) {
         memset(tau, 0, sizeof(double) * N);
         return FP_NOT_INITIALIZED;
     }
@@ -745,12 +854,11 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         return FP_NONFINITE_INPUT;
     }
     memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
-    c->has_last_finite_q = 1;
 
     acceleration_estimate(c, t, qd);
 
     /* The contact force: the wrist reading without the payload's own wrench. */
-    payload = c->known_payload ? c->payload : c->estimate;
+    payload = c->s.known_payload ? c->payload : c->estimate;
     memcpy(c->info.payload, payload, sizeof c->info.payload); /* the one this step compensates */
     arg[0] = q;
     arg[1] = qd;
@@ -780,7 +888,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     upcoming.force_accel = r->upcoming_force_accel;
     switch_update(c, t, r->in_contact ? &contact : NULL, (!r->in_contact && r->upcoming) ? &upcoming : NULL,
                   c->contact_force, c->tool_position, r->position, &s);
-    if (c->phase == 0 && !r->in_contact && !c->known_payload) {
+    if (c->phase == 0 && !r->in_contact && !c->s.known_payload) {
         estimator_observe(c, t, c->regressor, c->wrench_tool);
     }
 
@@ -794,47 +902,48 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     ok = 0;
     c->info.qp_status = 0;
     c->info.qp_iterations = 0;
-    if (!c->holding) {
+    qp_start = now_us();
+    if (!c->stopping) {
         ok = solve_qp(c, tau);
         for (i = 0; ok && i < N; ++i) {
-            ok = fabs(tau[i]) <= fp_torque_max[i] * (1.0 + FP_TORQUE_LIMIT_SLACK);
+            /* a torque beyond the limit by more than the slack (OSQP's tolerance is far
+             * smaller) means the solution is not trustworthy */
+            ok = fabs(tau[i]) <= c->s.torque_max[i] * (1.0 + c->s.torque_limit_slack);
         }
     }
+    c->info.qp_us = now_us() - qp_start;
     if (ok) {
         c->consecutive_failures = 0;
         for (i = 0; i < N; ++i) {
-            tau[i] = clamp(tau[i], -fp_torque_max[i], fp_torque_max[i]);
+            tau[i] = clamp(tau[i], -c->s.torque_max[i], c->s.torque_max[i]);
         }
         status = FP_OK;
     } else {
-        if (!c->holding) {
+        if (!c->stopping) {
             c->consecutive_failures += 1;
             c->total_failures += 1;
-            if (c->consecutive_failures >= FP_FAILURES_BEFORE_HOLD) {
-                c->holding = 1;
+            if (c->consecutive_failures >= c->s.failures_before_stop) {
+                engage_stop(c, t, q, qd);
             }
         }
-        damped_hold(c, q, qd, wrench, tau);
-        status = c->holding ? FP_HOLDING : FP_QP_FAILED;
+        if (c->stopping) {
+            track_stop(c, t, q, qd, wrench, tau);
+            status = FP_STOPPING;
+        } else {
+            damped_hold(c, q, qd, wrench, tau);
+            status = FP_QP_FAILED;
+        }
     }
     memcpy(c->last_tau, tau, sizeof c->last_tau);
     c->has_last_tau = 1;
 
     c->info.status = status;
     c->info.phase = c->phase;
+    c->info.stopping = c->stopping;
     c->info.normal_force = s.has_command ? s.measured : 0.0;
     c->info.force_command = (s.has_command && !s.approach) ? s.force : 0.0;
+    memcpy(c->info.contact_force, c->contact_force, sizeof c->info.contact_force);
     memcpy(c->info.disturbance, c->disturbance, sizeof c->info.disturbance);
+    c->info.step_us = now_us() - start;
     return status;
-}
-
-int fp_controller_step(fp_controller *c, double t, const double q[FP_NQ], const double qd[FP_NQ],
-                       const double wrench[6], double tau[FP_NQ])
-{
-    /* The step with the embedded reference; fp_controller_step_reference checks the arguments
-     * (and a non-finite t, looked up as 0 here, is refused there). */
-    if (c != NULL && c->initialized == FP_INITIALIZED_MAGIC) {
-        fp_reference_at(c, isfinite(t) ? t : 0.0, &c->reference);
-    }
-    return fp_controller_step_reference(c, t, c != NULL ? &c->reference : NULL, q, qd, wrench, tau);
 }

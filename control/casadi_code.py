@@ -1,7 +1,7 @@
 """The controller's CasADi functions as one C99 file, warning-free under -Wall -Wextra -Werror.
 
-The exported controller calls the very expression graphs the Python controller evaluates
-(compiled the same way, control/compiled_function.py): the QP data, the tool measurement,
+The C step calls the controller's CasADi functions compiled from this file
+(the binding and the export alike): the QP data, the tool measurement,
 the observer and RLS updates, the model terms of the damped hold, and the reference tool
 motion. Their C symbols get the ``fp_`` prefix. CasADi's generated functions take
 (arg, res, iw, w, mem) and leave some of them unused; each definition gets ``(void)x;`` for

@@ -1,0 +1,159 @@
+/*
+ * forgepath_controller.h -- the hybrid position/force controller of forgepath.
+ *
+ * C99: the controller's kinematics and dynamics terms (CasADi generated code of Pinocchio's
+ * algorithms), the QP over (joint accelerations, torques) solved by OSQP's embedded code,
+ * and the controller law (contact switch, payload estimation, disturbance observer,
+ * fallback). The same code runs in forgepath's simulation (through ctypes) and in the
+ * exported folder. No heap allocation, no global mutable state: everything an instance
+ * needs lives in the fp_controller struct, which the caller owns.
+ *
+ * Units: SI (m, rad, s, N, N m, kg). Frames: world frame z up; joint torques on the joint
+ * side of the reducers. The wrist wrench is the F/T sensor reading [force, torque] in the
+ * sensor frame (the flange), as the force and torque the tool side exerts on the arm side
+ * (payload weight included: the controller compensates it).
+ *
+ *     static fp_controller c;                            // or malloc(fp_controller_size())
+ *     fp_controller_init(&c, &settings);                 // gains, limits, thresholds
+ *     every control period:
+ *         status = fp_controller_step_reference(&c, t, &reference, q, qd, wrench, tau);
+ *
+ * An exported folder adds fp_reference.h: the scenario's settings (fp_scenario_settings),
+ * its plan as an embedded table and fp_controller_step, which looks the reference up there.
+ */
+#ifndef FORGEPATH_CONTROLLER_H
+#define FORGEPATH_CONTROLLER_H
+
+#include <stddef.h>
+
+#include "fp_sizes.h"    /* FP_NQ and the QP's sizes */
+#include "fp_settings.h" /* fp_settings: every gain, limit and threshold */
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Status codes (0: success). */
+enum fp_status {
+    FP_OK = 0,
+    /* The QP failed this step (infeasible, not converged, refused, or torques beyond the
+     * limits): tau is the damped hold tau = h(q, qd) - J^T w - M kd qd, clipped to the torque
+     * limits. The QP is tried again next step. */
+    FP_QP_FAILED = 1,
+    /* failures_before_stop consecutive failed steps: each joint brakes to rest along a
+     * jerk-limited profile (fp_stop_plan) tracked by computed torque, then holds; latched (no
+     * QP is solved any more) until fp_controller_reset. */
+    FP_STOPPING = 2,
+    /* A non-finite (NaN or Inf) input (t, q, qd, the wrench, or a number of the reference).
+     * Nothing of the controller's state is updated. tau is the damped hold with the wrench
+     * taken as zero when q and qd are finite, else the model's gravity torque at the last
+     * finite q (zero before any), clipped to the torque limits. */
+    FP_NONFINITE_INPUT = 3,
+    /* fp_controller_init has not been called on this struct (tau is zero). */
+    FP_NOT_INITIALIZED = 4,
+    /* A NULL pointer argument or invalid settings (tau, when not NULL, is zero). */
+    FP_BAD_ARGUMENT = 5
+};
+
+/* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */
+#define FP_QP_REFUSED (-100)
+
+/* What the plan wants at one instant (all world frame). */
+typedef struct {
+    double q[FP_NQ], qd[FP_NQ], qdd[FP_NQ]; /* joint reference, rad, rad/s, rad/s^2 */
+    double position[3];                     /* TCP position, m */
+    double rotation[9];                     /* tool orientation, row-major 3x3 */
+    double twist[6];                        /* [v (m/s), omega (rad/s)] at the TCP */
+    double accel[6];                        /* classical [a (m/s^2), alpha (rad/s^2)] */
+    double normal[3];                       /* contact: the surface's unit normal, out of it */
+    double point[3];                        /* a point of the undeformed surface, m */
+    double stiffness;                       /* its stiffness k_e, N/m */
+    double force, force_rate, force_accel;  /* desired normal force, N, N/s, N/s^2 */
+    /* In free motion: the contact the next segment asks for (at its start), so that an
+     * early touch of that surface switches to force control; same fields. */
+    double upcoming_normal[3], upcoming_point[3], upcoming_stiffness;
+    double upcoming_force, upcoming_force_rate, upcoming_force_accel;
+    int in_contact; /* the plan presses on the surface above now */
+    int upcoming;   /* the upcoming_ fields hold a contact */
+} fp_reference;
+
+/* What the last step did (for logs and tests). */
+typedef struct {
+    int status;                /* what the step returned */
+    int phase;                 /* normal direction: 0 free motion, 1 approach, 2 force control */
+    int qp_status;             /* OSQP's status value (0: no QP solved, FP_QP_REFUSED) */
+    int qp_iterations;         /* ADMM iterations */
+    int stopping;              /* the stop is engaged (latched) */
+    double normal_force;       /* payload-compensated normal force measured, N */
+    double force_command;      /* normal force commanded, N (0 outside force control) */
+    double contact_force[3];   /* payload-compensated contact force on the tool, N, world */
+    double payload[10];        /* payload the step compensated the wrench with (estimate), tool frame */
+    double disturbance[FP_NQ]; /* model error the observer compensates, N m */
+    double step_us, qp_us;     /* the step's and its QP's duration, us (0 unless built with FP_STEP_TIMER) */
+} fp_step_info;
+
+/* The last step's QP in OSQP's form: P (upper triangle) and A values at their fixed
+ * sparsity (CSC), q, l, u; its primal solution x = [qdd, tau] and dual y. Pointers into
+ * the controller, valid as long as it is. */
+typedef struct {
+    const double *P_x, *q, *A_x, *l, *u, *x, *y;
+} fp_qp_view;
+
+/* One joint's jerk-limited braking from (q0, v0, a0) to rest (fp_stop_plan). */
+typedef struct {
+    double q0, v0, a0;          /* start (a0 after limiting) */
+    double jerk1, t1;           /* jerk and duration of the first phase */
+    double a_peak, t2;          /* acceleration and duration of the constant phase */
+    double jerk3, t3;           /* jerk and duration of the last phase, to a = 0 */
+    double duration;            /* t1 + t2 + t3, s: at rest from then on */
+} fp_stop_profile;
+
+#include "fp_memory.h" /* struct fp_controller (its fields are private) */
+
+/* Bytes of one controller instance (sizeof(fp_controller)). */
+size_t fp_controller_size(void);
+
+/* Set up `c` (any memory of fp_controller_size() bytes) with `settings` (copied).
+ * FP_BAD_ARGUMENT for NULL or invalid settings (non-finite limits, ...). */
+int fp_controller_init(fp_controller *c, const fp_settings *settings);
+
+/* Other settings from now on (gains, limits, ...), the state kept. */
+int fp_controller_set_settings(fp_controller *c, const fp_settings *settings);
+
+/* Back to the state after init (contact phase, estimates, warm start, latched stop). */
+int fp_controller_reset(fp_controller *c);
+
+/* The payload assumed from now on: 10 dynamic parameters in the tool frame,
+ * [m, m c_x, m c_y, m c_z, Ixx, Ixy, Iyy, Ixz, Iyz, Izz] (kg, kg m, kg m^2; inertia about the
+ * TCP, Pinocchio's order). With online estimation the estimator restarts from it; with
+ * known_payload it is used as is. FP_NONFINITE_INPUT if any is not finite. */
+int fp_controller_set_payload(fp_controller *c, const double payload[10]);
+
+/* One control step at time t (s) with the plan's `reference`, the joint positions q (rad),
+ * velocities qd (rad/s) and the wrist wrench (sensor frame): joint torques tau (N m),
+ * always finite and within the torque limits. Returns an fp_status. */
+int fp_controller_step_reference(fp_controller *c, double t, const fp_reference *reference,
+                                 const double q[FP_NQ], const double qd[FP_NQ], const double wrench[6],
+                                 double tau[FP_NQ]);
+
+/* What the last step did. */
+int fp_controller_info(const fp_controller *c, fp_step_info *info);
+
+/* The last step's QP (see fp_qp_view). */
+int fp_controller_qp(fp_controller *c, fp_qp_view *view);
+
+/* The time-optimal stop of one joint from position q0, velocity v0 and acceleration a0 to
+ * rest within |v| <= velocity_max (when |v0| is), |a| <= acceleration_max, |jerk| <=
+ * jerk_max: at most three constant-jerk phases (closed form). a0 is first limited to what
+ * the limits allow. FP_NONFINITE_INPUT for non-finite inputs or limits <= 0. */
+int fp_stop_plan(double q0, double v0, double a0, double velocity_max, double acceleration_max, double jerk_max,
+                 fp_stop_profile *profile);
+
+/* The profile at time t (s) after its start: out = [q, v, a]. */
+void fp_stop_sample(const fp_stop_profile *profile, double t, double out[3]);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* FORGEPATH_CONTROLLER_H */
