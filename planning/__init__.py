@@ -32,10 +32,12 @@ The planned task as plain values (what control reads; the face builds them from 
 from .arc import Arc
 from .cartesian_path import CartesianPath
 from .cell_task import CellTask
+from .collision_free_move import CollisionFreeMoveError, CollisionFreePath, collision_free_move, plan_collision_free_move
 from .configuration import ArmConfiguration
 from .constraints import ToolSpeedCap, ToolTangent
 from .deviation import Deviation
 from .force_profile import ForceHold, ForceProfile, ForceRamp
+from .global_ik import PoseSolution, UnreachablePoseError, pose_ik_solutions, solve_pose_ik_global
 from .ik import IKError, solve_path_ik, solve_pose_ik
 from .ik_settings import IKSettings
 from .jerk import jerk_limited_piece
@@ -65,6 +67,8 @@ __all__ = [
     "ArmConfiguration",
     "CartesianPath",
     "CellTask",
+    "CollisionFreeMoveError",
+    "CollisionFreePath",
     "Deviation",
     "Dwell",
     "FixedOrientation",
@@ -81,6 +85,7 @@ __all__ = [
     "PathBuilder",
     "PathDerivatives",
     "PathPiece",
+    "PoseSolution",
     "RotationSweep",
     "RuckigPiece",
     "SegmentContact",
@@ -92,16 +97,21 @@ __all__ = [
     "ToolSpeedCap",
     "ToolTangent",
     "Trajectory",
+    "UnreachablePoseError",
     "blended_polyline",
     "blended_polyline_moves",
+    "collision_free_move",
     "default_motion_limits",
     "jerk_limited_piece",
     "move",
     "parametrize_path",
+    "plan_collision_free_move",
+    "pose_ik_solutions",
     "rejoin",
     "slerp_orientation",
     "solve_path_ik",
     "solve_pose_ik",
+    "solve_pose_ik_global",
     "stop",
     "tilt_orientation",
     "trajectory_report",
