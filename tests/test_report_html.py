@@ -1,0 +1,188 @@
+"""The HTML report (forgepath.report_html), opened in a real headless Chromium.
+
+A small report folder is built the way ``forgepath run`` lays it out (plan/, one folder per
+controller, comparison.json) with PNG plots drawn here and one real video rendered by
+forgepath.control.video. Chromium loads index.html from disk: every image must decode, the
+video's metadata must load, and the screenshot must show a page. Chromium comes from the system
+set-up script (scripts/system-packages.sh); without it these tests fail, they do not skip.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import forgepath.robots as fr  # noqa: E402
+from forgepath.control.cell import build_cell  # noqa: E402
+from forgepath.control.video import CameraView, render_video  # noqa: E402
+from forgepath.report_html import write_html_report  # noqa: E402
+from test_video import read_video, synthetic_motion  # noqa: E402
+
+CHROMIUM_TIMEOUT_S = 90
+HOSTILE = 'casting <script>alert("x")</script> & "quotes"'
+
+# Appended to a copy of index.html (the report itself has no script): after load, it writes
+# into the DOM whether every image decoded and whether each video's metadata loaded.
+PROBE = """
+<script>
+function probe() {
+  const images = Array.from(document.images);
+  const videos = Array.from(document.querySelectorAll("video"));
+  const out = document.createElement("pre");
+  out.id = "probe";
+  out.textContent = JSON.stringify({
+    images: images.map(i => ({src: i.getAttribute("src"), complete: i.complete, width: i.naturalWidth})),
+    videos: videos.map(v => ({src: v.getAttribute("src"), readyState: v.readyState, duration: v.duration,
+                              width: v.videoWidth, error: v.error ? v.error.code : null})),
+  });
+  document.body.appendChild(out);
+}
+function whenLoaded() {
+  const videos = Array.from(document.querySelectorAll("video"));
+  Promise.all(videos.map(v => v.readyState >= 1 ? null : new Promise(done => {
+    v.addEventListener("loadedmetadata", done); v.addEventListener("error", done); v.load();
+  }))).then(probe);
+}
+window.addEventListener("load", whenLoaded);
+</script>
+"""
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    for name in ("chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    pytest.fail("chromium is not installed: run the system set-up script, sh scripts/system-packages.sh "
+                "(it installs Debian's chromium for this browser test)")  # fmt: skip
+
+
+def _plot(path: Path, title: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    fig, ax = plt.subplots(figsize=(5, 3), dpi=60)
+    ax.plot(np.cumsum(rng.normal(size=200)))
+    ax.set_title(title)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("report") / "deburr_casting"
+    (folder / "plan").mkdir(parents=True)
+    for i, name in enumerate(("tool_path", "joint_position", "extra_plot")):
+        _plot(folder / "plan" / f"{name}.png", name, i)
+    summary = {
+        "scenario": HOSTILE, "robot": "smec6", "duration_s": 2.0, "within_limits": True,
+        "segments": [{"name": "approach", "type": "move", "t_start_s": 0.0, "t_end_s": 1.2,
+                      "limits_reached": {"velocity": ["joint1"]}},
+                     {"name": "descend <fast>", "type": "line", "t_start_s": 1.2, "t_end_s": 2.0, "limits_reached": {}}],
+    }  # fmt: skip
+    (folder / "plan" / "summary.json").write_text(json.dumps(summary))
+    comparison = {}
+    for k, controller in enumerate(("hybrid", "pid")):
+        (folder / controller).mkdir()
+        for i, name in enumerate(("normal_force", "cartesian_path")):
+            _plot(folder / controller / f"{name}.png", f"{controller} {name}", 10 * k + i)
+        metrics = {"rms_position_error_mm": 0.2 + k, "rms_force_error_N": 1.5 + 10 * k, "force_overshoot_pct": None,
+                   "joint_limit_violations": 0, "realtime_factor": 1.3, "diverged": 0}  # fmt: skip
+        (folder / controller / "metrics.json").write_text(json.dumps(metrics))
+        comparison[controller] = metrics
+    (folder / "comparison.json").write_text(json.dumps(comparison))
+    # one real video of the cell (a synthetic motion, rendered and encoded as the real ones)
+    cell = build_cell(fr.load("smec6"), {})
+    t, q, tool = synthetic_motion(cell, n=1000)
+    render_video(cell, folder / "hybrid" / "video.mp4", t, q, tool, np.zeros_like(tool), tool, width=320, height=180,
+                 camera=CameraView((0.8, 0.0, 1.0), 3.0, 120.0, -30.0), title="hybrid", progress=False)  # fmt: skip
+    write_html_report(folder)
+    return folder
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tags: list[tuple[str, dict]] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append((tag, dict(attrs)))
+
+
+def _tags(text: str) -> list[tuple[str, dict]]:
+    parser = _Collect()
+    parser.feed(text)
+    return parser.tags
+
+
+def test_the_page_is_static_relative_and_escaped(report):
+    page = (report / "index.html").read_text()
+    tags = _tags(page)
+    names = [tag for tag, _ in tags]
+    assert "script" not in names and "link" not in names and "iframe" not in names  # no JS, no fetched CSS
+    sources = [attrs.get("src") or attrs.get("href") for tag, attrs in tags if tag in ("img", "video", "a")]
+    assert sources and all(not re.match(r"^([a-z]+:|/)", s) for s in sources)  # relative paths only
+    assert {"plan/tool_path.png", "hybrid/normal_force.png", "pid/cartesian_path.png", "hybrid/video.mp4"} <= set(sources)
+    assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt; &amp; &quot;quotes&quot;" in page
+    assert "descend &lt;fast&gt;" in page
+    # the metrics table: one column per controller, units stated
+    table = page.split("<h2>Metrics</h2>", 1)[1].split("</table>", 1)[0]
+    assert "<th class=\"num\">hybrid</th><th class=\"num\">pid</th>" in table
+    for label, unit in (("RMS position error", "mm"), ("RMS normal force error", "N"), ("force overshoot at impact", "%")):
+        assert re.search(rf">{re.escape(label)}</td><td class=\"unit\">{re.escape(unit)}</td>", table), label
+    assert ">0.200</td>" in table and ">1.200</td>" in table and ">n/a</td>" in table
+    assert '<td class="num best">0.200</td>' in table  # the smaller error in bold
+
+
+def test_chromium_loads_every_image_and_the_video(report, chromium):
+    probe_page = report / "probe.html"
+    probe_page.write_text((report / "index.html").read_text().replace("</body>", PROBE + "</body>"))
+    try:
+        done = subprocess.run(
+            [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--mute-audio", "--allow-file-access-from-files",
+             "--autoplay-policy=no-user-gesture-required", "--virtual-time-budget=5000", "--dump-dom",
+             probe_page.as_uri()],
+            capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S,
+        )  # fmt: skip
+    finally:
+        probe_page.unlink()
+    found = re.search(r'<pre id="probe">(.*?)</pre>', done.stdout, re.S)
+    assert found, f"the probe did not run (exit {done.returncode}): {done.stderr[-2000:]}"
+    state = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    images = state["images"]
+    assert len(images) == 7  # 3 plan plots, 2 per controller
+    assert all(i["complete"] and i["width"] > 0 for i in images), images
+    videos = state["videos"]
+    assert len(videos) == 1 and videos[0]["src"] == "hybrid/video.mp4"
+    assert videos[0]["error"] is None and videos[0]["readyState"] >= 1, videos
+    _, frames = read_video(report / "hybrid" / "video.mp4")
+    assert videos[0]["duration"] == pytest.approx(len(frames) / 30.0, abs=0.05)
+    assert videos[0]["width"] == 320
+
+
+def test_chromium_screenshot_shows_the_page(report, chromium, tmp_path):
+    from PIL import Image
+
+    shot = tmp_path / "page.png"
+    done = subprocess.run(
+        [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--mute-audio", "--hide-scrollbars",
+         "--virtual-time-budget=5000", f"--screenshot={shot}", "--window-size=1280,2000", (report / "index.html").as_uri()],
+        capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S,
+    )  # fmt: skip
+    assert shot.exists(), f"no screenshot (exit {done.returncode}): {done.stderr[-2000:]}"
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    assert pixels.shape == (2000, 1280, 3)
+    assert pixels.std() > 10  # not a blank page
+    # the plots are drawn: many distinct colours, and dark text/lines on the light page
+    assert len(np.unique(pixels.reshape(-1, 3)[::7], axis=0)) > 200
+    assert (pixels.mean(axis=2) < 80).mean() > 0.002
