@@ -27,6 +27,8 @@ from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_i
 from forgepath.planning.cell_task import CellTask
 from forgepath.planning.constraints import ToolSpeedCap
 from forgepath.planning.force_profile import ForceHold, ForceProfile, ForceRamp
+from forgepath.planning.impact_speed import ApproachReport, approach_pieces, arrival_speed, effective_mass
+from forgepath.planning.impact_speed import impact_speed_limit, peak_impact_force
 from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.motion_limits import PayloadTooHeavyError, default_motion_limits, torque_based_acceleration_max
 from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
@@ -59,6 +61,8 @@ class Plan:
             and surfaces. ``robot``, ``trajectory``, ``segments``, ``contacts`` and
             ``surfaces`` read it.
         report: limit usage of the trajectory re-sampled at ``VERIFY_SAMPLES`` points.
+        approaches: how each approach to a contact was planned (``ApproachReport``: impact
+            speed limit, effective mass, arrival speed, expected peak force, time added).
         stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify), s.
     """
 
@@ -66,6 +70,7 @@ class Plan:
     task: CellTask
     report: TrajectoryReport
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    approaches: tuple[ApproachReport, ...] = ()
 
     @property
     def robot(self) -> fr.Robot:
@@ -110,6 +115,7 @@ class Plan:
             },
             "within_limits": bool(r.max_ratio <= 1.0 + RATIO_ROUNDING),
             "segments": [self._segment_summary(s) for s in self.segments],
+            "approaches": [a.summary() for a in self.approaches],
             "planning_seconds": self.stage_seconds,
         }
 
@@ -181,7 +187,8 @@ def segment_contact(segment) -> SegmentContact | None:
     contact = getattr(segment, "contact", None)
     if contact is None:
         return None
-    return SegmentContact(contact.surface, force_profile(contact.force))
+    return SegmentContact(contact.surface, force_profile(contact.force), float(contact.force_limit),
+                          float(contact.approach_distance))  # fmt: skip
 
 
 def cell_task(scenario: Scenario, robot: fr.Robot, trajectory: Trajectory,
@@ -231,6 +238,35 @@ def cartesian_path(segment, start: pin.SE3):
     return builder.build()
 
 
+def approach_targets(scenario: Scenario) -> dict[int, int]:
+    """The approaches of a scenario: index of the free-motion path segment that enters a contact
+    -> index of the contact segment (a dwell or path with ``contact``) it enters. Free dwells in
+    between are skipped (the tool stands still); a contact that follows a contact, or that the
+    task starts in, has no approach.
+
+    Raises:
+        ScenarioError: at a joint move that enters a contact: its tool speed at the surface is
+            not shaped, so the impact is not bounded (end it above the surface, add a line).
+    """
+    targets: dict[int, int] = {}
+    for k, segment in enumerate(scenario.segments):
+        if getattr(segment, "contact", None) is None:
+            continue
+        j = k - 1
+        while j >= 0 and isinstance(scenario.segments[j], sc.Dwell) and scenario.segments[j].contact is None:
+            j -= 1
+        if j < 0 or getattr(scenario.segments[j], "contact", None) is not None:
+            continue
+        if isinstance(scenario.segments[j], sc.Move):
+            name = segment.name or f"segment {k}"
+            raise scenario.error_at(j, f"a joint move enters the contact '{name}' on '{segment.contact.surface}': its "
+                                       f"tool speed at the surface is not controlled; end the move above the surface "
+                                       f"and approach with a line (slowed over its last approach_distance to the "
+                                       f"impact speed the surface allows)")  # fmt: skip
+        targets[j] = k
+    return targets
+
+
 class _Planner:
     """Walks the segments, keeping the current joint position and the pieces so far."""
 
@@ -242,6 +278,8 @@ class _Planner:
         self.pieces: list = []
         self.timings: list[SegmentTiming] = []
         self.seconds = {"ik": 0.0, "toppra": 0.0, "jerk": 0.0, "ruckig": 0.0, "verify": 0.0}
+        self.approach_to = approach_targets(scenario)
+        self.approach_reports: list[ApproachReport] = []
 
     def payloads(self, i: int, fraction_start: float = 0.0, fraction_end: float = 1.0):
         carried = self.scenario.payload_on(i)
@@ -290,27 +328,72 @@ class _Planner:
         joint_path = solve_path_ik(self.robot, path, self.q)
         self.seconds["ik"] += time.perf_counter() - tic
         cap = ToolSpeedCap(float(segment.speed.linear), float(segment.speed.angular))
-        toppra_total = 0.0
-        for run in joint_path.runs():
-            s0, s1 = float(run.s_grid[0]), float(run.s_grid[-1])
-            p0, p1 = self.payloads(i, s0 / path.length, s1 / path.length)
-            toppra_path = run.as_toppra_path()
-            tic = time.perf_counter()
-            piece = parametrize_path(toppra_path, self.robot, p0, p1, tool_speed_cap=cap)
-            self.seconds["toppra"] += time.perf_counter() - tic
-            toppra_total += piece.duration
-            if self.jerk_limited:
-                tic = time.perf_counter()
-                try:
-                    piece = jerk_limited_piece(toppra_path, self.robot, payload_start=p0, payload_end=p1,
-                                               tool_speed_cap=cap, warm_start=piece)  # fmt: skip
-                except JerkRetimingError as exc:
-                    raise TimeParametrizationError(f"jerk-limited re-timing failed: {exc}") from None
-                self.seconds["jerk"] += time.perf_counter() - tic
-            self.pieces.append(piece)
+        if i in self.approach_to:
+            timed = self._approach(i, joint_path.runs(), path.length, cap)
+        else:
+            timed = [self._time_run(i, run, cap, path.length) for run in joint_path.runs()]
+        self.pieces.extend(piece for piece, _ in timed)
         # Continue from where the last piece ends (the IK solution at the path end).
         self.q = np.asarray(self.pieces[-1].sample(np.array([self.pieces[-1].duration]))[0][0])
-        return {"toppra_duration": toppra_total, "path_length": float(path.length)}
+        return {"toppra_duration": sum(d for _, d in timed), "path_length": float(path.length)}
+
+    def _time_run(self, i: int, run, cap: ToolSpeedCap, length: float):
+        """(piece, TOPP-RA duration) of one run of segment i's joint path: TOPP-RA, then the
+        jerk-limited re-timing."""
+        s0, s1 = float(run.s_grid[0]), float(run.s_grid[-1])
+        p0, p1 = self.payloads(i, s0 / length, s1 / length)
+        toppra_path = run.as_toppra_path()
+        tic = time.perf_counter()
+        piece = parametrize_path(toppra_path, self.robot, p0, p1, tool_speed_cap=cap)
+        self.seconds["toppra"] += time.perf_counter() - tic
+        toppra_duration = piece.duration
+        if self.jerk_limited:
+            tic = time.perf_counter()
+            try:
+                piece = jerk_limited_piece(toppra_path, self.robot, payload_start=p0, payload_end=p1,
+                                           tool_speed_cap=cap, warm_start=piece)  # fmt: skip
+            except JerkRetimingError as exc:
+                raise TimeParametrizationError(f"jerk-limited re-timing failed: {exc}") from None
+            self.seconds["jerk"] += time.perf_counter() - tic
+        return piece, toppra_duration
+
+    def _approach(self, i: int, runs: list, length: float, cap: ToolSpeedCap) -> list:
+        """Segment i enters a contact: its last approach_distance is timed with the linear cap
+        lowered to the impact speed the surface allows, when that is below the segment's cap
+        (the path is cut there; each part starts and ends at rest). Records an ApproachReport."""
+        k = self.approach_to[i]
+        target = self.scenario.segments[k]
+        contact = target.contact
+        surface = self.scenario.surfaces[contact.surface]
+        distance, max_force, f0 = float(contact.approach_distance), float(contact.force_limit), contact.force.at(0.0)
+        if not max_force > f0:
+            raise self.scenario.error_at(k, f"max_force {max_force:g} N leaves no room for an impact above the "
+                                            f"{f0:g} N asked for at first touch", key="contact")  # fmt: skip
+        q_touch = runs[-1].q(float(runs[-1].s_grid[-1]))
+        _, payload = self.payloads(i)
+        m_eff = effective_mass(self.robot, q_touch, surface.normal, payload)
+        limit = impact_speed_limit(self.robot, q_touch, surface.normal, float(surface.stiffness), max_force,
+                                   payload, f0)  # fmt: skip
+        unslowed = [self._time_run(i, run, cap, length) for run in runs]
+        s_from = float(runs[-1].s_grid[-1]) - distance
+        timed = unslowed
+        if limit < cap.linear:
+            slow = ToolSpeedCap(limit, cap.angular, cap.tcp)
+            timed = [self._time_run(i, run, slow if slowed else cap, length)
+                     for run, slowed in approach_pieces(runs, distance)]  # fmt: skip
+        arrival = arrival_speed(self.robot, [p for p, _ in timed], s_from)
+        unslowed_arrival = arrival_speed(self.robot, [p for p, _ in unslowed], s_from)
+        k_e = float(surface.stiffness)
+        self.approach_reports.append(ApproachReport(
+            segment=self.scenario.segments[i].name or f"segment {i}", contact_segment=target.name or f"segment {k}",
+            surface=contact.surface, stiffness=k_e, effective_mass=m_eff, max_force=max_force,
+            force_at_contact=f0, approach_distance=distance, speed_cap=cap.linear, impact_speed_limit=limit,
+            slowed=limit < cap.linear, arrival_speed=arrival, peak_impact_force=peak_impact_force(arrival, k_e, m_eff, f0),
+            unslowed_arrival_speed=unslowed_arrival,
+            unslowed_peak_impact_force=peak_impact_force(unslowed_arrival, k_e, m_eff, f0),
+            duration=sum(p.duration for p, _ in timed), unslowed_duration=sum(p.duration for p, _ in unslowed),
+        ))  # fmt: skip
+        return timed
 
 
 Progress = Callable[[int, int, str], None]
@@ -386,7 +469,7 @@ def plan(
     if progress is not None:
         progress(total, total, "planned")
     task = cell_task(scenario, planner.robot, trajectory, tuple(planner.timings))
-    return Plan(scenario, task, report, planner.seconds)
+    return Plan(scenario, task, report, planner.seconds, approaches=tuple(planner.approach_reports))
 
 
 __all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path", "cell_task"]

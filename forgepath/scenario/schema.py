@@ -47,6 +47,7 @@ from .fields import (
     NonNegativeLength,
     PointList,
     Position,
+    PositiveLength,
     Rpy,
     Size2,
     Stiffness,
@@ -399,15 +400,58 @@ class ForceHold(ScenarioModel):
 ForceProfile = _tagged_union("profile", {"ramp": ForceRamp, "hold": ForceHold}, "force")
 
 
+# The same defaults as the plain value's (planning/segment_contact.py; a test keeps them equal).
+DEFAULT_APPROACH_DISTANCE = 0.002  # m: the last 2 mm of the approach path are slowed
+MAX_FORCE_FACTOR = 1.5  # default max_force: 1.5 x the largest force of the profile ...
+MAX_FORCE_MARGIN = 20.0  # N ... and at least that plus 20 N
+
+
 class Contact(ScenarioModel):
     """The tool presses on `surface` with the desired normal `force` profile during the segment.
 
     The force is along -normal of the surface; motion tangent to the surface is position
     controlled (the hybrid controller's split).
+
+    Attributes:
+        max_force: N, the largest contact force allowed, at impact too; default
+            max(1.5 F, F + 20 N), F the largest force of the profile (``force_limit``). When the
+            segment is entered from free motion, the approach path arrives slowly enough that an
+            undamped impact stays below it: (max_force - F_0) / sqrt(k_e m_eff).
+        approach_distance: m, the last stretch of the approach path that is slowed (default
+            2 mm): a surface found that much early is still touched at the impact speed.
     """
 
     surface: Name
     force: ForceProfile
+    max_force: Force | None = None
+    approach_distance: PositiveLength = DEFAULT_APPROACH_DISTANCE
+
+    @field_validator("max_force")
+    @classmethod
+    def _above_the_profile(cls, max_force: float | None, info: ValidationInfo) -> float | None:
+        force = info.data.get("force")
+        if max_force is None or force is None:
+            return max_force
+        largest = _largest_force(force)
+        if max_force < largest:
+            raise _custom_error(
+                "max_force",
+                f"max_force {max_force:g} N is below the force the profile asks for ({largest:g} N); "
+                f"it bounds the contact force, impact included",
+            )
+        return max_force
+
+    @property
+    def force_limit(self) -> float:
+        """max_force, N, or its default max(1.5 F, F + 20 N), F the profile's largest force."""
+        if self.max_force is not None:
+            return self.max_force
+        largest = _largest_force(self.force)
+        return max(MAX_FORCE_FACTOR * largest, largest + MAX_FORCE_MARGIN)
+
+
+def _largest_force(force: "ForceRamp | ForceHold") -> float:
+    return max(force.initial, force.final) if isinstance(force, ForceRamp) else force.value
 
 
 class PayloadChange(ScenarioModel):
