@@ -165,8 +165,33 @@ def _hold_damping(cell: Cell, fraction: float) -> np.ndarray:
 _DIVERGENCE_INDEX = np.array([int(w) for w in DIVERGENCE_WARNINGS])
 
 
-def _diverged(cell: Cell) -> bool:
-    return bool(cell.data.warning.number[_DIVERGENCE_INDEX].any())
+def _diverged(warnings: np.ndarray) -> bool:
+    """Whether MuJoCo reported a diverging state (`warnings`: mjData's warning counters)."""
+    return bool(warnings[_DIVERGENCE_INDEX].any())
+
+
+def _step_after_forward(cell: Cell, warnings: np.ndarray) -> None:
+    """``mj_step`` (Euler) for a state whose forward dynamics ran since it last changed
+    (cell.forward() before the command): the position and velocity stages (kinematics,
+    collisions, inertia, bias forces: most of a step) do not depend on the command and are
+    not computed again, only the acceleration stage with the new command, then the
+    integration: the same stages in the same order as mj_step, so the same numbers.
+    `warnings`: the live view of mjData's warning counters (reading it anew costs more than
+    the stages saved); a state mj_checkPos / mj_checkVel reset is computed in full."""
+    model, data = cell.model, cell.data
+    before = warnings[_BAD_QPOS] + warnings[_BAD_QVEL]
+    mujoco.mj_checkPos(model, data)
+    mujoco.mj_checkVel(model, data)
+    if warnings[_BAD_QPOS] + warnings[_BAD_QVEL] != before:  # reset: nothing computed is valid
+        mujoco.mj_forward(model, data)
+    else:
+        mujoco.mj_forwardSkip(model, data, _VELOCITY_STAGE, 0)
+    mujoco.mj_checkAcc(model, data)
+    mujoco.mj_Euler(model, data)
+
+
+_BAD_QPOS, _BAD_QVEL = int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL)
+_VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
 def run(
@@ -232,6 +257,8 @@ def run(
     rows = steps
     diverged_at = None
 
+    warnings = cell.data.warning.number  # a live view of the counters (a new one costs ~10 us)
+    euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
     wall_start = time.perf_counter()
     for k in range(steps):
@@ -283,10 +310,13 @@ def run(
         for j in range(sub):
             if j > 0 and payload_changes[k * sub + j]:
                 cell.set_payload(payloads[k * sub + j])
-            cell.step()
+            if j == 0 and euler:
+                _step_after_forward(cell, warnings)
+            else:
+                cell.step()
             if j == 0:  # qfrc_actuator of the step just taken: the torque held over this period
                 a["tau"][k] = cell.applied_torque()
-        if _diverged(cell):
+        if _diverged(warnings):
             rows, diverged_at = k + 1, t + dt
             break
     wall = time.perf_counter() - wall_start
