@@ -414,11 +414,11 @@ def _numeric_solutions(kinematics: ToolKinematics, target: pin.SE3, q_start: np.
     closest: SampleSolution | None = None
     for seed in seeds:
         result = solve_sample(kinematics, target, seed, lower, upper, short)
-        if not result.within(settings, 1e-2) and miss(result) < POLISH_BELOW:
+        if not result.within(settings, 1e-3) and miss(result) < POLISH_BELOW:
             result = solve_sample(kinematics, target, result.q, lower, upper, polish)
         if closest is None or miss(result) < miss(closest):
             closest = result
-        if result.within(settings, 1e-2):
+        if result.within(settings):
             found.append(PoseSolution(result.q, "numeric"))
     return found, closest
 
