@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -25,6 +25,8 @@ from .scene import (
     FT_FORCE_SENSOR,
     FT_SITE,
     FT_TORQUE_SENSOR,
+    OBSTACLE_AFFINITY,
+    OBSTACLE_PREFIX,
     PAYLOAD_BODY,
     SURFACE_PREFIX,
     TIP_GEOM,
@@ -75,8 +77,16 @@ class Cell:
         ctrl_range: motor torque range of each actuator (Table 1 max torque), N m, (n, 2).
     """
 
-    def __init__(self, robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions, spec: mujoco.MjSpec):
+    def __init__(
+        self,
+        robot: Robot,
+        surfaces: Mapping[str, SurfacePatch],
+        options: CellOptions,
+        spec: mujoco.MjSpec,
+        obstacles: Sequence = (),
+    ):
         self.robot = robot
+        self.obstacles = {o.name: o for o in obstacles}
         self.surfaces = dict(surfaces)
         self.options = options
         self.model = spec.compile()
@@ -112,6 +122,9 @@ class Cell:
         m.body_sameframe[self.payload_body_id] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
         self._payload = np.zeros(PAYLOAD_SIZE)
         self._contact_force = np.zeros(6)
+        self._nominal = {name: self._surface_nominal(name) for name in self.surfaces}
+        self._obstacle_geoms = {m.geom(f"{OBSTACLE_PREFIX}{name}_geom").id: name for name in self.obstacles}
+        self._obstacle_rgba = {g: m.geom_rgba[g].copy() for g in self._obstacle_geoms}
 
     @property
     def nq(self) -> int:
@@ -256,6 +269,92 @@ class Cell:
                 pressed, hardest = self._surface_of_geom[other], normal
         return ToolContact(total, pressed)
 
+    # --- run-time changes of the scene (fault injection) ---------------------------------
+
+    def _surface_nominal(self, name: str) -> dict:
+        m = self.model
+        body = m.body(f"{SURFACE_PREFIX}{name}").id
+        joint = m.joint(f"{SURFACE_PREFIX}{name}_slide")
+        geom = m.geom(f"{SURFACE_PREFIX}{name}_geom").id
+        dof = int(joint.dofadr[0])
+        return {"body": body, "joint": joint.id, "dof": dof, "geom": geom, "pos": m.body_pos[body].copy(),
+                "stiffness": float(m.jnt_stiffness[joint.id]), "mass": float(m.body_mass[body]),
+                "inertia": m.body_inertia[body].copy(), "damping": float(m.dof_damping[dof]),
+                "contype": int(m.geom_contype[geom]), "conaffinity": int(m.geom_conaffinity[geom]),
+                "rgba": m.geom_rgba[geom].copy()}  # fmt: skip
+
+    def set_surface_offset(self, name: str, offset: np.ndarray) -> None:
+        """Move surface `name` by `offset` (m, world frame) from where the scenario puts it."""
+        nominal = self._nominal[name]
+        self.model.body_pos[nominal["body"]] = nominal["pos"] + np.asarray(offset, dtype=float)
+
+    def set_surface_present(self, name: str, present: bool) -> None:
+        """Surface `name` collides and is drawn (True, as built) or is gone (False)."""
+        nominal, m = self._nominal[name], self.model
+        geom = nominal["geom"]
+        m.geom_contype[geom] = nominal["contype"] if present else 0
+        m.geom_conaffinity[geom] = nominal["conaffinity"] if present else 0
+        m.geom_rgba[geom] = nominal["rgba"] if present else [0.0, 0.0, 0.0, 0.0]
+
+    def set_surface_stiffness_factor(self, name: str, factor: float) -> None:
+        """Surface `name`'s stiffness k_e times `factor` (1: as built). The plate's mass,
+        inertia and damping scale with it, so its natural frequency and damping ratio stay
+        those of ``CellOptions``; mj_setConst then updates the constants MuJoCo derives from
+        masses (as for the payload)."""
+        nominal, m = self._nominal[name], self.model
+        factor = float(factor)
+        m.jnt_stiffness[nominal["joint"]] = nominal["stiffness"] * factor
+        m.body_mass[nominal["body"]] = nominal["mass"] * factor
+        m.body_inertia[nominal["body"]] = nominal["inertia"] * factor
+        m.dof_damping[nominal["dof"]] = nominal["damping"] * factor
+        mujoco.mj_setConst(m, self._scratch)
+
+    def surface_stiffness(self, name: str) -> float:
+        """Surface `name`'s stiffness now, N/m."""
+        return float(self.model.jnt_stiffness[self._nominal[name]["joint"]])
+
+    def set_obstacle_present(self, name: str, present: bool) -> None:
+        """Unplanned obstacle `name` collides and is drawn (True, as built) or not."""
+        m = self.model
+        for geom, owner in self._obstacle_geoms.items():
+            if owner == name:
+                m.geom_conaffinity[geom] = OBSTACLE_AFFINITY if present else 0
+                m.geom_rgba[geom] = self._obstacle_rgba[geom] if present else [0.0, 0.0, 0.0, 0.0]
+
+    def reset_faults(self) -> None:
+        """Every surface and obstacle as built (undoes the set_surface_* / set_obstacle_* calls)."""
+        for name, nominal in self._nominal.items():
+            m = self.model
+            changed = m.jnt_stiffness[nominal["joint"]] != nominal["stiffness"]
+            self.set_surface_offset(name, np.zeros(3))
+            self.set_surface_present(name, True)
+            if changed:
+                self.set_surface_stiffness_factor(name, 1.0)
+        for name in self.obstacles:
+            self.set_obstacle_present(name, True)
+
+    def obstacle_force(self) -> float:
+        """Total normal contact force on the unplanned obstacles (from any geom), N."""
+        d, total = self.data, 0.0
+        if not self._obstacle_geoms:
+            return 0.0
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            if int(contact.geom1) in self._obstacle_geoms or int(contact.geom2) in self._obstacle_geoms:
+                mujoco.mj_contactForce(self.model, d, i, self._contact_force)
+                total += max(float(self._contact_force[0]), 0.0)
+        return total
+
+    def obstacle_contacts(self) -> list[tuple[str, str]]:
+        """(obstacle, other geom's name) of each contact with an unplanned obstacle now."""
+        d, m, out = self.data, self.model, []
+        for i in range(d.ncon):
+            pair = (int(d.contact[i].geom1), int(d.contact[i].geom2))
+            for a, b in (pair, pair[::-1]):
+                if a in self._obstacle_geoms:
+                    out.append((self._obstacle_geoms[a], m.geom(b).name))
+        return out
+
     def surface_displacement(self, name: str) -> float:
         """How far surface `name` is pushed in along -normal, m (positive when pressed)."""
         joint = self.model.joint(f"{SURFACE_PREFIX}{name}_slide")
@@ -269,9 +368,13 @@ def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
     return pin.Inertia.FromDynamicParameters(np.asarray(parameters, dtype=float)).inertia.copy()
 
 
-def build_cell(robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()) -> Cell:
+def build_cell(
+    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions(), obstacles: Sequence = ()
+) -> Cell:
     """Compile the cell of `robot` (tool frame at the TCP, e.g. ``plan.robot``) with
-    `surfaces` (``plan.surfaces``: ``SurfacePatch`` by name). The robot starts at its neutral pose."""
-    cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options))
+    `surfaces` (``plan.surfaces``: ``SurfacePatch`` by name) and unplanned `obstacles`
+    (``forgepath.control.faults.UnplannedObstacle``; other faults need nothing compiled in).
+    The robot starts at its neutral pose."""
+    cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options, obstacles), obstacles)
     cell.reset(robot.neutral)
     return cell

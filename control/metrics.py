@@ -113,6 +113,25 @@ def _percentile(log: SimulationLog, key: str, p: float) -> float:
     return float(np.percentile(values, p)) if values.size else float("nan")
 
 
+def fault_report(log: SimulationLog) -> list[dict]:
+    """The injected faults, JSON-ready: each fault's ``describe`` (kind, at and end in s, its
+    parameters) and, from the log, ``first_active_s`` / ``last_active_s`` (step times; None if
+    it never acted within the run) and ``active_s`` (time it acted)."""
+    from .faults import describe
+
+    report = []
+    active = log["fault_active"] if log.faults else np.zeros((len(log), 0), dtype=bool)
+    t = log["t"]
+    for i, fault in enumerate(log.faults):
+        steps = np.flatnonzero(active[:, i])
+        entry = {"index": i, **describe(fault)}
+        entry["first_active_s"] = float(t[steps[0]]) if steps.size else None
+        entry["last_active_s"] = float(t[steps[-1]]) if steps.size else None
+        entry["active_s"] = float(steps.size * log.control_dt)
+        report.append(entry)
+    return report
+
+
 def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[SegmentKind]) -> dict[str, float]:
     """Figures of merit of a run (plain floats and ints, JSON-ready).
 
@@ -134,6 +153,9 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         step_us_p50, step_us_p99: wall time of controller.compute, microseconds.
         realtime_factor: simulated time / wall time.
         simulated_s: simulated time; diverged: 1 if the simulation blew up, else 0.
+        faults: only for a run with injected faults, the list of :func:`fault_report` (not a
+            number: the one entry that is not).
+        max_obstacle_force_N: only with unplanned obstacles, the largest contact force on them.
     """
     on_pose = pose_steps(log, segments)
     contact = log["contact_ref"]
@@ -141,7 +163,7 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
     orientation = np.degrees(orientation_errors(log)[on_pose])
     force_error = (log["force_n"] - log["force_n_ref"])[contact]
     dt = log.control_dt
-    return {
+    metrics = {
         "rms_position_error_mm": 1e3 * _rms(position),
         "max_position_error_mm": 1e3 * _max(position),
         "rms_orientation_error_deg": _rms(orientation),
@@ -160,3 +182,8 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         "simulated_s": float(log.duration),
         "diverged": int(log.diverged_at is not None),
     }
+    if log.faults:
+        metrics["faults"] = fault_report(log)
+        if "obstacle_force_n" in log:
+            metrics["max_obstacle_force_N"] = _max(log["obstacle_force_n"])
+    return metrics

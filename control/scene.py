@@ -24,13 +24,16 @@ is chosen from k_e so that this frequency is the same for every surface and well
 a 1 ms physics step. Gravity on the plates is compensated (``gravcomp``) so that the unloaded
 surface sits exactly at the scenario's position.
 
-Collisions: only the tool tip collides, and only with surfaces (contype/conaffinity bits); the
-robot's own geoms are visual (the robot MJCF sets contype = conaffinity = 0).
+Collisions: the tool tip collides with surfaces (contype/conaffinity bits); the robot MJCF's
+visual geoms have contype = conaffinity = 0. Unplanned obstacles (fault injection,
+``forgepath.control.faults.UnplannedObstacle``) are static bodies ``unplanned_<name>`` whose
+geom has contype 0 and every conaffinity bit: they touch every geom with a contype (the tip,
+and the arm's collision geoms where the robot MJCF has them), never the surfaces.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -49,10 +52,13 @@ TIP_GEOM = "tool_tip"
 FT_FORCE_SENSOR = "ft_force"
 FT_TORQUE_SENSOR = "ft_torque"
 SURFACE_PREFIX = "surface_"
+OBSTACLE_PREFIX = "unplanned_"
 
 # Collision bits: the tip is of type TOOL and collides with what has affinity for TOOL;
 # surfaces have that affinity and no type, so surfaces never collide with each other.
 TOOL_COLLISION_BIT = 2
+# Unplanned obstacles have affinity for every type: whatever collides (tip, arm geoms) hits them.
+OBSTACLE_AFFINITY = 0x7FFFFFFF
 
 UNBOUNDED_HALF_SIZE = 5.0  # m: half-size of the plate for surfaces without a size
 
@@ -204,8 +210,25 @@ def _add_surface(spec: mujoco.MjSpec, name: str, surface: SurfacePatch, options:
     _contact_parameters(geom, options)
 
 
+def _add_obstacle(spec: mujoco.MjSpec, obstacle, options: CellOptions) -> None:
+    """A static body with one geom: an ``UnplannedObstacle`` (box: full edge lengths; sphere: radius)."""
+    rotation = pin.rpy.rpyToMatrix(*obstacle.rpy)
+    body = spec.worldbody.add_body(name=OBSTACLE_PREFIX + obstacle.name, pos=obstacle.position,
+                                   quat=_quat_wxyz(rotation))  # fmt: skip
+    if obstacle.shape == "box":
+        kind, size = mujoco.mjtGeom.mjGEOM_BOX, [v / 2 for v in obstacle.size]
+    else:
+        kind, size = mujoco.mjtGeom.mjGEOM_SPHERE, [obstacle.size[0], 0.0, 0.0]
+    geom = body.add_geom(name=f"{OBSTACLE_PREFIX}{obstacle.name}_geom", type=kind, size=size, mass=0.0, contype=0,
+                         conaffinity=OBSTACLE_AFFINITY, rgba=[0.8, 0.1, 0.6, 0.6])  # fmt: skip
+    _contact_parameters(geom, options)
+
+
 def scene_spec(
-    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()
+    robot: Robot,
+    surfaces: Mapping[str, SurfacePatch],
+    options: CellOptions = CellOptions(),
+    obstacles: Sequence = (),
 ) -> mujoco.MjSpec:
     """The cell as an editable ``mujoco.MjSpec`` (compile with ``.compile()``, save with ``.to_xml()``).
 
@@ -213,6 +236,8 @@ def scene_spec(
         robot: the robot, its tool frame at the scenario's TCP (``plan.robot``).
         surfaces: the cell's surfaces by name (``plan.surfaces``, planning-layer ``SurfacePatch``).
         options: modelling choices (tip, plates, contact).
+        obstacles: unplanned obstacles (``forgepath.control.faults.UnplannedObstacle``: name,
+            shape, size, position, rpy), fixed in the world.
     """
     spec = mujoco.MjSpec.from_string(robot.mjcf)
     spec.compiler.fusestatic = False  # tool_body and payload must stay bodies of their own
@@ -228,9 +253,13 @@ def scene_spec(
     _add_encoders(spec, robot)
     for name, surface in surfaces.items():
         _add_surface(spec, name, surface, options)
+    for obstacle in obstacles:
+        _add_obstacle(spec, obstacle, options)
     return spec
 
 
-def scene_xml(robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions()) -> str:
+def scene_xml(
+    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions(), obstacles: Sequence = ()
+) -> str:
     """MJCF text of the cell (what :func:`scene_spec` builds), e.g. to open in MuJoCo's viewer."""
-    return scene_spec(robot, surfaces, options).to_xml()
+    return scene_spec(robot, surfaces, options, obstacles).to_xml()

@@ -3,6 +3,8 @@
 A :class:`MeasurementChannel` sits between the simulated sensors and the controller. It adds
 zero-mean Gaussian noise (seeded, so runs are reproducible) and delays the samples by a whole
 number of control periods, as a fieldbus that delivers last cycle's encoder and F/T data.
+Sensor faults (``forgepath.control.faults``) act between the two: on the noisy sample, before
+the delay, which they can lengthen.
 """
 
 from __future__ import annotations
@@ -48,14 +50,20 @@ class MeasurementChannel:
         delay_samples: how many control periods old the delivered sample is (0: current).
             Until that many samples exist, the oldest one is delivered.
         seed: seed of the noise generator.
+        faults: optional fault injector (``forgepath.control.faults.FaultInjector``): its
+            ``on_measurement(sample)`` changes each noisy sample (F/T dropout, freeze, drift,
+            encoder faults), its ``extra_delay(t)`` adds periods of delay (at most
+            ``max_extra_delay``).
     """
 
-    def __init__(self, noise: SensorNoise, delay_samples: int, seed: int):
+    def __init__(self, noise: SensorNoise, delay_samples: int, seed: int, faults=None):
         if delay_samples < 0:
             raise ValueError(f"delay_samples must be >= 0, got {delay_samples}")
         self.noise = noise
         self.delay_samples = int(delay_samples)
         self._seed = seed
+        self._faults = faults if faults else None  # an injector without faults: the plain channel
+        self._extra = int(self._faults.max_extra_delay) if self._faults is not None else 0
         self._wrench_std = np.repeat([noise.force, noise.torque], 3)
         # Without noise a sample is delivered as it was taken: nothing drawn, nothing added
         # (~10 us a control period less in the closed loop).
@@ -65,7 +73,7 @@ class MeasurementChannel:
     def reset(self) -> None:
         """Forget the buffered samples and restart the noise sequence from the seed."""
         self._rng = np.random.default_rng(self._seed)
-        self._buffer: deque[Measurement] = deque(maxlen=self.delay_samples + 1)
+        self._buffer: deque[Measurement] = deque(maxlen=self.delay_samples + 1 + self._extra)
         self._block = np.zeros((0, 0))
         self._row = 0
 
@@ -94,5 +102,10 @@ class MeasurementChannel:
         """Take the sample `true` (time of sampling, true values) and return what the controller
         receives now: the noisy sample of `delay_samples` periods ago (its ``t`` is the time it
         was taken)."""
-        self._buffer.append(true if self._noiseless else self._noisy(true))
-        return self._buffer[0]
+        sample = true if self._noiseless else self._noisy(true)
+        if self._faults is None:
+            self._buffer.append(sample)
+            return self._buffer[0]
+        self._buffer.append(self._faults.on_measurement(sample))
+        delay = min(self.delay_samples + self._faults.extra_delay(true.t), len(self._buffer) - 1)
+        return self._buffer[-1 - delay]

@@ -1,9 +1,10 @@
 """The closed loop: a controller drives the simulated cell, every control period.
 
     for each control step k (t = k * control_dt):
-        payload body <- payload_schedule(t)                  (pick, place, pour)
+        payload body <- payload_schedule(t)                  (pick, place, pour; payload faults)
+        cell faults at t (surfaces moved, removed, stiffer; obstacles)      (FaultInjector)
         sensors at t (mj_forward, with the torque still held from step k-1)
-        measurement = noise + delay(encoders, wrist F/T)
+        measurement = delay(sensor faults(noise(encoders, wrist F/T)))
         tau_cmd = controller.compute(t, measurement, reference(t))
         ctrl = tau / gear, clipped to Table 1 by MuJoCo      (a non-finite tau: damped hold)
         control_dt / physics_dt physics steps (mj_step), the torque held (zero-order hold)
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from numbers import Real
 from typing import Protocol
@@ -31,6 +32,7 @@ import mujoco
 import numpy as np
 
 from .cell import PAYLOAD_SIZE, Cell
+from .faults import Fault, FaultInjector
 from .sensing import MeasurementChannel, SensorNoise
 from .signals import Measurement, Reference
 from .simulation_log import SimulationLog
@@ -204,6 +206,7 @@ def run(
     initial_q: np.ndarray | None = None,
     initial_qd: np.ndarray | None = None,
     progress: Callable[[float, float], None] | None = None,
+    faults: "Sequence[Fault]" = (),
 ) -> SimulationLog:
     """Run `controller` on `cell` for `duration` seconds, tracking `reference`.
 
@@ -219,6 +222,9 @@ def run(
         initial_q, initial_qd: start state (rad, rad/s); default the reference at t = 0, at rest.
         progress: optional ``progress(t, duration)`` (simulated seconds), called every
             PROGRESS_EVERY_S of simulated time and once at the end.
+        faults: faults to inject (``forgepath.control.faults``), seeded by ``settings.seed``;
+            unplanned obstacles must be in the cell (``build_cell(..., obstacles=...)``). The
+            log's ``fault_active`` says which were active at each step.
 
     Returns:
         The log. If MuJoCo reports a diverging state, the run stops there and the log says when
@@ -236,6 +242,9 @@ def run(
         payloads = np.zeros((len(physics_times), PAYLOAD_SIZE))
     else:
         payloads = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
+    injector = FaultInjector(faults, cell, settings.seed, steps)
+    faulty = bool(injector)
+    payloads = injector.true_payloads(physics_times, payloads) if faulty else payloads  # what is really carried
 
     # Rows at which the payload changes: set_payload (a comparison of 10 numbers and, on a
     # change, mj_setConst) runs only there.
@@ -248,7 +257,7 @@ def run(
     cell.reset(q0, None if initial_qd is None else np.asarray(initial_qd, dtype=float))
     if hasattr(controller, "reset"):
         controller.reset()
-    channel = MeasurementChannel(settings.noise, int(settings.delay_samples), settings.seed)
+    channel = MeasurementChannel(settings.noise, int(settings.delay_samples), settings.seed, injector)
     damping = _hold_damping(cell, settings.hold_speed_fraction)
     surface_index = {name: i for i, name in enumerate(cell.surfaces)}
     log = _Recorder(steps, n)
@@ -267,7 +276,11 @@ def run(
             progress(t, duration)
         if payload_changes[k * sub]:
             cell.set_payload(payloads[k * sub])
+        if faulty:
+            injector.on_cell(k, t)
         cell.forward()
+        if faulty:
+            injector.on_sensed(k)
         q, qd = cell.encoders()
         wrench = cell.wrist_wrench()
         measured = channel.sample(Measurement(t, q, qd, wrench))
@@ -324,8 +337,10 @@ def run(
         progress(rows * dt, duration)
 
     arrays, info = log.truncated(rows)
+    arrays.update(injector.arrays(rows))
     return SimulationLog(
         arrays=arrays,
+        faults=injector.faults,
         controller_info=info,
         surface_names=tuple(cell.surfaces),
         control_dt=dt,

@@ -24,6 +24,9 @@ Arrays (numpy, first axis = control step; world frame, SI units):
     payload_mass    (N,)      kg carried by the simulated payload body
     segment         (N,)      scenario segment index of the reference
     step_us         (N,)      wall time of controller.compute, microseconds
+    fault_active    (N, F)    bool, fault i of ``faults`` acts at the step (its window holds t;
+                              a regional stiffness change: the tip is also over its region)
+    obstacle_force_n (N,)     with unplanned obstacles only: total normal contact force on them, N
 
 ``controller_info`` holds the numeric entries of ``controller.last_info`` as arrays (N, ...), NaN
 where the controller did not report the entry. ``log[key]`` finds both; where an info entry
@@ -56,6 +59,8 @@ class SimulationLog:
         wall_time_s: wall time of the run, s.
         diverged_at: time (s) at which MuJoCo reported a diverging simulation (bad
             acceleration, position or velocity) and the run stopped; None if it did not.
+        faults: the faults injected (``forgepath.control.faults`` values), the columns of
+            ``fault_active``.
     """
 
     arrays: Mapping[str, np.ndarray]
@@ -65,6 +70,7 @@ class SimulationLog:
     realtime_factor: float = float("nan")
     wall_time_s: float = float("nan")
     diverged_at: float | None = None
+    faults: tuple = ()
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key in self.arrays:
@@ -101,5 +107,6 @@ class SimulationLog:
         arrays.update({f"info.{key}": value for key, value in self.controller_info.items()})
         arrays["surface_names"] = np.array(self.surface_names, dtype=str)
         arrays["realtime_factor"] = np.array(self.realtime_factor)
+        arrays["fault_kinds"] = np.array([fault.kind for fault in self.faults], dtype=str)
         np.savez_compressed(path, **arrays)
         return path
