@@ -7,17 +7,21 @@
     # noise, delay and rates are settings; other keywords go to the controller's factory
     res = fp.simulate(sc, controller="pid", noise_wrench=(2.0, 0.1), delay_samples=1, control_dt=0.002)
 
+    # faults: the scenario's `faults:` section by default; or fault values, or their YAML mappings
+    res = fp.simulate(sc, controller="pid", faults=[{"kind": "ft_freeze", "at": "2 s", "duration": "0.5 s"}])
+
 The same scenario, settings and seed give the same log (up to the wall-clock timings).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 
+from forgepath.control import faults as control_faults
 from forgepath.control.cell import build_cell
 from forgepath.control.metrics import compute_metrics
 from forgepath.control.registry import factory
@@ -29,6 +33,7 @@ from forgepath.robots import Robot
 
 from .planner import Plan, plan as make_plan
 from .scenario import Scenario, load_scenario
+from .scenario.schema import FaultSpec
 
 _SETTINGS_FIELDS = {f.name for f in fields(SimulationSettings)} - {"seed"}
 _CELL_FIELDS = {f.name for f in fields(CellOptions)}
@@ -72,6 +77,56 @@ def _reference(task: CellTask, control_dt: float):
     return ReferenceGenerator(task, period=control_dt)
 
 
+def _fault_value(spec: Any, scenario: Scenario, index: int, robot: Robot) -> Any:
+    """A scenario fault (schema model) as the control layer's fault value (SI, joints from 0).
+
+    Names and joint numbers are checked against the scenario and robot here, pointing at the
+    scenario's line when it came from a file."""
+    surface = getattr(spec, "surface", None)
+    if surface is not None and surface not in scenario.surfaces:
+        defined = ", ".join(scenario.surfaces) or "none defined"
+        raise scenario.error_at_key(("faults", index, "surface"), f"unknown surface '{surface}' (surfaces: {defined})")
+    for key in ("joint", "joints"):
+        value = getattr(spec, key, None)
+        for joint in (value if isinstance(value, tuple) else () if value is None else (value,)):
+            if not 1 <= joint <= robot.nq:
+                raise scenario.error_at_key(("faults", index, key), f"joint {joint} does not exist (joints 1..{robot.nq})")
+    fields = {k: getattr(spec, k) for k in type(spec).model_fields if k != "kind" and getattr(spec, k) is not None}
+    kind = spec.kind
+    if kind == "ft_bias_drift":
+        fields["rate"] = (*fields.pop("force_rate"), *fields.pop("torque_rate"))
+    elif kind == "encoder_noise_burst" and "joints" in fields:
+        fields["joints"] = tuple(j - 1 for j in fields["joints"])
+    elif kind == "encoder_jump":
+        fields["joint"] -= 1
+    elif kind == "unplanned_obstacle":
+        fields["size"] = (fields.pop("radius"),) if spec.shape == "sphere" else fields["size"]
+    return control_faults.FAULT_TYPES[kind](**fields)
+
+
+def _faults(faults: Any, scenario: Scenario, robot: Robot) -> list:
+    """The run's control fault values: the scenario's section (None) or the given list of fault
+    values, schema models or their YAML mappings ({"kind": "ft_freeze", "at": "2 s", ...})."""
+    from pydantic import TypeAdapter, ValidationError
+
+    if faults is None:
+        return [_fault_value(spec, scenario, i, robot) for i, spec in enumerate(scenario.faults)]
+    out = []
+    for i, fault in enumerate(faults):
+        if isinstance(fault, control_faults.Fault):
+            out.append(fault)
+            continue
+        if isinstance(fault, dict):
+            try:
+                fault = TypeAdapter(FaultSpec).validate_python(fault)
+            except ValidationError as exc:
+                first = exc.errors(include_url=False)[0]
+                where = ".".join(str(p) for p in first["loc"] if not str(p).startswith("kind:"))
+                raise ValueError(f"faults[{i}]{'.' + where if where else ''}: {first['msg']}") from None
+        out.append(_fault_value(fault, scenario, i, robot))
+    return out
+
+
 def simulate(
     scenario: Scenario | str | Path | None,
     controller: str | Any = "hybrid",
@@ -79,6 +134,7 @@ def simulate(
     plan: Plan | None = None,
     duration: float | None = None,
     progress: "Callable[[float, float], None] | None" = None,
+    faults: "Sequence[Any] | None" = None,
     **overrides: Any,
 ) -> SimulationResult:
     """Plan `scenario` (unless `plan` is given) and run `controller` on it in MuJoCo.
@@ -93,6 +149,11 @@ def simulate(
         duration: simulated time, s; default the trajectory's duration.
         progress: optional ``progress(t, duration)`` callback in simulated seconds (the CLI's
             progress bar); the library itself prints nothing.
+        faults: faults to inject (issue 14): None (default) takes the scenario's ``faults:``
+            section; otherwise a list (``[]``: none) of ``forgepath.control.faults`` values,
+            scenario fault models, or their YAML mappings (``{"kind": "surface_removed",
+            "surface": "workpiece", "at": "3 s"}``). They are seeded by `seed`; the log's
+            ``fault_active`` and ``metrics["faults"]`` say when they acted.
         **overrides: ``SimulationSettings`` fields (physics_dt, control_dt, noise_q, noise_qd,
             noise_wrench, delay_samples, hold_speed_fraction), ``CellOptions`` fields
             (tip_radius, friction, surface_frequency_hz, ...); any other keyword is a controller
@@ -101,7 +162,8 @@ def simulate(
     Raises:
         KeyError: `controller` is a name no controller is registered under.
         TypeError: controller options were given with a controller object.
-        ValueError: `plan` is of another scenario than `scenario`.
+        ValueError: `plan` is of another scenario than `scenario`, or a fault mapping is invalid.
+        ScenarioError: a fault names an unknown surface or joint (with the scenario's line).
     """
     if plan is None:
         if scenario is None:
@@ -124,10 +186,12 @@ def simulate(
         )
 
     task = plan.task  # the cell, reference and metrics get the plan's plain values, not the scenario
-    cell = build_cell(task.robot, task.surfaces, cell_options)
+    injected = _faults(faults, plan.scenario, task.robot)
+    obstacles = [f for f in injected if isinstance(f, control_faults.UnplannedObstacle)]
+    cell = build_cell(task.robot, task.surfaces, cell_options, obstacles=obstacles)
     reference = _reference(task, settings.control_dt)
     log = run(cell, controller, reference, task.trajectory.duration if duration is None else float(duration),
-              settings, payload_schedule=task.trajectory.payload, progress=progress)  # fmt: skip
+              settings, payload_schedule=task.trajectory.payload, progress=progress, faults=injected)  # fmt: skip
     metrics = compute_metrics(log, task.robot, task.segments)
     return SimulationResult(plan.robot, metrics, log, plan, settings, cell_options, controller)
 

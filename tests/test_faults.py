@@ -326,3 +326,91 @@ def test_metrics_list_the_faults_with_their_times(plan, touch, pressing):
 def test_bad_fault_values_are_refused(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+# --- the scenario's faults: section and fp.simulate(faults=...) ----------------------------
+
+FAULTS_YAML = """
+faults:
+  - {kind: ft_freeze, at: 2.0 s, duration: 0.5 s}
+  - {kind: surface_moved, surface: workpiece, offset: [0 mm, 0 mm, 3 mm]}
+  - {kind: stiffness_change, surface: workpiece, factor: 3, at: 3 s, duration: 50 ms, center: [1.1 m, -0.2 m, 0.6 m], radius: 10 mm}
+  - {kind: ft_bias_drift, force_rate: [0 N/s, 0 N/s, 2 N/s], torque_rate: [0 N m/s, 0.1 N m/s, 0 N m/s], at: 1 s}
+  - {kind: encoder_noise_burst, std: 0.01 deg, at: 1 s, duration: 0.2 s, joints: [1, 2]}
+  - {kind: encoder_jump, joint: 3, offset: 0.05 deg, at: 4 s}
+  - {kind: extra_delay, samples: 2, at: 2 s}
+  - {kind: payload_drop, at: 5 s}
+  - {kind: payload_slip, at: 5 s, shift: [0 mm, 0 mm, 20 mm]}
+  - {kind: unplanned_obstacle, name: bolt, shape: sphere, radius: 20 mm, position: [1.0 m, 0 m, 0.9 m]}
+  - {kind: ft_dropout, value: zero, at: 2 s, duration: 10 ms}
+  - {kind: surface_removed, surface: workpiece, at: 20 s}
+"""
+
+
+def _deburr_with(faults_yaml: str, path="scenarios/deburr_casting.yaml"):
+    from forgepath.scenario import parse_scenario
+
+    return parse_scenario(open("scenarios/deburr_casting.yaml").read() + faults_yaml, path)
+
+
+def test_scenario_faults_load_convert_and_round_trip():
+    from forgepath.scenario import parse_scenario
+    from forgepath.simulate import _faults
+
+    scenario = _deburr_with(FAULTS_YAML)
+    again = parse_scenario(__import__("yaml").safe_dump(scenario.model_dump(mode="json", by_alias=True)), "dumped.yaml")
+    assert again.faults == scenario.faults
+    values = _faults(None, scenario, scenario.load_robot())
+    assert [v.kind for v in values] == [spec.kind for spec in scenario.faults]
+    assert values[1] == F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, 0.003))
+    assert values[3].rate == (0.0, 0.0, 2.0, 0.0, 0.1, 0.0)
+    assert values[4].joints == (0, 1) and values[4].std == pytest.approx(np.radians(0.01))
+    assert values[5].joint == 2 and values[7].fraction_kept == 0.0 and values[9].size == (0.02,)
+
+
+@pytest.mark.parametrize(
+    "fault, match",
+    [
+        ("{kind: ft_frieze, at: 1 s}", "unknown kind 'ft_frieze'"),
+        ("{kind: ft_freeze, at: 1}", "missing unit"),
+        ("{kind: ft_freeze, at: 1 s, durration: 1 s}", "unknown key 'durration'"),
+        ("{kind: ft_dropout, value: garbage}", "value"),
+        ("{kind: stiffness_change, surface: workpiece, factor: 2, center: [1 m, 0 m, 0.6 m]}", "center' and 'radius"),
+        ("{kind: unplanned_obstacle, name: b, shape: box, radius: 1 cm, position: [1 m, 0 m, 1 m]}", "needs 'size'"),
+        ("{kind: extra_delay, samples: 0}", "samples"),
+    ],
+)
+def test_a_bad_fault_is_one_line_naming_file_and_line(fault, match):
+    from forgepath.scenario import ScenarioError
+
+    lines = len(open("scenarios/deburr_casting.yaml").read().splitlines())
+    with pytest.raises(ScenarioError, match=match) as error:
+        _deburr_with(f"faults:\n  - {{kind: ft_freeze, at: 1 s}}\n  - {fault}\n", "cell.yaml")
+    message = str(error.value)
+    assert "\n" not in message and message.startswith("cell.yaml") and f":{lines + 3}" in message
+
+
+def test_a_fault_on_an_unknown_surface_or_joint_points_at_its_line():
+    from forgepath.scenario import ScenarioError
+    from forgepath.simulate import _faults
+
+    for fault, match in (("{kind: surface_removed, surface: die, at: 1 s}", "unknown surface 'die'"),
+                         ("{kind: encoder_jump, joint: 7, offset: 1 deg}", "joint 7 does not exist")):  # fmt: skip
+        scenario = _deburr_with(f"faults:\n  - {{kind: ft_freeze, at: 1 s}}\n  - {fault}\n", "cell.yaml")
+        lines = len(open("scenarios/deburr_casting.yaml").read().splitlines())
+        with pytest.raises(ScenarioError, match=match) as error:
+            _faults(None, scenario, scenario.load_robot())
+        assert f"cell.yaml:{lines + 3}" in str(error.value)
+
+
+def test_fp_simulate_injects_api_faults_with_pid(plan):
+    import forgepath as fp
+
+    faults = [{"kind": "ft_dropout", "at": "0.1 s", "duration": "50 ms"}, F.EncoderJump(joint=0, offset=1e-3, at=0.2)]
+    result = fp.simulate(None, controller="pid", plan=plan, duration=0.3, faults=faults)
+    log = result.log
+    assert np.isnan(log["wrench"][_window(log, 0.1, 0.15)]).all()
+    np.testing.assert_allclose((log["q_meas"] - log["q"])[_window(log, 0.2, 0.3), 0], 1e-3, atol=1e-15)
+    assert [f["kind"] for f in result.metrics["faults"]] == ["ft_dropout", "encoder_jump"]
+    with pytest.raises(ValueError, match=r"faults\[0\]"):
+        fp.simulate(None, controller="pid", plan=plan, duration=0.01, faults=[{"kind": "ft_freeze", "at": 1}])

@@ -54,6 +54,8 @@ from .fields import (
     Vec3,
 )
 from .geometry import ArcGeometry, Frame, arc_around_center, arc_through_points, axis_angle_matrix, rpy_matrix
+from . import units
+from .fields import quantity, vector
 
 if TYPE_CHECKING:
     from ..robots import Robot
@@ -616,6 +618,158 @@ SEGMENT_TYPES = ("move", "line", "arc", "via", "dwell")
 
 
 # ---------------------------------------------------------------------------------------------
+# Faults injected into a simulation (issue 14): what the plan did not expect
+
+
+_FaultTime = quantity(units.TIME, minimum=0.0)
+_FaultLength = quantity(units.LENGTH, minimum=0.0, exclusive=True)
+_PositiveAngle = quantity(units.ANGLE, minimum=0.0, exclusive=True)
+_FORCE_RATE = units.Dimension("force rate", "N/s", {"N/s": 1.0, "kN/s": 1e3}, "2 N/s")
+_TORQUE_RATE = units.Dimension("torque rate", "N*m/s", {"N*m/s": 1.0}, "0.1 N m/s")
+_ForceRate3 = vector(_FORCE_RATE, 3, " (x, y, z) in the F/T sensor frame", ["0 N/s", "0 N/s", "2 N/s"])
+_TorqueRate3 = vector(_TORQUE_RATE, 3, " (x, y, z) in the F/T sensor frame", ["0 N m/s", "0 N m/s", "0 N m/s"])
+_Offset3 = vector(units.LENGTH, 3, " (x, y, z)", ["0 mm", "0 mm", "3 mm"])
+_EdgeLengths = vector(units.LENGTH, 3, " (full edge lengths along x, y, z)", ["0.2 m", "0.2 m", "0.1 m"])
+
+
+class _FaultSpec(ScenarioModel):
+    """A fault: `kind`, and `at` (s, default 0: from the start)."""
+
+    kind: str
+    at: _FaultTime = 0.0
+
+
+class _WindowedFaultSpec(_FaultSpec):
+    """A fault over a window: from `at` for `duration` (s; default: until the end of the run)."""
+
+    duration: Duration | None = None
+
+
+class SurfaceRemovedSpec(_FaultSpec):
+    """The surface is gone from `at` on (the workpiece breaks away)."""
+
+    kind: Literal["surface_removed"]
+    surface: Name
+
+
+class SurfaceMovedSpec(_FaultSpec):
+    """The surface is displaced by `offset` (m, world frame) from `at` on (a misplaced casting)."""
+
+    kind: Literal["surface_moved"]
+    surface: Name
+    offset: _Offset3
+
+
+class StiffnessChangeSpec(_WindowedFaultSpec):
+    """The surface's stiffness is `factor` times its k_e over the window and, with `center` and
+    `radius` (m), only while the tool tip is over that disc of the surface (a burr)."""
+
+    kind: Literal["stiffness_change"]
+    surface: Name
+    factor: float = Field(gt=0.0, allow_inf_nan=False, description="k_e multiplier, a plain number > 0")
+    center: Position | None = None
+    radius: _FaultLength | None = None
+
+    @model_validator(mode="after")
+    def _region(self) -> "StiffnessChangeSpec":
+        if (self.center is None) != (self.radius is None):
+            raise _custom_error("region", "a stiffness region needs both 'center' and 'radius' (or neither)")
+        return self
+
+
+class FTDropoutSpec(_WindowedFaultSpec):
+    """The F/T sensor delivers no data: the controller reads NaN (`value: nan`, a driver marking
+    the sample invalid) or zeros (`value: zero`, a zero-filled fieldbus frame)."""
+
+    kind: Literal["ft_dropout"]
+    value: Literal["nan", "zero"] = "nan"
+
+
+class FTFreezeSpec(_WindowedFaultSpec):
+    """The F/T sensor repeats its last reading from before the window."""
+
+    kind: Literal["ft_freeze"]
+
+
+class FTBiasDriftSpec(_WindowedFaultSpec):
+    """The F/T reading drifts at `force_rate` (N/s) and `torque_rate` (N m/s) per axis of the
+    sensor frame over the window; the bias reached stays afterwards."""
+
+    kind: Literal["ft_bias_drift"]
+    force_rate: _ForceRate3 = (0.0, 0.0, 0.0)
+    torque_rate: _TorqueRate3 = (0.0, 0.0, 0.0)
+
+
+class EncoderNoiseBurstSpec(_WindowedFaultSpec):
+    """Extra Gaussian noise of `std` (an angle) on the encoders over the window; `joints`:
+    which (numbered from 1), default all."""
+
+    kind: Literal["encoder_noise_burst"]
+    std: _PositiveAngle
+    joints: tuple[Annotated[int, Field(ge=1)], ...] | None = None
+
+
+class EncoderJumpSpec(_WindowedFaultSpec):
+    """Joint `joint`'s (numbered from 1) encoder reads `offset` (an angle) more over the window."""
+
+    kind: Literal["encoder_jump"]
+    joint: Annotated[int, Field(ge=1)]
+    offset: Angle
+
+
+class ExtraDelaySpec(_WindowedFaultSpec):
+    """`samples` more control periods of measurement delay over the window."""
+
+    kind: Literal["extra_delay"]
+    samples: Annotated[int, Field(ge=1)]
+
+
+class PayloadDropSpec(_FaultSpec):
+    """From `at` on only `fraction_kept` (a plain number in [0, 1), default 0) of the planned
+    payload is carried; the controller is not told."""
+
+    kind: Literal["payload_drop"]
+    fraction_kept: float = Field(default=0.0, ge=0.0, lt=1.0)
+
+
+class PayloadSlipSpec(_FaultSpec):
+    """From `at` on the payload's centre of mass is moved by `shift` (m, TCP frame)."""
+
+    kind: Literal["payload_slip"]
+    shift: _Offset3
+
+
+class UnplannedObstacleSpec(_FaultSpec):
+    """A box (`size`: full edge lengths) or sphere (`radius`) at `position` (world, box turned
+    by `rpy`) that the plan does not know, present from `at` on; the arm and tool can hit it."""
+
+    kind: Literal["unplanned_obstacle"]
+    name: Name
+    shape: Literal["box", "sphere"]
+    position: Position
+    size: _EdgeLengths | None = None
+    radius: _FaultLength | None = None
+    rpy: Rpy = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _dimensions(self) -> "UnplannedObstacleSpec":
+        if self.shape == "box" and (self.size is None or self.radius is not None or min(self.size) <= 0.0):
+            raise _custom_error("obstacle", "a box obstacle needs 'size' (3 edge lengths > 0) and no 'radius'")
+        if self.shape == "sphere" and (self.radius is None or self.size is not None):
+            raise _custom_error("obstacle", "a sphere obstacle needs 'radius' and no 'size'")
+        return self
+
+
+FAULT_KINDS = {
+    "surface_removed": SurfaceRemovedSpec, "surface_moved": SurfaceMovedSpec, "stiffness_change": StiffnessChangeSpec,
+    "ft_dropout": FTDropoutSpec, "ft_freeze": FTFreezeSpec, "ft_bias_drift": FTBiasDriftSpec,
+    "encoder_noise_burst": EncoderNoiseBurstSpec, "encoder_jump": EncoderJumpSpec, "extra_delay": ExtraDelaySpec,
+    "payload_drop": PayloadDropSpec, "payload_slip": PayloadSlipSpec, "unplanned_obstacle": UnplannedObstacleSpec,
+}  # fmt: skip
+FaultSpec = _tagged_union("kind", FAULT_KINDS, "fault")
+
+
+# ---------------------------------------------------------------------------------------------
 # The scenario
 
 
@@ -624,6 +778,8 @@ class Scenario(ScenarioModel):
 
     Load it with :func:`~forgepath.scenario.load_scenario`, which also runs the checks that need
     the whole task and remembers the YAML line of every segment (:meth:`location_of`).
+    
+    ``faults`` are for simulation only (``forgepath.simulate``): the plan does not see them.
     """
 
     model_config = ConfigDict(json_schema_extra={"$schema": "https://json-schema.org/draft/2020-12/schema"})
@@ -637,6 +793,7 @@ class Scenario(ScenarioModel):
     payloads: dict[Name, PayloadSpec] = {}
     surfaces: dict[Name, Surface] = {}
     segments: tuple[Segment, ...] = Field(min_length=1)
+    faults: tuple[FaultSpec, ...] = ()
 
     _source: Path | None = PrivateAttr(default=None)
     _lines: dict = PrivateAttr(default_factory=dict)
