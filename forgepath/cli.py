@@ -96,7 +96,8 @@ def _plan(args: argparse.Namespace, scenario, jerk_limited: bool = True):
     loaded = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     bar = PlanProgress(f"planning {loaded.name}", enabled=not args.quiet)
     try:
-        return plan(loaded, jerk_limited=jerk_limited, progress=bar)
+        return plan(loaded, jerk_limited=jerk_limited, progress=bar,
+                    allow_collisions=getattr(args, "allow_collisions", False))  # fmt: skip
     finally:
         bar.close()
 
@@ -238,6 +239,11 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
     if not within:
         _log.error("%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"])
         return ExitCode.LIMITS_OR_SAFETY
+    collision = summary.get("collision")
+    if collision is not None and not collision["collision_free"]:
+        _log.error("%s: segments %s collide or come closer than the clearance (summary.json, clearance.png); "
+                   "written for inspection", summary["scenario"], ", ".join(collision["violations"]))  # fmt: skip
+        return ExitCode.LIMITS_OR_SAFETY
     return ExitCode.OK
 
 
@@ -363,6 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario YAML file")
     _output_options(p)
     p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
+    p.add_argument("--allow-collisions", action="store_true",
+                   help="write a plan that collides or breaks the clearance, for inspection (exit code 4)")  # fmt: skip
     p.set_defaults(func=cmd_plan)
 
     p = command("simulate", "plan a scenario and track it with a controller in MuJoCo")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from forgepath.control.new_directory import staging_directory
+from forgepath.planning.collision.task import task_obstacles
 from forgepath.planning.constraints import tool_speeds
 from forgepath.planning.inverse_dynamics import InverseDynamics
 from forgepath.planning.tool_kinematics import ToolKinematics
@@ -136,7 +137,11 @@ def write_plan_files(plan: Plan, out: Path) -> None:
                               "joint velocity against Table 1 max speed", "deg/s", joints, scale=180 / np.pi)  # fmt: skip
     plots.plot_joint_quantity(out / "joint_torque.png", t, data["tau"], -lim.torque_max, lim.torque_max,
                               "joint torque (payload, friction) against Table 1 max torque", "N m", joints)  # fmt: skip
-    plots.plot_tool_path(out / "tool_path.png", data["tool_pos"])
+    plots.plot_tool_path(out / "tool_path.png", data["tool_pos"], solids=task_obstacles(plan.task))
+    if plan.clearance is not None and len(plan.clearance.times):
+        segments = [(s.name, s.t_start, s.t_end) for s in plan.segments]
+        plots.plot_clearance(out / "clearance.png", plan.clearance.times, plan.clearance.clearances,
+                             plan.clearance.required, segments)  # fmt: skip
     linear_cap, angular_cap = _speed_caps(plan, t)
     plots.plot_tool_speed(out / "tool_speed.png", t, data["tool_linear_speed"], data["tool_angular_speed"],
                           np.where(np.isfinite(linear_cap), linear_cap, np.nan),

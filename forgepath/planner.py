@@ -25,6 +25,9 @@ import pinocchio as pin
 import forgepath.robots as fr
 from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_ik
 from forgepath.planning.cell_task import CellTask
+from forgepath.planning.collision import AttachedSolid, CheckWindow, ClearanceReport, Obstacle, flange_to_tcp_solid
+from forgepath.planning.collision.task import task_checker
+from forgepath.planning.collision.trajectory_check import SegmentClearance, check_trajectory
 from forgepath.planning.constraints import ToolSpeedCap
 from forgepath.planning.force_profile import ForceHold, ForceProfile, ForceRamp
 from forgepath.planning.impact_speed import ApproachReport, approach_pieces, arrival_speed, effective_mass
@@ -63,13 +66,16 @@ class Plan:
         report: limit usage of the trajectory re-sampled at ``VERIFY_SAMPLES`` points.
         approaches: how each approach to a contact was planned (``ApproachReport``: impact
             speed limit, effective mass, arrival speed, expected peak force, time added).
-        stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify), s.
+        stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify, collision), s.
+        clearance: the dense collision check (``planning.collision.ClearanceReport``: minimum
+            clearance and closest pair per segment), None when planned without checking.
     """
 
     scenario: Scenario
     task: CellTask
     report: TrajectoryReport
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    clearance: ClearanceReport | None = None
     approaches: tuple[ApproachReport, ...] = ()
 
     @property
@@ -115,8 +121,25 @@ class Plan:
             },
             "within_limits": bool(r.max_ratio <= 1.0 + RATIO_ROUNDING),
             "segments": [self._segment_summary(s) for s in self.segments],
+            "collision": self._collision_summary(),
             "approaches": [a.summary() for a in self.approaches],
             "planning_seconds": self.stage_seconds,
+        }
+
+    def _collision_summary(self) -> dict | None:
+        """The clearance asked for, whether the plan keeps it, the closest pair overall."""
+        if self.clearance is None:
+            return None
+        closest = self.clearance.closest
+        return {
+            "clearance_required_m": self.clearance.required,
+            "collision_free": self.clearance.collision_free,
+            "min_clearance_m": None if closest is None else _finite(closest.min_clearance),
+            "closest_pair": None if closest is None or closest.body_a is None else [closest.body_a, closest.body_b],
+            "t_s": None if closest is None else closest.time,
+            "segment": None if closest is None else closest.name,
+            "violations": [s.name for s in self.clearance.violations()],
+            "check_seconds": self.clearance.seconds,
         }
 
     def _segment_summary(self, seg: SegmentTiming) -> dict:
@@ -144,7 +167,17 @@ class Plan:
             "toppra_duration_s": seg.toppra_duration,
             "path_length_m": seg.path_length,
             "active_constraints": spans,
+            "clearance": self._segment_clearance(seg),
         }
+
+    def _segment_clearance(self, seg: SegmentTiming) -> dict | None:
+        if self.clearance is None:
+            return None
+        for entry in self.clearance.segments:
+            if entry.index == seg.index:
+                return {"min_clearance_m": _finite(entry.min_clearance), "t_s": entry.time,
+                        "closest_pair": None if entry.body_a is None else [entry.body_a, entry.body_b]}  # fmt: skip
+        return None
 
 
     def _limits_reached(self, seg: SegmentTiming) -> dict[str, list[str]]:
@@ -166,11 +199,42 @@ class Plan:
         return {family: sorted(names) for family, names in reached.items()}
 
 
+def _finite(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
+
+
 def surface_patch(name: str, surface: sc.Surface) -> SurfacePatch:
     """The scenario surface `name` as a planning-layer ``SurfacePatch`` (same frame, SI values)."""
     x_axis = surface.rotation()[:, 0]
     return SurfacePatch(name, surface.position, surface.normal, tuple(float(v) for v in x_axis),
-                        float(surface.stiffness), surface.size)  # fmt: skip
+                        float(surface.stiffness), surface.size, float(surface.thickness))  # fmt: skip
+
+
+def _solid(cls, name: str, spec) -> Obstacle | AttachedSolid:
+    """A scenario solid (box, cylinder, capsule, sphere, mesh) as a planning-layer one."""
+    pose = spec.pose
+    position = (0.0, 0.0, 0.0) if pose is None else pose.position
+    rotation = np.eye(3) if pose is None else pose.rotation()
+    mesh = getattr(spec, "file", None)
+    scale = getattr(spec, "scale", (1.0, 1.0, 1.0))
+    return cls(name, spec.type, spec.dims(), position, rotation, mesh, scale)
+
+
+def tool_shapes(scenario: Scenario, robot: fr.Robot) -> tuple[AttachedSolid, ...]:
+    """The tool's solid (TCP frame): the scenario's ``tool.shape``, else a cylinder of
+    ``DEFAULT_TOOL_RADIUS`` from the flange to the TCP (none if the TCP is at the flange)."""
+    if scenario.tool.shape is not None:
+        return (_solid(AttachedSolid, "tool", scenario.tool.shape),)
+    model = robot.model
+    if not model.existFrame("flange"):
+        return ()
+    flange, tcp = model.frames[model.getFrameId("flange")], model.frames[robot.tool_frame_id]
+    if flange.parentJoint != tcp.parentJoint:
+        return ()
+    flange_in_tcp = (tcp.placement.inverse() * flange.placement).translation
+    if np.linalg.norm(flange_in_tcp) < 1e-3:
+        return ()
+    return (flange_to_tcp_solid(flange_in_tcp, sc.DEFAULT_TOOL_RADIUS),)
 
 
 def force_profile(force) -> ForceProfile:
@@ -196,7 +260,12 @@ def cell_task(scenario: Scenario, robot: fr.Robot, trajectory: Trajectory,
     """The plain values of a planned scenario: its contacts and surfaces with the trajectory."""
     contacts = tuple(segment_contact(scenario.segments[t.index]) for t in timings)
     surfaces = {name: surface_patch(name, surface) for name, surface in scenario.surfaces.items()}
-    return CellTask(robot, trajectory, tuple(timings), contacts, surfaces)
+    obstacles = {name: _solid(Obstacle, name, spec) for name, spec in scenario.obstacles.items()}
+    payload_shapes = {name: (_solid(AttachedSolid, name, spec.shape),)
+                      for name, spec in scenario.payloads.items() if spec.shape is not None}  # fmt: skip
+    carried = tuple(None if scenario.payload_on(t.index) is None else scenario.payload_on(t.index).name for t in timings)
+    return CellTask(robot, trajectory, tuple(timings), contacts, surfaces, obstacles, tool_shapes(scenario, robot),
+                    payload_shapes, carried, float(scenario.clearance))  # fmt: skip
 
 
 def _tcp_robot(scenario: Scenario) -> fr.Robot:
@@ -270,7 +339,8 @@ def approach_targets(scenario: Scenario) -> dict[int, int]:
 class _Planner:
     """Walks the segments, keeping the current joint position and the pieces so far."""
 
-    def __init__(self, scenario: Scenario, jerk_limited: bool):
+    def __init__(self, scenario: Scenario, jerk_limited: bool, check_collisions: bool = True,
+                 allow_collisions: bool = False):  # fmt: skip
         self.scenario = scenario
         self.robot = _tcp_robot(scenario)
         self.jerk_limited = jerk_limited
@@ -280,6 +350,16 @@ class _Planner:
         self.seconds = {"ik": 0.0, "toppra": 0.0, "jerk": 0.0, "ruckig": 0.0, "verify": 0.0}
         self.approach_to = approach_targets(scenario)
         self.approach_reports: list[ApproachReport] = []
+        self.allow_collisions = allow_collisions
+        self.checker = None
+        self.clearances: list[SegmentClearance] = []
+        self.clearance_samples: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per segment: (t, clearance)
+        self.replanned: list[int] = []  # moves re-planned around obstacles
+        if check_collisions:
+            tic = time.perf_counter()
+            empty = Trajectory((Dwell(self.q.copy(), 0.0, np.zeros(10), np.zeros(10)),))
+            self.checker = task_checker(cell_task(scenario, self.robot, empty, ()))
+            self.seconds["collision"] = time.perf_counter() - tic
 
     def payloads(self, i: int, fraction_start: float = 0.0, fraction_end: float = 1.0):
         carried = self.scenario.payload_on(i)
@@ -301,11 +381,67 @@ class _Planner:
                 extra = self._path(i, segment)
         except (IKError, TimeParametrizationError, MotionError) as exc:
             raise self.scenario.error_at(i, str(exc)) from None
+        if self.checker is not None:
+            self._check_collisions(i, segment, first, t_start)
         t_end = sum(p.duration for p in self.pieces)
         self.timings.append(
             SegmentTiming(i, segment.name or f"segment {i}", segment.type, t_start, t_end,
                           tuple(range(first, len(self.pieces))), **extra)  # fmt: skip
         )
+
+    def _segment_clearance(self, i: int, segment, first: int, t_start: float) -> SegmentClearance:
+        pieces = Trajectory(tuple(self.pieces[first:]))
+        carried = self.scenario.payload_on(i)
+        contact = getattr(segment, "contact", None)
+        window = CheckWindow(i, segment.name or f"segment {i}", 0.0, pieces.duration,
+                             None if carried is None else carried.name, None if contact is None else contact.surface)  # fmt: skip
+        report = check_trajectory(self.checker, pieces, [window])
+        found = report.segments[0]
+        self.clearance_samples[i] = (t_start + report.times, report.clearances)
+        return SegmentClearance(found.index, found.name, t_start, t_start + found.t_end, found.min_clearance,
+                                t_start + found.time, found.body_a, found.body_b, found.checks)  # fmt: skip
+
+    def _check_collisions(self, i: int, segment, first: int, t_start: float) -> None:
+        """Check segment i densely; a colliding joint move is re-planned around the obstacles
+        when the re-planner (planning/collision_free_move.py) exists, else (or if it still
+        collides) a ScenarioError unless collisions are allowed."""
+        tic = time.perf_counter()
+        found = self._segment_clearance(i, segment, first, t_start)
+        if found.min_clearance < self.checker.required_clearance and isinstance(segment, sc.Move):
+            replanned = self._replan_move(i, first)
+            if replanned:
+                found = self._segment_clearance(i, segment, first, t_start)
+        self.seconds["collision"] = self.seconds.get("collision", 0.0) + time.perf_counter() - tic
+        self.clearances.append(found)
+        if found.min_clearance < self.checker.required_clearance and not self.allow_collisions:
+            raise self.scenario.error_at(i, collision_reason(found, self.checker.required_clearance))
+
+    def _replan_move(self, i: int, first: int) -> bool:
+        """Replace the move's pieces by a collision-free move (OMPL, planning/collision_free_move)
+        whose validity is this checker's ``is_valid`` (the scenario's clearance, the payload
+        carried); False when there is no re-planner or it finds no path (the error stands)."""
+        try:
+            from forgepath.planning.collision_free_move import collision_free_move
+        except ImportError:
+            return False
+        q_start = np.asarray(self.pieces[first].sample(np.array([0.0]))[0][0])
+        p0, p1 = self.payloads(i)
+        carried = self.scenario.payload_on(i)
+        self.checker.carry(None if carried is None else carried.name)
+        tic = time.perf_counter()
+        try:
+            _, pieces = collision_free_move(self.robot, q_start, self.q.copy(), self.checker.is_valid, p0, p1,
+                                            jerk_limited=self.jerk_limited, reach=self.checker.model.reach,
+                                            clearance_margin=self.checker.required_clearance)  # fmt: skip
+        except (MotionError, TimeParametrizationError) as exc:
+            _log.info("%s: segment %d: no collision-free re-plan (%s)", self.scenario.name, i, exc)
+            return False
+        finally:
+            self.seconds["replan"] = self.seconds.get("replan", 0.0) + time.perf_counter() - tic
+        del self.pieces[first:]
+        self.pieces.extend(pieces)
+        self.replanned.append(i)
+        return True
 
     def _move(self, i: int, segment) -> None:
         tic = time.perf_counter()
@@ -396,6 +532,16 @@ class _Planner:
         return timed
 
 
+def collision_reason(found: SegmentClearance, required: float) -> str:
+    """The words of a collision error: segment, time, the two bodies, depth or clearance."""
+    where = f"segment '{found.name}' at t = {found.time:.3f} s"
+    hint = " (forgepath plan --allow-collisions writes the plan for inspection)"
+    if found.min_clearance < 0.0:
+        return f"{where}: {found.body_a} and {found.body_b} collide, penetration {-found.min_clearance * 1e3:.1f} mm{hint}"
+    return (f"{where}: {found.body_a} and {found.body_b} are {found.min_clearance * 1e3:.1f} mm apart, less than the "
+            f"clearance {required * 1e3:g} mm{hint}")  # fmt: skip
+
+
 Progress = Callable[[int, int, str], None]
 """progress(done, total, what): called as planning advances (segments done of total)."""
 
@@ -429,6 +575,8 @@ def plan(
     scenario: Scenario | str | Path,
     jerk_limited: bool = True,
     progress: Progress | None = None,
+    check_collisions: bool = True,
+    allow_collisions: bool = False,
 ) -> Plan:
     """Plan a scenario: one joint trajectory through all its segments within the limits.
 
@@ -440,15 +588,22 @@ def plan(
             always jerk-limited (Ruckig).
         progress: optional ``progress(done, total, what)`` callback, called before each
             segment and once at the end (the CLI draws its progress bar with it).
+        check_collisions: check every segment densely against the cell's obstacles, the
+            surfaces' bodies and the arm itself (docs/cell-geometry.md); False skips it
+            (``plan.clearance`` is then None).
+        allow_collisions: return the plan even when a segment collides or comes closer than
+            the scenario's clearance (``plan.clearance.violations()`` says where), for inspection.
 
     Raises:
         ScenarioError: naming the file, the segment's YAML line and the reason when a segment
             cannot be followed (unreachable pose, joint limit, singularity, no feasible timing)
-            or a payload is too heavy to hold.
+            or a payload is too heavy to hold; or when a segment collides or comes closer than
+            the scenario's ``clearance`` (naming the segment, the time, the two bodies and the
+            penetration or the clearance), unless `allow_collisions`.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    planner = _Planner(scenario, jerk_limited)
+    planner = _Planner(scenario, jerk_limited, check_collisions, allow_collisions)
     _check_payloads_holdable(planner)
     total = len(scenario.segments) + 1  # + the dense verification at the end
     for i, segment in enumerate(scenario.segments):
@@ -469,7 +624,14 @@ def plan(
     if progress is not None:
         progress(total, total, "planned")
     task = cell_task(scenario, planner.robot, trajectory, tuple(planner.timings))
-    return Plan(scenario, task, report, planner.seconds, approaches=tuple(planner.approach_reports))
+    clearance = None
+    if planner.checker is not None:
+        samples = [planner.clearance_samples[k] for k in sorted(planner.clearance_samples)]
+        times = np.concatenate([t for t, _ in samples]) if samples else np.zeros(0)
+        values = np.concatenate([d for _, d in samples]) if samples else np.zeros(0)
+        clearance = ClearanceReport(tuple(planner.clearances), planner.checker.required_clearance, times, values,
+                                    planner.seconds["collision"])  # fmt: skip
+    return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports))
 
 
 __all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path", "cell_task"]

@@ -24,6 +24,8 @@ payloads:
     com: [0 mm, 0 mm, 0 mm]
     # Solid cylinder: about its axis (x) and across.
     inertia: [0.025 kg m^2, 0.183 kg m^2, 0.183 kg m^2]
+    # The billet, for the collision check: its axis along the tool x axis, through the TCP.
+    shape: {type: cylinder, radius: 50 mm, length: 320 mm, pose: {position: [0 mm, 0 mm, 0 mm], rpy: [0 deg, 90 deg, 0 deg]}}
 
 start:
   joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]   # home: arm up, tongs pointing down
@@ -34,11 +36,53 @@ surfaces:
     normal: [0, 0, 1]
     stiffness: 1e6 N/m
     size: [0.60 m, 0.40 m]
+    thickness: 100 mm                # refractory floor
   die:                               # lower die of the press
     position: [1.10 m, 0.0 m, 0.50 m]
     normal: [0, 0, 1]
     stiffness: 2e6 N/m
     size: [0.40 m, 0.40 m]
+    thickness: 150 mm                # the lower die block
+
+# The furnace (walls around the hearth, the door raised above its opening) and the press (bed,
+# columns, ram), as solids kept `clearance` away.
+clearance: 10 mm
+
+obstacles:
+  furnace_back_wall:
+    type: box
+    size: [1.25 m, 0.20 m, 1.20 m]
+    pose: {position: [0.55 m, -1.30 m, 0.60 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_side_wall_left:
+    type: box
+    size: [0.15 m, 0.60 m, 1.20 m]
+    pose: {position: [1.10 m, -1.00 m, 0.60 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_side_wall_right:
+    type: box
+    size: [0.15 m, 0.60 m, 1.20 m]
+    pose: {position: [0.00 m, -1.00 m, 0.60 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_door:                      # raised: above the opening, behind the hearth
+    type: box
+    size: [1.25 m, 0.10 m, 0.60 m]
+    pose: {position: [0.55 m, -1.25 m, 1.60 m], rpy: [0 deg, 0 deg, 0 deg]}
+  press_bolster:
+    type: box
+    size: [0.90 m, 0.90 m, 0.35 m]
+    pose: {position: [1.10 m, 0.0 m, 0.175 m], rpy: [0 deg, 0 deg, 0 deg]}
+  press_column_left:
+    type: cylinder
+    radius: 150 mm
+    length: 3.0 m
+    pose: {position: [1.35 m, 0.85 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}
+  press_column_right:
+    type: cylinder
+    radius: 150 mm
+    length: 3.0 m
+    pose: {position: [1.35 m, -0.85 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}
+  press_ram:
+    type: box
+    size: [0.60 m, 0.60 m, 0.50 m]
+    pose: {position: [1.10 m, 0.0 m, 2.20 m], rpy: [0 deg, 0 deg, 0 deg]}
 
 segments:
   - type: move

@@ -36,6 +36,8 @@ payloads:
     mass: 6 kg
     com: [0 mm, 0 mm, -130 mm]    # TCP frame: 120 mm from the flange, towards it from the tip
     inertia: [0.045 kg m^2, 0.045 kg m^2, 0.008 kg m^2]
+    # The spindle's body around the burr's shank (TCP frame), for the collision check.
+    shape: {type: cylinder, radius: 45 mm, length: 160 mm, pose: {position: [0 mm, 0 mm, -170 mm], rpy: [0 deg, 0 deg, 0 deg]}}
 
 start:
   # Arm up, tool pointing down: TCP at (0.95, 0, 1.14) m.
@@ -50,11 +52,28 @@ surfaces:
     normal: [0, 0, 1]
     stiffness: 1e5 N/m
     size: [0.50 m, 0.50 m]
+    thickness: 100 mm                # the casting, from the fixture plate to the parting plane
   fixture:
     position: [1.15 m, 0.0 m, 0.45 m]
     normal: [0, 0, 1]
     stiffness: 5e6 N/m
     size: [0.80 m, 0.80 m]
+    thickness: 50 mm                 # the fixture plate
+
+# The fixture's stand and a boss cast on the housing inside the parting line, as solids: the plan
+# keeps the arm and the spindle `clearance` away from them.
+clearance: 10 mm
+
+obstacles:
+  fixture_stand:
+    type: box
+    size: [0.80 m, 0.80 m, 0.40 m]
+    pose: {position: [1.15 m, 0.0 m, 0.20 m], rpy: [0 deg, 0 deg, 0 deg]}
+  casting_boss:
+    type: cylinder
+    radius: 80 mm
+    length: 100 mm
+    pose: {position: [1.15 m, 0.0 m, 0.65 m], rpy: [0 deg, 0 deg, 0 deg]}
 
 segments:
   - type: move

@@ -30,6 +30,8 @@ payloads:
     com: [50 mm, 120 mm, 0 mm]       # TCP frame: the bowl's centre, beside and below the lip
     # At 8 kg; scales with the mass as it fills/empties.
     inertia: [0.09 kg m^2, 0.09 kg m^2, 0.12 kg m^2]
+    # The bowl, for the collision check: a sphere about its centre (TCP frame).
+    shape: {type: sphere, radius: 100 mm, pose: {position: [50 mm, 120 mm, 0 mm], rpy: [0 deg, 0 deg, 0 deg]}}
 
 start:
   # Rest with the ladle level (flange horizontal): lip at (1.25, -0.12, 1.18) m.
@@ -42,6 +44,42 @@ surfaces:
     normal: [0, 0, 1]
     stiffness: 5e4 N/m               # bonded sand
     size: [0.50 m, 0.40 m]
+    thickness: 300 mm                # the mould's height above the conveyor
+
+# The holding furnace (its hearth under the bath and the walls around the dip-out well, their
+# rim 100 mm above the bath; the well is open towards the robot, where the ladle arm reaches in) and the mould line (the roller
+# conveyor and the next moulds on it), as solids kept `clearance` away.
+clearance: 10 mm
+
+obstacles:
+  furnace_hearth:                    # below the bath, under the ladle's deepest dip
+    type: box
+    size: [1.00 m, 0.80 m, 0.40 m]
+    pose: {position: [0.0 m, -1.35 m, 0.20 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_back_wall:
+    type: box
+    size: [1.00 m, 0.15 m, 0.75 m]
+    pose: {position: [0.0 m, -1.825 m, 0.375 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_side_wall_left:
+    type: box
+    size: [0.15 m, 0.80 m, 0.75 m]
+    pose: {position: [0.575 m, -1.35 m, 0.375 m], rpy: [0 deg, 0 deg, 0 deg]}
+  furnace_side_wall_right:
+    type: box
+    size: [0.15 m, 0.80 m, 0.75 m]
+    pose: {position: [-0.575 m, -1.35 m, 0.375 m], rpy: [0 deg, 0 deg, 0 deg]}
+  conveyor:                          # the mould line's rollers, along y
+    type: box
+    size: [0.60 m, 2.40 m, 0.30 m]
+    pose: {position: [1.25 m, 0.0 m, 0.15 m], rpy: [0 deg, 0 deg, 0 deg]}
+  next_mould:                        # the mould to be poured next, beside this one
+    type: box
+    size: [0.50 m, 0.40 m, 0.30 m]
+    pose: {position: [1.25 m, 0.55 m, 0.45 m], rpy: [0 deg, 0 deg, 0 deg]}
+  poured_mould:
+    type: box
+    size: [0.50 m, 0.40 m, 0.30 m]
+    pose: {position: [1.25 m, -0.55 m, 0.45 m], rpy: [0 deg, 0 deg, 0 deg]}
 
 segments:
   - type: move

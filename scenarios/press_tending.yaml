@@ -25,6 +25,8 @@ payloads:
     com: [0 mm, 0 mm, -60 mm]        # the part's centre, 60 mm above its underside (TCP)
     # Upright steel cylinder 130 mm diameter x 120 mm: about its axis (tool z) and across.
     inertia: [0.027 kg m^2, 0.027 kg m^2, 0.025 kg m^2]
+    # The part in the tongs, for the collision check: its underside is the TCP.
+    shape: {type: cylinder, radius: 65 mm, length: 120 mm, pose: {position: [0 mm, 0 mm, -60 mm], rpy: [0 deg, 0 deg, 0 deg]}}
 
 start:
   joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
@@ -37,11 +39,41 @@ surfaces:
     # Hot part on a steel die, seen through the tongs' compliance.
     stiffness: 3e5 N/m
     size: [0.40 m, 0.40 m]
+    thickness: 150 mm                # the lower die block
   chute:
     position: [0.40 m, 0.90 m, 0.40 m]
     normal: [0, 0, 1]
     stiffness: 1e5 N/m
     size: [0.40 m, 0.60 m]
+    thickness: 20 mm                 # the chute's sheet
+
+# The press and the chute as solids: the plan keeps the arm, the tongs and the part `clearance`
+# away from them (the lower die is the body behind the `die` surface).
+clearance: 10 mm
+
+obstacles:
+  bolster:                           # press bed under the lower die
+    type: box
+    size: [0.90 m, 0.90 m, 0.35 m]
+    pose: {position: [1.10 m, 0.0 m, 0.175 m], rpy: [0 deg, 0 deg, 0 deg]}
+  column_left:                       # press columns, beside and behind the die
+    type: cylinder
+    radius: 150 mm
+    length: 3.0 m
+    pose: {position: [1.35 m, 0.85 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}
+  column_right:
+    type: cylinder
+    radius: 150 mm
+    length: 3.0 m
+    pose: {position: [1.35 m, -0.85 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}
+  ram:                               # the upper die on the ram, at top dead centre
+    type: box
+    size: [0.60 m, 0.60 m, 0.50 m]
+    pose: {position: [1.10 m, 0.0 m, 2.20 m], rpy: [0 deg, 0 deg, 0 deg]}
+  chute_stand:                       # the discharge chute's stand under its sheet
+    type: box
+    size: [0.40 m, 0.60 m, 0.36 m]
+    pose: {position: [0.40 m, 0.90 m, 0.18 m], rpy: [0 deg, 0 deg, 0 deg]}
 
 segments:
   - type: move

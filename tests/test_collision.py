@@ -117,3 +117,132 @@ def test_a_dwell_is_checked_at_its_ends_only(smec6):
     trajectory = Trajectory((Dwell(smec6.neutral, 2.0, np.zeros(10), np.zeros(10)),))
     report = CollisionChecker(CollisionModel.build(smec6)).check_trajectory(trajectory)
     assert report.segments[0].checks == 2 and report.collision_free
+
+
+# -- the scenario: obstacles and shapes -------------------------------------------------------
+
+from pathlib import Path  # noqa: E402
+
+import forgepath as fp  # noqa: E402
+from forgepath.scenario import ScenarioError, parse_scenario  # noqa: E402
+
+SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
+
+CELL = """\
+name: cell
+start: {{joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}}
+surfaces:
+  die: {{position: [1.10 m, 0 m, 0.50 m], normal: [0, 0, 1], stiffness: 3e5 N/m, size: [0.4 m, 0.4 m]}}
+{obstacles}
+segments:
+{segments}
+"""
+DOWN = """\
+  - {type: move, name: over_die, to: {pose: {position: [1.10 m, 0 m, 0.80 m], rpy: [180 deg, 0 deg, 180 deg]}}}
+  - {type: line, name: touch_down, to: [1.10 m, 0 m, 0.50 m], speed: {linear: 50 mm/s, angular: 30 deg/s}}
+  - type: dwell
+    name: press
+    duration: 0.3 s
+    contact: {surface: die, force: {profile: hold, value: 50 N}}
+"""
+
+
+def _scenario(tmp_path: Path, obstacles: str = "", segments: str = DOWN):
+    text = CELL.format(obstacles=obstacles, segments=segments)
+    return parse_scenario(text, source=tmp_path / "cell.yaml")
+
+
+def test_obstacles_and_shapes_load_in_si(tmp_path):
+    (tmp_path / "part.stl").write_text(
+        "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 100 0 0\nvertex 0 100 0\nendloop\nendfacet\n"
+        "facet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0 100 0\nvertex 0 0 100\nendloop\nendfacet\nendsolid t\n"
+    )
+    sc = _scenario(tmp_path, """\
+clearance: 15 mm
+obstacles:
+  block: {type: box, size: [600 mm, 0.6 m, 0.4 m], pose: {position: [1.1 m, 0.9 m, 0.2 m], rpy: [0 deg, 0 deg, 90 deg]}}
+  column: {type: cylinder, radius: 150 mm, length: 3 m, pose: {position: [1.4 m, -0.9 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}}
+  ball: {type: sphere, radius: 0.1 m, pose: {position: [0 m, 1 m, 2 m], rpy: [0 deg, 0 deg, 0 deg]}}
+  part: {type: mesh, file: part.stl, scale: 0.001, pose: {position: [0 m, -1.2 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}
+""")
+    assert sc.clearance == pytest.approx(0.015)
+    assert sc.obstacles["block"].size == (0.6, 0.6, 0.4) and sc.obstacles["column"].radius == 0.15
+    assert sc.obstacles["part"].file == tmp_path / "part.stl" and sc.obstacles["part"].scale == (0.001,) * 3
+    assert sc.surfaces["die"].thickness == pytest.approx(0.05)  # the documented default
+
+
+@pytest.mark.parametrize(
+    "obstacle, words",
+    [
+        ("  x: {type: cone, radius: 1 m, pose: {position: [0 m, 0 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}", "unknown type 'cone'"),
+        ("  x: {type: box, pose: {position: [0 m, 0 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}", "missing key 'size'"),
+        ("  x: {type: box, size: [1 m, 0 m, 1 m]}", "must be > 0 m"),
+        ("  x: {type: sphere, radius: 10}", "missing unit"),
+        ("  x: {type: mesh, file: nowhere.stl}", "no such mesh file"),
+    ],
+)
+def test_bad_obstacles_are_one_line_errors_naming_file_and_line(tmp_path, obstacle, words):
+    with pytest.raises(ScenarioError) as err:
+        _scenario(tmp_path, "obstacles:\n" + obstacle + "\n")
+    message = str(err.value)
+    assert "\n" not in message and words in message, message
+    assert message.startswith(f"{tmp_path / 'cell.yaml'}:6: obstacles.x"), message
+
+
+def test_the_shipped_schema_has_obstacles_and_shapes():
+    import json
+
+    schema = json.loads((Path(__file__).parent.parent / "scenarios" / "scenario.schema.json").read_text())
+    assert {"obstacles", "clearance"} <= set(schema["properties"])
+    assert "thickness" in schema["$defs"]["Surface"]["properties"]
+    assert "shape" in schema["$defs"]["Tool"]["properties"] and "shape" in schema["$defs"]["PayloadSpec"]["properties"]
+
+
+# -- plans ----------------------------------------------------------------------------------
+
+
+def test_intended_tool_contact_is_allowed_but_an_arm_link_on_the_surface_is_not(tmp_path):
+    plan = fp.plan(_scenario(tmp_path), jerk_limited=False)
+    assert plan.clearance.collision_free
+    press = plan.clearance.segments[2]
+    assert press.body_a != "tool" and "surface die" not in (press.body_a, press.body_b)
+    # The same cell with the die raised under the wrist: the forearm/wrist meets it, refused.
+    raised = CELL.format(obstacles="", segments=DOWN).replace("[1.10 m, 0 m, 0.50 m], normal", "[0.80 m, 0 m, 1.35 m], normal")
+    with pytest.raises(ScenarioError) as err:
+        fp.plan(parse_scenario(raised, source=tmp_path / "cell.yaml"), jerk_limited=False)
+    message = str(err.value)
+    assert "surface die" in message and "link" in message and "segments[" in message, message
+
+
+def test_a_move_swept_through_an_obstacle_is_refused_or_replanned_around_it(tmp_path):
+    wall = """\
+obstacles:
+  wall: {type: box, size: [0.1 m, 0.6 m, 1.2 m], pose: {position: [1.0 m, -0.6 m, 0.9 m], rpy: [0 deg, 0 deg, 0 deg]}}
+"""
+    sweep = """\
+  - {type: move, name: swing, to: {joints: [-70 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}}
+"""
+    sc = _scenario(tmp_path, wall, sweep)
+    plain = fp.plan(sc, jerk_limited=False, check_collisions=False)
+    assert plain.clearance is None
+    allowed = fp.plan(sc, jerk_limited=False, allow_collisions=True)
+    try:
+        plan = fp.plan(sc, jerk_limited=False)
+    except ScenarioError as err:  # no re-planner, or it found no way around
+        message = str(err)
+        assert "segments[0]" in message and "segment 'swing' at t = " in message and "obstacle wall" in message
+        assert "penetration" in message and "mm" in message
+        assert not allowed.clearance.collision_free
+        return
+    assert plan.clearance.collision_free  # re-planned around the wall
+    assert plan.summary()["collision"]["collision_free"]
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_shipped_scenarios_are_collision_free_with_their_clearance(path):
+    plan = fp.plan(path, jerk_limited=False)  # raises if not
+    summary = plan.summary()
+    assert summary["collision"]["collision_free"]
+    assert summary["collision"]["min_clearance_m"] >= plan.scenario.clearance
+    assert all(s["clearance"]["min_clearance_m"] >= plan.scenario.clearance for s in summary["segments"])
+    assert plan.scenario.obstacles  # the cell is modelled

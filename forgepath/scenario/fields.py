@@ -148,6 +148,32 @@ Position = vector(units.LENGTH, 3, " (x, y, z)", _POSITION_EXAMPLE)
 Rpy = vector(units.ANGLE, 3, " (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll)", ["180 deg", "0 deg", "180 deg"])
 JointAngles = vector(units.ANGLE, None, ", one per joint", ["0 deg", "0 deg", "0 deg", "0 deg", "90 deg", "0 deg"])
 Size2 = vector(units.LENGTH, 2, " (extent along the surface's x and y axes)", ["0.4 m", "0.4 m"])
+PositiveLength3 = vector(units.LENGTH, 3, " (full edge lengths along the solid's x, y, z), each > 0", ["0.6 m", "0.6 m", "400 mm"])
+
+
+def _parse_scale(value: Any) -> Vec3:
+    """A mesh scale: one plain number or 3 (per axis), > 0, no unit (mesh units to m)."""
+    items = [value] * 3 if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    if not isinstance(items, (list, tuple)) or len(items) != 3 or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in items
+    ):
+        raise UnitError(f"a mesh scale is a plain number > 0 (0.001 for a mesh in mm) or 3 of them, got {value!r}")
+    return tuple(float(v) for v in items)  # type: ignore[return-value]
+
+
+Scale = Annotated[
+    Vec3,
+    BeforeValidator(_as_validation_error(_parse_scale)),
+    WithJsonSchema(
+        {
+            "description": "scale of the mesh vertices to m, no unit: one number (0.001 for a mesh in mm) or 3 (x, y, z)",
+            "anyOf": [
+                {"type": "number", "exclusiveMinimum": 0},
+                {"type": "array", "items": {"type": "number", "exclusiveMinimum": 0}, "minItems": 3, "maxItems": 3},
+            ],
+        }
+    ),
+]
 
 
 _POINTS_EXAMPLE = "[[1.0 m, 0.2 m, 0.5 m], [1.1 m, 0.2 m, 0.5 m]]"

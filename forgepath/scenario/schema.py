@@ -48,7 +48,9 @@ from .fields import (
     PointList,
     Position,
     PositiveLength,
+    PositiveLength3,
     Rpy,
+    Scale,
     Size2,
     Stiffness,
     Vec3,
@@ -95,6 +97,14 @@ class ScenarioModel(BaseModel):
         return data
 
 
+class _Context(dict):
+    """An error context that can be hashed, so that a tagged union can be Optional
+    (``typing.Union`` hashes its members, and a Discriminator holds its context)."""
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(tuple(sorted(self.items())))
+
+
 def _tagged_union(key: str, choices: dict[str, type], what: str) -> Any:
     """A union chosen by the value of `key` (``type: line`` -> Line).
 
@@ -113,7 +123,7 @@ def _tagged_union(key: str, choices: dict[str, type], what: str) -> Any:
             tag_of,
             custom_error_type="unknown_choice",
             custom_error_message=f"{what}: '{key}' must be one of {', '.join(choices)}",
-            custom_error_context={"key": key, "choices": ", ".join(choices)},
+            custom_error_context=_Context(key=key, choices=", ".join(choices)),
         ),
     ]
 
@@ -215,6 +225,101 @@ def _robot_json_schema() -> dict[str, Any]:
     }
 
 
+# ---------------------------------------------------------------------------------------------
+# Solids: obstacles of the cell, the tool's and the payloads' shapes
+
+
+class _Solid(ScenarioModel):
+    """A solid: `type` and its dimensions, placed by `pose` in its frame (the world for an
+    obstacle, the TCP frame for the tool's and a payload's shape; default: at the frame)."""
+
+    type: str
+    pose: Pose | None = None
+
+    def dims(self) -> tuple[float, ...]:
+        raise NotImplementedError
+
+
+class BoxSolid(_Solid):
+    """A box of full edge lengths `size` (m) along its x, y, z, centred on its pose."""
+
+    type: Literal["box"]
+    size: PositiveLength3
+
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, size: tuple) -> tuple:
+        if not min(size) > 0.0:
+            raise _custom_error("size", f"a box's size must be > 0 m on each axis, got {[f'{v:g} m' for v in size]}")
+        return size
+
+    def dims(self) -> tuple[float, ...]:
+        return tuple(self.size)
+
+
+class CylinderSolid(_Solid):
+    """A cylinder of `radius` and `length` (m) along the z axis of its pose, centred on it."""
+
+    type: Literal["cylinder"]
+    radius: PositiveLength
+    length: PositiveLength
+
+    def dims(self) -> tuple[float, ...]:
+        return (self.radius, self.length)
+
+
+class CapsuleSolid(CylinderSolid):
+    """A capsule: the cylinder of `radius` and `length` (m, along z) with a half sphere on each end."""
+
+    type: Literal["capsule"]  # type: ignore[assignment]
+
+
+class SphereSolid(_Solid):
+    """A sphere of `radius` (m) centred on its pose."""
+
+    type: Literal["sphere"]
+    radius: PositiveLength
+
+    def dims(self) -> tuple[float, ...]:
+        return (self.radius,)
+
+
+class MeshSolid(_Solid):
+    """A mesh (STL or OBJ) from `file` (relative to the scenario file), vertices times `scale`
+    (plain numbers: 0.001 for a mesh drawn in mm), in the frame of its pose."""
+
+    type: Literal["mesh"]
+    file: Path
+    scale: Scale = (1.0, 1.0, 1.0)
+
+    @field_validator("file")
+    @classmethod
+    def _exists(cls, file: Path, info: ValidationInfo) -> Path:
+        base = (info.context or {}).get("base_dir")
+        if not file.is_absolute() and base is not None:
+            file = Path(base) / file
+        if file.suffix.lower() not in (".stl", ".obj"):
+            raise _custom_error("mesh", f"a mesh is an .stl or .obj file, got '{file.name}'")
+        if not file.is_file():
+            raise _custom_error("mesh", f"no such mesh file: {file}")
+        return file
+
+    def dims(self) -> tuple[float, ...]:
+        return ()
+
+
+SOLID_TYPES = ("box", "cylinder", "capsule", "sphere", "mesh")
+SolidShape = _tagged_union(
+    "type",
+    {"box": BoxSolid, "cylinder": CylinderSolid, "capsule": CapsuleSolid, "sphere": SphereSolid, "mesh": MeshSolid},
+    "shape",
+)
+
+DEFAULT_TOOL_RADIUS = 0.04  # m: the default tool shape, a cylinder from the flange to the TCP
+DEFAULT_CLEARANCE = 0.01  # m
+DEFAULT_SURFACE_THICKNESS = 0.05  # m
+
+
 class Tool(ScenarioModel):
     """The tool mounted on the flange.
 
@@ -222,9 +327,12 @@ class Tool(ScenarioModel):
         offset: the tool centre point (TCP) in the flange frame. None (the default) keeps the
             robot's own tool frame (for smec6, 0.20 m along the flange z axis). The flange frame
             is the robot's frame named ``flange`` or, for robots without one, its tool frame.
+        shape: the tool's solid in the TCP frame, for collision checking; None (the default):
+            a cylinder of radius 40 mm from the flange to the TCP (flat at the TCP).
     """
 
     offset: Pose | None = None
+    shape: SolidShape | None = None
 
 
 class StartState(ScenarioModel):
@@ -249,11 +357,14 @@ class PayloadSpec(ScenarioModel):
         inertia: 3x3 rotational inertia about the centre of mass in TCP axes, kg m^2, at `mass`;
             None gives forgepath.robots.Payload's default (a compact 0.05 m sphere). When the
             mass changes the inertia scales with it (same shape, less material).
+        shape: its solid in the TCP frame while carried, for collision checking; None: the
+            payload is not checked (it is taken to be inside the tool's shape).
     """
 
     mass: Mass
     com: Position = (0.0, 0.0, 0.0)
     inertia: Inertia | None = None
+    shape: SolidShape | None = None
 
     @field_validator("mass")
     @classmethod
@@ -286,12 +397,15 @@ class Surface(ScenarioModel):
         size: extent (m) along the surface frame's x and y axes; None = unbounded. The surface
             frame has z = normal and x = world x projected onto the plane (world y if the normal
             is along world x).
+        thickness: m, depth of the solid behind the surface (along -normal) for collision
+            checking: a box of `size` (10 m square if unbounded) and this thickness.
     """
 
     position: Position
     normal: Direction
     stiffness: Stiffness
     size: Size2 | None = None
+    thickness: PositiveLength = DEFAULT_SURFACE_THICKNESS
 
     def rotation(self) -> np.ndarray:
         """3x3 rotation of the surface frame (z = normal) in the world frame."""
@@ -792,6 +906,8 @@ class Scenario(ScenarioModel):
     start: StartState
     payloads: dict[Name, PayloadSpec] = {}
     surfaces: dict[Name, Surface] = {}
+    obstacles: dict[Name, SolidShape] = {}
+    clearance: NonNegativeLength = DEFAULT_CLEARANCE
     segments: tuple[Segment, ...] = Field(min_length=1)
     faults: tuple[FaultSpec, ...] = ()
 
