@@ -1,0 +1,100 @@
+"""Each fault of issue 14 on the deburring scenario, with a given controller: a table.
+
+    python bench/bench_faults.py                      # the hybrid controller
+    python bench/bench_faults.py --controller pid --duration 8
+
+Columns: the fault; whether the controller detected it (the ``event`` / ``stop`` entries of its
+``last_info``; "n/a" while no controller reports them: supervision fills this in); reaction
+time (first event or stop after the fault starts); peak true contact force against the
+contact's limit (1.5 x the 150 N setpoint) and peak joint torque against Table 1 (worst joint,
+% of its max); whether the log is complete (every step up to the end, no divergence); whether
+a second run with the same seed gives the identical log (wall-clock entries aside).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import forgepath as fp
+from forgepath.control import faults as F
+
+SCENARIO = "scenarios/deburr_casting.yaml"
+FORCE_LIMIT_N = 1.5 * 150.0  # the contact's default max_force at a 150 N setpoint
+T = 4.0  # s: on edge_front, pressing with 150 N, moving at 80 mm/s
+
+
+def faults_to_try(plan) -> dict[str, list]:
+    """Label -> the faults of one run; times inside the first pressed edge."""
+    ahead = (1.10, -0.20, 0.60)  # on edge_front, reached about 0.7 s after T: a lump, an obstacle just above
+    return {
+        "none": [],
+        "surface removed": [F.SurfaceRemoved(surface="workpiece", at=T)],
+        "surface moved +3 mm (start)": [F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, 0.003))],
+        "surface moved -3 mm at T": [F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, -0.003), at=T)],
+        "stiffness x5, 50 ms": [F.StiffnessChange(surface="workpiece", factor=5.0, at=T, duration=0.05)],
+        "burr x5, r 5 mm ahead": [F.StiffnessChange(surface="workpiece", factor=5.0, at=T, center=ahead, radius=0.005)],
+        "F/T dropout (NaN) 100 ms": [F.FTDropout(at=T, duration=0.1)],
+        "F/T dropout (zero) 100 ms": [F.FTDropout(at=T, duration=0.1, value="zero")],
+        "F/T freeze 0.5 s": [F.FTFreeze(at=T, duration=0.5)],
+        "F/T drift 20 N/s z": [F.FTBiasDrift(rate=(0, 0, 20.0, 0, 0, 0), at=T)],
+        "encoder burst 1 mrad 0.2 s": [F.EncoderNoiseBurst(std=1e-3, at=T, duration=0.2)],
+        "encoder jump J2 2 mrad": [F.EncoderJump(joint=1, offset=2e-3, at=T)],
+        "extra delay 5 samples": [F.ExtraDelay(samples=5, at=T)],
+        "payload dropped": [F.PayloadDrop(at=T)],
+        "payload slipped 30 mm": [F.PayloadSlip(shift=(0.0, 0.0, 0.03), at=T)],
+        "obstacle across the path": [F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,),
+                                                         position=(ahead[0] + 0.03, ahead[1], ahead[2] + 0.02))],
+    }  # fmt: skip
+
+
+def _same(a, b) -> bool:
+    keys = [k for k in a.keys() if k not in a.wall_clock_keys]
+    return set(keys) <= set(b.keys()) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in keys)
+
+
+def _detection(log, at: float) -> tuple[str, str]:
+    flags = [key for key in ("event", "stop") if key in log]
+    if not flags:
+        return "n/a", "n/a"
+    t = log["t"]
+    raised = np.zeros(len(t), dtype=bool)
+    for key in flags:
+        values = np.nan_to_num(np.asarray(log[key], dtype=float).reshape(len(t), -1))
+        raised |= values.any(axis=1)
+    after = np.flatnonzero(raised & (t >= at - 1e-9))
+    return ("yes", f"{1e3 * (t[after[0]] - at):.0f} ms") if after.size else ("no", "-")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--controller", default="hybrid")
+    parser.add_argument("--duration", type=float, default=6.0, help="simulated s per run (default 6)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--only", help="run only the faults whose label contains this text")
+    args = parser.parse_args()
+
+    tic = time.perf_counter()
+    plan = fp.plan(SCENARIO)
+    print(f"planned in {time.perf_counter() - tic:.1f} s; controller {args.controller}, {args.duration} s per run")
+    torque_max = np.asarray(plan.robot.limits.torque_max)
+    header = f"{'fault':30s} {'detected':>8s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'complete':>8s} {'same seed':>9s}"
+    print(header + "\n" + "-" * len(header))
+    for label, faults in faults_to_try(plan).items():
+        if args.only and args.only not in label:
+            continue
+        runs = [fp.simulate(None, controller=args.controller, plan=plan, seed=args.seed, duration=args.duration,
+                            faults=faults) for _ in range(2)]  # fmt: skip
+        log = runs[0].log
+        detected, reaction = _detection(log, min((f.at for f in faults), default=0.0))
+        force = float(np.max(log["force_n"])) if len(log) else float("nan")
+        tau = float(np.max(np.abs(log["tau"]) / torque_max)) if len(log) else float("nan")
+        complete = len(log) == int(round(args.duration / log.control_dt)) and log.diverged_at is None
+        print(f"{label:30s} {detected:>8s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% "
+              f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
