@@ -54,9 +54,10 @@ MAX_PATH_POINTS = 2000  # ... of at most this many points (the tolerance grows f
 DEFAULT_ELEVATION = -30.0  # deg: looking down on the work
 FRAMING_SAMPLES = 40  # logged configurations the camera framing looks at
 HUGE_GEOM_M = 3.0  # geoms with a larger bounding radius (unbounded plates) frame by their centre
-# Software OpenGL (Mesa llvmpipe, what EGL gives without a GPU) spends most of a frame on the
-# shadow map and multisampling: see bench/bench_video.py.
-SHADOW_SIZE = 2048
+# Software OpenGL (Mesa llvmpipe, what EGL gives without a GPU) spends most of a frame on
+# shadows and multisampling (4x multisampling doubles it; a 2048 shadow map costs 15 % more than
+# a 1024 one): see bench/bench_video.py.
+SHADOW_SIZE = 1024
 OFFSCREEN_SAMPLES = 0
 
 # The paths are lines (a few pixels wide whatever the distance): a capsule costs about 1 ms a
@@ -512,6 +513,8 @@ class ReplayRenderer:
         title: first line of the overlay (e.g. "deburr_casting / hybrid").
         force_scale: arrow length per newton of contact force, m/N (default 1 mm per N).
         speed: playback speed stated in the overlay when it is not 1.
+        shadows: draw the light's shadows (with software OpenGL they take about half of a
+            frame's render time: bench/bench_video.py).
 
     Raises:
         RenderingUnavailableError: MuJoCo cannot render offscreen (see ``MUJOCO_GL``).
@@ -535,6 +538,7 @@ class ReplayRenderer:
         title: str = "",
         force_scale: float = FORCE_SCALE_M_PER_N,
         speed: float = 1.0,
+        shadows: bool = True,
     ):
         self.t = np.asarray(t, dtype=float).reshape(-1)
         n = len(self.t)
@@ -564,6 +568,7 @@ class ReplayRenderer:
         self._renderer = _renderer(self.model, self.width, self.height,
                                    max_geom=2 * self.model.ngeom + self.decorations.max_geoms + 64)  # fmt: skip
         self._cam = camera.camera()
+        self.shadows = bool(shadows)
         self._text = _TextOverlay(self.width, self.height)
         self._legend = ["planned tool path", "actual tool path",
                         f"contact force on the tool ({force_scale * 1e3:g} mm per N)"]  # fmt: skip
@@ -584,6 +589,7 @@ class ReplayRenderer:
         self.data.qpos[self._qpos_adr] = self.q[row]
         mujoco.mj_forward(self.model, self.data)
         self._renderer.update_scene(self.data, self._cam)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
         self.decorations.add(self._renderer.scene, self.data, row)
         picture = self._renderer.render()
         shown = float(self.t[row] - self.t[0]) if t is None else float(t)
@@ -622,6 +628,7 @@ def render_video(
     camera: CameraView | None = None,
     title: str = "",
     force_scale: float = FORCE_SCALE_M_PER_N,
+    shadows: bool = True,
     progress: ProgressCallback | bool | None = None,
 ) -> Path:
     """Render an MP4 (H.264, yuv420p) of a logged run of `cell`, replayed (no re-simulation).
@@ -641,7 +648,7 @@ def render_video(
         progress: ``progress(frames_done, frames_total)``; True: a tqdm bar on stderr; False:
             nothing; None: a tqdm bar when stderr is a terminal.
         t, q, tool_pos, force, planned_path, force_ref, payload, width, height, camera, title,
-        force_scale: as in :class:`ReplayRenderer`.
+        force_scale, shadows: as in :class:`ReplayRenderer`.
 
     Returns:
         `path`.
@@ -659,16 +666,19 @@ def render_video(
     times = frame_times(duration, fps, speed)
     replay = ReplayRenderer(cell, t, q, tool_pos, force, planned_path, force_ref=force_ref, payload=payload,
                             width=width, height=height, camera=camera, title=title, force_scale=force_scale,
-                            speed=speed)  # fmt: skip
+                            speed=speed, shadows=shadows)  # fmt: skip
     rows = replay.row_at(times)
     bar = _progress_bar(progress, len(times), path.name)
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.stem}.{os.getpid()}.partial.mp4")
     _log.info("rendering %d frames %dx%d at %g fps (%g x real time) to %s", len(times), width, height, fps, speed, path)
     started = time.perf_counter()
+    # x264's veryfast preset: 60 % of the default preset's CPU time (26 against 44 ms a 720p frame,
+    # measured), for these mostly still pictures at about the same size (0.2 Mbit/s at 720p)
     writer = imageio_ffmpeg.write_frames(
         str(temporary), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-        macro_block_size=1, ffmpeg_log_level="error", output_params=["-movflags", "+faststart", "-f", "mp4"],
+        macro_block_size=1, ffmpeg_log_level="error",
+        output_params=["-preset", "veryfast", "-movflags", "+faststart", "-f", "mp4"],
     )  # fmt: skip
     try:
         writer.send(None)  # starts ffmpeg

@@ -84,6 +84,7 @@ def render_simulation_video(
     title: str | None = None,
     camera: CameraView | None = None,
     force_scale: float = FORCE_SCALE_M_PER_N,
+    shadows: bool = True,
     progress: ProgressCallback | bool | None = None,
 ) -> Path:
     """Render an MP4 of the simulated run `result` (replayed from its log).
@@ -99,6 +100,7 @@ def render_simulation_video(
         title: first line of the overlay; default "<scenario> / <controller class>".
         camera: the view; default a free camera framing robot, surfaces and planned path.
         force_scale: contact-force arrow length per newton, m/N (default 1 mm per N).
+        shadows: draw shadows (about half the render time with software OpenGL).
         progress: ``progress(frames_done, frames_total)``; True: a tqdm bar on stderr; False:
             nothing; None: a tqdm bar when stderr is a terminal.
 
@@ -118,7 +120,7 @@ def render_simulation_video(
         cell, path, t, log["q"], log["tool_pos"], contact_force_vectors(result), planned_tool_path(result, cell),
         force_ref=log["force_n_ref"], payload=result.plan.trajectory.payload(t), duration=log.duration,
         width=width, height=height, fps=fps, speed=speed, camera=camera, title=title, force_scale=force_scale,
-        progress=progress,
+        shadows=shadows, progress=progress,
     )  # fmt: skip
 
 
