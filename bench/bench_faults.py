@@ -7,7 +7,7 @@ Columns: the fault; whether the controller detected it (the ``event`` / ``stop``
 ``last_info``; "n/a" while no controller reports them: supervision fills this in); reaction
 time (first event or stop after the fault starts); peak true contact force against the
 contact's limit (1.5 x the 150 N setpoint) and peak joint torque against Table 1 (worst joint,
-% of its max); whether the log is complete (every step up to the end, no divergence); whether
+% of its max); the peak force on an unplanned obstacle; whether the log is complete (every step up to the end, no divergence); whether
 a second run with the same seed gives the identical log (wall-clock entries aside).
 """
 
@@ -80,7 +80,7 @@ def main() -> None:
     plan = fp.plan(SCENARIO)
     print(f"planned in {time.perf_counter() - tic:.1f} s; controller {args.controller}, {args.duration} s per run")
     torque_max = np.asarray(plan.robot.limits.torque_max)
-    header = f"{'fault':30s} {'detected':>8s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'complete':>8s} {'same seed':>9s}"
+    header = f"{'fault':30s} {'detected':>8s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'obstacle':>9s} {'complete':>8s} {'same seed':>9s}"
     print(header + "\n" + "-" * len(header))
     for label, faults in faults_to_try(plan).items():
         if args.only and args.only not in label:
@@ -91,8 +91,9 @@ def main() -> None:
         detected, reaction = _detection(log, min((f.at for f in faults), default=0.0))
         force = float(np.max(log["force_n"])) if len(log) else float("nan")
         tau = float(np.max(np.abs(log["tau"]) / torque_max)) if len(log) else float("nan")
+        hit = f"{np.max(log['obstacle_force_n']):7.0f} N" if "obstacle_force_n" in log else f"{'-':>9s}"
         complete = len(log) == int(round(args.duration / log.control_dt)) and log.diverged_at is None
-        print(f"{label:30s} {detected:>8s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% "
+        print(f"{label:30s} {detected:>8s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% {hit} "
               f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s}")  # fmt: skip
 
 
