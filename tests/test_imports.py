@@ -188,6 +188,6 @@ def test_importing_and_writing_plots_keeps_the_matplotlib_backend_and_opens_no_p
         print(json.dumps({{"backend": matplotlib.get_backend(), "figures": plt.get_fignums()}}))
         """)  # fmt: skip
     assert result == {"backend": "pdf", "figures": []}
-    plan_plots = {"joint_position", "joint_velocity", "joint_torque", "tool_path", "tool_speed"}
+    plan_plots = {"joint_position", "joint_velocity", "joint_torque", "tool_path", "tool_speed", "clearance"}
     assert {p.stem for p in (tmp_path / "plan").glob("*.png")} == plan_plots
     assert len(list((tmp_path / "run").glob("*.png"))) == 5
