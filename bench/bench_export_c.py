@@ -1,4 +1,5 @@
-"""Step time of the exported C controller against the Python controller, on the same inputs.
+"""Step time of the exported C controller alone against the in-simulation controller (the same C
+step called from Python through ctypes), on the same inputs.
 
     python bench/bench_export_c.py [--seconds 26.3] [--repeats 5] [--c-repeats 25] [--flags -O2] [--json out.json]
 
@@ -36,7 +37,9 @@ import numpy as np
 import forgepath as fp
 from forgepath.control.cell import build_cell
 from forgepath.control.export_c.export import export_controller
-from forgepath.control.export_c.library import WARNINGS, compiler
+from forgepath.control.export_c.library import compiler
+
+WARNINGS = ("-std=c99",)  # OSQP's sources are in the same command: the Makefile has the strict warnings
 from forgepath.control.reference import ReferenceGenerator
 from forgepath.control.registry import factory
 from forgepath.control.simulation import run

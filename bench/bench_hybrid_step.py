@@ -1,13 +1,15 @@
-"""Step time of the hybrid controller in Python: whole step and OSQP solve, p50 / p99.
+"""Step time of the hybrid controller as Python sees it, and of its C step alone, p50 / p99.
 
     python bench/bench_hybrid_step.py [--seconds 4] [--repeats 3]
 
 Records `--seconds` of the deburring plan in the MuJoCo cell (fast free move, descent, guarded
 approach, force ramp, tangential motion under 150 N), then replays the recorded measurements
-and references into a fresh controller `--repeats` times, timing only ``compute``. Replays are
-identical (the controller is deterministic), so the per-step minimum over the replays removes
-the time the process spent preempted by other load on the machine; both figures are printed,
-with the load average. Target: p99 <= 200 us.
+and references into a fresh controller `--repeats` times, timing ``compute`` (what Python sees:
+packing the reference, the ctypes call, the info dict) and, in the same calls, the C step's own
+clock (``last_info["c_step_us"]``, fp_step_info.step_us). Replays are identical (the controller
+is deterministic), so the per-step minimum over the replays removes the time the process spent
+preempted by other load on the machine; both figures are printed, with the load average.
+Targets: p99 <= 200 us; Python's step within 2x of the C step.
 """
 
 from __future__ import annotations
@@ -69,25 +71,31 @@ def main() -> None:
           f"p99 {np.percentile(log['step_us'], 99):.0f} us; {log.realtime_factor:.2f}x real time")  # fmt: skip
 
     controller = factory("hybrid")(plan, {})
-    steps, solves = [], []
+    steps, c_steps, solves = [], [], []
     for _ in range(args.repeats):
         controller.reset()
-        step, solve = [], []
+        step, c_step, solve = [], [], []
         for t, measurement, reference in recording.inputs:
             tic = time.perf_counter()
             controller.compute(t, measurement, reference)
             step.append(time.perf_counter() - tic)
-            solve.append(controller.last_info["qp_solve_us"])
+            info = controller.last_info
+            c_step.append(info.get("c_step_us", np.nan))
+            solve.append(info["qp_solve_us"])
         steps.append(np.array(step) * 1e6)
+        c_steps.append(np.array(c_step))
         solves.append(np.array(solve))
-    for k, (step, solve) in enumerate(zip(steps, solves)):
-        print(f"replay {k}: step p50 {np.percentile(step, 50):.0f} us, p99 {np.percentile(step, 99):.0f} us; "
-              f"OSQP solve p50 {np.percentile(solve, 50):.0f} us, p99 {np.percentile(solve, 99):.0f} us")  # fmt: skip
-    best = np.min(steps, axis=0)
-    best_solve = np.min(solves, axis=0)
-    print(f"per-step best of {args.repeats}: step p50 {np.percentile(best, 50):.0f} us, "
-          f"p99 {np.percentile(best, 99):.0f} us; OSQP solve p50 {np.percentile(best_solve, 50):.0f} us, "
-          f"p99 {np.percentile(best_solve, 99):.0f} us (target p99 <= 200 us)")  # fmt: skip
+    for k, (step, c_step, solve) in enumerate(zip(steps, c_steps, solves)):
+        print(f"replay {k}: step p50 {np.percentile(step, 50):.1f} us, p99 {np.percentile(step, 99):.1f} us; "
+              f"C step p50 {np.percentile(c_step, 50):.1f} us, p99 {np.percentile(c_step, 99):.1f} us; "
+              f"QP p50 {np.percentile(solve, 50):.1f} us, p99 {np.percentile(solve, 99):.1f} us")  # fmt: skip
+    best, best_c, best_solve = np.min(steps, axis=0), np.min(c_steps, axis=0), np.min(solves, axis=0)
+    print(f"per-step best of {args.repeats}: step p50 {np.percentile(best, 50):.1f} us, "
+          f"p99 {np.percentile(best, 99):.1f} us; C step p50 {np.percentile(best_c, 50):.1f} us, "
+          f"p99 {np.percentile(best_c, 99):.1f} us; QP p50 {np.percentile(best_solve, 50):.1f} us, "
+          f"p99 {np.percentile(best_solve, 99):.1f} us")  # fmt: skip
+    print(f"Python step / C step at p50: {np.percentile(best, 50) / np.percentile(best_c, 50):.2f} "
+          f"(target <= 2), at p99: {np.percentile(best, 99) / np.percentile(best_c, 99):.2f}")
 
 
 if __name__ == "__main__":

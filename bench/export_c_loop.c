@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <time.h>
 
-#include "forgepath_controller.h"
+#include "fp_reference.h"
 
 static double now_ns(void)
 {
@@ -53,7 +53,7 @@ int main(int argc, char **argv)
     if (times == NULL || taus == NULL) {
         return 2;
     }
-    fp_controller_init(&controller);
+    fp_controller_init(&controller, &fp_scenario_settings);
     for (r = 0; r < repeats; ++r) {
         fp_controller_reset(&controller);
         for (k = 0; k < steps; ++k) {

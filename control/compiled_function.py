@@ -1,13 +1,19 @@
-"""A casadi.Function compiled to C once and loaded back, for the controller's per-step terms.
+"""A casadi.Function compiled to C once and loaded back; the compile cache of control/.
 
 CasADi's virtual machine evaluates the controller's model terms (M, h, J, dJ/dt qd and the
 pose: about 2500 SX instructions) in 15-30 us from Python; the same Function generated as C
 by CasADi's own code generator and compiled with -O1 runs in under 1 us, and gives the
-identical numbers (it is the same expression graph: what the C export of the controller
-will contain). Compiling takes a fraction of a second; the shared library is cached on disk
-by a hash of the serialized Function and the compiler, so a given model is compiled once.
+identical numbers (it is the same expression graph). Compiling takes a fraction of a
+second; the shared library is cached on disk by a hash of the serialized Function and the
+compiler, so a given model is compiled once.
 
-Without a C compiler (or with FORGEPATH_NO_COMPILE=1) the Function is used as it is.
+``cached_library`` is control's one compiler lookup + cache key + locked build; the hybrid
+controller's C library is built through it too (control/controller_library.py). (robots/codegen
+builds the dynamics generator with its own cache and lock; sharing one module there, e.g.
+robots/compile_cache.py, was left for when robots/codegen/__init__.py is not being edited.)
+
+Without a C compiler (or with FORGEPATH_NO_COMPILE=1) the Function is used as it is (the
+hybrid controller, being C, then refuses to build).
 """
 
 from __future__ import annotations

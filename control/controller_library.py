@@ -334,11 +334,12 @@ class ControllerBinding:
         void, double = ctypes.c_void_p, ctypes.c_double
         lib.fp_controller_size.restype = ctypes.c_size_t
         for name in ("fp_controller_init", "fp_controller_set_settings", "fp_controller_set_payload",
-                     "fp_controller_info", "fp_controller_qp"):  # fmt: skip
+                     "fp_controller_qp"):  # fmt: skip
             getattr(lib, name).argtypes = [void, void]
         lib.fp_controller_reset.argtypes = [void]
-        self._step = lib.fp_controller_step_reference
-        self._step.argtypes = [void, double, void, void, void, void, void]
+        # called without argtypes, on prebuilt pointer objects: converting seven arguments per
+        # call costs more than the call itself
+        self._step = ctypes.CDLL(str(self.library)).fp_controller_step_reference
         self.memory = ctypes.create_string_buffer(int(lib.fp_controller_size()))
         self.address = ctypes.addressof(self.memory)
         reference_doubles = 3 * n + 44  # fp_reference's doubles; its two ints follow
@@ -350,15 +351,15 @@ class ControllerBinding:
         self.reference_flags = b[2 * n + 6 + reference_doubles : 2 * n + 7 + reference_doubles].view(np.int32)
         self.tau = b[2 * n + 7 + reference_doubles :]
         address = b.ctypes.data
-        self._arguments = (self.address, None, address + 8 * (2 * n + 6), address, address + 8 * n,
-                           address + 16 * n, self.tau.ctypes.data)  # fmt: skip
-        self.info_struct = _info_type(n)()
-        lib_info, info_address = lib.fp_controller_info, ctypes.addressof(self.info_struct)
-        self._info_call = lambda: lib_info(self.address, info_address)  # noqa: E731
-        offset = _info_type(n).normal_force.offset
-        raw = (ctypes.c_char * ctypes.sizeof(self.info_struct)).from_buffer(self.info_struct)
+        self._arguments = tuple(void(x) for x in (self.address, 0, address + 8 * (2 * n + 6), address,
+                                                  address + 8 * n, address + 16 * n, self.tau.ctypes.data))  # fmt: skip
+        # what the step did, read in place (fp_controller_last_info): no second call a step
+        lib.fp_controller_last_info.restype = void
+        lib.fp_controller_last_info.argtypes = [void]
+        info_type = _info_type(n)
+        raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(lib.fp_controller_last_info(self.address))
         self.info_ints = np.frombuffer(raw, dtype=np.int32, count=5)
-        self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=offset)
+        self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_type.normal_force.offset)
 
     def init(self, settings: ctypes.Structure) -> None:
         self._settings = settings
@@ -379,12 +380,10 @@ class ControllerBinding:
         return int(self.lib.fp_controller_set_payload(self.address, p.ctypes.data))
 
     def step(self, t: float) -> int:
-        """fp_controller_step_reference on the buffers; the info is read into info_ints /
-        info_doubles. Returns the status."""
+        """fp_controller_step_reference on the buffers (what it did: info_ints, info_doubles,
+        views of the controller's fp_step_info). Returns the status."""
         a = self._arguments
-        status = self._step(a[0], t, a[2], a[3], a[4], a[5], a[6])
-        self._info_call()
-        return status
+        return self._step(a[0], ctypes.c_double(t), a[2], a[3], a[4], a[5], a[6])
 
     def _upcoming_block(self, segment: int) -> tuple[np.ndarray, int]:
         block = self._upcoming.get(segment)
@@ -416,21 +415,22 @@ class ControllerBinding:
     def info(self) -> dict:
         """The last step's fp_step_info as a dict (what the simulation logs)."""
         status, phase, qp_status, iterations, stopping = self.info_ints.tolist()
-        d, n = self.info_doubles, self.nq
+        array, n = self.info_doubles, self.nq
+        d = array.tolist()
         return {
             "status": status,
-            "qp_solve_us": float(d[16 + n]),
+            "qp_solve_us": d[16 + n],
             "qp_iterations": iterations,
             "qp_status": qp_status,
             "fallback": int(status == 1 or status == 2),
             "stopping": stopping,
             "phase": phase,
-            "normal_force": float(d[0]),
-            "contact_force": d[2:5].copy(),
-            "force_command": float(d[1]),
-            "payload_mass": float(d[5]),
-            "disturbance": d[15 : 15 + n].copy(),
-            "c_step_us": float(d[15 + n]),
+            "normal_force": d[0],
+            "contact_force": array[2:5].copy(),
+            "force_command": d[1],
+            "payload_mass": d[5],
+            "disturbance": array[15 : 15 + n].copy(),
+            "c_step_us": d[15 + n],
         }
 
     def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:

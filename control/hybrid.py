@@ -28,7 +28,6 @@ reference (``compute``).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -168,7 +167,6 @@ class HybridController:
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
-        tic = time.perf_counter()
         b = self.binding
         b.load(state, reference)
         if self.settings.known_payload and self._payload_override is None and reference.payload is not self._payload:
@@ -176,9 +174,7 @@ class HybridController:
                 b.set_payload(reference.payload)
             self._payload = reference.payload
         b.step(t)
-        info = b.info()
-        info["step_us"] = (time.perf_counter() - tic) * 1e6
-        self.last_info = info
+        self.last_info = b.info()
         return b.tau.copy()
 
     @property

@@ -9,7 +9,7 @@ Joint position and velocity limits become bounds on qdd over a short look-ahead 
 acceleration chosen now must not carry the joint past its limit within the horizon if held
 (velocity), or if held from the current velocity (position). The torque limit is Table 1's
 maximum torque on the joint side. Whether the three can be met together is the QP's
-feasibility: when they cannot, the controller falls back (control/fallback.py).
+feasibility: when they cannot, the C step falls back (control/fallback.py).
 """
 
 from __future__ import annotations

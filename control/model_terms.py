@@ -4,12 +4,11 @@ Every controller step needs the same few terms: the joint-space mass matrix and 
 (eq. 1: M, V_m qd + N with N = friction + gravity), the tool Jacobian and dJ/dt qd (eq. 4, 7),
 the tool pose and twist, and the wrist wrench moved to the TCP. ``model_terms`` writes them as
 CasADi expressions of (q, qd, wrench) built from the functions Pinocchio generated
-(``robot.dynamics()``); the hybrid controller compiles them together with its tasks into one
-C function (control/qp.py), and ``ControllerModel`` evaluates them numerically (compiled too,
-control/compiled_function.py) for the baselines and the fallback. One compiled call costs
-about 1 us, where CasADi's virtual machine takes 15-30 us and calling the five generated
-functions with numpy arguments ~250 us. Python and the C export evaluate the identical
-expression graph.
+(``robot.dynamics()``); the hybrid controller's C step calls them compiled, inside its QP data
+(control/qp.py) and as ``controller_terms`` for its damped hold and stop, and
+``ControllerModel`` evaluates them numerically (compiled too, control/compiled_function.py)
+for the computed-torque baseline. One compiled call costs about 1 us, where CasADi's virtual
+machine takes 15-30 us and calling the five generated functions with numpy arguments ~250 us.
 """
 
 from __future__ import annotations

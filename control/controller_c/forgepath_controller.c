@@ -298,6 +298,11 @@ int fp_controller_info(const fp_controller *c, fp_step_info *info)
     return FP_OK;
 }
 
+const fp_step_info *fp_controller_last_info(const fp_controller *c)
+{
+    return c == NULL ? NULL : &c->info;
+}
+
 int fp_controller_qp(fp_controller *c, fp_qp_view *view)
 {
     if (c == NULL || view == NULL) {

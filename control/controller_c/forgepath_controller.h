@@ -139,6 +139,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
 /* What the last step did. */
 int fp_controller_info(const fp_controller *c, fp_step_info *info);
 
+/* Where the controller keeps what the last step did (read-only; valid as long as `c`): for
+ * a caller that reads it after every step without copying it. */
+const fp_step_info *fp_controller_last_info(const fp_controller *c);
+
 /* The last step's QP (see fp_qp_view). */
 int fp_controller_qp(fp_controller *c, fp_qp_view *view);
 

@@ -74,7 +74,7 @@ class CController:
         self.nq = nq
         self.feed_reference = feed_reference
         lib = b.lib
-        lib.fp_controller_step.argtypes = [ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 4
+        self._step = ctypes.CDLL(str(library)).fp_controller_step  # (no argtypes: see ControllerBinding)
         lib.fp_reference_at.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
         lib.fp_reference_duration.restype = lib.fp_reference_period.restype = ctypes.c_double
         self.settings = b.settings_type.in_dll(lib, "fp_scenario_settings")
@@ -123,7 +123,6 @@ class CController:
         else:
             b.q[:], b.qd[:], b.wrench[:] = measurement.q, measurement.qd, measurement.wrench
             a = b._arguments
-            b.lib.fp_controller_step(a[0], float(t), a[3], a[4], a[5], a[6])
-            b._info_call()
+            self._step(a[0], ctypes.c_double(t), a[3], a[4], a[5], a[6])
         self.last_info = b.info()
         return b.tau.copy()
