@@ -11,6 +11,7 @@ import argparse
 import difflib
 import json
 import logging
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -150,7 +151,7 @@ def _render_video(args: argparse.Namespace, result, path: Path) -> None:
     from .video import render_simulation_video
 
     _log.info("rendering %s", path.name)
-    render_simulation_video(result, path, progress=not args.quiet)
+    render_simulation_video(result, path, progress=False if args.quiet else None)
 
 
 # -- commands -----------------------------------------------------------------------------------
@@ -332,6 +333,14 @@ def cmd_export_c(args: argparse.Namespace) -> ExitCode:
     return ExitCode.OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> ExitCode:
+    """Robustness sweep on Dask: OK when it ran (some runs may fail: a warning says how many),
+    LIMITS_OR_SAFETY below the sweep's min_pass_rate; a bad sweep file is BAD_INPUT (SweepError)."""
+    from .sweep.command import sweep_command
+
+    return sweep_command(args)
+
+
 # -- the parser ---------------------------------------------------------------------------------
 
 
@@ -407,6 +416,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-dt", type=float, default=0.001, help="control period, s (default 0.001)")
     p.set_defaults(func=cmd_export_c)
 
+    p = command("sweep", "robustness sweep: many simulated runs over varied values, on Dask (docs/sweeps.md)")
+    p.add_argument("target", metavar="SWEEP_OR_SCENARIO", help="sweep file (YAML naming a scenario), or a scenario file with --vary")
+    p.add_argument("--vary", action="append", metavar="KEY=VALUES",
+                   help="a dimension: payloads.spindle.mass=0..25kg:11, surfaces.workpiece.stiffness=1e4..1e9N/m:6:log, noise_wrench=0,1,2")  # fmt: skip
+    p.add_argument("--seeds", type=int, help="replicate seeds per point (default 1, or the sweep file's)")
+    p.add_argument("--controllers", nargs="+", help="controllers run at every point (default hybrid)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds per run (default: the whole plan)")
+    p.add_argument("--pass", dest="criteria", action="append", metavar="METRIC<=X", help="a pass criterion, e.g. rms_force_error_N<=3")
+    p.add_argument("--min-pass-rate", type=float, metavar="R", help="exit with code 4 if the pass rate is below R (0..1)")
+    p.add_argument("--samples", type=int, metavar="N", help="points drawn for ranges without a count")
+    p.add_argument("--sampling", choices=("lhs", "random"), default="lhs", help="how --samples are drawn (default lhs)")
+    p.add_argument("--no-jerk-limit", action="store_true", help="plan without jerk limits (faster planning)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster (tcp://host:8786) instead of a local one")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster (default: the cores)")
+    p.add_argument("--no-plots", action="store_true", help="skip plots/*.png")
+    _output_options(p, required=False, what="sweep folder (default out/<sweep name>); one holding the same sweep is resumed without --force")
+    p.set_defaults(func=cmd_sweep)
+
     p = command("schema", "print the JSON Schema of the scenario file format, or check scenario files")
     p.add_argument("--check", nargs="+", metavar="SCENARIO", help="instead, load and check these scenario files")
     p.set_defaults(func=cmd_schema)
@@ -442,7 +469,15 @@ def _exit_code_of(exc: BaseException) -> ExitCode | None:
     return None
 
 
+def _offscreen_rendering_default() -> None:
+    """Without a display, MuJoCo renders the videos through EGL unless the user chose a
+    backend: its default (GLFW) needs a window. Set before anything imports mujoco."""
+    if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def main(argv: list[str] | None = None) -> int:
+    _offscreen_rendering_default()
     args = build_parser().parse_args(argv)
     configure_logging(args.verbose, args.quiet)
     try:
