@@ -1,0 +1,308 @@
+"""Running a sweep on Dask: the runs not yet in the folder, their rows as they arrive.
+
+    from forgepath.sweep import load_sweep, run_sweep
+    outcome = run_sweep(load_sweep("sweeps/deburr_robustness.yaml"), "out/deburr_robustness")
+    outcome.summary["pass_rate"], outcome.table     # results.parquet, summary.json, plots/
+
+* **The cluster.** By default a ``LocalCluster`` of worker processes on this machine
+  (`n_workers` = the cores, one thread each); ``scheduler="tcp://host:8786"`` uses a running
+  cluster instead, whose workers need forgepath installed (docs/sweeps.md).
+* **Plans.** Runs are submitted grouped by plan key, so that a worker's runs mostly share the
+  plan it has made (plans are made on the workers, see :mod:`.worker`).
+* **Rows as they arrive.** A sliding window of submitted runs (a few per worker thread) is
+  drained with ``as_completed``; each result is judged and appended to the journal at once.
+* **Nothing lost.** A run that fails is an error row; a run whose worker died is rerun by
+  Dask (``retries``, and the scheduler reschedules a lost worker's tasks), and only if that
+  too fails is it an error row (``lost: ...``). Rerunning an interrupted sweep skips the rows
+  already written.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from forgepath.output_folder import OutputExistsError
+
+from . import results
+from .dimensions import SIMULATION_ONLY_SECTIONS, DimensionError
+from .runs import Expansion, Run, expand
+from .spec import Sweep
+from .summary import judge, summarize
+from .worker import RunTask, execute, warm_up
+
+_log = logging.getLogger(__name__)
+
+RETRIES = 2
+WINDOW_PER_THREAD = 4
+
+
+@dataclass(frozen=True)
+class SweepProgress:
+    """What a progress callback is told after each row: runs done (this session and before),
+    the total, and the counts of pass / fail / error so far."""
+
+    done: int
+    total: int
+    skipped: int
+    passed: int
+    failed: int
+    errors: int
+    elapsed_s: float
+
+
+@dataclass
+class SweepOutcome:
+    """A finished (or resumed and finished) sweep.
+
+    Attributes:
+        folder: the sweep folder.
+        summary: summary.json's content.
+        records: one judged record per run.
+        ran, skipped: runs done in this call, and found done in the folder.
+        elapsed_s: wall time of this call.
+        workers: the number of worker threads used (0 if nothing ran).
+    """
+
+    folder: Path
+    summary: dict
+    records: list[dict]
+    ran: int
+    skipped: int
+    elapsed_s: float
+    workers: int = 0
+    plans_made: int = 0
+    figures: list[Path] = field(default_factory=list)
+
+    @property
+    def table(self) -> Path:
+        return self.folder / results.TABLE
+
+
+def manifest_of(sweep: Sweep, expansion: Expansion) -> dict:
+    """The manifest written first into the sweep folder."""
+    from forgepath import __version__
+
+    return {
+        "format": results.FORMAT,
+        "name": sweep.name,
+        "sweep_key": sweep.key(),
+        "sweep_file": None if sweep.source is None else str(sweep.source),
+        "scenario_file": str(sweep.scenario_path),
+        "forgepath_version": __version__,
+        "runs": len(expansion.runs),
+        "plans": len(expansion.plans),
+        "dimensions": [{"key": d.key, "label": d.label, "unit": d.unit, "kind": d.target.kind,
+                        "affects_plan": d.target.affects_plan, "values": d.values, "low": d.low, "high": d.high,
+                        "log": d.log, "relative": d.relative} for d in sweep.dimensions],  # fmt: skip
+        "identity": sweep.identity(),
+    }
+
+
+def _client(scheduler: str | None, n_workers: int | None):
+    """(client, cluster or None): a LocalCluster of processes, or a client of `scheduler`."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(
+        n_workers=n_workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    return Client(cluster), cluster
+
+
+def _tasks(sweep: Sweep, expansion: Expansion, runs: list[Run]) -> list[RunTask]:
+    path = str(sweep.scenario_path.resolve())
+    tasks = []
+    for run in runs:
+        planning = expansion.plans[run.plan_key]
+        scenario = expansion.scenarios[run.scenario_key]
+        simulation_only = all(scenario.get(k) == planning.get(k) for k in set(scenario) | set(planning)
+                              if k not in SIMULATION_ONLY_SECTIONS)  # fmt: skip
+        tasks.append(RunTask(run, planning, scenario, path, sweep.jerk_limited, sweep.duration, simulation_only))
+    return tasks
+
+
+def record_of(run: Run, result: dict, sweep: Sweep) -> dict:
+    """The journal's record of a run: its parameters, its result, its judgement."""
+    record = {
+        "run_id": run.run_id,
+        "point": run.point,
+        "controller": run.controller,
+        "seed": run.seed,
+        "noise_seed": run.noise_seed,
+        "plan_key": run.plan_key,
+        "params": run.params,
+        **{k: result.get(k) for k in ("metrics", "events", "error", "plan_s", "sim_s", "wall_s", "worker")},
+    }
+    record["status"], record["reason"] = judge(record, sweep.criteria)
+    return record
+
+
+def rejudge(records: list[dict], sweep: Sweep) -> list[dict]:
+    """`records` judged by the sweep's current criteria."""
+    for record in records:
+        record["status"], record["reason"] = judge(record, sweep.criteria)
+    return records
+
+
+def _lost(run: Run, exc: BaseException) -> dict:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return {"run_id": run.run_id, "metrics": {}, "events": [], "error": f"lost: {type(exc).__name__}: {text}".rstrip(": ")}
+
+
+def run_sweep(
+    sweep: Sweep,
+    output: str | Path,
+    *,
+    force: bool = False,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    client=None,
+    progress: Callable[[SweepProgress], None] | None = None,
+    plots: bool = True,
+) -> SweepOutcome:
+    """Run every run of `sweep` not yet in `output`, then write the table, summary and plots.
+
+    Args:
+        sweep: the sweep (``load_sweep`` / ``sweep_from_data`` / ``default_sweep``).
+        output: the sweep folder: new, empty, or holding this same sweep (resumed).
+        force: replace `output` if it holds anything else (or start this sweep over).
+        scheduler: address of a running Dask scheduler; default a LocalCluster.
+        n_workers: worker processes of the LocalCluster (default: the cores).
+        client: an existing ``dask.distributed.Client`` to use (then `scheduler` and
+            `n_workers` are ignored and the client is left open).
+        progress: called after each row with a :class:`SweepProgress`.
+        plots: write plots/*.png.
+
+    Raises:
+        OutputExistsError: `output` holds something else and `force` is False.
+        SweepError: the sweep's design repeats a run.
+    """
+    from filelock import FileLock, Timeout
+
+    tic = time.perf_counter()
+    try:
+        expansion = expand(sweep)
+    except DimensionError as exc:
+        raise sweep.error(("dimensions",), str(exc)) from None
+    store, resumed = results.open_store(output, manifest_of(sweep, expansion), force)
+    lock = FileLock(str(store.folder / ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        store.close()
+        raise OutputExistsError(f"{store.folder}: another sweep is writing this folder right now") from None
+    try:
+        with store:
+            wanted = {r.run_id for r in expansion.runs}
+            done = store.done_ids() & wanted
+            pending = [r for r in expansion.runs if r.run_id not in done]
+            if resumed:
+                _log.info("%s: resuming, %d of %d runs done", store.folder, len(done), len(expansion.runs))
+            ran, threads, plans_made = _run_pending(sweep, expansion, pending, store, len(done), scheduler, n_workers,
+                                                    client, progress, tic)  # fmt: skip
+            records = rejudge([r for r in store.records() if r["run_id"] in wanted], sweep)
+        outcome = finish(sweep, store.folder, records, len(expansion.runs), plots)
+    finally:
+        lock.release()
+    outcome.ran, outcome.skipped = ran, len(done)
+    outcome.elapsed_s, outcome.workers, outcome.plans_made = time.perf_counter() - tic, threads, plans_made
+    return outcome
+
+
+def finish(sweep: Sweep, folder: Path, records: list[dict], planned_runs: int, plots: bool = True) -> SweepOutcome:
+    """Write results.parquet / .csv, summary.json and the plots from judged `records`."""
+    folder = Path(folder)
+    keys = [d.key for d in sweep.dimensions]
+    results.write_table(folder, records, keys, {"sweep": sweep.name, "sweep_key": sweep.key()})
+    summary = summarize(records, sweep, planned_runs)
+    results.write_atomically(folder / results.SUMMARY, results.dumps(summary, indent=2) + "\n")
+    figures: list[Path] = []
+    if plots and records:
+        from .plots import sweep_figures, write_figures
+
+        figures = write_figures(sweep_figures(records, sweep), folder / results.PLOTS)
+    return SweepOutcome(folder, summary, records, 0, 0, 0.0, figures=figures)
+
+
+def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers, client, progress, tic):
+    """Submit `pending` in a sliding window and store each row as it completes.
+
+    Returns (runs done, worker threads, plans made on the workers)."""
+    counts = {"pass": 0, "fail": 0, "error": 0}
+    total = len(expansion.runs)
+    if not pending:
+        if progress is not None:
+            progress(SweepProgress(skipped, total, skipped, 0, 0, 0, 0.0))
+        return 0, 0, 0
+    from dask.distributed import as_completed
+
+    # Grouped by plan, in the order the plans first appear: a worker's next run mostly needs
+    # the plan it already has.
+    order = {key: i for i, key in enumerate(dict.fromkeys(r.plan_key for r in expansion.runs))}
+    pending = sorted(pending, key=lambda r: order[r.plan_key])
+    tasks = _tasks(sweep, expansion, pending)
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = _client(scheduler, n_workers)
+    session = uuid.uuid4().hex[:8]
+    plans_made = 0
+    try:
+        client.run(warm_up)  # imports on every worker, in parallel, before the first run
+        threads = sum(client.nthreads().values()) or 1
+        window = max(8, WINDOW_PER_THREAD * threads)
+        futures: dict = {}
+        queue = iter(tasks)
+
+        def submit_next():
+            task = next(queue, None)
+            if task is None:
+                return None
+            future = client.submit(execute, task, key=f"forgepath-run-{task.run.run_id}-{session}", retries=RETRIES, pure=False)
+            futures[future] = task.run
+            return future
+
+        for _ in range(window):
+            if submit_next() is None:
+                break
+        ran = 0
+        completed = as_completed(list(futures))
+        for future in completed:
+            run = futures.pop(future)
+            try:
+                result = future.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker after the retries, a cancelled task
+                result = _lost(run, exc)
+            finally:
+                future.release()
+            record = record_of(run, result, sweep)
+            plans_made += bool(result.get("plan_s"))
+            store.append(record)
+            counts[record["status"]] += 1
+            ran += 1
+            if progress is not None:
+                progress(SweepProgress(skipped + ran, total, skipped, counts["pass"], counts["fail"], counts["error"],
+                                       time.perf_counter() - tic))  # fmt: skip
+            following = submit_next()
+            if following is not None:
+                completed.add(following)
+        return ran, threads, plans_made
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+__all__ = ["SweepOutcome", "SweepProgress", "finish", "manifest_of", "record_of", "rejudge", "run_sweep"]

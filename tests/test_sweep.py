@@ -1,0 +1,291 @@
+"""Robustness sweeps (forgepath.sweep) on a real Dask LocalCluster of 2 worker processes.
+
+One small sweep (a short press on a plate; 2 payload masses x 2 plate stiffnesses x 2 delays,
+one of them invalid, x 2 seeds = 16 runs of 0.8 s simulated) is run three ways: uninterrupted,
+killed midway and resumed (the command line in a subprocess), and with a worker process killed
+mid-sweep. All three must give the same table. The criteria are judged again with a stricter
+bound (the sweep's median) to see pass, fail and error rows and the summary's pass rates, so
+the test does not depend on how well the controller does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from forgepath.sweep import SweepError, load_sweep, read_table, run_sweep
+from forgepath.sweep.results import JOURNAL, TIMING_COLUMNS, TIMING_METRICS
+
+SCENARIO = """\
+version: 1
+name: tiny_press
+robot: smec6
+tool:
+  offset: {position: [0 mm, 0 mm, 250 mm], rpy: [0 deg, 0 deg, 0 deg]}
+payloads:
+  spindle:
+    mass: 6 kg
+    com: [0 mm, 0 mm, -130 mm]
+    inertia: [0.045 kg m^2, 0.045 kg m^2, 0.008 kg m^2]
+start:
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
+  payload: spindle
+surfaces:
+  plate:
+    position: [0.95 m, 0.0 m, 1.10 m]
+    normal: [0, 0, 1]
+    stiffness: 1e5 N/m
+    size: [0.30 m, 0.30 m]
+segments:
+  - type: line
+    name: lower
+    to: [0.95 m, 0.0 m, 1.10 m]
+    speed: {linear: 100 mm/s, angular: 30 deg/s}
+  - type: dwell
+    name: press
+    duration: 0.4 s
+    contact:
+      surface: plate
+      force: {profile: ramp, from: 0 N, to: 50 N, duration: 0.3 s}
+"""
+
+SWEEP = """\
+version: 1
+scenario: tiny.yaml
+planning: {jerk_limited: false}
+controllers: [hybrid]
+seeds: 2
+set:
+  noise_wrench: 0.5
+dimensions:
+  payloads.spindle.mass: [6 kg, 9 kg]                           # two plans
+  surfaces.plate.stiffness: {values: [0.5, 2.0], relative: scale}   # simulation only
+  delay_samples: [0, -1]                                        # -1: every such run is an error row
+metrics:
+  rms_position_error_mm: {max: 5.0}
+  rms_force_error_N: {max: FORCE_BOUND}
+"""
+
+RUNS = 16
+WORKERS = 2
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("sweep")
+    (folder / "tiny.yaml").write_text(SCENARIO)
+    (folder / "tiny_sweep.yaml").write_text(SWEEP.replace("FORCE_BOUND", "1000"))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def client():
+    """One LocalCluster of 2 worker processes for every sweep of this file (the workers'
+    imports and plans are paid once): in-process, and for the command line (--scheduler)."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:  # fmt: skip
+        yield client
+
+
+@pytest.fixture(scope="module")
+def reference(files, client):
+    """The uninterrupted sweep."""
+    return run_sweep(load_sweep(files / "tiny_sweep.yaml"), files / "reference", client=client)
+
+
+def _comparable(table: dict) -> dict:
+    """The table without what depends on the machine (timings, the worker's name)."""
+    return {k: v for k, v in table.items() if k not in TIMING_COLUMNS and k not in TIMING_METRICS}
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def _assert_same_table(actual: dict, expected: dict) -> None:
+    actual, expected = _comparable(actual), _comparable(expected)
+    assert list(actual) == list(expected)
+    for column in expected:
+        pairs = list(zip(actual[column], expected[column]))
+        assert len(actual[column]) == len(expected[column]) and all(_same(a, b) for a, b in pairs), column
+
+
+def ran_rows(table: dict) -> list[int]:
+    return [i for i, status in enumerate(table["status"]) if status != "error"]
+
+
+def _journal_lines(folder: Path) -> int:
+    try:
+        return (folder / JOURNAL).read_text().count("\n")
+    except FileNotFoundError:
+        return 0
+
+
+def _cli(files: Path, out: Path, *cluster: str) -> list[str]:
+    return [sys.executable, "-m", "forgepath", "sweep", "-q", str(files / "tiny_sweep.yaml"), "-o", str(out), *cluster]
+
+
+def test_sweep_end_to_end(reference, files):
+    table = read_table(reference.folder)
+    assert reference.ran == RUNS and reference.skipped == 0
+    assert table["run_id"] == sorted(table["run_id"]) and len(set(table["run_id"])) == RUNS
+    # A failing run is a row with its error, not a crashed sweep.
+    for delay, status, error in zip(table["delay_samples"], table["status"], table["error"]):
+        if delay == -1:
+            assert status == "error" and "delay_samples" in error
+        else:
+            assert status in ("pass", "fail") and error is None
+    # Runs differing only in simulation settings share their plan: 2 plans for 16 runs, each
+    # made at most once per worker.
+    assert len(set(table["plan_key"])) == 2
+    assert 2 <= reference.plans_made <= 2 * WORKERS
+    # The plate's stiffness (a simulation-only scenario value) reaches the simulated cell:
+    # where the tool pressed on the plate, the two stiffnesses give other forces.
+    peak: dict = {}
+    for i in ran_rows(table):
+        key = (table["payloads.spindle.mass"][i], table["seed"][i])
+        peak.setdefault(key, {})[table["surfaces.plate.stiffness"][i]] = table["max_force_N"][i]
+    pressed = [p for p in peak.values() if min(p.values()) > 1.0]
+    assert pressed and all(p[0.5] != p[2.0] for p in pressed)
+    # Seeds are per run: every point and seed has its own noise (one controller here).
+    assert len(set(table["noise_seed"])) == RUNS
+    summary = json.loads((reference.folder / "summary.json").read_text())
+    assert summary["runs"] == RUNS and summary["errors"] == RUNS // 2
+    assert summary["pass_rate"] == pytest.approx(table["status"].count("pass") / RUNS)
+    force_errors = sorted(v for v, s in zip(table["rms_force_error_N"], table["status"]) if s != "error")
+    assert summary["metrics"]["rms_force_error_N"]["worst"] == pytest.approx(force_errors[-1])
+    assert summary["metrics"]["rms_force_error_N"]["p50"] == pytest.approx(float(np.percentile(force_errors, 50)))
+    plots = {p.name for p in (reference.folder / "plots").iterdir()}
+    assert {"metric_rms_force_error_N.png", "metric_rms_position_error_mm.png", "pass_map.png"} <= plots
+    # Running it again finds every row done and runs nothing (no cluster is started).
+    again = run_sweep(load_sweep(files / "tiny_sweep.yaml"), reference.folder, plots=False)
+    assert again.ran == 0 and again.skipped == RUNS
+    _assert_same_table(read_table(again.folder), table)
+
+
+def test_stricter_criteria_rejudge_the_rows(reference, files):
+    """Only the criteria changed: the same sweep (resumed, nothing runs), its rows judged
+    again; pass, fail and error rows, and the summary's pass rates are the rows'."""
+    table = read_table(reference.folder)
+    median = float(np.median([v for v, s in zip(table["rms_force_error_N"], table["status"]) if s != "error"]))
+    strict = files / "strict.yaml"
+    strict.write_text(SWEEP.replace("FORCE_BOUND", repr(median)))
+    folder = files / "strict"
+    shutil.copytree(reference.folder, folder)
+    outcome = run_sweep(load_sweep(strict), folder, plots=False)
+    assert outcome.ran == 0 and outcome.skipped == RUNS
+    rejudged = read_table(folder)
+    assert set(rejudged["status"]) == {"pass", "fail", "error"}
+    for force, status, reason in zip(rejudged["rms_force_error_N"], rejudged["status"], rejudged["reason"]):
+        if status != "error":
+            assert (status == "pass") == (force <= median) and (status == "pass" or "rms_force_error_N" in reason)
+    summary = outcome.summary
+    passed = rejudged["status"].count("pass")
+    assert summary["passed"] == passed and summary["pass_rate"] == pytest.approx(passed / RUNS)
+    for dimension in ("payloads.spindle.mass", "delay_samples"):
+        for entry in summary["by_dimension"][dimension]["values"]:
+            rows = [s for v, s in zip(rejudged[dimension], rejudged["status"]) if v == entry["value"]]
+            assert entry["runs"] == len(rows) and entry["pass_rate"] == pytest.approx(rows.count("pass") / len(rows))
+    assert summary["metrics"]["rms_force_error_N"]["within"] == passed
+
+
+def test_killed_sweep_resumes_to_the_same_table(reference, files, client):
+    out = files / "resumed"
+    scheduler = ("--scheduler", client.scheduler.address)
+    process = subprocess.Popen(_cli(files, out, *scheduler), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 150
+        while _journal_lines(out) < 10 and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert process.poll() is None, f"the sweep ended before it could be killed: {process.stderr.read().decode()[-2000:]}"
+        os.killpg(process.pid, signal.SIGKILL)  # the command (the cluster's workers live on)
+    finally:
+        process.wait(timeout=30)
+    done = _journal_lines(out)
+    assert 10 <= done < RUNS and not (out / "results.parquet").exists()
+    # The same command again: the folder holds the same sweep, so no --force is needed.
+    finished = subprocess.run(_cli(files, out, *scheduler), capture_output=True, text=True, timeout=170)
+    assert finished.returncode == 0, finished.stderr[-2000:]
+    assert f"{RUNS - done} runs" in finished.stdout and f"({done} found done)" in finished.stdout
+    assert _journal_lines(out) == RUNS
+    _assert_same_table(read_table(out), read_table(reference.folder))
+
+
+def test_lost_worker_is_retried(reference, files, client):
+    out = files / "lost_worker"
+    pids = client.run(os.getpid)
+    outcome: dict = {}
+    thread = threading.Thread(target=lambda: outcome.update(result=run_sweep(load_sweep(files / "tiny_sweep.yaml"), out, client=client)))
+    thread.start()
+    killed = None
+    deadline = time.monotonic() + 150
+    while killed is None and thread.is_alive() and time.monotonic() < deadline:
+        if _journal_lines(out) >= 3:
+            busy = [address for address, keys in client.processing().items() if keys and address in pids]
+            if busy:
+                killed = pids[busy[0]]
+                os.kill(killed, signal.SIGKILL)  # a worker process of this test's cluster, mid-run
+        time.sleep(0.02)
+    thread.join(timeout=170)
+    assert killed is not None, "no worker was busy to be killed"
+    client.wait_for_workers(WORKERS, timeout=60)
+    assert killed not in client.run(os.getpid).values()  # its nanny started a new worker process
+    result = outcome["result"]
+    table = read_table(out)
+    assert result.ran == RUNS and len(table["run_id"]) == RUNS
+    assert not any((e or "").startswith("lost") for e in table["error"])
+    _assert_same_table(table, read_table(reference.folder))
+
+
+def test_sweep_file_errors_name_file_line_and_key(files, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(textwrap.dedent(f"""\
+        scenario: {files / 'tiny.yaml'}
+        dimensions:
+          delay_samples: [0, 1]
+          payloads.spindle.mas: [6 kg, 9 kg]
+        """))
+    with pytest.raises(SweepError) as error:
+        load_sweep(bad)
+    assert str(error.value).startswith(f"{bad}:4: dimensions.payloads.spindle.mas: at 6 kg: unknown key 'mas'")
+    assert "did you mean 'mass'" in str(error.value)
+
+    bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  paylods.spindle.mass: 0..9kg:3\n")
+    with pytest.raises(SweepError, match=r"bad.yaml:3: dimensions.paylods.spindle.mass: unknown key path .*did you mean 'payloads'"):
+        load_sweep(bad)
+    bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  surfaces.plate.stiffness: [1e5, 2e5]\n")
+    with pytest.raises(SweepError, match=r"bad.yaml:3: .*at 100000: missing unit"):
+        load_sweep(bad)
+    bad.write_text(f"scenario: {files / 'tiny.yaml'}\nseeds: 2\nmetrics:\n  rms_force_eror_N: {{max: 3}}\n")
+    with pytest.raises(SweepError, match=r"bad.yaml:4: metrics.rms_force_eror_N: .*did you mean 'rms_force_error_N'"):
+        load_sweep(bad)
+
+
+def test_command_line_errors_and_folder_rule(files, reference, tmp_path):
+    from forgepath.cli import main
+
+    scenario = str(files / "tiny.yaml")
+    assert main(["sweep", "-q", scenario, "--vary", "payloads.spindle.mass=0..25:3", "-o", str(tmp_path / "a")]) == 3
+    # A folder holding another sweep is refused without --force; the same sweep is resumed.
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("x")
+    assert main(["sweep", "-q", str(files / "tiny_sweep.yaml"), "-o", str(other)]) == 3
+    assert main(["sweep", "-q", str(files / "tiny_sweep.yaml"), "-o", str(reference.folder), "--no-plots"]) == 0
+    assert main(["sweep", "-q", scenario, "--vary", "delay_samples=0,1", "-o", str(reference.folder)]) == 3
