@@ -90,8 +90,9 @@ def view_simulation(result: SimulationResult, *, speed: float = 1.0, loop: bool 
                 scn = viewer.user_scn
                 scn.ngeom = 0
                 decorations.add(scn, data, row)
-                viewer.set_texts((None, mujoco.mjtGridPos.mjGRID_TOPLEFT, "time\ncontact force",
-                                  f"{t[row]:.2f} s\n{force_n[row]:.1f} N"))  # fmt: skip
+            # set_texts takes the viewer's lock itself: inside `with viewer.lock()` it deadlocks
+            viewer.set_texts((None, mujoco.mjtGridPos.mjGRID_TOPLEFT, "time\ncontact force",
+                              f"{t[row]:.2f} s\n{force_n[row]:.1f} N"))  # fmt: skip
             viewer.sync()
             time.sleep(FRAME_PERIOD_S)
 
