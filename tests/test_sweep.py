@@ -1,7 +1,7 @@
 """Robustness sweeps (forgepath.sweep) on a real Dask LocalCluster of 2 worker processes.
 
-One small sweep (a short press on a plate; 2 payload masses x 2 plate stiffnesses x 2 delays,
-one of them invalid, x 2 seeds = 16 runs of 0.8 s simulated) is run three ways: uninterrupted,
+One small sweep (a short press on a plate; 2 payload masses x 2 assumed stiffnesses x 2 delays,
+one of them invalid, x 2 seeds = 16 runs of 0.6 s simulated) is run three ways: uninterrupted,
 killed midway and resumed (the command line in a subprocess), and with a worker process killed
 mid-sweep. All three must give the same table. The criteria are judged again with a stricter
 bound (the sweep's median) to see pass, fail and error rows and the summary's pass rates, so
@@ -65,14 +65,15 @@ SWEEP = """\
 version: 1
 scenario: tiny.yaml
 planning: {jerk_limited: false}
+duration: 0.6 s
 controllers: [hybrid]
 seeds: 2
 set:
   noise_wrench: 0.5
 dimensions:
-  payloads.spindle.mass: [6 kg, 9 kg]                           # two plans
-  surfaces.plate.stiffness: {values: [0.5, 2.0], relative: scale}   # simulation only
-  delay_samples: [0, -1]                                        # -1: every such run is an error row
+  payloads.spindle.mass: [6 kg, 9 kg]     # two plans
+  stiffness_scale: [0.5, 2.0]             # the stiffness the controller assumes: the same plan
+  delay_samples: [0, -1]                  # -1: every such run is an error row
 metrics:
   rms_position_error_mm: {max: 5.0}
   rms_force_error_N: {max: FORCE_BOUND}
@@ -155,12 +156,12 @@ def test_sweep_end_to_end(reference, files):
     # made at most once per worker.
     assert len(set(table["plan_key"])) == 2
     assert 2 <= reference.plans_made <= 2 * WORKERS
-    # The plate's stiffness (a simulation-only scenario value) reaches the simulated cell:
-    # where the tool pressed on the plate, the two stiffnesses give other forces.
+    # The assumed stiffness (a controller option) reaches the controller: where the tool
+    # pressed on the plate, the two give other forces.
     peak: dict = {}
     for i in ran_rows(table):
         key = (table["payloads.spindle.mass"][i], table["seed"][i])
-        peak.setdefault(key, {})[table["surfaces.plate.stiffness"][i]] = table["max_force_N"][i]
+        peak.setdefault(key, {})[table["stiffness_scale"][i]] = table["max_force_N"][i]
     pressed = [p for p in peak.values() if min(p.values()) > 1.0]
     assert pressed and all(p[0.5] != p[2.0] for p in pressed)
     # Seeds are per run: every point and seed has its own noise (one controller here).

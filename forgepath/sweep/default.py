@@ -3,17 +3,16 @@
     sweep = default_sweep("scenarios/deburr_casting.yaml")
     outcome = run_sweep(sweep, "out/deburr_casting/robustness")
 
-What it varies (no dimension that needs another plan, so the whole sweep shares one plan):
+What it varies (no dimension that needs another plan: the whole sweep shares one plan):
 
-* the stiffness of every surface a contact segment presses on, x0.5 and x2 of the scenario's
-  (``relative: scale``; one dimension per surface), and the scenario's own;
+* if the task presses on a surface, the stiffness the controller assumes, half, equal to and
+  twice the cell's (``stiffness_scale``);
 * the controller's model of the links, as written and 20 % heavier (``model_mass_scale``);
 * the wrist force/torque sensor's noise, none and 2 N / 0.1 N m (``noise_wrench``);
 * 2 seeds, the hybrid controller.
 
 Pass criteria: RMS position error <= 1 mm, and, if the task has contact, RMS normal force
-error <= 5 % of the largest force setpoint. 12 runs per surface-stiffness value (36 for one
-contact surface).
+error <= 5 % of the largest force setpoint. 24 runs with contact, 8 without.
 """
 
 from __future__ import annotations
@@ -67,7 +66,7 @@ def default_sweep(scenario: str | Path | Scenario, seeds: int = 2, duration: flo
         path = Path(scenario)
         loaded = load_scenario(path)
     surfaces, peak = _contacts(loaded)
-    dimensions: dict = {f"surfaces.{name}.stiffness": {"values": [0.5, 1.0, 2.0], "relative": "scale"} for name in surfaces}
+    dimensions: dict = {"stiffness_scale": [0.5, 1.0, 2.0]} if surfaces else {}
     dimensions["model_mass_scale"] = [1.0, 1.2]
     dimensions["noise_wrench"] = [[0.0, 0.0], [2.0, 0.1]]
     metrics: dict = {"rms_position_error_mm": {"max": POSITION_TOLERANCE_MM}}

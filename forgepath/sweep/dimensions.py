@@ -14,7 +14,12 @@ Key paths name one of four kinds of target (:func:`resolve_target`):
   ``payloads``, ``surfaces``, ``segments``, ``tool``, ``start``, ...). List items are reached by
   index (``segments[3]``) or by their ``name`` (``segments.edge_front``). The value is written
   into the scenario *data* as the scenario format writes it (a quantity as ``"25.0 kg"``) and
-  the scenario is validated again, so every check of the format applies to every variant.
+  the scenario is validated again, so every check of the format applies to every variant. A
+  scenario value is the task as configured: the variant is planned, and the controller and
+  the cell both get it. (The planner reads nearly everything: surfaces too, for the impact
+  speed their stiffness allows and as collision solids.) What the *program* gets wrong about
+  the cell is a model error (``stiffness_scale``: the stiffness the controller assumes,
+  ``model_mass_scale``, ``known_payload``) or, with issue 14, a fault.
 * **simulation**: a ``SimulationSettings`` or ``CellOptions`` field (``noise_wrench``,
   ``delay_samples``, ``noise_q``, ``friction``, ...), passed to ``forgepath.simulate``.
 * **controller**: a model-error option every controller accepts (``model_mass_scale``,
@@ -44,8 +49,10 @@ from forgepath.scenario import units
 KeyPart = "str | int"
 
 # Scenario sections the planner never reads: runs that differ only in them share their plan
-# (the plan's scenario is replaced by the run's for the simulation: the cell is built from it).
-SIMULATION_ONLY_SECTIONS = frozenset({"surfaces", "faults"})
+# (the plan's scenario and task are rebuilt from the run's for the simulation). Only the
+# future ``faults:`` section (issue 14): ``surfaces`` is read by planning (the impact speed
+# their stiffness allows, collision solids), so surface values re-plan.
+SIMULATION_ONLY_SECTIONS = frozenset({"faults"})
 
 # Controller options every built-in controller accepts (control/pid.py MODEL_OPTIONS).
 MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")

@@ -152,9 +152,11 @@ def pass_map_figure(records: list[dict], sweep: Sweep, x_key: str | None = None,
 
 
 def sweep_figures(records: list[dict], sweep: Sweep) -> dict[str, Figure]:
-    """Every plot of the sweep by file stem: ``metric_<name>`` for each summarised metric, and
-    ``pass_map`` (the first two dimensions) if there are two."""
-    figures = {f"metric_{name}": metric_figure(records, sweep, name) for name in metric_names(records, sweep)}
+    """Every plot of the sweep by file stem: ``metric_<name>`` for each metric with a
+    criterion (without criteria: the summary's default metrics), and ``pass_map`` (the first
+    two dimensions) if there are two."""
+    names = list(sweep.criteria) or metric_names(records, sweep)
+    figures = {f"metric_{name}": metric_figure(records, sweep, name) for name in names}
     pass_map = pass_map_figure(records, sweep)
     if pass_map is not None:
         figures["pass_map"] = pass_map

@@ -6,7 +6,8 @@ the duration. The same sweep therefore has the same run ids on any machine and i
 which is what resuming (skip the ids done) and the final table (sorted by id) rely on.
 
 * **Plan key**: a hash of the scenario document with its simulation-only sections
-  (``surfaces``, ``faults``) left as the nominal scenario has them, and the planning options.
+  (``SIMULATION_ONLY_SECTIONS``: the future ``faults``) left as the nominal scenario has them,
+  and the planning options.
   Runs with equal plan keys share one plan (per worker: plans are made where they are used,
   see :mod:`.worker`).
 * **Noise seed**: the seed passed to ``forgepath.simulate``, drawn with

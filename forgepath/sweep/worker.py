@@ -131,8 +131,8 @@ def scenario_for(task: RunTask, plan) -> Any:
 
 def with_scenario(plan, scenario):
     """`plan` for `scenario`, which differs from the plan's only in what planning never reads
-    (its surfaces): the plan's task (what the cell, the reference and the metrics use) is
-    rebuilt from it around the same robot, trajectory and segment timings."""
+    (``SIMULATION_ONLY_SECTIONS``): the plan's task (what the cell, the reference and the
+    metrics use) is rebuilt from it around the same robot, trajectory and segment timings."""
     from forgepath.planner import cell_task
 
     task = cell_task(scenario, plan.robot, plan.trajectory, plan.segments)
