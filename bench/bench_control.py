@@ -1,6 +1,6 @@
 """Closed-loop figures of the hybrid controller against the joint PID and computed torque.
 
-    python bench/bench_control.py [--json OUT] [--quick] [--timing-runs 5]
+    python bench/bench_control.py [--json OUT] [--quick] [--timing-runs 5] [--timing-only]
 
 On the deburring scenario (scenarios/deburr_casting.yaml) with the spindle replaced by a
 20 kg payload that the controllers do not know, and the controllers' model links 20 % heavier
@@ -18,7 +18,8 @@ than the simulated robot's (``model_mass_scale=1.2``):
    (target <= 200 us) and real-time factor (target >= 5x) in each run, their median and
    best, and how many runs meet each target. The runs are identical but for the time the
    shared machine gives them, so the spread between them is that machine's, not the
-   controller's.
+   controller's. ``--timing-only``: this part alone, with a joint PID run after each hybrid
+   run (the loop's cost without the hybrid step). Targets of issue 11: >= 30x real time.
 """
 
 from __future__ import annotations
@@ -75,11 +76,22 @@ def main() -> None:
     parser.add_argument("--json", help="write the results here")
     parser.add_argument("--quick", action="store_true", help="plan without jerk limits (faster planning)")
     parser.add_argument("--timing-runs", type=int, default=5, help="repeats of the hybrid run for timing")
+    parser.add_argument("--timing-only", action="store_true", help="only the timing runs (hybrid and PID)")
     args = parser.parse_args()
     jerk = not args.quick
     out: dict[str, dict] = {}
 
     plan20 = fp.plan(scenario_with_payload(20.0), jerk_limited=jerk)
+    if args.timing_only:
+        for _ in range(args.timing_runs):
+            for name in ("hybrid", "pid"):
+                r = run(plan20, name, **({} if name == "pid" else MODEL_ERROR))
+                out.setdefault(name, []).append(r)
+                print(f"{name:7s} {r['realtime_factor']:6.2f}x real time, step p50 {r['step_us_p50']:6.1f} us, "
+                      f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm")
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=2))
+        return
     # The joint PID has no model, so no model error to give it.
     baseline = {name: run(plan20, name, **({} if name == "pid" else MODEL_ERROR)) for name in ("hybrid", "pid", "ctc")}
     table(baseline, "20 kg payload unknown to the controllers, model link masses +20 %")

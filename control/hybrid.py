@@ -163,19 +163,28 @@ class HybridController:
         self._payload: np.ndarray | None = None  # the reference's payload last set (known_payload)
         if self._payload_override is not None:
             self.binding.set_payload(self._payload_override)
-        self.last_info: dict = {}
+        self._info: dict | None = None
+        self._stepped = False
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
         b = self.binding
+        self._stepped = True
         b.load(state, reference)
         if self.settings.known_payload and self._payload_override is None and reference.payload is not self._payload:
             if self._payload is None or not np.array_equal(reference.payload, self._payload):
                 b.set_payload(reference.payload)
             self._payload = reference.payload
         b.step(t)
-        self.last_info = b.info()
+        self._info = None
         return b.tau.copy()
+
+    @property
+    def last_info(self) -> dict:
+        """What the last step did (read from the C step's fp_step_info when asked)."""
+        if self._info is None:
+            self._info = self.binding.info() if self._stepped else {}
+        return self._info
 
     @property
     def payload_estimate(self) -> np.ndarray:

@@ -94,8 +94,7 @@ class QpProblem:
     """min 1/2 x^T P x + q^T x  s.t.  l <= A x <= u, with x = [qdd, tau].
 
     Attributes:
-        P: (2n, 2n) symmetric. q: (2n,). A: (m, 2n). l, u: (m,). CasADi expressions (from
-            assemble_qp) or numpy arrays (from QpData.problem()).
+        P: (2n, 2n) symmetric. q: (2n,). A: (m, 2n). l, u: (m,). CasADi expressions.
         structure: (m, 2n) bool, the entries of A that may ever be nonzero.
         nv: n.
     """
@@ -231,13 +230,6 @@ class QpData:
         bound = np.where(equality_rows, 0.0, 1.0)
         return QpSnapshot((rows == cols).astype(float), np.zeros(2 * self.nv), np.ones(len(self.a_index[0])),
                           -bound, bound.copy())  # fmt: skip
-
-    def dense(self, values: "QpSnapshot") -> QpProblem:
-        """The QP as dense numpy arrays (x = [qdd, tau])."""
-        P, A = self.matrices(values)
-        P = P.toarray()
-        return QpProblem(P + np.triu(P, 1).T, values.q.copy(), A.toarray(), values.l.copy(), values.u.copy(),
-                         self.structure, self.nv)  # fmt: skip
 
 
 @dataclass(frozen=True)
