@@ -37,6 +37,7 @@ METRIC_ROWS = (
     ("force_overshoot_pct", "force overshoot at impact [%]", 1),
     ("torque_saturation_s", "torque saturation [s]", 3),
     ("joint_limit_violations", "joint limit violations", 0),
+    ("unplanned_contact_peak_force_N", "unplanned contact peak [N]", 1),
     ("qp_solve_us_p50", "QP solve p50 [us]", 1),
     ("qp_solve_us_p99", "QP solve p99 [us]", 1),
     ("step_us_p99", "controller step p99 [us]", 1),
@@ -124,6 +125,9 @@ def _safety_problems(result) -> list[str]:
         problems.append(f"non-finite torque commands for {m['nan_hold_s']:.3f} s (held and damped)")
     if m.get("joint_limit_violations", 0) > 0:
         problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
+    for c in m.get("unplanned_contacts", ()):
+        problems.append(f"unplanned contact {c['bodies'][0]} / {c['bodies'][1]} at t = {c['t_first']:.3f}"
+                        f"..{c['t_last']:.3f} s, peak {c['peak_force_N']:.1f} N")  # fmt: skip
     return problems
 
 
@@ -147,11 +151,14 @@ def _metrics_table(results: dict) -> str:
     return _table(rows, ["metric", *results.keys()])
 
 
-def _render_video(args: argparse.Namespace, result, path: Path) -> None:
+def _render_video(args: argparse.Namespace, result, path: Path, controller: str) -> None:
+    """video.mp4 of a run: 720p, 30 fps, at --video-speed x real time (the overlay says so when
+    it is not 1), without shadows, which would double the rendering time in software OpenGL."""
     from .video import render_simulation_video
 
     _log.info("rendering %s", path.name)
-    render_simulation_video(result, path, progress=False if args.quiet else None)
+    render_simulation_video(result, path, speed=args.video_speed, shadows=False, title=f"{result.plan.scenario.name} / {controller}",
+                            progress=False if args.quiet else None)  # fmt: skip
 
 
 # -- commands -----------------------------------------------------------------------------------
@@ -259,7 +266,7 @@ def cmd_simulate(args: argparse.Namespace) -> ExitCode:
     with atomic_directory(output) as out:
         write_simulation_files(out, result, f"{planned.scenario.name} / {args.controller}")
         if args.video:
-            _render_video(args, result, out / "video.mp4")
+            _render_video(args, result, out / "video.mp4", args.controller)
     print(_metrics_table({args.controller: result}))
     print(f"written to {output}")
     return _report_safety({args.controller: result})
@@ -291,7 +298,7 @@ def cmd_run(args: argparse.Namespace) -> ExitCode:
             (out / controller).mkdir()
             write_simulation_files(out / controller, result, f"{planned.scenario.name} / {controller}")
             if not args.no_video:
-                _render_video(args, result, out / controller / "video.mp4")
+                _render_video(args, result, out / controller / "video.mp4", controller)
         comparison = {controller: _json_ready(r.metrics) for controller, r in results.items()}
         (out / "comparison.json").write_text(json.dumps(comparison, indent=2) + "\n")
         write_html_report(out, planned, results)
@@ -387,7 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     p.add_argument("--duration", type=float, metavar="S", help="simulate only the first S seconds (default: the whole plan)")
-    p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps, real time)")
+    p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps)")
+    p.add_argument("--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)")
     _output_options(p)
     p.set_defaults(func=cmd_simulate)
 
@@ -402,6 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     _output_options(p, required=False, what="report folder (default out/<scenario name>)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-video", action="store_true", help="skip rendering the videos")
+    p.add_argument("--video-speed", type=float, default=2.0, metavar="X",
+                   help="video playback speed, x real time (default 2: two videos of a whole run render in about a minute)")  # fmt: skip
     p.set_defaults(func=cmd_run)
 
     p = command("view", "simulate a scenario and replay it in MuJoCo's interactive viewer (needs a display)")
