@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import logging
+import os
 import re
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -13,12 +16,13 @@ import pinocchio as pin
 from .description import RobotSpec, load_spec
 from .errors import RobotError
 from .limits import JointLimits
-from .mjcf import build_mjcf, tool_site_location
+from .mjcf import build_mjcf, complete_imported_mjcf, tool_site_location
 from .payload import Payload
 from .robot import Robot
 from .urdf import TOOL_FRAME, build_urdf
 
 DATA_DIR = Path(__file__).parent / "data"
+logger = logging.getLogger(__name__)
 
 
 def builtin_names() -> list[str]:
@@ -26,12 +30,34 @@ def builtin_names() -> list[str]:
     return sorted(p.stem for p in DATA_DIR.glob("*.yaml"))
 
 
+def package_roots() -> list[Path]:
+    """Folders holding ROS-style packages: those of ``$ROS_PACKAGE_PATH``, then the
+    ``cmeel.prefix/share`` folders of the Python path (where the example-robot-data wheel puts
+    its robots)."""
+    roots = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    roots += [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
+    return [r for r in roots if r.is_dir()]
+
+
+def resolve_package_uri(text: str) -> Path | None:
+    """The file of a ``package://PKG/path`` URI (also once a path joined it to a folder, which
+    turns ``//`` into ``/``), looked up in :func:`package_roots`; None if `text` is no such URI
+    or no root holds it."""
+    match = re.search(r"package:/+(.+)$", text.replace("\\", "/"))
+    if match is None:
+        return None
+    rest = match.group(1)
+    return next((root / rest for root in package_roots() if (root / rest).is_file()), None)
+
+
 def load(source: str | Path, payload: Payload | None = None, tool_frame: str | None = None) -> Robot:
     """Load a robot.
 
     Args:
         source: a built-in name (see :func:`builtin_names`), a forgepath parameter file
-            (``.yaml``), a URDF (``.urdf``) or an MJCF (``.xml``, ``.mjcf``) file.
+            (``.yaml``), a URDF (``.urdf``) or an MJCF (``.xml``, ``.mjcf``) file; a file may be
+            a ``package://PKG/path`` URI (:func:`resolve_package_uri`), e.g.
+            ``package://example-robot-data/robots/ur_description/urdf/ur10_robot.urdf``.
         payload: payload carried at the tool frame by default (none if omitted).
         tool_frame: for URDF/MJCF files, the frame used as tool; default is the last frame
             of the kinematic chain.
@@ -43,7 +69,7 @@ def load(source: str | Path, payload: Payload | None = None, tool_frame: str | N
     if text in builtin_names():
         robot = from_spec(load_spec(DATA_DIR / f"{text}.yaml"), DATA_DIR / f"{text}.yaml")
     else:
-        path = Path(source)
+        path = resolve_package_uri(text) or Path(source)
         if not path.exists():
             known = ", ".join(builtin_names())
             raise RobotError(f"{path}: no such robot file (built-in robots: {known})")
@@ -134,17 +160,56 @@ def _limits_from_model(model: pin.Model) -> JointLimits:
     )
 
 
-def _urdf_for_mujoco(root: ET.Element, path: Path) -> str:
-    """The URDF stripped of geometry (meshes need ROS package paths) for MuJoCo's importer."""
+MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
+
+
+def _resolve_mesh(filename: str, path: Path) -> Path | None:
+    """The file a URDF mesh `filename` names (``package://pkg/rel``, ``file://``, relative to the
+    URDF's folder, or absolute), or None if it is not found."""
+    from .collision import package_dirs
+
+    if filename.startswith("file://"):
+        candidates = [Path(filename[len("file://"):])]
+    elif filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        without_package = rest.split("/", 1)[1] if "/" in rest else rest
+        candidates = [Path(d) / r for d in package_dirs(path) for r in (rest, without_package)]
+    else:
+        candidates = [path.parent / filename]
+    return next((c.resolve() for c in candidates if c.is_file()), None)
+
+
+def _urdf_for_mujoco(root: ET.Element, path: Path) -> tuple[str, list[str]]:
+    """The URDF for MuJoCo's importer: visuals removed, collision meshes as absolute files.
+
+    MuJoCo reads STL, OBJ and MSH meshes, not DAE: a ``<collision>`` with another mesh format
+    (or a mesh file that cannot be found) is left out of the simulated cell, and a note says so
+    (the planner's collision model, robots.collision, still has it). Returns the text and the notes.
+    """
     root = ET.fromstring(ET.tostring(root))
+    notes = []
     for link in root.iter("link"):
-        for tag in ("visual", "collision"):
-            for child in link.findall(tag):
+        for child in link.findall("visual"):
+            link.remove(child)
+        for child in link.findall("collision"):
+            mesh = child.find("geometry/mesh")
+            if mesh is None:
+                continue
+            filename = mesh.get("filename", "")
+            resolved = _resolve_mesh(filename, path)
+            if resolved is None or resolved.suffix.lower() not in MUJOCO_MESH_SUFFIXES:
+                why = "not found" if resolved is None else f"MuJoCo cannot read {resolved.suffix} meshes"
+                notes.append(f"{path.name}: collision mesh '{filename}' of link '{link.get('name')}' left out "
+                             f"of the MuJoCo cell ({why}; STL or OBJ needed)")  # fmt: skip
                 link.remove(child)
+            else:
+                mesh.set("filename", str(resolved))
     extension = ET.SubElement(root, "mujoco")
-    # fusestatic=false keeps fixed links as bodies so the tool site can sit on its own link.
-    ET.SubElement(extension, "compiler", discardvisual="true", fusestatic="false", balanceinertia="false")
-    return ET.tostring(root, encoding="unicode")
+    # fusestatic=false keeps fixed links as bodies so the tool site can sit on its own link;
+    # strippath=false keeps the absolute mesh paths.
+    ET.SubElement(extension, "compiler", discardvisual="false", fusestatic="false", balanceinertia="false",
+                  strippath="false")  # fmt: skip
+    return ET.tostring(root, encoding="unicode"), notes
 
 
 def _full_precision_mjcf(mjcf: str, mj) -> str:
@@ -195,6 +260,15 @@ def _add_tool_site(mjcf: str, body: str, placement: pin.SE3) -> str:
     raise RobotError(f"MuJoCo model has no body '{body}' for the tool site")
 
 
+def _with_drives(mjcf: str, model: pin.Model) -> str:
+    """The imported MJCF with torque motors, joint limits, damping and friction of the description
+    and the arm's geoms as collision geoms (``robots.mjcf.complete_imported_mjcf``)."""
+    limits = _limits_from_model(model)
+    names = [model.names[j] for j in range(1, model.njoints)]
+    return complete_imported_mjcf(mjcf, names, limits.torque_max, damping=np.asarray(model.damping),
+                                  frictionloss=np.asarray(model.friction), armature=np.asarray(model.armature))  # fmt: skip
+
+
 def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
     """A Robot from a URDF: Pinocchio parses it; MuJoCo's own URDF importer makes the MJCF."""
     import mujoco
@@ -208,8 +282,11 @@ def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
         raise RobotError(f"{path}: Pinocchio cannot read it as URDF ({exc})") from None
     _check_movable(path, model)
     tool = _resolve_tool_frame(path, model, tool_frame)
+    urdf_for_mujoco, notes = _urdf_for_mujoco(root, path)
+    for note in notes:
+        logger.warning(note)
     try:
-        mj = mujoco.MjModel.from_xml_string(_urdf_for_mujoco(root, path))
+        mj = mujoco.MjModel.from_xml_string(urdf_for_mujoco)
     except ValueError as exc:
         raise RobotError(f"{path}: MuJoCo cannot import it ({exc})") from None
     with tempfile.TemporaryDirectory() as tmp:
@@ -217,6 +294,7 @@ def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
         mujoco.mj_saveLastXML(str(out), mj)
         mjcf = _full_precision_mjcf(out.read_text(), mj)
     body, placement = tool_site_location(model, tool)
+    mjcf = _with_drives(mjcf, model)
     return Robot(
         name=root.get("name") or path.stem,
         model=model,
@@ -230,6 +308,21 @@ def from_urdf(path: Path, tool_frame: str | None = None) -> Robot:
     )
 
 
+def _mjcf_with_absolute_assets(mjcf: str, path: Path) -> str:
+    """The MJCF text with its mesh and texture folders absolute, so it compiles from a string."""
+    root = ET.fromstring(mjcf)
+    compiler = root.find("compiler")
+    if compiler is None:
+        compiler = ET.Element("compiler")
+        root.insert(0, compiler)
+    base = path.resolve().parent
+    assets = Path(compiler.get("assetdir", ""))
+    for key in ("meshdir", "texturedir"):
+        compiler.set(key, str(base / Path(compiler.get(key, assets))))
+    compiler.attrib.pop("assetdir", None)
+    return ET.tostring(root, encoding="unicode")
+
+
 def from_mjcf(path: Path, tool_frame: str | None = None) -> Robot:
     """A Robot from an MJCF: Pinocchio's MJCF parser for the model, the file itself for MuJoCo."""
     import mujoco
@@ -238,7 +331,7 @@ def from_mjcf(path: Path, tool_frame: str | None = None) -> Robot:
     if root.tag != "mujoco":
         raise RobotError(f"{path}: not an MJCF (root element is <{root.tag}>, expected <mujoco>)")
     try:
-        mujoco.MjModel.from_xml_path(str(path))
+        compiled = mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:
         raise RobotError(f"{path}: MuJoCo cannot load it ({exc})") from None
     try:
@@ -248,9 +341,21 @@ def from_mjcf(path: Path, tool_frame: str | None = None) -> Robot:
     _check_movable(path, model)
     tool = _resolve_tool_frame(path, model, tool_frame)
     body, placement = tool_site_location(model, tool)
-    mjcf = path.read_text()
+    mjcf = _mjcf_with_absolute_assets(path.read_text(), path)
     if not re.search(rf'<site[^>]*name="{TOOL_FRAME}"', mjcf):
         mjcf = _add_tool_site(mjcf, body, placement)
+
+    def colliding(body_name: str | None, k: int) -> bool:
+        b = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, body_name or "")
+        if b < 0 or k >= compiled.body_geomnum[b]:
+            return False
+        g = compiled.body_geomadr[b] + k
+        return bool(compiled.geom_contype[g] or compiled.geom_conaffinity[g])
+
+    limits = _limits_from_model(model)
+    names = [model.names[j] for j in range(1, model.njoints)]
+    # The file's own joint damping, friction and armature stay (they are its description).
+    mjcf = complete_imported_mjcf(mjcf, names, limits.torque_max, colliding=colliding)
     return Robot(
         name=root.get("model") or path.stem,
         model=model,

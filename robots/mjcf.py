@@ -127,6 +127,78 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def complete_imported_mjcf(mjcf: str, joints, effort, damping=None, frictionloss=None, armature=None,
+                           colliding=None) -> str:
+    """An imported arm's MJCF (MuJoCo's URDF importer, or an MJCF file) made what the cell expects.
+
+    - every geom of the arm becomes a collision geom as the parameter-file robots have them:
+      group ``COLLISION_GROUP``, ``contype = ROBOT_COLLISION_BIT``, ``conaffinity = 0``, massless
+      (the bodies' ``inertial`` is explicit), named ``<body>_collision<k>`` when unnamed;
+      `colliding` (a callable (body name, k) -> bool or None, for MJCF files) picks which
+      geoms (the others are left as they are) and leaves their mass (it may be the body's);
+    - each joint of `joints` is limited where it has a range, and gets `damping`,
+      `frictionloss` and `armature` (per joint; None leaves the file's value);
+    - each joint of `joints` gets a torque motor ``<joint>_motor`` with gear 1 (no drive data:
+      the control is the joint torque) and ``ctrlrange`` = -effort .. effort (N m; an infinite
+      effort leaves the motor unlimited); other actuators the file has on these joints are
+      replaced, a torque motor it already names ``<joint>_motor`` (with its gear) is kept.
+    """
+    root = ET.fromstring(mjcf)
+    compiler = root.find("compiler")
+    if compiler is None:
+        compiler = ET.Element("compiler")
+        root.insert(0, compiler)
+    compiler.set("autolimits", "true")
+    worldbody = root.find("worldbody")
+    names = list(joints)
+    per_joint = {name: i for i, name in enumerate(names)}
+    seen: set[str] = set()
+    for body in worldbody.iter("body"):
+        for k, geom in enumerate(body.findall("geom")):
+            if colliding is not None and not colliding(body.get("name"), k):
+                continue
+            if not geom.get("name"):
+                geom.set("name", f"{body.get('name')}_collision{k}")
+            geom.set("contype", str(ROBOT_COLLISION_BIT))
+            geom.set("conaffinity", "0")
+            geom.set("group", str(COLLISION_GROUP))
+            if colliding is None:
+                geom.set("mass", "0")
+                geom.attrib.pop("density", None)
+            geom.set("rgba", "0.2 0.6 0.9 0.3" if geom.get("rgba") is None else geom.get("rgba"))
+        for joint in body.findall("joint"):
+            name = joint.get("name")
+            if name not in per_joint:
+                continue
+            seen.add(name)
+            i = per_joint[name]
+            if joint.get("range") is not None:
+                joint.set("limited", "true")
+            for key, values in (("damping", damping), ("frictionloss", frictionloss), ("armature", armature)):
+                if values is not None:
+                    joint.set(key, repr(float(values[i])))
+    missing = [name for name in names if name not in seen]
+    if missing:
+        raise ValueError(f"MJCF has no joint {', '.join(missing)}")
+    actuators = root.find("actuator")
+    if actuators is None:
+        actuators = ET.SubElement(root, "actuator")
+    kept = {e.get("joint") for e in actuators if e.tag == "motor" and e.get("name") == f"{e.get('joint')}_motor"}
+    for element in list(actuators):
+        if element.get("joint") in per_joint and element.get("joint") not in kept:
+            actuators.remove(element)
+    for name in (n for n in names if n not in kept):
+        limit = float(effort[per_joint[name]])
+        motor = ET.SubElement(actuators, "motor", name=f"{name}_motor", joint=name, gear="1")
+        if np.isfinite(limit) and limit > 0:
+            motor.set("ctrlrange", _fmt([-limit, limit]))
+            motor.set("ctrllimited", "true")
+        else:
+            motor.set("ctrllimited", "false")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
 def attach_payload(mjcf: str, payload, name: str = "payload", site: str = TOOL_FRAME) -> str:
     """MJCF with `payload` (a forgepath.robots.Payload) welded to the tool site.
 
