@@ -20,6 +20,7 @@ import numpy as np
 
 from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.robots import Robot
+from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
 
 from .scene import (
     FT_FORCE_SENSOR,
@@ -28,14 +29,47 @@ from .scene import (
     OBSTACLE_AFFINITY,
     OBSTACLE_PREFIX,
     PAYLOAD_BODY,
+    PAYLOAD_SHAPE_PREFIX,
     SURFACE_PREFIX,
     TIP_GEOM,
+    TOOL_SHAPE_BIT,
     TOOL_SITE,
     CellOptions,
     scene_spec,
 )
 
 PAYLOAD_SIZE = 10
+MAX_UNPLANNED_PAIRS = 4  # geom pairs in unplanned contact logged per step (the hardest ones)
+
+# Roles of geoms for the unplanned-contact check.
+_OTHER, _ARM, _TIP, _CARRIED = 0, 1, 2, 3
+
+
+def intended_contacts(task) -> dict[int, frozenset[str]]:
+    """Per segment index of a ``CellTask``: the surfaces the tool tip may touch then, those the
+    segment presses on and those of the segments just before and after it (the approach to a
+    contact, the departure from it)."""
+    segments, contacts = list(task.segments), list(task.contacts)
+    out = {}
+    for i, timing in enumerate(segments):
+        near = [contacts[j] for j in (i - 1, i, i + 1) if 0 <= j < len(contacts)]
+        out[int(timing.index)] = frozenset(c.surface for c in near if c is not None)
+    return out
+
+
+@dataclass(frozen=True)
+class UnplannedContact:
+    """Unplanned contacts at one instant: the total normal force and the hardest pairs.
+
+    Attributes:
+        force_n: total normal force of the contacts between the arm, the tool tip, the tool's
+            and the carried payload's solids and anything else than an intended contact, N.
+        pairs: (geom id, geom id, normal force N) of the hardest such contacts, at most
+            ``MAX_UNPLANNED_PAIRS``, hardest first.
+    """
+
+    force_n: float
+    pairs: tuple[tuple[int, int, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -84,8 +118,10 @@ class Cell:
         options: CellOptions,
         spec: mujoco.MjSpec,
         obstacles: Sequence = (),
+        task=None,
     ):
         self.robot = robot
+        self.task = task
         self.obstacles = {o.name: o for o in obstacles}
         self.surfaces = dict(surfaces)
         self.options = options
@@ -101,6 +137,8 @@ class Cell:
         self.actuator_ids = np.array([a.id for a in actuators])
         self.gear = np.array([float(a.gear[0]) for a in actuators])
         self.ctrl_range = np.array([a.ctrlrange for a in actuators], dtype=float)
+        # a motor without ctrlrange (an imported arm without effort limits) is unbounded
+        self.ctrl_range[~m.actuator_ctrllimited[[a.id for a in actuators]].astype(bool)] = [-np.inf, np.inf]
         # what command_torque uses every control step, precomputed: the ctrl entries as a slice
         # when the motors are numbered in joint order (as generated), the range as two arrays
         ids = self.actuator_ids
@@ -125,6 +163,7 @@ class Cell:
         self._nominal = {name: self._surface_nominal(name) for name in self.surfaces}
         self._obstacle_geoms = {m.geom(f"{OBSTACLE_PREFIX}{name}_geom").id: name for name in self.obstacles}
         self._obstacle_rgba = {g: m.geom_rgba[g].copy() for g in self._obstacle_geoms}
+        self._init_contact_roles(task)
 
     @property
     def nq(self) -> int:
@@ -269,6 +308,85 @@ class Cell:
                 pressed, hardest = self._surface_of_geom[other], normal
         return ToolContact(total, pressed)
 
+    # --- unplanned contacts --------------------------------------------------------------
+
+    def _init_contact_roles(self, task) -> None:
+        m = self.model
+        role = [_OTHER] * m.ngeom
+        for g in range(m.ngeom):
+            if g == self.tip_geom_id:
+                role[g] = _TIP
+            elif m.geom_contype[g] & ROBOT_COLLISION_BIT:
+                role[g] = _ARM
+            elif m.geom_contype[g] & TOOL_SHAPE_BIT or m.geom(g).name.startswith(PAYLOAD_SHAPE_PREFIX):
+                role[g] = _CARRIED
+        self._role = role
+        self._surface_geom_ids = {name: g for g, name in self._surface_of_geom.items()}
+        self._intended = {} if task is None else {
+            index: frozenset(self._surface_geom_ids[s] for s in names if s in self._surface_geom_ids)
+            for index, names in intended_contacts(task).items()
+        }  # fmt: skip
+        # payload name -> its solids' geoms, and what each segment carries
+        self._payload_geoms: dict[str, list[int]] = {}
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            if name.startswith(PAYLOAD_SHAPE_PREFIX):
+                owner = name[len(PAYLOAD_SHAPE_PREFIX):].rsplit("_", 1)[0]
+                self._payload_geoms.setdefault(owner, []).append(g)
+        self._carried_of_segment = {} if task is None else {
+            int(t.index): c for t, c in zip(task.segments, task.carried)
+        }  # fmt: skip
+        self._segment: int | None = None
+        self._carried: str | None = None
+
+    def set_segment(self, segment: int) -> None:
+        """The plan is in segment `segment` (its index): the payload it carries has colliding
+        solids (the others none); the tip's intended contacts are that segment's."""
+        if segment == self._segment:
+            return
+        self._segment = segment
+        carried = self._carried_of_segment.get(int(segment))
+        if carried != self._carried:
+            for name, geoms in self._payload_geoms.items():
+                for g in geoms:
+                    self.model.geom_contype[g] = TOOL_SHAPE_BIT if name == carried else 0
+            self._carried = carried
+
+    def unplanned_contacts(self, segment: int | None = None) -> UnplannedContact:
+        """The contacts now between what moves with the arm (its collision geoms, the tip, the
+        tool's and carried payload's solids) and anything else, except the tip on a surface
+        the plan touches in `segment` or the segments next to it (:func:`intended_contacts`;
+        None: the segment of the last :meth:`set_segment`)."""
+        d = self.data
+        if d.ncon == 0:
+            return _NO_CONTACT
+        segment = self._segment if segment is None else segment
+        intended = self._intended.get(segment, frozenset()) if segment is not None else frozenset()
+        role, tip = self._role, self.tip_geom_id
+        total, pairs = 0.0, []
+        for i in range(d.ncon):
+            contact = d.contact[i]
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            if not (role[g1] or role[g2]):
+                continue
+            if (g1 == tip and g2 in intended) or (g2 == tip and g1 in intended):
+                continue
+            mujoco.mj_contactForce(self.model, d, i, self._contact_force)
+            normal = max(float(self._contact_force[0]), 0.0)
+            if normal <= 0.0 and float(contact.dist) > 0.0:
+                continue
+            total += normal
+            pairs.append((g1, g2, normal))
+        if not pairs:
+            return _NO_CONTACT
+        pairs.sort(key=lambda p: -p[2])
+        return UnplannedContact(total, tuple(pairs[:MAX_UNPLANNED_PAIRS]))
+
+    def geom_bodies(self) -> tuple[str, ...]:
+        """The body name of each geom (by geom id), for naming contacts."""
+        m = self.model
+        return tuple(m.body(int(m.geom_bodyid[g])).name for g in range(m.ngeom))
+
     # --- run-time changes of the scene (fault injection) ---------------------------------
 
     def _surface_nominal(self, name: str) -> dict:
@@ -361,6 +479,9 @@ class Cell:
         return -float(self.data.qpos[int(joint.qposadr[0])])
 
 
+_NO_CONTACT = UnplannedContact(0.0)
+
+
 def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
     """3x3 inertia about the centre of mass from Pinocchio's dynamic parameters."""
     import pinocchio as pin
@@ -369,12 +490,18 @@ def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
 
 
 def build_cell(
-    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions(), obstacles: Sequence = ()
+    robot: Robot,
+    surfaces: Mapping[str, SurfacePatch],
+    options: CellOptions = CellOptions(),
+    obstacles: Sequence = (),
+    task=None,
 ) -> Cell:
     """Compile the cell of `robot` (tool frame at the TCP, e.g. ``plan.robot``) with
     `surfaces` (``plan.surfaces``: ``SurfacePatch`` by name) and unplanned `obstacles`
     (``forgepath.control.faults.UnplannedObstacle``; other faults need nothing compiled in).
-    The robot starts at its neutral pose."""
-    cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options, obstacles), obstacles)
+    `task` (``plan.task``, a ``CellTask``): its planned obstacles, tool and payload solids
+    become geoms, and its contact segments say which tip contacts are intended
+    (:meth:`Cell.unplanned_contacts`). The robot starts at its neutral pose."""
+    cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options, obstacles, task), obstacles, task)
     cell.reset(robot.neutral)
     return cell

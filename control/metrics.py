@@ -132,6 +132,33 @@ def fault_report(log: SimulationLog) -> list[dict]:
     return report
 
 
+def unplanned_contact_report(log: SimulationLog) -> list[dict]:
+    """The unplanned contacts of a run, JSON-ready, one entry per pair of bodies in contact
+    (in the order they first touched): ``bodies`` (two MuJoCo body names, sorted), ``t_first``
+    and ``t_last`` (s, the first and last step with that contact), ``peak_force_N`` (its
+    largest normal force), ``duration_s`` (time in contact)."""
+    if "unplanned_contact_geoms" not in log or not len(log):
+        return []
+    geoms, force, t = log["unplanned_contact_geoms"], log["unplanned_contact_pair_force_n"], log["t"]
+    rows, slots = np.nonzero(geoms[:, :, 0] >= 0)
+    names = log.geom_bodies
+    found: dict[tuple[str, str], dict] = {}
+    for k, j in zip(rows, slots):
+        g1, g2 = (int(v) for v in geoms[k, j])
+        bodies = tuple(sorted((names[g1], names[g2]))) if names else (str(g1), str(g2))
+        entry = found.get(bodies)
+        if entry is None:
+            entry = found[bodies] = {"bodies": list(bodies), "t_first": float(t[k]), "t_last": float(t[k]),
+                                     "peak_force_N": 0.0, "_steps": set()}  # fmt: skip
+        entry["t_last"] = float(t[k])
+        entry["peak_force_N"] = max(entry["peak_force_N"], float(force[k, j]))
+        entry["_steps"].add(int(k))
+    report = sorted(found.values(), key=lambda e: e["t_first"])
+    for entry in report:
+        entry["duration_s"] = len(entry.pop("_steps")) * log.control_dt
+    return report
+
+
 def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[SegmentKind]) -> dict[str, float]:
     """Figures of merit of a run (plain floats and ints, JSON-ready).
 
@@ -156,6 +183,10 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         faults: only for a run with injected faults, the list of :func:`fault_report` (not a
             number: the one entry that is not).
         max_obstacle_force_N: only with unplanned obstacles, the largest contact force on them.
+        unplanned_contact_peak_force_N: the largest total normal force of unplanned contacts
+            (0 when there were none).
+        unplanned_contacts: only when there were some, the list of
+            :func:`unplanned_contact_report` (bodies, t_first, t_last, peak_force_N, duration_s).
     """
     on_pose = pose_steps(log, segments)
     contact = log["contact_ref"]
@@ -182,6 +213,11 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         "simulated_s": float(log.duration),
         "diverged": int(log.diverged_at is not None),
     }
+    unplanned = log["unplanned_contact_force_n"] if "unplanned_contact_force_n" in log else np.zeros(0)
+    metrics["unplanned_contact_peak_force_N"] = float(np.max(unplanned)) if unplanned.size else 0.0
+    contacts = unplanned_contact_report(log)
+    if contacts:
+        metrics["unplanned_contacts"] = contacts
     if log.faults:
         metrics["faults"] = fault_report(log)
         if "obstacle_force_n" in log:

@@ -24,11 +24,23 @@ is chosen from k_e so that this frequency is the same for every surface and well
 a 1 ms physics step. Gravity on the plates is compensated (``gravcomp``) so that the unloaded
 surface sits exactly at the scenario's position.
 
-Collisions: the tool tip collides with surfaces (contype/conaffinity bits); the robot MJCF's
-visual geoms have contype = conaffinity = 0. Unplanned obstacles (fault injection,
-``forgepath.control.faults.UnplannedObstacle``) are static bodies ``unplanned_<name>`` whose
-geom has contype 0 and every conaffinity bit: they touch every geom with a contype (the tip,
-and the arm's collision geoms where the robot MJCF has them), never the surfaces.
+    world
+    ├── obstacle_<name>      one per planned obstacle (plan.task.obstacles): a static solid
+    └── unplanned_<name>     one per unplanned obstacle (fault injection)
+
+Collisions (contype / conaffinity bits). Moving geoms have a contype and no affinity: the arm's
+collision geoms ``robots.mjcf.ROBOT_COLLISION_BIT`` (4), the tool tip ``TOOL_COLLISION_BIT`` (2),
+the tool's and the carried payload's solids (``plan.task.tool_shapes`` / ``payload_shapes``, on
+``tool_body`` / ``payload``) ``TOOL_SHAPE_BIT`` (8). Fixed geoms have contype 0 and affinity:
+a surface plate (the solid behind the patch, its ``thickness`` deep) for the tip and the arm;
+a planned obstacle (``obstacle_<name>``, the planner's ``Obstacle``: box, cylinder, capsule,
+sphere, mesh) for the tip, the arm and the tool/payload solids; an unplanned obstacle (fault
+injection, ``forgepath.control.faults.UnplannedObstacle``, ``unplanned_<name>``) every bit. So
+fixed geoms never touch each other, and the arm's links not each other (the planner checks
+self-collision). The tool and payload solids do not touch the surface plates: the tip is the
+tool at a surface (the default tool solid ends flat at the TCP and would share the pressed
+force with the tip), as the planner exempts tool/payload-surface pairs at intended contacts.
+A payload's solids collide only while it is carried (``Cell.set_segment``).
 """
 
 from __future__ import annotations
@@ -42,7 +54,7 @@ import pinocchio as pin
 
 from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.robots import Robot
-from forgepath.robots.mjcf import tool_site_location
+from forgepath.robots.mjcf import ROBOT_COLLISION_BIT, tool_site_location
 
 TOOL_BODY = "tool_body"
 PAYLOAD_BODY = "payload"
@@ -53,10 +65,19 @@ FT_FORCE_SENSOR = "ft_force"
 FT_TORQUE_SENSOR = "ft_torque"
 SURFACE_PREFIX = "surface_"
 OBSTACLE_PREFIX = "unplanned_"
+SOLID_PREFIX = "obstacle_"  # planned obstacles (plan.task.obstacles)
+TOOL_SHAPE_PREFIX = "tool_shape"
+PAYLOAD_SHAPE_PREFIX = "payload_shape_"
 
 # Collision bits: the tip is of type TOOL and collides with what has affinity for TOOL;
 # surfaces have that affinity and no type, so surfaces never collide with each other.
 TOOL_COLLISION_BIT = 2
+# The tool's and the payloads' solids (plan.task.tool_shapes, payload_shapes).
+TOOL_SHAPE_BIT = 8
+# Surface plates: the tip presses them; an arm link hitting one is an unplanned contact.
+SURFACE_AFFINITY = TOOL_COLLISION_BIT | ROBOT_COLLISION_BIT
+# Planned obstacles: whatever moves with the arm.
+SOLID_AFFINITY = TOOL_COLLISION_BIT | ROBOT_COLLISION_BIT | TOOL_SHAPE_BIT
 # Unplanned obstacles have affinity for every type: whatever collides (tip, arm geoms) hits them.
 OBSTACLE_AFFINITY = 0x7FFFFFFF
 
@@ -75,7 +96,9 @@ class CellOptions:
             above the force-control bandwidth so that the tool sees a spring.
         surface_damping_ratio: damping ratio of the plate on its spring (energy lost in the
             material and the fixture at impact).
-        surface_thickness: m, thickness of the plate geometry below the surface.
+        surface_thickness: m, thickness of the plate geometry below the surface; None (the
+            default): each surface's own ``thickness`` (the solid behind the patch the planner
+            checks, ``SurfacePatch.thickness``).
         friction: Coulomb friction coefficient between tip and surfaces; 0 (the default) is the
             frictionless contact of the paper's environment model.
         contact_timeconst: s, reference time constant of the tip contact (MuJoCo ``solref``);
@@ -87,7 +110,7 @@ class CellOptions:
     tip_radius: float = 0.01
     surface_frequency_hz: float = 80.0
     surface_damping_ratio: float = 0.3
-    surface_thickness: float = 0.05
+    surface_thickness: float | None = None
     friction: float = 0.0
     contact_timeconst: float = 0.002
     contact_impedance: float = 0.9999
@@ -96,6 +119,8 @@ class CellOptions:
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"contact_impedance must be in (0, 1), got {self.contact_impedance}")
         for name in ("tip_radius", "surface_frequency_hz", "surface_thickness", "contact_timeconst"):
+            if name == "surface_thickness" and self.surface_thickness is None:
+                continue
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.surface_damping_ratio < 0.0 or self.friction < 0.0:
@@ -197,7 +222,7 @@ def _add_surface(spec: mujoco.MjSpec, name: str, surface: SurfacePatch, options:
                    stiffness=[k, 0, 0], springref=0.0, damping=[options.plate_damping(k), 0, 0])  # fmt: skip
     size = (2 * UNBOUNDED_HALF_SIZE, 2 * UNBOUNDED_HALF_SIZE) if surface.size is None else surface.size
     half = (size[0] / 2, size[1] / 2)
-    h = options.surface_thickness / 2
+    h = (surface.thickness if options.surface_thickness is None else options.surface_thickness) / 2
     # Point mass at the surface centre (inertia of a thin plate would not matter along a slide).
     body.explicitinertial = True
     body.mass = options.plate_mass(k)
@@ -205,7 +230,7 @@ def _add_surface(spec: mujoco.MjSpec, name: str, surface: SurfacePatch, options:
     body.inertia = [body.mass * (half[1] ** 2 + h**2) / 3, body.mass * (half[0] ** 2 + h**2) / 3,
                     body.mass * (half[0] ** 2 + half[1] ** 2) / 3]  # fmt: skip
     geom = body.add_geom(name=f"{SURFACE_PREFIX}{name}_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[*half, h],
-                         pos=[0, 0, -h], mass=0.0, contype=0, conaffinity=TOOL_COLLISION_BIT,
+                         pos=[0, 0, -h], mass=0.0, contype=0, conaffinity=SURFACE_AFFINITY,
                          rgba=[0.45, 0.4, 0.35, 1])  # fmt: skip
     _contact_parameters(geom, options)
 
@@ -224,11 +249,53 @@ def _add_obstacle(spec: mujoco.MjSpec, obstacle, options: CellOptions) -> None:
     _contact_parameters(geom, options)
 
 
+def _solid_geom(spec: mujoco.MjSpec, body, name: str, solid, placement: pin.SE3, contype: int, conaffinity: int,
+                rgba) -> None:
+    """A geom of `body` for a planner solid (``planning.collision.Solid``) at `placement`
+    (the solid's frame in the body) times the solid's own pose. Meshes become mesh assets
+    (MuJoCo collides their convex hull; the planner, coal, the mesh itself)."""
+    pose = placement * pin.SE3(np.array(solid.rotation, dtype=float), np.array(solid.position, dtype=float))
+    kwargs = {}
+    if solid.kind == "box":
+        kind, size = mujoco.mjtGeom.mjGEOM_BOX, [v / 2 for v in solid.dims]
+    elif solid.kind in ("cylinder", "capsule"):
+        kind = mujoco.mjtGeom.mjGEOM_CYLINDER if solid.kind == "cylinder" else mujoco.mjtGeom.mjGEOM_CAPSULE
+        size = [solid.dims[0], solid.dims[1] / 2, 0.0]  # MuJoCo: radius, half length
+    elif solid.kind == "sphere":
+        kind, size = mujoco.mjtGeom.mjGEOM_SPHERE, [solid.dims[0], 0.0, 0.0]
+    else:
+        mesh = spec.add_mesh(name=f"{name}_mesh", file=str(solid.mesh), scale=list(solid.scale))
+        kind, size = mujoco.mjtGeom.mjGEOM_MESH, [0.0, 0.0, 0.0]
+        kwargs["meshname"] = mesh.name
+    body.add_geom(name=name, type=kind, size=size, pos=pose.translation, quat=_quat_wxyz(pose.rotation), mass=0.0,
+                  contype=contype, conaffinity=conaffinity, group=3, rgba=rgba, **kwargs)  # fmt: skip
+
+
+def _add_solids(spec: mujoco.MjSpec, task, options: CellOptions) -> None:
+    """The task's planned obstacles (static bodies) and the tool's and payloads' solids."""
+    for name, obstacle in task.obstacles.items():
+        body = spec.worldbody.add_body(name=SOLID_PREFIX + name)
+        _solid_geom(spec, body, f"{SOLID_PREFIX}{name}_geom", obstacle, pin.SE3.Identity(), 0, SOLID_AFFINITY,
+                    [0.55, 0.55, 0.6, 0.5])  # fmt: skip
+        _contact_parameters(spec.geom(f"{SOLID_PREFIX}{name}_geom"), options)
+    tool_site = spec.site(TOOL_SITE)
+    tcp = pin.SE3(pin.Quaternion(*tool_site.quat).toRotationMatrix(), np.array(tool_site.pos))  # in tool_body
+    tool_body, payload = spec.body(TOOL_BODY), spec.body(PAYLOAD_BODY)
+    for k, solid in enumerate(task.tool_shapes):
+        _solid_geom(spec, tool_body, f"{TOOL_SHAPE_PREFIX}{k}", solid, tcp, TOOL_SHAPE_BIT, 0, [0.5, 0.5, 0.55, 0.3])
+    for name, solids in task.payload_shapes.items():
+        for k, solid in enumerate(solids):
+            # contype 0 until the payload is carried (Cell.set_segment)
+            _solid_geom(spec, payload, f"{PAYLOAD_SHAPE_PREFIX}{name}_{k}", solid, pin.SE3.Identity(), 0, 0,
+                        [0.8, 0.5, 0.2, 0.3])  # fmt: skip
+
+
 def scene_spec(
     robot: Robot,
     surfaces: Mapping[str, SurfacePatch],
     options: CellOptions = CellOptions(),
     obstacles: Sequence = (),
+    task=None,
 ) -> mujoco.MjSpec:
     """The cell as an editable ``mujoco.MjSpec`` (compile with ``.compile()``, save with ``.to_xml()``).
 
@@ -238,6 +305,8 @@ def scene_spec(
         options: modelling choices (tip, plates, contact).
         obstacles: unplanned obstacles (``forgepath.control.faults.UnplannedObstacle``: name,
             shape, size, position, rpy), fixed in the world.
+        task: the planned task (``plan.task``, a ``CellTask``) whose obstacles, tool shapes and
+            payload shapes become geoms; None: none.
     """
     spec = mujoco.MjSpec.from_string(robot.mjcf)
     spec.compiler.fusestatic = False  # tool_body and payload must stay bodies of their own
@@ -255,11 +324,17 @@ def scene_spec(
         _add_surface(spec, name, surface, options)
     for obstacle in obstacles:
         _add_obstacle(spec, obstacle, options)
+    if task is not None:
+        _add_solids(spec, task, options)
     return spec
 
 
 def scene_xml(
-    robot: Robot, surfaces: Mapping[str, SurfacePatch], options: CellOptions = CellOptions(), obstacles: Sequence = ()
+    robot: Robot,
+    surfaces: Mapping[str, SurfacePatch],
+    options: CellOptions = CellOptions(),
+    obstacles: Sequence = (),
+    task=None,
 ) -> str:
     """MJCF text of the cell (what :func:`scene_spec` builds), e.g. to open in MuJoCo's viewer."""
-    return scene_spec(robot, surfaces, options, obstacles).to_xml()
+    return scene_spec(robot, surfaces, options, obstacles, task).to_xml()

@@ -31,7 +31,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from .cell import PAYLOAD_SIZE, Cell
+from .cell import MAX_UNPLANNED_PAIRS, PAYLOAD_SIZE, Cell
 from .faults import Fault, FaultInjector
 from .sensing import MeasurementChannel, SensorNoise
 from .signals import Measurement, Reference
@@ -133,6 +133,9 @@ class _Recorder:
             self.arrays[key] = np.zeros(steps, dtype=bool)
         for key in ("segment", "contact_surface"):
             self.arrays[key] = np.zeros(steps, dtype=np.int64)
+        self.arrays["unplanned_contact_force_n"] = np.zeros(steps)
+        self.arrays["unplanned_contact_geoms"] = np.full((steps, MAX_UNPLANNED_PAIRS, 2), -1, dtype=np.int64)
+        self.arrays["unplanned_contact_pair_force_n"] = np.zeros((steps, MAX_UNPLANNED_PAIRS))
         self.info: dict[str, np.ndarray] = {}
         self._skipped: set[str] = set()  # info keys that are not numeric
 
@@ -318,6 +321,13 @@ def run(
             a["force_n_ref"][k] = ref.contact.force
             a["contact_normal_ref"][k] = ref.contact.normal
         a["segment"][k] = ref.segment
+        cell.set_segment(ref.segment)
+        unplanned = cell.unplanned_contacts()
+        if unplanned.pairs:
+            a["unplanned_contact_force_n"][k] = unplanned.force_n
+            for j, (g1, g2, f) in enumerate(unplanned.pairs):
+                a["unplanned_contact_geoms"][k, j] = g1, g2
+                a["unplanned_contact_pair_force_n"][k, j] = f
         a["payload_mass"][k] = cell.payload[0]
 
         for j in range(sub):
@@ -343,6 +353,7 @@ def run(
         faults=injector.faults,
         controller_info=info,
         surface_names=tuple(cell.surfaces),
+        geom_bodies=cell.geom_bodies(),
         control_dt=dt,
         realtime_factor=(rows * dt) / wall if wall > 0 else float("inf"),
         wall_time_s=wall,

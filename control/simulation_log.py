@@ -27,6 +27,12 @@ Arrays (numpy, first axis = control step; world frame, SI units):
     fault_active    (N, F)    bool, fault i of ``faults`` acts at the step (its window holds t;
                               a regional stiffness change: the tip is also over its region)
     obstacle_force_n (N,)     with unplanned obstacles only: total normal contact force on them, N
+    unplanned_contact_force_n (N,)  total normal force of the unplanned contacts (anything the arm,
+                              the tip, the tool's or the carried payload's solids touch but the
+                              tip on a surface the plan presses on then, Cell.unplanned_contacts), N
+    unplanned_contact_geoms (N, K, 2)  MuJoCo geom ids of the K = 4 hardest such contacts, -1: none;
+                              ``geom_bodies[id]`` names the body of a geom
+    unplanned_contact_pair_force_n (N, K)  normal force of each of those pairs, N
 
 ``controller_info`` holds the numeric entries of ``controller.last_info`` as arrays (N, ...), NaN
 where the controller did not report the entry. ``log[key]`` finds both; where an info entry
@@ -61,6 +67,8 @@ class SimulationLog:
             acceleration, position or velocity) and the run stopped; None if it did not.
         faults: the faults injected (``forgepath.control.faults`` values), the columns of
             ``fault_active``.
+        geom_bodies: the body name of each MuJoCo geom of the cell, by geom id (names the
+            ``unplanned_contact_geoms``).
     """
 
     arrays: Mapping[str, np.ndarray]
@@ -71,6 +79,7 @@ class SimulationLog:
     wall_time_s: float = float("nan")
     diverged_at: float | None = None
     faults: tuple = ()
+    geom_bodies: tuple[str, ...] = ()
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key in self.arrays:
@@ -108,5 +117,6 @@ class SimulationLog:
         arrays["surface_names"] = np.array(self.surface_names, dtype=str)
         arrays["realtime_factor"] = np.array(self.realtime_factor)
         arrays["fault_kinds"] = np.array([fault.kind for fault in self.faults], dtype=str)
+        arrays["geom_bodies"] = np.array(self.geom_bodies, dtype=str)
         np.savez_compressed(path, **arrays)
         return path

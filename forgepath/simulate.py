@@ -188,7 +188,7 @@ def simulate(
     task = plan.task  # the cell, reference and metrics get the plan's plain values, not the scenario
     injected = _faults(faults, plan.scenario, task.robot)
     obstacles = [f for f in injected if isinstance(f, control_faults.UnplannedObstacle)]
-    cell = build_cell(task.robot, task.surfaces, cell_options, obstacles=obstacles)
+    cell = build_cell(task.robot, task.surfaces, cell_options, obstacles=obstacles, task=task)
     reference = _reference(task, settings.control_dt)
     log = run(cell, controller, reference, task.trajectory.duration if duration is None else float(duration),
               settings, payload_schedule=task.trajectory.payload, progress=progress, faults=injected)  # fmt: skip

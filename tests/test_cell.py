@@ -65,17 +65,21 @@ def test_tool_body_holds_sensor_tool_and_payload_at_the_flange(plan):
         np.testing.assert_allclose(rotation, tool.rotation, atol=1e-9)
 
 
-def test_only_the_tool_tip_collides_and_only_with_surfaces(plan):
+def test_the_tip_and_the_arm_collide_with_surfaces_only_never_with_each_other(plan):
+    """Without planned obstacles: the tip and the arm's collision geoms touch the surface plates,
+    nothing else collides (tests/test_unplanned_contact.py checks the obstacles' scheme)."""
     m = build_cell(plan.robot, plan.surfaces).model
     tip = m.geom(TIP_GEOM).id
     surfaces = {m.geom(f"surface_{name}_geom").id for name in plan.surfaces}
+    arm = {g for g in range(m.ngeom) if m.geom(g).name.startswith(("link", "base_link")) and m.geom_contype[g]}
+    assert len(arm) >= 7
 
     def collide(a: int, b: int) -> bool:
         return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
 
     for a in range(m.ngeom):
         for b in range(a + 1, m.ngeom):
-            expected = (a == tip and b in surfaces) or (b == tip and a in surfaces)
+            expected = bool({a, b} & surfaces) and bool({a, b} & (arm | {tip}))
             assert collide(a, b) == expected, (m.geom(a).name, m.geom(b).name)
 
 
@@ -143,7 +147,7 @@ def test_tool_sees_the_scenario_stiffness(plan, contact_start, case, depths, cap
 
 def test_static_wrench_is_the_payload_weight(plan):
     """Held still, the F/T sensor reads the payload's weight acting at its centre of mass."""
-    cell = build_cell(plan.robot, plan.surfaces)
+    cell = build_cell(plan.robot, {})  # no surfaces: random poses would put the arm's links into them
     rng = np.random.default_rng(7)
     payload = fr.Payload(mass=17.0, com=(0.05, 0.12, -0.03), inertia=np.diag([0.09, 0.1, 0.12]))
     cell.set_payload(payload.dynamic_parameters())

@@ -53,7 +53,11 @@ def test_every_builtin_robot_has_its_dynamics_shipped(name):
     assert sum(p.stat().st_size for p in folder.iterdir()) < 5e6
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+# Scenarios of built-in robots; an external arm's (ur10_deburr: a URDF) are generated on first use.
+BUILTIN_SCENARIOS = [p for p in SCENARIOS if load_scenario(p).robot.name is not None]
+
+
+@pytest.mark.parametrize("path", BUILTIN_SCENARIOS, ids=[p.stem for p in BUILTIN_SCENARIOS])
 def test_every_shipped_scenario_finds_the_shipped_functions(path):
     robot = _tcp_robot(path)
     base, _ = codegen.tool_at_joint(robot.model, robot.tool_frame)
