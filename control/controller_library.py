@@ -87,6 +87,24 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("brake_jerk_max", "double", n, "rad/s^3"),
         ("torque_max", "double", n, "N m, joint torque limits (clipping)"),
         ("qp_constants", "double", max(constants, 1), "the QP's constant parameters (gains, weights, limits), in order"),
+        # supervision (protective stop, issue 14)
+        ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
+        ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),
+        ("ft_invalid_steps", "int", 1, "consecutive non-finite F/T readings: failed sensor"),
+        ("collision_steps", "int", 1, "consecutive steps beyond a collision threshold"),
+        ("force_limit_steps", "int", 1, "consecutive steps beyond force_limit"),
+        ("force_limit", "double", 1, "N, contact force limit (the plan's max_force)"),
+        ("collision_torque_floor", "double", n, "N m, joint residual threshold floor"),
+        ("collision_residual_factor", "double", 1, "threshold += this x |model error estimate|"),
+        ("collision_filter_time", "double", 1, "s, low-pass of the fast joint torque residual"),
+        ("collision_force", "double", 1, "N, wrist force change in free motion"),
+        ("collision_force_filter_time", "double", 1, "s, slow baseline of the wrist force in free motion"),
+        ("tracking_error_max", "double", 1, "m, TCP position error (tangential in contact)"),
+        ("ft_force_range", "double", 1, "N, F/T sensor range (force components)"),
+        ("ft_torque_range", "double", 1, "N m, F/T sensor range (torque components)"),
+        ("encoder_jump_max", "double", 1, "rad, position step beyond the velocities' integral"),
+        ("retract_distance", "double", 1, "m, retraction of the protective stop"),
+        ("retract_time", "double", 1, "s, its duration (quintic)"),
     ]  # fmt: skip
 
 
@@ -103,7 +121,7 @@ def _is_array(name: str, count: int, n: int) -> bool:
     return count > 1 or name in _ARRAY_FIELDS
 
 
-_ARRAY_FIELDS = {"observer_bound", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
+_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
                  "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight"}  # fmt: skip
 
 
@@ -264,6 +282,10 @@ typedef struct fp_controller {{
     long total_failures;
     double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
     fp_stop_profile stop[FP_NQ];
+    /* supervision */
+    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
+    double retract_dq[FP_NQ], switch_height;
+    int has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];
@@ -358,7 +380,7 @@ class ControllerBinding:
         lib.fp_controller_last_info.argtypes = [void]
         info_type = _info_type(n)
         raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(lib.fp_controller_last_info(self.address))
-        self.info_ints = np.frombuffer(raw, dtype=np.int32, count=5)
+        self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
         self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_type.normal_force.offset)
 
     def init(self, settings: ctypes.Structure) -> None:
@@ -414,7 +436,7 @@ class ControllerBinding:
 
     def info(self) -> dict:
         """The last step's fp_step_info as a dict (what the simulation logs)."""
-        status, phase, qp_status, iterations, stopping = self.info_ints.tolist()
+        status, phase, qp_status, iterations, stopping, event, event_index = self.info_ints.tolist()
         array, n = self.info_doubles, self.nq
         d = array.tolist()
         return {
@@ -431,6 +453,11 @@ class ControllerBinding:
             "payload_mass": d[5],
             "disturbance": array[15 : 15 + n].copy(),
             "c_step_us": d[15 + n],
+            "event": event,
+            "event_index": event_index,
+            "event_t": d[17 + n] if event else float("nan"),
+            "event_value": d[18 + n] if event else float("nan"),
+            "event_threshold": d[19 + n] if event else float("nan"),
         }
 
     def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:
@@ -459,7 +486,8 @@ class _QpView(ctypes.Structure):
 @functools.cache
 def _info_type(n: int) -> type[ctypes.Structure]:
     d, i = ctypes.c_double, ctypes.c_int
-    fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i),
-              ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
-              ("disturbance", d * n), ("step_us", d), ("qp_us", d)]  # fmt: skip
+    fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
+              ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
+              ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
+              ("event_value", d), ("event_threshold", d)]  # fmt: skip
     return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})

@@ -56,6 +56,51 @@ TORQUE_LIMIT_SLACK = 1e-3
 
 
 @dataclass(frozen=True)
+class SupervisionSettings:
+    """The step's supervision (issue 14): each rule's event engages the protective stop.
+
+    Attributes:
+        enabled: check the rules.
+        force_limit: N, contact force limit (None: the plan's largest ``max_force``, see
+            make_hybrid; 1e9 without a plan).
+        collision_torque_fraction: joint torque residual threshold floor, fraction of Table 1's
+            torque; the threshold adds ``collision_residual_factor`` x |model error estimate|
+            (the observer's), so a model error the observer carries widens it.
+        collision_filter_time: s, the fast residual's low-pass.
+        collision_steps, force_limit_steps: steps beyond a collision threshold / the force
+            limit in a row (the compensated reading spikes for up to 3 samples where an
+            unsmoothed plan's acceleration jumps).
+        collision_force: N, change of the payload-compensated wrist force over its slow
+            baseline (``collision_force_filter_time``) in free motion: a tool collision.
+        tracking_error_max: m, TCP position error (tangential in contact).
+        ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving / a
+            non-finite one, that many steps in a row.
+        ft_force_range, ft_torque_range: N, N m, the F/T sensor's range.
+        encoder_jump_max: rad, a position step beyond the velocities' trapezoidal integral.
+        retract_distance, retract_time: m, s, the stop's retraction (quintic) along the contact
+            normal, or along the force of a tool collision.
+    """
+
+    enabled: bool = True
+    force_limit: float | None = None
+    collision_torque_fraction: float = 0.05
+    collision_residual_factor: float = 0.5
+    collision_filter_time: float = 0.002
+    collision_steps: int = 2
+    force_limit_steps: int = 4
+    collision_force: float = 100.0
+    collision_force_filter_time: float = 0.2
+    tracking_error_max: float = 0.02
+    ft_frozen_steps: int = 20
+    ft_invalid_steps: int = 5
+    ft_force_range: float = 5000.0
+    ft_torque_range: float = 500.0
+    encoder_jump_max: float = 5e-4
+    retract_distance: float = 0.005
+    retract_time: float = 0.04
+
+
+@dataclass(frozen=True)
 class HybridSettings:
     """Everything the hybrid controller can be tuned with.
 
@@ -88,6 +133,7 @@ class HybridSettings:
     velocity_horizon: float = 0.02
     known_payload: bool = False
     stiffness_scale: float = 1.0
+    supervision: SupervisionSettings = field(default_factory=SupervisionSettings)
 
 
 def default_limits(robot: Robot, settings: HybridSettings) -> list[Limit]:
@@ -173,6 +219,12 @@ class HybridController:
         b.load(state, reference)
         if self.settings.known_payload and self._payload_override is None and reference.payload is not self._payload:
             if self._payload is None or not np.array_equal(reference.payload, self._payload):
+                b.set_payload(reference.payload)
+            self._payload = reference.payload
+        elif not self.settings.known_payload and reference.payload is not self._payload:
+            # the plan picks or places something: the estimator restarts from what it says
+            # (and the collision rule's wrist baseline with it), not blaming the change on a collision
+            if self._payload is not None and not np.array_equal(reference.payload, self._payload):
                 b.set_payload(reference.payload)
             self._payload = reference.payload
         b.step(t)
@@ -265,6 +317,18 @@ def c_settings(controller: HybridController):
         brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
         qp_constants=np.concatenate([p.flat_value() for p in controller.qp_data.constants] or [np.zeros(1)]),
     )  # fmt: skip
+    v = s.supervision
+    values.update(
+        supervision_enabled=int(bool(v.enabled)), ft_frozen_steps=int(v.ft_frozen_steps),
+        ft_invalid_steps=int(v.ft_invalid_steps), collision_steps=int(v.collision_steps),
+        force_limit_steps=int(v.force_limit_steps),
+        force_limit=1e9 if v.force_limit is None else float(v.force_limit),
+        collision_torque_floor=v.collision_torque_fraction * controller.torque_max,
+        collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
+        collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
+        tracking_error_max=v.tracking_error_max, ft_force_range=v.ft_force_range, ft_torque_range=v.ft_torque_range,
+        encoder_jump_max=v.encoder_jump_max, retract_distance=v.retract_distance, retract_time=v.retract_time,
+    )  # fmt: skip
     for name, value in values.items():
         if isinstance(value, np.ndarray):
             getattr(struct, name)[:] = value.tolist()
@@ -291,6 +355,12 @@ def make_hybrid(plan, options: dict) -> HybridController:
     options = dict(options or {})
     mass_scale = float(options.pop("model_mass_scale", 1.0))
     settings = replace_from_options(HybridSettings(), options)
+    if settings.supervision.force_limit is None:
+        limits = [float(c.max_force) for c in plan.contacts if c is not None]
+        if limits:
+            from dataclasses import replace
+
+            settings = replace(settings, supervision=replace(settings.supervision, force_limit=max(limits)))
     robot = with_scaled_link_masses(plan.robot, mass_scale)
     return HybridController(robot, settings, upcoming_contact=upcoming_contacts(plan).get)
 

@@ -159,6 +159,27 @@ def unplanned_contact_report(log: SimulationLog) -> list[dict]:
     return report
 
 
+EVENT_KINDS = {1: "force_limit", 2: "collision", 3: "tracking", 4: "qp_failures", 5: "ft_frozen",
+               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump"}  # fmt: skip
+"""fp_event values of the C step's supervision (control/controller_c/forgepath_controller.h)."""
+
+
+def protective_stop_report(log: SimulationLog) -> dict | None:
+    """The controller's first supervision event (its ``event`` log column), JSON-ready:
+    ``kind`` (EVENT_KINDS), ``t`` (s), ``value``, ``threshold``, ``index`` (joint or wrench
+    component, -1 none); None without one."""
+    if "event" not in log or not len(log):
+        return None
+    events = np.nan_to_num(np.asarray(log["event"], dtype=float))
+    steps = np.flatnonzero(events > 0)
+    if not steps.size:
+        return None
+    k = int(steps[0])
+    value = lambda key: float(log[key][k]) if key in log else float("nan")  # noqa: E731
+    return {"kind": EVENT_KINDS.get(int(events[k]), str(int(events[k]))), "t": value("event_t"),
+            "value": value("event_value"), "threshold": value("event_threshold"), "index": int(value("event_index"))}  # fmt: skip
+
+
 def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[SegmentKind]) -> dict[str, float]:
     """Figures of merit of a run (plain floats and ints, JSON-ready).
 
@@ -218,6 +239,9 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
     contacts = unplanned_contact_report(log)
     if contacts:
         metrics["unplanned_contacts"] = contacts
+    stop = protective_stop_report(log)
+    if stop is not None:
+        metrics["protective_stop"] = stop
     if log.faults:
         metrics["faults"] = fault_report(log)
         if "obstacle_force_n" in log:

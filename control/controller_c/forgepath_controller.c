@@ -222,6 +222,7 @@ static void reset_state(fp_controller *c)
     }
     c->p.normal[2] = 1.0;
     c->p.stiffness[0] = 1.0;
+    c->info.event_index = -1;
 }
 
 static int settings_valid(const fp_settings *s)
@@ -231,7 +232,10 @@ static int settings_valid(const fp_settings *s)
            all_finite(s->brake_jerk_max, N) && all_finite(s->observer_bound, N) &&
            all_finite(s->estimator_prior, 10) && all_finite(s->estimator_prior_covariance, 100) &&
            s->acceleration_filter_time >= 0.0 && s->observer_filter_time >= 0.0 &&
-           s->estimator_filter_time >= 0.0 && s->estimator_forgetting_time > 0.0 && s->failures_before_stop >= 1;
+           s->estimator_filter_time >= 0.0 && s->estimator_forgetting_time > 0.0 && s->failures_before_stop >= 1 &&
+           all_finite(s->collision_torque_floor, N) && s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 &&
+           s->collision_steps >= 1 && s->force_limit_steps >= 1 && s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
+           s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit);
 }
 
 int fp_controller_init(fp_controller *c, const fp_settings *settings)
@@ -468,6 +472,8 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
         }
         height = dot3(target->normal, d);
     }
+    c->switch_target = target != NULL;
+    c->switch_height = height;
     if (contact != NULL) {
         contact_transition(c, t, contact, measured, height);
     } else {
@@ -596,6 +602,30 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
         call(c, fp_observer_update, arg, res);
         if (all_finite(next, N)) {
             memcpy(c->disturbance, next, sizeof c->disturbance);
+        }
+    }
+    if (c->s.supervision_enabled && c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
+        /* the same residual tau - tau_model, filtered fast: the collision rule's residual */
+        const double *arg[FP_CASADI_SZ_ARG];
+        double *res[FP_CASADI_SZ_RES];
+        double dt = t - c->observer_previous_t, next[N], bound[N];
+        int i;
+        for (i = 0; i < N; ++i) {
+            bound[i] = 10.0 * c->s.torque_max[i];
+        }
+        arg[0] = c->observer_q0;
+        arg[1] = c->observer_v0;
+        arg[2] = c->observer_wrench0;
+        arg[3] = qd;
+        arg[4] = &dt;
+        arg[5] = c->last_tau;
+        arg[6] = c->fast_disturbance;
+        arg[7] = &c->s.collision_filter_time;
+        arg[8] = bound;
+        res[0] = next;
+        call(c, fp_observer_update, arg, res);
+        if (all_finite(next, N)) {
+            memcpy(c->fast_disturbance, next, sizeof c->fast_disturbance);
         }
     }
     c->observer_has_previous = 1;
@@ -794,18 +824,231 @@ static void engage_stop(fp_controller *c, double t, const double *q, const doubl
     c->stop_start = t;
 }
 
-/* Tracks the stop by computed torque (then holds where it ended). */
+/* The first supervision event (latched with its time, value and threshold). */
+static void raise_event(fp_controller *c, double t, int kind, int index, double value, double threshold)
+{
+    if (c->info.event != FP_EVENT_NONE) {
+        return;
+    }
+    c->info.event = kind;
+    c->info.event_index = index;
+    c->info.event_time = t;
+    c->info.event_value = value;
+    c->info.event_threshold = threshold;
+}
+
+/* Joint offsets that move the TCP by the unit vector u (damped least squares on the linear
+ * rows of the tool Jacobian of model_terms). */
+static void retract_direction(fp_controller *c, const double *u, double *dq)
+{
+    double A[9], inv[9], det, y[3];
+    int i, j, k;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) {
+            double sum = (i == j) ? 1e-4 : 0.0;
+            for (k = 0; k < N; ++k) {
+                sum += c->terms_jacobian[i + 6 * k] * c->terms_jacobian[j + 6 * k];
+            }
+            A[3 * i + j] = sum;
+        }
+    }
+    inv[0] = A[4] * A[8] - A[5] * A[7];
+    inv[1] = A[2] * A[7] - A[1] * A[8];
+    inv[2] = A[1] * A[5] - A[2] * A[4];
+    inv[3] = A[5] * A[6] - A[3] * A[8];
+    inv[4] = A[0] * A[8] - A[2] * A[6];
+    inv[5] = A[2] * A[3] - A[0] * A[5];
+    inv[6] = A[3] * A[7] - A[4] * A[6];
+    inv[7] = A[1] * A[6] - A[0] * A[7];
+    inv[8] = A[0] * A[4] - A[1] * A[3];
+    det = A[0] * inv[0] + A[1] * inv[3] + A[2] * inv[6];
+    for (i = 0; i < 3; ++i) {
+        y[i] = (inv[3 * i] * u[0] + inv[3 * i + 1] * u[1] + inv[3 * i + 2] * u[2]) / det;
+    }
+    for (k = 0; k < N; ++k) {
+        dq[k] = c->terms_jacobian[6 * k] * y[0] + c->terms_jacobian[1 + 6 * k] * y[1] + c->terms_jacobian[2 + 6 * k] * y[2];
+        if (!isfinite(dq[k])) {
+            memset(dq, 0, sizeof(double) * N);
+            return;
+        }
+    }
+}
+
+/* The protective stop: the jerk-limited braking of every joint (engage_stop) plus, to
+ * relieve the force first, a retraction of retract_distance along the contact normal (in
+ * contact) or along the force of a collision on the tool (free motion). */
+static void protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+{
+    double u[3] = {0.0, 0.0, 0.0}, norm;
+    int i, retract = 0;
+    engage_stop(c, t, q, qd);
+    memset(c->retract_dq, 0, sizeof c->retract_dq);
+    if (c->phase != 0) {
+        memcpy(u, c->switch_normal, sizeof u);
+        retract = 1;
+    } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && c->has_force_baseline) {
+        for (i = 0; i < 3; ++i) {
+            u[i] = c->contact_force[i] - c->force_baseline[i];
+        }
+        norm = sqrt(dot3(u, u));
+        if (norm > 0.0) {
+            for (i = 0; i < 3; ++i) {
+                u[i] /= norm;
+            }
+            retract = 1;
+        }
+    }
+    if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
+        model_terms(c, q, qd, wrench);
+        retract_direction(c, u, c->retract_dq);
+        for (i = 0; i < N; ++i) {
+            c->retract_dq[i] *= c->s.retract_distance;
+        }
+    }
+}
+
+/* Tracks the stop by computed torque (then holds where it ended), plus the retraction. */
 static void track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                        double *tau)
 {
-    double command[N], sample[3];
+    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->s.retract_time;
     int i;
     model_terms(c, q, qd, wrench);
+    if (T > 0.0) {
+        smoothstep((t - c->stop_start) / T, sigma);
+    }
     for (i = 0; i < N; ++i) {
+        double dq = c->retract_dq[i];
         fp_stop_sample(&c->stop[i], t - c->stop_start, sample);
+        if (T > 0.0 && dq != 0.0) {
+            sample[0] += dq * sigma[0];
+            sample[1] += dq * sigma[1] / T;
+            sample[2] += dq * sigma[2] / (T * T);
+        }
         command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
     }
     computed_torque(c, command, tau);
+}
+
+/* The F/T reading and the encoders, before anything uses them (finite inputs). */
+static void supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+{
+    int i, moving = 0;
+    for (i = 0; i < N; ++i) {
+        moving |= fabs(qd[i]) > 1e-3;
+    }
+    if (c->has_last_wrench && moving && memcmp(wrench, c->last_wrench, sizeof c->last_wrench) == 0) {
+        c->frozen_count += 1;
+    } else {
+        c->frozen_count = 0;
+    }
+    c->has_last_wrench = 1;
+    memcpy(c->last_wrench, wrench, sizeof c->last_wrench);
+    if (c->stopping || !c->s.supervision_enabled) {
+        goto remember;
+    }
+    if (c->frozen_count >= c->s.ft_frozen_steps) {
+        raise_event(c, t, FP_EVENT_FT_FROZEN, -1, (double)c->frozen_count, (double)c->s.ft_frozen_steps);
+    }
+    for (i = 0; i < 6 && c->info.event == FP_EVENT_NONE; ++i) {
+        double range = i < 3 ? c->s.ft_force_range : c->s.ft_torque_range;
+        if (fabs(wrench[i]) > range) {
+            raise_event(c, t, FP_EVENT_FT_RANGE, i, wrench[i], range);
+        }
+    }
+    if (c->has_last_q && t > c->last_t) {
+        double dt = t - c->last_t;
+        for (i = 0; i < N && c->info.event == FP_EVENT_NONE; ++i) {
+            double jump = q[i] - c->last_q[i] - 0.5 * (qd[i] + c->last_qd[i]) * dt;
+            if (fabs(jump) > c->s.encoder_jump_max) {
+                raise_event(c, t, FP_EVENT_ENCODER_JUMP, i, jump, c->s.encoder_jump_max);
+            }
+        }
+    }
+remember:
+    c->has_last_q = 1;
+    memcpy(c->last_q, q, sizeof c->last_q);
+}
+
+/* Force limit, collision and tracking rules (after the tool measurement and the switch). */
+static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
+{
+    int i, j, in_contact = c->phase != 0 || r->in_contact;
+    double e[3], e_tangential[3], error;
+    if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
+        return;
+    }
+    if (in_contact) {
+        double magnitude = sqrt(dot3(c->contact_force, c->contact_force));
+        c->has_force_baseline = 0;
+        c->collision_count = 0;
+        /* believed after force_limit_steps in a row (the compensated reading spikes for a
+         * few samples where the plan's acceleration jumps) */
+        c->force_count = (c->phase != 0 && magnitude > c->s.force_limit) ? c->force_count + 1 : 0;
+        if (c->force_count >= c->s.force_limit_steps) {
+            raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, magnitude, c->s.force_limit);
+            return;
+        }
+    } else {
+        /* free motion: the joint torque residual (the arm: the measured wrench is in the
+         * model, so neither the payload nor a tool contact is in it), and the wrist force's
+         * change over its slow baseline (the tool: the payload estimate's error is slow) */
+        int beyond = 0, index = 0;
+        double value = 0.0, threshold = 0.0, change[3], k;
+        for (i = 0; i < N; ++i) {
+            double residual = c->fast_disturbance[i] - c->disturbance[i];
+            double limit = c->s.collision_torque_floor[i] + c->s.collision_residual_factor * fabs(c->disturbance[i]);
+            if (fabs(residual) > limit && (!beyond || fabs(residual) / limit > fabs(value) / threshold)) {
+                beyond = 1;
+                index = i;
+                value = residual;
+                threshold = limit;
+            }
+        }
+        if (!c->s.known_payload && c->accepted_time < c->s.estimator_warmup_time) {
+            c->has_force_baseline = 0; /* the payload estimate still converging: no baseline yet */
+        }
+        if (!c->has_force_baseline) {
+            memcpy(c->force_baseline, c->contact_force, sizeof c->force_baseline);
+            c->has_force_baseline = 1;
+        }
+        for (i = 0; i < 3; ++i) {
+            change[i] = c->contact_force[i] - c->force_baseline[i];
+        }
+        /* an early touch of the next surface is a contact, not a collision */
+        if (!beyond && !(r->upcoming && c->switch_target && c->switch_height <= c->s.early_contact_distance) &&
+            sqrt(dot3(change, change)) > c->s.collision_force) {
+            beyond = 1;
+            index = -1;
+            value = sqrt(dot3(change, change));
+            threshold = c->s.collision_force;
+        }
+        c->collision_count = beyond ? c->collision_count + 1 : 0;
+        if (c->collision_count >= (index < 0 ? c->s.force_limit_steps : c->s.collision_steps)) {
+            raise_event(c, t, FP_EVENT_COLLISION, index, value, threshold);
+            return;
+        }
+        if (!beyond) {
+            k = c->last_t > 0.0 ? 1e-3 / (c->s.collision_force_filter_time + 1e-3) : 1.0;
+            for (i = 0; i < 3; ++i) {
+                c->force_baseline[i] += k * change[i];
+            }
+        }
+    }
+    /* tracking: the TCP against the tasks' position target, tangential in contact */
+    for (i = 0; i < 3; ++i) {
+        e[i] = c->tool_position[i] - c->p.tangential_position[i];
+    }
+    for (i = 0; i < 3; ++i) {
+        e_tangential[i] = 0.0;
+        for (j = 0; j < 3; ++j) {
+            e_tangential[i] += c->p.tangential_projector[i + 3 * j] * e[j];
+        }
+    }
+    error = sqrt(dot3(e_tangential, e_tangential));
+    if (error > c->s.tracking_error_max) {
+        raise_event(c, t, FP_EVENT_TRACKING, -1, error, c->s.tracking_error_max);
+    }
 }
 
 /* Every number of a reference is finite. */
@@ -853,13 +1096,38 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         memset(tau, 0, sizeof(double) * N);
         return FP_NOT_INITIALIZED;
     }
-    if (!isfinite(t) || !all_finite(q, N) || !all_finite(qd, N) || !all_finite(wrench, 6) || !reference_finite(r)) {
+    if (!isfinite(t) || !all_finite(q, N) || !all_finite(qd, N) || !reference_finite(r)) {
         safe_torque(c, q, qd, tau);
         c->info.status = FP_NONFINITE_INPUT;
         return FP_NONFINITE_INPUT;
     }
+    if (!all_finite(wrench, 6)) {
+        /* a failed F/T sensor: held as any non-finite input, then (ft_invalid_steps in a
+         * row) the protective stop, on the last finite reading */
+        c->invalid_count += 1;
+        if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
+            raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
+            protective_stop(c, t, q, qd, c->last_good_wrench);
+        }
+        if (!c->stopping) {
+            safe_torque(c, q, qd, tau);
+            c->info.status = FP_NONFINITE_INPUT;
+            return FP_NONFINITE_INPUT;
+        }
+        memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
+        track_stop(c, t, q, qd, c->last_good_wrench, tau);
+        memcpy(c->last_tau, tau, sizeof c->last_tau);
+        c->info.status = FP_STOPPING;
+        c->info.stopping = 1;
+        c->info.qp_status = 0;
+        c->info.qp_iterations = 0;
+        return FP_STOPPING;
+    }
+    c->invalid_count = 0;
+    memcpy(c->last_good_wrench, wrench, sizeof c->last_good_wrench);
     memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
 
+    supervise_sensors(c, t, q, qd, wrench);
     acceleration_estimate(c, t, qd);
 
     /* The contact force: the wrist reading without the payload's own wrench. */
@@ -903,6 +1171,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
     memcpy(c->p.disturbance, c->disturbance, sizeof c->p.disturbance);
     set_task_targets(c, r, &s);
+    supervise_motion(c, t, r);
+    if (c->info.event != FP_EVENT_NONE && !c->stopping) {
+        protective_stop(c, t, q, qd, wrench);
+    }
 
     ok = 0;
     c->info.qp_status = 0;
@@ -928,7 +1200,9 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
             c->consecutive_failures += 1;
             c->total_failures += 1;
             if (c->consecutive_failures >= c->s.failures_before_stop) {
-                engage_stop(c, t, q, qd);
+                raise_event(c, t, FP_EVENT_QP_FAILURES, -1, (double)c->consecutive_failures,
+                            (double)c->s.failures_before_stop);
+                protective_stop(c, t, q, qd, wrench);
             }
         }
         if (c->stopping) {

@@ -55,6 +55,22 @@ enum fp_status {
     FP_BAD_ARGUMENT = 5
 };
 
+/* Supervision events (fp_step_info.event): each one engages the protective stop (the force
+ * relieved by a retraction along the contact normal, or along the collision force, then each
+ * joint's jerk-limited braking, fp_stop_plan), latched until fp_controller_reset. The first
+ * event is kept with its time, value and threshold. */
+enum fp_event {
+    FP_EVENT_NONE = 0,
+    FP_EVENT_FORCE_LIMIT = 1,   /* contact force beyond force_limit, N */
+    FP_EVENT_COLLISION = 2,     /* free motion: joint torque residual (index: joint) or wrist force change (index -1) */
+    FP_EVENT_TRACKING = 3,      /* TCP position error beyond tracking_error_max, m */
+    FP_EVENT_QP_FAILURES = 4,   /* failures_before_stop consecutive failed QPs */
+    FP_EVENT_FT_FROZEN = 5,     /* the F/T reading bit-identical for ft_frozen_steps steps while moving */
+    FP_EVENT_FT_NONFINITE = 6,  /* the F/T reading NaN / Inf for ft_invalid_steps steps */
+    FP_EVENT_FT_RANGE = 7,      /* an F/T component beyond the sensor's range (index: component) */
+    FP_EVENT_ENCODER_JUMP = 8   /* a joint position step the velocities do not explain, rad (index: joint) */
+};
+
 /* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */
 #define FP_QP_REFUSED (-100)
 
@@ -84,12 +100,17 @@ typedef struct {
     int qp_status;             /* OSQP's status value (0: no QP solved, FP_QP_REFUSED) */
     int qp_iterations;         /* ADMM iterations */
     int stopping;              /* the stop is engaged (latched) */
+    int event;                 /* fp_event of the first supervision event (0: none), latched */
+    int event_index;           /* its joint or wrench component (-1: none) */
     double normal_force;       /* payload-compensated normal force measured, N */
     double force_command;      /* normal force commanded, N (0 outside force control) */
     double contact_force[3];   /* payload-compensated contact force on the tool, N, world */
     double payload[10];        /* payload the step compensated the wrench with (estimate), tool frame */
     double disturbance[FP_NQ]; /* model error the observer compensates, N m */
     double step_us, qp_us;     /* the step's and its QP's duration, us (0 unless built with FP_STEP_TIMER) */
+    double event_time;         /* s, the event's step time */
+    double event_value;        /* the value that crossed the threshold (units of the rule) */
+    double event_threshold;    /* the threshold it crossed */
 } fp_step_info;
 
 /* The last step's QP in OSQP's form: P (upper triangle) and A values at their fixed

@@ -1,0 +1,149 @@
+"""Supervision in the C step (issue 14): each rule's event, the protective stop (force relieved,
+at rest within the stop's limits), the 20 kg unknown payload not tripping the collision rule,
+and the exported library giving the same event at the same step on the logged inputs.
+
+Real MuJoCo / OSQP; short runs of the deburring plan (planned without jerk limits)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import forgepath as fp
+from forgepath.control import faults as F
+from forgepath.control.signals import Measurement
+
+SCENARIO = "scenarios/deburr_casting.yaml"
+T = 4.0  # s: pressing on edge_front
+EVENTS = {"force_limit": 1, "collision": 2, "tracking": 3, "qp_failures": 4, "ft_frozen": 5, "ft_nonfinite": 6,
+          "ft_range": 7, "encoder_jump": 8}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return fp.plan(SCENARIO, jerk_limited=False)
+
+
+def _event(log):
+    k = np.flatnonzero(log["event"] > 0)
+    return (None, None) if not k.size else (int(log["event"][k[0]]), k[0])
+
+
+def _at_rest(log, after: float, plan) -> None:
+    t, qd = log["t"], log["qd"]
+    assert np.isfinite(log["tau_cmd"]).all() and np.isfinite(log["q"]).all()
+    rest = t >= after
+    assert rest.any()
+    assert np.max(np.abs(qd[rest])) < 1e-2, np.max(np.abs(qd[rest]))
+    assert np.all(np.abs(log["tau_cmd"]) <= np.asarray(plan.robot.limits.torque_max) * (1 + 1e-9))
+
+
+def _run(plan, duration, faults=(), **options):
+    return fp.simulate(None, plan=plan, duration=duration, faults=list(faults), **options)
+
+
+@pytest.mark.parametrize(
+    "label, faults, kind, within",
+    [
+        ("F/T NaN", [F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", 0.006),
+        ("F/T zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", 0.025),
+        ("F/T freeze", [F.FTFreeze(at=T, duration=0.5)], "ft_frozen", 0.025),
+        ("encoder jump", [F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", 0.002),
+        ("surface removed", [F.SurfaceRemoved(surface="workpiece", at=T)], None, None),
+    ],
+)
+def test_sensor_faults_stop_the_arm(plan, label, faults, kind, within):
+    res = _run(plan, T + 1.0, faults)
+    log = res.log
+    event, k = _event(log)
+    if kind is None:
+        return  # not a sensor fault: the force loop rides it (see bench_faults for its figures)
+    assert event == EVENTS[kind], (label, event)
+    reaction = log["t"][k] - T
+    assert 0 <= reaction <= within, (label, reaction)
+    # force relieved along the normal, then at rest
+    after = log["t"] >= log["t"][k] + 0.1
+    assert np.max(log["force_n"][after]) < 50.0, np.max(log["force_n"][after])
+    _at_rest(log, log["t"][k] + 0.6, plan)
+    assert len(log) == int(round((T + 1.0) / log.control_dt))
+    m = res.metrics["protective_stop"]
+    assert m["kind"] == kind and abs(m["t"] - log["t"][k]) < 1e-12
+
+
+def test_force_limit_stops_and_relieves_the_force(plan):
+    # a lower limit than the 150 N the plan presses with: the first press trips it
+    res = _run(plan, T, supervision={"force_limit": 100.0})
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["force_limit"]
+    assert log["event_value"][k] > 100.0 and log["event_threshold"][k] == 100.0
+    assert np.max(log["force_n"][log["t"] >= log["t"][k] + 0.1]) < 50.0
+    _at_rest(log, log["t"][k] + 0.6, plan)
+
+
+def test_tracking_error_bound(plan):
+    res = _run(plan, 1.0, supervision={"tracking_error_max": 1e-5})
+    event, k = _event(res.log)
+    assert event == EVENTS["tracking"]
+    _at_rest(res.log, res.log["t"][k] + 0.6, plan)
+
+
+def test_collision_with_an_unplanned_obstacle(plan):
+    # a sphere on the free-motion path to the casting (t ~ 1.0 s)
+    r = fp.control.reference.ReferenceGenerator(plan) if hasattr(fp, "control") else None
+    from forgepath.control.reference import ReferenceGenerator
+
+    p = ReferenceGenerator(plan, period=None)(1.0).position
+    obstacle = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.03,), position=tuple(p))
+    res = _run(plan, 2.0, [obstacle])
+    log = res.log
+    event, k = _event(log)
+    hit = np.flatnonzero(log["unplanned_contact_force_n"] > 0)
+    assert hit.size and event == EVENTS["collision"]
+    assert log["t"][k] - log["t"][hit[0]] <= 0.005
+    later = log["t"] >= log["t"][hit[0]] + 0.1
+    assert np.max(log["unplanned_contact_force_n"][later]) < 50.0
+    _at_rest(log, log["t"][k] + 0.6, plan)
+
+
+def test_unknown_20kg_payload_does_not_trip_the_collision_rule():
+    # the whole first free-motion segment (to the casting) carrying 20 kg the controller does
+    # not know (it estimates the payload from zero), on a model whose links are 20 % heavy
+    import re
+    from pathlib import Path
+
+    from forgepath.scenario import parse_scenario
+
+    text, count = re.subn(r"mass: 6 kg", "mass: 20 kg", Path(SCENARIO).read_text())
+    assert count == 1
+    plan20 = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
+    first_contact = next(s.t_start for s, c in zip(plan20.segments, plan20.contacts) if c is not None)
+    res = _run(plan20, first_contact, model_mass_scale=1.2)
+    assert _event(res.log)[0] is None
+    assert res.log["payload_mass"][-1] > 15.0  # it was estimated meanwhile
+
+
+def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path):
+    from forgepath.control.export_c.export import export_controller
+    from forgepath.control.export_c.library import CController, build_shared_library
+    from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
+
+    res = _run(plan, T + 0.05, [F.EncoderJump(joint=1, offset=2e-3, at=T)])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["encoder_jump"]
+    exported = export_controller(res.controller, plan, tmp_path / "controller")
+    library = build_shared_library(exported, ("-O2",))
+    c = CController(library, exported.nq, exported.constants, feed_reference=True,
+                    upcoming_contact=upcoming_contacts(plan).get)  # fmt: skip
+    reference = ReferenceGenerator(plan)
+    replayed = None
+    for j in range(k + 1):
+        t = float(log["t"][j])
+        c.compute(t, Measurement(t, log["q_meas"][j], log["qd_meas"][j], log["wrench"][j]), reference(t))
+        if c.last_info["event"]:
+            replayed = j
+            break
+    assert replayed == k
+    assert c.last_info["event"] == event and c.last_info["event_index"] == log["event_index"][k]
+    assert c.last_info["event_value"] == pytest.approx(log["event_value"][k], rel=1e-9)
