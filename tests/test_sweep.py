@@ -1,7 +1,7 @@
 """Robustness sweeps (forgepath.sweep) on a real Dask LocalCluster of 2 worker processes.
 
-One small sweep (a short press on a plate; 2 payload masses x 2 assumed stiffnesses x 2 delays,
-one of them invalid, x 2 seeds = 16 runs of 0.6 s simulated) is run three ways: uninterrupted,
+One small sweep (a short press on a plate; 2 payload masses, one too heavy to hold, x 2 assumed
+stiffnesses x 2 delays x 2 seeds = 16 runs of 0.6 s simulated) is run three ways: uninterrupted,
 killed midway and resumed (the command line in a subprocess), and with a worker process killed
 mid-sweep. All three must give the same table. The criteria are judged again with a stricter
 bound (the sweep's median) to see pass, fail and error rows and the summary's pass rates, so
@@ -71,9 +71,9 @@ seeds: 2
 set:
   noise_wrench: 0.5
 dimensions:
-  payloads.spindle.mass: [6 kg, 9 kg]     # two plans
+  payloads.spindle.mass: [6 kg, 2000 kg]  # two plans; 2000 kg cannot be held: its runs are error rows
   stiffness_scale: [0.5, 2.0]             # the stiffness the controller assumes: the same plan
-  delay_samples: [0, -1]                  # -1: every such run is an error row
+  delay_samples: [0, 1]
 metrics:
   rms_position_error_mm: {max: 5.0}
   rms_force_error_N: {max: FORCE_BOUND}
@@ -146,21 +146,22 @@ def test_sweep_end_to_end(reference, files):
     table = read_table(reference.folder)
     assert reference.ran == RUNS and reference.skipped == 0
     assert table["run_id"] == sorted(table["run_id"]) and len(set(table["run_id"])) == RUNS
-    # A failing run is a row with its error, not a crashed sweep.
-    for delay, status, error in zip(table["delay_samples"], table["status"], table["error"]):
-        if delay == -1:
-            assert status == "error" and "delay_samples" in error
+    # A failing run is a row with its error, not a crashed sweep: a plan that cannot be made
+    # makes an error row of each of its runs.
+    for mass, status, error in zip(table["payloads.spindle.mass"], table["status"], table["error"]):
+        if mass == 2000:
+            assert status == "error" and error.startswith("planning: payloads.spindle.mass: ") and "cannot hold" in error
         else:
             assert status in ("pass", "fail") and error is None
-    # Runs differing only in simulation settings share their plan: 2 plans for 16 runs, each
-    # made at most once per worker.
+    # Runs differing only in simulation settings share their plan: 2 plan keys for 16 runs,
+    # each plan made (or failed) at most once per worker.
     assert len(set(table["plan_key"])) == 2
     assert 2 <= reference.plans_made <= 2 * WORKERS
     # The assumed stiffness (a controller option) reaches the controller: where the tool
     # pressed on the plate, the two give other forces.
     peak: dict = {}
     for i in ran_rows(table):
-        key = (table["payloads.spindle.mass"][i], table["seed"][i])
+        key = (table["payloads.spindle.mass"][i], table["delay_samples"][i], table["seed"][i])
         peak.setdefault(key, {})[table["stiffness_scale"][i]] = table["max_force_N"][i]
     pressed = [p for p in peak.values() if min(p.values()) > 1.0]
     assert pressed and all(p[0.5] != p[2.0] for p in pressed)
@@ -195,15 +196,17 @@ def test_stricter_criteria_rejudge_the_rows(reference, files):
     assert set(rejudged["status"]) == {"pass", "fail", "error"}
     for force, status, reason in zip(rejudged["rms_force_error_N"], rejudged["status"], rejudged["reason"]):
         if status != "error":
-            assert (status == "pass") == (force <= median) and (status == "pass" or "rms_force_error_N" in reason)
+            assert ("rms_force_error_N" in (reason or "")) == (force > median)
+            assert (status == "pass") == (reason is None)
     summary = outcome.summary
     passed = rejudged["status"].count("pass")
     assert summary["passed"] == passed and summary["pass_rate"] == pytest.approx(passed / RUNS)
-    for dimension in ("payloads.spindle.mass", "delay_samples"):
+    for dimension in ("payloads.spindle.mass", "stiffness_scale"):
         for entry in summary["by_dimension"][dimension]["values"]:
             rows = [s for v, s in zip(rejudged[dimension], rejudged["status"]) if v == entry["value"]]
             assert entry["runs"] == len(rows) and entry["pass_rate"] == pytest.approx(rows.count("pass") / len(rows))
-    assert summary["metrics"]["rms_force_error_N"]["within"] == passed
+    within = sum(f <= median for f, s in zip(rejudged["rms_force_error_N"], rejudged["status"]) if s != "error")
+    assert summary["metrics"]["rms_force_error_N"]["within"] == within
 
 
 def test_killed_sweep_resumes_to_the_same_table(reference, files, client):
@@ -272,6 +275,9 @@ def test_sweep_file_errors_name_file_line_and_key(files, tmp_path):
         load_sweep(bad)
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  surfaces.plate.stiffness: [1e5, 2e5]\n")
     with pytest.raises(SweepError, match=r"bad.yaml:3: .*at 100000: missing unit"):
+        load_sweep(bad)
+    bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  delay_samples: [0, -1]\n")
+    with pytest.raises(SweepError, match=r"bad.yaml:3: dimensions.delay_samples: at -1: delay_samples must be a whole number >= 0"):
         load_sweep(bad)
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\nseeds: 2\nmetrics:\n  rms_force_eror_N: {{max: 3}}\n")
     with pytest.raises(SweepError, match=r"bad.yaml:4: metrics.rms_force_eror_N: .*did you mean 'rms_force_error_N'"):

@@ -203,6 +203,28 @@ def _simulation_fields() -> set[str]:
     return ({f.name for f in fields(SimulationSettings)} | {f.name for f in fields(CellOptions)}) - {"seed"}
 
 
+def check_simulation_values(overrides: Mapping) -> None:
+    """Build the SimulationSettings and CellOptions that `overrides` (simulate keywords) ask
+    for, so that a value they refuse (``delay_samples: -1``) is found before any run.
+
+    Raises:
+        DimensionError: with the settings' own reason.
+    """
+    from dataclasses import replace
+
+    from forgepath.control.scene import CellOptions
+    from forgepath.control.simulation import SimulationSettings
+
+    names = {f.name for f in fields(SimulationSettings)} - {"seed"}
+    cell_names = {f.name for f in fields(CellOptions)}
+    settings = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items() if k in names}
+    try:
+        replace(SimulationSettings(), **settings)
+        CellOptions(**{k: v for k, v in overrides.items() if k in cell_names})
+    except (TypeError, ValueError) as exc:
+        raise DimensionError(str(exc)) from None
+
+
 def _scenario_sections() -> list[str]:
     from forgepath.scenario import Scenario
 
@@ -355,7 +377,9 @@ def _spaced(low: Quantity, high: Quantity, count: int, log: bool) -> tuple:
         values = _linspace(low.value, high.value, count)
     if low.integral and high.integral and not log and all(float(v).is_integer() for v in values):
         return tuple(int(v) for v in values)
-    return tuple(float(v) for v in values)
+    # 12 significant digits: 1e4..1e9:6:log is 1e5, not 100000.00000000001 (what people wrote
+    # and read, and what the run ids hash)
+    return tuple(float(f"{v:.12g}") for v in values)
 
 
 def _linspace(a: float, b: float, count: int) -> list[float]:

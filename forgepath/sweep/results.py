@@ -42,7 +42,7 @@ FORMAT = "forgepath-sweep/1"
 
 # Columns that depend on the machine and its load, not on the sweep: the same sweep gives the
 # same table apart from these (and the metrics measuring wall-clock time).
-TIMING_COLUMNS = ("plan_s", "sim_s", "wall_s", "worker")
+TIMING_COLUMNS = ("plan_s", "sim_s", "wall_s", "cpu_s", "worker")
 TIMING_METRICS = ("qp_solve_us_p50", "qp_solve_us_p99", "step_us_p50", "step_us_p99", "realtime_factor")
 
 
@@ -204,7 +204,8 @@ def table_columns(records: Iterable[dict], dimension_keys: list[str]) -> dict[st
 
     Columns: run_id, point, controller, seed, noise_seed, plan_key, the dimensions (by key
     path, SI), status, reason (the failed criteria and safety events), error, every metric,
-    then the timing columns (plan_s, sim_s, wall_s, worker).
+    then the timing columns (plan_s, sim_s, wall_s, cpu_s: the worker process's CPU time,
+    worker).
     """
     rows = sorted(records, key=lambda r: r["run_id"])
     metrics: list[str] = []

@@ -104,8 +104,17 @@ def manifest_of(sweep: Sweep, expansion: Expansion) -> dict:
     }
 
 
+# Dask settings of the workers this module starts. Dask's statistical profiler samples the
+# running task's stack every 10 ms; for a run, which is Python stepping a controller a
+# thousand times a simulated second, that cost about 0.3 s per 1 s run on a loaded machine
+# (bench/bench_sweep.py). Workers of a cluster started elsewhere: set
+# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in their environment (docs/sweeps.md).
+WORKER_CONFIG = {"distributed": {"worker": {"profile": {"enabled": False}}}}
+
+
 def _client(scheduler: str | None, n_workers: int | None):
     """(client, cluster or None): a LocalCluster of processes, or a client of `scheduler`."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -116,6 +125,8 @@ def _client(scheduler: str | None, n_workers: int | None):
         processes=True,
         dashboard_address=None,
         silence_logs=logging.ERROR,
+        # each nanny hands this to its worker process, restarted ones too
+        config=dask.config.merge(dask.config.config, WORKER_CONFIG),
     )
     return Client(cluster), cluster
 
@@ -142,7 +153,7 @@ def record_of(run: Run, result: dict, sweep: Sweep) -> dict:
         "noise_seed": run.noise_seed,
         "plan_key": run.plan_key,
         "params": run.params,
-        **{k: result.get(k) for k in ("metrics", "events", "error", "plan_s", "sim_s", "wall_s", "worker")},
+        **{k: result.get(k) for k in ("metrics", "events", "error", *results.TIMING_COLUMNS)},
     }
     record["status"], record["reason"] = judge(record, sweep.criteria)
     return record

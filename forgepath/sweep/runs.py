@@ -29,7 +29,14 @@ import yaml
 
 from forgepath.scenario import ScenarioError, parse_scenario
 
-from .dimensions import SIMULATION_ONLY_SECTIONS, DimensionError, apply, format_key_path, format_value
+from .dimensions import (
+    SIMULATION_ONLY_SECTIONS,
+    DimensionError,
+    apply,
+    check_simulation_values,
+    format_key_path,
+    format_value,
+)
 from .spec import Sweep, stable_hash
 
 
@@ -179,8 +186,27 @@ def validate_document(data: dict, sweep: Sweep) -> None:
 
 def check_variants(sweep: Sweep, fail: Callable[[tuple, str], Exception]) -> None:
     """Catch sweep-file mistakes before any run: every ``set:`` value, and each dimension's
-    first and last value (its range's ends) alone, must give a loadable scenario. Other
-    combinations are checked where they run (a bad one is an error row)."""
+    first and last value (its range's ends) alone, must give a loadable scenario, and every
+    value of a simulation setting valid settings. Other combinations are checked where they
+    run (a bad one is an error row); controller options are checked by the controllers."""
+    fixed_overrides: dict = {}
+    for fixed in sweep.fixed:
+        if fixed.target.kind == "simulation":
+            apply(fixed.target, fixed.value, {}, fixed_overrides, fixed.unit)
+    try:
+        check_simulation_values(fixed_overrides)
+    except DimensionError as exc:
+        raise fail(("set",), str(exc)) from None
+    for dimension in sweep.dimensions:
+        if dimension.target.kind != "simulation":
+            continue
+        for value in (dimension.low, dimension.high) if dimension.sampled else dimension.values:
+            overrides = dict(fixed_overrides)
+            apply(dimension.target, value, {}, overrides, dimension.unit)
+            try:
+                check_simulation_values(overrides)
+            except DimensionError as exc:
+                raise fail(("dimensions", dimension.key), f"at {format_value(value, dimension.unit)}: {exc}") from None
     if any(f.target.kind == "scenario" for f in sweep.fixed):
         try:
             validate_document(_fixed_only(sweep), sweep)

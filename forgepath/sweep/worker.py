@@ -157,7 +157,7 @@ def _worker_name() -> str:
 
 def execute(task: RunTask) -> dict:
     """Run one task: a dict with the run's metrics, events and timings, or its error."""
-    tic = time.perf_counter()
+    tic, cpu = time.perf_counter(), time.process_time()
     run = task.run
     row: dict[str, Any] = {"run_id": run.run_id, "metrics": {}, "events": [], "error": None,
                            "plan_s": 0.0, "worker": _worker_name()}  # fmt: skip
@@ -194,6 +194,7 @@ def execute(task: RunTask) -> dict:
         row["traceback"] = traceback.format_exc(limit=-3)
     finally:
         row["wall_s"] = time.perf_counter() - tic
+        row["cpu_s"] = time.process_time() - cpu  # this process's CPU time: all its threads
     return row
 
 
