@@ -119,6 +119,52 @@ def test_a_dwell_is_checked_at_its_ends_only(smec6):
     assert report.segments[0].checks == 2 and report.collision_free
 
 
+def test_the_per_pair_bound_counts_only_the_joints_between_the_two_bodies(smec6):
+    model = CollisionModel.build(smec6, [Obstacle("post", "box", (0.2, 0.2, 1.0), (0.9, 0.0, 0.5))],
+                                 [flange_to_tcp_solid((0, 0, -0.2), 0.04)])  # fmt: skip
+    for k, (a, b) in enumerate(model.pair_bodies):
+        ja, jb = model.bodies[a].joint, model.bodies[b].joint
+        lo, hi = min(ja, jb), max(ja, jb)  # a serial arm: the lower joint is the other's ancestor
+        moving = model.pair_reach[k] > 0
+        np.testing.assert_array_equal(moving, (np.arange(1, 7) > lo) & (np.arange(1, 7) <= hi), err_msg=f"{a} / {b}")
+    assert np.all(model.pair_reach <= model.reach + 1e-12)  # never looser than the global bound
+
+
+def _lipschitz_violations(checker, q0, q1, samples: int):
+    """Along q0 -> q1 (s in [0, 1], |dq_j/ds| = |q1_j - q0_j|), per pair the largest
+    |d(s) - d(s')| - bound |s - s'| over all sample pairs where both distances are positive."""
+    s = np.linspace(0.0, 1.0, samples)
+    distances = np.array([checker.pair_distances(q0 + x * (q1 - q0)) for x in s])  # samples x pairs
+    bound = checker.model.pair_reach @ np.abs(q1 - q0)
+    worst = []
+    for k in range(distances.shape[1]):
+        d = distances[:, k]
+        ok = d > 0.0
+        change = np.abs(d[ok, None] - d[None, ok])
+        allowed = bound[k] * np.abs(s[ok, None] - s[None, ok])
+        worst.append(float(np.max(change - allowed)) if ok.any() else -np.inf)
+    return np.array(worst), bound
+
+
+@pytest.mark.parametrize("arm", ["smec6", "ur10"])
+def test_the_per_pair_bound_is_conservative_for_random_moves(smec6, arm):
+    """For random joint moves, no pair's coal distance changes by more than its bound times the
+    time (at the ends and at many points between, every pair of samples)."""
+    robot = smec6 if arm == "smec6" else fr.load(UR10_URI, tool_frame="tool0")
+    obstacles = [Obstacle("post", "box", (0.2, 0.2, 1.2), (0.7, 0.3, 0.6)), Obstacle("ball", "sphere", (0.15,), (-0.5, 0.4, 0.9))]
+    checker = CollisionChecker(CollisionModel.build(robot, obstacles, [flange_to_tcp_solid((0, 0, -0.15), 0.035)]))
+    rng = np.random.default_rng(7)
+    moves, samples = (12, 61) if arm == "smec6" else (3, 21)
+    for _ in range(moves):
+        q0 = rng.uniform(-np.pi, np.pi, robot.model.nq)
+        q1 = q0 + rng.uniform(-1.0, 1.0, robot.model.nq) * rng.uniform(0.05, 1.0)
+        worst, bound = _lipschitz_violations(checker, q0, q1, samples)
+        assert np.all(worst <= 1e-9), [(checker.model.pair_bodies[k], worst[k]) for k in np.flatnonzero(worst > 1e-9)]
+
+
+UR10_URI = "package://example-robot-data/robots/ur_description/urdf/ur10_robot.urdf"
+
+
 # -- the scenario: obstacles and shapes -------------------------------------------------------
 
 from pathlib import Path  # noqa: E402

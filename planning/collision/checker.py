@@ -23,6 +23,10 @@ import pinocchio as pin
 from .model import CollisionModel, PAYLOAD
 
 DEFAULT_CLEARANCE = 0.01  # m
+# Self-collision pairs (two bodies of the robot: arm links, its fixed base, tool, payloads):
+# the margin they keep. None: the same clearance as against the cell (obstacles, surfaces).
+# See docs/cell-geometry.md ("Clearance of self pairs") for why the default is None.
+SELF_CLEARANCE: float | None = None
 
 
 @dataclass(frozen=True)
@@ -41,12 +45,19 @@ class CollisionChecker:
     """Distance queries on a :class:`CollisionModel` at joint positions q.
 
     Attributes:
-        model: the collision model. required_clearance: m, what ``is_valid`` asks for.
+        model: the collision model. required_clearance: m, what ``is_valid`` asks for of a
+            robot body against the cell. self_clearance: m, what it asks for of two robot bodies
+            (``min(SELF_CLEARANCE or clearance, clearance)``: never more than the clearance).
+        pair_margins: per collision pair, the margin it must keep (m).
     """
 
-    def __init__(self, model: CollisionModel, clearance: float = DEFAULT_CLEARANCE, carried: str | None = None):
+    def __init__(self, model: CollisionModel, clearance: float = DEFAULT_CLEARANCE, carried: str | None = None,
+                 self_clearance: float | None = SELF_CLEARANCE):  # fmt: skip
         self.model = model
         self.required_clearance = float(clearance)
+        wanted = self.required_clearance if self_clearance is None else float(self_clearance)
+        self.self_clearance = min(wanted, self.required_clearance)
+        self.pair_margins = np.where(model.robot_pair, self.self_clearance, self.required_clearance)
         self._data = model.robot.model.createData()
         self._geometry_data = pin.GeometryData(model.geometry)
         n = len(model.pair_bodies)
@@ -115,6 +126,15 @@ class CollisionChecker:
         k = int(pin.computeDistances(self.model.geometry, self._geometry_data))
         return float(self._geometry_data.distanceResults[k].min_distance), k
 
+    def update(self, q) -> None:
+        """Place the geometries at q (for :meth:`pair_distance`)."""
+        self._update(q)
+
+    def pair_distance(self, k: int) -> float:
+        """The distance (m) of collision pair k at the q of the last :meth:`update` (one coal
+        query, whether the pair is active or not)."""
+        return float(pin.computeDistance(self.model.geometry, self._geometry_data, int(k)).min_distance)
+
     def pair_distances(self, q, pairs=None) -> np.ndarray:
         """Distance (m) of every collision pair at q (inf for pairs not checked now), or of the
         pair indices `pairs` only."""
@@ -134,8 +154,11 @@ class CollisionChecker:
         return self.nearest(q)[0]
 
     def is_valid(self, q) -> bool:
-        """True when every checked pair is at least ``required_clearance`` apart at q."""
-        return self.clearance(q) >= self.required_clearance
+        """True when every checked pair keeps its margin at q: ``required_clearance`` for a robot
+        body against the cell, ``self_clearance`` for two robot bodies."""
+        if self.self_clearance == self.required_clearance:
+            return self.clearance(q) >= self.required_clearance
+        return bool(np.all(self.pair_distances(q) >= self.pair_margins))
 
     def in_collision(self, q) -> bool:
         """True when two checked bodies touch or penetrate at q (``pin.computeCollisions``)."""
@@ -170,4 +193,4 @@ class CollisionChecker:
         return check_trajectory(self, trajectory, windows, **kwargs)
 
 
-__all__ = ["DEFAULT_CLEARANCE", "CollisionChecker", "PairDistance"]
+__all__ = ["DEFAULT_CLEARANCE", "SELF_CLEARANCE", "CollisionChecker", "PairDistance"]

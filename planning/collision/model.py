@@ -28,6 +28,7 @@ import pinocchio as pin
 from .shapes import AttachedSolid, Obstacle
 
 ARM, TOOL, PAYLOAD, OBSTACLE, SURFACE = "arm", "tool", "payload", "obstacle", "surface"
+ROBOT_ROLES = (ARM, TOOL, PAYLOAD)  # bodies of the robot: pairs of two of them are self-collision pairs
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,12 @@ class CollisionModel:
         geometry: the ``pinocchio.GeometryModel``; ``geometry.collisionPairs`` are all pairs.
         bodies: Body per name. pair_bodies: (body a, body b) of each collision pair.
         reach: r_j per joint (m): an upper bound of the distance from joint j's axis of any point
-            of any geometry that joint j moves (for the motion bound of the dense check).
+            of any geometry that joint j moves (the global bound, for the OMPL re-planner).
+        pair_reach: (pairs x nv) array, the per-pair motion bound of the dense check: for pair k,
+            ``pair_reach[k] @ v`` (m/s) bounds how fast the two geometries of the pair can approach
+            each other when |qd_j| <= v_j, see :func:`pair_reach`.
+        robot_pair: boolean mask over the pairs: both bodies belong to the robot (arm links,
+            its fixed base, the tool, the payloads), the self-collision pairs.
     """
 
     def __init__(self, robot, geometry: pin.GeometryModel, bodies: dict[str, Body], pair_bodies: list[tuple[str, str]]):
@@ -71,6 +77,9 @@ class CollisionModel:
         self.bodies = bodies
         self.pair_bodies = pair_bodies
         self.reach = _reach(robot.model, geometry)
+        self.pair_reach = pair_reach(robot.model, geometry)
+        self.robot_pair = np.array([bodies[a].role in ROBOT_ROLES and bodies[b].role in ROBOT_ROLES
+                                    for a, b in pair_bodies], dtype=bool)  # fmt: skip
 
     @classmethod
     def build(cls, robot, obstacles: Iterable[Obstacle] = (), attached: Sequence[AttachedSolid] = ()) -> "CollisionModel":
@@ -183,4 +192,73 @@ def _reach(model: pin.Model, geometry: pin.GeometryModel) -> np.ndarray:
     return out
 
 
-__all__ = ["ARM", "OBSTACLE", "PAYLOAD", "SURFACE", "TOOL", "Body", "CollisionModel", "adjacent", "checked"]
+def _ancestors(model: pin.Model, joint: int) -> list[int]:
+    """joint, its parent, ..., 0 (the universe)."""
+    out = [joint]
+    while out[-1] != 0:
+        out.append(model.parents[out[-1]])
+    return out
+
+
+def _prismatic(joint) -> bool:
+    return "P" in joint.shortname().replace("JointModel", "")[:2]
+
+
+def _chain(model: pin.Model, top: int, joint: int) -> float:
+    """An upper bound of the distance from joint `top`'s origin to joint `joint`'s origin (`top`
+    an ancestor of `joint`) in any configuration: the placement lengths of the joints below `top`
+    down to `joint`, plus the stroke of any prismatic joint among them."""
+    chain, i = 0.0, joint
+    while i != top:
+        chain += float(np.linalg.norm(model.jointPlacements[i].translation))
+        if i != joint and _prismatic(model.joints[i]):
+            j = model.joints[i]
+            chain += float(np.max(np.abs([model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]])))
+        i = model.parents[i]
+    if _prismatic(model.joints[joint]) and joint != top:
+        j = model.joints[joint]
+        chain += float(np.max(np.abs([model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]])))
+    return chain
+
+
+def pair_reach(model: pin.Model, geometry: pin.GeometryModel) -> np.ndarray:
+    """Per collision pair k and velocity index j, c[k, j] (m per rad, or 1 for a prismatic joint)
+    such that the distance d_k between the pair's two geometries changes at most at
+    ``sum_j c[k, j] |qd_j|``.
+
+    Proof. Let A and B be the pair's geometries, on joints a and b, and c their deepest common
+    ancestor (for a serial arm the nearer of a and b to the base; 0 for a fixed obstacle).
+    Distances are invariant under rigid motions, so measure them in the frame of joint c's body
+    (the world when c = 0). In that frame the pose of A depends only on the joints on the chain
+    (c, a] (the joints from c, excluded, down to a) and the pose of B only on (c, b]: the joints
+    at and above c move both bodies as one rigid body, they do not change d. A point p of B has
+    the velocity sum_{j in (c, b]} qd_j w_j x (p - o_j) (revolute j, axis w_j through o_j; qd_j
+    u_j for a prismatic j), so |p'| <= sum_{j in (c, b]} |qd_j| r_j(B) with r_j(B) >= |p - o_j|
+    for every configuration: the chain lengths from joint j down to b (``_chain``: by the
+    triangle inequality, as revolute joints do not translate their child) plus the bounding
+    radius of B about b's origin (``_bounding_radius``). The same for A on (c, a]. If every
+    point of A moves at most delta_A and every point of B at most delta_B between two times,
+    the (unsigned) distance of the two sets changes at most delta_A + delta_B (the distance is
+    1-Lipschitz in each point). So |d(t) - d(s)| <= integral_s^t sum_j c[k, j] |qd_j| <=
+    (t - s) sum_j c[k, j] v_j when |qd_j| <= v_j on [s, t], with c[k, j] = r_j(A) [j in (c, a]]
+    + r_j(B) [j in (c, b]]. For a self pair with a an ancestor of b (the forearm and wrist 2:
+    c = a) only the joints between the two links count, with the reach to B, the farther body;
+    for a body on joint b against a fixed obstacle (c = 0) the joints 1 .. b with the reach to
+    the body.
+    """
+    extent = [_bounding_radius(obj) for obj in geometry.geometryObjects]
+    out = np.zeros((len(geometry.collisionPairs), model.nv))
+    for k, pair in enumerate(geometry.collisionPairs):
+        ga, gb = pair.first, pair.second
+        a, b = geometry.geometryObjects[ga].parentJoint, geometry.geometryObjects[gb].parentJoint
+        up_a, up_b = _ancestors(model, a), _ancestors(model, b)
+        common = next(j for j in up_a if j in up_b)
+        for g, joint, up in ((ga, a, up_a), (gb, b, up_b)):
+            for j in up[: up.index(common)]:
+                jm = model.joints[j]
+                coefficient = 1.0 if _prismatic(jm) else _chain(model, j, joint) + extent[g]
+                out[k, jm.idx_v : jm.idx_v + jm.nv] += coefficient
+    return out
+
+
+__all__ = ["ARM", "OBSTACLE", "PAYLOAD", "SURFACE", "ROBOT_ROLES", "TOOL", "Body", "CollisionModel", "adjacent", "checked", "pair_reach"]

@@ -3,18 +3,23 @@
     report = check_trajectory(checker, trajectory, windows)   # or checker.check_trajectory(...)
     report.segments[i].min_clearance, report.segments[i].body_a, report.violations()
 
-Between two checks no contact is missed: with d the smallest distance of the checked pairs at
-q(t_k), no point of a moving body moves more than ``B dt = sum_j r_j v_j dt`` in ``dt`` (r_j:
-the farthest any geometry moved by joint j is from joint j, ``CollisionModel.reach``; v_j: a
-bound of |qd_j| on the window), so two bodies approach each other by at most ``2 B dt`` (both
-may move). The next check is at ``t_k + (d - clearance) / 2B``, so the distance cannot fall
-below `clearance` between checks unseen (and not below 0 for any clearance >= 0).
-Where the clearance is already violated, checks go on at ``max(d / 4B, grid step)`` to report the
-deepest point. Checks fall on a 0.2 ms grid (the step is rounded down to it; where the bound
-allows less than one grid step, the trajectory is sampled off the grid, at least 20 us on, which
-is the only approximation: a body could cross less than its motion in 20 us). v_j is the peak
-|qd_j| on that grid plus ``acceleration_max * 0.1 ms`` (the speed cannot rise more between grid
-points), capped at the joint speed limit; a dwell does not move and is checked at each end.
+Between two checks no contact is missed, pair by pair. For collision pair k (two geometries),
+``CollisionModel.pair_reach`` gives c_k with |d_k(t) - d_k(s)| <= |t - s| B_k, B_k = c_k . v
+(v_j: a bound of |qd_j| on the window): only the joints on the kinematic chain between the two
+bodies move one relative to the other (for a robot body against a fixed one: the joints from the
+base up to the body), each weighted by its reach to that pair's geometry (proof in
+:func:`.model.pair_reach`). A pair computed at t_k, d_k apart, keeps its margin m_k
+(``CollisionChecker.pair_margins``: the clearance, or the self clearance for two robot bodies)
+until ``t_k + (d_k - m_k) / B_k``; it is computed again by then, and the next check is the
+earliest of these times over the pairs (a pair not due is not recomputed: its last distance
+still bounds it). So no pair falls below its margin between checks unseen (and none below 0).
+A pair whose margin is already broken is recomputed every ``max(d / 4B_k, grid step)`` to report
+the deepest point; the closest pair at least every MAX_STEP. Checks fall on a 0.2 ms grid (the
+step is rounded down to it; where the bound allows less than one grid step, the trajectory is
+sampled off the grid, at least 20 us on, which is the only approximation: a body could cross
+less than its motion in 20 us). v_j is the peak |qd_j| on that grid plus
+``acceleration_max * 0.1 ms`` (the speed cannot rise more between grid points), capped at the
+joint speed limit; a dwell does not move and is checked at each end.
 
 Intended contacts (``CheckWindow``):
 
@@ -67,7 +72,7 @@ class SegmentClearance:
         index, name, t_start, t_end: the window.
         min_clearance: m (negative: penetration depth); inf if nothing was checked.
         time: s, where it is smallest. body_a, body_b: the closest pair there.
-        checks: number of configurations checked.
+        checks: number of configurations checked (each computes the pairs due there).
     """
 
     index: int
@@ -144,14 +149,16 @@ def _q(trajectory, t: float) -> np.ndarray:
     return trajectory.sample(np.array([t]))[0][0]
 
 
-def _zone_end(checker, grid: _Grid, pairs: np.ndarray, start: int, stop: int, rate: float, required: float) -> np.ndarray:
+def _zone_end(checker, grid: _Grid, pairs: np.ndarray, start: int, stop: int, rates: np.ndarray, required: float) -> np.ndarray:
     """Walking the grid from index `start` towards `stop`, the index at which each of `pairs`
-    first is `required` apart again (`stop` if never)."""
+    (whose distances change at most at `rates`, m/s) first is `required` apart again (`stop` if
+    never)."""
     out = np.full(len(pairs), stop)
-    if rate <= 0.0:
+    moving = rates > 0.0
+    if not moving.any():
         return out
     direction = 1 if stop >= start else -1
-    i, open_ = start, np.ones(len(pairs), dtype=bool)
+    i, open_ = start, moving.copy()  # a pair that does not move stays as close as it is
     while True:
         d = checker.pair_distances(grid.q[i], pairs)
         done = open_ & (d >= required)
@@ -159,9 +166,19 @@ def _zone_end(checker, grid: _Grid, pairs: np.ndarray, start: int, stop: int, ra
         open_ &= ~done
         if not open_.any() or (i - stop) * direction >= 0:
             return out
-        step = float(np.min(required - d[open_])) / (2.0 * rate)
+        step = float(np.min((required - d[open_]) / rates[open_]))
         i += direction * max(1, int(step / GRID_STEP))
         i = min(i, stop) if direction > 0 else max(i, stop)
+
+
+def _pair_step(d: float, margin: float, rate: float) -> float:
+    """How long (s) a pair `d` apart, whose distance changes at most at `rate`, cannot fall below
+    `margin`; where it already has, the step that samples the breach on the grid."""
+    if rate <= 0.0:
+        return np.inf
+    if d > margin:
+        return (d - margin) / rate
+    return max(0.25 * max(d, 0.0) / rate, GRID_STEP)
 
 
 def _touching(model, a: str, b: str, surface: str | None = None) -> bool:
@@ -175,12 +192,14 @@ def _touching(model, a: str, b: str, surface: str | None = None) -> bool:
 def _check_window(checker, trajectory, window: CheckWindow, times: list, clearances: list) -> SegmentClearance:
     model = checker.model
     required = checker.required_clearance
+    margins = checker.pair_margins
     checker.carry(window.carried)
     if window.contact is not None:
         checker.exempt([(a, b) for a, b in model.pair_bodies if _touching(model, a, b, window.contact)])
     active = checker.active_pairs
     grid = _Grid(checker, trajectory, window.t_start, window.t_end)
-    rate = float(model.reach @ grid.speed)  # m/s: bound on the speed of any point of a moving body
+    rates = model.pair_reach @ grid.speed  # m/s per pair: bound on the rate of change of its distance
+    still = not np.any(rates > 0.0)
     last = len(grid) - 1
 
     # Work zones at both ends: (tool | payload, surface body) closer than the clearance there.
@@ -192,38 +211,48 @@ def _check_window(checker, trajectory, window: CheckWindow, times: list, clearan
             d = checker.pair_distances(grid.q[end], work)
             near = work[d < required]
             if len(near):
-                target[near] = _zone_end(checker, grid, near, end, other, rate, required)
+                target[near] = _zone_end(checker, grid, near, end, other, rates[near], required)
 
+    n = len(active)
+    known = np.full(n, np.inf)  # each pair's distance where it was last computed
+    due = np.full(n, -np.inf)  # the time by which each pair must be computed again
+    checking = np.zeros(n, dtype=bool)
     best = (np.inf, window.t_start, None, None)
     i, t, checks = 0, window.t_start, 0  # t is grid.t[i] when on the grid, i = -1 off it
     while True:
         index = i if i >= 0 else int(np.searchsorted(grid.t, t))  # zones are kept in grid indices
-        checker._set_active(active & ~((index <= zone_until) | (index >= zone_from)))
-        low, k = checker.nearest(grid.q[i] if i >= 0 else _q(trajectory, t))
+        on = active & ~((index <= zone_until) | (index >= zone_from))
+        due[on & ~checking] = -np.inf  # checked (again) from here: now
+        checking = on
+        checker._set_active(on)
+        checker.update(grid.q[i] if i >= 0 else _q(trajectory, t))
+        # Every pair that could break its margin before the next grid time is computed now.
+        for k in np.flatnonzero(on & (due < t + GRID_STEP)):
+            d = checker.pair_distance(k)
+            known[k] = d
+            due[k] = t + _pair_step(d, margins[k], rates[k])
+            if d < best[0]:
+                best = (d, t, *model.pair_bodies[k])
         checks += 1
+        current = np.where(on, known, np.inf)
+        closest = int(np.argmin(current)) if on.any() else -1
         times.append(t)
-        clearances.append(low)
-        if low < best[0]:
-            a, b = model.pair_bodies[k]
-            best = (low, t, a, b)
+        clearances.append(float(current[closest]) if closest >= 0 else np.inf)
         if t >= window.t_end:
             break
-        if rate <= 0.0:
+        if still or closest < 0:
             i, t = last, window.t_end
             continue
-        # Any two bodies approach each other by at most 2 * rate * dt (both may move).
-        if low > required:
-            step = min((low - required) / (2.0 * rate), MAX_STEP)
-        else:  # already reported: go on on the grid to find the deepest point
-            step = max(0.5 * max(low, 0.0) / (2.0 * rate), GRID_STEP)
-        target = min(t + step, window.t_end)
+        if rates[closest] > 0.0:  # the closest pair is sampled at least every MAX_STEP (for the report)
+            due[closest] = min(due[closest], t + MAX_STEP)
+        target = min(float(np.min(due[on])), window.t_end)
         j = int(np.floor((target - window.t_start) / GRID_STEP + 1e-9))
         if target >= window.t_end:
             i, t = last, window.t_end
         elif j >= 0 and grid.t[j] > t:
             i, t = j, float(grid.t[j])
-        else:  # closer than the motion in one grid step: exact, off the grid
-            i, t = -1, min(t + max(step, MIN_STEP), window.t_end)
+        else:  # a pair closer than its motion in one grid step: exact, off the grid
+            i, t = -1, min(t + max(target - t, MIN_STEP), window.t_end)
             if t >= window.t_end:
                 i = last
     checker.exempt(())
