@@ -12,7 +12,7 @@ from pathlib import Path
 import forgepath as fp
 
 ROOT = Path(__file__).resolve().parent.parent
-scenario = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "scenarios" / "press_tending.yaml"
+scenario = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "scenarios" / "billet_transfer.yaml"
 output = Path(sys.argv[2]) if len(sys.argv) > 2 else Path("out") / "example_plan"
 
 plan = fp.plan(scenario)  # planning per segment: IK, TOPP-RA, jerk-limited re-timing, Ruckig moves

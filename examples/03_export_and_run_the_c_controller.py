@@ -11,7 +11,7 @@ from pathlib import Path
 import forgepath as fp
 
 ROOT = Path(__file__).resolve().parent.parent
-scenario = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "scenarios" / "press_tending.yaml"
+scenario = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "scenarios" / "billet_transfer.yaml"
 output = Path(sys.argv[2]) if len(sys.argv) > 2 else Path("build") / "example_controller"
 
 plan = fp.plan(scenario, jerk_limited=False)

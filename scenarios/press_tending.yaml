@@ -70,6 +70,10 @@ obstacles:
     type: box
     size: [0.60 m, 0.60 m, 0.50 m]
     pose: {position: [1.10 m, 0.0 m, 2.20 m], rpy: [0 deg, 0 deg, 0 deg]}
+  guard_post:                        # the press's light-curtain post, between the die and the chute:
+    type: box                        # the straight joint move from the die to the chute would hit it,
+    size: [0.20 m, 0.20 m, 1.40 m]   # so the planner takes that move around it (OMPL)
+    pose: {position: [0.87 m, 0.57 m, 0.70 m], rpy: [0 deg, 0 deg, 0 deg]}
   chute_stand:                       # the discharge chute's stand under its sheet
     type: box
     size: [0.40 m, 0.60 m, 0.36 m]
@@ -110,7 +114,7 @@ segments:
     speed: {linear: 1.0 m/s, angular: 90 deg/s}
 
   - type: move
-    name: over_chute
+    name: over_chute                 # around the guard post: re-planned by OMPL
     to: {pose: {position: [0.40 m, 0.90 m, 0.60 m], rpy: [180 deg, 0 deg, -114 deg]}}
 
   - type: dwell

@@ -17,7 +17,7 @@ from forgepath.exit_codes import ExitCode
 
 ROOT = Path(__file__).parent.parent
 DEBURR = ROOT / "scenarios" / "deburr_casting.yaml"
-PRESS = ROOT / "scenarios" / "press_tending.yaml"
+PRESS = ROOT / "scenarios" / "billet_transfer.yaml"  # short (3 s); press_tending re-plans two moves with OMPL
 
 
 def forgepath(*args: str, code: str | None = None) -> subprocess.CompletedProcess:

@@ -27,7 +27,7 @@ def test_the_examples_are_numbered_and_documented():
 
 
 def test_01_plan_a_scenario(tmp_path):
-    out = run_example("01_plan_a_scenario.py", str(ROOT / "scenarios" / "press_tending.yaml"), str(tmp_path / "plan"))
+    out = run_example("01_plan_a_scenario.py", str(ROOT / "scenarios" / "billet_transfer.yaml"), str(tmp_path / "plan"))
     assert "within limits: True" in out
     assert (tmp_path / "plan" / "summary.json").exists() and (tmp_path / "plan" / "trajectory.npz").exists()
 
@@ -43,7 +43,7 @@ def test_02_simulate_and_plot(tmp_path):
 
 
 def test_03_export_and_run_the_c_controller(tmp_path):
-    out = run_example("03_export_and_run_the_c_controller.py", str(ROOT / "scenarios" / "press_tending.yaml"),
+    out = run_example("03_export_and_run_the_c_controller.py", str(ROOT / "scenarios" / "billet_transfer.yaml"),
                       str(tmp_path / "controller"))  # fmt: skip
     assert "exported to" in out
     assert (tmp_path / "controller" / "demo").exists()

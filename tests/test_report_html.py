@@ -186,3 +186,32 @@ def test_chromium_screenshot_shows_the_page(report, chromium, tmp_path):
     # the plots are drawn: many distinct colours, and dark text/lines on the light page
     assert len(np.unique(pixels.reshape(-1, 3)[::7], axis=0)) > 200
     assert (pixels.mean(axis=2) < 80).mean() > 0.002
+
+
+def test_forgepath_run_writes_a_report_that_chromium_shows_with_its_plots_and_videos(tmp_path, chromium):
+    """The main job end to end: `forgepath run` (a short scenario, fast videos) writes the report
+    folder, and the browser loads every plot and both videos of index.html."""
+    import sys
+
+    root = Path(__file__).parent.parent
+    out = tmp_path / "report"
+    done = subprocess.run([sys.executable, "-m", "forgepath", "run", str(root / "scenarios" / "billet_transfer.yaml"),
+                           "-o", str(out), "--video-speed", "8", "-q"],
+                          capture_output=True, text=True, timeout=1800, cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-4000:]
+    assert "index.html" in done.stdout
+    for controller in ("hybrid", "pid"):
+        assert (out / controller / "metrics.json").exists() and (out / controller / "video.mp4").stat().st_size > 10_000
+    probe_page = out / "probe.html"
+    probe_page.write_text((out / "index.html").read_text().replace("</body>", PROBE + "</body>"))
+    shown = subprocess.run(
+        [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--mute-audio", "--allow-file-access-from-files",
+         "--virtual-time-budget=5000", "--dump-dom", probe_page.as_uri()],
+        capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S,
+    )  # fmt: skip
+    found = re.search(r'<pre id="probe">(.*?)</pre>', shown.stdout, re.S)
+    assert found, shown.stderr[-2000:]
+    state = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    assert len(state["images"]) >= 10 and all(i["complete"] and i["width"] > 0 for i in state["images"])
+    assert sorted(v["src"] for v in state["videos"]) == ["hybrid/video.mp4", "pid/video.mp4"]
+    assert all(v["error"] is None and v["readyState"] >= 1 and v["duration"] > 0.5 for v in state["videos"])
