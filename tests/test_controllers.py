@@ -24,7 +24,7 @@ from sim_helpers import deburr_plan
 
 from forgepath.control.cell import build_cell
 from forgepath.control.gains import PidGains
-from forgepath.control.hybrid import HybridController, HybridSettings
+from forgepath.control.hybrid import HybridController, HybridSettings, SupervisionSettings
 from forgepath.control.pid import JointPid
 from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
 from forgepath.control.registry import factory
@@ -94,7 +94,9 @@ def test_free_space_tracking_error_decays_as_eq_13_14(plan):
     """From an offset of ~3 cm and ~2 deg at rest, holding the start pose: every component of
     the position error and of the SO(3) log orientation error follows e0 (1 + w t) e^(-w t)."""
     cell, robot = exact_model_cell(plan)
-    controller = HybridController(robot, HybridSettings())
+    # Supervision off: the offset is beyond the tracking-error bound on purpose (it would stop
+    # the arm), and this test is about the law's decay, not the protective stop.
+    controller = HybridController(robot, HybridSettings(supervision=SupervisionSettings(enabled=False)))
     start = ReferenceGenerator(plan)(0.0)
     hold = lambda t: dataclasses.replace(start, t=t)  # noqa: E731
     q0 = start.q + np.array([0.02, -0.015, 0.02, 0.03, -0.02, 0.03])

@@ -21,7 +21,7 @@ from sim_helpers import deburr_plan
 from forgepath.control.cell import build_cell
 from forgepath.control.contact_switch import ContactPhase
 from forgepath.control.controller_library import ControllerBinding
-from forgepath.control.hybrid import HybridController, HybridSettings, default_limits
+from forgepath.control.hybrid import HybridController, HybridSettings, SupervisionSettings, default_limits
 from forgepath.control.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
 from forgepath.control.payload_estimation import body_wrench_regressor
 from forgepath.control.qp import QpSettings, osqp_settings
@@ -150,7 +150,9 @@ def test_without_active_limits_the_qp_gives_the_feedback_linearizing_torque_of_e
     """tau = M J^-1 (y - Jdot qd) + h - J^T w with y the outer loops' task accelerations
     (eq. 12 for position, the SO(3) log loop for orientation), computed here with numeric
     Pinocchio; the posture task's small weight moves it only slightly."""
-    controller = HybridController(plan.robot)
+    # Supervision off: the random state is tens of mm off the reference, beyond the tracking
+    # bound that would start a protective stop instead of solving the QP this test checks.
+    controller = HybridController(plan.robot, HybridSettings(supervision=SupervisionSettings(enabled=False)))
     reference = ReferenceGenerator(plan)(0.1)  # mid-move: velocities and accelerations non-zero
     rng = np.random.default_rng(3)
     q = reference.q + rng.normal(scale=0.01, size=6)

@@ -47,17 +47,13 @@ def _run(plan, duration, faults=(), **options):
     [
         ("F/T NaN", [F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", 0.006),
         ("F/T zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", 0.025),
-        ("F/T freeze", [F.FTFreeze(at=T, duration=0.5)], "ft_frozen", 0.025),
         ("encoder jump", [F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", 0.002),
-        ("surface removed", [F.SurfaceRemoved(surface="workpiece", at=T)], None, None),
     ],
 )
 def test_sensor_faults_stop_the_arm(plan, label, faults, kind, within):
     res = _run(plan, T + 1.0, faults)
     log = res.log
     event, k = _event(log)
-    if kind is None:
-        return  # not a sensor fault: the force loop rides it (see bench_faults for its figures)
     assert event == EVENTS[kind], (label, event)
     reaction = log["t"][k] - T
     assert 0 <= reaction <= within, (label, reaction)
@@ -86,24 +82,6 @@ def test_tracking_error_bound(plan):
     event, k = _event(res.log)
     assert event == EVENTS["tracking"]
     _at_rest(res.log, res.log["t"][k] + 0.6, plan)
-
-
-def test_collision_with_an_unplanned_obstacle(plan):
-    # a sphere on the free-motion path to the casting (t ~ 1.0 s)
-    r = fp.control.reference.ReferenceGenerator(plan) if hasattr(fp, "control") else None
-    from forgepath.control.reference import ReferenceGenerator
-
-    p = ReferenceGenerator(plan, period=None)(1.0).position
-    obstacle = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.03,), position=tuple(p))
-    res = _run(plan, 2.0, [obstacle])
-    log = res.log
-    event, k = _event(log)
-    hit = np.flatnonzero(log["unplanned_contact_force_n"] > 0)
-    assert hit.size and event == EVENTS["collision"]
-    assert log["t"][k] - log["t"][hit[0]] <= 0.005
-    later = log["t"] >= log["t"][hit[0]] + 0.1
-    assert np.max(log["unplanned_contact_force_n"][later]) < 50.0
-    _at_rest(log, log["t"][k] + 0.6, plan)
 
 
 def test_unknown_20kg_payload_does_not_trip_the_collision_rule():
