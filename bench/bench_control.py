@@ -87,8 +87,10 @@ def main() -> None:
             for name in ("hybrid", "pid"):
                 r = run(plan20, name, **({} if name == "pid" else MODEL_ERROR))
                 out.setdefault(name, []).append(r)
-                print(f"{name:7s} {r['realtime_factor']:6.2f}x real time, step p50 {r['step_us_p50']:6.1f} us, "
-                      f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm")
+                print(
+                    f"{name:7s} {r['realtime_factor']:6.2f}x real time, step p50 {r['step_us_p50']:6.1f} us, "
+                    f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm"
+                )
         if args.json:
             Path(args.json).write_text(json.dumps(out, indent=2))
         return

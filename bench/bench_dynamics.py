@@ -677,7 +677,9 @@ def main() -> None:
         c_blocks, native_blocks, cxx_blocks = {}, {}, {}
         for _ in range(ROUNDS):
             c_vals = parse_output(run([str(tmp / "c_bench_generic")], "the C bench")[0], c_blocks)
-            cxx_vals = parse_output(run([str(tmp / "pin_bench"), str(tmp / "model.txt")], "the C++ bench")[0], cxx_blocks)
+            cxx_vals = parse_output(
+                run([str(tmp / "pin_bench"), str(tmp / "model.txt")], "the C++ bench")[0], cxx_blocks
+            )
             native_vals = parse_output(run([str(tmp / "c_bench_native")], "the C bench (native)")[0], native_blocks)
 
         # -- checks against numeric Pinocchio from Python (input set 0) -----------------------------
@@ -714,8 +716,12 @@ def main() -> None:
         pass
     cc_version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     cxx_version = subprocess.run([cxx, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
-    print(f"forgepath dynamics benchmark: robot {robot.name} (nv={nv}), payload 20 kg at (0, 0, 0.1) m in the tool frame")
-    print(f"  casadi {casadi.__version__}, pin {pin.__version__}, numpy {np.__version__}, Python {platform.python_version()}")
+    print(
+        f"forgepath dynamics benchmark: robot {robot.name} (nv={nv}), payload 20 kg at (0, 0, 0.1) m in the tool frame"
+    )
+    print(
+        f"  casadi {casadi.__version__}, pin {pin.__version__}, numpy {np.__version__}, Python {platform.python_version()}"
+    )
     print(f"  CPU {cpu} ({os.cpu_count()} cores), load average at start {load_at_start:.2f}")
     print(f"  (b)  CasADi C, casadi.CodeGenerator(with_header) of the 5 functions, {cc_version}: {' '.join(C_FLAGS)}")
     print(f"  (b') the same C with {' '.join(C_NATIVE_FLAGS)}")
@@ -725,8 +731,10 @@ def main() -> None:
     print(f"       -L{libdir} -Wl,-rpath,... -lpinocchio_default")
     print("       arguments typed as the wheel's explicit instantiations: the algorithms run the precompiled")
     print("       code of libpinocchio_default (generic x86-64), not code compiled with these flags")
-    print(f"  timing: median over {REPEATS * ROUNDS} blocks of ~{BLOCK_SECONDS * 1e3:.0f} ms per function (clock_gettime "
-          f"CLOCK_MONOTONIC in C/C++, perf_counter in Python),")
+    print(
+        f"  timing: median over {REPEATS * ROUNDS} blocks of ~{BLOCK_SECONDS * 1e3:.0f} ms per function (clock_gettime "
+        f"CLOCK_MONOTONIC in C/C++, perf_counter in Python),"
+    )
     print(f"  functions timed round robin, C and C++ programs run alternately {ROUNDS} times; "
           f"{N_SETS} fixed random input sets cycled")  # fmt: skip
     print("  (a) casadi.Function(numpy arrays) -> DM; (c) pin.* on robot.model_with_payload(payload)")
@@ -807,6 +815,7 @@ def main() -> None:
             c_compile_s=t_cc, cxx_compile_s=t_cxx, generate_s=t_generate, load_functions_s=t_load,
             dynamics_s=t_dynamics, wall_s=total,
         ), indent=2) + "\n")  # fmt: skip
+
 
 if __name__ == "__main__":
     main()

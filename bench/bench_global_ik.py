@@ -99,11 +99,15 @@ def main() -> None:
                 print(f"{name} {method:9s}: median {row['median_ms']:.1f} ms, p90 {row['p90_ms']:.1f} ms per pose "
                       f"({row['count']} poses)")  # fmt: skip
         if "same_choice" in results[name]:
-            print(f"{name}: analytic and numeric choose the same solution for {100 * results[name]['same_choice']:.0f} %")
+            print(
+                f"{name}: analytic and numeric choose the same solution for {100 * results[name]['same_choice']:.0f} %"
+            )
     for row in results["ompl_pillar"]["rows"]:
-        print("ompl seed {seed}: plan {plan_s:.2f} s (RRTConnect {planner_s:.2f}, simplify {simplify_s:.2f}, "
-              "check {check_s:.2f}), {raw_waypoints} -> {waypoints} waypoints, {stops} stops; "
-              "timing {timing_s:.2f} s, move {duration_s:.3f} s".format(**row))
+        print(
+            "ompl seed {seed}: plan {plan_s:.2f} s (RRTConnect {planner_s:.2f}, simplify {simplify_s:.2f}, "
+            "check {check_s:.2f}), {raw_waypoints} -> {waypoints} waypoints, {stops} stops; "
+            "timing {timing_s:.2f} s, move {duration_s:.3f} s".format(**row)
+        )
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
 

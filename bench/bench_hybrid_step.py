@@ -94,8 +94,10 @@ def main() -> None:
           f"p99 {np.percentile(best, 99):.1f} us; C step p50 {np.percentile(best_c, 50):.1f} us, "
           f"p99 {np.percentile(best_c, 99):.1f} us; QP p50 {np.percentile(best_solve, 50):.1f} us, "
           f"p99 {np.percentile(best_solve, 99):.1f} us")  # fmt: skip
-    print(f"Python step / C step at p50: {np.percentile(best, 50) / np.percentile(best_c, 50):.2f} "
-          f"(target <= 2), at p99: {np.percentile(best, 99) / np.percentile(best_c, 99):.2f}")
+    print(
+        f"Python step / C step at p50: {np.percentile(best, 50) / np.percentile(best_c, 50):.2f} "
+        f"(target <= 2), at p99: {np.percentile(best, 99) / np.percentile(best_c, 99):.2f}"
+    )
 
 
 if __name__ == "__main__":

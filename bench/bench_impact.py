@@ -48,13 +48,17 @@ def main() -> None:
     print(f"max_force {rows[0][1].max_force:g} N (default 1.5 x 150 N), approach_distance "
           f"{rows[0][1].approach_distance * 1e3:g} mm, segment cap {rows[0][1].speed_cap * 1e3:g} mm/s, "
           f"m_eff along the normal at the touch pose (6 kg spindle and armature included).\n")  # fmt: skip
-    print("| k_e (N/m) | m_eff (kg) | v limit (mm/s) | slowed | planned arrival (mm/s) | expected peak (N) "
-          "| unslowed arrival (mm/s) | unslowed peak (N) | approach (s) | time added (s) | within limits | plan (s) |")
+    print(
+        "| k_e (N/m) | m_eff (kg) | v limit (mm/s) | slowed | planned arrival (mm/s) | expected peak (N) "
+        "| unslowed arrival (mm/s) | unslowed peak (N) | approach (s) | time added (s) | within limits | plan (s) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for k, a, seconds, ok in rows:
-        print(f"| {k} | {a.effective_mass:.2f} | {a.impact_speed_limit * 1e3:.4g} | {'yes' if a.slowed else 'no'} "
-              f"| {a.arrival_speed * 1e3:.4g} | {a.peak_impact_force:.4g} | {a.unslowed_arrival_speed * 1e3:.4g} "
-              f"| {a.unslowed_peak_impact_force:.4g} | {a.duration:.3f} | {a.time_added:.3f} | {ok} | {seconds:.1f} |")
+        print(
+            f"| {k} | {a.effective_mass:.2f} | {a.impact_speed_limit * 1e3:.4g} | {'yes' if a.slowed else 'no'} "
+            f"| {a.arrival_speed * 1e3:.4g} | {a.peak_impact_force:.4g} | {a.unslowed_arrival_speed * 1e3:.4g} "
+            f"| {a.unslowed_peak_impact_force:.4g} | {a.duration:.3f} | {a.time_added:.3f} | {ok} | {seconds:.1f} |"
+        )
 
 
 if __name__ == "__main__":

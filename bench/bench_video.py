@@ -65,7 +65,9 @@ def main() -> int:
     extra = dict(force_ref=log["force_n_ref"], payload=plan.trajectory.payload(t), width=args.width, height=args.height,
                  shadows=not args.no_shadows)  # fmt: skip
     video_s = log.duration
-    print(f"deburr_casting / {args.controller}: {video_s:.2f} s simulated, {args.width}x{args.height} at {args.fps:g} fps")
+    print(
+        f"deburr_casting / {args.controller}: {video_s:.2f} s simulated, {args.width}x{args.height} at {args.fps:g} fps"
+    )
 
     times = frame_times(video_s, args.fps)
     with ReplayRenderer(cell, **arrays, **extra) as replay:
@@ -79,7 +81,9 @@ def main() -> int:
             spent.append(time.perf_counter() - tic)
         cpu = time.process_time() - cpu
     _stats("frames only", np.array(spent), len(spent) / args.fps)
-    print(f"{'':>14}  CPU time (all of this process's threads, llvmpipe's too): {1e3 * cpu / len(spent):.1f} ms a frame")
+    print(
+        f"{'':>14}  CPU time (all of this process's threads, llvmpipe's too): {1e3 * cpu / len(spent):.1f} ms a frame"
+    )
 
     stamps = []
     children = resource.getrusage(resource.RUSAGE_CHILDREN)

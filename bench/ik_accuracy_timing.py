@@ -37,10 +37,13 @@ def paths(start, scale):
     d = lambda *v: p + scale * np.array(v)  # noqa: E731
     yield "line", PathBuilder(start).line_to(d(0.0, 0.3, -0.2)).build()
     yield "arc", PathBuilder(start).arc_through(d(0.1, 0.15, -0.05), d(0.0, 0.3, -0.1)).build()
-    yield "polyline", (
-        PathBuilder(start)
-        .polyline([d(0.0, 0.2, 0.0), d(-0.1, 0.2, -0.2), d(-0.2, 0.0, -0.2), d(-0.2, -0.1, 0.0)], 0.04 * scale)
-        .build()
+    yield (
+        "polyline",
+        (
+            PathBuilder(start)
+            .polyline([d(0.0, 0.2, 0.0), d(-0.1, 0.2, -0.2), d(-0.2, 0.0, -0.2), d(-0.2, -0.1, 0.0)], 0.04 * scale)
+            .build()
+        ),
     )
     yield "pour", PathBuilder(start).line_to(d(0.0, 0.2, 0.0), tilt_axis=[0, 1, 0], tilt_angle=np.radians(70)).build()
     yield "turn", PathBuilder(start).rotate(tilt_axis=[0, 0, 1], tilt_angle=0.6).line_to(d(0.0, 0.0, -0.1)).build()
@@ -63,9 +66,9 @@ class IterationCounter:
 
 def smec6_wrist_line(robot, yaw_deg: float):
     """Vertical line, tool horizontal and yawed by yaw_deg: q5 dips to about yaw_deg."""
+    import pinocchio as pin
     from scipy.spatial.transform import Rotation as R
 
-    import pinocchio as pin
     from forgepath.planning.ik import solve_pose_ik
 
     tool_forward = ToolKinematics.for_robot(robot).pose(np.zeros(6)).rotation

@@ -11,7 +11,6 @@ Frames: world z up. Wrenches are [force (N), torque (N m)].
 from __future__ import annotations
 
 import math
-
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -331,7 +330,7 @@ class Cell:
         for g in range(m.ngeom):
             name = m.geom(g).name
             if name.startswith(PAYLOAD_SHAPE_PREFIX):
-                owner = name[len(PAYLOAD_SHAPE_PREFIX):].rsplit("_", 1)[0]
+                owner = name[len(PAYLOAD_SHAPE_PREFIX) :].rsplit("_", 1)[0]
                 self._payload_geoms.setdefault(owner, []).append(g)
         self._carried_of_segment = {} if task is None else {
             int(t.index): c for t, c in zip(task.segments, task.carried)

@@ -25,9 +25,8 @@ import os
 import shutil
 import subprocess
 import tempfile
-from pathlib import Path
-
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import casadi

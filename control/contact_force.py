@@ -21,7 +21,6 @@ import casadi
 import numpy as np
 
 from forgepath.robots import Robot
-
 from forgepath.robots.payload import PAYLOAD_SIZE
 
 from .model_terms import model_terms

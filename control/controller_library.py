@@ -353,7 +353,7 @@ class ControllerBinding:
         self.nq = n = nq
         self.lib = lib = ctypes.CDLL(str(self.library))
         self.settings_type = settings_type(n, constants)
-        void, double = ctypes.c_void_p, ctypes.c_double
+        void = ctypes.c_void_p
         lib.fp_controller_size.restype = ctypes.c_size_t
         for name in ("fp_controller_init", "fp_controller_set_settings", "fp_controller_set_payload",
                      "fp_controller_qp"):  # fmt: skip

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import casadi
 
 from forgepath.robots import Robot
-
 from forgepath.robots.payload import PAYLOAD_SIZE
 
 from .model_terms import model_terms

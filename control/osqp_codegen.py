@@ -394,7 +394,7 @@ def _complete_initializer(init: str, fields: Sequence[str], type_name: str) -> s
         raise RuntimeError(f"designated initializer of a {type_name}: not expected from OSQP's codegen")
     if len(elements) > len(fields):
         raise RuntimeError(f"{type_name} initializer has {len(elements)} elements, the type {len(fields)} members")
-    missing = [f".{field} = 0" for field in fields[len(elements):]]
+    missing = [f".{field} = 0" for field in fields[len(elements) :]]
     return "{" + ",".join(e.rstrip() for e in elements + ["\n  " + x for x in missing]) + "\n}"
 
 
@@ -423,11 +423,11 @@ def _struct_fields(root: Path, type_names: Sequence[str]) -> dict[str, list[str]
     by_name: dict[str, str] = {}
     for mt in re.finditer(r"\bstruct\s+(?:__attribute__\s*\(\(.*?\)\)\s*)?(\w+)?\s*\{", text):
         close = _matching_brace(text, mt.end() - 1)
-        body = text[mt.end(): close]
+        body = text[mt.end() : close]
         if mt.group(1):
             by_tag[mt.group(1)] = body
-        name = re.match(r"\s*(?:__attribute__\s*\(\(.*?\)\)\s*)?(\w+)\s*;", text[close + 1:])
-        if name and re.search(r"\btypedef\s*$", text[max(0, mt.start() - 40): mt.start()]):
+        name = re.match(r"\s*(?:__attribute__\s*\(\(.*?\)\)\s*)?(\w+)\s*;", text[close + 1 :])
+        if name and re.search(r"\btypedef\s*$", text[max(0, mt.start() - 40) : mt.start()]):
             by_name[name.group(1)] = body
     for tag, name in re.findall(r"\btypedef\s+struct\s+(\w+)\s+(\w+)\s*;", text):
         if tag in by_tag:

@@ -30,7 +30,14 @@ class Parameter:
         self.shape = (rows, cols)
         self.symbol = casadi.SX.sym(name, rows, cols)
         self.constant = constant
-        self.value = None if value is None else np.broadcast_to(np.asarray(value, dtype=float).reshape(-1) if cols == 1 else np.asarray(value, dtype=float), (rows,) if cols == 1 else self.shape).copy()
+        self.value = (
+            None
+            if value is None
+            else np.broadcast_to(
+                np.asarray(value, dtype=float).reshape(-1) if cols == 1 else np.asarray(value, dtype=float),
+                (rows,) if cols == 1 else self.shape,
+            ).copy()
+        )
 
     @property
     def size(self) -> int:

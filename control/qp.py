@@ -226,7 +226,6 @@ class QpData:
         equality rows [0, 0], so that OSQP's rho vector knows them); it depends on the QP's
         shape only, so one generated solver serves every gain and limit."""
         rows, cols = self.p_index
-        m = self.structure.shape[0]
         bound = np.where(equality_rows, 0.0, 1.0)
         return QpSnapshot((rows == cols).astype(float), np.zeros(2 * self.nv), np.ones(len(self.a_index[0])),
                           -bound, bound.copy())  # fmt: skip

@@ -249,8 +249,9 @@ def _add_obstacle(spec: mujoco.MjSpec, obstacle, options: CellOptions) -> None:
     _contact_parameters(geom, options)
 
 
-def _solid_geom(spec: mujoco.MjSpec, body, name: str, solid, placement: pin.SE3, contype: int, conaffinity: int,
-                rgba) -> None:
+def _solid_geom(
+    spec: mujoco.MjSpec, body, name: str, solid, placement: pin.SE3, contype: int, conaffinity: int, rgba
+) -> None:
     """A geom of `body` for a planner solid (``planning.collision.Solid``) at `placement`
     (the solid's frame in the body) times the solid's own pose. Meshes become mesh assets
     (MuJoCo collides their convex hull; the planner, coal, the mesh itself)."""

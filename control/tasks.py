@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi
+
 from .gains import PdGains
 from .model_terms import ModelTerms
 from .parameter import Parameter, constant

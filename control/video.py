@@ -231,7 +231,9 @@ def cell_camera(
 # -- what is drawn into the scene -------------------------------------------------------------------
 
 
-def simplify_path(points: np.ndarray, tolerance: float = PATH_TOLERANCE_M, max_points: int = MAX_PATH_POINTS) -> np.ndarray:
+def simplify_path(
+    points: np.ndarray, tolerance: float = PATH_TOLERANCE_M, max_points: int = MAX_PATH_POINTS
+) -> np.ndarray:
     """Indices of `points` (K, 3, m) that draw the polyline within `tolerance` m of all of them
     (Ramer-Douglas-Peucker: a straight stretch keeps its two ends, a curve what it needs), first
     and last included; the tolerance doubles until at most `max_points` are kept."""
@@ -367,7 +369,9 @@ class SceneDecorations:
         magnitude = float(np.linalg.norm(force))
         if magnitude >= MIN_FORCE_ARROW_N and scn.ngeom < scn.maxgeom:
             tip = self.tool_pos[row]
-            self._segment(scn, mujoco.mjtGeom.mjGEOM_ARROW, FORCE_ARROW_RADIUS_M, tip, tip + self.force_scale * force, FORCE_RGBA)
+            self._segment(
+                scn, mujoco.mjtGeom.mjGEOM_ARROW, FORCE_ARROW_RADIUS_M, tip, tip + self.force_scale * force, FORCE_RGBA
+            )
             # MuJoCo's renderer draws an arrow half as long as its size[2], which mjv_connector sets
             # to the distance (measured with MuJoCo 4.1 against a box of known length): doubled.
             scn.geoms[scn.ngeom - 1].size[2] = 2.0 * self.force_scale * magnitude
@@ -700,7 +704,9 @@ def render_video(
         if isinstance(bar, _TqdmProgress):
             bar.close()
     elapsed = time.perf_counter() - started
-    _log.info("rendered %s: %d frames in %.1f s (%.1f ms a frame)", path, len(times), elapsed, 1e3 * elapsed / len(times))
+    _log.info(
+        "rendered %s: %d frames in %.1f s (%.1f ms a frame)", path, len(times), elapsed, 1e3 * elapsed / len(times)
+    )
     return path
 
 

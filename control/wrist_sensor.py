@@ -43,4 +43,3 @@ class WristSensor:
     def to_tool(self, wrench: np.ndarray) -> np.ndarray:
         """The sensor reading (6,) as the same wrench in the tool frame, torque about the TCP."""
         return self.to_tool_matrix @ wrench
-

@@ -16,7 +16,10 @@ output = Path(sys.argv[2]) if len(sys.argv) > 2 else Path("build") / "example_co
 
 plan = fp.plan(scenario, jerk_limited=False)
 exported = fp.export_c(None, output, plan=plan)  # the folder must be new or empty
-print(f"exported to {exported.directory}: " + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in exported.source_bytes().items()))
+print(
+    f"exported to {exported.directory}: "
+    + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in exported.source_bytes().items())
+)
 subprocess.run(["make", "-s", "-C", str(output)], check=True)
 demo = subprocess.run([str(output / "demo")], check=True, capture_output=True, text=True)
 print(demo.stdout.strip())

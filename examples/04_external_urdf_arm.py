@@ -17,8 +17,11 @@ import forgepath as fp
 from forgepath.planning.ruckig_moves import move
 
 # The UR5 description inside the example-robot-data wheel.
-urdf = Path(metadata.distribution("example-robot-data").locate_file(
-    "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"))
+urdf = Path(
+    metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    )
+)
 robot = fp.robots.load(urdf, tool_frame="tool0")
 print(f"{robot.name}: {robot.nq} joints, torque limits {robot.limits.torque_max} N m")
 

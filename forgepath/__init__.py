@@ -24,12 +24,12 @@ import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # what the lazy names below resolve to, for type checkers and IDEs
-    from . import robots
-    from .export import export_c
-    from .plan_output import write_plan
-    from .planner import Plan, plan
-    from .scenario import Scenario, ScenarioError, load_scenario
-    from .simulate import SimulationResult, simulate
+    from . import robots  # noqa: F401
+    from .export import export_c  # noqa: F401
+    from .plan_output import write_plan  # noqa: F401
+    from .planner import Plan, plan  # noqa: F401
+    from .scenario import Scenario, ScenarioError, load_scenario  # noqa: F401
+    from .simulate import SimulationResult, simulate  # noqa: F401
 
 # public name -> (module, attribute in it; None for the module itself)
 _LAZY: dict[str, tuple[str, str | None]] = {

@@ -77,7 +77,9 @@ def _default_scenario() -> Path:
         candidate = root / "scenarios" / DEFAULT_SCENARIO
         if candidate.exists():
             return candidate
-    raise ScenarioError(Path("scenarios") / DEFAULT_SCENARIO, "", None, "no default scenario here; name a scenario file")
+    raise ScenarioError(
+        Path("scenarios") / DEFAULT_SCENARIO, "", None, "no default scenario here; name a scenario file"
+    )
 
 
 def _check_controllers(names: list[str]) -> None:
@@ -200,7 +202,9 @@ def cmd_robots(args: argparse.Namespace) -> ExitCode:
         print()
     if robot.drives is not None:
         print("Joint-side limits from Table 1: max speed = motor max speed / N; torque = N * eta * motor torque;")
-        print("acceleration = max torque / armature (the unloaded rotor: a hard bound; torque binds first); armature = N^2 J_rotor.")
+        print(
+            "acceleration = max torque / armature (the unloaded rotor: a hard bound; torque binds first); armature = N^2 J_rotor."
+        )
     return ExitCode.OK
 
 
@@ -248,7 +252,9 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
             for j in result.robot.joint_names]  # fmt: skip
     print(_table(rows, ["joint", "peak speed %", "peak accel %", "peak torque %"]))
     if not within:
-        _log.error("%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"])
+        _log.error(
+            "%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"]
+        )
         return ExitCode.LIMITS_OR_SAFETY
     collision = summary.get("collision")
     if collision is not None and not collision["collision_free"]:
@@ -370,7 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"forgepath {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     loudness = common.add_mutually_exclusive_group()
-    loudness.add_argument("-v", "--verbose", action="count", default=0, help="log more (-v: steps, -vv: debug, tracebacks)")
+    loudness.add_argument(
+        "-v", "--verbose", action="count", default=0, help="log more (-v: steps, -vv: debug, tracebacks)"
+    )
     loudness.add_argument("-q", "--quiet", action="store_true", help="only errors: no progress bars, no warnings")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -396,9 +404,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
-    p.add_argument("--duration", type=float, metavar="S", help="simulate only the first S seconds (default: the whole plan)")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="simulate only the first S seconds (default: the whole plan)"
+    )
     p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps)")
-    p.add_argument("--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)")
+    p.add_argument(
+        "--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)"
+    )
     _output_options(p)
     p.set_defaults(func=cmd_simulate)
 
@@ -430,21 +442,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_export_c)
 
     p = command("sweep", "robustness sweep: many simulated runs over varied values, on Dask (docs/sweeps.md)")
-    p.add_argument("target", metavar="SWEEP_OR_SCENARIO", help="sweep file (YAML naming a scenario), or a scenario file with --vary")
+    p.add_argument(
+        "target",
+        metavar="SWEEP_OR_SCENARIO",
+        help="sweep file (YAML naming a scenario), or a scenario file with --vary",
+    )
     p.add_argument("--vary", action="append", metavar="KEY=VALUES",
                    help="a dimension: payloads.spindle.mass=0..25kg:11, surfaces.workpiece.stiffness=1e4..1e9N/m:6:log, noise_wrench=0,1,2")  # fmt: skip
     p.add_argument("--seeds", type=int, help="replicate seeds per point (default 1, or the sweep file's)")
     p.add_argument("--controllers", nargs="+", help="controllers run at every point (default hybrid)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds per run (default: the whole plan)")
-    p.add_argument("--pass", dest="criteria", action="append", metavar="METRIC<=X", help="a pass criterion, e.g. rms_force_error_N<=3")
-    p.add_argument("--min-pass-rate", type=float, metavar="R", help="exit with code 4 if the pass rate is below R (0..1)")
+    p.add_argument(
+        "--pass",
+        dest="criteria",
+        action="append",
+        metavar="METRIC<=X",
+        help="a pass criterion, e.g. rms_force_error_N<=3",
+    )
+    p.add_argument(
+        "--min-pass-rate", type=float, metavar="R", help="exit with code 4 if the pass rate is below R (0..1)"
+    )
     p.add_argument("--samples", type=int, metavar="N", help="points drawn for ranges without a count")
     p.add_argument("--sampling", choices=("lhs", "random"), default="lhs", help="how --samples are drawn (default lhs)")
     p.add_argument("--no-jerk-limit", action="store_true", help="plan without jerk limits (faster planning)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster (tcp://host:8786) instead of a local one")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster (default: the cores)")
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="use a running Dask cluster (tcp://host:8786) instead of a local one"
+    )
+    p.add_argument(
+        "--workers", type=int, metavar="N", help="worker processes of the local cluster (default: the cores)"
+    )
     p.add_argument("--no-plots", action="store_true", help="skip plots/*.png")
-    _output_options(p, required=False, what="sweep folder (default out/<sweep name>); one holding the same sweep is resumed without --force")
+    _output_options(
+        p,
+        required=False,
+        what="sweep folder (default out/<sweep name>); one holding the same sweep is resumed without --force",
+    )
     p.set_defaults(func=cmd_sweep)
 
     p = command("schema", "print the JSON Schema of the scenario file format, or check scenario files")
@@ -457,7 +489,9 @@ def configure_logging(verbose: int, quiet: bool) -> None:
     """forgepath's loggers to stderr: WARNING by default, INFO with -v, DEBUG with -vv, ERROR with -q."""
     level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("forgepath: %(message)s" if verbose < 2 else "%(name)s: %(levelname)s: %(message)s"))
+    handler.setFormatter(
+        logging.Formatter("forgepath: %(message)s" if verbose < 2 else "%(name)s: %(levelname)s: %(message)s")
+    )
     root = logging.getLogger("forgepath")
     root.handlers[:] = [handler]
     root.setLevel(level)

@@ -17,7 +17,8 @@ from typing import Any
 from forgepath.control.export_c.export import ExportedController, export_controller
 from forgepath.control.registry import factory
 
-from .planner import Plan, Progress, plan as make_plan
+from .planner import Plan, Progress
+from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
 
 

@@ -26,7 +26,6 @@ from .planner import Plan
 SAMPLE_PERIOD = 0.001  # s: the output is sampled at the 1 kHz control rate
 
 
-
 @contextmanager
 def atomic_directory(destination: Path):
     """Yield a temporary folder that replaces `destination` only if the block succeeds."""

@@ -30,8 +30,14 @@ from forgepath.planning.collision.task import task_checker
 from forgepath.planning.collision.trajectory_check import SegmentClearance, check_trajectory
 from forgepath.planning.constraints import ToolSpeedCap
 from forgepath.planning.force_profile import ForceHold, ForceProfile, ForceRamp
-from forgepath.planning.impact_speed import ApproachReport, approach_pieces, arrival_speed, effective_mass
-from forgepath.planning.impact_speed import impact_speed_limit, peak_impact_force
+from forgepath.planning.impact_speed import (
+    ApproachReport,
+    approach_pieces,
+    arrival_speed,
+    effective_mass,
+    impact_speed_limit,
+    peak_impact_force,
+)
 from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.motion_limits import PayloadTooHeavyError, default_motion_limits, torque_based_acceleration_max
 from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
@@ -179,7 +185,6 @@ class Plan:
                         "closest_pair": None if entry.body_a is None else [entry.body_a, entry.body_b]}  # fmt: skip
         return None
 
-
     def _limits_reached(self, seg: SegmentTiming) -> dict[str, list[str]]:
         """Per limit family, the joints (or "tool") that use >= ACTIVE_THRESHOLD of it somewhere
         in the segment: which constraint bounds the motion, for Ruckig moves as for paths."""
@@ -263,7 +268,9 @@ def cell_task(scenario: Scenario, robot: fr.Robot, trajectory: Trajectory,
     obstacles = {name: _solid(Obstacle, name, spec) for name, spec in scenario.obstacles.items()}
     payload_shapes = {name: (_solid(AttachedSolid, name, spec.shape),)
                       for name, spec in scenario.payloads.items() if spec.shape is not None}  # fmt: skip
-    carried = tuple(None if scenario.payload_on(t.index) is None else scenario.payload_on(t.index).name for t in timings)
+    carried = tuple(
+        None if scenario.payload_on(t.index) is None else scenario.payload_on(t.index).name for t in timings
+    )
     return CellTask(robot, trajectory, tuple(timings), contacts, surfaces, obstacles, tool_shapes(scenario, robot),
                     payload_shapes, carried, float(scenario.clearance))  # fmt: skip
 
@@ -385,8 +392,15 @@ class _Planner:
             self._check_collisions(i, segment, first, t_start)
         t_end = sum(p.duration for p in self.pieces)
         self.timings.append(
-            SegmentTiming(i, segment.name or f"segment {i}", segment.type, t_start, t_end,
-                          tuple(range(first, len(self.pieces))), **extra)  # fmt: skip
+            SegmentTiming(
+                i,
+                segment.name or f"segment {i}",
+                segment.type,
+                t_start,
+                t_end,
+                tuple(range(first, len(self.pieces))),
+                **extra,
+            )  # fmt: skip
         )
 
     def _segment_clearance(self, i: int, segment, first: int, t_start: float) -> SegmentClearance:
@@ -537,7 +551,9 @@ def collision_reason(found: SegmentClearance, required: float) -> str:
     where = f"segment '{found.name}' at t = {found.time:.3f} s"
     hint = " (forgepath plan --allow-collisions writes the plan for inspection)"
     if found.min_clearance < 0.0:
-        return f"{where}: {found.body_a} and {found.body_b} collide, penetration {-found.min_clearance * 1e3:.1f} mm{hint}"
+        return (
+            f"{where}: {found.body_a} and {found.body_b} collide, penetration {-found.min_clearance * 1e3:.1f} mm{hint}"
+        )
     return (f"{where}: {found.body_a} and {found.body_b} are {found.min_clearance * 1e3:.1f} mm apart, less than the "
             f"clearance {required * 1e3:g} mm{hint}")  # fmt: skip
 

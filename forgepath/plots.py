@@ -66,8 +66,14 @@ def plot_tool_path(path: Path, positions: np.ndarray, waypoints: np.ndarray | No
     fig.savefig(path, dpi=110)
 
 
-def plot_tool_speed(path: Path, t: np.ndarray, linear: np.ndarray, angular: np.ndarray,
-                    linear_cap: np.ndarray | None = None, angular_cap: np.ndarray | None = None) -> None:
+def plot_tool_speed(
+    path: Path,
+    t: np.ndarray,
+    linear: np.ndarray,
+    angular: np.ndarray,
+    linear_cap: np.ndarray | None = None,
+    angular_cap: np.ndarray | None = None,
+) -> None:
     """Tool linear (m/s) and angular (deg/s) speed against time, with the segments' caps."""
     fig = Figure(figsize=(9, 5), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)

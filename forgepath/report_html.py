@@ -264,7 +264,7 @@ def _files(folder: Path, names: list[str]) -> str:
     for path in [folder / "comparison.json", *(folder / sub / f for sub in [PLAN_FOLDER, *names] for f in DATA_FILES)]:
         if path.exists():
             items.append(f'<li><a href="{_e(_href(folder, path))}"><code>{_e(_href(folder, path))}</code></a></li>')
-    return "<h2>Data files</h2>\n<ul class=\"files\">\n" + "\n".join(items) + "\n</ul>" if items else ""
+    return '<h2>Data files</h2>\n<ul class="files">\n' + "\n".join(items) + "\n</ul>" if items else ""
 
 
 def write_html_report(
@@ -312,7 +312,7 @@ def write_html_report(
         _files(folder, names),
     ]
     page = (
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<title>{_e(heading)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
         + "\n".join(part for part in body if part)

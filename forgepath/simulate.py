@@ -20,7 +20,6 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-
 from forgepath.control import faults as control_faults
 from forgepath.control.cell import build_cell
 from forgepath.control.metrics import compute_metrics
@@ -31,7 +30,8 @@ from forgepath.control.simulation_log import SimulationLog
 from forgepath.planning.cell_task import CellTask
 from forgepath.robots import Robot
 
-from .planner import Plan, plan as make_plan
+from .planner import Plan
+from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
 from .scenario.schema import FaultSpec
 
@@ -88,9 +88,11 @@ def _fault_value(spec: Any, scenario: Scenario, index: int, robot: Robot) -> Any
         raise scenario.error_at_key(("faults", index, "surface"), f"unknown surface '{surface}' (surfaces: {defined})")
     for key in ("joint", "joints"):
         value = getattr(spec, key, None)
-        for joint in (value if isinstance(value, tuple) else () if value is None else (value,)):
+        for joint in value if isinstance(value, tuple) else () if value is None else (value,):
             if not 1 <= joint <= robot.nq:
-                raise scenario.error_at_key(("faults", index, key), f"joint {joint} does not exist (joints 1..{robot.nq})")
+                raise scenario.error_at_key(
+                    ("faults", index, key), f"joint {joint} does not exist (joints 1..{robot.nq})"
+                )
     fields = {k: getattr(spec, k) for k in type(spec).model_fields if k != "kind" and getattr(spec, k) is not None}
     kind = spec.kind
     if kind == "ft_bias_drift":

@@ -32,7 +32,12 @@ The planned task as plain values (what control reads; the face builds them from 
 from .arc import Arc
 from .cartesian_path import CartesianPath
 from .cell_task import CellTask
-from .collision_free_move import CollisionFreeMoveError, CollisionFreePath, collision_free_move, plan_collision_free_move
+from .collision_free_move import (
+    CollisionFreeMoveError,
+    CollisionFreePath,
+    collision_free_move,
+    plan_collision_free_move,
+)
 from .configuration import ArmConfiguration
 from .constraints import ToolSpeedCap, ToolTangent
 from .deviation import Deviation
@@ -49,6 +54,7 @@ from .orientation import FixedOrientation, RotationSweep, slerp_orientation, til
 from .path_builder import PathBuilder
 from .polyline import blended_polyline, blended_polyline_moves
 from .report import trajectory_report
+
 # `move` here is the Ruckig move; the module of the Cartesian `Move` stays importable as
 # `from forgepath.planning.move import Move` (only `import forgepath.planning.move as m` now
 # finds the function).

@@ -327,7 +327,10 @@ def time_collision_free_path(
     total = path.joint_path.length
     pieces = []
     for run in path.joint_path.runs():
-        f0, f1 = (run.s_grid[0] - path.joint_path.s_grid[0]) / total, (run.s_grid[-1] - path.joint_path.s_grid[0]) / total
+        f0, f1 = (
+            (run.s_grid[0] - path.joint_path.s_grid[0]) / total,
+            (run.s_grid[-1] - path.joint_path.s_grid[0]) / total,
+        )
         p0, p1 = start + f0 * (end - start), start + f1 * (end - start)
         toppra_path = run.as_toppra_path()
         piece = parametrize_path(toppra_path, robot, p0, p1)

@@ -411,7 +411,7 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         return out
 
     def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-        n, dof = len(gridpoints), self.dof
+        dof = self.dof
         dq = path(gridpoints, 1)
         a, b, c = self._terms_on_grid.get(
             path, gridpoints, lambda: self.dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self.payload)

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-
 from scipy.optimize import lsq_linear
 
 from .ik_settings import IKSettings

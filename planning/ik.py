@@ -245,8 +245,10 @@ class _Tracker:
                     flip = _flip_detail(changed)
                     trouble = _Trouble("configuration flip", flip) if trouble is None else (
                         _Trouble(trouble.kind, f"{trouble.detail}; {flip}"))  # fmt: skip
-        self.history_dependent.insert(int(np.searchsorted(self.s, s)),
-                                      rate_limited or solution.min_singular_value < self.settings.damping_threshold)
+        self.history_dependent.insert(
+            int(np.searchsorted(self.s, s)),
+            rate_limited or solution.min_singular_value < self.settings.damping_threshold,
+        )
         self.insert(s, solution, trouble)
 
     def insert(self, s: float, solution: SampleSolution, trouble: _Trouble | None) -> None:

@@ -53,8 +53,8 @@ import forgepath.robots as fr
 
 from .inverse_dynamics import payload_parameters
 from .joint_path import JointPath
-
 from .segment_contact import DEFAULT_APPROACH_DISTANCE  # noqa: E402  (re-exported)
+
 # Cuts closer than this to an IK sample are moved onto it (the zone changes by < 1 um and the
 # two splines then reproduce the run's exactly).
 _CUT_SNAP = 1e-6  # m

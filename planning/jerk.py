@@ -24,8 +24,16 @@ import numpy as np
 import forgepath.robots as fr
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
-from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
-from .constraints import ToolSpeedCap, ToolTangent
+from .constraints import (
+    ACCELERATION,
+    JERK,
+    TOOL_ANGULAR_SPEED,
+    TOOL_LINEAR_SPEED,
+    TORQUE,
+    VELOCITY,
+    ToolSpeedCap,
+    ToolTangent,
+)
 from .inverse_dynamics import InverseDynamics, payload_parameters
 from .jerk_nlp import FAMILIES, SCREEN_BELOW, SPEED_FRACTIONS, JerkNLP, JerkPathData, JointLimitsForNLP, row_table
 from .jerk_profile import RestToRestProfile

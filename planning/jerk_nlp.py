@@ -340,7 +340,7 @@ def _limit_rows(data: JerkPathData, limits: JointLimitsForNLP, table: RowTable, 
                     path_jerk[index] = path_jerk_first
                 elif interval == n_int - 1:
                     path_jerk[index] = path_jerk_last
-            expression = (sd_p * (ca.DM(dddq[place, j]) * bb[point] + 3 * ddq * aa[point]) + dq * path_jerk)
+            expression = sd_p * (ca.DM(dddq[place, j]) * bb[point] + 3 * ddq * aa[point]) + dq * path_jerk
             expression = expression / limits.jerk_max[j]
         expressions.append(expression)
         order.append(rows)

@@ -126,9 +126,7 @@ def _floats(values: np.ndarray) -> tuple[float, ...]:
     return tuple(float(v) for v in np.atleast_1d(values))
 
 
-def active_spans(
-    active: tuple[str, ...], gridpoints: np.ndarray, grid_times: np.ndarray
-) -> tuple[ActiveSpan, ...]:
+def active_spans(active: tuple[str, ...], gridpoints: np.ndarray, grid_times: np.ndarray) -> tuple[ActiveSpan, ...]:
     """Merge consecutive grid intervals with the same active constraint."""
     spans: list[ActiveSpan] = []
     start = 0

@@ -15,10 +15,9 @@ acceleration and jerk limits are scaled down and Ruckig is run again.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Callable
-
-import logging
 
 import numpy as np
 import ruckig

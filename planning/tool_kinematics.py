@@ -45,8 +45,13 @@ class ToolKinematics:
         self.model = model.copy()
         parent = self.model.frames[self.model.getFrameId(tool.frame)]
         self.frame_id = self.model.addFrame(
-            pin.Frame(TCP_FRAME_NAME, parent.parentJoint, self.model.getFrameId(tool.frame),
-                      parent.placement * tool.offset, pin.FrameType.OP_FRAME)  # fmt: skip
+            pin.Frame(
+                TCP_FRAME_NAME,
+                parent.parentJoint,
+                self.model.getFrameId(tool.frame),
+                parent.placement * tool.offset,
+                pin.FrameType.OP_FRAME,
+            )  # fmt: skip
         )
         self.data = self.model.createData()
         self.tool = tool

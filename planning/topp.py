@@ -38,9 +38,9 @@ import forgepath.robots as fr
 from .constraints import (
     IntervalEvidence,
     LimitConstraint,
-    TorqueConstraint,
     ToolSpeedCap,
     ToolTangent,
+    TorqueConstraint,
     path_constraints,
     plain_toppra_constraints,
 )

@@ -108,4 +108,11 @@ def geometry_from_mjcf(model: pin.Model, path: Path) -> pin.GeometryModel:
     return pin.buildGeomFromMJCF(model, str(path), pin.GeometryType.COLLISION)
 
 
-__all__ = ["LinkShape", "SHAPE_KINDS", "geometry_from_shapes", "geometry_from_urdf", "geometry_from_mjcf", "segment_placement"]
+__all__ = [
+    "LinkShape",
+    "SHAPE_KINDS",
+    "geometry_from_shapes",
+    "geometry_from_urdf",
+    "geometry_from_mjcf",
+    "segment_placement",
+]

@@ -130,7 +130,9 @@ def compose_tool(functions: dict[str, casadi.Function], placement: pin.SE3) -> d
     )
     sp, cp, sy, cy = casadi.sin(rpy[1]), casadi.cos(rpy[1]), casadi.sin(rpy[2]), casadi.cos(rpy[2])
     tp = sp / cp
-    T = casadi.vertcat(casadi.horzcat(cy / cp, sy / cp, 0), casadi.horzcat(-sy, cy, 0), casadi.horzcat(cy * tp, sy * tp, 1))
+    T = casadi.vertcat(
+        casadi.horzcat(cy / cp, sy / cp, 0), casadi.horzcat(-sy, cy, 0), casadi.horzcat(cy * tp, sy * tp, 1)
+    )
 
     def fn(name, inputs, output):
         # cse merges the subexpressions that two inlined functions (e.g. jacobian and
@@ -149,9 +151,7 @@ def compose_tool(functions: dict[str, casadi.Function], placement: pin.SE3) -> d
         "gravity": fn("gravity", [q, payload], f["gravity"](q, at_joint)),
         "mass_matrix": fn("mass_matrix", [q, payload], f["mass_matrix"](q, at_joint)),
         "aba": fn("aba", [q, v, tau, payload], f["aba"](q, v, tau, at_joint)),
-        "payload_regressor": fn(
-            "payload_regressor", [q, v, a], casadi.mtimes(f["payload_regressor"](q, v, a), A)
-        ),
+        "payload_regressor": fn("payload_regressor", [q, v, a], casadi.mtimes(f["payload_regressor"](q, v, a), A)),
     }
 
 

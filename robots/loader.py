@@ -169,9 +169,9 @@ def _resolve_mesh(filename: str, path: Path) -> Path | None:
     from .collision import package_dirs
 
     if filename.startswith("file://"):
-        candidates = [Path(filename[len("file://"):])]
+        candidates = [Path(filename[len("file://") :])]
     elif filename.startswith("package://"):
-        rest = filename[len("package://"):]
+        rest = filename[len("package://") :]
         without_package = rest.split("/", 1)[1] if "/" in rest else rest
         candidates = [Path(d) / r for d in package_dirs(path) for r in (rest, without_package)]
     else:

@@ -83,7 +83,13 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
         body = ET.SubElement(parent, "body", name=link.name)
         _place(body, link.joint.origin.se3())
         ixx, iyy, izz = link.inertia_diag
-        ET.SubElement(body, "inertial", pos=_fmt(link.com), mass=repr(float(link.mass)), fullinertia=_fmt([ixx, iyy, izz, 0, 0, 0]))
+        ET.SubElement(
+            body,
+            "inertial",
+            pos=_fmt(link.com),
+            mass=repr(float(link.mass)),
+            fullinertia=_fmt([ixx, iyy, izz, 0, 0, 0]),
+        )
         axis = np.asarray(link.joint.axis, dtype=float)
         ET.SubElement(
             body,
@@ -127,8 +133,9 @@ def build_mjcf(spec: RobotSpec, timestep: float = 0.001) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def complete_imported_mjcf(mjcf: str, joints, effort, damping=None, frictionloss=None, armature=None,
-                           colliding=None) -> str:
+def complete_imported_mjcf(
+    mjcf: str, joints, effort, damping=None, frictionloss=None, armature=None, colliding=None
+) -> str:
     """An imported arm's MJCF (MuJoCo's URDF importer, or an MJCF file) made what the cell expects.
 
     - every geom of the arm becomes a collision geom as the parameter-file robots have them:

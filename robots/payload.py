@@ -90,6 +90,4 @@ def check_rotational_inertia(inertia: np.ndarray, what: str, tol: float = 1e-12)
         raise RobotError(f"{what} is not positive semi-definite (principal moments {moments})")
     a, b, c = moments
     if c > a + b + 1e-9 * scale:
-        raise RobotError(
-            f"{what} violates the triangle inequality: principal moment {c:.6g} > {a:.6g} + {b:.6g}"
-        )
+        raise RobotError(f"{what} violates the triangle inequality: principal moment {c:.6g} > {a:.6g} + {b:.6g}")

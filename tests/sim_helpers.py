@@ -43,11 +43,16 @@ class PlanJointReference:
         if getattr(segment, "contact", None) is not None:
             surface = self.plan.scenario.surfaces[segment.contact.surface]
             t_local = t - self.plan.segments[index].t_start
-            contact = ContactReference(np.array(surface.normal), np.array(surface.position),
-                                       float(surface.stiffness), float(segment.contact.force.at(t_local)))
+            contact = ContactReference(
+                np.array(surface.normal),
+                np.array(surface.position),
+                float(surface.stiffness),
+                float(segment.contact.force.at(t_local)),
+            )
         payload = self.plan.trajectory.payload(np.array([t]))[0]
-        return Reference(t, q, qd, qdd, pose.translation.copy(), pose.rotation.copy(), J @ qd, np.zeros(6), contact,
-                         payload, index)
+        return Reference(
+            t, q, qd, qdd, pose.translation.copy(), pose.rotation.copy(), J @ qd, np.zeros(6), contact, payload, index
+        )
 
 
 class JointPDGravity:

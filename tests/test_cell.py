@@ -11,7 +11,6 @@ from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_t
 
 import forgepath.robots as fr
 from forgepath.control.cell import Cell, build_cell
-from forgepath.control.simulation import run
 from forgepath.control.scene import (
     FT_SITE,
     PAYLOAD_BODY,
@@ -21,6 +20,7 @@ from forgepath.control.scene import (
     CellOptions,
     scene_spec,
 )
+from forgepath.control.simulation import run
 from forgepath.planning import SurfacePatch
 
 GRAVITY = np.array([0.0, 0.0, -9.81])

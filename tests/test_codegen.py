@@ -32,7 +32,9 @@ def test_c_code_generated_from_the_functions_compiles_and_agrees(tmp_path, smec6
         for _ in range(10):
             q, v, a = rng.normal(size=(3, 6))
             args = {"rnea": (q, v, a, pi), "fk": (q,), "jacobian": (q,)}[name]
-            np.testing.assert_allclose(np.array(compiled(*args)), np.array(getattr(dyn, name)(*args)), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                np.array(compiled(*args)), np.array(getattr(dyn, name)(*args)), rtol=1e-12, atol=1e-12
+            )
 
 
 def _isolated_cache(tmp_path: Path) -> Path:
@@ -72,7 +74,9 @@ def test_two_processes_generating_at_once_do_not_corrupt_the_cache(tmp_path, sme
         """
     )
     env = {**os.environ, "FORGEPATH_CACHE_DIR": str(cache)}
-    procs = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [
+        subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True) for _ in range(2)
+    ]
     outputs = [p.communicate(timeout=300)[0].strip() for p in procs]
     assert all(p.returncode == 0 for p in procs)
     assert outputs[0] == outputs[1] and outputs[0]
@@ -91,8 +95,7 @@ def test_missing_compiler_gives_a_clear_error(tmp_path, monkeypatch):
 def test_unsupported_joint_type_is_a_robot_error(tmp_path):
     path = tmp_path / "ball.xml"
     path.write_text(
-        "<mujoco><worldbody><body name='b'><joint name='j' type='ball'/><geom size='0.1'/>"
-        "</body></worldbody></mujoco>"
+        "<mujoco><worldbody><body name='b'><joint name='j' type='ball'/><geom size='0.1'/></body></worldbody></mujoco>"
     )
     robot = fr.load(path)
     with pytest.raises(fr.RobotError, match="joint 'j'.*revolute and prismatic"):

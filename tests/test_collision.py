@@ -9,8 +9,13 @@ import pinocchio as pin
 import pytest
 
 import forgepath.robots as fr
-from forgepath.planning.collision import (AttachedSolid, CheckWindow, CollisionChecker, CollisionModel, Obstacle,
-                                          flange_to_tcp_solid)  # fmt: skip
+from forgepath.planning.collision import (
+    AttachedSolid,
+    CollisionChecker,
+    CollisionModel,
+    Obstacle,
+    flange_to_tcp_solid,  # fmt: skip
+)
 from forgepath.planning.collision.model import adjacent
 from forgepath.planning.ruckig_moves import move
 from forgepath.planning.trajectory import Trajectory
@@ -151,7 +156,10 @@ def test_the_per_pair_bound_is_conservative_for_random_moves(smec6, arm):
     """For random joint moves, no pair's coal distance changes by more than its bound times the
     time (at the ends and at many points between, every pair of samples)."""
     robot = smec6 if arm == "smec6" else fr.load(UR10_URI, tool_frame="tool0")
-    obstacles = [Obstacle("post", "box", (0.2, 0.2, 1.2), (0.7, 0.3, 0.6)), Obstacle("ball", "sphere", (0.15,), (-0.5, 0.4, 0.9))]
+    obstacles = [
+        Obstacle("post", "box", (0.2, 0.2, 1.2), (0.7, 0.3, 0.6)),
+        Obstacle("ball", "sphere", (0.15,), (-0.5, 0.4, 0.9)),
+    ]
     checker = CollisionChecker(CollisionModel.build(robot, obstacles, [flange_to_tcp_solid((0, 0, -0.15), 0.035)]))
     rng = np.random.default_rng(7)
     moves, samples = (12, 61) if arm == "smec6" else (3, 21)
@@ -203,14 +211,17 @@ def test_obstacles_and_shapes_load_in_si(tmp_path):
         "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 100 0 0\nvertex 0 100 0\nendloop\nendfacet\n"
         "facet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0 100 0\nvertex 0 0 100\nendloop\nendfacet\nendsolid t\n"
     )
-    sc = _scenario(tmp_path, """\
+    sc = _scenario(
+        tmp_path,
+        """\
 clearance: 15 mm
 obstacles:
   block: {type: box, size: [600 mm, 0.6 m, 0.4 m], pose: {position: [1.1 m, 0.9 m, 0.2 m], rpy: [0 deg, 0 deg, 90 deg]}}
   column: {type: cylinder, radius: 150 mm, length: 3 m, pose: {position: [1.4 m, -0.9 m, 1.5 m], rpy: [0 deg, 0 deg, 0 deg]}}
   ball: {type: sphere, radius: 0.1 m, pose: {position: [0 m, 1 m, 2 m], rpy: [0 deg, 0 deg, 0 deg]}}
   part: {type: mesh, file: part.stl, scale: 0.001, pose: {position: [0 m, -1.2 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}
-""")
+""",
+    )
     assert sc.clearance == pytest.approx(0.015)
     assert sc.obstacles["block"].size == (0.6, 0.6, 0.4) and sc.obstacles["column"].radius == 0.15
     assert sc.obstacles["part"].file == tmp_path / "part.stl" and sc.obstacles["part"].scale == (0.001,) * 3
@@ -220,7 +231,10 @@ obstacles:
 @pytest.mark.parametrize(
     "obstacle, words",
     [
-        ("  x: {type: cone, radius: 1 m, pose: {position: [0 m, 0 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}", "unknown type 'cone'"),
+        (
+            "  x: {type: cone, radius: 1 m, pose: {position: [0 m, 0 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}",
+            "unknown type 'cone'",
+        ),
         ("  x: {type: box, pose: {position: [0 m, 0 m, 0 m], rpy: [0 deg, 0 deg, 0 deg]}}", "missing key 'size'"),
         ("  x: {type: box, size: [1 m, 0 m, 1 m]}", "must be > 0 m"),
         ("  x: {type: sphere, radius: 10}", "missing unit"),
@@ -253,7 +267,9 @@ def test_intended_tool_contact_is_allowed_but_an_arm_link_on_the_surface_is_not(
     press = plan.clearance.segments[2]
     assert press.body_a != "tool" and "surface die" not in (press.body_a, press.body_b)
     # The same cell with the die raised under the wrist: the forearm/wrist meets it, refused.
-    raised = CELL.format(obstacles="", segments=DOWN).replace("[1.10 m, 0 m, 0.50 m], normal", "[0.80 m, 0 m, 1.35 m], normal")
+    raised = CELL.format(obstacles="", segments=DOWN).replace(
+        "[1.10 m, 0 m, 0.50 m], normal", "[0.80 m, 0 m, 1.35 m], normal"
+    )
     with pytest.raises(ScenarioError) as err:
         fp.plan(parse_scenario(raised, source=tmp_path / "cell.yaml"), jerk_limited=False)
     message = str(err.value)

@@ -31,7 +31,9 @@ class PillarCell:
     def __init__(self, robot):
         self.model = robot.model
         self.geometry = pin.buildGeomFromUrdfString(self.model, robot.urdf, pin.COLLISION)
-        pillar = pin.GeometryObject("pillar", 0, pin.SE3(np.eye(3), np.array([1.1, 0.0, 0.45])), coal.Box(0.3, 0.3, 0.9))
+        pillar = pin.GeometryObject(
+            "pillar", 0, pin.SE3(np.eye(3), np.array([1.1, 0.0, 0.45])), coal.Box(0.3, 0.3, 0.9)
+        )
         obstacle = self.geometry.addGeometryObject(pillar)
         for k, shape in enumerate(self.geometry.geometryObjects):
             if shape.parentJoint >= 2:  # the arm beyond the turret

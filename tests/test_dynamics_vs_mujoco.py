@@ -10,10 +10,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from conftest import dynamics_cases, random_state, rel_err
 
 import forgepath.robots as fr
-
-from conftest import dynamics_cases, random_state, rel_err
 
 N_STATES = 100
 RTOL = 1e-6

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import dynamics_cases, random_payload, random_state, rel_err
 
 import forgepath.robots as fr
-
-from conftest import dynamics_cases, random_payload, random_state, rel_err
 
 N_STATES = 100
 RTOL = 1e-9

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sim_helpers import deburr_plan
 
 from forgepath.control.cell import build_cell
 from forgepath.control.export_c.export import export_controller
@@ -28,8 +29,6 @@ from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
 from forgepath.control.registry import factory
 from forgepath.control.signals import Measurement
 from forgepath.control.simulation import run
-
-from sim_helpers import deburr_plan
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +112,13 @@ def test_the_export_builds_with_strict_warnings_through_make_and_cmake(exported,
 
 def test_the_library_has_no_writable_globals_and_needs_only_libc_and_libm(exported, library):
     objects = subprocess.run(["nm", "--defined-only", str(library)], capture_output=True, text=True, check=True)
-    writable = [line for line in objects.stdout.splitlines() if line.split()[1:2] and line.split()[1] in "DdBb"
-                and not line.split()[-1].startswith(("__", "_DYNAMIC", "_GLOBAL_OFFSET_TABLE_", "completed."))]
+    writable = [
+        line
+        for line in objects.stdout.splitlines()
+        if line.split()[1:2]
+        and line.split()[1] in "DdBb"
+        and not line.split()[-1].startswith(("__", "_DYNAMIC", "_GLOBAL_OFFSET_TABLE_", "completed."))
+    ]
     assert writable == [], writable
     needed = subprocess.run(["readelf", "-d", str(library)], capture_output=True, text=True, check=True).stdout
     libraries = sorted(line.split("[")[1].rstrip("]") for line in needed.splitlines() if "(NEEDED)" in line)
@@ -164,7 +168,10 @@ def test_non_finite_inputs_give_a_status_and_a_safe_finite_torque_without_touchi
                 gravity_hold = tau  # the model's gravity at the last finite q
     # gravity at the last finite q holds the arm: the generated dynamics' static torque there
     dyn = plan.robot.dynamics()
-    static = np.array(dyn.nonlinear_effects(q, np.zeros(6), np.zeros(10))).ravel() + np.array(dyn.friction(np.zeros(6))).ravel()
+    static = (
+        np.array(dyn.nonlinear_effects(q, np.zeros(6), np.zeros(10))).ravel()
+        + np.array(dyn.friction(np.zeros(6))).ravel()
+    )
     np.testing.assert_allclose(gravity_hold, np.clip(static, -tau_max, tau_max), rtol=1e-9, atol=1e-9)
     # nothing of the state moved: the next good samples give what a controller that never
     # saw the bad ones gives
@@ -281,5 +288,3 @@ def test_the_embedded_reference_is_the_python_reference(plan, exported, library)
             assert (e["force"], e["force_rate"], e["stiffness"]) == (r.contact.force, r.contact.force_rate,
                                                                      r.contact.stiffness)  # fmt: skip
             np.testing.assert_array_equal(e["normal"], r.contact.normal)
-
-

@@ -20,8 +20,6 @@ from forgepath.cli import _metrics_table
 from forgepath.robots.loader import resolve_package_uri
 from forgepath.robots.mjcf import COLLISION_GROUP, ROBOT_COLLISION_BIT
 
-
-
 UR10_URI = "package://example-robot-data/robots/ur_description/urdf/ur10_robot.urdf"
 SCENARIO = __import__("pathlib").Path(__file__).parent.parent / "scenarios" / "ur10_deburr.yaml"
 
@@ -81,7 +79,7 @@ def test_the_ur10_cell_has_motors_with_the_urdfs_effort_limits_ranges_and_collis
         g = m.geom(f"{body}_collision0").id
         # MuJoCo recentres a mesh at its centroid: compare the meshes' world bounding boxes
         mesh = m.geom_dataid[g]
-        local = m.mesh_vert[m.mesh_vertadr[mesh]:m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+        local = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
         in_mujoco = data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T
         in_coal = placement.translation + np.asarray(obj.geometry.vertices()) @ placement.rotation.T
         np.testing.assert_allclose(in_mujoco.min(axis=0), in_coal.min(axis=0), atol=1e-5)

@@ -12,7 +12,6 @@ import pinocchio as pin
 import pytest
 from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose
 
-import forgepath.robots as fr
 from forgepath.control import faults as F
 from forgepath.control.cell import build_cell
 from forgepath.control.metrics import compute_metrics

@@ -23,7 +23,9 @@ from forgepath.planning.tool_kinematics import ToolKinematics
 HOME = np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2, 0.0])  # smec6: arm up, tool pointing down
 # The tool tilted 90 deg from home: pointing horizontally (+x) at a wall in front.
 WALL_POSE = pin.SE3(pin.rpy.rpyToMatrix(0.0, np.pi / 2, 0.0), np.array([1.2, 0.0, 1.0]))
-BRANCHES = {f"{s}/{e}/{w}" for s in ("front", "back") for e in ("elbow up", "elbow down") for w in ("wrist +", "wrist -")}
+BRANCHES = {
+    f"{s}/{e}/{w}" for s in ("front", "back") for e in ("elbow up", "elbow down") for w in ("wrist +", "wrist -")
+}
 
 
 def fk_errors(kinematics: ToolKinematics, q: np.ndarray, target: pin.SE3) -> tuple[float, float]:
@@ -137,7 +139,8 @@ def test_unreachable_pose_reports_the_closest_distance(smec6):
 
 def test_plan_moves_to_a_pose_with_the_tool_tilted_90_deg(tmp_path):
     scenario = tmp_path / "wall.yaml"
-    scenario.write_text(textwrap.dedent("""\
+    scenario.write_text(
+        textwrap.dedent("""\
         version: 1
         name: tilt_to_wall
         robot: smec6
@@ -150,7 +153,8 @@ def test_plan_moves_to_a_pose_with_the_tool_tilted_90_deg(tmp_path):
           - type: move
             name: too_far
             to: {pose: {position: [2.5 m, 0 m, 1.0 m], rpy: [0 deg, 90 deg, 0 deg]}}
-        """))
+        """)
+    )
     with pytest.raises(fp.ScenarioError, match="segments\\[1\\].*unreachable.*closest pose reached"):
         fp.plan(scenario)
     scenario.write_text(scenario.read_text().split("  - type: move\n    name: too_far")[0])

@@ -80,8 +80,6 @@ def sample_paths(start: pin.SE3, scale: float) -> dict[str, CartesianPath]:
     }
 
 
-
-
 @pytest.fixture(scope="module", params=["smec6", "ur5"])
 def arm(request):
     robot = request.getfixturevalue(request.param)
@@ -107,9 +105,10 @@ def test_joint_path_follows_cartesian_path(arm, kind):
     sampling = IKSettings()
     steps = np.diff(joint_path.s_grid)
     assert steps.max() <= sampling.max_step_length + 1e-12
-    rotation_steps = Rotation.from_matrix(path.rotations(joint_path.s_grid[1:])) * Rotation.from_matrix(
-        path.rotations(joint_path.s_grid[:-1])
-    ).inv()
+    rotation_steps = (
+        Rotation.from_matrix(path.rotations(joint_path.s_grid[1:]))
+        * Rotation.from_matrix(path.rotations(joint_path.s_grid[:-1])).inv()
+    )
     assert rotation_steps.magnitude().max() <= sampling.max_step_angle + 1e-9
     assert joint_path.deviations == ()
 

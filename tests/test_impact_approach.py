@@ -212,7 +212,9 @@ def test_a_soft_surface_changes_nothing(soft_plan, stiff_plan):
     assert len(seg.pieces) == 1
     _, _, speeds = _tool_track(soft_plan, "descend")
     assert speeds.max() <= 0.05 * (1 + 1e-6)
-    assert approach.peak_impact_force == pytest.approx(approach.arrival_speed * math.sqrt(1e5 * approach.effective_mass))
+    assert approach.peak_impact_force == pytest.approx(
+        approach.arrival_speed * math.sqrt(1e5 * approach.effective_mass)
+    )
     # Only the approach differs between the stiff and the soft plan.
     for soft, stiff in zip(soft_plan.segments, stiff_plan.segments):
         if soft.name != "descend":
@@ -264,7 +266,9 @@ def test_contact_keys_validate_with_units_and_defaults(tmp_path):
                            getattr(force, "final", 0.0)) + 20.0)  # fmt: skip
         assert default_max_force(force) == expected == SegmentContact("die", force).max_force
     assert (sc.MAX_FORCE_FACTOR, sc.MAX_FORCE_MARGIN, sc.DEFAULT_APPROACH_DISTANCE) == (1.5, 20.0, 0.002)
-    assert sc.Contact.model_validate({"surface": "die", "force": {"profile": "hold", "value": "10 N"}}).force_limit == 30.0
+    assert (
+        sc.Contact.model_validate({"surface": "die", "force": {"profile": "hold", "value": "10 N"}}).force_limit == 30.0
+    )
 
 
 @pytest.mark.parametrize(
@@ -290,9 +294,11 @@ def test_bad_contact_keys_are_one_line_errors_naming_file_and_line(tmp_path, ext
 
 
 def test_a_joint_move_into_contact_is_an_error_at_the_move(tmp_path):
-    text = CELL.replace("      EXTRA\n", "").replace(
-        "  - type: line\n    to: [1.1 m, 0 m, 0.5 m]\n", ""
-    ).replace("position: [1.1 m, 0 m, 0.6 m]", "position: [1.1 m, 0 m, 0.5 m]")
+    text = (
+        CELL.replace("      EXTRA\n", "")
+        .replace("  - type: line\n    to: [1.1 m, 0 m, 0.5 m]\n", "")
+        .replace("position: [1.1 m, 0 m, 0.6 m]", "position: [1.1 m, 0 m, 0.5 m]")
+    )
     path = tmp_path / "moved.yaml"
     path.write_text(text)
     with pytest.raises(fp.ScenarioError) as caught:

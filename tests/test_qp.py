@@ -377,8 +377,10 @@ def test_the_predicted_warm_start_needs_fewer_iterations_for_the_same_torques(pl
         errors.append(np.abs(solution.tau - x[n:]).max() / np.abs(x[n:]).max())
     errors = np.array(errors)
     mean_predicted, mean_plain = np.mean(predicted_iterations), np.mean(plain_iterations)
-    print(f"iterations: predicted {mean_predicted:.2f}, plain {mean_plain:.2f} (mean of {len(recorded)}); "
-          f"torque error against 1e-10: p99 {np.percentile(errors, 99):.1e}, max {errors.max():.1e}")
+    print(
+        f"iterations: predicted {mean_predicted:.2f}, plain {mean_plain:.2f} (mean of {len(recorded)}); "
+        f"torque error against 1e-10: p99 {np.percentile(errors, 99):.1e}, max {errors.max():.1e}"
+    )
     assert mean_predicted <= 0.7 * mean_plain
     assert np.percentile(errors, 99) <= 1e-4 and np.median(errors) <= 1e-5
 

@@ -22,12 +22,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from test_video import read_video, synthetic_motion  # noqa: E402
 
 import forgepath.robots as fr  # noqa: E402
 from forgepath.control.cell import build_cell  # noqa: E402
 from forgepath.control.video import CameraView, render_video  # noqa: E402
 from forgepath.report_html import write_html_report  # noqa: E402
-from test_video import read_video, synthetic_motion  # noqa: E402
 
 CHROMIUM_TIMEOUT_S = 90
 HOSTILE = 'casting <script>alert("x")</script> & "quotes"'
@@ -132,13 +132,19 @@ def test_the_page_is_static_relative_and_escaped(report):
     assert "script" not in names and "link" not in names and "iframe" not in names  # no JS, no fetched CSS
     sources = [attrs.get("src") or attrs.get("href") for tag, attrs in tags if tag in ("img", "video", "a")]
     assert sources and all(not re.match(r"^([a-z]+:|/)", s) for s in sources)  # relative paths only
-    assert {"plan/tool_path.png", "hybrid/normal_force.png", "pid/cartesian_path.png", "hybrid/video.mp4"} <= set(sources)
+    assert {"plan/tool_path.png", "hybrid/normal_force.png", "pid/cartesian_path.png", "hybrid/video.mp4"} <= set(
+        sources
+    )
     assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt; &amp; &quot;quotes&quot;" in page
     assert "descend &lt;fast&gt;" in page
     # the metrics table: one column per controller, units stated
     table = page.split("<h2>Metrics</h2>", 1)[1].split("</table>", 1)[0]
-    assert "<th class=\"num\">hybrid</th><th class=\"num\">pid</th>" in table
-    for label, unit in (("RMS position error", "mm"), ("RMS normal force error", "N"), ("force overshoot at impact", "%")):
+    assert '<th class="num">hybrid</th><th class="num">pid</th>' in table
+    for label, unit in (
+        ("RMS position error", "mm"),
+        ("RMS normal force error", "N"),
+        ("force overshoot at impact", "%"),
+    ):
         assert re.search(rf">{re.escape(label)}</td><td class=\"unit\">{re.escape(unit)}</td>", table), label
     assert ">0.200</td>" in table and ">1.200</td>" in table and ">n/a</td>" in table
     assert '<td class="num best">0.200</td>' in table  # the smaller error in bold

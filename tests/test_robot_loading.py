@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import ur5_urdf_path
 
 import forgepath.robots as fr
-
-from conftest import ur5_urdf_path
 
 
 def test_builtin_smec6_has_the_documented_interface(smec6):
@@ -39,7 +38,9 @@ def test_generated_mjcf_loads_back_through_the_mjcf_loader(tmp_path, smec6):
     pin.framesForwardKinematics(smec6.model, d1, q)
     pin.framesForwardKinematics(robot.model, d2, q)
     np.testing.assert_allclose(
-        d1.oMf[smec6.model.getFrameId("link6")].homogeneous, d2.oMf[robot.model.getFrameId("link6")].homogeneous, atol=1e-12
+        d1.oMf[smec6.model.getFrameId("link6")].homogeneous,
+        d2.oMf[robot.model.getFrameId("link6")].homogeneous,
+        atol=1e-12,
     )
     np.testing.assert_allclose(robot.model.armature, smec6.model.armature)
 
@@ -57,7 +58,11 @@ def test_generated_mjcf_loads_back_through_the_mjcf_loader(tmp_path, smec6):
         ),
         ("notrobot.urdf", "<mujoco/>", "not a URDF"),
         ("broken.xml", "<mujoco><worldbody>", "malformed XML"),
-        ("nojoint.xml", "<mujoco><worldbody><body name='b'><geom size='0.1'/></body></worldbody></mujoco>", "no movable joint"),
+        (
+            "nojoint.xml",
+            "<mujoco><worldbody><body name='b'><geom size='0.1'/></body></worldbody></mujoco>",
+            "no movable joint",
+        ),
         ("notmjcf.xml", "<robot name='x'/>", "not an MJCF"),
         ("arm.step", "solid", "unknown robot file type"),
     ],

@@ -11,24 +11,42 @@ import subprocess
 import sys
 from pathlib import Path, PosixPath
 
+import jsonschema
 import numpy as np
 import pinocchio as pin
-import jsonschema
 import pytest
 import yaml
+from conftest import ur5_urdf_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
 import forgepath as fp
-from forgepath.scenario import Arc, Dwell, ForceHold, ForceRamp, Line, Move, TiltOrientation, Via
-from forgepath.scenario import parse_scenario, scenario_json_schema
+from forgepath.scenario import (
+    Arc,
+    Dwell,
+    ForceHold,
+    ForceRamp,
+    Line,
+    Move,
+    TiltOrientation,
+    Via,
+    parse_scenario,
+    scenario_json_schema,
+)
 from forgepath.scenario.geometry import arc_around_center, arc_through_points
-from forgepath.scenario.units import ANGLE, LENGTH, STIFFNESS, UnitError, format_list, format_scalar
-from forgepath.scenario.units import parse_list, parse_scalar, parse_vector
+from forgepath.scenario.units import (
+    ANGLE,
+    LENGTH,
+    STIFFNESS,
+    UnitError,
+    format_list,
+    format_scalar,
+    parse_list,
+    parse_scalar,
+    parse_vector,
+)
 from forgepath.scenario.yaml_source import read_yaml
-
-from conftest import ur5_urdf_path
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((REPO / "scenarios").glob("*.yaml"))
@@ -118,7 +136,9 @@ def test_press_tending_holds_the_part_under_a_force_ramp():
     ramps = [s for s in sc.segments if isinstance(s, Dwell) and s.contact and isinstance(s.contact.force, ForceRamp)]
     assert ramps[0].contact.force.initial == 0.0 and ramps[0].contact.force.final > 0.0
     assert ramps[0].contact.force.at(0.0) == 0.0
-    assert ramps[0].contact.force.at(ramps[0].contact.force.duration / 2) == pytest.approx(ramps[0].contact.force.final / 2)
+    assert ramps[0].contact.force.at(ramps[0].contact.force.duration / 2) == pytest.approx(
+        ramps[0].contact.force.final / 2
+    )
     assert ramps[0].contact.force.at(ramps[0].duration) == ramps[0].contact.force.final
     assert sc.payload_on(sc.segments.index(ramps[0])) is not None  # the part is held
 
@@ -250,7 +270,9 @@ segments:
     assert dwell.duration == pytest.approx(0.5)
     assert dwell.contact.force.final == pytest.approx(200.0) and dwell.contact.force.duration == pytest.approx(0.2)
     # Defaults: fixed orientation, 0.25 m/s and 90 deg/s.
-    sc = parse_scenario(MINIMAL.replace("  - type: dwell\n    duration: 1 s", "  - type: line\n    to: [1 m, 0 m, 1 m]"))
+    sc = parse_scenario(
+        MINIMAL.replace("  - type: dwell\n    duration: 1 s", "  - type: line\n    to: [1 m, 0 m, 1 m]")
+    )
     assert sc.segments[0].orientation.mode == "fixed"
     assert (sc.segments[0].speed.linear, sc.segments[0].speed.angular) == pytest.approx((0.25, math.pi / 2))
 
@@ -310,12 +332,21 @@ inertia: [0.03 kg m^2, 0.18 kg*m^2, 180 g*mm^2]
 @pytest.mark.parametrize(
     "line, key_path, suggestion",
     [
-        ("tool: {offset: {position: [0, 0, 250] mm, rpy: [0, 0, 90] deg}}", "tool.offset.position",
-         "[0 mm, 0 mm, 250 mm] and [0 deg, 0 deg, 90 deg]"),
-        ("start: {joints: [0, 0, 0, 0, 90, 0] deg}   # home", "start.joints",
-         "[0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]"),
-        ("payloads: {p: {mass: 2 kg, inertia: [0.025, 0.183, 0.183] kg m^2}}", "payloads.p.inertia",
-         "[0.025 kg m^2, 0.183 kg m^2, 0.183 kg m^2]"),
+        (
+            "tool: {offset: {position: [0, 0, 250] mm, rpy: [0, 0, 90] deg}}",
+            "tool.offset.position",
+            "[0 mm, 0 mm, 250 mm] and [0 deg, 0 deg, 90 deg]",
+        ),
+        (
+            "start: {joints: [0, 0, 0, 0, 90, 0] deg}   # home",
+            "start.joints",
+            "[0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]",
+        ),
+        (
+            "payloads: {p: {mass: 2 kg, inertia: [0.025, 0.183, 0.183] kg m^2}}",
+            "payloads.p.inertia",
+            "[0.025 kg m^2, 0.183 kg m^2, 0.183 kg m^2]",
+        ),
     ],
 )
 def test_a_unit_after_the_brackets_is_refused_with_the_list_to_write(tmp_path, line, key_path, suggestion):
@@ -344,7 +375,9 @@ def test_a_bare_number_is_a_missing_unit(value):
 
 
 def test_a_bare_number_list_is_shown_with_a_unit_on_each_component():
-    with pytest.raises(UnitError, match=re.escape("[0, 0, 250] needs a unit on each component, e.g. [0 m, 0 m, 250 m]")):
+    with pytest.raises(
+        UnitError, match=re.escape("[0, 0, 250] needs a unit on each component, e.g. [0 m, 0 m, 250 m]")
+    ):
         parse_vector([0, 0, 250], LENGTH)
     with pytest.raises(UnitError, match=re.escape("e.g. [0 mm, 0 mm, 250 mm]")):
         parse_vector([0, 0, "250 mm"], LENGTH)
@@ -354,11 +387,16 @@ def test_a_bare_number_list_is_shown_with_a_unit_on_each_component():
 
 @pytest.mark.parametrize(
     "text, suggestion",
-    [("[1.2, 0.0, 0.8] m", "[1.2 m, 0.0 m, 0.8 m]"), ("[[1, 2, 3], [4, 5, 6]] mm", "[[1 mm, 2 mm, 3 mm], [4 mm, 5 mm, 6 mm]]"),
-     ("[1.2, 0, 0.8]", "[1.2 m, 0 m, 0.8 m]")],
+    [
+        ("[1.2, 0.0, 0.8] m", "[1.2 m, 0.0 m, 0.8 m]"),
+        ("[[1, 2, 3], [4, 5, 6]] mm", "[[1 mm, 2 mm, 3 mm], [4 mm, 5 mm, 6 mm]]"),
+        ("[1.2, 0, 0.8]", "[1.2 m, 0 m, 0.8 m]"),
+    ],
 )
 def test_a_list_in_a_string_is_not_a_list(text, suggestion):
-    with pytest.raises(UnitError, match=re.escape(f"is text, not a list: write each component with its unit, e.g. {suggestion}")):
+    with pytest.raises(
+        UnitError, match=re.escape(f"is text, not a list: write each component with its unit, e.g. {suggestion}")
+    ):
         parse_list(text, LENGTH)
 
 
@@ -400,57 +438,158 @@ segments:
 
 # (case, old text, new text; the offending line carries '#!', expected key path, reason)
 BAD_CASES = [
-    ("unknown key", "    blend_radius: 20 mm\n", "    blend_radius: 20 mm\n    blend_radious: 20 mm  #!\n",
-     "segments[3].blend_radious", "unknown key 'blend_radious'"),
+    (
+        "unknown key",
+        "    blend_radius: 20 mm\n",
+        "    blend_radius: 20 mm\n    blend_radious: 20 mm  #!\n",
+        "segments[3].blend_radious",
+        "unknown key 'blend_radious'",
+    ),
     ("unknown top-level key", "name: cell\n", "name: cell\nsurface: {}  #!\n", "surface", "did you mean 'surfaces'"),
-    ("missing unit in a list", "    to: [1.1 m, 0 m, 0.6 m]\n", "    to: [1.1, 0, 0.6]  #!\n", "segments[1].to", "missing unit"),
-    ("missing unit in a scalar", "    blend_radius: 20 mm\n", "    blend_radius: 20  #!\n",
-     "segments[3].blend_radius", "missing unit"),
-    ("missing unit in joints", "start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}\n",
-     "start: {joints: [0, 0, 0, 0, 90, 0]}  #!\n", "start.joints", "missing unit"),
-    ("wrong unit", "    duration: 1 s\n    contact", "    duration: 1 m  #!\n    contact", "segments[5].duration",
-     "unit of length, expected a time"),
-    ("zero-length line", "    to: [1.1 m, 0 m, 0.6 m]\n", "    to: [1.1 m, 0 m, 0.8 m]  #!\n", "segments[1].to",
-     "zero-length line"),
-    ("zero-length via leg", "      - [1.2 m, 0.1 m, 0.6 m]\n", "      - [1.2 m, 0 m, 0.6 m]  #!\n",
-     "segments[3].points[1]", "zero-length leg"),
-    ("zero-length arc", "    via: [1.25 m, 0.15 m, 0.6 m]\n", "    via: [1.2 m, 0.1 m, 0.6 m]  #!\n", "segments[4].via",
-     "coincide"),
-    ("collinear arc", "    via: [1.25 m, 0.15 m, 0.6 m]\n", "    via: [1.2 m, 0.15 m, 0.6 m]  #!\n", "segments[4].via",
-     "collinear"),
-    ("blend radius larger than its legs", "    blend_radius: 20 mm\n", "    blend_radius: 80 mm  #!\n",
-     "segments[3].blend_radius", "larger than half the shorter leg"),
-    ("via turning back", "      - [1.2 m, 0 m, 0.6 m]\n      - [1.2 m, 0.1 m, 0.6 m]\n",
-     "      - [1.2 m, 0 m, 0.6 m]  #!\n      - [1.1 m, 0 m, 0.6 m]\n      - [1.1 m, 0.1 m, 0.6 m]\n",
-     "segments[3].points[0]", "turns back on itself"),
-    ("contact without surface", "    contact: {surface: die, force:", "    contact: {force:", "segments[5].contact.surface",
-     "missing key 'surface'"),
-    ("unknown surface", "    contact: {surface: die,", "    contact: {surface: dye,", "segments[5].contact.surface",
-     "unknown surface 'dye'"),
-    ("unknown payload", "  - type: dwell\n    duration: 1 s\n  - type: via",
-     "  - type: dwell\n    attach: bilet  #!\n    duration: 1 s\n  - type: via", "segments[2].attach", "unknown payload 'bilet'"),
-    ("detach not carried", "  - type: dwell\n    duration: 1 s\n  - type: via",
-     "  - type: dwell\n    detach: billet  #!\n    duration: 1 s\n  - type: via", "segments[2].detach", "not carried"),
-    ("attach while carrying", "  - type: dwell\n    duration: 1 s\n  - type: via",
-     "  - type: dwell\n    attach: tongs\n    duration: 1 s\n  - type: via\n    attach: billet  #!",
-     "segments[3].attach", "while carrying 'tongs'"),
-    ("payload change not carried", "  - type: dwell\n    duration: 1 s\n  - type: via",
-     "  - type: dwell\n    payload_change: {payload: billet, mass_to: 2 kg}  #!\n    duration: 1 s\n  - type: via",
-     "segments[2].payload_change", "not carried"),
+    (
+        "missing unit in a list",
+        "    to: [1.1 m, 0 m, 0.6 m]\n",
+        "    to: [1.1, 0, 0.6]  #!\n",
+        "segments[1].to",
+        "missing unit",
+    ),
+    (
+        "missing unit in a scalar",
+        "    blend_radius: 20 mm\n",
+        "    blend_radius: 20  #!\n",
+        "segments[3].blend_radius",
+        "missing unit",
+    ),
+    (
+        "missing unit in joints",
+        "start: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}\n",
+        "start: {joints: [0, 0, 0, 0, 90, 0]}  #!\n",
+        "start.joints",
+        "missing unit",
+    ),
+    (
+        "wrong unit",
+        "    duration: 1 s\n    contact",
+        "    duration: 1 m  #!\n    contact",
+        "segments[5].duration",
+        "unit of length, expected a time",
+    ),
+    (
+        "zero-length line",
+        "    to: [1.1 m, 0 m, 0.6 m]\n",
+        "    to: [1.1 m, 0 m, 0.8 m]  #!\n",
+        "segments[1].to",
+        "zero-length line",
+    ),
+    (
+        "zero-length via leg",
+        "      - [1.2 m, 0.1 m, 0.6 m]\n",
+        "      - [1.2 m, 0 m, 0.6 m]  #!\n",
+        "segments[3].points[1]",
+        "zero-length leg",
+    ),
+    (
+        "zero-length arc",
+        "    via: [1.25 m, 0.15 m, 0.6 m]\n",
+        "    via: [1.2 m, 0.1 m, 0.6 m]  #!\n",
+        "segments[4].via",
+        "coincide",
+    ),
+    (
+        "collinear arc",
+        "    via: [1.25 m, 0.15 m, 0.6 m]\n",
+        "    via: [1.2 m, 0.15 m, 0.6 m]  #!\n",
+        "segments[4].via",
+        "collinear",
+    ),
+    (
+        "blend radius larger than its legs",
+        "    blend_radius: 20 mm\n",
+        "    blend_radius: 80 mm  #!\n",
+        "segments[3].blend_radius",
+        "larger than half the shorter leg",
+    ),
+    (
+        "via turning back",
+        "      - [1.2 m, 0 m, 0.6 m]\n      - [1.2 m, 0.1 m, 0.6 m]\n",
+        "      - [1.2 m, 0 m, 0.6 m]  #!\n      - [1.1 m, 0 m, 0.6 m]\n      - [1.1 m, 0.1 m, 0.6 m]\n",
+        "segments[3].points[0]",
+        "turns back on itself",
+    ),
+    (
+        "contact without surface",
+        "    contact: {surface: die, force:",
+        "    contact: {force:",
+        "segments[5].contact.surface",
+        "missing key 'surface'",
+    ),
+    (
+        "unknown surface",
+        "    contact: {surface: die,",
+        "    contact: {surface: dye,",
+        "segments[5].contact.surface",
+        "unknown surface 'dye'",
+    ),
+    (
+        "unknown payload",
+        "  - type: dwell\n    duration: 1 s\n  - type: via",
+        "  - type: dwell\n    attach: bilet  #!\n    duration: 1 s\n  - type: via",
+        "segments[2].attach",
+        "unknown payload 'bilet'",
+    ),
+    (
+        "detach not carried",
+        "  - type: dwell\n    duration: 1 s\n  - type: via",
+        "  - type: dwell\n    detach: billet  #!\n    duration: 1 s\n  - type: via",
+        "segments[2].detach",
+        "not carried",
+    ),
+    (
+        "attach while carrying",
+        "  - type: dwell\n    duration: 1 s\n  - type: via",
+        "  - type: dwell\n    attach: tongs\n    duration: 1 s\n  - type: via\n    attach: billet  #!",
+        "segments[3].attach",
+        "while carrying 'tongs'",
+    ),
+    (
+        "payload change not carried",
+        "  - type: dwell\n    duration: 1 s\n  - type: via",
+        "  - type: dwell\n    payload_change: {payload: billet, mass_to: 2 kg}  #!\n    duration: 1 s\n  - type: via",
+        "segments[2].payload_change",
+        "not carried",
+    ),
     ("unknown segment type", "  - type: arc\n", "  - type: circle  #!\n", "segments[4].type", "unknown type 'circle'"),
-    ("unknown orientation mode", "    to: [1.1 m, 0 m, 0.6 m]\n",
-     "    to: [1.1 m, 0 m, 0.6 m]\n    orientation: {mode: spin}  #!\n", "segments[1].orientation.mode",
-     "unknown mode 'spin'"),
+    (
+        "unknown orientation mode",
+        "    to: [1.1 m, 0 m, 0.6 m]\n",
+        "    to: [1.1 m, 0 m, 0.6 m]\n    orientation: {mode: spin}  #!\n",
+        "segments[1].orientation.mode",
+        "unknown mode 'spin'",
+    ),
     ("unknown robot", "name: cell\n", "name: cell\nrobot: smec7  #!\n", "robot", "unknown robot 'smec7'"),
     ("joint count", "0 deg, 0 deg, 90 deg, 0 deg]}", "0 deg, 90 deg, 0 deg]}  #!", "start.joints", "5 joint values"),
-    ("joint out of range", "0 deg, 0 deg, 90 deg, 0 deg]}", "0 deg, 0 deg, 190 deg, 0 deg]}  #!", "start.joints",
-     "outside its range"),
+    (
+        "joint out of range",
+        "0 deg, 0 deg, 90 deg, 0 deg]}",
+        "0 deg, 0 deg, 190 deg, 0 deg]}  #!",
+        "start.joints",
+        "outside its range",
+    ),
     ("zero normal", "normal: [0, 0, 1]", "normal: [0, 0, 0]", "surfaces.die.normal", "cannot be zero"),
-    ("ramp longer than dwell", "force: {profile: hold, value: 100 N}",
-     "force: {profile: ramp, from: 0 N, to: 100 N, duration: 2 s}", "segments[5].contact.force.duration",
-     "longer than the dwell"),
-    ("duplicate key", "    duration: 1 s\n  - type: via", "    duration: 1 s\n    duration: 2 s  #!\n  - type: via",
-     "segments[2].duration", "duplicate key"),
+    (
+        "ramp longer than dwell",
+        "force: {profile: hold, value: 100 N}",
+        "force: {profile: ramp, from: 0 N, to: 100 N, duration: 2 s}",
+        "segments[5].contact.force.duration",
+        "longer than the dwell",
+    ),
+    (
+        "duplicate key",
+        "    duration: 1 s\n  - type: via",
+        "    duration: 1 s\n    duration: 2 s  #!\n  - type: via",
+        "segments[2].duration",
+        "duplicate key",
+    ),
 ]
 
 
@@ -487,7 +626,9 @@ def test_the_base_of_the_bad_cases_is_good(tmp_path):
 
 def test_invalid_yaml_gives_the_line(tmp_path):
     path = write(tmp_path, BASE.replace("name: cell", "name: [cell"))
-    with pytest.raises(fp.ScenarioError, match=r"cell\.yaml:2: invalid YAML: while parsing a flow sequence started on line 1"):
+    with pytest.raises(
+        fp.ScenarioError, match=r"cell\.yaml:2: invalid YAML: while parsing a flow sequence started on line 1"
+    ):
         fp.load_scenario(path)
 
 

@@ -15,14 +15,13 @@ import casadi
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_payload, random_state, rel_err
 
 import forgepath.robots as fr
 from forgepath.robots import codegen
 from forgepath.robots.codegen import ship
 from forgepath.robots.dynamics import parameter_transform
 from forgepath.scenario import load_scenario
-
-from conftest import random_payload, random_state, rel_err
 
 SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
 RTOL = 1e-9
@@ -175,7 +174,9 @@ def _assert_matches_pinocchio(robot: fr.Robot, rng: np.random.Generator) -> None
         record("gravity", dyn.gravity(q, pi), pin.computeGeneralizedGravity(model, data, q))
         record("nle", dyn.nonlinear_effects(q, v, pi), pin.nonLinearEffects(model, data, q, v))
         tau0 = np.array(dyn.rnea(q, v, a, np.zeros(10))).ravel()
-        record("payload_regressor", tau0 + np.array(dyn.payload_regressor(q, v, a)) @ pi, pin.rnea(model, data, q, v, a))
+        record(
+            "payload_regressor", tau0 + np.array(dyn.payload_regressor(q, v, a)) @ pi, pin.rnea(model, data, q, v, a)
+        )
         pin.forwardKinematics(robot.model, bare, q, v, np.zeros(robot.nq))
         pin.updateFramePlacements(robot.model, bare)
         pose = bare.oMf[fid]

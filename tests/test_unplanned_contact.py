@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,6 @@ import pytest
 
 import forgepath as fp
 from forgepath.control.cell import build_cell
-from forgepath.control.faults import UnplannedObstacle
 from forgepath.control.scene import SOLID_AFFINITY, SURFACE_AFFINITY, TIP_GEOM, TOOL_SHAPE_BIT
 from forgepath.exit_codes import ExitCode
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from sim_helpers import deburr_plan
 
 import forgepath as fp
 from forgepath.control.cell import build_cell
@@ -28,7 +29,6 @@ from forgepath.control.video import (
     render_video,
     simplify_path,
 )
-from sim_helpers import deburr_plan
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -74,7 +74,9 @@ def test_video_of_a_simulated_run_has_the_frames_size_and_motion_asked_for(plan,
 
     result = fp.simulate(None, controller="pid", plan=plan, duration=2.0)
     calls = []
-    out = render_simulation_video(result, tmp_path / "run.mp4", speed=2.0, progress=lambda done, total: calls.append((done, total)))
+    out = render_simulation_video(
+        result, tmp_path / "run.mp4", speed=2.0, progress=lambda done, total: calls.append((done, total))
+    )
 
     assert out == tmp_path / "run.mp4" and out.stat().st_size > 10_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mp4"]  # no temporary file left

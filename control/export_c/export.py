@@ -108,7 +108,9 @@ def settings_initializer(settings) -> str:
     return "\n".join(lines + ["};", ""])
 
 
-def _write_build_files(root: Path, own: tuple[str, ...], solver: tuple[str, ...], include_dirs: tuple[str, ...]) -> None:
+def _write_build_files(
+    root: Path, own: tuple[str, ...], solver: tuple[str, ...], include_dirs: tuple[str, ...]
+) -> None:
     join = " \\\n\t".join
     make = _template("Makefile.in").replace("@SOURCES@", join(own)).replace("@SOLVER_SOURCES@", join(solver))
     (root / "Makefile").write_text(make.replace("@INCLUDES@", " ".join(f"-I{d}" for d in include_dirs)))

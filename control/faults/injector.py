@@ -81,7 +81,9 @@ class FaultInjector:
         cell = self.cell
         surface = getattr(fault, "surface", None)
         if surface is not None and surface not in cell.surfaces:
-            raise ValueError(f"{fault.kind}: no surface '{surface}' in the cell (surfaces: {', '.join(cell.surfaces) or 'none'})")
+            raise ValueError(
+                f"{fault.kind}: no surface '{surface}' in the cell (surfaces: {', '.join(cell.surfaces) or 'none'})"
+            )
         joints = [fault.joint] if isinstance(fault, EncoderJump) else list(getattr(fault, "joints", None) or [])
         for j in joints:
             if not 0 <= j < cell.nq:

@@ -29,7 +29,9 @@ def _mm(length_m: float) -> str:
 
 def _check_joints(scenario: "Scenario", robot: "Robot", joints: tuple[float, ...], where: tuple) -> None:
     if len(joints) != robot.nq:
-        raise scenario.error_at_key(where, f"{len(joints)} joint values given, robot '{robot.name}' has {robot.nq} joints")
+        raise scenario.error_at_key(
+            where, f"{len(joints)} joint values given, robot '{robot.name}' has {robot.nq} joints"
+        )
     lower, upper = robot.limits.position_min, robot.limits.position_max
     for i, (q, lo, hi) in enumerate(zip(joints, lower, upper)):
         if (np.isfinite(lo) and q < lo - 1e-9) or (np.isfinite(hi) and q > hi + 1e-9):
@@ -45,7 +47,9 @@ def _check_names(scenario: "Scenario") -> None:
     for i, segment in enumerate(scenario.segments):
         if segment.name is not None:
             if segment.name in seen:
-                raise scenario.error_at(i, f"segment name '{segment.name}' is already used by segments[{seen[segment.name]}]", "name")
+                raise scenario.error_at(
+                    i, f"segment name '{segment.name}' is already used by segments[{seen[segment.name]}]", "name"
+                )
             seen[segment.name] = i
         contact = getattr(segment, "contact", None)
         if contact is not None and contact.surface not in scenario.surfaces:
@@ -87,7 +91,9 @@ def _check_via(scenario: "Scenario", i: int, segment: Via, start: Frame) -> None
     for k, leg in enumerate(legs):
         if leg < MIN_LENGTH:
             what = "the segment start" if k == 0 else f"points[{k - 1}]"
-            raise scenario.error_at_key(("segments", i, "points", k), f"zero-length leg: points[{k}] coincides with {what}")
+            raise scenario.error_at_key(
+                ("segments", i, "points", k), f"zero-length leg: points[{k}] coincides with {what}"
+            )
     radius = segment.blend_radius
     for k in range(len(segment.points) - 1):  # interior corners: every point but the last
         incoming = np.subtract(corners[k + 1], corners[k]) / legs[k]
@@ -150,7 +156,9 @@ def check_scenario(scenario: "Scenario", robot: "Robot") -> None:
             elif distance(start.position, end.position) < MIN_LENGTH and (
                 rotation_angle(start.rotation_matrix(), end.rotation_matrix()) < MIN_ANGLE
             ):
-                raise scenario.error_at(i, f"zero-length move: the goal is the pose it starts from ({_position(start)})", "to")
+                raise scenario.error_at(
+                    i, f"zero-length move: the goal is the pose it starts from ({_position(start)})", "to"
+                )
         if isinstance(segment, Move):
             joints = segment.to.joints if isinstance(segment.to, JointGoal) else None
         elif not isinstance(segment, Dwell):

@@ -56,7 +56,9 @@ def _scalar_schema(dimension: Dimension, extra: str = "") -> dict[str, Any]:
     }
 
 
-def _list_schema(dimension: Dimension, size: int | None, extra: str = "", example: list[str] | None = None) -> dict[str, Any]:
+def _list_schema(
+    dimension: Dimension, size: int | None, extra: str = "", example: list[str] | None = None
+) -> dict[str, Any]:
     """A YAML list of `size` (any number if None) quantities of `dimension`, each with its unit."""
     what = f"{size} {dimension.name}s" if size else f"{dimension.name}s"
     example = example or units.example_items(dimension, size or 3)
@@ -148,14 +150,20 @@ Position = vector(units.LENGTH, 3, " (x, y, z)", _POSITION_EXAMPLE)
 Rpy = vector(units.ANGLE, 3, " (roll, pitch, yaw), R = Rz(yaw) Ry(pitch) Rx(roll)", ["180 deg", "0 deg", "180 deg"])
 JointAngles = vector(units.ANGLE, None, ", one per joint", ["0 deg", "0 deg", "0 deg", "0 deg", "90 deg", "0 deg"])
 Size2 = vector(units.LENGTH, 2, " (extent along the surface's x and y axes)", ["0.4 m", "0.4 m"])
-PositiveLength3 = vector(units.LENGTH, 3, " (full edge lengths along the solid's x, y, z), each > 0", ["0.6 m", "0.6 m", "400 mm"])
+PositiveLength3 = vector(
+    units.LENGTH, 3, " (full edge lengths along the solid's x, y, z), each > 0", ["0.6 m", "0.6 m", "400 mm"]
+)
 
 
 def _parse_scale(value: Any) -> Vec3:
     """A mesh scale: one plain number or 3 (per axis), > 0, no unit (mesh units to m)."""
     items = [value] * 3 if isinstance(value, (int, float)) and not isinstance(value, bool) else value
-    if not isinstance(items, (list, tuple)) or len(items) != 3 or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in items
+    if (
+        not isinstance(items, (list, tuple))
+        or len(items) != 3
+        or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in items
+        )
     ):
         raise UnitError(f"a mesh scale is a plain number > 0 (0.001 for a mesh in mm) or 3 of them, got {value!r}")
     return tuple(float(v) for v in items)  # type: ignore[return-value]
@@ -184,9 +192,7 @@ def _parse_points(value: Any) -> tuple[Vec3, ...]:
     for k, point in enumerate(points):
         if not isinstance(point, list) or len(point) != 3:
             found = f"{len(point)} components" if isinstance(point, list) else "a single length"
-            raise UnitError(
-                f"points are a list of [x, y, z] positions, e.g. {_POINTS_EXAMPLE}; point {k} is {found}"
-            )
+            raise UnitError(f"points are a list of [x, y, z] positions, e.g. {_POINTS_EXAMPLE}; point {k} is {found}")
     return tuple(tuple(float(c) for c in p) for p in points)  # type: ignore[misc]
 
 
@@ -232,7 +238,9 @@ Inertia = Annotated[
                 _list_schema(units.INERTIA, 3, " (principal moments Ixx, Iyy, Izz)", _MOMENTS_EXAMPLE),
                 {
                     "type": "array",
-                    "items": _list_schema(units.INERTIA, 3, " (a row of the matrix)", ["0.03 kg m^2", "0 kg m^2", "0 kg m^2"]),
+                    "items": _list_schema(
+                        units.INERTIA, 3, " (a row of the matrix)", ["0.03 kg m^2", "0 kg m^2", "0 kg m^2"]
+                    ),
                     "minItems": 3,
                     "maxItems": 3,
                     "description": "3x3 matrix, symmetric, 3 rows of 3 rotational inertias",

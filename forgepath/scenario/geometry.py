@@ -128,7 +128,7 @@ def arc_through_points(start: Vec3, via: Vec3, end: Vec3) -> ArcGeometry:
         ArcError: if two points coincide or the three are collinear.
     """
     p0, p1, p2 = (np.asarray(p, dtype=float) for p in (start, via, end))
-    for (a, b, what) in ((p0, p1, "start and via"), (p1, p2, "via and to"), (p0, p2, "start and to")):
+    for a, b, what in ((p0, p1, "start and via"), (p1, p2, "via and to"), (p0, p2, "start and to")):
         if np.linalg.norm(a - b) < MIN_LENGTH:
             raise ArcError(f"{what} points coincide (zero-length arc)")
     u, v = p1 - p0, p2 - p0
@@ -148,7 +148,9 @@ def arc_through_points(start: Vec3, via: Vec3, end: Vec3) -> ArcGeometry:
     return ArcGeometry(as_vec3(center), as_vec3(axis), float(np.linalg.norm(r0)), angle, as_vec3(p0), as_vec3(p2))
 
 
-def arc_around_center(start: Vec3, center: Vec3, axis: Vec3, angle: float, plane_tolerance: float = 1e-3) -> ArcGeometry:
+def arc_around_center(
+    start: Vec3, center: Vec3, axis: Vec3, angle: float, plane_tolerance: float = 1e-3
+) -> ArcGeometry:
     """The arc from `start` turning `angle` (rad, right-handed, sign flips the axis) about the
     line through `center` along `axis`.
 

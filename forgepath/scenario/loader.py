@@ -64,7 +64,10 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     if not isinstance(document.data, dict):
         found = "an empty file" if document.data is None else f"a {type(document.data).__name__}"
         raise ScenarioError(
-            source, "", document.line_of(()) or 1, f"a scenario is a mapping (name, robot, start, segments, ...), not {found}"
+            source,
+            "",
+            document.line_of(()) or 1,
+            f"a scenario is a mapping (name, robot, start, segments, ...), not {found}",
         )
     base_dir = source.parent if source is not None else Path.cwd()
     try:

@@ -33,6 +33,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from . import units
 from .errors import ScenarioError, format_key_path
 from .fields import (
     Angle,
@@ -54,10 +55,10 @@ from .fields import (
     Size2,
     Stiffness,
     Vec3,
+    quantity,
+    vector,
 )
 from .geometry import ArcGeometry, Frame, arc_around_center, arc_through_points, axis_angle_matrix, rpy_matrix
-from . import units
-from .fields import quantity, vector
 
 if TYPE_CHECKING:
     from ..robots import Robot
@@ -217,7 +218,10 @@ def _robot_json_schema() -> dict[str, Any]:
                 "additionalProperties": False,
                 "properties": {
                     "name": {"type": "string", "enum": builtin_names()},
-                    "file": {"type": "string", "description": "URDF (.urdf), MJCF (.xml/.mjcf) or parameter file (.yaml)"},
+                    "file": {
+                        "type": "string",
+                        "description": "URDF (.urdf), MJCF (.xml/.mjcf) or parameter file (.yaml)",
+                    },
                     "tool_frame": {"type": "string", "description": "frame used as the robot's tool (files only)"},
                 },
             },
@@ -725,9 +729,7 @@ class Dwell(SegmentBase):
     contact: Contact | None = None
 
 
-Segment = _tagged_union(
-    "type", {"move": Move, "line": Line, "arc": Arc, "via": Via, "dwell": Dwell}, "segment"
-)
+Segment = _tagged_union("type", {"move": Move, "line": Line, "arc": Arc, "via": Via, "dwell": Dwell}, "segment")
 SEGMENT_TYPES = ("move", "line", "arc", "via", "dwell")
 
 
@@ -892,7 +894,7 @@ class Scenario(ScenarioModel):
 
     Load it with :func:`~forgepath.scenario.load_scenario`, which also runs the checks that need
     the whole task and remembers the YAML line of every segment (:meth:`location_of`).
-    
+
     ``faults`` are for simulation only (``forgepath.simulate``): the plan does not see them.
     """
 
@@ -949,7 +951,7 @@ class Scenario(ScenarioModel):
     def error_at(self, segment_index: int, reason: str, key: str | None = None) -> ScenarioError:
         """A ScenarioError pointing at segment `segment_index`, e.g. for IK::
 
-            raise scenario.error_at(i, "pose unreachable: 1.8 m from the shoulder")
+        raise scenario.error_at(i, "pose unreachable: 1.8 m from the shoulder")
         """
         key_path, line = self.location_of(segment_index, key)
         return ScenarioError(self._source, key_path, line, reason)

@@ -45,9 +45,7 @@ class Dimension:
             return self.units[key]
         for other in ALL_DIMENSIONS:
             if other is not self and key in other.units:
-                raise UnitError(
-                    f"'{unit}' is a unit of {other.name}, expected {self.a_name} ({self.accepted()})"
-                )
+                raise UnitError(f"'{unit}' is a unit of {other.name}, expected {self.a_name} ({self.accepted()})")
         raise UnitError(f"unknown unit '{unit}' for {self.a_name} ({self.accepted()})")
 
     @property
@@ -96,9 +94,7 @@ def _check_finite(value: float, text: str) -> float:
 
 
 def _missing_unit(dimension: Dimension, value: Any) -> UnitError:
-    return UnitError(
-        f"missing unit: {value!r} needs a unit, e.g. '{dimension.example}' ({dimension.accepted()})"
-    )
+    return UnitError(f"missing unit: {value!r} needs a unit, e.g. '{dimension.example}' ({dimension.accepted()})")
 
 
 def parse_scalar(value: Any, dimension: Dimension) -> float:
@@ -205,9 +201,7 @@ def parse_list(value: Any, dimension: Dimension) -> list[Any]:
             body, unit = match.groups()
             suggestion = with_unit_on_each(f"[{body}]", unit or _example_unit(dimension))
         if suggestion is not None:
-            raise UnitError(
-                f"{value!r} is text, not a list: write each component with its unit, e.g. {suggestion}"
-            )
+            raise UnitError(f"{value!r} is text, not a list: write each component with its unit, e.g. {suggestion}")
         raise UnitError(
             f"expected a list of {dimension.name}s, each with its unit, like {example_list(dimension)}, got {value!r}"
         )
@@ -245,6 +239,5 @@ def format_list(values_si: Any, dimension: Dimension) -> list[Any]:
     """SI floats (possibly nested) -> a list of quantity strings (nesting kept) that
     :func:`parse_list` reads back exactly: ``[0.0, 0.25]`` -> ``['0.0 m', '0.25 m']``."""
     return [
-        format_list(v, dimension) if isinstance(v, (list, tuple)) else format_scalar(v, dimension)
-        for v in values_si
+        format_list(v, dimension) if isinstance(v, (list, tuple)) else format_scalar(v, dimension) for v in values_si
     ]

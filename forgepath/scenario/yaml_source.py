@@ -149,11 +149,16 @@ def _unit_after_list_error(text: str, line: int, source: Path | None) -> Scenari
         key_path = _key_path_at(node, first_line, column) or ()
     lists = " and ".join(found.rewritten for found in here)
     return ScenarioError(
-        source, key_path, line, f"a unit after the brackets is not YAML: write each component with its unit, e.g. {lists}"
+        source,
+        key_path,
+        line,
+        f"a unit after the brackets is not YAML: write each component with its unit, e.g. {lists}",
     )
 
 
-def _record_lines(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int], source: Path | None, active: set[int]) -> None:
+def _record_lines(
+    node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int], source: Path | None, active: set[int]
+) -> None:
     if id(node) in active:  # a recursive alias; its lines are already recorded
         return
     active.add(id(node))

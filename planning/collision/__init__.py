@@ -1,10 +1,10 @@
 """Collision checking of the cell (coal through Pinocchio's GeometryModel), see docs/cell-geometry.md.
 
-    obstacles = [Obstacle("die", "box", (0.6, 0.6, 0.4), position=(1.1, 0, 0.3)), surface_solid(patch)]
-    model = CollisionModel.build(robot, obstacles, attached=(tool_solid, billet_solid))   # model
-    checker = CollisionChecker(model, clearance=0.01)                                     # checker
-    checker.is_valid(q), checker.clearance(q), checker.distance_pairs(q)
-    report = checker.check_trajectory(trajectory, windows)                                # trajectory_check
+obstacles = [Obstacle("die", "box", (0.6, 0.6, 0.4), position=(1.1, 0, 0.3)), surface_solid(patch)]
+model = CollisionModel.build(robot, obstacles, attached=(tool_solid, billet_solid))   # model
+checker = CollisionChecker(model, clearance=0.01)                                     # checker
+checker.is_valid(q), checker.clearance(q), checker.distance_pairs(q)
+report = checker.check_trajectory(trajectory, windows)                                # trajectory_check
 """
 
 from .checker import DEFAULT_CLEARANCE, CollisionChecker, PairDistance

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .model import CollisionModel, PAYLOAD
+from .model import PAYLOAD, CollisionModel
 
 DEFAULT_CLEARANCE = 0.01  # m
 # Self-collision pairs (two bodies of the robot: arm links, its fixed base, tool, payloads):
@@ -61,7 +61,9 @@ class CollisionChecker:
         self._data = model.robot.model.createData()
         self._geometry_data = pin.GeometryData(model.geometry)
         n = len(model.pair_bodies)
-        self._payload_pairs = np.array([any(model.bodies[b].role == PAYLOAD for b in pair) for pair in model.pair_bodies], dtype=bool)
+        self._payload_pairs = np.array(
+            [any(model.bodies[b].role == PAYLOAD for b in pair) for pair in model.pair_bodies], dtype=bool
+        )
         self._pair_of_payload = {
             name: np.array([name in pair for pair in model.pair_bodies], dtype=bool)
             for name, body in model.bodies.items() if body.role == PAYLOAD
@@ -175,8 +177,13 @@ class CollisionChecker:
                 best[pair] = k
         results = self._geometry_data.distanceResults
         out = [
-            PairDistance(a, b, float(d[k]), tuple(float(v) for v in results[int(k)].getNearestPoint1()),
-                         tuple(float(v) for v in results[int(k)].getNearestPoint2()))  # fmt: skip
+            PairDistance(
+                a,
+                b,
+                float(d[k]),
+                tuple(float(v) for v in results[int(k)].getNearestPoint1()),
+                tuple(float(v) for v in results[int(k)].getNearestPoint2()),
+            )  # fmt: skip
             for (a, b), k in best.items()
         ]
         return sorted(out, key=lambda p: p.distance)

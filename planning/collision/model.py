@@ -82,7 +82,9 @@ class CollisionModel:
                                     for a, b in pair_bodies], dtype=bool)  # fmt: skip
 
     @classmethod
-    def build(cls, robot, obstacles: Iterable[Obstacle] = (), attached: Sequence[AttachedSolid] = ()) -> "CollisionModel":
+    def build(
+        cls, robot, obstacles: Iterable[Obstacle] = (), attached: Sequence[AttachedSolid] = ()
+    ) -> "CollisionModel":
         """Arm (``robot.collision_model()``), `attached` solids (tool and payload shapes, TCP
         frame; those named ``tool`` are the tool, the others payloads by name) and `obstacles`
         (world frame; those with ``surface`` set are surface bodies)."""
@@ -104,7 +106,9 @@ class CollisionModel:
             name = body_name(role, solid.name)
             placement = tool_frame.placement * pin.SE3(np.array(solid.rotation), np.array(solid.position))
             k = geometry.addGeometryObject(
-                pin.GeometryObject(f"{name}/{len(groups.get(name, []))}", tool_frame.parentJoint, tool_id, placement, solid.geometry())
+                pin.GeometryObject(
+                    f"{name}/{len(groups.get(name, []))}", tool_frame.parentJoint, tool_id, placement, solid.geometry()
+                )
             )
             groups.setdefault(name, []).append(k)
             roles[name] = (role, tool_frame.parentJoint)
@@ -112,7 +116,9 @@ class CollisionModel:
             role = SURFACE if obstacle.surface is not None else OBSTACLE
             name = body_name(role, obstacle.name)
             placement = pin.SE3(np.array(obstacle.rotation), np.array(obstacle.position))
-            k = geometry.addGeometryObject(pin.GeometryObject(f"{name}/{len(groups.get(name, []))}", 0, 0, placement, obstacle.geometry()))
+            k = geometry.addGeometryObject(
+                pin.GeometryObject(f"{name}/{len(groups.get(name, []))}", 0, 0, placement, obstacle.geometry())
+            )
             groups.setdefault(name, []).append(k)
             roles[name] = (role, 0)
 
@@ -261,4 +267,16 @@ def pair_reach(model: pin.Model, geometry: pin.GeometryModel) -> np.ndarray:
     return out
 
 
-__all__ = ["ARM", "OBSTACLE", "PAYLOAD", "SURFACE", "ROBOT_ROLES", "TOOL", "Body", "CollisionModel", "adjacent", "checked", "pair_reach"]
+__all__ = [
+    "ARM",
+    "OBSTACLE",
+    "PAYLOAD",
+    "SURFACE",
+    "ROBOT_ROLES",
+    "TOOL",
+    "Body",
+    "CollisionModel",
+    "adjacent",
+    "checked",
+    "pair_reach",
+]

@@ -72,7 +72,9 @@ class Solid:
             raise ValueError(f"solid '{self.name}': unknown kind '{self.kind}' (one of {', '.join(KINDS)})")
         dims = tuple(float(v) for v in self.dims)
         if len(dims) != _DIMS[self.kind] or not all(math.isfinite(v) and v > 0 for v in dims):
-            raise ValueError(f"solid '{self.name}': a {self.kind} has {_DIMS[self.kind]} dimensions > 0, got {self.dims}")
+            raise ValueError(
+                f"solid '{self.name}': a {self.kind} has {_DIMS[self.kind]} dimensions > 0, got {self.dims}"
+            )
         set_(self, "dims", dims)
         set_(self, "position", tuple(float(v) for v in self.position))
         set_(self, "rotation", _rotation(self.rotation))

@@ -1,7 +1,7 @@
 """The collision check of a planned CellTask: its bodies, its windows, its report.
 
-    checker = task_checker(task)              # arm + tool + payloads + obstacles + surface bodies
-    report = check_task(task)                 # ClearanceReport, one SegmentClearance per segment
+checker = task_checker(task)              # arm + tool + payloads + obstacles + surface bodies
+report = check_task(task)                 # ClearanceReport, one SegmentClearance per segment
 """
 
 from __future__ import annotations

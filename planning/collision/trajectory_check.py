@@ -149,7 +149,9 @@ def _q(trajectory, t: float) -> np.ndarray:
     return trajectory.sample(np.array([t]))[0][0]
 
 
-def _zone_end(checker, grid: _Grid, pairs: np.ndarray, start: int, stop: int, rates: np.ndarray, required: float) -> np.ndarray:
+def _zone_end(
+    checker, grid: _Grid, pairs: np.ndarray, start: int, stop: int, rates: np.ndarray, required: float
+) -> np.ndarray:
     """Walking the grid from index `start` towards `stop`, the index at which each of `pairs`
     (whose distances change at most at `rates`, m/s) first is `required` apart again (`stop` if
     never)."""
@@ -256,7 +258,9 @@ def _check_window(checker, trajectory, window: CheckWindow, times: list, clearan
             if t >= window.t_end:
                 i = last
     checker.exempt(())
-    return SegmentClearance(window.index, window.name, window.t_start, window.t_end, best[0], best[1], best[2], best[3], checks)
+    return SegmentClearance(
+        window.index, window.name, window.t_start, window.t_end, best[0], best[1], best[2], best[3], checks
+    )
 
 
 def check_trajectory(checker, trajectory, windows: Sequence[CheckWindow] | None = None) -> ClearanceReport:

@@ -198,29 +198,43 @@ def _build(cxx: str, units: dict[str, str], objects: Path, exe: Path) -> None:
         log.info("compiling the dynamics generator: unit %d/%d %s ...", number, total, src)
         began = time.monotonic()
         tmp = obj.with_suffix(f".{os.getpid()}.tmp")
-        result = subprocess.run([cxx, *flags, "-c", str(SOURCE_DIR / src), "-o", str(tmp)], capture_output=True, text=True)
+        result = subprocess.run(
+            [cxx, *flags, "-c", str(SOURCE_DIR / src), "-o", str(tmp)], capture_output=True, text=True
+        )
         if result.returncode == 0:
             os.replace(tmp, obj)
-            log.info("compiling the dynamics generator: unit %d/%d %s done (%.0f s)", number, total, src, time.monotonic() - began)
+            log.info(
+                "compiling the dynamics generator: unit %d/%d %s done (%.0f s)",
+                number,
+                total,
+                src,
+                time.monotonic() - began,
+            )
         return result
 
     if missing:
-        with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
-            total=total, desc="dynamics generator", unit="unit", file=sys.stderr, disable=None
-        ) as bar, logging_redirect_tqdm([logging.root, logging.getLogger("forgepath")]):
+        with (
+            ThreadPoolExecutor(max_workers=jobs) as pool,
+            tqdm(total=total, desc="dynamics generator", unit="unit", file=sys.stderr, disable=None) as bar,
+            logging_redirect_tqdm([logging.root, logging.getLogger("forgepath")]),
+        ):
             futures = {pool.submit(compile_unit, k, src, obj): src for k, (src, obj) in enumerate(missing, 1)}
             for future in as_completed(futures):
                 src, result = futures[future], future.result()
                 if result.returncode != 0:
                     for other in futures:
                         other.cancel()
-                    raise DynamicsBuildError(f"compiling {src} failed (exit {result.returncode}):\n{result.stderr[-4000:]}")
+                    raise DynamicsBuildError(
+                        f"compiling {src} failed (exit {result.returncode}):\n{result.stderr[-4000:]}"
+                    )
                 bar.set_postfix_str(src)
                 bar.update(1)
     exe.parent.mkdir(parents=True, exist_ok=True)
     tmp = exe.with_suffix(f".{os.getpid()}.tmp")
     log.info("linking the dynamics generator")
-    result = subprocess.run([cxx, *(str(o) for _, o in todo), "-o", str(tmp), *link_flags], capture_output=True, text=True)
+    result = subprocess.run(
+        [cxx, *(str(o) for _, o in todo), "-o", str(tmp), *link_flags], capture_output=True, text=True
+    )
     if result.returncode != 0:
         raise DynamicsBuildError(f"linking the dynamics generator failed:\n{result.stderr[-4000:]}")
     os.replace(tmp, exe)
