@@ -71,7 +71,11 @@ class SupervisionSettings:
             limit in a row (the compensated reading spikes for up to 3 samples where an
             unsmoothed plan's acceleration jumps).
         collision_force: N, change of the payload-compensated wrist force over its slow
-            baseline (``collision_force_filter_time``) in free motion: a tool collision.
+            baseline (``collision_force_filter_time``) in free motion: a tool collision. Off
+            (1e9 N) by default: on the deburring plan's last fast move the compensated force
+            changes by 108 N with the 6 kg spindle known and by 265 N with a 20 kg payload the
+            controller is estimating, so no fixed threshold both catches a tool collision and
+            spares a normal run; the joint-torque residual rule watches collisions instead.
         tracking_error_max: m, TCP position error (tangential in contact).
         ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving / a
             non-finite one, that many steps in a row.
@@ -88,7 +92,7 @@ class SupervisionSettings:
     collision_filter_time: float = 0.002
     collision_steps: int = 2
     force_limit_steps: int = 4
-    collision_force: float = 100.0
+    collision_force: float = 1e9  # off by default: see the docstring
     collision_force_filter_time: float = 0.2
     tracking_error_max: float = 0.02
     ft_frozen_steps: int = 20
@@ -294,7 +298,6 @@ def c_settings(controller: HybridController):
     """The controller's settings as the C step's fp_settings (what fp_controller_init takes)."""
     s = controller.settings
     a, e, f, o = s.approach, s.estimator, s.fallback, s.observer
-    n = controller.robot.nq
     struct = controller.binding.settings_type()
     covariance = prior_covariance(e)
     velocity, acceleration, jerk = stop_limits(controller.robot, f)
@@ -348,8 +351,8 @@ def make_hybrid(plan, options: dict) -> HybridController:
         stiffness_scale: the surface stiffness k_e the controller assumes, times this;
         known_payload: compensate the wrist reading with the plan's payload (default: estimate).
     """
-    from .model_error import with_scaled_link_masses
     from .gains import replace_from_options
+    from .model_error import with_scaled_link_masses
     from .reference import upcoming_contacts
 
     options = dict(options or {})
