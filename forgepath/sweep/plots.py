@@ -95,7 +95,7 @@ def metric_figure(records: list[dict], sweep: Sweep, metric: str) -> Figure:
 
 
 def _value(v) -> float:
-    return np.nan if v is None else float(v)
+    return float(v) if isinstance(v, (int, float)) else np.nan
 
 
 def pass_map_figure(records: list[dict], sweep: Sweep, x_key: str | None = None, y_key: str | None = None) -> Figure | None:

@@ -104,12 +104,17 @@ def manifest_of(sweep: Sweep, expansion: Expansion) -> dict:
     }
 
 
-# Dask settings of the workers this module starts. Dask's statistical profiler samples the
-# running task's stack every 10 ms; for a run, which is Python stepping a controller a
-# thousand times a simulated second, that cost about 0.3 s per 1 s run on a loaded machine
-# (bench/bench_sweep.py). Workers of a cluster started elsewhere: set
-# DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False in their environment (docs/sweeps.md).
+# Dask settings of the workers this module starts (workers of a cluster started elsewhere:
+# docs/sweeps.md says what to set).
+# - Dask's statistical profiler samples the running task's stack every 10 ms; for a run, which
+#   is Python stepping a controller a thousand times a simulated second, that cost about 0.3 s
+#   per 1 s run on a loaded machine: off.
 WORKER_CONFIG = {"distributed": {"worker": {"profile": {"enabled": False}}}}
+# - The nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536 (glibc then returns freed heap
+#   to the system eagerly); the run's many small numpy arrays then cost 15 % more CPU time
+#   (0.75 -> 0.87 s per 1.5 s run, bench/bench_sweep.py's runs in one process): glibc's own
+#   (adaptive) threshold instead.
+NANNY_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 def _client(scheduler: str | None, n_workers: int | None):
@@ -119,15 +124,16 @@ def _client(scheduler: str | None, n_workers: int | None):
 
     if scheduler:
         return Client(scheduler), None
-    cluster = LocalCluster(
-        n_workers=n_workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-        # each nanny hands this to its worker process, restarted ones too
-        config=dask.config.merge(dask.config.config, WORKER_CONFIG),
-    )
+    with dask.config.set(NANNY_CONFIG):  # each nanny keeps it for its worker's (re)starts
+        cluster = LocalCluster(
+            n_workers=n_workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            # each nanny hands this to its worker process, restarted ones too
+            config=dask.config.merge(dask.config.config, WORKER_CONFIG),
+        )
     return Client(cluster), cluster
 
 

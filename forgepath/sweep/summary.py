@@ -36,6 +36,9 @@ def judge(record: dict, criteria: dict[str, Criterion]) -> tuple[str, str | None
         if name not in metrics:
             failures.append(f"{name} not reported")
             continue
+        if value is not None and not isinstance(value, (int, float)):
+            failures.append(f"{name} is not a number")
+            continue
         why = criterion.check(float("nan") if value is None else value)
         if why is not None:
             failures.append(f"{name} {why}")
@@ -92,7 +95,7 @@ def metric_names(records: list[dict], sweep: Sweep) -> list[str]:
 def _metric_summary(records: list[dict], name: str, criterion: Criterion | None) -> dict:
     ran = [r for r in records if not r.get("error")]
     pairs = [(r, (r.get("metrics") or {}).get(name)) for r in ran]
-    finite = [(r, float(v)) for r, v in pairs if v is not None and math.isfinite(float(v))]
+    finite = [(r, float(v)) for r, v in pairs if isinstance(v, (int, float)) and math.isfinite(float(v))]
     out: dict[str, Any] = {"runs": len(ran), "measured": len(finite),
                            "criterion": None if criterion is None else criterion.model_dump(exclude_none=True)}  # fmt: skip
     if not finite:

@@ -139,16 +139,13 @@ def with_scenario(plan, scenario):
     return dataclasses.replace(plan, scenario=scenario, task=task)
 
 
-def safety_problems(metrics: dict) -> list[str]:
-    """What went wrong in a run, in words (the command line's safety checks)."""
-    problems = []
-    if metrics.get("diverged"):
-        problems.append("the simulation diverged")
-    if (metrics.get("nan_hold_s") or 0.0) > 0:
-        problems.append(f"non-finite torque commands for {metrics['nan_hold_s']:.3f} s")
-    if (metrics.get("joint_limit_violations") or 0) > 0:
-        problems.append(f"{int(metrics['joint_limit_violations'])} joint limit violations")
-    return problems
+def safety_problems(result) -> list[str]:
+    """What went wrong in a simulated run, in words: the command line's own safety checks
+    (diverged, non-finite commands, joint limits, protective stops, unplanned contacts, ...),
+    so that a sweep's "pass" is what ``forgepath simulate`` would exit 0 for."""
+    from forgepath.cli import _safety_problems
+
+    return _safety_problems(result)
 
 
 def _worker_name() -> str:
@@ -188,7 +185,7 @@ def execute(task: RunTask) -> dict:
                           duration=task.duration, **_tuples(run.overrides))  # fmt: skip
         row["sim_s"] = time.perf_counter() - sim_tic
         row["metrics"] = {k: _number(v) for k, v in result.metrics.items()}
-        row["events"] = safety_problems(row["metrics"])
+        row["events"] = safety_problems(result)
     except Exception as exc:  # noqa: BLE001 - a failing run is a row with its error
         row["error"] = _error_text(exc)
         row["traceback"] = traceback.format_exc(limit=-3)
@@ -199,12 +196,13 @@ def execute(task: RunTask) -> dict:
 
 
 def _number(value: Any) -> Any:
+    """A metric as the journal keeps it: numbers as floats; reports (the protective stop, the
+    unplanned contacts: dicts and lists) as they are."""
     if isinstance(value, bool):
         return int(value)
-    try:
+    if isinstance(value, (int, float)) or hasattr(value, "item"):
         return float(value)
-    except (TypeError, ValueError):
-        return value
+    return value
 
 
 def _tuples(overrides: dict) -> dict:
