@@ -296,3 +296,13 @@ def test_command_line_errors_and_folder_rule(files, reference, tmp_path):
     assert main(["sweep", "-q", str(files / "tiny_sweep.yaml"), "-o", str(other)]) == 3
     assert main(["sweep", "-q", str(files / "tiny_sweep.yaml"), "-o", str(reference.folder), "--no-plots"]) == 0
     assert main(["sweep", "-q", scenario, "--vary", "delay_samples=0,1", "-o", str(reference.folder)]) == 3
+
+
+def test_default_sweep_shares_one_plan(files):
+    from forgepath.sweep import default_sweep, expand
+
+    sweep = default_sweep(files / "tiny.yaml", duration=0.6)
+    expansion = expand(sweep)
+    assert len(expansion.plans) == 1 and len(expansion.runs) == 3 * 2 * 2 * 2  # stiffness, model, noise, seeds
+    assert sweep.criteria["rms_force_error_N"].max == pytest.approx(0.05 * 50)  # 5 % of the 50 N setpoint
+    assert sweep.criteria["rms_position_error_mm"].max == 1.0
