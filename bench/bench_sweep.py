@@ -199,7 +199,9 @@ def main() -> None:
     after = in_process(sweep, args.baseline)
     print(f"in-process again: {after['per_run_s']:.2f} s per run ({after['cpu_s']:.2f} s CPU)")
     parallel_after = available_parallelism()
-    text = report(before, after, results, (load_before, os.getloadavg()[0]), args.duration, (parallel_before, parallel_after))
+    text = report(
+        before, after, results, (load_before, os.getloadavg()[0]), args.duration, (parallel_before, parallel_after)
+    )
     print()
     print(text)
     if args.append:

@@ -150,7 +150,9 @@ def test_sweep_end_to_end(reference, files):
     # makes an error row of each of its runs.
     for mass, status, error in zip(table["payloads.spindle.mass"], table["status"], table["error"]):
         if mass == 2000:
-            assert status == "error" and error.startswith("planning: payloads.spindle.mass: ") and "cannot hold" in error
+            assert (
+                status == "error" and error.startswith("planning: payloads.spindle.mass: ") and "cannot hold" in error
+            )
         else:
             assert status in ("pass", "fail") and error is None
     # Runs differing only in simulation settings share their plan: 2 plan keys for 16 runs,
@@ -212,12 +214,16 @@ def test_stricter_criteria_rejudge_the_rows(reference, files):
 def test_killed_sweep_resumes_to_the_same_table(reference, files, client):
     out = files / "resumed"
     scheduler = ("--scheduler", client.scheduler.address)
-    process = subprocess.Popen(_cli(files, out, *scheduler), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    process = subprocess.Popen(
+        _cli(files, out, *scheduler), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
     try:
         deadline = time.monotonic() + 150
         while _journal_lines(out) < 10 and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert process.poll() is None, f"the sweep ended before it could be killed: {process.stderr.read().decode()[-2000:]}"
+        assert process.poll() is None, (
+            f"the sweep ended before it could be killed: {process.stderr.read().decode()[-2000:]}"
+        )
         os.killpg(process.pid, signal.SIGKILL)  # the command (the cluster's workers live on)
     finally:
         process.wait(timeout=30)
@@ -235,7 +241,9 @@ def test_lost_worker_is_retried(reference, files, client):
     out = files / "lost_worker"
     pids = client.run(os.getpid)
     outcome: dict = {}
-    thread = threading.Thread(target=lambda: outcome.update(result=run_sweep(load_sweep(files / "tiny_sweep.yaml"), out, client=client)))
+    thread = threading.Thread(
+        target=lambda: outcome.update(result=run_sweep(load_sweep(files / "tiny_sweep.yaml"), out, client=client))
+    )
     thread.start()
     killed = None
     deadline = time.monotonic() + 150
@@ -259,25 +267,31 @@ def test_lost_worker_is_retried(reference, files, client):
 
 def test_sweep_file_errors_name_file_line_and_key(files, tmp_path):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(textwrap.dedent(f"""\
-        scenario: {files / 'tiny.yaml'}
+    bad.write_text(
+        textwrap.dedent(f"""\
+        scenario: {files / "tiny.yaml"}
         dimensions:
           delay_samples: [0, 1]
           payloads.spindle.mas: [6 kg, 9 kg]
-        """))
+        """)
+    )
     with pytest.raises(SweepError) as error:
         load_sweep(bad)
     assert str(error.value).startswith(f"{bad}:4: dimensions.payloads.spindle.mas: at 6 kg: unknown key 'mas'")
     assert "did you mean 'mass'" in str(error.value)
 
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  paylods.spindle.mass: 0..9kg:3\n")
-    with pytest.raises(SweepError, match=r"bad.yaml:3: dimensions.paylods.spindle.mass: unknown key path .*did you mean 'payloads'"):
+    with pytest.raises(
+        SweepError, match=r"bad.yaml:3: dimensions.paylods.spindle.mass: unknown key path .*did you mean 'payloads'"
+    ):
         load_sweep(bad)
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  surfaces.plate.stiffness: [1e5, 2e5]\n")
     with pytest.raises(SweepError, match=r"bad.yaml:3: .*at 100000: missing unit"):
         load_sweep(bad)
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions:\n  delay_samples: [0, -1]\n")
-    with pytest.raises(SweepError, match=r"bad.yaml:3: dimensions.delay_samples: at -1: delay_samples must be a whole number >= 0"):
+    with pytest.raises(
+        SweepError, match=r"bad.yaml:3: dimensions.delay_samples: at -1: delay_samples must be a whole number >= 0"
+    ):
         load_sweep(bad)
     bad.write_text(f"scenario: {files / 'tiny.yaml'}\nseeds: 2\nmetrics:\n  rms_force_eror_N: {{max: 3}}\n")
     with pytest.raises(SweepError, match=r"bad.yaml:4: metrics.rms_force_eror_N: .*did you mean 'rms_force_error_N'"):

@@ -34,7 +34,9 @@ def _option_data(args: argparse.Namespace) -> tuple[dict, dict]:
     for text in args.vary or []:
         key, sep, values = text.partition("=")
         if not sep or not key.strip():
-            raise SweepError(None, f"--vary {text}", None, "write --vary KEY=VALUES, e.g. --vary payloads.spindle.mass=0..25kg:11")
+            raise SweepError(
+                None, f"--vary {text}", None, "write --vary KEY=VALUES, e.g. --vary payloads.spindle.mass=0..25kg:11"
+            )
         key = key.strip()
         try:
             data.setdefault("dimensions", {})[key] = parse_values_text(values)
@@ -87,7 +89,10 @@ def load_command_sweep(args: argparse.Namespace):
                 data[key] = value
         return sweep_from_data(data, source=path, lines=dict(document.lines), origin=origin)
     data = {"scenario": str(path), **options}
-    data.setdefault("name", f"{(document.data or {}).get('name', path.stem)}_sweep" if isinstance(document.data, dict) else path.stem)
+    data.setdefault(
+        "name",
+        f"{(document.data or {}).get('name', path.stem)}_sweep" if isinstance(document.data, dict) else path.stem,
+    )
     return sweep_from_data(data, source=None, scenario_path=path, origin=origin)
 
 

@@ -293,7 +293,9 @@ def resolve_target(key: str, scenario_data: Mapping) -> Target:
         return Target("simulation" if head in simulation else "controller", parts, False)
     if head == CONTROLLER_PREFIX:
         if len(parts) < 2 or any(isinstance(p, int) for p in parts):
-            raise DimensionError("controller options are named controller.<option>[.<field>...], e.g. controller.gains.force.kp")
+            raise DimensionError(
+                "controller options are named controller.<option>[.<field>...], e.g. controller.gains.force.kp"
+            )
         return Target("controller", parts[1:], False)
     known = [*sections, *sorted(simulation), *MODEL_OPTIONS, f"{CONTROLLER_PREFIX}.<option>", *KINDS]
     sections = [s for s in sections if s not in ("version", "name", "description")]
@@ -530,7 +532,9 @@ def _check_relative(relative: str, unit: str | None, nominal: Quantity, key: str
             )
 
 
-def scenario_value(dimension_or_unit: "Dimension | str | None", value: Any, nominal: Any = None, relative: str | None = None) -> Any:
+def scenario_value(
+    dimension_or_unit: "Dimension | str | None", value: Any, nominal: Any = None, relative: str | None = None
+) -> Any:
     """The value as the scenario format writes it: ``25.0`` kg -> ``'25.0 kg'``."""
     unit = dimension_or_unit.unit if isinstance(dimension_or_unit, Dimension) else dimension_or_unit
     if relative is not None:

@@ -70,7 +70,9 @@ def metric_figure(records: list[dict], sweep: Sweep, metric: str) -> Figure:
                                marker=MARKERS[c % len(MARKERS)], label=f"{controller} {status}")  # fmt: skip
         if dimension is not None and not dimension.sampled:
             xs = sorted({v for v in x if np.isfinite(v)})
-            med = [np.nanmedian(y[(x == v) & np.isfinite(y)]) if np.any((x == v) & np.isfinite(y)) else np.nan for v in xs]
+            med = [
+                np.nanmedian(y[(x == v) & np.isfinite(y)]) if np.any((x == v) & np.isfinite(y)) else np.nan for v in xs
+            ]
             ax.plot(xs, med, color="k", lw=1, label="median")
         if criterion is not None:
             for bound in (criterion.max, criterion.min):
@@ -84,7 +86,7 @@ def metric_figure(records: list[dict], sweep: Sweep, metric: str) -> Figure:
                 ax.set_xscale("log")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
-    for ax in axes[len(dims):]:
+    for ax in axes[len(dims) :]:
         ax.set_visible(False)
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:
@@ -98,7 +100,9 @@ def _value(v) -> float:
     return float(v) if isinstance(v, (int, float)) else np.nan
 
 
-def pass_map_figure(records: list[dict], sweep: Sweep, x_key: str | None = None, y_key: str | None = None) -> Figure | None:
+def pass_map_figure(
+    records: list[dict], sweep: Sweep, x_key: str | None = None, y_key: str | None = None
+) -> Figure | None:
     """Pass rate over two dimensions (default: the first two): a grid of cells with their pass
     rate when both are grid dimensions, else every run as a point coloured pass / fail / error.
     None with fewer than two dimensions."""

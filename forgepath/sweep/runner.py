@@ -97,9 +97,21 @@ def manifest_of(sweep: Sweep, expansion: Expansion) -> dict:
         "forgepath_version": __version__,
         "runs": len(expansion.runs),
         "plans": len(expansion.plans),
-        "dimensions": [{"key": d.key, "label": d.label, "unit": d.unit, "kind": d.target.kind,
-                        "affects_plan": d.target.affects_plan, "values": d.values, "low": d.low, "high": d.high,
-                        "log": d.log, "relative": d.relative} for d in sweep.dimensions],  # fmt: skip
+        "dimensions": [
+            {
+                "key": d.key,
+                "label": d.label,
+                "unit": d.unit,
+                "kind": d.target.kind,
+                "affects_plan": d.target.affects_plan,
+                "values": d.values,
+                "low": d.low,
+                "high": d.high,
+                "log": d.log,
+                "relative": d.relative,
+            }
+            for d in sweep.dimensions
+        ],  # fmt: skip
         "identity": sweep.identity(),
     }
 
@@ -174,7 +186,12 @@ def rejudge(records: list[dict], sweep: Sweep) -> list[dict]:
 
 def _lost(run: Run, exc: BaseException) -> dict:
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    return {"run_id": run.run_id, "metrics": {}, "events": [], "error": f"lost: {type(exc).__name__}: {text}".rstrip(": ")}
+    return {
+        "run_id": run.run_id,
+        "metrics": {},
+        "events": [],
+        "error": f"lost: {type(exc).__name__}: {text}".rstrip(": "),
+    }
 
 
 def run_sweep(
@@ -286,7 +303,9 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
             task = next(queue, None)
             if task is None:
                 return None
-            future = client.submit(execute, task, key=f"forgepath-run-{task.run.run_id}-{session}", retries=RETRIES, pure=False)
+            future = client.submit(
+                execute, task, key=f"forgepath-run-{task.run.run_id}-{session}", retries=RETRIES, pure=False
+            )
             futures[future] = task.run
             return future
 

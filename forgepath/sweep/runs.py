@@ -163,13 +163,17 @@ def expand(sweep: Sweep) -> Expansion:
             noise_seed = int(np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint32)[0])
             for controller in sweep.controllers:
                 run_id = stable_hash({**condition, "seed": seed, "controller": controller})
-                runs.append(Run(run_id, key, scenario_key, index, controller, int(seed), noise_seed, dict(point), overrides))
+                runs.append(
+                    Run(run_id, key, scenario_key, index, controller, int(seed), noise_seed, dict(point), overrides)
+                )
     ids = [r.run_id for r in runs]
     if len(set(ids)) != len(ids):  # two points giving the same run (e.g. repeated values)
         seen: dict[str, int] = {}
         for r in runs:
             if r.run_id in seen:
-                raise DimensionError(f"design points {seen[r.run_id]} and {r.point} are the same run: a dimension repeats a value")
+                raise DimensionError(
+                    f"design points {seen[r.run_id]} and {r.point} are the same run: a dimension repeats a value"
+                )
             seen[r.run_id] = r.point
     return Expansion(tuple(runs), scenarios, plans, points)
 
@@ -224,7 +228,9 @@ def check_variants(sweep: Sweep, fail: Callable[[tuple, str], Exception]) -> Non
                 validate_document(data, sweep)
             except ScenarioError as exc:
                 where = _where(exc, dimension.target.path)
-                raise fail(("dimensions", dimension.key), f"at {format_value(value, dimension.unit)}: {where}") from None
+                raise fail(
+                    ("dimensions", dimension.key), f"at {format_value(value, dimension.unit)}: {where}"
+                ) from None
 
 
 def _fixed_only(sweep: Sweep) -> dict:

@@ -37,8 +37,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-from forgepath.scenario import ScenarioError, load_scenario
-from forgepath.scenario import units
+from forgepath.scenario import ScenarioError, load_scenario, units
 from forgepath.scenario.yaml_source import read_yaml
 
 from .dimensions import Dimension, DimensionError, Target, fixed_value, make_dimension, parse_quantity, resolve_target
@@ -289,7 +288,9 @@ def load_sweep(path: str | Path) -> Sweep:
     except ScenarioError as exc:  # YAML syntax: the same words, as a sweep error
         raise SweepError(exc.path, exc.key_path, exc.line, exc.reason) from None
     if not isinstance(document.data, dict):
-        raise SweepError(path, "", document.line_of(()) or 1, "a sweep file is a mapping (scenario, dimensions, seeds, ...)")
+        raise SweepError(
+            path, "", document.line_of(()) or 1, "a sweep file is a mapping (scenario, dimensions, seeds, ...)"
+        )
     return sweep_from_data(document.data, source=path, lines=dict(document.lines))
 
 

@@ -109,8 +109,12 @@ def _metric_summary(records: list[dict], name: str, criterion: Criterion | None)
         p95=float(np.percentile(values, 95)),
         p99=float(np.percentile(values, 99)),
         worst=worst,
-        worst_run={"run_id": worst_record["run_id"], "controller": worst_record.get("controller"),
-                   "seed": worst_record.get("seed"), "params": worst_record.get("params")},  # fmt: skip
+        worst_run={
+            "run_id": worst_record["run_id"],
+            "controller": worst_record.get("controller"),
+            "seed": worst_record.get("seed"),
+            "params": worst_record.get("params"),
+        },  # fmt: skip
     )
     if criterion is not None:
         out["within"] = int(sum(criterion.check(v) is None for v in values))
@@ -139,10 +143,14 @@ def summarize(records: list[dict], sweep: Sweep, planned_runs: int | None = None
         "errors": statuses.count("error"),
         "pass_rate": pass_rate,
         "min_pass_rate": sweep.min_pass_rate,
-        "meets_min_pass_rate": None if sweep.min_pass_rate is None or pass_rate is None else pass_rate >= sweep.min_pass_rate,
+        "meets_min_pass_rate": None
+        if sweep.min_pass_rate is None or pass_rate is None
+        else pass_rate >= sweep.min_pass_rate,
         "criteria": {k: c.model_dump(exclude_none=True) for k, c in sweep.criteria.items()},
-        "by_controller": {c: {"runs": len(s), "passed": s.count("pass"), "pass_rate": _rate(s)}
-                          for c, s in _group(records, lambda r: r.get("controller")).items()},  # fmt: skip
+        "by_controller": {
+            c: {"runs": len(s), "passed": s.count("pass"), "pass_rate": _rate(s)}
+            for c, s in _group(records, lambda r: r.get("controller")).items()
+        },  # fmt: skip
         "by_dimension": {d.key: {"label": d.label, "values": _per_dimension(records, d)} for d in sweep.dimensions},
         "metrics": {m: _metric_summary(records, m, sweep.criteria.get(m)) for m in metric_names(records, sweep)},
         "error_texts": [{"error": text, "runs": n} for text, n in sorted(errors.items(), key=lambda kv: -kv[1])[:10]],
@@ -176,7 +184,9 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
     lines = ["  ".join(str(h).ljust(w) if i == 0 else str(h).rjust(w) for i, (h, w) in enumerate(zip(header, widths)))]
     lines.append("  ".join("-" * w for w in widths))
     for r in rows:
-        lines.append("  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
+        lines.append(
+            "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+        )
     return "\n".join(lines)
 
 

@@ -212,8 +212,8 @@ def _tuples(overrides: dict) -> dict:
 
 def warm_up() -> str:
     """Import what runs need (a worker's first run would otherwise pay for it); the worker's name."""
-    import forgepath.simulate  # noqa: F401
     import forgepath.planner  # noqa: F401 - imported for its side effect: loaded before the first run
+    import forgepath.simulate  # noqa: F401
 
     return _worker_name()
 
