@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from importlib import metadata
 from pathlib import Path
 
@@ -9,6 +10,11 @@ import numpy as np
 import pytest
 
 import forgepath.robots as fr
+
+# The rendering tests need offscreen OpenGL: without a display MuJoCo's default (GLFW) aborts
+# the whole process, so choose EGL as the CLI does, before any test imports mujoco.
+if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ["MUJOCO_GL"] = "egl"
 
 UR5_RELATIVE = "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
 

@@ -202,7 +202,7 @@ def test_forgepath_run_writes_a_report_that_chromium_shows_with_its_plots_and_vi
     root = Path(__file__).parent.parent
     out = tmp_path / "report"
     done = subprocess.run([sys.executable, "-m", "forgepath", "run", str(root / "scenarios" / "billet_transfer.yaml"),
-                           "-o", str(out), "--video-speed", "8", "-q"],
+                           "-o", str(out), "--video-speed", "4", "-q"],
                           capture_output=True, text=True, timeout=1800, cwd=tmp_path)  # fmt: skip
     assert done.returncode == 0, done.stderr[-4000:]
     assert "index.html" in done.stdout

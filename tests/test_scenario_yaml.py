@@ -60,6 +60,7 @@ def docs_yaml_blocks() -> list[tuple[str, str]]:
 def test_there_are_scenarios_and_doc_examples_to_check():
     assert len(SCENARIOS) >= 4
     assert any(name.startswith("scenario-format.md") for name, _ in docs_yaml_blocks())
+    assert len(docs_yaml_blocks()) == len(SCENARIO_DOCS) + len(SWEEP_DOCS)
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
@@ -72,11 +73,33 @@ def test_shipped_scenario_is_plain_yaml_valid_against_the_schema(path, validator
     assert fp.load_scenario(path) == fp.Scenario.model_validate(data, context={"base_dir": path.parent})
 
 
-@pytest.mark.parametrize("name, text", docs_yaml_blocks(), ids=[name for name, _ in docs_yaml_blocks()])
-def test_docs_yaml_examples_are_plain_yaml_valid_against_the_schema(name, text, validator):
+SCENARIO_DOCS = [(n, t) for n, t in docs_yaml_blocks() if not n.startswith("sweeps.md")]
+SWEEP_DOCS = [(n, t) for n, t in docs_yaml_blocks() if n.startswith("sweeps.md")]
+
+
+def _complete_scenario(text: str) -> dict:
+    """A doc block as a whole scenario: a fragment (some top-level sections, e.g. obstacles:
+    or faults:) replaces those sections of the format's annotated example (block #0)."""
     data = yaml.safe_load(text)
+    if "segments" in data:
+        return data
+    example = yaml.safe_load(dict(docs_yaml_blocks())["scenario-format.md#0"])
+    return {**example, **data}
+
+
+@pytest.mark.parametrize("name, text", SCENARIO_DOCS, ids=[name for name, _ in SCENARIO_DOCS])
+def test_docs_yaml_examples_are_plain_yaml_valid_against_the_schema(name, text, validator):
+    data = _complete_scenario(text)
     assert schema_errors(validator, data) == []
-    parse_scenario(text, source=REPO / "docs" / name.partition("#")[0])
+    if "segments" in yaml.safe_load(text):  # whole scenarios also load (fragments may name mesh files)
+        parse_scenario(text, source=REPO / "docs" / name.partition("#")[0])
+
+
+@pytest.mark.parametrize("name, text", SWEEP_DOCS, ids=[name for name, _ in SWEEP_DOCS])
+def test_docs_sweep_examples_are_plain_yaml_valid_sweep_files(name, text):
+    from forgepath.sweep.spec import SweepFile
+
+    SweepFile.model_validate(yaml.safe_load(text))
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)

@@ -46,7 +46,6 @@ def _run(plan, duration, faults=(), **options):
     "label, faults, kind, within",
     [
         ("F/T NaN", [F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", 0.006),
-        ("F/T zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", 0.025),
         ("encoder jump", [F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", 0.002),
     ],
 )

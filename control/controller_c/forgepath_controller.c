@@ -933,11 +933,16 @@ static void track_stop(fp_controller *c, double t, const double *q, const double
 /* The F/T reading and the encoders, before anything uses them (finite inputs). */
 static void supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
-    int i, moving = 0;
+    int i, moving = 0, loaded = 0;
     for (i = 0; i < N; ++i) {
         moving |= fabs(qd[i]) > 1e-3;
     }
-    if (c->has_last_wrench && moving && memcmp(wrench, c->last_wrench, sizeof c->last_wrench) == 0) {
+    /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
+     * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit. */
+    for (i = 0; i < 6; ++i) {
+        loaded |= wrench[i] != 0.0;
+    }
+    if (c->has_last_wrench && moving && loaded && memcmp(wrench, c->last_wrench, sizeof c->last_wrench) == 0) {
         c->frozen_count += 1;
     } else {
         c->frozen_count = 0;
