@@ -582,50 +582,45 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
     c->accepted_time += elapsed;
 }
 
-/* Disturbance observer: filtered tau - tau_model over the last period. */
+/* One update of a low-passed joint torque residual tau - tau_model over the last period
+ * (`state`, filtered with `filter_time`, bounded by `bound`); a non-finite result is dropped. */
+static void update_residual(fp_controller *c, double t, const double *qd, double *state, const double *filter_time,
+                            const double *bound)
+{
+    const double *arg[FP_CASADI_SZ_ARG];
+    double *res[FP_CASADI_SZ_RES];
+    double dt = t - c->observer_previous_t, next[N];
+    arg[0] = c->observer_q0;
+    arg[1] = c->observer_v0;
+    arg[2] = c->observer_wrench0;
+    arg[3] = qd;
+    arg[4] = &dt;
+    arg[5] = c->last_tau;
+    arg[6] = state;
+    arg[7] = filter_time;
+    arg[8] = bound;
+    res[0] = next;
+    call(c, fp_observer_update, arg, res);
+    if (all_finite(next, N)) {
+        memcpy(state, next, sizeof next);
+    }
+}
+
+/* Disturbance observer: filtered tau - tau_model over the last period; with supervision, the
+ * same residual filtered fast for the collision rule. */
 static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
-    if (c->s.observer_enabled && c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
-        const double *arg[FP_CASADI_SZ_ARG];
-        double *res[FP_CASADI_SZ_RES];
-        double dt = t - c->observer_previous_t, next[N];
-        arg[0] = c->observer_q0;
-        arg[1] = c->observer_v0;
-        arg[2] = c->observer_wrench0;
-        arg[3] = qd;
-        arg[4] = &dt;
-        arg[5] = c->last_tau;
-        arg[6] = c->disturbance;
-        arg[7] = &c->s.observer_filter_time;
-        arg[8] = c->s.observer_bound;
-        res[0] = next;
-        call(c, fp_observer_update, arg, res);
-        if (all_finite(next, N)) {
-            memcpy(c->disturbance, next, sizeof c->disturbance);
+    if (c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
+        if (c->s.observer_enabled) {
+            update_residual(c, t, qd, c->disturbance, &c->s.observer_filter_time, c->s.observer_bound);
         }
-    }
-    if (c->s.supervision_enabled && c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
-        /* the same residual tau - tau_model, filtered fast: the collision rule's residual */
-        const double *arg[FP_CASADI_SZ_ARG];
-        double *res[FP_CASADI_SZ_RES];
-        double dt = t - c->observer_previous_t, next[N], bound[N];
-        int i;
-        for (i = 0; i < N; ++i) {
-            bound[i] = 10.0 * c->s.torque_max[i];
-        }
-        arg[0] = c->observer_q0;
-        arg[1] = c->observer_v0;
-        arg[2] = c->observer_wrench0;
-        arg[3] = qd;
-        arg[4] = &dt;
-        arg[5] = c->last_tau;
-        arg[6] = c->fast_disturbance;
-        arg[7] = &c->s.collision_filter_time;
-        arg[8] = bound;
-        res[0] = next;
-        call(c, fp_observer_update, arg, res);
-        if (all_finite(next, N)) {
-            memcpy(c->fast_disturbance, next, sizeof c->fast_disturbance);
+        if (c->s.supervision_enabled) {
+            double bound[N];
+            int i;
+            for (i = 0; i < N; ++i) {
+                bound[i] = 10.0 * c->s.torque_max[i];
+            }
+            update_residual(c, t, qd, c->fast_disturbance, &c->s.collision_filter_time, bound);
         }
     }
     c->observer_has_previous = 1;
