@@ -17,7 +17,7 @@ from .checks import check_scenario
 from .errors import ScenarioError
 from .kinematics import boundary_frames
 from .schema import Scenario
-from .yaml_source import YamlDocument, read_yaml
+from .yaml_source import YamlDocument, read_text_file, read_yaml
 
 # Tags of the tagged unions in error locations (see schema._tagged_union): not document keys.
 _UNION_TAG = re.compile(r"^(type|mode|profile|goal):")
@@ -47,13 +47,7 @@ def load_scenario(path: str | Path) -> Scenario:
         ScenarioError: naming the file, the line, the key path and the reason.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(path, "", None, "no such scenario file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(path, "", None, f"cannot read the file ({exc})") from None
-    return parse_scenario(text, source=path)
+    return parse_scenario(read_text_file(path, "scenario"), source=path)
 
 
 def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:

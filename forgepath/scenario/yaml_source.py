@@ -184,6 +184,16 @@ def _record_lines(
     active.discard(id(node))
 
 
+def read_text_file(path: Path, what: str, error: type[ScenarioError] = ScenarioError) -> str:
+    """The UTF-8 text of the `what` file `path` ("scenario", "sweep"), or `error` naming it."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(path, "", None, f"no such {what} file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(path, "", None, f"cannot read the file ({exc})") from None
+
+
 def read_yaml(text: str, source: Path | None = None) -> YamlDocument:
     """Parse scenario YAML text into data and a line index.
 

@@ -38,7 +38,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from pydantic_core import PydanticCustomError
 
 from forgepath.scenario import ScenarioError, load_scenario, units
-from forgepath.scenario.yaml_source import read_yaml
+from forgepath.scenario.yaml_source import read_text_file, read_yaml
 
 from .dimensions import Dimension, DimensionError, Target, fixed_value, make_dimension, parse_quantity, resolve_target
 
@@ -275,12 +275,7 @@ def load_sweep(path: str | Path) -> Sweep:
         ScenarioError: the scenario itself cannot be loaded (naming the scenario file).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(path, "", None, "no such sweep file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(path, "", None, f"cannot read the file ({exc})") from None
+    text = read_text_file(path, "sweep", SweepError)
     try:
         document = read_yaml(text, path)
     except SweepError:
