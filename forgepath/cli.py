@@ -117,29 +117,12 @@ def _simulate(args: argparse.Namespace, planned, controller: str):
         bar.close()
 
 
-def _safety_problems(result) -> list[str]:
-    """What went wrong in a simulated run, in words (empty: nothing)."""
-    m = result.metrics
-    problems = []
-    if m.get("diverged"):
-        problems.append(f"the simulation diverged at t = {result.log.diverged_at:.3f} s")
-    if m.get("nan_hold_s", 0.0) > 0:
-        problems.append(f"non-finite torque commands for {m['nan_hold_s']:.3f} s (held and damped)")
-    if m.get("joint_limit_violations", 0) > 0:
-        problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
-    if (stop := m.get("protective_stop")) is not None:
-        problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g} beyond "
-                        f"{stop['threshold']:.4g}")  # fmt: skip
-    for c in m.get("unplanned_contacts", ()):
-        problems.append(f"unplanned contact {c['bodies'][0]} / {c['bodies'][1]} at t = {c['t_first']:.3f}"
-                        f"..{c['t_last']:.3f} s, peak {c['peak_force_N']:.1f} N")  # fmt: skip
-    return problems
-
-
 def _report_safety(results: dict) -> ExitCode:
+    from .simulate import safety_problems  # here: the simulator (MuJoCo) loads after MUJOCO_GL is chosen
+
     code = ExitCode.OK
     for name, result in results.items():
-        for problem in _safety_problems(result):
+        for problem in safety_problems(result):
             _log.error("%s: %s", name, problem)
             code = ExitCode.LIMITS_OR_SAFETY
     return code

@@ -141,11 +141,11 @@ def with_scenario(plan, scenario):
 
 def safety_problems(result) -> list[str]:
     """What went wrong in a simulated run, in words: the command line's own safety checks
-    (diverged, non-finite commands, joint limits, protective stops, unplanned contacts, ...),
-    so that a sweep's "pass" is what ``forgepath simulate`` would exit 0 for."""
-    from forgepath.cli import _safety_problems
+    (``forgepath.simulate.safety_problems``), so that a sweep's "pass" is what
+    ``forgepath simulate`` would exit 0 for."""
+    from forgepath.simulate import safety_problems as problems
 
-    return _safety_problems(result)
+    return problems(result)
 
 
 def _worker_name() -> str:
