@@ -20,6 +20,7 @@ import numpy as np
 from forgepath.planning.surface_patch import SurfacePatch
 from forgepath.robots import Robot
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
+from forgepath.robots.payload import PAYLOAD_SIZE
 
 from .scene import (
     FT_FORCE_SENSOR,
@@ -37,7 +38,6 @@ from .scene import (
     scene_spec,
 )
 
-PAYLOAD_SIZE = 10
 MAX_UNPLANNED_PAIRS = 4  # geom pairs in unplanned contact logged per step (the hardest ones)
 
 # Roles of geoms for the unplanned-contact check.

@@ -17,10 +17,9 @@ import pinocchio as pin
 
 import forgepath.robots as fr
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
+from forgepath.robots.payload import PAYLOAD_SIZE
 
 from .chain_dynamics import SerialChain
-
-PAYLOAD_SIZE = 10  # Pinocchio dynamic parameters [m, m c, I_origin(6)]
 
 
 def payload_parameters(payload: fr.Payload | np.ndarray | None) -> np.ndarray:
