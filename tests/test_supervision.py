@@ -83,9 +83,11 @@ def test_tracking_error_bound(plan):
     _at_rest(res.log, res.log["t"][k] + 0.6, plan)
 
 
-def test_unknown_20kg_payload_does_not_trip_the_collision_rule():
-    # the whole first free-motion segment (to the casting) carrying 20 kg the controller does
-    # not know (it estimates the payload from zero), on a model whose links are 20 % heavy
+def test_unknown_20kg_payload_does_not_trip_supervision():
+    # the whole task carrying 20 kg the controller does not know (it estimates the payload
+    # from zero), on a model whose links are 20 % heavy: the free motion to the casting (the
+    # collision rule) and the pressed edges (the force limit: at the sharp turn from edge_back
+    # to edge_near the compensated reading spikes by 600 N tangentially, not along the normal)
     import re
     from pathlib import Path
 
@@ -95,9 +97,12 @@ def test_unknown_20kg_payload_does_not_trip_the_collision_rule():
     assert count == 1
     plan20 = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
     first_contact = next(s.t_start for s, c in zip(plan20.segments, plan20.contacts) if c is not None)
-    res = _run(plan20, first_contact, model_mass_scale=1.2)
-    assert _event(res.log)[0] is None
-    assert res.log["payload_mass"][-1] > 15.0  # it was estimated meanwhile
+    res = _run(plan20, None, model_mass_scale=1.2)
+    assert _event(res.log)[0] is None, res.metrics.get("protective_stop")
+    before_contact = res.log["t"] < first_contact
+    assert res.log["payload_mass"][before_contact][-1] > 15.0  # it was estimated meanwhile
+    assert res.metrics["rms_position_error_mm"] < 0.5
+    assert res.metrics["rms_force_error_N"] < 0.05 * 150.0
 
 
 def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path):

@@ -979,14 +979,18 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
         return;
     }
     if (in_contact) {
-        double magnitude = sqrt(dot3(c->contact_force, c->contact_force));
+        /* the pressing force along the contact normal, which max_force limits: the
+         * tangential part of the payload-compensated reading spikes by the payload's mass
+         * times the acceleration estimate's lag where the path turns (600 N for 20 kg at a
+         * corner without jerk limits) while the tool presses steadily */
+        double pressing = dot3(c->p.normal, c->contact_force);
         c->has_force_baseline = 0;
         c->collision_count = 0;
         /* believed after force_limit_steps in a row (the compensated reading spikes for a
          * few samples where the plan's acceleration jumps) */
-        c->force_count = (c->phase != 0 && magnitude > c->s.force_limit) ? c->force_count + 1 : 0;
+        c->force_count = (c->phase != 0 && pressing > c->s.force_limit) ? c->force_count + 1 : 0;
         if (c->force_count >= c->s.force_limit_steps) {
-            raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, magnitude, c->s.force_limit);
+            raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, pressing, c->s.force_limit);
             return;
         }
     } else {
