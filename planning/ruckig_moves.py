@@ -26,7 +26,7 @@ import forgepath.robots as fr
 
 from .inverse_dynamics import InverseDynamics, payload_parameters
 from .motion_limits import MotionLimits, default_motion_limits
-from .trajectory import RuckigPiece, Trajectory
+from .trajectory import RuckigInput, RuckigPiece, Trajectory
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
 logger = logging.getLogger(__name__)
@@ -106,12 +106,15 @@ def _input(limits: MotionLimits, robot: fr.Robot, start: JointState) -> ruckig.I
     return inp
 
 
-def _calculate(inp: ruckig.InputParameter, retries: int = 3) -> ruckig.Trajectory:
-    """Ruckig's trajectory for `inp`. Ruckig's profile search occasionally fails on inputs at
-    the edge of its numerical cases ("error in step 1"); then it is asked again with the jerk
-    limit lowered by 0.01 %, which stays within the limits and moves off the edge. (Only on
-    joints whose target acceleration is zero: elsewhere the jerk limit may be exactly what the
-    target needs, see _admitting.)"""
+def _calculate(inp: ruckig.InputParameter, retries: int = 3) -> tuple[ruckig.Trajectory, RuckigInput]:
+    """Ruckig's trajectory for `inp`, and the inputs that gave it (a RuckigPiece keeps them, to
+    compute the trajectory again when it is unpickled).
+
+    Ruckig's profile search occasionally fails on inputs at the edge of its numerical cases
+    ("error in step 1"); then it is asked again with the jerk limit lowered by 0.01 %, which
+    stays within the limits and moves off the edge (the inputs returned are those of the run
+    that succeeded). (Only on joints whose target acceleration is zero: elsewhere the jerk
+    limit may be exactly what the target needs, see _admitting.)"""
     jerk = np.array(inp.max_jerk)
     free = np.array(inp.target_acceleration) == 0.0
     for attempt in range(retries + 1):
@@ -123,7 +126,7 @@ def _calculate(inp: ruckig.InputParameter, retries: int = 3) -> ruckig.Trajector
         else:
             message = str(result)
         if result in _OK:
-            return trajectory
+            return trajectory, RuckigInput.of(inp)  # `inp` as it succeeded: its jerk possibly lowered
         inp.max_jerk = np.where(free, jerk * (1.0 - 1e-4 * (attempt + 1)), jerk).tolist()
     raise MotionError(f"Ruckig: {message}")
 
@@ -174,8 +177,8 @@ def _fit_torque(
     least: tuple[float, RuckigPiece] | None = None
     for _ in range(fit.max_rounds):
         trial = limits.scaled(velocity=velocity_scale, acceleration=k, jerk=k**1.5)
-        trajectory = _calculate(build(trial))
-        piece = RuckigPiece(trajectory, trial, payload_start, payload_end)
+        trajectory, inputs = _calculate(build(trial))
+        piece = RuckigPiece(trajectory, trial, payload_start, payload_end, inputs=inputs)
         t = np.unique(np.concatenate([np.linspace(0.0, piece.duration, fit.samples), phase_switch_times(trajectory)]))
         q, qd, qdd = piece.sample(t)
         fraction = t / piece.duration if piece.duration > 0 else np.zeros_like(t)
@@ -240,7 +243,7 @@ def move(
         return inp
 
     piece = _fit_torque(robot, build, _limits(robot, limits, p0), p0, p1, fit)
-    return RuckigPiece(piece.trajectory, piece.limits, p0, p1, kind="move")
+    return RuckigPiece(piece.trajectory, piece.limits, p0, p1, kind="move", inputs=piece.inputs)
 
 
 def stop(
@@ -266,7 +269,8 @@ def stop(
         return inp
 
     piece = _fit_torque(robot, build, nominal, p, p, fit, required=False)
-    return RuckigPiece(piece.trajectory, _braking_in_time(piece.limits, state, nominal), p, p, kind="stop")
+    limits = _braking_in_time(piece.limits, state, nominal)
+    return RuckigPiece(piece.trajectory, limits, p, p, kind="stop", inputs=piece.inputs)
 
 
 def _braking_in_time(limits: MotionLimits, state: JointState, nominal: MotionLimits) -> MotionLimits:
@@ -330,7 +334,7 @@ def _catch_up_time(
         inp.target_velocity = target.velocity.tolist()
         inp.target_acceleration = target.acceleration.tolist()
         try:
-            return _calculate(inp).duration
+            return _calculate(inp)[0].duration
         except MotionError:  # a target on the edge of Ruckig's numerics: try another time
             return np.inf
 
@@ -404,6 +408,8 @@ def rejoin(
         else:
             raise MotionError("Ruckig found no way onto the reference near the catch-up time")
         if piece.duration <= horizon + 1e-9 or arrival >= reference.duration:
-            return Rejoin(RuckigPiece(piece.trajectory, piece.limits, p, p, kind="rejoin"), arrival)
+            return Rejoin(
+                RuckigPiece(piece.trajectory, piece.limits, p, p, kind="rejoin", inputs=piece.inputs), arrival
+            )
         lim = piece.limits
     raise MotionError(f"could not catch up with the reference in {max_rounds} rounds")

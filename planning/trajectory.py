@@ -4,6 +4,8 @@ Pieces:
     PathPiece    follows a joint path q(s) with a time scaling s(t) (TOPP-RA's, or the
                  jerk-limited re-timing's).
     RuckigPiece  a jerk-limited joint-space motion computed by Ruckig (moves, stops, rejoins).
+                 It keeps the inputs of that calculation (RuckigInput), so that it pickles:
+                 unpickling computes the same trajectory again.
     Dwell        stands still for a while (e.g. while a ladle pours).
 
 Every piece carries the payload it holds as two 10-vectors of Pinocchio dynamic parameters
@@ -14,7 +16,7 @@ joint quantities in rad, rad/s, rad/s^2, rad/s^3.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -181,6 +183,109 @@ class PathPiece:
         return dddq * sd[:, None] ** 3 + 3.0 * ddq * (sd * sdd)[:, None] + dq * sddd[:, None]
 
 
+_RUCKIG_VECTORS = ("current_position", "current_velocity", "current_acceleration", "target_position",
+                   "target_velocity", "target_acceleration", "max_velocity", "max_acceleration", "max_jerk",
+                   "min_position", "max_position")  # fmt: skip
+_RUCKIG_OPTIONAL_VECTORS = ("min_velocity", "min_acceleration")
+_RUCKIG_ENUMS = {"control_interface": "ControlInterface", "synchronization": "Synchronization",
+                 "duration_discretization": "DurationDiscretization"}  # fmt: skip
+_RUCKIG_PER_DOF_ENUMS = {"per_dof_control_interface": "ControlInterface", "per_dof_synchronization": "Synchronization"}
+
+
+@dataclass(frozen=True)
+class RuckigInput:
+    """The inputs of one Ruckig calculation as plain values (what a ``ruckig.InputParameter``
+    holds, which does not pickle): enough to compute the same trajectory again.
+
+    Vectors are tuples of floats (one entry per joint; rad, rad/s, rad/s^2, rad/s^3), the
+    enumerations are their member names (``control_interface="Velocity"``), None where
+    Ruckig's value is unset. Intermediate waypoints are not kept (forgepath uses none).
+    """
+
+    current_position: tuple[float, ...]
+    current_velocity: tuple[float, ...]
+    current_acceleration: tuple[float, ...]
+    target_position: tuple[float, ...]
+    target_velocity: tuple[float, ...]
+    target_acceleration: tuple[float, ...]
+    max_velocity: tuple[float, ...]
+    max_acceleration: tuple[float, ...]
+    max_jerk: tuple[float, ...]
+    min_position: tuple[float, ...]
+    max_position: tuple[float, ...]
+    min_velocity: tuple[float, ...] | None = None
+    min_acceleration: tuple[float, ...] | None = None
+    enabled: tuple[bool, ...] | None = None
+    minimum_duration: float | None = None
+    control_interface: str = "Position"
+    synchronization: str = "Time"
+    duration_discretization: str = "Continuous"
+    per_dof_control_interface: tuple[str, ...] | None = None
+    per_dof_synchronization: tuple[str, ...] | None = None
+
+    @classmethod
+    def of(cls, inp: "ruckig.InputParameter") -> "RuckigInput":
+        """The plain values of `inp`.
+
+        Raises:
+            ValueError: `inp` has intermediate waypoints (not kept).
+        """
+        if len(inp.intermediate_positions):
+            raise ValueError("RuckigInput does not keep intermediate waypoints")
+        values: dict = {name: tuple(float(x) for x in getattr(inp, name)) for name in _RUCKIG_VECTORS}
+        for name in _RUCKIG_OPTIONAL_VECTORS:
+            value = getattr(inp, name)
+            values[name] = None if value is None else tuple(float(x) for x in value)
+        values["enabled"] = tuple(bool(x) for x in inp.enabled)
+        values["minimum_duration"] = None if inp.minimum_duration is None else float(inp.minimum_duration)
+        for name in _RUCKIG_ENUMS:
+            values[name] = getattr(inp, name).name
+        for name in _RUCKIG_PER_DOF_ENUMS:
+            value = getattr(inp, name)
+            values[name] = None if value is None else tuple(member.name for member in value)
+        return cls(**values)
+
+    @property
+    def degrees_of_freedom(self) -> int:
+        return len(self.current_position)
+
+    def parameter(self) -> "ruckig.InputParameter":
+        """A new ``ruckig.InputParameter`` with these values."""
+        import ruckig
+
+        inp = ruckig.InputParameter(self.degrees_of_freedom)
+        for name in (*_RUCKIG_VECTORS, *_RUCKIG_OPTIONAL_VECTORS, "enabled"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(inp, name, list(value))
+        inp.minimum_duration = self.minimum_duration
+        for name, enum in _RUCKIG_ENUMS.items():
+            setattr(inp, name, getattr(ruckig, enum).__members__[getattr(self, name)])
+        for name, enum in _RUCKIG_PER_DOF_ENUMS.items():
+            value = getattr(self, name)
+            if value is not None:
+                setattr(inp, name, [getattr(ruckig, enum).__members__[member] for member in value])
+        return inp
+
+    def calculate(self) -> "ruckig.Trajectory":
+        """Ruckig's trajectory for these inputs (Ruckig is deterministic: the same inputs give
+        the same trajectory).
+
+        Raises:
+            RuntimeError: Ruckig finds none.
+        """
+        import ruckig
+
+        trajectory = ruckig.Trajectory(self.degrees_of_freedom)
+        try:
+            result = ruckig.Ruckig(self.degrees_of_freedom).calculate(self.parameter(), trajectory)
+        except ruckig.RuckigError as error:
+            raise RuntimeError(f"Ruckig: {str(error).strip()}") from None
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            raise RuntimeError(f"Ruckig: {result}")
+        return trajectory
+
+
 @dataclass(frozen=True, eq=False)
 class RuckigPiece:
     """A Ruckig trajectory in joint space (jerk-limited, time-optimal for its limits).
@@ -189,6 +294,10 @@ class RuckigPiece:
         trajectory: the ``ruckig.Trajectory``.
         limits: the kinematic limits it was computed with (after torque scaling), a
             ``MotionLimits``.
+        inputs: the inputs Ruckig computed `trajectory` from (a :class:`RuckigInput`), or
+            None. With them the piece pickles: the trajectory (which does not) is left out
+            and computed again from them when unpickled, to the same duration (checked) and
+            the same samples. Without them pickling raises TypeError.
     """
 
     trajectory: "ruckig.Trajectory"
@@ -198,11 +307,21 @@ class RuckigPiece:
     tool_speed_cap: ToolSpeedCap | None = None
     report: "PieceReport | None" = None
     kind: str = "ruckig"
+    inputs: RuckigInput | None = None
 
     def __post_init__(self) -> None:
         start, end = _payload_pair(self.payload_start, self.payload_end)
         object.__setattr__(self, "payload_start", start)
         object.__setattr__(self, "payload_end", end)
+
+    def __reduce__(self):
+        if self.inputs is None:
+            raise TypeError(
+                f"cannot pickle this RuckigPiece ({self.kind}): it holds a ruckig.Trajectory without the inputs "
+                "it was computed from (RuckigPiece(..., inputs=RuckigInput.of(input_parameter)))"
+            )
+        state = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "trajectory"}
+        return _unpickle_ruckig_piece, (state, self.duration)
 
     @property
     def duration(self) -> float:
@@ -253,6 +372,17 @@ class Dwell:
 
     def jerk(self, t):
         return np.zeros((len(np.atleast_1d(t)), len(self.position)))
+
+
+def _unpickle_ruckig_piece(state: dict, duration: float) -> RuckigPiece:
+    """A pickled RuckigPiece: its trajectory computed again from its inputs."""
+    trajectory = state["inputs"].calculate()
+    if trajectory.duration != duration:
+        raise ValueError(
+            f"Ruckig computed a {trajectory.duration!r} s trajectory from the inputs of a pickled {duration!r} s "
+            f"{state['kind']} piece: another Ruckig version than the one that pickled it?"
+        )
+    return RuckigPiece(trajectory, **state)
 
 
 def piece_payload(piece: Piece, t: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ import pytest
 
 import forgepath as fp
 from forgepath.planner import cartesian_path
-from forgepath.planning.trajectory import PathPiece
+from forgepath.planning.trajectory import PathPiece, RuckigPiece
 from forgepath.scenario import schema as sc
 
 SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
@@ -94,6 +94,32 @@ def test_payload_follows_the_scenario(planned):
         mass = planned.trajectory.payload(np.array([t_mid]))[0, 0]
         expected = 0.0 if carried is None else carried.mass_at(0.5)
         assert mass == pytest.approx(expected, abs=1e-6), seg.name
+
+
+def test_a_pickled_plan_samples_bit_identically(planned):
+    """A plan travels between processes (a sweep plans once and ships the plan to its Dask
+    workers): pickled as Dask pickles it (pickle, cloudpickle for what pickle refuses), its
+    Ruckig pieces compute their trajectories again from their inputs, and the copy samples to
+    the same bits everywhere: q, qd, qdd densely, at every piece boundary and every Ruckig
+    phase switch."""
+    import cloudpickle
+
+    from forgepath.planning.ruckig_moves import phase_switch_times
+
+    copy = cloudpickle.loads(cloudpickle.dumps(planned))
+    pieces = planned.trajectory.pieces
+    assert [type(p) for p in copy.trajectory.pieces] == [type(p) for p in pieces]
+    starts = planned.trajectory.start_times
+    times = [np.linspace(0.0, planned.trajectory.duration, 20_001), starts]
+    for k, piece in enumerate(pieces):
+        if isinstance(piece, RuckigPiece):
+            assert piece.inputs is not None and copy.trajectory.pieces[k].trajectory is not piece.trajectory
+            times.append(starts[k] + phase_switch_times(piece.trajectory))
+    t = np.unique(np.concatenate(times))
+    for original, copied in zip(planned.trajectory.sample(t), copy.trajectory.sample(t)):
+        assert np.array_equal(original, copied)
+    assert copy.trajectory.duration == planned.trajectory.duration
+    assert copy.summary() == planned.summary()
 
 
 def test_time_optimal_plan_is_within_two_percent_of_toppra():

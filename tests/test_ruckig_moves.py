@@ -3,6 +3,8 @@ acceleration, jerk and (after fitting) Table 1 torque limits with the payload.""
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import ruckig
@@ -132,3 +134,47 @@ def test_rejoin_arrives_at_the_reference_state_when_the_reference_is_there(ur5, 
     for ours, theirs in zip(end, goal):
         np.testing.assert_allclose(ours, theirs, atol=1e-8)
     assert_within(ur5, rejoin.piece, ML.default_motion_limits(ur5))
+
+
+def _same_samples(piece, copy, n=DENSE):
+    t = np.unique(np.concatenate([np.linspace(0.0, piece.duration, n), RM.phase_switch_times(piece.trajectory)]))
+    return all(np.array_equal(a, b) for a, b in zip(piece.sample(t), copy.sample(t)))
+
+
+def test_ruckig_pieces_pickle_and_sample_bit_identically(smec6, ur5, reference):
+    """Moves (jerk limit possibly lowered by the retry, torque-fitted), stops (velocity
+    interface) and rejoins (minimum duration) pickle with the inputs of their Ruckig run; the
+    unpickled piece has Ruckig's trajectory computed again, to the same duration and the same
+    q, qd, qdd bit for bit."""
+    move = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG)
+    state = state_on_a_move(smec6, np.random.default_rng(3))
+    stop = RM.stop(smec6, state, PAYLOAD_20KG)
+    t0 = 0.3 * reference.duration
+    q, qd, _ = (x[0] for x in reference.sample(np.array([t0])))
+    rejoin = RM.rejoin(ur5, RM.JointState(q + 0.05, 0.5 * qd), reference, t0).piece
+    assert stop.inputs.control_interface == "Velocity" and rejoin.inputs.minimum_duration > 0
+    for piece in (move, stop, rejoin):
+        copy = pickle.loads(pickle.dumps(piece))
+        assert copy.trajectory is not piece.trajectory and copy.duration == piece.duration
+        assert copy.kind == piece.kind and copy.inputs == piece.inputs
+        np.testing.assert_array_equal(copy.payload_start, piece.payload_start)
+        assert _same_samples(piece, copy)
+    # A Ruckig piece inside a trajectory: the whole trajectory pickles.
+    copy = pickle.loads(pickle.dumps(reference))
+    t = np.linspace(0.0, reference.duration, DENSE)
+    assert all(np.array_equal(a, b) for a, b in zip(reference.sample(t), copy.sample(t)))
+
+
+def test_a_ruckig_piece_without_its_inputs_does_not_pickle():
+    inp = ruckig.InputParameter(1)
+    inp.target_position, inp.max_velocity, inp.max_acceleration, inp.max_jerk = [1.0], [1.0], [1.0], [1.0]
+    trajectory = ruckig.Trajectory(1)
+    ruckig.Ruckig(1).calculate(inp, trajectory)
+    with pytest.raises(TypeError, match="without the inputs"):
+        pickle.dumps(RM.RuckigPiece(trajectory))
+    piece = RM.RuckigPiece(trajectory, inputs=RM.RuckigInput.of(inp))
+    assert pickle.loads(pickle.dumps(piece)).duration == trajectory.duration
+    # Unpickling checks that Ruckig computed the duration the pickled piece had.
+    rebuild, (state, duration) = piece.__reduce__()
+    with pytest.raises(ValueError, match="another Ruckig version"):
+        rebuild(state, duration + 1e-12)
