@@ -156,9 +156,12 @@ def test_sweep_end_to_end(reference, files):
         else:
             assert status in ("pass", "fail") and error is None
     # Runs differing only in simulation settings share their plan: 2 plan keys for 16 runs,
-    # each plan made (or failed) at most once per worker.
+    # each plan made (or failed) once in the sweep, its planning time on one of its rows.
     assert len(set(table["plan_key"])) == 2
-    assert 2 <= reference.plans_made <= 2 * WORKERS
+    assert reference.plans_made == 2
+    for key in set(table["plan_key"]):
+        times = [t for k, t in zip(table["plan_key"], table["plan_s"]) if k == key]
+        assert sum(t > 0 for t in times) == 1, times
     # The assumed stiffness (a controller option) reaches the controller: where the tool
     # pressed on the plate, the two give other forces.
     peak: dict = {}
@@ -209,6 +212,28 @@ def test_stricter_criteria_rejudge_the_rows(reference, files):
             assert entry["runs"] == len(rows) and entry["pass_rate"] == pytest.approx(rows.count("pass") / len(rows))
     within = sum(f <= median for f, s in zip(rejudged["rms_force_error_N"], rejudged["status"]) if s != "error")
     assert summary["metrics"]["rms_force_error_N"]["within"] == within
+
+
+def test_runs_sharing_a_plan_get_it_made_once(files, client, tmp_path):
+    """Runs that differ only in simulation parameters share their plan: it is made once in the
+    sweep, on one worker, and shipped to the others (not once per worker); a plan made before
+    the sweep is used as it is (none is made) and gives the same rows."""
+    import forgepath as fp
+    from forgepath.sweep import sweep_from_data
+
+    scenario = files / "tiny.yaml"
+    data = {"name": "one_plan", "scenario": str(scenario), "planning": {"jerk_limited": False}, "duration": "0.3 s",
+            "seeds": 2, "dimensions": {"stiffness_scale": [0.5, 2.0], "delay_samples": [0, 1]}}  # fmt: skip
+    sweep = sweep_from_data(data, scenario_path=scenario)
+    assert len(client.nthreads()) == WORKERS
+    outcome = run_sweep(sweep, tmp_path / "made", client=client, plots=False)
+    table = read_table(outcome.folder)
+    assert outcome.ran == 8 and len(set(table["plan_key"])) == 1 and set(table["status"]) <= {"pass", "fail"}
+    assert outcome.plans_made == 1
+    assert sum(t > 0 for t in table["plan_s"]) == 1
+    given = run_sweep(sweep, tmp_path / "given", client=client, plots=False, plan=fp.plan(scenario, jerk_limited=False))
+    assert given.ran == 8 and given.plans_made == 0
+    _assert_same_table(read_table(given.folder), table)
 
 
 def test_killed_sweep_resumes_to_the_same_table(reference, files, client):

@@ -7,8 +7,11 @@
 * **The cluster.** By default a ``LocalCluster`` of worker processes on this machine
   (`n_workers` = the cores, one thread each); ``scheduler="tcp://host:8786"`` uses a running
   cluster instead, whose workers need forgepath installed (docs/sweeps.md).
-* **Plans.** Runs are submitted grouped by plan key, so that a worker's runs mostly share the
-  plan it has made (plans are made on the workers, see :mod:`.worker`).
+* **Plans.** Each distinct plan is made once per sweep, as a task of its own on some worker,
+  whose future every run of that plan takes: Dask ships the plan to the workers that run
+  them (see :mod:`.worker`). Runs are submitted grouped by plan key, so that few plans are
+  held at a time; a plan is released when its last run is done. A plan made before the sweep
+  (``plan=``) is used instead of planning the nominal scenario again.
 * **Rows as they arrive.** A sliding window of submitted runs (a few per worker thread) is
   drained with ``as_completed``; each result is judged and appended to the journal at once.
 * **Nothing lost.** A run that fails is an error row; a run whose worker died is rerun by
@@ -23,6 +26,7 @@ import logging
 import os
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,10 +35,10 @@ from forgepath.output_folder import OutputExistsError
 
 from . import results
 from .dimensions import SIMULATION_ONLY_SECTIONS, DimensionError
-from .runs import Expansion, Run, expand
+from .runs import Expansion, Run, expand, nominal_plan_key
 from .spec import Sweep
 from .summary import judge, summarize
-from .worker import RunTask, execute, warm_up
+from .worker import MadePlan, RunTask, execute, given_plan, make_plan, plan_task, warm_up
 
 _log = logging.getLogger(__name__)
 
@@ -67,6 +71,9 @@ class SweepOutcome:
         ran, skipped: runs done in this call, and found done in the folder.
         elapsed_s: wall time of this call.
         workers: the number of worker threads used (0 if nothing ran).
+        plans_made: plans made in this call (also those that failed, and a plan made again
+            because the worker holding it was lost); a plan given to ``run_sweep`` is not one.
+        figures: the plots written.
     """
 
     folder: Path
@@ -204,6 +211,7 @@ def run_sweep(
     client=None,
     progress: Callable[[SweepProgress], None] | None = None,
     plots: bool = True,
+    plan=None,
 ) -> SweepOutcome:
     """Run every run of `sweep` not yet in `output`, then write the table, summary and plots.
 
@@ -217,6 +225,11 @@ def run_sweep(
             `n_workers` are ignored and the client is left open).
         progress: called after each row with a :class:`SweepProgress`.
         plots: write plots/*.png.
+        plan: a ``forgepath.planner.Plan`` already made of the sweep's scenario as the sweep
+            file gives it (its ``set:`` values applied) with the sweep's planning options: the
+            runs of that plan use it instead of planning it again (``forgepath run --sweep``
+            hands the sweep the plan it made). It is sent to the workers as it is: the caller
+            vouches that it is that plan.
 
     Raises:
         OutputExistsError: `output` holds something else and `force` is False.
@@ -243,8 +256,9 @@ def run_sweep(
             pending = [r for r in expansion.runs if r.run_id not in done]
             if resumed:
                 _log.info("%s: resuming, %d of %d runs done", store.folder, len(done), len(expansion.runs))
+            given = {} if plan is None else {nominal_plan_key(sweep): plan}
             ran, threads, plans_made = _run_pending(sweep, expansion, pending, store, len(done), scheduler, n_workers,
-                                                    client, progress, tic)  # fmt: skip
+                                                    client, progress, tic, given)  # fmt: skip
             records = rejudge([r for r in store.records() if r["run_id"] in wanted], sweep)
         outcome = finish(sweep, store.folder, records, len(expansion.runs), plots)
     finally:
@@ -269,10 +283,10 @@ def finish(sweep: Sweep, folder: Path, records: list[dict], planned_runs: int, p
     return SweepOutcome(folder, summary, records, 0, 0, 0.0, figures=figures)
 
 
-def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers, client, progress, tic):
-    """Submit `pending` in a sliding window and store each row as it completes.
+def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers, client, progress, tic, given):
+    """Submit `pending` in a sliding window, each plan once, and store each row as it completes.
 
-    Returns (runs done, worker threads, plans made on the workers)."""
+    Returns (runs done, worker threads, plans made)."""
     counts = {"pass": 0, "fail": 0, "error": 0}
     total = len(expansion.runs)
     if not pending:
@@ -281,17 +295,18 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
         return 0, 0, 0
     from dask.distributed import as_completed
 
-    # Grouped by plan, in the order the plans first appear: a worker's next run mostly needs
-    # the plan it already has.
+    # Grouped by plan, in the order the plans first appear: few plans are held at a time.
     order = {key: i for i, key in enumerate(dict.fromkeys(r.plan_key for r in expansion.runs))}
     pending = sorted(pending, key=lambda r: order[r.plan_key])
     tasks = _tasks(sweep, expansion, pending)
+    waiting = Counter(task.run.plan_key for task in tasks)  # runs of each plan not yet done
     own = client is None
     cluster = None
     if own:
         client, cluster = _client(scheduler, n_workers)
     session = uuid.uuid4().hex[:8]
-    plans_made = 0
+    plans: dict = {}  # plan key -> the future of its plan, while runs of it are to come
+    made: set[str] = set()  # tokens of the plans made (a plan made again has a new one)
     try:
         client.run(warm_up)  # imports on every worker, in parallel, before the first run
         threads = sum(client.nthreads().values()) or 1
@@ -299,13 +314,22 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
         futures: dict = {}
         queue = iter(tasks)
 
+        def plan_future(task: RunTask):
+            key = task.run.plan_key
+            if key not in plans:
+                name = f"forgepath-plan-{key}-{session}"
+                if key in given:  # in a task (not scattered): the scheduler can send it again
+                    plans[key] = client.submit(given_plan, MadePlan(given[key], 0.0, None), key=name, pure=False)
+                else:
+                    plans[key] = client.submit(make_plan, plan_task(task), key=name, retries=RETRIES, pure=False)
+            return plans[key]
+
         def submit_next():
             task = next(queue, None)
             if task is None:
                 return None
-            future = client.submit(
-                execute, task, key=f"forgepath-run-{task.run.run_id}-{session}", retries=RETRIES, pure=False
-            )
+            future = client.submit(execute, task, plan_future(task), key=f"forgepath-run-{task.run.run_id}-{session}",
+                                   retries=RETRIES, pure=False)  # fmt: skip
             futures[future] = task.run
             return future
 
@@ -322,8 +346,11 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
                 result = _lost(run, exc)
             finally:
                 future.release()
+            waiting[run.plan_key] -= 1
+            if not waiting[run.plan_key]:
+                plans.pop(run.plan_key).release()  # its last run: the cluster may forget the plan
+            _count_plan(result, made)
             record = record_of(run, result, sweep)
-            plans_made += bool(result.get("plan_s"))
             store.append(record)
             counts[record["status"]] += 1
             ran += 1
@@ -333,12 +360,23 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
             following = submit_next()
             if following is not None:
                 completed.add(following)
-        return ran, threads, plans_made
+        return ran, threads, len(made)
     finally:
+        for future in plans.values():
+            future.release()
         if own:
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _count_plan(result: dict, made: set[str]) -> None:
+    """Note the plan a row's run used: its planning time goes on the first row of each plan
+    made (``plan_s``), 0 on the others."""
+    token, seconds = result.pop("plan", None) or (None, 0.0)
+    if token is not None and token not in made:
+        made.add(token)
+        result["plan_s"] = seconds
 
 
 __all__ = ["SweepOutcome", "SweepProgress", "finish", "manifest_of", "record_of", "rejudge", "run_sweep"]

@@ -8,8 +8,7 @@ which is what resuming (skip the ids done) and the final table (sorted by id) re
 * **Plan key**: a hash of the scenario document with its simulation-only sections
   (``SIMULATION_ONLY_SECTIONS``: the future ``faults``) left as the nominal scenario has them,
   and the planning options.
-  Runs with equal plan keys share one plan (per worker: plans are made where they are used,
-  see :mod:`.worker`).
+  Runs with equal plan keys share one plan, made once per sweep (see :mod:`.worker`).
 * **Noise seed**: the seed passed to ``forgepath.simulate``, drawn with
   ``numpy.random.SeedSequence`` from a hash of the run's condition and replicate seed. The
   controller is not part of it, so the controllers compared at one point of one replicate see
@@ -141,6 +140,12 @@ def plan_key(sweep: Sweep, planning: dict) -> str:
     return stable_hash({"scenario": planning, "jerk_limited": sweep.jerk_limited})
 
 
+def nominal_plan_key(sweep: Sweep) -> str:
+    """The plan key of the sweep's scenario as the sweep file gives it (its ``set:`` values
+    applied, no dimension): the plan of every run whose dimensions leave planning alone."""
+    return plan_key(sweep, planning_document(sweep, _fixed_only(sweep)))
+
+
 def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value, default=list))
 
@@ -247,4 +252,5 @@ def _where(exc: ScenarioError, path: tuple = ()) -> str:
     return f"{exc.key_path}: {exc.reason}"
 
 
-__all__ = ["Expansion", "Run", "design_points", "expand", "plan_key", "planning_document", "validate_document"]
+__all__ = ["Expansion", "Run", "design_points", "expand", "nominal_plan_key", "plan_key", "planning_document",
+           "validate_document"]  # fmt: skip

@@ -1,18 +1,24 @@
-"""What runs on a Dask worker: one run of a sweep, with the worker's caches.
+"""What runs on a Dask worker: the plans of a sweep, and its runs.
 
-Each worker process keeps
-
-* its **plans**, by plan key (a plan is not picklable: its Ruckig pieces hold
-  ``ruckig.Trajectory`` objects, so plans cannot be scattered; each worker plans a plan the
-  first time one of its runs needs it, and every later run of that plan on the worker reuses
-  it). A plan that fails is remembered as a failure, so its runs become error rows at once;
-* its **scenario variants**, by scenario key (a variant that differs from its plan only in
-  simulation-only sections is validated against the schema, and the plan's task, which the
-  cell is built from, is rebuilt from it: :func:`with_scenario`);
+* **Plans** are tasks of their own (:func:`make_plan`, one per distinct plan key of a sweep):
+  the runner submits each once and hands its future to every run of that plan, so Dask makes
+  the plan on one worker and ships it (pickled: the Ruckig pieces compute their trajectories
+  again from their inputs, see ``planning.trajectory.RuckigPiece``) to the workers whose runs
+  need it; each worker unpickles it once and keeps it while its runs need it. If the worker
+  holding a plan is lost, Dask makes it again. A plan that fails is a :class:`PlanFailure`,
+  not an exception, so each of its runs becomes an error row at once. A plan made before the
+  sweep (``run_sweep(plan=...)``) travels in a task too (:func:`given_plan`).
+* A worker keeps its **scenario variants**, by scenario key (a variant that differs from its
+  plan only in simulation-only sections is validated against the schema, and the plan's task,
+  which the cell is built from, is rebuilt from it: :func:`with_scenario`);
 * and, through the plan's robot, the **loaded dynamics** (``robot.dynamics()`` is a cached
-  property of the robot). The generated dynamics and the controllers' compiled libraries are
-  cached on disk (``FORGEPATH_CACHE_DIR``), so they are built once per machine (or once for
-  all machines on shared storage), never once per run.
+  property of the robot, loaded where the plan is made and pickled with it). The generated
+  dynamics and the controllers' compiled libraries are cached on disk
+  (``FORGEPATH_CACHE_DIR``), so they are built once per machine (or once for all machines on
+  shared storage), never once per run.
+
+:func:`execute` without a plan (one run in this process, as ``bench/bench_sweep.py`` times
+it) plans itself and keeps its plans per process (:func:`plan_for`).
 
 A run never raises: whatever fails (planning, an invalid variant, the controller, the
 simulation) becomes a row with status ``error`` and the error's text. Only the loss of the
@@ -27,6 +33,7 @@ import os
 import socket
 import time
 import traceback
+import uuid
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
@@ -43,6 +50,39 @@ class PlanFailure:
     """Why a plan could not be made (kept in the cache like a plan)."""
 
     text: str
+
+
+@dataclasses.dataclass(frozen=True)
+class MadePlan:
+    """A plan as a plan task returns it.
+
+    Attributes:
+        plan: the ``forgepath.planner.Plan``, or a :class:`PlanFailure`.
+        seconds: time spent planning it.
+        token: unique to this making of the plan (a plan Dask makes again after losing its
+            worker has another), so the runner counts the plans really made; None for a plan
+            given to the sweep (made before it).
+    """
+
+    plan: Any
+    seconds: float
+    token: str | None
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanTask:
+    """Everything a worker needs to make one plan (plain data).
+
+    Attributes:
+        plan_key: the plan's key (``forgepath.sweep.runs.plan_key``).
+        planning: the document to plan; scenario_path: the scenario file (relative robot
+            files resolve against its folder); jerk_limited: planning option.
+    """
+
+    plan_key: str
+    planning: dict
+    scenario_path: str
+    jerk_limited: bool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,24 +132,44 @@ def _parse(document: dict, scenario_path: str):
     return parse_scenario(yaml.safe_dump(document, sort_keys=False), source=Path(scenario_path))
 
 
-def plan_for(task: RunTask) -> tuple[Any, float]:
-    """The run's plan (or PlanFailure) and the seconds spent planning it here (0 if cached)."""
-    key = task.run.plan_key
-    if key in _plans:
-        _plans.move_to_end(key)
-        return _plans[key], 0.0
+def make_plan(task: PlanTask) -> MadePlan:
+    """Plan `task` (a plan task of the sweep); a plan that cannot be made is a PlanFailure."""
     from forgepath.planner import plan
     from forgepath.scenario import ScenarioError
 
     tic = time.perf_counter()
     try:
         made = plan(_parse(task.planning, task.scenario_path), jerk_limited=task.jerk_limited)
-        made.robot.dynamics()  # loaded once here, kept with the plan's robot
+        # Loaded here, kept with the plan's robot and pickled with it: the workers the plan is
+        # sent to need not load it, and the robot does not change while it is being sent.
+        made.robot.dynamics()
     except ScenarioError as exc:
         made = PlanFailure(f"planning: {_scenario_error_text(exc)}")
     except Exception as exc:  # noqa: BLE001 - a plan that cannot be made is an error row
         made = PlanFailure(f"planning: {_error_text(exc)}")
-    return _remember(_plans, key, made, PLAN_CACHE_SIZE), time.perf_counter() - tic
+    return MadePlan(made, time.perf_counter() - tic, uuid.uuid4().hex)
+
+
+def given_plan(made: MadePlan) -> MadePlan:
+    """A plan made before the sweep, as the task its runs take (the scheduler keeps the task,
+    so the plan is sent again if the worker holding it is lost)."""
+    return made
+
+
+def plan_task(task: RunTask) -> PlanTask:
+    """What making the plan of `task` needs."""
+    return PlanTask(task.run.plan_key, task.planning, task.scenario_path, task.jerk_limited)
+
+
+def plan_for(task: RunTask) -> tuple[MadePlan, float]:
+    """The run's plan made in this process, kept per process (a plan key's plan is made once):
+    the plan and the seconds spent planning it in this call (0 if it was kept)."""
+    key = task.run.plan_key
+    if key in _plans:
+        _plans.move_to_end(key)
+        return _plans[key], 0.0
+    made = _remember(_plans, key, make_plan(plan_task(task)), PLAN_CACHE_SIZE)
+    return made, made.seconds
 
 
 def scenario_for(task: RunTask, plan) -> Any:
@@ -152,8 +212,12 @@ def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def execute(task: RunTask) -> dict:
-    """Run one task: a dict with the run's metrics, events and timings, or its error."""
+def execute(task: RunTask, made: MadePlan | None = None) -> dict:
+    """Run one task on the plan `made` (a plan task's result; None: plan in this process, see
+    :func:`plan_for`): a dict with the run's metrics, events and timings, or its error.
+
+    ``plan_s`` is the time this call spent planning (0 on a plan made elsewhere), ``plan`` the
+    (token, seconds) of the plan used, from which the runner counts the plans made."""
     tic, cpu = time.perf_counter(), time.process_time()
     run = task.run
     row: dict[str, Any] = {"run_id": run.run_id, "metrics": {}, "events": [], "error": None,
@@ -164,7 +228,10 @@ def execute(task: RunTask) -> dict:
         from forgepath.scenario import ScenarioError
         from forgepath.simulate import simulate
 
-        plan, row["plan_s"] = plan_for(task)
+        if made is None:
+            made, row["plan_s"] = plan_for(task)
+        row["plan"] = (made.token, made.seconds)
+        plan = made.plan
         if isinstance(plan, PlanFailure):
             row["error"] = plan.text
             return row
@@ -218,4 +285,5 @@ def warm_up() -> str:
     return _worker_name()
 
 
-__all__ = ["PlanFailure", "RunTask", "execute", "plan_for", "safety_problems", "warm_up"]
+__all__ = ["MadePlan", "PlanFailure", "PlanTask", "RunTask", "execute", "given_plan", "make_plan", "plan_for",
+           "plan_task", "safety_problems", "warm_up"]  # fmt: skip
