@@ -1,7 +1,20 @@
-"""Each fault of issue 14 on the deburring scenario, with a given controller: a table.
+"""Each fault of issue 14 on the deburring scenario, with a given controller: a table; and the
+force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
 
     python bench/bench_faults.py                      # the hybrid controller
     python bench/bench_faults.py --controller pid --duration 8
+    python bench/bench_faults.py --stiffness          # the stiffness table (1e4 .. 1e9 N/m)
+
+Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
+first contact's ``impact_force: 30 N`` (20 % of the 150 N setpoint), planned jerk-limited,
+simulated until 1.5 s into the first pressed edge. The physics step is the largest divisor of
+the 1 ms control period that keeps the surface plate (control/scene.py: k_e / (2 pi f)^2 at
+f = 1 / (4 pi dt)) below 10 kg, i.e. well below the arm's 84 kg effective mass there: the
+plate then stands for the massless spring of eq. 16. Columns: the planned arrival speed and
+the approach time the slow-down adds; the scheduled force bandwidth (control/force_loop.py);
+the impact overshoot (largest force above the reference while loading, % of the setpoint);
+the steady RMS force error (from 0.3 s after the ramp ends, % of the setpoint); steps without
+contact after settling; a protective stop, if any.
 
 Columns: the fault; whether the controller detected it (the ``event`` / ``stop`` entries of its
 ``last_info``; "n/a" while no controller reports them: supervision fills this in); reaction
@@ -68,13 +81,69 @@ def _detection(log, at: float) -> tuple[str, str]:
     return ("yes", f"{1e3 * (t[after[0]] - at):.0f} ms") if after.size else ("no", "-")
 
 
+STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
+PLATE_MASS_MAX = 10.0  # kg
+
+
+def physics_step(stiffness: float, control_dt: float = 1e-3) -> float:
+    """The largest control_dt / n with a surface plate of at most PLATE_MASS_MAX: 4 k dt^2."""
+    n = 1
+    while 4.0 * stiffness * (control_dt / n) ** 2 > PLATE_MASS_MAX:
+        n += 1
+    return control_dt / n
+
+
+def stiffness_table(controller: str) -> None:
+    import math
+    import tempfile
+    from pathlib import Path
+
+    text = Path(SCENARIO).read_text()
+    ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
+    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(ramp) == 1
+    text = text.replace(ramp, ramp + "\n      impact_force: 30 N")
+    print(
+        "| k_e (N/m) | physics dt (us) | arrival (mm/s) | approach added (s) | force bandwidth (rad/s) "
+        "| impact overshoot (% of 150 N) | steady RMS (% of 150 N) | steps without contact | stop | wall (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in STIFFNESSES:
+            tic = time.perf_counter()
+            path = Path(tmp) / "deburr.yaml"
+            path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
+            plan = fp.plan(path)
+            (approach,) = plan.approaches
+            loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+            dt = physics_step(k)
+            result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, physics_dt=dt,
+                                 surface_frequency_hz=1.0 / (4.0 * math.pi * dt))  # fmt: skip
+            log = result.log
+            t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
+            load = (t >= loading.t_start - 0.05) & (t <= loading.t_end)  # an early touch counts too
+            overshoot = 100.0 * max(float(np.max((f - ref)[load])), 0.0) / 150.0
+            steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
+            rms = 100.0 * float(np.sqrt(np.mean((f - ref)[steady] ** 2))) / 150.0
+            lost = int(np.count_nonzero(steady & (f <= 0.0)))
+            w = log["force_bandwidth"][log["force_bandwidth"] > 0] if "force_bandwidth" in log else np.zeros(0)
+            stop = result.metrics.get("protective_stop")
+            print(f"| {k:.0e} | {dt * 1e6:.0f} | {approach.arrival_speed * 1e3:.3g} | {approach.time_added:.2f} "
+                  f"| {w[0] if w.size else float('nan'):.0f} | {overshoot:.1f} | {rms:.2f} | {lost} "
+                  f"| {stop['kind'] + ' at ' + format(stop['t'], '.2f') + ' s' if stop else '-'} "
+                  f"| {time.perf_counter() - tic:.0f} |", flush=True)  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--controller", default="hybrid")
     parser.add_argument("--duration", type=float, default=6.0, help="simulated s per run (default 6)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--only", help="run only the faults whose label contains this text")
+    parser.add_argument("--stiffness", action="store_true", help="the stiff-surface table instead of the faults")
     args = parser.parse_args()
+    if args.stiffness:
+        stiffness_table(args.controller)
+        return
 
     tic = time.perf_counter()
     plan = fp.plan(SCENARIO)
@@ -91,7 +160,8 @@ def main() -> None:
         detected, reaction = _detection(log, min((f.at for f in faults), default=0.0))
         force = float(np.max(log["force_n"])) if len(log) else float("nan")
         tau = float(np.max(np.abs(log["tau"]) / torque_max)) if len(log) else float("nan")
-        hit = f"{np.max(log['obstacle_force_n']):7.0f} N" if "obstacle_force_n" in log else f"{'-':>9s}"
+        hit = (f"{np.max(log['unplanned_contact_force_n']):7.0f} N" if any(isinstance(f, F.UnplannedObstacle) for f in faults)
+               else f"{'-':>9s}")  # fmt: skip
         complete = len(log) == int(round(args.duration / log.control_dt)) and log.diverged_at is None
         print(f"{label:30s} {detected:>8s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% {hit} "
               f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s}")  # fmt: skip

@@ -87,6 +87,8 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("brake_jerk_max", "double", n, "rad/s^3"),
         ("torque_max", "double", n, "N m, joint torque limits (clipping)"),
         ("qp_constants", "double", max(constants, 1), "the QP's constant parameters (gains, weights, limits), in order"),
+        ("force_schedule", "int", 1, "schedule the force loop's bandwidth from k_e and the effective mass"),
+        ("force_bandwidth_max", "double", 1, "rad/s, its cap (control/force_loop.py)"),
         # supervision (protective stop, issue 14)
         ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
         ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),
@@ -269,6 +271,7 @@ typedef struct fp_controller {{
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active;
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
     double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
+    double base_force_gains[3], scheduled_contact_start; /* the force gains configured; the contact scheduled */
     /* payload estimator */
     double estimate[10], covariance[100], filtered_regressor[60], filtered_wrench[6];
     int estimator_has_filter, estimator_has_last_t, estimator_has_update;
@@ -458,6 +461,7 @@ class ControllerBinding:
             "event_t": d[17 + n] if event else float("nan"),
             "event_value": d[18 + n] if event else float("nan"),
             "event_threshold": d[19 + n] if event else float("nan"),
+            "force_bandwidth": d[20 + n],
         }
 
     def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:
@@ -489,5 +493,5 @@ def _info_type(n: int) -> type[ctypes.Structure]:
     fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
               ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
               ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
-              ("event_value", d), ("event_threshold", d)]  # fmt: skip
+              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d)]  # fmt: skip
     return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})

@@ -15,6 +15,11 @@ from typing import Any, Mapping, TypeVar
 
 import numpy as np
 
+from .force_loop import GAIN_MARGIN, max_bandwidth
+
+# The force schedule's default cap, rad/s: 1 kHz, one period of delay, gain margin 2 (213 rad/s).
+FORCE_BANDWIDTH_MAX = max_bandwidth(1e-3, delay=1) / GAIN_MARGIN
+
 
 @dataclass(frozen=True)
 class PdGains:
@@ -76,6 +81,12 @@ class HybridGains:
             positive value removes the steady error a model error leaves, ki < kp kv).
         posture: joint posture loop of the (soft) null-space task.
         weights: QP weights of the tasks.
+        force_schedule: on entering each contact, raise the force loop's bandwidth from
+            `force`'s to the contact's natural frequency sqrt(k_e / m_eff) (m_eff the arm's
+            effective mass along the normal there), kp and kv and the integral gain with it,
+            at most to `force_bandwidth_max` (control/force_loop.py, docs/force_control.md).
+        force_bandwidth_max: rad/s, the schedule's cap: the largest bandwidth of the sampled
+            loop at 1 kHz with one period of measurement delay, over a gain margin of 2.
     """
 
     translation: PdGains = field(default_factory=lambda: PdGains.critically_damped(20.0))
@@ -84,6 +95,8 @@ class HybridGains:
     force_integral: float = 0.0
     posture: PdGains = field(default_factory=lambda: PdGains.critically_damped(10.0))
     weights: TaskWeights = field(default_factory=TaskWeights)
+    force_schedule: bool = True
+    force_bandwidth_max: float = FORCE_BANDWIDTH_MAX
 
 
 def _joint_vector(value: Any, name: str) -> tuple[float, ...]:

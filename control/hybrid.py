@@ -318,6 +318,7 @@ def c_settings(controller: HybridController):
         observer_bound=o.limit_fraction * controller.torque_max, hold_damping=f.hold_damping,
         stop_kp=f.stop_gains.kp, stop_kv=f.stop_gains.kv, brake_velocity_max=velocity,
         brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
+        force_schedule=int(bool(s.gains.force_schedule)), force_bandwidth_max=float(s.gains.force_bandwidth_max),
         qp_constants=np.concatenate([p.flat_value() for p in controller.qp_data.constants] or [np.zeros(1)]),
     )  # fmt: skip
     v = s.supervision

@@ -519,10 +519,16 @@ class _Planner:
         if not max_force > f0:
             raise self.scenario.error_at(k, f"max_force {max_force:g} N leaves no room for an impact above the "
                                             f"{f0:g} N asked for at first touch", key="contact")  # fmt: skip
+        if contact.impact_force is not None:
+            if f0 + contact.impact_force > max_force:
+                raise self.scenario.error_at(k, f"impact_force {contact.impact_force:g} N above the {f0:g} N at first "
+                                                f"touch exceeds max_force {max_force:g} N", key="contact")  # fmt: skip
+        # the peak the arrival speed is planned for: the whole margin up to max_force by default
+        planned_peak = max_force if contact.impact_force is None else f0 + float(contact.impact_force)
         q_touch = runs[-1].q(float(runs[-1].s_grid[-1]))
         _, payload = self.payloads(i)
         m_eff = effective_mass(self.robot, q_touch, surface.normal, payload)
-        limit = impact_speed_limit(self.robot, q_touch, surface.normal, float(surface.stiffness), max_force,
+        limit = impact_speed_limit(self.robot, q_touch, surface.normal, float(surface.stiffness), planned_peak,
                                    payload, f0)  # fmt: skip
         unslowed = [self._time_run(i, run, cap, length) for run in runs]
         s_from = float(runs[-1].s_grid[-1]) - distance

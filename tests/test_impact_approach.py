@@ -280,6 +280,8 @@ def test_contact_keys_validate_with_units_and_defaults(tmp_path):
         ("approach_distance: 0 mm", "contact.approach_distance", "greater than"),
         ("approach_distance: 2 s", "contact.approach_distance", "expected a length"),
         ("approach_distanse: 2 mm", "contact.approach_distanse", "did you mean 'approach_distance'"),
+        ("impact_force: 0 N", "contact.impact_force", "impact_force must be > 0 N"),
+        ("impact_force: 30 mm", "contact.impact_force", "expected a force"),
     ],
 )
 def test_bad_contact_keys_are_one_line_errors_naming_file_and_line(tmp_path, extra, key, reason):
@@ -306,3 +308,32 @@ def test_a_joint_move_into_contact_is_an_error_at_the_move(tmp_path):
     message = str(caught.value)
     assert message.startswith(f"{path}:6: segments[0]: a joint move enters the contact 'segment 1' on 'die'"), message
     assert "approach with a line" in message
+
+
+def test_impact_force_plans_the_arrival_for_a_smaller_impact(tmp_path, stiff_plan):
+    # the 1e9 N/m workpiece with impact_force 30 N: arrival impact_force / sqrt(k_e m_eff),
+    # slower than the default (the whole margin, 225 N), and the planned peak 30 N
+    text = _deburr_text("1e9 N/m").replace(RAMP, RAMP + "\n      impact_force: 30 N")
+    path = tmp_path / "deburr.yaml"
+    path.write_text(text)
+    (a,) = fp.plan(path, jerk_limited=False).approaches
+    (default,) = stiff_plan.approaches
+    assert a.impact_speed_limit == pytest.approx(30.0 / math.sqrt(1e9 * a.effective_mass), rel=1e-12)
+    assert a.impact_speed_limit == pytest.approx(default.impact_speed_limit * 30.0 / 225.0, rel=1e-9)
+    assert a.arrival_speed <= a.impact_speed_limit * (1 + 1e-3) and a.peak_impact_force <= 30.0 * (1 + 1e-3)
+    assert a.max_force == 225.0  # the limit the supervision keeps is still max_force
+    too_much = tmp_path / "too_much.yaml"
+    too_much.write_text(text.replace("impact_force: 30 N", "impact_force: 300 N"))
+    with pytest.raises(
+        fp.ScenarioError, match="impact_force 300 N above the 0 N at first touch exceeds max_force 225 N"
+    ):
+        fp.plan(too_much, jerk_limited=False)
+
+
+RAMP = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
+
+
+def _deburr_text(stiffness: str) -> str:
+    text = DEBURR.read_text()
+    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(RAMP) == 1
+    return text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness}")

@@ -211,6 +211,10 @@ static void reset_state(fp_controller *c)
     c->s = settings;
     memcpy(c->payload, payload, sizeof c->payload);
     apply_settings(c);
+    c->base_force_gains[0] = c->p.normal_gains[1]; /* kp, kv, ki as configured */
+    c->base_force_gains[1] = c->p.normal_gains[2];
+    c->base_force_gains[2] = c->p.normal_gains[3];
+    c->scheduled_contact_start = -1.0;
 
     fpqp_memory_init(&c->qp);
     c->switch_normal[2] = 1.0;
@@ -395,7 +399,9 @@ static void contact_transition(fp_controller *c, double t, const contact_view *c
                                double height)
 {
     if (c->phase == 2 && c->early) {
-        enter_contact(c, t, measured, contact->force);
+        /* touched early (the same profile, announced as upcoming): the handover already
+         * runs from that touch; starting it again from the force read now would command
+         * whatever the impact transient has reached and hold it */
     } else if (c->phase != 2) {
         if (measured >= c->s.detect_force) {
             enter_contact(c, t, measured, contact->force);
@@ -771,6 +777,68 @@ static void model_terms(fp_controller *c, const double *q, const double *qd, con
     res[FP_TERMS_JACOBIAN] = c->terms_jacobian;
     res[FP_TERMS_WRENCH] = c->terms_wrench;
     call(c, fp_controller_terms, arg, res);
+}
+
+/* The arm's effective mass along the unit vector n at the TCP, kg: 1 / (n^T J M^-1 J^T n) with
+ * the linear rows of the TCP Jacobian and the mass matrix of model_terms (Cholesky solve).
+ * 0 if M is not positive definite. */
+static double effective_mass(const fp_controller *c, const double *n)
+{
+    double L[N * N], y[N], x[N], quadratic = 0.0;
+    int i, j, k;
+    for (i = 0; i < N; ++i) {
+        y[i] = 0.0;
+        for (j = 0; j < 3; ++j) {
+            y[i] += c->terms_jacobian[j + 6 * i] * n[j];
+        }
+    }
+    for (j = 0; j < N; ++j) { /* M = L L^T, L lower, column-major */
+        double d = c->terms_mass_matrix[j + N * j];
+        for (k = 0; k < j; ++k) {
+            d -= L[j + N * k] * L[j + N * k];
+        }
+        if (!(d > 0.0)) {
+            return 0.0;
+        }
+        L[j + N * j] = sqrt(d);
+        for (i = j + 1; i < N; ++i) {
+            double v = c->terms_mass_matrix[i + N * j];
+            for (k = 0; k < j; ++k) {
+                v -= L[i + N * k] * L[j + N * k];
+            }
+            L[i + N * j] = v / L[j + N * j];
+        }
+    }
+    for (i = 0; i < N; ++i) { /* L x' = y, then x'^T x' = y^T M^-1 y */
+        double v = y[i];
+        for (k = 0; k < i; ++k) {
+            v -= L[i + N * k] * x[k];
+        }
+        x[i] = v / L[i + N * i];
+        quadratic += x[i] * x[i];
+    }
+    return quadratic > 0.0 ? 1.0 / quadratic : 0.0;
+}
+
+/* The force loop's gains for the contact just entered (control/force_loop.py): bandwidth
+ * w = clamp(sqrt(k_e / m_eff), w_nominal, force_bandwidth_max), the nominal damping ratio,
+ * and the integral gain scaled with w^3, so that a disturbance force reaches the force error
+ * at most one to one (error = (w_c / w)^2 F_d) within the sampled loop's stability margin. */
+static void schedule_force_gains(fp_controller *c, const double *q, const double *qd, const double *wrench,
+                                 const double *normal, double stiffness)
+{
+    double w0 = sqrt(c->base_force_gains[0]), zeta = c->base_force_gains[1] / (2.0 * w0), w = w0, m;
+    if (c->s.force_schedule && stiffness > 0.0 && w0 > 0.0) {
+        model_terms(c, q, qd, wrench);
+        m = effective_mass(c, normal);
+        if (m > 0.0) {
+            w = clamp(sqrt(stiffness / m), w0, max2(c->s.force_bandwidth_max, w0));
+        }
+    }
+    c->p.normal_gains[1] = w * w;
+    c->p.normal_gains[2] = 2.0 * zeta * w;
+    c->p.normal_gains[3] = c->base_force_gains[2] * (w / w0) * (w / w0) * (w / w0);
+    c->info.force_bandwidth = w;
 }
 
 /* tau = M command + h - J^T w (terms of model_terms), non-finite entries replaced by h, then
@@ -1165,6 +1233,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     upcoming.force_accel = r->upcoming_force_accel;
     switch_update(c, t, r->in_contact ? &contact : NULL, (!r->in_contact && r->upcoming) ? &upcoming : NULL,
                   c->contact_force, c->tool_position, r->position, &s);
+    if (c->phase == 2 && c->handover_start != c->scheduled_contact_start) {
+        schedule_force_gains(c, q, qd, wrench, s.normal, s.stiffness); /* once per contact entered */
+        c->scheduled_contact_start = c->handover_start;
+    }
     if (c->phase == 0 && !r->in_contact && !c->s.known_payload) {
         estimator_observe(c, t, c->regressor, c->wrench_tool);
     }

@@ -539,12 +539,25 @@ class Contact(ScenarioModel):
             undamped impact stays below it: (max_force - F_0) / sqrt(k_e m_eff).
         approach_distance: m, the last stretch of the approach path that is slowed (default
             2 mm): a surface found that much early is still touched at the impact speed.
+        impact_force: N, the impact the approach is planned for: the arrival speed is
+            impact_force / sqrt(k_e m_eff), the undamped impact peak above the force asked
+            for at first touch (default: max_force minus that force, the whole margin). A
+            smaller value trades approach time for a smaller impact overshoot (20 % of a
+            150 N setpoint: 30 N).
     """
 
     surface: Name
     force: ForceProfile
     max_force: Force | None = None
     approach_distance: PositiveLength = DEFAULT_APPROACH_DISTANCE
+    impact_force: Force | None = None
+
+    @field_validator("impact_force")
+    @classmethod
+    def _positive_impact(cls, impact_force: float | None) -> float | None:
+        if impact_force is not None and not impact_force > 0.0:
+            raise _custom_error("impact_force", f"impact_force must be > 0 N, got {impact_force:g} N")
+        return impact_force
 
     @field_validator("max_force")
     @classmethod

@@ -1,0 +1,103 @@
+"""The sampled force loop's analysis (control/force_loop.py) against a direct simulation of
+the same recursion, and the gain schedule the C step applies, read back from a run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forgepath.control.force_loop import (
+    closed_loop_poles,
+    contact_frequency,
+    max_bandwidth,
+    scheduled_bandwidth,
+    spectral_radius,
+    stiffness_limit,
+)
+
+
+def _simulate(w: float, T: float, delay: int, steps: int, zeta: float = 1.0) -> np.ndarray:
+    """The loop written out step by step (force error after a 1 N step of the setpoint)."""
+    kp, kv = w * w, 2 * zeta * w
+    f, phi = [0.0] * (delay + 1), [0.0] * (delay + 1)  # histories, newest last
+    out = []
+    for _ in range(steps):
+        u = kv * (0.0 - phi[-1 - delay]) + kp * (1.0 - f[-1 - delay])  # k_e a
+        f.append(f[-1] + T * phi[-1] + 0.5 * T * T * u)
+        phi.append(phi[-1] + T * u)
+        out.append(1.0 - f[-1])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_poles_predict_the_recursion(delay):
+    T = 1e-3
+    w_max = max_bandwidth(T, delay)
+    # inside: the error decays as fast as the slowest pole says; outside: it grows
+    inside = _simulate(0.9 * w_max, T, delay, 4000)
+    with np.errstate(over="ignore", invalid="ignore"):
+        outside = _simulate(1.1 * w_max, T, delay, 4000)
+    assert abs(inside[-1]) < 1e-3
+    assert not np.isfinite(outside).all() or np.abs(outside[-200:]).max() > 10.0  # grown without bound
+    w = 0.3 * w_max
+    rho = spectral_radius(w, T, delay)
+    e = np.abs(_simulate(w, T, delay, 200))
+    decay = e[50:60].max() / e[10:20].max()  # over 40 steps: rho^40 up to the double pole's factor
+    assert 0.1 * rho**40 < decay < 10.0 * rho**40, (decay, rho**40)
+
+
+def test_max_bandwidth_is_where_the_radius_crosses_one():
+    for delay in (0, 1, 3):
+        w = max_bandwidth(1e-3, delay)
+        assert spectral_radius(0.999 * w, 1e-3, delay) < 1.0 <= spectral_radius(1.001 * w, 1e-3, delay)
+    # more delay, less bandwidth; and the continuous limit (no delay, T -> 0) has none
+    assert max_bandwidth(1e-3, 2) < max_bandwidth(1e-3, 1) < max_bandwidth(1e-3, 0)
+    assert max_bandwidth(1e-4, 1) == pytest.approx(10 * max_bandwidth(1e-3, 1), rel=1e-6)  # w T only
+
+
+def test_poles_at_small_w_T_are_the_continuous_ones():
+    w, T = 10.0, 1e-4  # double pole at s = -w: z = exp(-w T) (and one at 0 per delay step)
+    poles = np.sort_complex(closed_loop_poles(w, T, delay=1))
+    big = poles[np.abs(poles) > 0.5]
+    np.testing.assert_allclose(np.abs(big), np.exp(-w * T), rtol=1e-3)
+
+
+def test_schedule_clamps_between_nominal_and_the_cap():
+    T, m = 1e-3, 84.0
+    cap = max_bandwidth(T, 1) / 2.0
+    assert scheduled_bandwidth(1e5, m, 40.0, T, 1) == 40.0  # w_c 34.5: the nominal design
+    assert scheduled_bandwidth(1e6, m, 40.0, T, 1) == pytest.approx(contact_frequency(1e6, m))  # 109
+    assert scheduled_bandwidth(1e9, m, 40.0, T, 1) == pytest.approx(cap)
+    assert stiffness_limit(m, T, 1) == pytest.approx(m * cap**2)
+
+
+def test_the_step_schedules_the_gains_of_a_stiff_contact():
+    # the C step on the deburring path with the workpiece at 1e6 N/m: the logged bandwidth is
+    # sqrt(k_e / m_eff) with the planner's effective mass at the touch pose (an independent
+    # Pinocchio computation), and nominal at 1e5 N/m
+    import tempfile
+    from pathlib import Path
+
+    import forgepath as fp
+    from forgepath.planning.impact_speed import effective_mass
+    from forgepath.robots.payload import PAYLOAD_SIZE
+
+    text = Path("scenarios/deburr_casting.yaml").read_text()
+    assert text.count("stiffness: 1e5 N/m") == 1
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, expect in ((1e6, None), (1e5, 40.0)):
+            path = Path(tmp) / "deburr.yaml"
+            path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
+            plan = fp.plan(path, jerk_limited=False)
+            first = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+            result = fp.simulate(None, plan=plan, duration=first.t_start + 0.3)
+            w = result.log["force_bandwidth"]
+            entered = np.flatnonzero(w > 0)
+            assert entered.size
+            # the step's model is the arm up to the wrist sensor (the payload is in the reading):
+            # Pinocchio's m_eff of the bare arm at the logged pose where the contact began
+            q = result.log["q"][entered[0]]
+            m_eff = effective_mass(plan.robot, q, plan.surfaces["workpiece"].normal, np.zeros(PAYLOAD_SIZE))
+            want = contact_frequency(k, m_eff) if expect is None else expect
+            entered = w[entered]
+            assert entered[-1] == pytest.approx(want, rel=0.02), (entered[-1], want)
