@@ -95,7 +95,7 @@ class SupervisionSettings:
     collision_force: float = 1e9  # off by default: see the docstring
     collision_force_filter_time: float = 0.2
     tracking_error_max: float = 0.02
-    ft_frozen_steps: int = 20
+    ft_frozen_steps: int = 10
     ft_invalid_steps: int = 5
     ft_force_range: float = 5000.0
     ft_torque_range: float = 500.0

@@ -47,6 +47,8 @@ def _run(plan, duration, faults=(), **options):
     [
         ("F/T NaN", [F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", 0.006),
         ("encoder jump", [F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", 0.002),
+        ("F/T dropout to zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", 0.012),
+        ("F/T freeze", [F.FTFreeze(at=T, duration=0.5)], "ft_frozen", 0.012),
     ],
 )
 def test_sensor_faults_stop_the_arm(plan, label, faults, kind, within):

@@ -937,6 +937,20 @@ static void retract_direction(fp_controller *c, const double *u, double *dq)
     }
 }
 
+/* The wrench the stop's computed torque compensates: the reading, unless the event is the
+ * F/T sensor's own (frozen, failed, out of range). Then the reading would keep pressing the
+ * tool with the force it held when it failed, so the last reading taken in free motion (the
+ * payload without contact) stands in, or none. */
+static const double *stop_wrench(const fp_controller *c, const double *wrench)
+{
+    static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    int kind = c->info.event;
+    if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_NONFINITE || kind == FP_EVENT_FT_RANGE) {
+        return c->has_free_wrench ? c->last_free_wrench : none;
+    }
+    return wrench;
+}
+
 /* The protective stop: the jerk-limited braking of every joint (engage_stop) plus, to
  * relieve the force first, a retraction of retract_distance along the contact normal (in
  * contact) or along the force of a collision on the tool (free motion). */
@@ -997,11 +1011,15 @@ static void track_stop(fp_controller *c, double t, const double *q, const double
 static void supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
     int i, moving = 0, loaded = 0;
+    double mass = c->s.known_payload ? c->payload[0] : c->estimate[0];
     for (i = 0; i < N; ++i) {
         moving |= fabs(qd[i]) > 1e-3;
     }
     /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
-     * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit. */
+     * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit.
+     * But in contact, or carrying a payload whose weight it must read, all zeros is a
+     * sensor that stopped reading (a dropout to zero), frozen like any repeated reading. */
+    loaded = c->phase != 0 || mass * 9.81 > c->s.detect_force;
     for (i = 0; i < 6; ++i) {
         loaded |= wrench[i] != 0.0;
     }
@@ -1012,6 +1030,10 @@ static void supervise_sensors(fp_controller *c, double t, const double *q, const
     }
     c->has_last_wrench = 1;
     memcpy(c->last_wrench, wrench, sizeof c->last_wrench);
+    if (c->phase == 0 && c->frozen_count == 0 && !c->stopping) {
+        c->has_free_wrench = 1; /* the payload alone, for a stop after an F/T fault */
+        memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
+    }
     if (c->stopping || !c->s.supervision_enabled) {
         goto remember;
     }
@@ -1179,7 +1201,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         c->invalid_count += 1;
         if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
             raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
-            protective_stop(c, t, q, qd, c->last_good_wrench);
+            protective_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench));
         }
         if (!c->stopping) {
             safe_torque(c, q, qd, tau);
@@ -1187,7 +1209,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
             return FP_NONFINITE_INPUT;
         }
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
-        track_stop(c, t, q, qd, c->last_good_wrench, tau);
+        track_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench), tau);
         memcpy(c->last_tau, tau, sizeof c->last_tau);
         c->info.status = FP_STOPPING;
         c->info.stopping = 1;
@@ -1249,7 +1271,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     set_task_targets(c, r, &s);
     supervise_motion(c, t, r);
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
-        protective_stop(c, t, q, qd, wrench);
+        protective_stop(c, t, q, qd, stop_wrench(c, wrench));
     }
 
     ok = 0;
@@ -1278,11 +1300,11 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
             if (c->consecutive_failures >= c->s.failures_before_stop) {
                 raise_event(c, t, FP_EVENT_QP_FAILURES, -1, (double)c->consecutive_failures,
                             (double)c->s.failures_before_stop);
-                protective_stop(c, t, q, qd, wrench);
+                protective_stop(c, t, q, qd, stop_wrench(c, wrench));
             }
         }
         if (c->stopping) {
-            track_stop(c, t, q, qd, wrench, tau);
+            track_stop(c, t, q, qd, stop_wrench(c, wrench), tau);
             status = FP_STOPPING;
         } else {
             damped_hold(c, q, qd, wrench, tau);
