@@ -100,6 +100,8 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("collision_residual_factor", "double", 1, "threshold += this x |model error estimate|"),
         ("collision_filter_time", "double", 1, "s, low-pass of the fast joint torque residual"),
         ("collision_force", "double", 1, "N, wrist force change in free motion"),
+        ("contact_side_force", "double", 1, "N, contact force across the normal while pressing: a tool collision"),
+        ("reference_jump_accel", "double", 1, "m/s^2, a step of the reference acceleration this large holds that rule off"),
         ("collision_force_filter_time", "double", 1, "s, slow baseline of the wrist force in free motion"),
         ("tracking_error_max", "double", 1, "m, TCP position error (tangential in contact)"),
         ("ft_force_range", "double", 1, "N, F/T sensor range (force components)"),
@@ -287,8 +289,8 @@ typedef struct fp_controller {{
     fp_stop_profile stop[FP_NQ];
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
-    double retract_dq[FP_NQ], switch_height, last_free_wrench[6];
-    int has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
+    double retract_dq[FP_NQ], switch_height, last_free_wrench[6], last_reference_accel[3], reference_jump_t;
+    int has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];

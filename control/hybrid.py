@@ -76,6 +76,15 @@ class SupervisionSettings:
             changes by 108 N with the 6 kg spindle known and by 265 N with a 20 kg payload the
             controller is estimating, so no fixed threshold both catches a tool collision and
             spares a normal run; the joint-torque residual rule watches collisions instead.
+        contact_side_force: N, the payload-compensated contact force across the surface normal
+            while pressing beyond which the tool has run into something (a frictionless
+            surface gives none; with friction mu, set it above mu x max_force); counted like
+            the force limit, ``force_limit_steps`` in a row.
+        reference_jump_accel: m/s^2, a step of the reference's TCP acceleration between two
+            periods this large holds the side-force rule off for 3 acceleration filter times
+            (the compensated reading lags the real acceleration by that filter, and spikes by
+            the payload's mass times the step: 600 N for 20 kg at a sharp turn without jerk
+            limits).
         tracking_error_max: m, TCP position error (tangential in contact).
         ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving / a
             non-finite one, that many steps in a row.
@@ -94,6 +103,8 @@ class SupervisionSettings:
     force_limit_steps: int = 4
     collision_force: float = 1e9  # off by default: see the docstring
     collision_force_filter_time: float = 0.2
+    contact_side_force: float = 100.0
+    reference_jump_accel: float = 0.5
     tracking_error_max: float = 0.02
     ft_frozen_steps: int = 10
     ft_invalid_steps: int = 5
@@ -330,6 +341,7 @@ def c_settings(controller: HybridController):
         collision_torque_floor=v.collision_torque_fraction * controller.torque_max,
         collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
         collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
+        contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
         tracking_error_max=v.tracking_error_max, ft_force_range=v.ft_force_range, ft_torque_range=v.ft_torque_range,
         encoder_jump_max=v.encoder_jump_max, retract_distance=v.retract_distance, retract_time=v.retract_time,
     )  # fmt: skip

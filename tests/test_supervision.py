@@ -78,6 +78,24 @@ def test_force_limit_stops_and_relieves_the_force(plan):
     _at_rest(log, log["t"][k] + 0.6, plan)
 
 
+def test_a_tool_collision_while_pressing_is_caught_in_5_ms(plan):
+    # an unmodelled bolt on the workpiece, across the pressed edge: the tool runs into it at
+    # 80 mm/s; the side force of the contact is the rule (a frictionless surface gives none)
+    ahead = (1.10, -0.20, 0.60)
+    bolt = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,),
+                               position=(ahead[0] + 0.03, ahead[1], ahead[2] + 0.02))  # fmt: skip
+    res = _run(plan, 5.5, [bolt])
+    log = res.log
+    t, on_bolt = log["t"], log["unplanned_contact_force_n"]
+    first = np.flatnonzero(on_bolt > 0)[0]
+    event, k = _event(log)
+    assert event == EVENTS["collision"] and log["event_index"][k] == -1
+    assert 0.0 <= t[k] - t[first] <= 0.005, t[k] - t[first]
+    later = t >= t[k] + 0.1
+    assert np.max(on_bolt[later]) < 50.0 and np.max(log["force_n"][later]) < 50.0
+    _at_rest(log, t[k] + 0.6, plan)
+
+
 def test_tracking_error_bound(plan):
     res = _run(plan, 1.0, supervision={"tracking_error_max": 1e-5})
     event, k = _event(res.log)

@@ -960,7 +960,13 @@ static void protective_stop(fp_controller *c, double t, const double *q, const d
     int i, retract = 0;
     engage_stop(c, t, q, qd);
     memset(c->retract_dq, 0, sizeof c->retract_dq);
-    if (c->phase != 0) {
+    if (c->phase != 0 && c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0) {
+        norm = sqrt(dot3(c->contact_force, c->contact_force)); /* the surface's and the obstacle's push */
+        for (i = 0; i < 3; ++i) {
+            u[i] = norm > 0.0 ? c->contact_force[i] / norm : c->switch_normal[i];
+        }
+        retract = 1;
+    } else if (c->phase != 0) {
         memcpy(u, c->switch_normal, sizeof u);
         retract = 1;
     } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && c->has_force_baseline) {
@@ -1064,7 +1070,15 @@ remember:
 static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
 {
     int i, j, in_contact = c->phase != 0 || r->in_contact;
-    double e[3], e_tangential[3], error;
+    double e[3], e_tangential[3], error, jump[3];
+    for (i = 0; i < 3; ++i) {
+        jump[i] = r->accel[i] - c->last_reference_accel[i];
+    }
+    if (!c->has_reference_accel || sqrt(dot3(jump, jump)) > c->s.reference_jump_accel) {
+        c->reference_jump_t = t;
+    }
+    c->has_reference_accel = 1;
+    memcpy(c->last_reference_accel, r->accel, sizeof c->last_reference_accel);
     if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
         return;
     }
@@ -1073,9 +1087,23 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
          * tangential part of the payload-compensated reading spikes by the payload's mass
          * times the acceleration estimate's lag where the path turns (600 N for 20 kg at a
          * corner without jerk limits) while the tool presses steadily */
-        double pressing = dot3(c->p.normal, c->contact_force);
+        double pressing = dot3(c->p.normal, c->contact_force), sideways[3], side;
         c->has_force_baseline = 0;
         c->collision_count = 0;
+        /* a tool collision while pressing (the tool runs into something along the surface):
+         * the contact force across the normal, which a frictionless surface does not give;
+         * not within the compensation's lag after the plan's acceleration jumps (where the
+         * payload-compensated reading spikes by the payload's mass times the jump) */
+        for (i = 0; i < 3; ++i) {
+            sideways[i] = c->contact_force[i] - pressing * c->p.normal[i];
+        }
+        side = sqrt(dot3(sideways, sideways));
+        c->side_count = (c->phase == 2 && side > c->s.contact_side_force &&
+                         t - c->reference_jump_t > 3.0 * c->s.acceleration_filter_time) ? c->side_count + 1 : 0;
+        if (c->side_count >= c->s.force_limit_steps) {
+            raise_event(c, t, FP_EVENT_COLLISION, -1, side, c->s.contact_side_force);
+            return;
+        }
         /* believed after force_limit_steps in a row (the compensated reading spikes for a
          * few samples where the plan's acceleration jumps) */
         c->force_count = (c->phase != 0 && pressing > c->s.force_limit) ? c->force_count + 1 : 0;
