@@ -160,7 +160,7 @@ def unplanned_contact_report(log: SimulationLog) -> list[dict]:
 
 
 EVENT_KINDS = {1: "force_limit", 2: "collision", 3: "tracking", 4: "qp_failures", 5: "ft_frozen",
-               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump"}  # fmt: skip
+               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump", 9: "surface_missing"}  # fmt: skip
 """fp_event values of the C step's supervision (control/controller_c/forgepath_controller.h)."""
 
 

@@ -16,7 +16,7 @@ from forgepath.control.signals import Measurement
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
 EVENTS = {"force_limit": 1, "collision": 2, "tracking": 3, "qp_failures": 4, "ft_frozen": 5, "ft_nonfinite": 6,
-          "ft_range": 7, "encoder_jump": 8}  # fmt: skip
+          "ft_range": 7, "encoder_jump": 8, "surface_missing": 9}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +94,18 @@ def test_a_tool_collision_while_pressing_is_caught_in_5_ms(plan):
     later = t >= t[k] + 0.1
     assert np.max(on_bolt[later]) < 50.0 and np.max(log["force_n"][later]) < 50.0
     _at_rest(log, t[k] + 0.6, plan)
+
+
+def test_a_workpiece_that_breaks_away_stops_the_arm_at_max_depth(plan):
+    # the surface removed while pressing: the guarded approach goes down at approach_speed
+    # to max_depth (20 mm at 10 mm/s) below the planned surface, finds nothing, and stops
+    res = _run(plan, T + 3.0, [F.SurfaceRemoved(surface="workpiece", at=T)])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["surface_missing"]
+    assert log["event_value"][k] == pytest.approx(0.02, abs=2e-3) and log["event_threshold"][k] == 0.02
+    assert 1.5 < log["t"][k] - T < 2.5
+    _at_rest(log, log["t"][k] + 0.6, plan)
 
 
 def test_tracking_error_bound(plan):

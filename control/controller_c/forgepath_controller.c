@@ -366,6 +366,7 @@ typedef struct {
 static void enter_approach(fp_controller *c, double t, double height)
 {
     c->phase = 1;
+    c->approach_bottomed = 0;
     c->approach_start = t;
     c->approach_height = height;
 }
@@ -513,6 +514,7 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
         if (target_height <= -c->s.max_depth) {
             target_height = -c->s.max_depth;
             speed = 0.0;
+            c->approach_bottomed = 1; /* supervision: no surface where the plan has one */
         }
         out->approach = 1;
         out->approach_height = target_height - height;
@@ -1080,6 +1082,11 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
     c->has_reference_accel = 1;
     memcpy(c->last_reference_accel, r->accel, sizeof c->last_reference_accel);
     if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
+        return;
+    }
+    if (c->phase == 1 && c->approach_bottomed) {
+        /* the workpiece broke away or is not where the plan has it */
+        raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
         return;
     }
     if (in_contact) {
