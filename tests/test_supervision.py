@@ -137,15 +137,29 @@ def test_unknown_20kg_payload_does_not_trip_supervision():
     assert res.metrics["rms_force_error_N"] < 0.05 * 150.0
 
 
-def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path):
+BOLT = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,), position=(1.13, -0.20, 0.62))
+
+
+@pytest.mark.parametrize(
+    "faults, kind, duration",
+    [
+        ([F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", T + 0.05),
+        ([F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", T + 0.05),
+        ([F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", T + 0.05),
+        ([BOLT], "collision", T + 0.5),
+    ],
+    ids=["encoder_jump", "ft_nonfinite", "ft_zero", "tool_collision"],
+)
+def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, faults, kind, duration):
+    # the logged inputs of the simulated run replayed into the exported C controller's API
     from forgepath.control.export_c.export import export_controller
     from forgepath.control.export_c.library import CController, build_shared_library
     from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
 
-    res = _run(plan, T + 0.05, [F.EncoderJump(joint=1, offset=2e-3, at=T)])
+    res = _run(plan, duration, faults)
     log = res.log
     event, k = _event(log)
-    assert event == EVENTS["encoder_jump"]
+    assert event == EVENTS[kind]
     exported = export_controller(res.controller, plan, tmp_path / "controller")
     library = build_shared_library(exported, ("-O2",))
     c = CController(library, exported.nq, exported.constants, feed_reference=True,
