@@ -323,8 +323,10 @@ def _catch_up_time(
     """Smallest T found for which Ruckig reaches reference(time + T) within T (kinematics only).
 
     Fixed-point iteration T <- duration(target(time + T)) first (it converges when the robot
-    is faster than the reference); if it stalls (the reference runs away at full speed),
-    bracket by growing T and bisect.
+    is faster than the reference); if it stalls (the reference runs away at full speed), or
+    Ruckig refuses a target (at the edge of its numerics: a reference riding its velocity
+    limit), bracket by growing T and bisect. T is always finite (it becomes Ruckig's minimum
+    duration).
     """
 
     def natural(horizon: float) -> float:
@@ -341,11 +343,15 @@ def _catch_up_time(
     def feasible(horizon: float) -> bool:
         return natural(horizon) <= horizon + 1e-9 or time + horizon >= reference.duration
 
-    horizon = natural(0.0)
+    horizon, last = natural(0.0), 0.0
     for _ in range(8):
+        if not np.isfinite(horizon):
+            break
         if feasible(horizon):
             return horizon
-        horizon = natural(horizon)
+        last, horizon = horizon, natural(horizon)
+    if not np.isfinite(horizon):  # Ruckig refused that target: search on from the last finite T
+        horizon = max(last, 1e-3)
     low, high = horizon, 1.5 * horizon
     while not feasible(high):
         low, high = high, 1.5 * high
