@@ -16,12 +16,14 @@ the impact overshoot (largest force above the reference while loading, % of the 
 the steady RMS force error (from 0.3 s after the ramp ends, % of the setpoint); steps without
 contact after settling; a protective stop, if any.
 
-Columns: the fault; whether the controller detected it (the ``event`` / ``stop`` entries of its
-``last_info``; "n/a" while no controller reports them: supervision fills this in); reaction
-time (first event or stop after the fault starts); peak true contact force against the
-contact's limit (1.5 x the 150 N setpoint) and peak joint torque against Table 1 (worst joint,
-% of its max); the peak force on an unplanned obstacle; whether the log is complete (every step up to the end, no divergence); whether
-a second run with the same seed gives the identical log (wall-clock entries aside).
+Faults table columns: the fault; whether the controller detected it (the first supervision
+``event`` in the log after the fault starts; "n/a" for a controller that reports none, as
+PID and CTC) and the event's kind; the reaction time (from the fault's start, or from the
+first touch of an unplanned obstacle); the peak true contact force against the contact's
+limit (1.5 x the 150 N setpoint); the peak joint torque against Table 1 (worst joint, % of
+its max); the peak force on an unplanned obstacle; whether the log is complete (every step
+up to the end, no divergence); whether a second run with the same seed gives the identical
+log (wall-clock entries aside).
 """
 
 from __future__ import annotations
@@ -68,17 +70,18 @@ def _same(a, b) -> bool:
     return set(keys) <= set(b.keys()) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in keys)
 
 
-def _detection(log, at: float) -> tuple[str, str]:
-    flags = [key for key in ("event", "stop") if key in log]
-    if not flags:
-        return "n/a", "n/a"
-    t = log["t"]
-    raised = np.zeros(len(t), dtype=bool)
-    for key in flags:
-        values = np.nan_to_num(np.asarray(log[key], dtype=float).reshape(len(t), -1))
-        raised |= values.any(axis=1)
-    after = np.flatnonzero(raised & (t >= at - 1e-9))
-    return ("yes", f"{1e3 * (t[after[0]] - at):.0f} ms") if after.size else ("no", "-")
+def _detection(log, at: float) -> tuple[str, str, str]:
+    """(detected, reaction time after `at`, the event's kind) from the log's supervision entries."""
+    from forgepath.control.metrics import EVENT_KINDS
+
+    if "event" not in log:
+        return "n/a", "n/a", "-"
+    t, events = log["t"], np.asarray(log["event"])
+    after = np.flatnonzero((events > 0) & (t >= at - 1e-9))
+    if not after.size:
+        return "no", "-", "-"
+    k = after[0]
+    return "yes", f"{1e3 * (t[k] - at):.0f} ms", EVENT_KINDS.get(int(events[k]), str(int(events[k])))
 
 
 STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
@@ -149,7 +152,7 @@ def main() -> None:
     plan = fp.plan(SCENARIO)
     print(f"planned in {time.perf_counter() - tic:.1f} s; controller {args.controller}, {args.duration} s per run")
     torque_max = np.asarray(plan.robot.limits.torque_max)
-    header = f"{'fault':30s} {'detected':>8s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'obstacle':>9s} {'complete':>8s} {'same seed':>9s}"
+    header = f"{'fault':30s} {'detected':>8s} {'event':>15s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'obstacle':>9s} {'complete':>8s} {'same seed':>9s}"
     print(header + "\n" + "-" * len(header))
     for label, faults in faults_to_try(plan).items():
         if args.only and args.only not in label:
@@ -157,13 +160,17 @@ def main() -> None:
         runs = [fp.simulate(None, controller=args.controller, plan=plan, seed=args.seed, duration=args.duration,
                             faults=faults) for _ in range(2)]  # fmt: skip
         log = runs[0].log
-        detected, reaction = _detection(log, min((f.at for f in faults), default=0.0))
+        start = min((f.at for f in faults), default=0.0)
+        if any(isinstance(f, F.UnplannedObstacle) for f in faults):  # from the first touch of it
+            touching = np.flatnonzero(log["unplanned_contact_force_n"] > 0)
+            start = float(log["t"][touching[0]]) if touching.size else start
+        detected, reaction, kind = _detection(log, start)
         force = float(np.max(log["force_n"])) if len(log) else float("nan")
         tau = float(np.max(np.abs(log["tau"]) / torque_max)) if len(log) else float("nan")
         hit = (f"{np.max(log['unplanned_contact_force_n']):7.0f} N" if any(isinstance(f, F.UnplannedObstacle) for f in faults)
                else f"{'-':>9s}")  # fmt: skip
         complete = len(log) == int(round(args.duration / log.control_dt)) and log.diverged_at is None
-        print(f"{label:30s} {detected:>8s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% {hit} "
+        print(f"{label:30s} {detected:>8s} {kind:>15s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% {hit} "
               f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s}")  # fmt: skip
 
 
