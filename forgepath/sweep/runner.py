@@ -317,11 +317,14 @@ def _run_pending(sweep, expansion, pending, store, skipped, scheduler, n_workers
         def plan_future(task: RunTask):
             key = task.run.plan_key
             if key not in plans:
+                # Before the runs queued earlier (priority): a plan is what its runs wait for.
                 name = f"forgepath-plan-{key}-{session}"
                 if key in given:  # in a task (not scattered): the scheduler can send it again
-                    plans[key] = client.submit(given_plan, MadePlan(given[key], 0.0, None), key=name, pure=False)
+                    plans[key] = client.submit(given_plan, MadePlan(given[key], 0.0, None), key=name, pure=False,
+                                               priority=1)  # fmt: skip
                 else:
-                    plans[key] = client.submit(make_plan, plan_task(task), key=name, retries=RETRIES, pure=False)
+                    plans[key] = client.submit(make_plan, plan_task(task), key=name, retries=RETRIES, pure=False,
+                                               priority=1)  # fmt: skip
             return plans[key]
 
         def submit_next():
