@@ -26,7 +26,7 @@ import json
 import math
 import os
 import shutil
-import tempfile
+import uuid
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -46,16 +46,23 @@ TIMING_COLUMNS = ("plan_s", "sim_s", "wall_s", "cpu_s", "worker")
 TIMING_METRICS = ("qp_solve_us_p50", "qp_solve_us_p99", "step_us_p50", "step_us_p99", "realtime_factor")
 
 
+def _temporary(path: Path) -> Path:
+    """A new hidden name next to `path` to write it under. The writer creates the file, with
+    the usual permissions (umask): mkstemp's would be 0600, which a web server serving a report
+    folder with its robustness sweep could not read."""
+    return path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.partial"
+
+
 def write_atomically(path: Path, data: bytes | str) -> None:
     """Write `path` whole or not at all (a temporary file next to it, then a rename)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    tmp = _temporary(path)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "xb") as f:
             f.write(data.encode() if isinstance(data, str) else data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -244,13 +251,12 @@ def write_table(folder: Path, records: list[dict], dimension_keys: list[str], me
         table = table.replace_schema_metadata({"forgepath_sweep": dumps(metadata)})
     folder = Path(folder)
     for name, write in ((TABLE, lambda t, p: pq.write_table(t, p)), (CSV, lambda t, p: pacsv.write_csv(t, p))):
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=folder)
-        os.close(fd)
+        tmp = _temporary(folder / name)
         try:
-            write(table, tmp)
+            write(table, str(tmp))
             os.replace(tmp, folder / name)
         except BaseException:
-            Path(tmp).unlink(missing_ok=True)
+            tmp.unlink(missing_ok=True)
             raise
     return folder / TABLE
 
