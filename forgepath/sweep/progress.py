@@ -1,5 +1,6 @@
 """The sweep's progress bar for the command line: runs done, pass / fail / error, runs per
-minute and the time left (tqdm on stderr; the library itself only calls ``progress(...)``)."""
+minute and the time left (tqdm on stderr when it is a terminal, like the command line's other
+bars; the library itself only calls ``progress(...)``)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ class SweepProgressBar:
             return
         if self._bar is None:
             self._bar = tqdm(total=p.total, initial=p.skipped, desc=self._label, unit="run", file=sys.stderr,
-                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}{postfix}]")  # fmt: skip
+                             disable=None, bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}{postfix}]")  # fmt: skip
         ran = p.done - p.skipped
         per_minute = 60.0 * ran / p.elapsed_s if p.elapsed_s > 0 else 0.0
         self._bar.set_postfix_str(f"{per_minute:.1f} runs/min, {p.passed} pass, {p.failed} fail, {p.errors} error",
