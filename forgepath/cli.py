@@ -274,8 +274,10 @@ def cmd_compare(args: argparse.Namespace) -> ExitCode:
 
 
 def cmd_run(args: argparse.Namespace) -> ExitCode:
+    """Plan, simulate hybrid and PID, write the report folder; with --sweep also the default
+    robustness sweep into its robustness/ (a pass rate below 100 % is a warning, not an exit code)."""
     from .plan_output import atomic_directory, write_plan_files
-    from .report_html import write_html_report
+    from .report_html import ROBUSTNESS_FOLDER, write_html_report
     from .simulation_output import _json_ready, write_simulation_files
 
     scenario = load_scenario(args.scenario or _default_scenario())
@@ -293,9 +295,23 @@ def cmd_run(args: argparse.Namespace) -> ExitCode:
                 _render_video(args, result, out / controller / "video.mp4", controller)
         comparison = {controller: _json_ready(r.metrics) for controller, r in results.items()}
         (out / "comparison.json").write_text(json.dumps(comparison, indent=2) + "\n")
+        robustness = None
+        if args.sweep:
+            from .sweep.progress import SweepProgressBar
+            from .sweep.robustness import robustness_sweep
+
+            bar = SweepProgressBar(f"robustness sweep {name}", enabled=not args.quiet)
+            try:  # on the plan just made: the sweep plans nothing
+                robustness = robustness_sweep(scenario, out / ROBUSTNESS_FOLDER, plan=planned, progress=bar)
+            finally:
+                bar.close()
         write_html_report(out, planned, results)
     print(f"{planned.scenario.name}: planned {planned.trajectory.duration:.2f} s; report in {output / 'index.html'}")
     print(_metrics_table(results))
+    if robustness is not None:
+        swept = robustness.summary
+        print(f"robustness: {swept['passed']} of {swept['runs']} runs passed ({100 * (swept['pass_rate'] or 0):.1f} %); "
+              f"table {output / ROBUSTNESS_FOLDER / 'results.csv'}")  # fmt: skip
     code = _report_safety(results)
     if not planned.summary()["within_limits"]:
         _log.error("%s: the plan goes beyond the limits (plan/summary.json says where)", name)
@@ -410,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-video", action="store_true", help="skip rendering the videos")
     p.add_argument("--video-speed", type=float, default=2.0, metavar="X",
                    help="video playback speed, x real time (default 2: two videos of a whole run render in about a minute)")  # fmt: skip
+    p.add_argument("--sweep", action="store_true",
+                   help="also run the default robustness sweep on the plan (24 runs of the whole plan with contact, 8 "
+                        "without, on a local Dask cluster) into robustness/ and the report (docs/sweeps.md)")  # fmt: skip
     p.set_defaults(func=cmd_run)
 
     p = command("view", "simulate a scenario and replay it in MuJoCo's interactive viewer (needs a display)")

@@ -5,10 +5,12 @@ The folder, as ``forgepath run`` writes it::
     <folder>/comparison.json          metrics of each controller
     <folder>/plan/                    trajectory, summary.json, PNG plots of the plan
     <folder>/<controller>/            metrics.json, logs, PNG plots (and video.mp4) of a run
+    <folder>/robustness/              with ``forgepath run --sweep``: the default robustness
+                                      sweep's folder (summary.json, results.csv, plots/)
 
 The page shows the metrics of the controllers side by side (with units), each simulation plot
-of the controllers side by side, the videos, the plan's summary and plots, and links to the
-data files. Everything is referenced by relative paths, so the folder can be moved or served
+of the controllers side by side, the videos, the robustness sweep's pass rates (overall and per
+dimension value) and plots, the plan's summary and plots, and links to the data files. Everything is referenced by relative paths, so the folder can be moved or served
 as it is; the CSS is inline, nothing is fetched from the network, and every text is escaped.
 """
 
@@ -25,6 +27,7 @@ from typing import Any
 from urllib.parse import quote
 
 PLAN_FOLDER = "plan"
+ROBUSTNESS_FOLDER = "robustness"  # the default sweep of forgepath run --sweep (forgepath.sweep.robustness)
 INDEX = "index.html"
 VIDEO = "video.mp4"
 
@@ -71,6 +74,9 @@ SIMULATION_PLOTS = (
     ("torques_joints_1_3.png", "torques of joints 1-3 (paper Figs. 10-12)"),
 )
 DATA_FILES = ("metrics.json", "log.csv", "log.npz", "trajectory.csv", "trajectory.npz", "summary.json")
+SWEEP_PLOTS = (("pass_map.png", "pass rate over the first two dimensions (runs passed / runs per cell)"),)
+SWEEP_FILES = (("results.csv", "one row per run: its values, metrics, status and reason"),
+               ("summary.json", "pass rates per dimension value, metric percentiles, worst runs"))  # fmt: skip
 
 CSS = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 0; color: #1d2330;
@@ -151,7 +157,7 @@ def _controller_metrics(folder: Path, results: Mapping[str, Any] | None) -> dict
     if isinstance(comparison, dict):
         return {str(name): dict(m) for name, m in comparison.items() if isinstance(m, dict)}
     found = {}
-    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and p.name != PLAN_FOLDER):
+    for sub in sorted(p for p in folder.iterdir() if p.is_dir() and p.name not in (PLAN_FOLDER, ROBUSTNESS_FOLDER)):
         metrics = _read_json(sub / "metrics.json")
         if isinstance(metrics, dict):
             found[sub.name] = metrics
@@ -244,6 +250,81 @@ def _plan_section(folder: Path, plan: Any) -> str:
     return "\n".join(parts)
 
 
+def _percent(rate: Any) -> str:
+    return f"{100 * rate:.1f} %" if isinstance(rate, (int, float)) and math.isfinite(rate) else "n/a"
+
+
+def _criteria(criteria: Any) -> str:
+    parts = []
+    for name, bound in (criteria or {}).items():
+        label, unit, _ = _label(name)
+        for kind, symbol in (("max", "≤"), ("min", "≥")):
+            if isinstance(bound, dict) and bound.get(kind) is not None:
+                parts.append(f"{label} {symbol} {bound[kind]:g} {unit}".rstrip())
+    return ", ".join(parts)
+
+
+def _robustness_section(folder: Path) -> str:
+    """The robustness sweep's pass rate, overall and per dimension value, why runs did not
+    pass, its plots and its table (``robustness/``; nothing without that folder)."""
+    sweep_dir = folder / ROBUSTNESS_FOLDER
+    if not sweep_dir.is_dir():
+        return ""
+    summary = _read_json(sweep_dir / "summary.json")
+    parts = ["<h2>Robustness</h2>"]
+    if not isinstance(summary, dict):
+        parts.append('<p class="missing">the robustness sweep wrote no summary.json</p>')
+        return "\n".join(parts)
+    by_dimension = summary.get("by_dimension") or {}
+    varied = ", ".join(str(d.get("label", key)) for key, d in by_dimension.items())
+    rate = summary.get("pass_rate")
+    verdict = "good" if rate == 1 else "bad"
+    parts.append(f"<p>The robustness sweep <code>{_e(summary.get('sweep', ''))}</code>: {_e(summary.get('runs'))} "
+                 f"simulated runs of the plan{f' varying {_e(varied)}' if varied else ''}. Pass rate "
+                 f'<span class="{verdict}">{_e(_percent(rate))}</span>: {_e(summary.get("passed"))} passed, '
+                 f"{_e(summary.get('failed'))} failed, {_e(summary.get('errors'))} errors.</p>")  # fmt: skip
+    criteria = _criteria(summary.get("criteria"))
+    if criteria:
+        parts.append(f"<p>A run passes when it has no safety problem and {_e(criteria)}.</p>")
+    rows = ['<tr><th>dimension</th><th>value</th><th class="num">runs</th><th class="num">passed</th>'
+            '<th class="num">pass rate</th></tr>']  # fmt: skip
+    for key, dimension in by_dimension.items():
+        for value in dimension.get("values") or []:
+            rows.append(f'<tr><td title="{_e(key)}">{_e(dimension.get("label", key))}</td>'
+                        f'<td>{_e(value.get("label", ""))}</td><td class="num">{_e(value.get("runs"))}</td>'
+                        f'<td class="num">{_e(value.get("passed"))}</td>'
+                        f'<td class="num">{_e(_percent(value.get("pass_rate")))}</td></tr>')  # fmt: skip
+    if len(rows) > 1:
+        parts.append("<table>\n" + "\n".join(rows) + "\n</table>")
+    why = [(r.get("reason"), r.get("runs")) for r in summary.get("failure_reasons") or []]
+    why += [(f"error {r.get('error')}", r.get("runs")) for r in summary.get("error_texts") or []]
+    items = [f"<li>{_e(reason)}: {_e(runs)} runs</li>" for reason, runs in why]
+    if items:
+        parts.append('<p>Why runs did not pass:</p>\n<ul class="files">\n' + "\n".join(items) + "\n</ul>")
+    plots_dir = sweep_dir / "plots"
+    known = dict(SWEEP_PLOTS)
+    plots = [(name, known.get(name) or _sweep_caption(name)) for name, _ in _pngs(plots_dir, SWEEP_PLOTS)]
+    # the pass map at half the width, the metrics (a panel per dimension) at the full width
+    figures = {name: _figure(folder, plots_dir / name, caption) for name, caption in plots}
+    for columns, cells in ((2, [f for n, f in figures.items() if n in known]),
+                           (1, [f for n, f in figures.items() if n not in known])):  # fmt: skip
+        if cells:
+            parts.append(_grid(cells, columns))
+    links = [f'<li><a href="{_e(_href(folder, sweep_dir / name))}"><code>{_e(_href(folder, sweep_dir / name))}</code>'
+             f"</a>: {_e(what)}</li>" for name, what in SWEEP_FILES if (sweep_dir / name).exists()]  # fmt: skip
+    if links:
+        parts.append('<ul class="files">\n' + "\n".join(links) + "\n</ul>")
+    return "\n".join(parts)
+
+
+def _sweep_caption(name: str) -> str:
+    stem = name[:-4]
+    if stem.startswith("metric_"):
+        label, unit, _ = _label(stem.removeprefix("metric_"))
+        return f"{label}{f' [{unit}]' if unit else ''} of each run against each dimension"
+    return stem.replace("_", " ")
+
+
 def _simulation_plots(folder: Path, names: list[str]) -> str:
     known = [name for name, _ in SIMULATION_PLOTS]
     captions = dict(SIMULATION_PLOTS)
@@ -277,9 +358,10 @@ def write_html_report(
     """Write ``index.html`` into the report folder `folder` (as ``forgepath run`` writes it).
 
     Args:
-        folder: the report folder: ``plan/``, one folder per controller, ``comparison.json``.
-            The page links what is there (PNG plots, ``<controller>/video.mp4``, data files)
-            by relative paths; what is missing is left out or marked missing.
+        folder: the report folder: ``plan/``, one folder per controller, ``comparison.json``,
+            and ``robustness/`` if a robustness sweep was run into it. The page links what is
+            there (PNG plots, ``<controller>/video.mp4``, data files) by relative paths; what
+            is missing is left out or marked missing.
         plan: the ``forgepath.planner.Plan`` (its summary: duration, segments, limits); None
             reads ``plan/summary.json``.
         results: ``SimulationResult`` by controller name, for the metrics (in this order);
@@ -293,7 +375,8 @@ def write_html_report(
     """
     folder = Path(folder)
     metrics = _controller_metrics(folder, results)
-    names = list(metrics) or sorted(p.name for p in folder.iterdir() if p.is_dir() and p.name != PLAN_FOLDER)
+    names = list(metrics) or sorted(p.name for p in folder.iterdir()
+                                    if p.is_dir() and p.name not in (PLAN_FOLDER, ROBUSTNESS_FOLDER))  # fmt: skip
     summary = plan.summary() if plan is not None else _read_json(folder / PLAN_FOLDER / "summary.json")
     scenario = summary.get("scenario") if isinstance(summary, dict) else None
     description = getattr(getattr(plan, "scenario", None), "description", None) if plan is not None else None
@@ -308,6 +391,7 @@ def write_html_report(
         _metrics_table(metrics) if metrics else '<p class="missing">no metrics found</p>',
         _videos(folder, names),
         _simulation_plots(folder, names),
+        _robustness_section(folder),
         _plan_section(folder, plan),
         _files(folder, names),
     ]

@@ -2,8 +2,9 @@
 
 A small report folder is built the way ``forgepath run`` lays it out (plan/, one folder per
 controller, comparison.json) with PNG plots drawn here and one real video rendered by
-forgepath.control.video. Chromium loads index.html from disk: every image must decode, the
-video's metadata must load, and the screenshot must show a page. Chromium comes from the system
+forgepath.control.video; and ``forgepath run`` writes real ones (one with its robustness sweep,
+``--sweep``). Chromium loads index.html from disk: every image must decode, the video's
+metadata must load, and the screenshot must show a page. Chromium comes from the system
 set-up script (scripts/system-packages.sh); without it these tests fail, they do not skip.
 """
 
@@ -22,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from test_sweep import SCENARIO as TINY_PRESS  # noqa: E402
 from test_video import read_video, synthetic_motion  # noqa: E402
 
 import forgepath.robots as fr  # noqa: E402
@@ -221,3 +223,65 @@ def test_forgepath_run_writes_a_report_that_chromium_shows_with_its_plots_and_vi
     assert len(state["images"]) >= 10 and all(i["complete"] and i["width"] > 0 for i in state["images"])
     assert sorted(v["src"] for v in state["videos"]) == ["hybrid/video.mp4", "pid/video.mp4"]
     assert all(v["error"] is None and v["readyState"] >= 1 and v["duration"] > 0.5 for v in state["videos"])
+
+
+def _probe(chromium: str, folder: Path) -> dict:
+    """What Chromium made of folder/index.html: each image's and video's state (see PROBE)."""
+    probe_page = folder / "probe.html"
+    probe_page.write_text((folder / "index.html").read_text().replace("</body>", PROBE + "</body>"))
+    try:
+        shown = subprocess.run(
+            [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--mute-audio", "--allow-file-access-from-files",
+             "--virtual-time-budget=5000", "--dump-dom", probe_page.as_uri()],
+            capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S,
+        )  # fmt: skip
+    finally:
+        probe_page.unlink()
+    found = re.search(r'<pre id="probe">(.*?)</pre>', shown.stdout, re.S)
+    assert found, f"the probe did not run (exit {shown.returncode}): {shown.stderr[-2000:]}"
+    return json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+
+
+def test_forgepath_run_with_sweep_adds_the_robustness_section(tmp_path, chromium):
+    """`forgepath run --sweep` on a small scenario (a 0.9 s press on a plate: 24 short runs of
+    the default sweep): the sweep runs on the run's own plan (it plans nothing) into robustness/
+    inside the report folder, and index.html shows its pass rate overall and per dimension
+    value and its plots, which Chromium decodes, and links results.csv. A pass rate below
+    100 % is a warning naming the failing points; the exit code stays the run's."""
+    import sys
+
+    from forgepath.sweep import read_table
+
+    scenario = tmp_path / "tiny_press.yaml"
+    scenario.write_text(TINY_PRESS)
+    out = tmp_path / "report"
+    done = subprocess.run([sys.executable, "-m", "forgepath", "run", str(scenario), "-o", str(out), "--no-video",
+                           "--sweep"], capture_output=True, text=True, timeout=900, cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-4000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report", "tiny_press.yaml"]  # no staging folder left
+    sweep = out / "robustness"
+    summary = json.loads((sweep / "summary.json").read_text())
+    assert summary["runs"] == 24 and summary["sweep"] == "tiny_press_robustness"
+    table = read_table(sweep)
+    assert len(table["run_id"]) == 24 and not any(table["plan_s"])  # the run's plan, none made
+    assert f"robustness: {summary['passed']} of 24 runs passed" in done.stdout
+    if summary["pass_rate"] < 1:
+        warning = next(line for line in done.stderr.splitlines() if "robustness pass rate" in line)
+        first = min(p for p, status in zip(table["point"], table["status"]) if status != "pass")
+        row = table["point"].index(first)  # the first failing point in design order is named
+        values = [f"{key}={table[key][row]:g}" for key in ("stiffness_scale", "model_mass_scale")]
+        assert "failing points: " in warning and ", ".join(values) in warning, warning
+
+    page = (out / "index.html").read_text()
+    section = page.split("<h2>Robustness</h2>", 1)[1].split("<h2>", 1)[0]
+    assert f"{100 * summary['pass_rate']:.1f} %</span>: {summary['passed']} passed" in section
+    for key, dimension in summary["by_dimension"].items():
+        for value in dimension["values"]:
+            assert f'<td title="{key}">{dimension["label"]}</td><td>{value["label"]}</td>' in section
+    assert '<a href="robustness/results.csv">' in section and (sweep / "results.csv").stat().st_size > 0
+    plots = sorted(f"robustness/plots/{p.name}" for p in (sweep / "plots").glob("*.png"))
+    assert "robustness/plots/pass_map.png" in plots and "robustness/plots/metric_rms_force_error_N.png" in plots
+    state = _probe(chromium, out)
+    images = {i["src"]: i for i in state["images"]}
+    assert set(plots) <= set(images)
+    assert all(i["complete"] and i["width"] > 0 for i in images.values()), images
