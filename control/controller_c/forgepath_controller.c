@@ -1019,15 +1019,15 @@ static void track_stop(fp_controller *c, double t, const double *q, const double
 static void supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
     int i, moving = 0, loaded = 0;
-    double mass = c->s.known_payload ? c->payload[0] : c->estimate[0];
     for (i = 0; i < N; ++i) {
         moving |= fabs(qd[i]) > 1e-3;
     }
     /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
      * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit.
-     * But in contact, or carrying a payload whose weight it must read, all zeros is a
-     * sensor that stopped reading (a dropout to zero), frozen like any repeated reading. */
-    loaded = c->phase != 0 || mass * 9.81 > c->s.detect_force;
+     * But in contact all zeros is a sensor that stopped reading (a dropout to zero), frozen
+     * like any repeated reading. (Not so for a payload believed carried: released by the
+     * tongs before the plan says so, it leaves the noiseless sensor reading zeros.) */
+    loaded = c->phase != 0;
     for (i = 0; i < 6; ++i) {
         loaded |= wrench[i] != 0.0;
     }
