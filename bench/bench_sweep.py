@@ -13,7 +13,7 @@ one plan, as a campaign over simulation parameters does.
    the cluster runs (the machine is shared: its load drifts).
 2. ``run_sweep`` on a LocalCluster of 1, then 2 worker processes (one thread each), each into
    a new folder. Steady throughput is counted from the first row to the last (the cluster's
-   start, the workers' imports and their planning are before the first row and reported as
+   start, the workers' imports and the one plan task are before the first row and reported as
    "start"). The overhead per run is the 1-worker steady time per run minus the in-process
    time, in wall time (which the other jobs on the machine inflate) and in CPU time (the
    worker process's, all its threads, over each run but the first on each worker: what Dask
@@ -123,7 +123,13 @@ def on_cluster(sweep, workers: int) -> dict:
     errors = [r["error"] for r in records if r.get("error")]
     assert not errors, errors[:3]
     steady = (arrivals[-1] - arrivals[0]) / (len(arrivals) - 1)  # seconds per run, all workers together
-    later = [r for r in records if not r.get("plan_s")]  # not a worker's first run
+    # each worker's slowest run left out: its first, which loads the controller's compiled
+    # library (the plan itself is made once, in its own task, and shipped)
+    slowest = {}
+    for r in records:
+        if r["sim_s"] > slowest.get(r["worker"], (-1.0, None))[0]:
+            slowest[r["worker"]] = (r["sim_s"], r["run_id"])
+    later = [r for r in records if r["run_id"] not in {run_id for _, run_id in slowest.values()}]
     return {
         "workers": workers,
         "runs": len(records),
