@@ -109,6 +109,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("encoder_jump_max", "double", 1, "rad, position step beyond the velocities' integral"),
         ("retract_distance", "double", 1, "m, retraction of the protective stop"),
         ("retract_time", "double", 1, "s, its duration (quintic)"),
+        ("collision_retract_angle", "double", 1, "rad, a link collision's give-way along the external joint torque"),
     ]  # fmt: skip
 
 

@@ -92,6 +92,10 @@ class SupervisionSettings:
         encoder_jump_max: rad, a position step beyond the velocities' trapezoidal integral.
         retract_distance, retract_time: m, s, the stop's retraction (quintic) along the contact
             normal, or along the force of a tool collision.
+        collision_retract_angle: rad, after a link collision (the joint-torque residual rule)
+            the stop gives way by this much in joint space along the external joint torque,
+            each joint's share scaled by its Table 1 torque (a reflex, as industrial arms
+            back off after a collision rather than stay pressed against the obstacle).
     """
 
     enabled: bool = True
@@ -113,6 +117,7 @@ class SupervisionSettings:
     encoder_jump_max: float = 5e-4
     retract_distance: float = 0.005
     retract_time: float = 0.04
+    collision_retract_angle: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -344,6 +349,7 @@ def c_settings(controller: HybridController):
         contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
         tracking_error_max=v.tracking_error_max, ft_force_range=v.ft_force_range, ft_torque_range=v.ft_torque_range,
         encoder_jump_max=v.encoder_jump_max, retract_distance=v.retract_distance, retract_time=v.retract_time,
+        collision_retract_angle=v.collision_retract_angle,
     )  # fmt: skip
     for name, value in values.items():
         if isinstance(value, np.ndarray):

@@ -108,6 +108,20 @@ def test_a_workpiece_that_breaks_away_stops_the_arm_at_max_depth(plan):
     _at_rest(log, log["t"][k] + 0.6, plan)
 
 
+def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(plan):
+    # an unmodelled post where the forearm passes on the first free move (0.3 m/s)
+    post = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(0.484, -0.098, 1.428))
+    res = _run(plan, 1.2, [post])
+    log = res.log
+    t, on_post = log["t"], log["unplanned_contact_force_n"]
+    first = np.flatnonzero(on_post > 0)[0]
+    event, k = _event(log)
+    assert event == EVENTS["collision"] and log["event_index"][k] >= 0  # a joint: the residual rule
+    assert 0.0 <= t[k] - t[first] <= 0.005, t[k] - t[first]
+    assert np.max(on_post[t >= t[k] + 0.1]) < 50.0  # it backed off the post
+    _at_rest(log, t[k] + 0.6, plan)
+
+
 def test_tracking_error_bound(plan):
     res = _run(plan, 1.0, supervision={"tracking_error_max": 1e-5})
     event, k = _event(res.log)

@@ -989,6 +989,19 @@ static void protective_stop(fp_controller *c, double t, const double *q, const d
         for (i = 0; i < N; ++i) {
             c->retract_dq[i] *= c->s.retract_distance;
         }
+    } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index >= 0 && c->s.retract_time > 0.0) {
+        /* a link hit something: give way along the external joint torque (minus the fast
+         * residual, tau - tau_model = -tau_ext), which moves the contact point away along
+         * the force the obstacle pushes with, by collision_retract_angle in joint space */
+        double r[N], size = 0.0;
+        for (i = 0; i < N; ++i) {
+            r[i] = -(c->fast_disturbance[i] - c->disturbance[i]) / c->s.torque_max[i]; /* per joint's scale */
+            size += r[i] * r[i];
+        }
+        size = sqrt(size);
+        for (i = 0; i < N && size > 0.0; ++i) {
+            c->retract_dq[i] = c->s.collision_retract_angle * r[i] / size;
+        }
     }
 }
 
