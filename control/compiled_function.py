@@ -7,10 +7,9 @@ identical numbers (it is the same expression graph). Compiling takes a fraction 
 second; the shared library is cached on disk by a hash of the serialized Function and the
 compiler, so a given model is compiled once.
 
-``cached_library`` is control's one compiler lookup + cache key + locked build; the hybrid
-controller's C library is built through it too (control/controller_library.py). (robots/codegen
-builds the dynamics generator with its own cache and lock; sharing one module there, e.g.
-robots/compile_cache.py, was left for when robots/codegen/__init__.py is not being edited.)
+``cached_library`` keys control's builds (the hybrid controller's C library goes through it
+too, control/controller_library.py) in forgepath's one compile cache, ``robots.build_cache``,
+which the dynamics generator uses as well.
 
 Without a C compiler (or with FORGEPATH_NO_COMPILE=1) the Function is used as it is (the
 hybrid controller, being C, then refuses to build).
@@ -18,11 +17,9 @@ hybrid controller, being C, then refuses to build).
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import logging
 import os
-import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
@@ -31,9 +28,8 @@ from typing import Any
 
 import casadi
 import numpy as np
-from filelock import FileLock
 
-from forgepath.robots.codegen import cache_dir
+from forgepath.robots.build_cache import build_once, cache_dir, compiler_version, find_compiler
 
 logger = logging.getLogger(__name__)
 
@@ -42,36 +38,21 @@ COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 def find_c_compiler() -> str | None:
     """The C compiler to use: $CC, else cc / gcc / clang on the PATH; None if there is none."""
-    for candidate in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if candidate and shutil.which(candidate):
-            return candidate
-    return None
-
-
-@functools.cache
-def compiler_version(compiler: str) -> str:
-    """``compiler --version`` (asked once per process: part of every cache key)."""
-    return subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
+    return find_compiler("c")
 
 
 def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None]) -> Path | None:
     """The shared library ``<cache>/control/<stem>-<hash>.so`` for `key` (everything the
     build depends on: sources or their inputs, flags; the compiler's version is added here),
-    built by ``build(compiler, path)`` the first time, under a file lock so that concurrent
-    processes build it once. None when there is no C compiler or FORGEPATH_NO_COMPILE is set.
-    Raises what `build` raises (the caller falls back)."""
+    built by ``build(compiler, path)`` the first time, once across processes (build_once).
+    None when there is no C compiler or FORGEPATH_NO_COMPILE is set. Raises what `build`
+    raises (the caller falls back)."""
     compiler = find_c_compiler()
     if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
         return None
     digest = hashlib.sha256(key + compiler_version(compiler).encode()).hexdigest()[:20]
-    directory = cache_dir() / "control"
-    directory.mkdir(parents=True, exist_ok=True)
-    library = directory / f"{stem}-{digest}.so"
-    if not library.exists():
-        with FileLock(str(library) + ".lock"):
-            if not library.exists():
-                build(compiler, library)
-    return library
+    library = cache_dir() / "control" / f"{stem}-{digest}.so"
+    return build_once(library, lambda: build(compiler, library))
 
 
 def compiled(function: casadi.Function) -> casadi.Function:

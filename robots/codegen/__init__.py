@@ -34,11 +34,11 @@ from pathlib import Path
 import casadi
 import numpy as np
 import pinocchio as pin
-from filelock import FileLock
-from platformdirs import user_cache_dir
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from .. import build_cache
+from ..build_cache import build_once, cache_dir
 from ..dynamics import Dynamics, load_dynamics
 from ..errors import DynamicsBuildError, RobotError
 
@@ -77,14 +77,6 @@ FUNCTION_NAMES = (
 )
 
 
-def cache_dir() -> Path:
-    """Root of forgepath's cache ($FORGEPATH_CACHE_DIR, else the user cache directory)."""
-    root = os.environ.get("FORGEPATH_CACHE_DIR") or user_cache_dir("forgepath")
-    path = Path(root)
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
 def _site_dirs() -> tuple[Path, Path]:
     """The casadi package directory and the cmeel prefix holding Pinocchio's C++ files."""
     casadi_dir = Path(casadi.__file__).parent
@@ -99,20 +91,20 @@ def _site_dirs() -> tuple[Path, Path]:
 
 
 def find_compiler() -> str:
-    """The C++ compiler to use: $CXX, else g++, else clang++."""
-    for candidate in (os.environ.get("CXX"), "g++", "clang++", "c++"):
-        if candidate and shutil.which(candidate):
-            return shutil.which(candidate)
-    raise DynamicsBuildError(
-        "forgepath generates the robot dynamics by compiling Pinocchio's algorithms, which needs "
-        "a C++17 compiler, and none was found (tried $CXX, g++, clang++, c++). Install one, e.g. "
-        "`apt-get install g++` (Debian/Ubuntu), `dnf install gcc-c++` (Fedora) or "
-        "`xcode-select --install` (macOS), or set CXX to its path."
-    )
+    """The C++ compiler to use: $CXX, else g++, else clang++ (robots.build_cache)."""
+    found = build_cache.find_compiler("c++")
+    if found is None:
+        raise DynamicsBuildError(
+            "forgepath generates the robot dynamics by compiling Pinocchio's algorithms, which needs "
+            "a C++17 compiler, and none was found (tried $CXX, g++, clang++, c++). Install one, e.g. "
+            "`apt-get install g++` (Debian/Ubuntu), `dnf install gcc-c++` (Fedora) or "
+            "`xcode-select --install` (macOS), or set CXX to its path."
+        )
+    return found
 
 
 def _compiler_version(cxx: str) -> str:
-    return subprocess.run([cxx, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    return build_cache.compiler_version(cxx).splitlines()[0]
 
 
 def _versions(cxx: str) -> str:
@@ -165,15 +157,9 @@ def generator_executable() -> Path:
     key = hashlib.sha256("".join(units.values()).encode()).hexdigest()[:16]
     root = cache_dir()
     exe = root / f"generator-{key}" / EXECUTABLE
-    if exe.exists():
-        return exe
     objects = root / "objects"
     objects.mkdir(exist_ok=True)
-    with FileLock(str(root / "generator.lock")):
-        if exe.exists():  # another process built it while we waited
-            return exe
-        _build(cxx, units, objects, exe)
-    return exe
+    return build_once(exe, lambda: _build(cxx, units, objects, exe), lock=root / "generator.lock")
 
 
 def _build(cxx: str, units: dict[str, str], objects: Path, exe: Path) -> None:
@@ -353,12 +339,8 @@ def generate(model: pin.Model, tool_frame: str) -> Path:
     exe = generator_executable()
     key = hashlib.sha256((exe.parent.name + "\n" + text).encode()).hexdigest()[:20]
     final = cache_dir() / "robots" / key
-    if (final / "complete").exists():
-        return final
-    final.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(final) + ".lock"):
-        if (final / "complete").exists():
-            return final
+
+    def build() -> None:
         work = Path(tempfile.mkdtemp(prefix=f"{key}-", dir=final.parent))
         try:
             run_generator(exe, text, work)
@@ -369,4 +351,5 @@ def generate(model: pin.Model, tool_frame: str) -> Path:
         finally:
             if work.exists():
                 shutil.rmtree(work, ignore_errors=True)
-    return final
+
+    return build_once(final, build, ready=(final / "complete").exists)
