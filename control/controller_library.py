@@ -291,7 +291,7 @@ typedef struct fp_controller {{
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
     double retract_dq[FP_NQ], switch_height, last_free_wrench[6], last_reference_accel[3], reference_jump_t;
-    int has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
+    int zero_dropout, has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];

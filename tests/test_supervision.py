@@ -151,6 +151,23 @@ def test_unknown_20kg_payload_does_not_trip_supervision():
     assert res.metrics["rms_force_error_N"] < 0.05 * 150.0
 
 
+def test_noiseless_zero_readings_of_an_unloaded_sensor_are_no_fault():
+    # nothing carried and a noiseless sensor: exact zeros in free motion and in the approach
+    # before the touch are what it reads; only a jump to zeros while pressing is a dropout
+    import re
+    from pathlib import Path
+
+    from forgepath.scenario import parse_scenario
+
+    text, count = re.subn(r"\n\s*payload: spindle", "", Path(SCENARIO).read_text())
+    assert count == 1
+    bare = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
+    res = _run(bare, 6.0)
+    assert not np.any(res.log["wrench"][: len(res.log) // 4])  # zeros indeed, before the touch
+    assert _event(res.log)[0] is None, res.metrics.get("protective_stop")
+    assert res.metrics["rms_force_error_N"] < 0.05 * 150.0
+
+
 BOLT = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,), position=(1.13, -0.20, 0.62))
 
 

@@ -1037,13 +1037,21 @@ static void supervise_sensors(fp_controller *c, double t, const double *q, const
     }
     /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
      * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit.
-     * But in contact all zeros is a sensor that stopped reading (a dropout to zero), frozen
-     * like any repeated reading. (Not so for a payload believed carried: released by the
-     * tongs before the plan says so, it leaves the noiseless sensor reading zeros.) */
-    loaded = c->phase != 0;
+     * But a sensor pressing in force control that jumps from a load (over twice the contact
+     * threshold) to all zeros has stopped reading (a dropout to zero): those zeros count as
+     * a frozen reading for as long as they last. (Not the zeros of a payload released by the
+     * tongs, nor of the approach before a touch, nor of a tool that unloads to 0 N and lifts
+     * off: those do not jump from a load while pressing.) */
     for (i = 0; i < 6; ++i) {
         loaded |= wrench[i] != 0.0;
     }
+    if (loaded) {
+        c->zero_dropout = 0;
+    } else if (c->has_last_wrench && c->phase == 2 &&
+               sqrt(dot3(c->last_wrench, c->last_wrench)) > 2.0 * c->s.detect_force) {
+        c->zero_dropout = 1;
+    }
+    loaded |= c->zero_dropout;
     if (c->has_last_wrench && moving && loaded && memcmp(wrench, c->last_wrench, sizeof c->last_wrench) == 0) {
         c->frozen_count += 1;
     } else {
