@@ -26,9 +26,9 @@ CONTROLLERS: dict[str, ControllerFactory] = {}
 
 # Where the built-in controllers register themselves.
 BUILTIN_MODULES = {
-    "hybrid": "forgepath.control.hybrid",
-    "pid": "forgepath.control.pid",
-    "ctc": "forgepath.control.ctc",
+    "hybrid": "forgepath.control.hybrid.controller",
+    "pid": "forgepath.control.baselines.pid",
+    "ctc": "forgepath.control.baselines.ctc",
 }
 
 

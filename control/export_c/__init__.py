@@ -7,7 +7,7 @@
 ``forgepath.export_c(scenario, directory)`` plans a scenario and does the first line.
 """
 
-from .export import ExportedController, export_controller
-from .library import CController, build_shared_library
+from forgepath.control.export_c.export import ExportedController, export_controller
+from forgepath.control.export_c.library import CController, build_shared_library
 
 __all__ = ["CController", "ExportedController", "build_shared_library", "export_controller"]

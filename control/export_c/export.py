@@ -5,7 +5,7 @@
     # osqp/ (OSQP embedded), fp_reference.c + fp_reference_table.c (the plan) and
     # fp_scenario_settings.c (the settings), Makefile, CMakeLists.txt, demo.c
 
-The controller's sources are the ones its Python binding runs (control/controller_library.py
+The controller's sources are the ones its Python binding runs (control/hybrid/controller_library.py
 ``write_sources``: the same C step, CasADi functions and OSQP code); the export adds the
 reference tool motion to fp_casadi.c, the plan sampled at the control period
 (reference_table.py), ``fp_controller_step`` with the embedded reference (templates/
@@ -21,14 +21,13 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from forgepath.control.controller_library import Sources, write_sources
-from forgepath.control.hybrid import HybridController
-from forgepath.control.new_directory import new_directory
-from forgepath.control.osqp_codegen import EmbeddedQp
-from forgepath.control.tool_motion import reference_tool_motion_function
-
-from .c_literal import c_double
-from .reference_table import ReferenceTable, sample_plan, write_reference_table
+from forgepath.control.cell.tool_motion import reference_tool_motion_function
+from forgepath.control.export_c.c_literal import c_double
+from forgepath.control.export_c.reference_table import ReferenceTable, sample_plan, write_reference_table
+from forgepath.control.hybrid.controller import HybridController
+from forgepath.control.hybrid.controller_library import Sources, write_sources
+from forgepath.control.hybrid.new_directory import new_directory
+from forgepath.control.hybrid.osqp_codegen import EmbeddedQp
 
 TEMPLATES = ("fp_reference.c", "fp_reference.h", "demo.c", "README.md")
 PLAN_SOURCES = ("fp_reference.c", "fp_reference_table.c", "fp_scenario_settings.c")

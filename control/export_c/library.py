@@ -4,7 +4,7 @@
     controller = CController(library, exported.nq, exported.constants)   # a Controller for the simulation
     tau = controller.compute(t, measurement, reference)   # fp_controller_step, embedded reference
 
-The same binding as the in-simulation controller's (control/controller_library.py), on the
+The same binding as the in-simulation controller's (control/hybrid/controller_library.py), on the
 exported build, initialised with the scenario's settings (fp_scenario_settings); the
 reference argument of ``compute`` is ignored by default (the embedded table is read), or
 passed sample by sample with ``feed_reference=True`` (fp_controller_step_reference).
@@ -20,17 +20,16 @@ from typing import Sequence
 
 import numpy as np
 
-from forgepath.control.compiled_function import find_c_compiler
-from forgepath.control.controller_library import ControllerBinding
-from forgepath.control.signals import Measurement, Reference
-
-from .export import ExportedController
+from forgepath.control.cell.signals import Measurement, Reference
+from forgepath.control.export_c.export import ExportedController
+from forgepath.control.hybrid.compiled_function import find_c_compiler
+from forgepath.control.hybrid.controller_library import ControllerBinding
 
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
 
 
 def compiler() -> str:
-    """The C compiler: $CC, else cc / gcc / clang (control/compiled_function.py)."""
+    """The C compiler: $CC, else cc / gcc / clang (control/hybrid/compiled_function.py)."""
     found = find_c_compiler()
     if found is not None:
         return found
@@ -65,7 +64,7 @@ class CController:
         feed_reference: pass ``compute``'s reference to the C controller each step
             (fp_controller_step_reference) instead of its embedded table.
         upcoming_contact: with feed_reference, maps a segment index to the contact the next
-            segment asks for (control/reference.py upcoming_contacts).
+            segment asks for (control/simulation/reference.py upcoming_contacts).
     """
 
     def __init__(self, library: str | Path, nq: int, constants: int, feed_reference: bool = False,

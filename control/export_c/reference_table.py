@@ -1,12 +1,12 @@
 """The plan as tables the exported controller reads: joint reference samples and segments.
 
 ``fp_ref_joint[k]`` holds [q, qd, qdd] at t_k = min(k * period, duration), sampled from
-``plan.trajectory`` exactly as control/reference.py samples it on the control grid, so the C
+``plan.trajectory`` exactly as control/simulation/reference.py samples it on the control grid, so the C
 controller and the Python one see the same joint reference; the tool's pose, twist and
 acceleration are computed from it in C (``fp_reference_tool_motion``) with the function the
-Python reference uses (control/tool_motion.py). ``fp_segments[i]`` says for plan segment i when it
+Python reference uses (control/cell/tool_motion.py). ``fp_segments[i]`` says for plan segment i when it
 starts, which surface it presses on with which force profile, and which contact the next
-segment will ask for (control/reference.py ``upcoming_contacts``). Numbers are written with
+segment will ask for (control/simulation/reference.py ``upcoming_contacts``). Numbers are written with
 Python's shortest round-trip repr, which C compilers read back to the same double.
 """
 
@@ -18,10 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
+from forgepath.control.export_c.c_literal import c_double
+from forgepath.control.simulation.reference import ReferenceGenerator, force_sample, upcoming_contacts
 from forgepath.planning.force_profile import ForceHold, ForceRamp
-
-from .c_literal import c_double
 
 SOURCE = "fp_reference_table.c"
 HEADER = "fp_reference_table.h"
@@ -73,7 +72,7 @@ def _segment_fields(plan, index: int, reference: ReferenceGenerator, upcoming: d
             fields.update(profile=PROFILE_HOLD, force_initial=float(profile.value), force_final=float(profile.value))
         else:
             raise TypeError(f"force profile {profile!r} cannot be exported")
-        # the C evaluates the profile as control/reference.py force_sample does
+        # the C evaluates the profile as control/simulation/reference.py force_sample does
         assert force_sample(profile, 0.0).accel == 0.0
     coming = upcoming.get(segment.index)
     if coming is not None:

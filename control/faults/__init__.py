@@ -17,12 +17,20 @@ Each is a frozen dataclass with ``kind``, ``at`` (s) and, for windowed faults, `
 (s, None: until the end); :class:`FaultInjector` holds a run's fault state.
 """
 
-from .injector import FAULT_STREAM, FaultInjector
-from .obstacle import OBSTACLE_SHAPES, UnplannedObstacle
-from .payload import PayloadDrop, PayloadSlip
-from .sensor import FT_DROPOUT_VALUES, EncoderJump, EncoderNoiseBurst, ExtraDelay, FTBiasDrift, FTDropout, FTFreeze
-from .surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
-from .window import Fault, WindowedFault
+from forgepath.control.faults.injector import FAULT_STREAM, FaultInjector
+from forgepath.control.faults.obstacle import OBSTACLE_SHAPES, UnplannedObstacle
+from forgepath.control.faults.payload import PayloadDrop, PayloadSlip
+from forgepath.control.faults.sensor import (
+    FT_DROPOUT_VALUES,
+    EncoderJump,
+    EncoderNoiseBurst,
+    ExtraDelay,
+    FTBiasDrift,
+    FTDropout,
+    FTFreeze,
+)
+from forgepath.control.faults.surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
+from forgepath.control.faults.window import Fault, WindowedFault
 
 FAULT_TYPES = {
     cls.__dataclass_fields__["kind"].default: cls

@@ -1,6 +1,6 @@
 """FaultInjector: applies a run's faults to the simulated cell and to the measurements.
 
-The closed loop (:func:`forgepath.control.simulation.run`) calls it at these points of each
+The closed loop (:func:`forgepath.control.simulation.loop.run`) calls it at these points of each
 control step k (t = k control_dt):
 
     payloads = injector.true_payloads(times, planned)   once, before the loop: what is really
@@ -23,15 +23,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .obstacle import UnplannedObstacle
-from .payload import PayloadDrop, PayloadSlip
-from .sensor import EncoderJump, EncoderNoiseBurst, ExtraDelay, FTBiasDrift, FTDropout, FTFreeze
-from .surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
-from .window import Fault
+from forgepath.control.faults.obstacle import UnplannedObstacle
+from forgepath.control.faults.payload import PayloadDrop, PayloadSlip
+from forgepath.control.faults.sensor import EncoderJump, EncoderNoiseBurst, ExtraDelay, FTBiasDrift, FTDropout, FTFreeze
+from forgepath.control.faults.surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
+from forgepath.control.faults.window import Fault
 
 if TYPE_CHECKING:
-    from ..cell import Cell
-    from ..signals import Measurement
+    from forgepath.control.cell.cell import Cell
+    from forgepath.control.cell.signals import Measurement
 
 FAULT_STREAM = 0x46415554  # spawn-key tag of the faults' generators ("FAUT")
 
@@ -153,7 +153,7 @@ class FaultInjector:
 
     def on_measurement(self, m: "Measurement") -> "Measurement":
         """The sample the sensors deliver under the active sensor faults (after their noise)."""
-        from ..signals import Measurement
+        from forgepath.control.cell.signals import Measurement
 
         active = self.active[self._k]
         q, wrench = m.q, m.wrench

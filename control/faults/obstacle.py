@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .window import Fault
+from forgepath.control.faults.window import Fault
 
 OBSTACLE_SHAPES = ("box", "sphere")
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .window import Fault
+from forgepath.control.faults.window import Fault
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .window import TIME_TOLERANCE, WindowedFault
+from forgepath.control.faults.window import TIME_TOLERANCE, WindowedFault
 
 FT_DROPOUT_VALUES = ("nan", "zero")
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .window import Fault, WindowedFault
+from forgepath.control.faults.window import Fault, WindowedFault
 
 
 @dataclass(frozen=True, kw_only=True)

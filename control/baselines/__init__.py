@@ -1,0 +1,1 @@
+"""The controllers industry uses, to compare with: joint PID and computed torque."""

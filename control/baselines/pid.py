@@ -1,0 +1,106 @@
+"""Independent joint PID control: the paper's baseline (each joint a separate SISO loop).
+
+    tau_i = kp_i e_i + ki_i int(e_i) dt + kd_i de_i/dt,   e = q_ref - q,  de/dt = qd_ref - qd
+
+No model, no coupling, no force control: contact forces, gravity and the payload are
+disturbances that the integral action works off. Anti-windup by conditional integration: the
+integral does not grow while the joint's torque is saturated in the direction the error
+pushes it, and its contribution is bounded by the torque limit, so a long saturation does not
+leave an integral to unwind afterwards.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forgepath.control.cell.signals import Measurement, Reference
+from forgepath.control.hybrid.gains import PidGains
+from forgepath.robots import Robot
+
+
+def default_pid_gains(robot: Robot, q: np.ndarray, bandwidth: float = 20.0) -> PidGains:
+    """PID gains from each joint's own inertia at configuration `q` (mass-matrix diagonal,
+    armature included): a critically damped PD at `bandwidth` rad/s with a slower integral."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    inertia = np.diag(pin.crba(robot.model, data, np.asarray(q, dtype=float))).copy()
+    return PidGains.from_inertia(inertia, bandwidth=bandwidth)
+
+
+class JointPid:
+    """Independent joint PID with anti-windup (state: the integrals and the last time).
+
+    Args:
+        gains: per-joint gains.
+        torque_max: joint torque limits, N m (n,); the output is clipped to them.
+    """
+
+    def __init__(self, gains: PidGains, torque_max: np.ndarray):
+        self.gains = gains
+        self.kp = np.array(gains.kp)
+        self.ki = np.array(gains.ki)
+        self.kd = np.array(gains.kd)
+        self.torque_max = np.asarray(torque_max, dtype=float)
+        if not (len(self.kp) == len(self.torque_max)):
+            raise ValueError(f"gains for {len(self.kp)} joints, torque limits for {len(self.torque_max)}")
+        # The integral term alone may not exceed the torque limit.
+        with np.errstate(divide="ignore"):
+            self.integral_max = np.where(self.ki > 0, self.torque_max / self.ki, 0.0)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros_like(self.kp)
+        self._last_t: float | None = None
+        self.last_info: dict = {}
+
+    def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
+        """Joint torques (N m) from the joint errors."""
+        error = np.asarray(reference.q, dtype=float) - np.asarray(state.q, dtype=float)
+        error_rate = np.asarray(reference.qd, dtype=float) - np.asarray(state.qd, dtype=float)
+        dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
+        self._last_t = t
+        unsaturated = self.kp * error + self.ki * self.integral + self.kd * error_rate
+        tau = np.clip(unsaturated, -self.torque_max, self.torque_max)
+        # Integrate unless saturated with the error pushing further into saturation.
+        winding_up = (tau != unsaturated) & (np.sign(error) == np.sign(unsaturated))
+        self.integral = np.where(winding_up, self.integral, self.integral + error * dt)
+        self.integral = np.clip(self.integral, -self.integral_max, self.integral_max)
+        tau = np.where(np.isfinite(tau), tau, 0.0)
+        self.last_info = {"saturated": int(np.count_nonzero(tau != unsaturated))}
+        return tau
+
+
+# Options every controller accepts (the same study runs all of them); PID has no model of the
+# robot, the payload or the environment, so they do not change it.
+MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
+
+
+def make_pid(plan, options: dict) -> JointPid:
+    """Registry factory: options ``gains`` = {"kp": [...], "ki": [...], "kd": [...]} (per joint)
+    or {"bandwidth": w} for the inertia-based defaults at the plan's start. The model options
+    (``model_mass_scale``, ``stiffness_scale``, ``known_payload``) are accepted and have no
+    effect: PID uses no model."""
+    options = dict(options or {})
+    gains_options = dict(options.pop("gains", {}) or {})
+    for key in MODEL_OPTIONS:
+        options.pop(key, None)
+    if options:
+        raise ValueError(f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}")
+    q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
+    gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
+    if gains_options:
+        unknown = set(gains_options) - {"kp", "ki", "kd"}
+        if unknown:
+            raise ValueError(f"unknown pid gain(s) {sorted(unknown)}; known: kp, ki, kd, bandwidth")
+        gains = PidGains(**{k: gains_options.get(k, getattr(gains, k)) for k in ("kp", "ki", "kd")})
+    return JointPid(gains, plan.robot.limits.torque_max)
+
+
+def _register() -> None:
+    from forgepath.control.registry import register
+
+    register("pid")(make_pid)
+
+
+_register()

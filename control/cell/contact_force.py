@@ -1,0 +1,75 @@
+"""The contact force from the wrist F/T reading: the payload's own wrench taken out.
+
+The wrist sensor measures everything beyond it: the contact and the payload's weight and
+inertia (control.signals.Measurement). The force loop needs the contact alone:
+
+    contact wrench (tool frame) = wrench_tool - Phi(R, twist, accel, g) p
+
+with Phi the payload wrench regressor (control/hybrid/payload_estimation.py) at the tool's measured
+motion (the acceleration from differentiated joint velocities, low-pass filtered) and p the
+payload the controller knows or has estimated. One compiled CasADi function computes this
+together with the tool pose and twist that the contact switch needs, and the regressor at the
+unfiltered acceleration for the estimator (which filters it together with the wrench: both
+sides of its regression must pass through the same filter).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi
+import numpy as np
+
+from forgepath.control.hybrid.model_terms import model_terms
+from forgepath.control.hybrid.payload_estimation import payload_wrench_regressor
+from forgepath.robots import Robot
+from forgepath.robots.payload import PAYLOAD_SIZE
+
+
+class ToolMeasurement(NamedTuple):
+    """The measurement as the force loop sees it (world frame unless said otherwise).
+
+    Attributes:
+        position: TCP position, m (3,). rotation: tool orientation (3, 3).
+        twist: tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED.
+        regressor: payload wrench regressor Phi (6, 10), tool frame, at the unfiltered
+            acceleration.
+        wrench_tool: wrist reading in the tool frame, torque about the TCP (6,).
+        contact_force: force the surroundings exert on the tool, payload removed, N (3,).
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    twist: np.ndarray
+    regressor: np.ndarray
+    wrench_tool: np.ndarray
+    contact_force: np.ndarray
+
+
+def tool_measurement_function(robot: Robot) -> casadi.Function:
+    """casadi.Function ``tool_measurement(q, v, a, a_filtered, wrench, payload)`` -> the
+    ToolMeasurement fields; a is the joint acceleration from differentiated velocities,
+    a_filtered the same low-pass filtered, wrench the wrist reading (sensor frame)."""
+    n = robot.nq
+    q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
+    a_filtered = casadi.SX.sym("a_filtered", n)
+    wrench, payload = casadi.SX.sym("wrench", 6), casadi.SX.sym("payload", PAYLOAD_SIZE)
+    terms = model_terms(robot, q, v, wrench)
+    gravity = casadi.DM(np.asarray(robot.model.gravity.linear, dtype=float))
+
+    def regressor(joint_acceleration):
+        accel = terms.jacobian @ joint_acceleration + terms.jacobian_dot_v
+        return payload_wrench_regressor(terms.tool_rotation, terms.tool_twist, accel, gravity)
+
+    Phi = regressor(a)
+    contact = terms.wrench_tool - regressor(a_filtered) @ payload
+    outputs = {
+        "position": terms.tool_position,
+        "rotation": terms.tool_rotation,
+        "twist": terms.tool_twist,
+        "regressor": Phi,
+        "wrench_in_tool": terms.wrench_tool,
+        "contact_force": terms.tool_rotation @ contact[:3],
+    }
+    return casadi.Function("tool_measurement", [q, v, a, a_filtered, wrench, payload], list(outputs.values()),
+                           ["q", "v", "a", "a_filtered", "wrench_sensor", "payload"], list(outputs))  # fmt: skip

@@ -1,0 +1,79 @@
+"""Guarded approach and bumpless switching between free motion and contact: the phases and
+their settings (the switch itself is part of the C step, control/hybrid/controller_c/).
+
+The normal direction of a contacted surface is in one of three phases:
+
+    FREE      position control of all three tool directions (the plan's reference);
+    APPROACH  the plan wants contact but the force reading shows none yet: the normal
+              position target moves from where the tool is along -normal at
+              ``approach_speed`` (a position ramp, tracked by the translation gains, so that
+              a model error only makes the tool lag the ramp, not stall), so that it meets the
+              surface at a speed whose impact the force loop can absorb;
+    CONTACT   force control (eq. 19). The force command starts at the force measured when
+              contact was detected and blends smoothly into the plan's force profile over
+              ``handover_time`` (no step in the command, hence no kick).
+
+Transitions:
+
+    FREE -> APPROACH       the reference asks for contact and the reading is below detection.
+    FREE -> CONTACT        the reference asks for contact and the reading already shows it; or
+                           the tool touches the surface the next segment will press on before
+                           the free segment ends (the surface is higher than planned, within
+                           ``early_contact_distance``, the touch read for ``early_contact_time``):
+                           the force then goes to the next segment's initial force instead of
+                           growing with the position error.
+    APPROACH -> CONTACT    the reading reaches ``detect_force``.
+    CONTACT -> APPROACH    the reading drops below ``lost_force`` while the command is well
+                           above detection (contact lost, e.g. past an edge).
+    any -> FREE            the reference no longer asks for contact (and none is coming):
+                           the normal position offset between tool and reference at that
+                           instant is faded out over ``release_time`` (no jump in the
+                           position error).
+
+Impact: approaching at speed v onto a spring k_e, the force rises at k_e v. Detection at
+f_detect stops the approach and the force loop (natural frequency w_f) brakes; for a
+critically damped loop the overshoot above the command is at most about k_e v / (e w_f), e.g.
+1e5 N/m * 0.01 m/s / (2.72 * 40 /s) = 9 N, well below half of a 150 N setpoint.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+class ContactPhase(enum.IntEnum):
+    FREE = 0
+    APPROACH = 1
+    CONTACT = 2
+
+
+@dataclass(frozen=True)
+class GuardedApproach:
+    """Settings of the contact switch.
+
+    Attributes:
+        detect_force: N, payload-compensated normal force at which contact is declared.
+        lost_force: N, below this (with a command above 2 detect_force) contact is lost.
+        approach_speed: m/s, speed of the approach ramp along -normal.
+        max_depth: m, how far beyond the planned surface the approach may go; there the ramp
+            stops and waits, rather than run into whatever is below.
+        handover_time: s, blend from the measured force at contact to the plan's profile.
+        release_time: s, blend of the normal position offset out after leaving contact.
+        early_contact_distance: m, in free motion a touch of the next segment's surface is
+            only believed when the TCP is within this distance of it (the wrist reading
+            during fast free moves carries payload-compensation errors of several N).
+        early_contact_time: s, and only when the touch has been read that long without a break.
+        integral_limit: N s, bound of the force-error integral (used when the force loop
+            has an integral gain, HybridGains.force_integral).
+    """
+
+    detect_force: float = 5.0
+    lost_force: float = 1.0
+    approach_speed: float = 0.01
+    max_depth: float = 0.02
+    handover_time: float = 0.1
+    release_time: float = 0.2
+    early_contact_distance: float = 0.005
+    early_contact_time: float = 0.005
+    integral_limit: float = 20.0

@@ -1,0 +1,500 @@
+"""The hybrid controller's step as a C library: the one implementation, for the simulation and the export.
+
+    code = ControllerCode(nq, qp_data, functions, osqp_settings, equality_rows)
+    library = build_library(code)            # cached on disk: once per robot model and QP shape
+    step = ControllerBinding(library, nq, n_constants)
+    step.init(settings)                      # an fp_settings (settings_type): gains, limits, ...
+    status = step.step(t)                    # fp_controller_step_reference on the bound buffers
+
+The library is the C step (``controller_c/forgepath_controller.c``), the controller's CasADi
+functions generated as C (casadi_code.py: QP data, tool measurement, observer and RLS
+updates, model terms), OSQP's embedded code generated for the QP's shape
+(osqp_codegen.py) and three generated headers: ``fp_sizes.h`` (sizes), ``fp_settings.h``
+(struct fp_settings, from SETTINGS_FIELDS) and ``fp_memory.h`` (struct fp_controller). Gains,
+weights and limits are constant Parameters of the QP data (control/hybrid/parameter.py) that the
+settings carry (``qp_constants``), so the compiled code depends on the robot model, the QP's
+shape and OSQP's settings only. ``forgepath export-c`` writes the same sources
+(``write_sources``) plus the plan and the scenario's settings.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import casadi
+import numpy as np
+import osqp
+
+from forgepath.control.hybrid.casadi_code import CasadiCode, write_casadi_code
+from forgepath.control.hybrid.compiled_function import cached_library
+from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_qp
+from forgepath.control.hybrid.qp import QpData
+
+C_DIRECTORY = Path(__file__).with_name("controller_c")
+C_SOURCES = ("forgepath_controller.c", "forgepath_controller.h")
+QP_PREFIX = "fpqp_"
+# IEEE arithmetic: no -ffast-math (nor FMA contraction, which -std=c99 keeps off).
+COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-DFP_STEP_TIMER")
+# Outputs of controller_terms (control/hybrid/model_terms.py) the damped hold and the stop read.
+TERMS_OUTPUTS = ("mass_matrix", "bias", "jacobian", "wrench")
+
+
+def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
+    """Fields of struct fp_settings: (name, "int" or "double", count, comment)."""
+    return [
+        ("known_payload", "int", 1, "1: compensate with fp_controller_set_payload's payload, 0: estimate it"),
+        ("observer_enabled", "int", 1, "estimate and compensate the model error"),
+        ("predict_warm_start", "int", 1, "start OSQP from 2 s1 - s0 of its last two solutions"),
+        ("failures_before_stop", "int", 1, "consecutive failed QPs before the stop"),
+        ("stiffness_scale", "double", 1, "factor on the surface stiffness assumed"),
+        ("acceleration_filter_time", "double", 1, "s, low-pass of the differentiated joint acceleration"),
+        ("torque_limit_slack", "double", 1, "a QP torque beyond torque_max (1 + this) is not trusted"),
+        ("max_iter_residual", "double", 1, "primal residual up to which an iterate at OSQP's cap is used"),
+        ("detect_force", "double", 1, "N, contact declared"),
+        ("lost_force", "double", 1, "N, contact lost below (command above 2 detect_force)"),
+        ("approach_speed", "double", 1, "m/s, guarded approach ramp"),
+        ("max_depth", "double", 1, "m, the ramp stops this far beyond the planned surface"),
+        ("handover_time", "double", 1, "s, measured force at contact -> the plan's profile"),
+        ("release_time", "double", 1, "s, normal position offset faded out after contact"),
+        ("early_contact_distance", "double", 1, "m, an early touch is believed this close to the surface"),
+        ("early_contact_time", "double", 1, "s, and after being read this long"),
+        ("integral_limit", "double", 1, "N s, bound of the force error integral"),
+        ("estimator_forgetting_time", "double", 1, "s, payload estimator memory"),
+        ("estimator_filter_time", "double", 1, "s, low-pass on both sides of the regression"),
+        ("estimator_force_noise", "double", 1, "N"),
+        ("estimator_outlier_force", "double", 1, "N, force residual beyond which a sample is rejected"),
+        ("estimator_warmup_time", "double", 1, "s of data before outliers are rejected"),
+        ("estimator_update_period", "double", 1, "s between updates"),
+        ("estimator_trace_limit", "double", 1, "bound of the covariance's trace"),
+        ("estimator_prior", "double", 10, "payload assumed before any data"),
+        ("estimator_prior_covariance", "double", 100, "its covariance (column-major)"),
+        ("estimator_row_weight", "double", 6, "1 / noise of the wrench rows"),
+        ("observer_filter_time", "double", 1, "s, model error filter"),
+        ("observer_bound", "double", n, "N m, bound of the model error estimate"),
+        ("hold_damping", "double", 1, "1/s, damped hold"),
+        ("stop_kp", "double", 1, "1/s^2, tracking of the stop"),
+        ("stop_kv", "double", 1, "1/s"),
+        ("brake_velocity_max", "double", n, "rad/s, the stop's limits"),
+        ("brake_acceleration_max", "double", n, "rad/s^2"),
+        ("brake_jerk_max", "double", n, "rad/s^3"),
+        ("torque_max", "double", n, "N m, joint torque limits (clipping)"),
+        ("qp_constants", "double", max(constants, 1), "the QP's constant parameters (gains, weights, limits), in order"),
+        ("force_schedule", "int", 1, "schedule the force loop's bandwidth from k_e and the effective mass"),
+        ("force_bandwidth_max", "double", 1, "rad/s, its cap (control/hybrid/force_loop.py)"),
+        # supervision (protective stop, issue 14)
+        ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
+        ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),
+        ("ft_invalid_steps", "int", 1, "consecutive non-finite F/T readings: failed sensor"),
+        ("collision_steps", "int", 1, "consecutive steps beyond a collision threshold"),
+        ("force_limit_steps", "int", 1, "consecutive steps beyond force_limit"),
+        ("force_limit", "double", 1, "N, contact force limit (the plan's max_force)"),
+        ("collision_torque_floor", "double", n, "N m, joint residual threshold floor"),
+        ("collision_residual_factor", "double", 1, "threshold += this x |model error estimate|"),
+        ("collision_filter_time", "double", 1, "s, low-pass of the fast joint torque residual"),
+        ("collision_force", "double", 1, "N, wrist force change in free motion"),
+        ("contact_side_force", "double", 1, "N, contact force across the normal while pressing: a tool collision"),
+        ("reference_jump_accel", "double", 1, "m/s^2, a step of the reference acceleration this large holds that rule off"),
+        ("collision_force_filter_time", "double", 1, "s, slow baseline of the wrist force in free motion"),
+        ("tracking_error_max", "double", 1, "m, TCP position error (tangential in contact)"),
+        ("ft_force_range", "double", 1, "N, F/T sensor range (force components)"),
+        ("ft_torque_range", "double", 1, "N m, F/T sensor range (torque components)"),
+        ("encoder_jump_max", "double", 1, "rad, position step beyond the velocities' integral"),
+        ("retract_distance", "double", 1, "m, retraction of the protective stop"),
+        ("retract_time", "double", 1, "s, its duration (quintic)"),
+        ("collision_retract_angle", "double", 1, "rad, a link collision's give-way along the external joint torque"),
+    ]  # fmt: skip
+
+
+@functools.cache
+def settings_type(n: int, constants: int) -> type[ctypes.Structure]:
+    """The ctypes mirror of struct fp_settings (the same field list as its header)."""
+    kinds = {"int": ctypes.c_int, "double": ctypes.c_double}
+    fields = [(name, kinds[kind] * count if _is_array(name, count, n) else kinds[kind])
+              for name, kind, count, _ in settings_fields(n, constants)]  # fmt: skip
+    return type("fp_settings", (ctypes.Structure,), {"_fields_": fields})
+
+
+def _is_array(name: str, count: int, n: int) -> bool:
+    return count > 1 or name in _ARRAY_FIELDS
+
+
+_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
+                 "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight"}  # fmt: skip
+
+
+def _settings_header(n: int, constants: int) -> str:
+    lines = ["/* Settings of the hybrid controller (generated by forgepath from control/hybrid/controller_library.py;",
+             " * the Python controller fills them from HybridSettings). */", "#ifndef FP_SETTINGS_H",
+             "#define FP_SETTINGS_H", "", '#include "fp_sizes.h"', "", "typedef struct {"]  # fmt: skip
+    for name, kind, count, comment in settings_fields(n, constants):
+        dim = f"[{count}]" if _is_array(name, count, n) else ""
+        lines.append(f"    {kind} {name}{dim}; /* {comment} */")
+    lines += ["} fp_settings;", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class ControllerCode:
+    """What the C library is generated from.
+
+    Attributes:
+        nq: joints.
+        qp: the QP data function and its sparsity (control/hybrid/qp.py).
+        functions: the CasADi functions the step calls: hybrid_qp_data, tool_measurement,
+            observer_update, rls_update, controller_terms.
+        osqp_settings: OSQP's setup keywords (qp.osqp_settings).
+        equality_rows: (m,) bool, the QP rows with l == u (the dynamics).
+    """
+
+    nq: int
+    qp: QpData
+    functions: tuple[casadi.Function, ...]
+    osqp_settings: Mapping[str, Any]
+    equality_rows: np.ndarray
+
+    @property
+    def constants(self) -> int:
+        return sum(p.size for p in self.qp.constants)
+
+    def key(self) -> bytes:
+        """Everything the library depends on (the compiler is added by cached_library)."""
+        parts = [f.serialize() for f in self.functions]
+        parts += [repr(sorted(self.osqp_settings.items())), osqp.__version__, " ".join(COMPILE_FLAGS)]
+        parts += [(C_DIRECTORY / name).read_text() for name in C_SOURCES]
+        parts += [repr(settings_fields(self.nq, self.constants)), self.equality_rows.tobytes().hex()]
+        return "\n".join(parts).encode()
+
+
+@dataclass(frozen=True)
+class Sources:
+    """Sources written by write_sources (paths relative to `directory`).
+
+    Attributes:
+        own: the controller's .c files (strict warnings apply).
+        solver: OSQP's .c files (compiled with their own flags).
+        include_dirs: folders for -I.
+    """
+
+    directory: Path
+    own: tuple[str, ...]
+    solver: tuple[str, ...]
+    include_dirs: tuple[str, ...]
+    casadi: CasadiCode
+    qp: EmbeddedQp
+
+
+def write_sources(code: ControllerCode, directory: Path, extra_functions: Sequence[casadi.Function] = ()) -> Sources:
+    """Write the library's sources into `directory` (which exists); `extra_functions` are
+    generated into fp_casadi.c too (the export's reference tool motion)."""
+    casadi_code = write_casadi_code([*code.functions, *extra_functions], directory)
+    setup = code.qp.setup_data(code.equality_rows)
+    P, A = code.qp.matrices(setup)
+    qp = generate_embedded_qp(P, setup.q, A, setup.l, setup.u, code.osqp_settings, directory / "osqp", prefix=QP_PREFIX)
+    for name in C_SOURCES:
+        shutil.copyfile(C_DIRECTORY / name, directory / name)
+    n, constants = code.nq, code.constants
+    (directory / "fp_settings.h").write_text(_settings_header(n, constants))
+    (directory / "fp_sizes.h").write_text(_sizes_header(code, qp))
+    (directory / "fp_memory.h").write_text(_memory_header(code, casadi_code, qp))
+    solver = tuple(str(p.relative_to(directory)) for p in qp.sources)
+    includes = (".",) + tuple(str(p.relative_to(directory)) for p in qp.include_dirs if p != directory)
+    return Sources(directory, ("forgepath_controller.c", "fp_casadi.c"), solver, includes, casadi_code, qp)
+
+
+def _sizes_header(code: ControllerCode, qp: EmbeddedQp) -> str:
+    names = list(code.functions[-1].name_out())
+    terms = "\n".join(f"#define FP_TERMS_{name.upper()} {names.index(name)}" for name in TERMS_OUTPUTS)
+    return f"""/* Sizes of the controller (generated by forgepath). */
+#ifndef FP_SIZES_H
+#define FP_SIZES_H
+
+#define FP_NQ {code.nq}            /* joints */
+#define FP_QP_VARIABLES {qp.n} /* [qdd, tau] */
+#define FP_QP_ROWS {qp.m}
+#define FP_P_NNZ {qp.P_nnz}
+#define FP_A_NNZ {qp.A_nnz}
+#define FP_QP_CONSTANTS {max(code.constants, 1)} /* the QP's constant parameters */
+/* outputs of fp_controller_terms */
+#define FP_TERMS_OUTPUTS {len(names)}
+{terms}
+
+#endif
+"""
+
+
+def _memory_header(code: ControllerCode, casadi_code: CasadiCode, qp: EmbeddedQp) -> str:
+    parameters = code.qp.parameters
+    members = "\n".join(f"    double {p.name}[{p.size}];" for p in parameters)
+    arguments = " ".join(f"(ARG)[{i}] = (P)->{p.name};" for i, p in enumerate(parameters))
+    copies, offset = [], 0
+    for p in code.qp.constants:
+        copies.append(f"memcpy((P)->{p.name}, (X) + {offset}, sizeof (P)->{p.name});")
+        offset += p.size
+    return f"""/* Memory of one controller (generated by forgepath; included by forgepath_controller.h
+ * after its types). Fields are private: use the functions. */
+#ifndef FP_MEMORY_H
+#define FP_MEMORY_H
+
+#include "fp_sizes.h"
+#include "fp_casadi.h"
+#include "{qp.header.name}"
+
+#define FP_CASADI_SZ_ARG {casadi_code.sz_arg}
+#define FP_CASADI_SZ_RES {casadi_code.sz_res}
+#define FP_CASADI_SZ_IW {casadi_code.sz_iw}
+#define FP_CASADI_SZ_W {casadi_code.sz_w}
+
+/* The QP's parameters, in the order of fp_hybrid_qp_data's inputs (matrices column-major). */
+typedef struct {{
+{members}
+}} fp_qp_parameters;
+
+#define FP_QP_ARGUMENTS(P, ARG) do {{ {arguments} }} while (0)
+/* The constant parameters from fp_settings.qp_constants. */
+#define FP_QP_SET_CONSTANTS(P, X) do {{ {" ".join(copies)} }} while (0)
+
+typedef struct fp_controller {{
+    unsigned long initialized;
+    fp_settings s;
+    double payload[10];           /* set by fp_controller_set_payload */
+    /* joint acceleration estimate */
+    int has_last_t;
+    double last_t, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ];
+    /* tool measurement */
+    double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
+    /* contact switch */
+    int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, approach_bottomed;
+    double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
+    double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
+    double base_force_gains[3], scheduled_contact_start; /* the force gains configured; the contact scheduled */
+    /* payload estimator */
+    double estimate[10], covariance[100], filtered_regressor[60], filtered_wrench[6];
+    int estimator_has_filter, estimator_has_last_t, estimator_has_update;
+    double estimator_last_t, estimator_last_update, accepted_time;
+    long rejected;
+    /* disturbance observer */
+    double disturbance[FP_NQ], observer_q0[FP_NQ], observer_v0[FP_NQ], observer_wrench0[6], observer_previous_t;
+    int observer_has_previous;
+    /* torque history, fallback */
+    int has_last_tau, consecutive_failures, stopping;
+    long total_failures;
+    double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
+    fp_stop_profile stop[FP_NQ];
+    /* supervision */
+    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
+    double retract_dq[FP_NQ], switch_height, last_free_wrench[6], last_reference_accel[3], reference_jump_t;
+    int zero_dropout, has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
+    /* the QP, its last solution, the last two accepted ones ([0] the older) */
+    fp_qp_parameters p;
+    double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];
+    double qp_solution[FP_QP_VARIABLES], qp_dual[FP_QP_ROWS];
+    int qp_history;
+    double qp_x[2][FP_QP_VARIABLES], qp_y[2][FP_QP_ROWS];
+    /* model terms of the hold and the stop */
+    double terms_mass_matrix[FP_NQ * FP_NQ], terms_bias[FP_NQ], terms_jacobian[6 * FP_NQ], terms_wrench[6];
+    fp_step_info info;
+    /* CasADi's work arrays */
+    casadi_int iw[FP_CASADI_SZ_IW];
+    casadi_real w[FP_CASADI_SZ_W];
+    /* OSQP's workspace, in this struct */
+    {qp.prefix}memory qp;
+}} fp_controller;
+
+#endif
+"""
+
+
+def build_library(code: ControllerCode) -> Path:
+    """The compiled library for `code` (cached by a hash of everything it is built from).
+
+    Raises:
+        RuntimeError: no C compiler (or FORGEPATH_NO_COMPILE is set): the hybrid controller
+            is C and cannot run without one.
+        subprocess.CalledProcessError: the build failed.
+    """
+    library = cached_library("hybrid_controller", code.key(), lambda compiler, path: _build(code, compiler, path))
+    if library is None:
+        raise RuntimeError("the hybrid controller is C: it needs a C compiler (gcc, clang, or $CC)")
+    return library
+
+
+def _build(code: ControllerCode, compiler: str, library: Path) -> None:
+    with tempfile.TemporaryDirectory(dir=library.parent) as work:
+        sources = write_sources(code, Path(work))
+        root = sources.directory
+        partial = root / library.name
+        command = [compiler, *COMPILE_FLAGS, *(f"-I{root / d}" for d in sources.include_dirs),
+                   *(str(root / s) for s in sources.own + sources.solver), "-o", str(partial), "-lm"]  # fmt: skip
+        subprocess.run(command, check=True, capture_output=True, text=True)
+        os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing
+
+
+class ControllerBinding:
+    """One fp_controller instance in a loaded library, with the step's buffers bound once.
+
+    Args:
+        library: the shared library (build_library, or an exported folder's build).
+        nq: joints.
+        constants: FP_QP_CONSTANTS of that library's settings.
+
+    The buffers: ``q``, ``qd``, ``wrench`` (inputs), ``reference`` (the fp_reference's
+    doubles, in the header's order) with ``reference_flags`` (in_contact, upcoming), ``tau``.
+    ``inputs`` is one array over q, qd, wrench and the reference doubles, so that a caller
+    can fill all of them with one np.concatenate(..., out=binding.inputs).
+    """
+
+    def __init__(self, library: str | Path, nq: int, constants: int, upcoming_contact=None):
+        self.library = Path(library)
+        self.upcoming_contact = upcoming_contact
+        self._upcoming: dict[int, tuple[np.ndarray, int]] = {}
+        self._flags = (-1, -1)
+        self.nq = n = nq
+        self.lib = lib = ctypes.CDLL(str(self.library))
+        self.settings_type = settings_type(n, constants)
+        void = ctypes.c_void_p
+        lib.fp_controller_size.restype = ctypes.c_size_t
+        for name in ("fp_controller_init", "fp_controller_set_settings", "fp_controller_set_payload",
+                     "fp_controller_qp"):  # fmt: skip
+            getattr(lib, name).argtypes = [void, void]
+        lib.fp_controller_reset.argtypes = [void]
+        # called without argtypes, on prebuilt pointer objects: converting seven arguments per
+        # call costs more than the call itself
+        self._step = ctypes.CDLL(str(self.library)).fp_controller_step_reference
+        self.memory = ctypes.create_string_buffer(int(lib.fp_controller_size()))
+        self.address = ctypes.addressof(self.memory)
+        reference_doubles = 3 * n + 44  # fp_reference's doubles; its two ints follow
+        self.buffer = np.zeros(2 * n + 6 + reference_doubles + 1 + n)
+        b = self.buffer
+        self.q, self.qd, self.wrench = b[:n], b[n : 2 * n], b[2 * n : 2 * n + 6]
+        self.inputs = b[: 2 * n + 6 + reference_doubles]
+        self.reference = b[2 * n + 6 : 2 * n + 6 + reference_doubles]
+        self.reference_flags = b[2 * n + 6 + reference_doubles : 2 * n + 7 + reference_doubles].view(np.int32)
+        self.tau = b[2 * n + 7 + reference_doubles :]
+        address = b.ctypes.data
+        self._arguments = tuple(void(x) for x in (self.address, 0, address + 8 * (2 * n + 6), address,
+                                                  address + 8 * n, address + 16 * n, self.tau.ctypes.data))  # fmt: skip
+        # what the step did, read in place (fp_controller_last_info): no second call a step
+        lib.fp_controller_last_info.restype = void
+        lib.fp_controller_last_info.argtypes = [void]
+        info_type = _info_type(n)
+        raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(lib.fp_controller_last_info(self.address))
+        self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
+        self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_type.normal_force.offset)
+
+    def init(self, settings: ctypes.Structure) -> None:
+        self._settings = settings
+        status = self.lib.fp_controller_init(self.address, ctypes.addressof(settings))
+        if status != 0:
+            raise ValueError(f"fp_controller_init refused the settings (status {status})")
+
+    def set_settings(self, settings: ctypes.Structure) -> None:
+        self._settings = settings
+        if self.lib.fp_controller_set_settings(self.address, ctypes.addressof(settings)) != 0:
+            raise ValueError("fp_controller_set_settings refused the settings")
+
+    def reset(self) -> None:
+        self.lib.fp_controller_reset(self.address)
+
+    def set_payload(self, parameters: np.ndarray) -> int:
+        p = np.ascontiguousarray(parameters, dtype=float).reshape(10)
+        return int(self.lib.fp_controller_set_payload(self.address, p.ctypes.data))
+
+    def step(self, t: float) -> int:
+        """fp_controller_step_reference on the buffers (what it did: info_ints, info_doubles,
+        views of the controller's fp_step_info). Returns the status."""
+        a = self._arguments
+        return self._step(a[0], ctypes.c_double(t), a[2], a[3], a[4], a[5], a[6])
+
+    def _upcoming_block(self, segment: int) -> tuple[np.ndarray, int]:
+        block = self._upcoming.get(segment)
+        if block is None:
+            c = None if self.upcoming_contact is None else self.upcoming_contact(segment)
+            block = (_NO_CONTACT, 0) if c is None else (_contact_block(c), 1)
+            self._upcoming[segment] = block
+        return block
+
+    def load(self, state, reference) -> None:
+        """The measurement (q, qd, wrench) and the reference (a control.signals.Reference, its
+        upcoming contact from ``upcoming_contact(segment)``) into the step's buffers."""
+        r, contact = reference, reference.contact
+        if contact is None:
+            upcoming, flag = self._upcoming_block(r.segment)
+            np.concatenate((state.q, state.qd, state.wrench, r.q, r.qd, r.qdd, r.position, r.rotation.reshape(9),
+                            r.twist, r.accel, _NO_CONTACT, upcoming), out=self.inputs)  # fmt: skip
+            flags = (0, flag)
+        else:
+            np.concatenate((state.q, state.qd, state.wrench, r.q, r.qd, r.qdd, r.position, r.rotation.reshape(9),
+                            r.twist, r.accel, contact.normal, contact.point,
+                            (contact.stiffness, contact.force, contact.force_rate, contact.force_accel),
+                            _NO_CONTACT), out=self.inputs)  # fmt: skip
+            flags = (1, 0)
+        if flags != self._flags:
+            self.reference_flags[0], self.reference_flags[1] = flags
+            self._flags = flags
+
+    def info(self) -> dict:
+        """The last step's fp_step_info as a dict (what the simulation logs)."""
+        status, phase, qp_status, iterations, stopping, event, event_index = self.info_ints.tolist()
+        array, n = self.info_doubles, self.nq
+        d = array.tolist()
+        return {
+            "status": status,
+            "qp_solve_us": d[16 + n],
+            "qp_iterations": iterations,
+            "qp_status": qp_status,
+            "fallback": int(status == 1 or status == 2),
+            "stopping": stopping,
+            "phase": phase,
+            "normal_force": d[0],
+            "contact_force": array[2:5].copy(),
+            "force_command": d[1],
+            "payload_mass": d[5],
+            "disturbance": array[15 : 15 + n].copy(),
+            "c_step_us": d[15 + n],
+            "event": event,
+            "event_index": event_index,
+            "event_t": d[17 + n] if event else float("nan"),
+            "event_value": d[18 + n] if event else float("nan"),
+            "event_threshold": d[19 + n] if event else float("nan"),
+            "force_bandwidth": d[20 + n],
+        }
+
+    def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:
+        """Numpy views of the last step's QP (fp_controller_qp): P_x, q, A_x, l, u, x, y."""
+        view = _QpView()
+        self.lib.fp_controller_qp(self.address, ctypes.addressof(view))
+        n2 = 2 * self.nq
+        sizes = {"P_x": p_nnz, "q": n2, "A_x": a_nnz, "l": rows, "u": rows, "x": n2, "y": rows}
+        return {name: np.ctypeslib.as_array(ctypes.cast(getattr(view, name), ctypes.POINTER(ctypes.c_double)),
+                                            (size,)) for name, size in sizes.items()}  # fmt: skip
+
+
+_NO_CONTACT = np.zeros(10)
+
+
+def _contact_block(contact) -> np.ndarray:
+    """A ContactReference as the 10 doubles of fp_reference's contact fields."""
+    return np.concatenate((contact.normal, contact.point,
+                           (contact.stiffness, contact.force, contact.force_rate, contact.force_accel)))  # fmt: skip
+
+
+class _QpView(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in ("P_x", "q", "A_x", "l", "u", "x", "y")]
+
+
+@functools.cache
+def _info_type(n: int) -> type[ctypes.Structure]:
+    d, i = ctypes.c_double, ctypes.c_int
+    fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
+              ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
+              ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
+              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d)]  # fmt: skip
+    return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})
