@@ -35,16 +35,16 @@ from pathlib import Path
 import numpy as np
 
 import forgepath as fp
-from forgepath.control.cell import build_cell
+from forgepath.control.cell.cell import build_cell
 from forgepath.control.export_c.export import export_controller
 from forgepath.control.export_c.library import compiler
 
 WARNINGS = ("-std=c99",)  # OSQP's sources are in the same command: the Makefile has the strict warnings
 from bench_hybrid_step import Recording  # noqa: E402 (bench/ is on sys.path when this runs as a script)
 
-from forgepath.control.reference import ReferenceGenerator  # noqa: E402
 from forgepath.control.registry import factory  # noqa: E402
-from forgepath.control.simulation import run  # noqa: E402
+from forgepath.control.simulation.loop import run  # noqa: E402
+from forgepath.control.simulation.reference import ReferenceGenerator  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SCENARIO = HERE.parent / "scenarios" / "deburr_casting.yaml"

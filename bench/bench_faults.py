@@ -8,10 +8,10 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
 first contact's ``impact_force: 30 N`` (20 % of the 150 N setpoint), planned jerk-limited,
 simulated until 1.5 s into the first pressed edge. The physics step is the largest divisor of
-the 1 ms control period that keeps the surface plate (control/scene.py: k_e / (2 pi f)^2 at
+the 1 ms control period that keeps the surface plate (control/cell/scene.py: k_e / (2 pi f)^2 at
 f = 1 / (4 pi dt)) below 10 kg, i.e. well below the arm's 84 kg effective mass there: the
 plate then stands for the massless spring of eq. 16. Columns: the planned arrival speed and
-the approach time the slow-down adds; the scheduled force bandwidth (control/force_loop.py);
+the approach time the slow-down adds; the scheduled force bandwidth (control/hybrid/force_loop.py);
 the impact overshoot (largest force above the reference while loading, % of the setpoint);
 the steady RMS force error (from 0.3 s after the ramp ends, % of the setpoint); steps without
 contact after settling; a protective stop, if any.
@@ -72,7 +72,7 @@ def _same(a, b) -> bool:
 
 def _detection(log, at: float) -> tuple[str, str, str]:
     """(detected, reaction time after `at`, the event's kind) from the log's supervision entries."""
-    from forgepath.control.metrics import EVENT_KINDS
+    from forgepath.control.simulation.metrics import EVENT_KINDS
 
     if "event" not in log:
         return "n/a", "n/a", "-"

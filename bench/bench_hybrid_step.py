@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 import forgepath as fp
-from forgepath.control.cell import build_cell
-from forgepath.control.reference import ReferenceGenerator
+from forgepath.control.cell.cell import build_cell
 from forgepath.control.registry import factory
-from forgepath.control.simulation import run
+from forgepath.control.simulation.loop import run
+from forgepath.control.simulation.reference import ReferenceGenerator
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "deburr_casting.yaml"
 

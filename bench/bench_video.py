@@ -1,4 +1,4 @@
-"""Rendering time of the run videos (forgepath.control.video) at 720p.
+"""Rendering time of the run videos (forgepath.control.simulation.video) at 720p.
 
     MUJOCO_GL=egl python bench/bench_video.py [--duration 10] [--controller hybrid] [--width 1280 --height 720]
 
@@ -52,7 +52,7 @@ def main() -> int:
         print("note: MUJOCO_GL is unset; without a display set MUJOCO_GL=egl", file=sys.stderr)
 
     import forgepath as fp
-    from forgepath.control.video import ReplayRenderer, frame_times, render_video
+    from forgepath.control.simulation.video import ReplayRenderer, frame_times, render_video
     from forgepath.video import contact_force_vectors, planned_tool_path, simulation_cell
 
     plan = fp.plan(REPO / "scenarios" / "deburr_casting.yaml", jerk_limited=False)

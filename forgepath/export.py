@@ -39,7 +39,7 @@ def export_c(
         control_dt: s, the control period the embedded reference is sampled at.
         progress: the planner's ``progress(done, total, what)`` callback, if any.
         **controller_options: options of the hybrid controller's factory
-            (``forgepath.control.hybrid.make_hybrid``).
+            (``forgepath.control.hybrid.controller.make_hybrid``).
 
     Raises:
         FileExistsError: `directory` exists and is not empty.

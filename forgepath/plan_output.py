@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.new_directory import staging_directory
+from forgepath.control.hybrid.new_directory import staging_directory
 from forgepath.planning.collision.task import task_obstacles
 from forgepath.planning.constraints import tool_speeds
 from forgepath.planning.inverse_dynamics import InverseDynamics

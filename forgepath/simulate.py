@@ -21,12 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from forgepath.control import faults as control_faults
-from forgepath.control.cell import build_cell
-from forgepath.control.metrics import compute_metrics
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.scene import CellOptions
 from forgepath.control.registry import factory
-from forgepath.control.scene import CellOptions
-from forgepath.control.simulation import SimulationSettings, run
-from forgepath.control.simulation_log import SimulationLog
+from forgepath.control.simulation.log import SimulationLog
+from forgepath.control.simulation.loop import SimulationSettings, run
+from forgepath.control.simulation.metrics import compute_metrics
 from forgepath.planning.cell_task import CellTask
 from forgepath.robots import Robot
 
@@ -45,7 +45,7 @@ class SimulationResult:
 
     Attributes:
         robot: the robot simulated (tool frame at the scenario's TCP).
-        metrics: figures of merit (``forgepath.control.metrics.compute_metrics``).
+        metrics: figures of merit (``forgepath.control.simulation.metrics.compute_metrics``).
         log: everything recorded, one row per control step.
         plan: the plan the controller tracked.
         settings: the loop's settings (time steps, noise, delay, seed).
@@ -71,9 +71,11 @@ def _split_overrides(overrides: dict[str, Any]) -> tuple[dict, dict, dict]:
 
 def _reference(task: CellTask, control_dt: float):
     try:
-        from forgepath.control.reference import ReferenceGenerator
+        from forgepath.control.simulation.reference import ReferenceGenerator
     except ImportError as exc:
-        raise RuntimeError(f"forgepath.control.reference.ReferenceGenerator is not available ({exc})") from None
+        raise RuntimeError(
+            f"forgepath.control.simulation.reference.ReferenceGenerator is not available ({exc})"
+        ) from None
     return ReferenceGenerator(task, period=control_dt)
 
 

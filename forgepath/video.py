@@ -1,6 +1,6 @@
 """An MP4 video of a simulated run: ``render_simulation_video(result, "run.mp4")``.
 
-The face of :mod:`forgepath.control.video` for a :class:`~forgepath.simulate.SimulationResult`:
+The face of :mod:`forgepath.control.simulation.video` for a :class:`~forgepath.simulate.SimulationResult`:
 it rebuilds the cell the run was simulated in (robot, surfaces, cell options) and hands the
 logged arrays to ``render_video``, which replays them (no re-simulation). What a frame shows:
 the robot, the surfaces and the payload, the planned tool path of the whole plan, the tool's
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.cell import Cell, build_cell
-from forgepath.control.video import (
+from forgepath.control.cell.cell import Cell, build_cell
+from forgepath.control.simulation.video import (
     DEFAULT_FPS,
     DEFAULT_HEIGHT,
     DEFAULT_WIDTH,

@@ -4,7 +4,7 @@ The viewer (``mujoco.viewer.launch_passive``) opens a window on the cell the run
 in and replays the log in real time (``speed`` x), looping until the window is closed: the
 logged joint positions are set and ``mj_forward`` is called, nothing is simulated again. The
 planned tool path, the actual trace, the contact-force arrow and the payload box are drawn as
-in the video (:mod:`forgepath.control.video`), with the time and the force in the top left.
+in the video (:mod:`forgepath.control.simulation.video`), with the time and the force in the top left.
 
 A window needs a display. On Linux without ``DISPLAY`` or ``WAYLAND_DISPLAY``,
 :func:`require_display` (called first by :func:`view_simulation`) raises
@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from forgepath.control.video import SceneDecorations
+from forgepath.control.simulation.video import SceneDecorations
 
 from .simulate import SimulationResult
 from .video import contact_force_vectors, planned_tool_path, simulation_cell

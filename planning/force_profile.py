@@ -1,7 +1,7 @@
 """Force profiles: the desired normal contact force over a contact segment.
 
 Forces are in N, magnitudes pressing along -normal of the surface (>= 0); times in s from the
-start of the segment. A profile is a plain value the reference (control/reference.py) and the
+start of the segment. A profile is a plain value the reference (control/simulation/reference.py) and the
 exported C controller (control/export_c/reference_table.py) evaluate.
 """
 

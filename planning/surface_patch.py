@@ -1,7 +1,7 @@
 """SurfacePatch: a plane patch of the cell the tool presses on (die, workpiece, mould).
 
 A plain value of the planning layer: the face builds it from the scenario's surface, the
-simulated cell (control/scene.py) mounts it on a spring, the reference (control/reference.py)
+simulated cell (control/cell/scene.py) mounts it on a spring, the reference (control/simulation/reference.py)
 reads its normal, point and stiffness, and the planner can check a path against it.
 
 Frames: world z up; lengths in m, stiffness in N/m.

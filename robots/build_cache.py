@@ -3,7 +3,7 @@ cached artifact once across processes.
 
 Everything forgepath compiles goes through here: the dynamics generator and the generated
 dynamics (robots/codegen), the compiled CasADi functions and the hybrid controller's C library
-(control/compiled_function.py, control/controller_library.py), and the C export's test builds.
+(control/hybrid/compiled_function.py, control/hybrid/controller_library.py), and the C export's test builds.
 It lives in robots, the lowest layer that compiles anything, so planning and control use it
 without robots knowing of them.
 

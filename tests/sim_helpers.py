@@ -13,7 +13,7 @@ import pinocchio as pin
 
 import forgepath as fp
 import forgepath.robots as fr
-from forgepath.control.signals import ContactReference, Measurement, Reference
+from forgepath.control.cell.signals import ContactReference, Measurement, Reference
 
 
 class PlanJointReference:

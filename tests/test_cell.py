@@ -10,8 +10,8 @@ import pytest
 from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose
 
 import forgepath.robots as fr
-from forgepath.control.cell import Cell, build_cell
-from forgepath.control.scene import (
+from forgepath.control.cell.cell import Cell, build_cell
+from forgepath.control.cell.scene import (
     FT_SITE,
     PAYLOAD_BODY,
     TIP_GEOM,
@@ -20,7 +20,7 @@ from forgepath.control.scene import (
     CellOptions,
     scene_spec,
 )
-from forgepath.control.simulation import run
+from forgepath.control.simulation.loop import run
 from forgepath.planning import SurfacePatch
 
 GRAVITY = np.array([0.0, 0.0, -9.81])

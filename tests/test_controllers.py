@@ -22,14 +22,14 @@ import pinocchio as pin
 import pytest
 from sim_helpers import deburr_plan
 
-from forgepath.control.cell import build_cell
-from forgepath.control.gains import PidGains
-from forgepath.control.hybrid import HybridController, HybridSettings, SupervisionSettings
-from forgepath.control.pid import JointPid
-from forgepath.control.reference import ReferenceGenerator, force_sample, upcoming_contacts
+from forgepath.control.baselines.pid import JointPid
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.signals import Measurement
+from forgepath.control.hybrid.controller import HybridController, HybridSettings, SupervisionSettings
+from forgepath.control.hybrid.gains import PidGains
 from forgepath.control.registry import factory
-from forgepath.control.signals import Measurement
-from forgepath.control.simulation import run
+from forgepath.control.simulation.loop import run
+from forgepath.control.simulation.reference import ReferenceGenerator, force_sample, upcoming_contacts
 
 
 @pytest.fixture(scope="module")
@@ -203,8 +203,8 @@ def test_baselines_track_the_first_move(plan, name):
 
 def test_computed_torque_with_the_exact_model_decays_like_a_second_order_joint_loop(plan):
     cell, robot = exact_model_cell(plan)
-    from forgepath.control.ctc import ComputedTorque
-    from forgepath.control.gains import JointPdGains
+    from forgepath.control.baselines.ctc import ComputedTorque
+    from forgepath.control.hybrid.gains import JointPdGains
 
     controller = ComputedTorque(robot, JointPdGains.uniform(6, 20.0), known_payload=True)
     start = ReferenceGenerator(plan)(0.0)

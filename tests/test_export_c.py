@@ -2,7 +2,7 @@
 in-simulation controller, non-finite inputs, payload changes, sanitizers.
 
 The hybrid controller in the simulation is the C step bound through ctypes
-(control/controller_library.py); the export ships the same sources with the plan. The
+(control/hybrid/controller_library.py); the export ships the same sources with the plan. The
 exported library is loaded with ctypes (control/export_c/library.py) and runs beside the
 in-simulation controller on the very same measurements ("shadow"): being the same code, the
 torques are the same numbers (a cheap sanity check of the export, not a second implementation).
@@ -22,13 +22,13 @@ import numpy as np
 import pytest
 from sim_helpers import deburr_plan
 
-from forgepath.control.cell import build_cell
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.signals import Measurement
 from forgepath.control.export_c.export import export_controller
 from forgepath.control.export_c.library import SANITIZERS, CController, build_shared_library, compiler
-from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
 from forgepath.control.registry import factory
-from forgepath.control.signals import Measurement
-from forgepath.control.simulation import run
+from forgepath.control.simulation.loop import run
+from forgepath.control.simulation.reference import ReferenceGenerator, upcoming_contacts
 
 
 @pytest.fixture(scope="module")
@@ -217,15 +217,15 @@ import json, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 import numpy as np
 from sim_helpers import deburr_plan
-from forgepath.control.cell import build_cell
+from forgepath.control.cell.cell import build_cell
 from forgepath.control.export_c.library import CController
-from forgepath.control.reference import ReferenceGenerator
-from forgepath.control.simulation import run
+from forgepath.control.simulation.reference import ReferenceGenerator
+from forgepath.control.simulation.loop import run
 plan = deburr_plan()
 controller = CController({str(library)!r}, {exported.nq}, {exported.constants})
 log = run(build_cell(plan.robot, plan.scenario.surfaces), controller, ReferenceGenerator(plan), 6.0,
           payload_schedule=plan.trajectory.payload)
-from forgepath.control.signals import Measurement
+from forgepath.control.cell.signals import Measurement
 nan = np.full(6, np.nan)
 controller.compute(0.0, Measurement(0.0, nan, nan, nan))
 statuses = [controller.last_info["status"], controller.set_payload(np.full(10, np.inf))]

@@ -87,7 +87,7 @@ def test_the_ur10_cell_has_motors_with_the_urdfs_effort_limits_ranges_and_collis
 
 
 def test_the_ur10_cell_has_the_tool_and_the_scenarios_solids(plan):
-    from forgepath.control.cell import build_cell
+    from forgepath.control.cell.cell import build_cell
 
     cell = build_cell(plan.robot, plan.surfaces, task=plan.task)
     m = cell.model

@@ -13,11 +13,11 @@ import pytest
 from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose
 
 from forgepath.control import faults as F
-from forgepath.control.cell import build_cell
-from forgepath.control.metrics import compute_metrics
-from forgepath.control.scene import TIP_GEOM
-from forgepath.control.signals import Reference
-from forgepath.control.simulation import SimulationSettings, run
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.scene import TIP_GEOM
+from forgepath.control.cell.signals import Reference
+from forgepath.control.simulation.loop import SimulationSettings, run
+from forgepath.control.simulation.metrics import compute_metrics
 
 WALL_CLOCK = ("step_us",)
 

@@ -1,4 +1,4 @@
-"""The sampled force loop's analysis (control/force_loop.py) against a direct simulation of
+"""The sampled force loop's analysis (control/hybrid/force_loop.py) against a direct simulation of
 the same recursion, and the gain schedule the C step applies, read back from a run."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from forgepath.control.force_loop import (
+from forgepath.control.hybrid.force_loop import (
     closed_loop_poles,
     contact_frequency,
     max_bandwidth,

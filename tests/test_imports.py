@@ -125,7 +125,7 @@ def test_no_control_module_imports_the_face():
     """Every module file of forgepath.control (export_c included), imported in turn: none loads
     the scenario schema, the planner or any other face module."""
     walked, loaded = _modules_of("forgepath.control")
-    assert {"forgepath.control.reference", "forgepath.control.export_c.reference_table"} <= set(walked)
+    assert {"forgepath.control.simulation.reference", "forgepath.control.export_c.reference_table"} <= set(walked)
     assert _culprits(loaded, _face) == {}
 
 

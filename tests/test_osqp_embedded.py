@@ -1,4 +1,4 @@
-"""OSQP's embedded code with its workspace in a caller-owned struct (control/osqp_codegen.py).
+"""OSQP's embedded code with its workspace in a caller-owned struct (control/hybrid/osqp_codegen.py).
 
 The QP has the controller's shape: x = [qdd (6), tau (6)], P a dense upper 6x6 block for qdd
 and 1e-9 on the tau diagonal; A = dynamics rows [M, -I] (l = u), torque bounds on tau,
@@ -23,14 +23,14 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
-from forgepath.control.osqp_codegen import EmbeddedQp, check_settings, generate_embedded_qp
+from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, check_settings, generate_embedded_qp
 
 HARNESS = Path(__file__).with_name("osqp_embedded_harness.c")
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror")
 NV = 6
 STEPS = 200
 TORQUE_MAX = 60.0  # N m
-# The controller's settings (control/qp.py QpSettings) with the rho interval chosen by OSQP at
+# The controller's settings (control/hybrid/qp.py QpSettings) with the rho interval chosen by OSQP at
 # setup (0: 4 * check_termination), which must agree too.
 SETTINGS = dict(eps_abs=1e-5, eps_rel=1e-5, max_iter=1000, check_termination=5, polishing=False,
                 warm_starting=True, adaptive_rho_interval=0)  # fmt: skip

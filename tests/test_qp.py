@@ -2,7 +2,7 @@
 linearization (eq. 8) recovered when no limit is active, the predicted warm start, a failed QP
 falling back to a damped hold and a jerk-limited stop, the CasADi pieces, determinism.
 
-The controller is its C step (control/controller_c/); every check computes what it compares
+The controller is its C step (control/hybrid/controller_c/); every check computes what it compares
 against independently of it: the dynamics with the generated casadi.Functions called on numpy
 values, the Jacobian and the SO(3) log with numeric Pinocchio, the wrench transform with
 pinocchio.SE3, the QPs with OSQP's Python interface (``osqp``) on the step's own QP data, the
@@ -18,17 +18,17 @@ import pinocchio as pin
 import pytest
 from sim_helpers import deburr_plan
 
-from forgepath.control.cell import build_cell
-from forgepath.control.contact_switch import ContactPhase
-from forgepath.control.controller_library import ControllerBinding
-from forgepath.control.hybrid import HybridController, HybridSettings, SupervisionSettings, default_limits
-from forgepath.control.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
-from forgepath.control.payload_estimation import body_wrench_regressor
-from forgepath.control.qp import QpSettings, osqp_settings
-from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
-from forgepath.control.signals import Measurement
-from forgepath.control.so3 import log3
-from forgepath.control.wrist_sensor import sensor_in_tool
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.signals import Measurement
+from forgepath.control.cell.wrist_sensor import sensor_in_tool
+from forgepath.control.hybrid.contact_switch import ContactPhase
+from forgepath.control.hybrid.controller import HybridController, HybridSettings, SupervisionSettings, default_limits
+from forgepath.control.hybrid.controller_library import ControllerBinding
+from forgepath.control.hybrid.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
+from forgepath.control.hybrid.payload_estimation import body_wrench_regressor
+from forgepath.control.hybrid.qp import QpSettings, osqp_settings
+from forgepath.control.hybrid.so3 import log3
+from forgepath.control.simulation.reference import ReferenceGenerator, upcoming_contacts
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ class Recorder:
 
 def closed_loop(plan, controller, t0: float, duration: float):
     """Run `controller` in the cell on the plan from t0 (s) for `duration` (s)."""
-    from forgepath.control.simulation import run
+    from forgepath.control.simulation.loop import run
 
     reference = ReferenceGenerator(plan)
     cell = build_cell(plan.robot, plan.scenario.surfaces)

@@ -2,7 +2,7 @@
 
 A small report folder is built the way ``forgepath run`` lays it out (plan/, one folder per
 controller, comparison.json) with PNG plots drawn here and one real video rendered by
-forgepath.control.video; and ``forgepath run`` writes real ones (one with its robustness sweep,
+forgepath.control.simulation.video; and ``forgepath run`` writes real ones (one with its robustness sweep,
 ``--sweep``). Chromium loads index.html from disk: every image must decode, the video's
 metadata must load, and the screenshot must show a page. Chromium comes from the system
 set-up script (scripts/system-packages.sh); without it these tests fail, they do not skip.
@@ -27,8 +27,8 @@ from test_sweep import SCENARIO as TINY_PRESS  # noqa: E402
 from test_video import read_video, synthetic_motion  # noqa: E402
 
 import forgepath.robots as fr  # noqa: E402
-from forgepath.control.cell import build_cell  # noqa: E402
-from forgepath.control.video import CameraView, render_video  # noqa: E402
+from forgepath.control.cell.cell import build_cell  # noqa: E402
+from forgepath.control.simulation.video import CameraView, render_video  # noqa: E402
 from forgepath.report_html import write_html_report  # noqa: E402
 
 CHROMIUM_TIMEOUT_S = 90

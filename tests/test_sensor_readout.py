@@ -16,10 +16,10 @@ import pinocchio as pin
 import pytest
 
 import forgepath.robots as fr
-from forgepath.control.disturbance_observer import ObserverSettings
-from forgepath.control.hybrid import HybridController, HybridSettings
-from forgepath.control.signals import ContactReference, Measurement, Reference
-from forgepath.control.wrist_sensor import sensor_in_tool
+from forgepath.control.cell.signals import ContactReference, Measurement, Reference
+from forgepath.control.cell.wrist_sensor import sensor_in_tool
+from forgepath.control.hybrid.controller import HybridController, HybridSettings
+from forgepath.control.hybrid.disturbance_observer import ObserverSettings
 
 PAYLOAD = np.array([20.0, 0.0, 0.0, 2.4, 0.5, 0.0, 0.0, 0.5, 0.0, 0.2])  # 20 kg, com 0.12 m along z
 DT = 0.001

@@ -17,10 +17,10 @@ from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan
 import forgepath as fp
 import forgepath.robots as fr
 from forgepath.control import registry
-from forgepath.control.cell import build_cell
-from forgepath.control.metrics import compute_metrics
-from forgepath.control.simulation import SimulationSettings, run
-from forgepath.control.simulation_log import SimulationLog
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.simulation.log import SimulationLog
+from forgepath.control.simulation.loop import SimulationSettings, run
+from forgepath.control.simulation.metrics import compute_metrics
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -11,7 +11,7 @@ import pytest
 
 import forgepath as fp
 from forgepath.control import faults as F
-from forgepath.control.signals import Measurement
+from forgepath.control.cell.signals import Measurement
 
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
@@ -185,7 +185,7 @@ def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, 
     # the logged inputs of the simulated run replayed into the exported C controller's API
     from forgepath.control.export_c.export import export_controller
     from forgepath.control.export_c.library import CController, build_shared_library
-    from forgepath.control.reference import ReferenceGenerator, upcoming_contacts
+    from forgepath.control.simulation.reference import ReferenceGenerator, upcoming_contacts
 
     res = _run(plan, duration, faults)
     log = res.log

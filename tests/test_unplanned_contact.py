@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import forgepath as fp
-from forgepath.control.cell import build_cell
-from forgepath.control.scene import SOLID_AFFINITY, SURFACE_AFFINITY, TIP_GEOM, TOOL_SHAPE_BIT
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.scene import SOLID_AFFINITY, SURFACE_AFFINITY, TIP_GEOM, TOOL_SHAPE_BIT
 from forgepath.exit_codes import ExitCode
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
 

@@ -1,4 +1,4 @@
-"""Videos of simulated runs (forgepath.control.video, forgepath.video) and the viewer's no-display error.
+"""Videos of simulated runs (forgepath.control.simulation.video, forgepath.video) and the viewer's no-display error.
 
 Rendering needs offscreen OpenGL: the tests run with MUJOCO_GL=egl (as .ci/run sets it); without
 it they fail with RenderingUnavailableError, which names MUJOCO_GL.
@@ -20,8 +20,8 @@ import pytest
 from sim_helpers import deburr_plan
 
 import forgepath as fp
-from forgepath.control.cell import build_cell
-from forgepath.control.video import (
+from forgepath.control.cell.cell import build_cell
+from forgepath.control.simulation.video import (
     CameraView,
     SceneDecorations,
     frame_camera,
@@ -203,8 +203,8 @@ def test_without_offscreen_opengl_the_error_names_mujoco_gl(tmp_path):
         """
         import numpy as np
         import forgepath.robots as fr
-        from forgepath.control.cell import build_cell
-        from forgepath.control.video import RenderingUnavailableError, render_video
+        from forgepath.control.cell.cell import build_cell
+        from forgepath.control.simulation.video import RenderingUnavailableError, render_video
         cell = build_cell(fr.load("smec6"), {})
         q = np.tile(cell.robot.neutral, (10, 1))
         try:

@@ -54,7 +54,7 @@ KeyPart = "str | int"
 # their stiffness allows, collision solids), so surface values re-plan.
 SIMULATION_ONLY_SECTIONS = frozenset({"faults"})
 
-# Controller options every built-in controller accepts (control/pid.py MODEL_OPTIONS).
+# Controller options every built-in controller accepts (control/baselines/pid.py MODEL_OPTIONS).
 MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
 CONTROLLER_PREFIX = "controller"
 
@@ -197,8 +197,8 @@ class Target:
 
 
 def _simulation_fields() -> set[str]:
-    from forgepath.control.scene import CellOptions
-    from forgepath.control.simulation import SimulationSettings
+    from forgepath.control.cell.scene import CellOptions
+    from forgepath.control.simulation.loop import SimulationSettings
 
     return ({f.name for f in fields(SimulationSettings)} | {f.name for f in fields(CellOptions)}) - {"seed"}
 
@@ -212,8 +212,8 @@ def check_simulation_values(overrides: Mapping) -> None:
     """
     from dataclasses import replace
 
-    from forgepath.control.scene import CellOptions
-    from forgepath.control.simulation import SimulationSettings
+    from forgepath.control.cell.scene import CellOptions
+    from forgepath.control.simulation.loop import SimulationSettings
 
     names = {f.name for f in fields(SimulationSettings)} - {"seed"}
     cell_names = {f.name for f in fields(CellOptions)}

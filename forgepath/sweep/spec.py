@@ -42,7 +42,7 @@ from forgepath.scenario.yaml_source import read_text_file, read_yaml
 
 from .dimensions import Dimension, DimensionError, Target, fixed_value, make_dimension, parse_quantity, resolve_target
 
-# What compute_metrics reports (control/metrics.py); a criterion on another name is refused
+# What compute_metrics reports (control/simulation/metrics.py); a criterion on another name is refused
 # when it looks like a misspelling of one of these, and accepted otherwise (newer metrics).
 KNOWN_METRICS = (
     "rms_position_error_mm", "max_position_error_mm", "rms_orientation_error_deg", "max_orientation_error_deg",
