@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import forgepath.robots as fr
-from forgepath.planning.collision_free_move import plan_collision_free_move, time_collision_free_path
-from forgepath.planning.global_ik import solve_pose_ik_global
-from forgepath.planning.tool_kinematics import ToolKinematics
+from forgepath.planning.collision.free_move import plan_collision_free_move, time_collision_free_path
+from forgepath.planning.ik.global_ik import solve_pose_ik_global
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))

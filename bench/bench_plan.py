@@ -28,10 +28,10 @@ import toppra.constraint as tc
 import forgepath as fp
 from forgepath.planner import _tcp_pose, cartesian_path
 from forgepath.planning import solve_path_ik
-from forgepath.planning.constraints import ToolSpeedCap, ToolTangent, plain_toppra_constraints
-from forgepath.planning.inverse_dynamics import InverseDynamics, payload_parameters
-from forgepath.planning.topp import ToppSettings, parametrize_path, toppra_piece, uniform_gridpoints
-from forgepath.planning.trajectory import path_breakpoints
+from forgepath.planning.timing.constraints import ToolSpeedCap, ToolTangent, plain_toppra_constraints
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.topp import ToppSettings, parametrize_path, toppra_piece, uniform_gridpoints
+from forgepath.planning.timing.trajectory import path_breakpoints
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 

@@ -34,12 +34,12 @@ import numpy as np
 import toppra
 
 import forgepath.robots as fr
-from forgepath.planning import constraints as C
-from forgepath.planning import jerk as J
-from forgepath.planning import motion_limits as ML
-from forgepath.planning import topp as T
-from forgepath.planning import verify as V
-from forgepath.planning.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing import constraints as C
+from forgepath.planning.timing import jerk as J
+from forgepath.planning.timing import motion_limits as ML
+from forgepath.planning.timing import topp as T
+from forgepath.planning.timing import verify as V
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
 
 PAYLOAD = fr.Payload(mass=20.0, com=(0.0, 0.0, 0.1))
 GRIDS = (50, 100, 400, 1000)
@@ -83,9 +83,9 @@ def joint_cases(smec6: fr.Robot, arm: fr.Robot):
 def cartesian_case(smec6: fr.Robot):
     """Lines blended by arcs (r = 0.08 m) on smec6 through forgepath's IK, tool speed capped."""
     try:
-        from forgepath.planning.ik import solve_path_ik
-        from forgepath.planning.path_builder import PathBuilder
-        from forgepath.planning.tool_kinematics import ToolKinematics
+        from forgepath.planning.ik.path_ik import solve_path_ik
+        from forgepath.planning.ik.tool_kinematics import ToolKinematics
+        from forgepath.planning.paths.path_builder import PathBuilder
     except ImportError:
         return None
     q0 = np.array([0.2, 0.3, 0.4, 0.3, 0.6, 0.2])

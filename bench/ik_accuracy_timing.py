@@ -17,11 +17,11 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-import forgepath.planning.ik as ik_module
+import forgepath.planning.ik.path_ik as ik_module
 import forgepath.robots as fr
-from forgepath.planning.ik import IKSettings, solve_path_ik
-from forgepath.planning.path_builder import PathBuilder
-from forgepath.planning.tool_kinematics import ToolKinematics
+from forgepath.planning.ik.path_ik import IKSettings, solve_path_ik
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
+from forgepath.planning.paths.path_builder import PathBuilder
 
 
 def ur5():
@@ -69,7 +69,7 @@ def smec6_wrist_line(robot, yaw_deg: float):
     import pinocchio as pin
     from scipy.spatial.transform import Rotation as R
 
-    from forgepath.planning.ik import solve_pose_ik
+    from forgepath.planning.ik.path_ik import solve_pose_ik
 
     tool_forward = ToolKinematics.for_robot(robot).pose(np.zeros(6)).rotation
     start = pin.SE3(R.from_euler("z", np.radians(yaw_deg)).as_matrix() @ tool_forward, np.array([1.2, 0.0, 1.75]))

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 import forgepath as fp
-from forgepath.planning.ruckig_moves import move
+from forgepath.planning.timing.ruckig_moves import move
 
 # The UR5 description inside the example-robot-data wheel.
 urdf = Path(

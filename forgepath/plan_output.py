@@ -16,9 +16,9 @@ import numpy as np
 
 from forgepath.control.hybrid.new_directory import staging_directory
 from forgepath.planning.collision.task import task_obstacles
-from forgepath.planning.constraints import tool_speeds
-from forgepath.planning.inverse_dynamics import InverseDynamics
-from forgepath.planning.tool_kinematics import ToolKinematics
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
+from forgepath.planning.timing.constraints import tool_speeds
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics
 
 from . import plots
 from .planner import Plan

@@ -24,13 +24,15 @@ import pinocchio as pin
 
 import forgepath.robots as fr
 from forgepath.planning import IKError, PathBuilder, solve_path_ik, solve_pose_ik
-from forgepath.planning.cell_task import CellTask
 from forgepath.planning.collision import AttachedSolid, CheckWindow, ClearanceReport, Obstacle, flange_to_tcp_solid
 from forgepath.planning.collision.task import task_checker
 from forgepath.planning.collision.trajectory_check import SegmentClearance, check_trajectory
-from forgepath.planning.constraints import ToolSpeedCap
-from forgepath.planning.force_profile import ForceHold, ForceProfile, ForceRamp
-from forgepath.planning.impact_speed import (
+from forgepath.planning.task.cell_task import CellTask
+from forgepath.planning.task.force_profile import ForceHold, ForceProfile, ForceRamp
+from forgepath.planning.task.segment_contact import SegmentContact
+from forgepath.planning.task.surface_patch import SurfacePatch
+from forgepath.planning.timing.constraints import ToolSpeedCap
+from forgepath.planning.timing.impact_speed import (
     ApproachReport,
     approach_pieces,
     arrival_speed,
@@ -38,15 +40,17 @@ from forgepath.planning.impact_speed import (
     impact_speed_limit,
     peak_impact_force,
 )
-from forgepath.planning.jerk import JerkRetimingError, jerk_limited_piece
-from forgepath.planning.motion_limits import PayloadTooHeavyError, default_motion_limits, torque_based_acceleration_max
-from forgepath.planning.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
-from forgepath.planning.ruckig_moves import MotionError, move
-from forgepath.planning.segment_contact import SegmentContact
-from forgepath.planning.segment_timing import SegmentTiming
-from forgepath.planning.surface_patch import SurfacePatch
-from forgepath.planning.topp import TimeParametrizationError, parametrize_path
-from forgepath.planning.trajectory import Dwell, Trajectory
+from forgepath.planning.timing.jerk import JerkRetimingError, jerk_limited_piece
+from forgepath.planning.timing.motion_limits import (
+    PayloadTooHeavyError,
+    default_motion_limits,
+    torque_based_acceleration_max,
+)
+from forgepath.planning.timing.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
+from forgepath.planning.timing.ruckig_moves import MotionError, move
+from forgepath.planning.timing.segment_timing import SegmentTiming
+from forgepath.planning.timing.topp import TimeParametrizationError, parametrize_path
+from forgepath.planning.timing.trajectory import Dwell, Trajectory
 
 from .scenario import Scenario, ScenarioError, load_scenario
 from .scenario import schema as sc
@@ -417,7 +421,7 @@ class _Planner:
 
     def _check_collisions(self, i: int, segment, first: int, t_start: float) -> None:
         """Check segment i densely; a colliding joint move is re-planned around the obstacles
-        when the re-planner (planning/collision_free_move.py) exists, else (or if it still
+        when the re-planner (planning/collision/free_move.py) exists, else (or if it still
         collides) a ScenarioError unless collisions are allowed."""
         tic = time.perf_counter()
         found = self._segment_clearance(i, segment, first, t_start)
@@ -435,7 +439,7 @@ class _Planner:
         whose validity is this checker's ``is_valid`` (the scenario's clearance, the payload
         carried); False when there is no re-planner or it finds no path (the error stands)."""
         try:
-            from forgepath.planning.collision_free_move import collision_free_move
+            from forgepath.planning.collision.free_move import collision_free_move
         except ImportError:
             return False
         q_start = np.asarray(self.pieces[first].sample(np.array([0.0]))[0][0])

@@ -27,7 +27,7 @@ from forgepath.control.registry import factory
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
 from forgepath.control.simulation.metrics import compute_metrics
-from forgepath.planning.cell_task import CellTask
+from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
 from .planner import Plan

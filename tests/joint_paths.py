@@ -4,7 +4,7 @@ The paths are cubic splines through a few joint waypoints (toppra.SplineInterpol
 the chord length in joint space, standing in for the JointPath that IK produces. The checks
 recompute every limited quantity from scratch (numeric Pinocchio RNEA on a model with the
 payload appended, the friction law, finite differences of the tool position), so the tests
-do not take forgepath.planning.verify's word for it.
+do not take forgepath.planning.timing.verify's word for it.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pinocchio as pin
 import toppra
 
 import forgepath.robots as fr
-from forgepath.planning.constraints import ToolTangent
+from forgepath.planning.timing.constraints import ToolTangent
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
 PAYLOAD_20KG = fr.Payload(mass=20.0, com=(0.0, 0.0, 0.1))

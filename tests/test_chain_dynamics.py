@@ -1,4 +1,4 @@
-"""The batched Newton-Euler recursions of forgepath.planning.chain_dynamics against numeric
+"""The batched Newton-Euler recursions of forgepath.planning.timing.chain_dynamics against numeric
 Pinocchio, sample by sample: torques (pin.rnea, armature and payload included) and tool speeds
 (pin.getFrameVelocity), on smec6, the UR5 (rotated joint placements) and a chain with
 prismatic and unaligned joints."""
@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 from conftest import random_payload
 
-from forgepath.planning.chain_dynamics import SerialChain
-from forgepath.planning.constraints import tool_speeds
-from forgepath.planning.inverse_dynamics import InverseDynamics
+from forgepath.planning.timing.chain_dynamics import SerialChain
+from forgepath.planning.timing.constraints import tool_speeds
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics
 
 SAMPLES = 3000  # more than one chunk of the batched recursion
 
@@ -87,7 +87,7 @@ def test_tool_speeds_of_a_tcp_offset_match_the_jacobian(ur5):
     tcp = ("tool0", pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), np.array([0.05, 0.0, 0.3])))
     q, qd, _ = random_samples(ur5.nq, 8)
     linear, angular = tool_speeds(ur5, q, qd, tcp)
-    from forgepath.planning.constraints import tool_twist  # per-sample Jacobian J(q) qd
+    from forgepath.planning.timing.constraints import tool_twist  # per-sample Jacobian J(q) qd
 
     twist = tool_twist(ur5, q[:200], qd[:200], tcp)
     np.testing.assert_allclose(linear[:200], np.linalg.norm(twist[:, :3], axis=1), atol=1e-12)

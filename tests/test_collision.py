@@ -17,8 +17,8 @@ from forgepath.planning.collision import (
     flange_to_tcp_solid,  # fmt: skip
 )
 from forgepath.planning.collision.model import adjacent
-from forgepath.planning.ruckig_moves import move
-from forgepath.planning.trajectory import Trajectory
+from forgepath.planning.timing.ruckig_moves import move
+from forgepath.planning.timing.trajectory import Trajectory
 
 SAMPLE_PERIOD = 0.001  # s: the trajectory's output rate
 
@@ -117,7 +117,7 @@ def test_a_thin_plate_between_two_samples_is_found(smec6):
 
 
 def test_a_dwell_is_checked_at_its_ends_only(smec6):
-    from forgepath.planning.trajectory import Dwell
+    from forgepath.planning.timing.trajectory import Dwell
 
     trajectory = Trajectory((Dwell(smec6.neutral, 2.0, np.zeros(10), np.zeros(10)),))
     report = CollisionChecker(CollisionModel.build(smec6)).check_trajectory(trajectory)

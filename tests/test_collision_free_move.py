@@ -11,14 +11,14 @@ import pinocchio as pin
 import pytest
 
 from forgepath.planning import Trajectory, default_motion_limits, verify_trajectory
-from forgepath.planning.collision_free_move import (
+from forgepath.planning.collision.free_move import (
     CollisionFreeMoveError,
     checking_resolution,
     collision_free_move,
     link_reach,
     plan_collision_free_move,
 )
-from forgepath.planning.ruckig_moves import MotionError
+from forgepath.planning.timing.ruckig_moves import MotionError
 
 MARGIN = 0.01  # m, kept by is_valid
 Q_A = np.array([-1.2, 0.5, 0.3, 0.0, 0.8, 0.0])

@@ -79,7 +79,7 @@ def test_the_step_schedules_the_gains_of_a_stiff_contact():
     from pathlib import Path
 
     import forgepath as fp
-    from forgepath.planning.impact_speed import effective_mass
+    from forgepath.planning.timing.impact_speed import effective_mass
     from forgepath.robots.payload import PAYLOAD_SIZE
 
     text = Path("scenarios/deburr_casting.yaml").read_text()

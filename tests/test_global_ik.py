@@ -11,14 +11,14 @@ import pinocchio as pin
 import pytest
 
 import forgepath as fp
-from forgepath.planning.global_ik import (
+from forgepath.planning.ik.global_ik import (
     SphericalWristArm,
     UnreachablePoseError,
     pose_ik_solutions,
     solve_pose_ik_global,
 )
-from forgepath.planning.ik import IKError, solve_pose_ik
-from forgepath.planning.tool_kinematics import ToolKinematics
+from forgepath.planning.ik.path_ik import IKError, solve_pose_ik
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
 
 HOME = np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2, 0.0])  # smec6: arm up, tool pointing down
 # The tool tilted 90 deg from home: pointing horizontally (+x) at a wall in front.

@@ -14,11 +14,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from forgepath.planning.cartesian_path import CartesianPath
-from forgepath.planning.ik import IKError, IKSettings, solve_path_ik, solve_pose_ik
-from forgepath.planning.joint_path import JointPath
-from forgepath.planning.path_builder import PathBuilder
-from forgepath.planning.tool_kinematics import ToolKinematics
+from forgepath.planning.ik.joint_path import JointPath
+from forgepath.planning.ik.path_ik import IKError, IKSettings, solve_path_ik, solve_pose_ik
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
+from forgepath.planning.paths.cartesian_path import CartesianPath
+from forgepath.planning.paths.path_builder import PathBuilder
 
 POSITION_TOLERANCE = 1e-4  # m
 ORIENTATION_TOLERANCE = np.radians(0.1)

@@ -18,15 +18,15 @@ from scipy.integrate import solve_ivp
 import forgepath as fp
 import forgepath.robots as fr
 from forgepath.planner import segment_contact
-from forgepath.planning.constraints import tool_speeds
-from forgepath.planning.force_profile import ForceHold, ForceRamp
-from forgepath.planning.impact_speed import (
+from forgepath.planning.task.force_profile import ForceHold, ForceRamp
+from forgepath.planning.task.segment_contact import SegmentContact, default_max_force
+from forgepath.planning.timing.constraints import tool_speeds
+from forgepath.planning.timing.impact_speed import (
     effective_mass,
     impact_speed_limit,
     operational_inverse_inertia,
     peak_impact_force,
 )
-from forgepath.planning.segment_contact import SegmentContact, default_max_force
 from forgepath.scenario import schema as sc
 
 ROOT = Path(__file__).parent.parent

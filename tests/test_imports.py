@@ -118,7 +118,7 @@ def test_planning_uses_robots_only():
     assert [m for m in loaded if _in(m, "forgepath.control") or _face(m)] == []
     forbidden = lambda m: _in(m, "forgepath.control") or _face(m)  # noqa: E731
     walked, loaded = _modules_of("forgepath.planning")
-    assert "forgepath.planning.cell_task" in walked and _culprits(loaded, forbidden) == {}
+    assert "forgepath.planning.task.cell_task" in walked and _culprits(loaded, forbidden) == {}
 
 
 def test_no_control_module_imports_the_face():

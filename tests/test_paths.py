@@ -12,13 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation, Slerp
 
-from forgepath.planning.arc import Arc
-from forgepath.planning.cartesian_path import CartesianPath
-from forgepath.planning.line import Line
-from forgepath.planning.move import ORIENTATION_RADIUS, Move
-from forgepath.planning.orientation import FixedOrientation, RotationSweep, slerp_orientation, tilt_orientation
-from forgepath.planning.path_builder import PathBuilder
-from forgepath.planning.polyline import blended_polyline
+from forgepath.planning.paths.arc import Arc
+from forgepath.planning.paths.cartesian_path import CartesianPath
+from forgepath.planning.paths.line import Line
+from forgepath.planning.paths.moves import ORIENTATION_RADIUS, Move
+from forgepath.planning.paths.orientation import FixedOrientation, RotationSweep, slerp_orientation, tilt_orientation
+from forgepath.planning.paths.path_builder import PathBuilder
+from forgepath.planning.paths.polyline import blended_polyline
 
 TOOL_FORWARD = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # tool z along world +x
 START = pin.SE3(TOOL_FORWARD, np.array([1.2, 0.0, 1.2]))

@@ -13,7 +13,7 @@ import pytest
 
 import forgepath as fp
 from forgepath.planner import cartesian_path
-from forgepath.planning.trajectory import PathPiece, RuckigPiece
+from forgepath.planning.timing.trajectory import PathPiece, RuckigPiece
 from forgepath.scenario import schema as sc
 
 SCENARIOS = sorted((Path(__file__).parent.parent / "scenarios").glob("*.yaml"))
@@ -104,7 +104,7 @@ def test_a_pickled_plan_samples_bit_identically(planned):
     phase switch."""
     import cloudpickle
 
-    from forgepath.planning.ruckig_moves import phase_switch_times
+    from forgepath.planning.timing.ruckig_moves import phase_switch_times
 
     copy = cloudpickle.loads(cloudpickle.dumps(planned))
     pieces = planned.trajectory.pieces

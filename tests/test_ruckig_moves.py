@@ -12,10 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from joint_paths import PAYLOAD_20KG, independent_usage
 
-from forgepath.planning import motion_limits as ML
-from forgepath.planning import ruckig_moves as RM
-from forgepath.planning import verify as V
-from forgepath.planning.trajectory import Trajectory
+from forgepath.planning.timing import motion_limits as ML
+from forgepath.planning.timing import ruckig_moves as RM
+from forgepath.planning.timing import verify as V
+from forgepath.planning.timing.trajectory import Trajectory
 
 DENSE = 20_001
 TOLERANCE = 1e-9

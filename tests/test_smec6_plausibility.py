@@ -43,7 +43,7 @@ def test_the_loaded_arm_is_torque_limited_not_acceleration_limited(smec6):
     the Table 1 torque limit binds first on every joint, in every sampled pose, so planning
     within the limits is planning within the torque limit (and the speed limit).
     """
-    from forgepath.planning.motion_limits import torque_based_acceleration_max
+    from forgepath.planning.timing.motion_limits import torque_based_acceleration_max
 
     reachable = torque_based_acceleration_max(smec6, PAYLOAD_20KG)
     assert np.all(reachable < smec6.limits.acceleration_max), reachable / smec6.limits.acceleration_max

@@ -20,13 +20,13 @@ from joint_paths import (
 )
 
 import forgepath.robots as fr
-from forgepath.planning import constraints as C
-from forgepath.planning import jerk as J
-from forgepath.planning import motion_limits as ML
-from forgepath.planning import topp as T
-from forgepath.planning import verify as V
-from forgepath.planning.inverse_dynamics import payload_parameters
-from forgepath.planning.trajectory import PathPiece
+from forgepath.planning.timing import constraints as C
+from forgepath.planning.timing import jerk as J
+from forgepath.planning.timing import motion_limits as ML
+from forgepath.planning.timing import topp as T
+from forgepath.planning.timing import verify as V
+from forgepath.planning.timing.inverse_dynamics import payload_parameters
+from forgepath.planning.timing.trajectory import PathPiece
 
 DENSE = 20_001
 TOLERANCE = 1e-9  # numerical slack on "<= limit"

@@ -12,13 +12,13 @@ from hypothesis import strategies as st
 from joint_paths import PAYLOAD_20KG, SMEC6_SWEEP, independent_usage, spline_path
 
 import forgepath.robots as fr
-from forgepath.planning import jerk as J
-from forgepath.planning import motion_limits as ML
-from forgepath.planning import report as R
-from forgepath.planning import ruckig_moves as RM
-from forgepath.planning import topp as T
-from forgepath.planning import verify as V
-from forgepath.planning.trajectory import Dwell, Trajectory, piece_payload
+from forgepath.planning.timing import jerk as J
+from forgepath.planning.timing import motion_limits as ML
+from forgepath.planning.timing import report as R
+from forgepath.planning.timing import ruckig_moves as RM
+from forgepath.planning.timing import topp as T
+from forgepath.planning.timing import verify as V
+from forgepath.planning.timing.trajectory import Dwell, Trajectory, piece_payload
 
 FULL = PAYLOAD_20KG.dynamic_parameters()
 HALF = fr.Payload(mass=10.0, com=(0.0, 0.0, 0.1)).dynamic_parameters()

@@ -32,7 +32,7 @@ from forgepath.control.cell.scene import (
     CellOptions,
     scene_spec,
 )
-from forgepath.planning.surface_patch import SurfacePatch
+from forgepath.planning.task.surface_patch import SurfacePatch
 from forgepath.robots import Robot
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
 from forgepath.robots.payload import PAYLOAD_SIZE

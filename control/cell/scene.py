@@ -52,7 +52,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from forgepath.planning.surface_patch import SurfacePatch
+from forgepath.planning.task.surface_patch import SurfacePatch
 from forgepath.robots import Robot
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT, tool_site_location
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from forgepath.control.export_c.c_literal import c_double
 from forgepath.control.simulation.reference import ReferenceGenerator, force_sample, upcoming_contacts
-from forgepath.planning.force_profile import ForceHold, ForceRamp
+from forgepath.planning.task.force_profile import ForceHold, ForceRamp
 
 SOURCE = "fp_reference_table.c"
 HEADER = "fp_reference_table.h"

@@ -52,7 +52,7 @@ class FallbackSettings:
 
 def stop_limits(robot: Robot, settings: FallbackSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Velocity, acceleration and jerk limits of the stop (rad/s, rad/s^2, rad/s^3)."""
-    from forgepath.planning.motion_limits import default_motion_limits, torque_based_acceleration_max
+    from forgepath.planning.timing.motion_limits import default_motion_limits, torque_based_acceleration_max
 
     motion = default_motion_limits(robot)
     reachable = np.minimum(motion.acceleration_max, torque_based_acceleration_max(robot, None))

@@ -22,7 +22,7 @@ import pinocchio as pin
 
 from forgepath.control.cell.signals import ContactReference, Reference
 from forgepath.control.cell.tool_motion import ToolMotion
-from forgepath.planning.force_profile import ForceHold, ForceRamp
+from forgepath.planning.task.force_profile import ForceHold, ForceRamp
 
 # The trajectory and its tool motion are sampled in chunks of this many control periods at
 # once: one vectorized sample per chunk costs about what one scalar sample does (~50-150 us),

@@ -520,7 +520,7 @@ class ForceHold(ScenarioModel):
 ForceProfile = _tagged_union("profile", {"ramp": ForceRamp, "hold": ForceHold}, "force")
 
 
-# The same defaults as the plain value's (planning/segment_contact.py; a test keeps them equal).
+# The same defaults as the plain value's (planning/task/segment_contact.py; a test keeps them equal).
 DEFAULT_APPROACH_DISTANCE = 0.002  # m: the last 2 mm of the approach path are slowed
 MAX_FORCE_FACTOR = 1.5  # default max_force: 1.5 x the largest force of the profile ...
 MAX_FORCE_MARGIN = 20.0  # N ... and at least that plus 20 N

@@ -7,10 +7,15 @@ checker.is_valid(q), checker.clearance(q), checker.distance_pairs(q)
 report = checker.check_trajectory(trajectory, windows)                                # trajectory_check
 """
 
-from .checker import DEFAULT_CLEARANCE, CollisionChecker, PairDistance
-from .model import CollisionModel
-from .shapes import AttachedSolid, Obstacle, Solid, flange_to_tcp_solid, surface_solid
-from .trajectory_check import CheckWindow, ClearanceReport, SegmentClearance, check_trajectory
+from forgepath.planning.collision.checker import DEFAULT_CLEARANCE, CollisionChecker, PairDistance
+from forgepath.planning.collision.model import CollisionModel
+from forgepath.planning.collision.shapes import AttachedSolid, Obstacle, Solid, flange_to_tcp_solid, surface_solid
+from forgepath.planning.collision.trajectory_check import (
+    CheckWindow,
+    ClearanceReport,
+    SegmentClearance,
+    check_trajectory,
+)
 
 __all__ = [
     "DEFAULT_CLEARANCE",

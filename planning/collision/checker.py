@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .model import PAYLOAD, CollisionModel
+from forgepath.planning.collision.model import PAYLOAD, CollisionModel
 
 DEFAULT_CLEARANCE = 0.01  # m
 # Self-collision pairs (two bodies of the robot: arm links, its fixed base, tool, payloads):
@@ -195,7 +195,7 @@ class CollisionChecker:
 
     def check_trajectory(self, trajectory, windows=None, **kwargs):
         """Dense check of a trajectory: see :func:`.trajectory_check.check_trajectory`."""
-        from .trajectory_check import check_trajectory
+        from forgepath.planning.collision.trajectory_check import check_trajectory
 
         return check_trajectory(self, trajectory, windows, **kwargs)
 

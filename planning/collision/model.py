@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .shapes import AttachedSolid, Obstacle
+from forgepath.planning.collision.shapes import AttachedSolid, Obstacle
 
 ARM, TOOL, PAYLOAD, OBSTACLE, SURFACE = "arm", "tool", "payload", "obstacle", "surface"
 ROBOT_ROLES = (ARM, TOOL, PAYLOAD)  # bodies of the robot: pairs of two of them are self-collision pairs

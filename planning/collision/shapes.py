@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..surface_patch import SurfacePatch
+from forgepath.planning.task.surface_patch import SurfacePatch
 
 KINDS = ("box", "cylinder", "capsule", "sphere", "mesh")
 _DIMS = {"box": 3, "cylinder": 2, "capsule": 2, "sphere": 1, "mesh": 0}

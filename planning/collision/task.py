@@ -6,10 +6,10 @@ report = check_task(task)                 # ClearanceReport, one SegmentClearanc
 
 from __future__ import annotations
 
-from .checker import CollisionChecker
-from .model import CollisionModel
-from .shapes import surface_solid
-from .trajectory_check import CheckWindow, ClearanceReport, check_trajectory
+from forgepath.planning.collision.checker import CollisionChecker
+from forgepath.planning.collision.model import CollisionModel
+from forgepath.planning.collision.shapes import surface_solid
+from forgepath.planning.collision.trajectory_check import CheckWindow, ClearanceReport, check_trajectory
 
 
 def task_obstacles(task) -> list:

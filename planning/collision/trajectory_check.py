@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import PAYLOAD, SURFACE, TOOL
+from forgepath.planning.collision.model import PAYLOAD, SURFACE, TOOL
 
 GRID_STEP = 2e-4  # s: checks fall on grid times where the bound allows a grid step or more
 MIN_STEP = 2e-5  # s: the smallest step off the grid (a pair about to touch); 0.1 mm at 5 m/s
@@ -126,7 +126,7 @@ class _Grid:
     v_j of |qd_j| between grid points."""
 
     def __init__(self, checker, trajectory, t0: float, t1: float):
-        from ..motion_limits import default_motion_limits
+        from forgepath.planning.timing.motion_limits import default_motion_limits
 
         robot = checker.model.robot
         n = max(2, int(np.ceil((t1 - t0) / GRID_STEP - 1e-9)) + 1)

@@ -1,6 +1,6 @@
 """Global inverse kinematics of single TCP poses: every arm configuration, then the nearest.
 
-`solve_pose_ik` (planning/ik.py) marches from the seed and stays on its branch; a pose that
+`solve_pose_ik` (planning/ik/path_ik.py) marches from the seed and stays on its branch; a pose that
 is reachable only with another shoulder, elbow or wrist branch, or only beyond a wrist
 singularity (the tool tilted 90 deg from the start), is reported unreachable there. This
 module finds every solution:
@@ -43,10 +43,10 @@ import numpy as np
 import pinocchio as pin
 from scipy.stats import qmc
 
-from .damped_ik import SampleSolution, solve_sample
-from .ik import IKError
-from .ik_settings import IKSettings
-from .tool_kinematics import ToolKinematics
+from forgepath.planning.ik.damped_ik import SampleSolution, solve_sample
+from forgepath.planning.ik.path_ik import IKError
+from forgepath.planning.ik.settings import IKSettings
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
 
 __all__ = [
     "PoseSolution",

@@ -22,9 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import forgepath.robots as fr
-from forgepath.robots.dynamics import FRICTION_SMOOTHING
-
-from .constraints import (
+from forgepath.planning.timing.constraints import (
     ACCELERATION,
     JERK,
     TOOL_ANGULAR_SPEED,
@@ -34,13 +32,22 @@ from .constraints import (
     ToolSpeedCap,
     ToolTangent,
 )
-from .inverse_dynamics import InverseDynamics, payload_parameters
-from .jerk_nlp import FAMILIES, SCREEN_BELOW, SPEED_FRACTIONS, JerkNLP, JerkPathData, JointLimitsForNLP, row_table
-from .jerk_profile import RestToRestProfile
-from .motion_limits import default_motion_limits, with_acceleration_max
-from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
-from .topp import dense_check
-from .trajectory import PathPiece, path_breakpoints, path_derivative
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.jerk_nlp import (
+    FAMILIES,
+    SCREEN_BELOW,
+    SPEED_FRACTIONS,
+    JerkNLP,
+    JerkPathData,
+    JointLimitsForNLP,
+    row_table,
+)
+from forgepath.planning.timing.jerk_profile import RestToRestProfile
+from forgepath.planning.timing.motion_limits import default_motion_limits, with_acceleration_max
+from forgepath.planning.timing.report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
+from forgepath.planning.timing.topp import dense_check
+from forgepath.planning.timing.trajectory import PathPiece, path_breakpoints, path_derivative
+from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
 logger = logging.getLogger(__name__)
 
@@ -140,7 +147,7 @@ def jerk_limited_piece(
         warm_start: TOPP-RA's piece on the same path (recommended: its duration is also the
             reference reported in ``report.stats.reference_duration``).
         acceleration_max: rad/s^2 instead of the robot's (inf: unconstrained).
-    Other arguments as for ``forgepath.planning.topp.parametrize_path``.
+    Other arguments as for ``forgepath.planning.timing.topp.parametrize_path``.
 
     Raises:
         JerkRetimingError: Ipopt fails, or the dense check still fails after

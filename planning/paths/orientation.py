@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from .curve import as_point, as_unit_vector
+from forgepath.planning.paths.curve import as_point, as_unit_vector
 
 Easing = Literal["linear", "smooth"]
 

@@ -27,16 +27,16 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from .cartesian_path import CartesianPath
-from .configuration import ArmConfiguration, name_singularity
-from .damped_ik import SampleSolution, damping_squared, solve_sample
-from .deviation import Deviation
-from .ik_settings import IKSettings
-from .joint_path import JointPath
-from .line import Line
-from .move import Move
-from .orientation import RotationSweep
-from .tool_kinematics import ToolKinematics
+from forgepath.planning.ik.configuration import ArmConfiguration, name_singularity
+from forgepath.planning.ik.damped_ik import SampleSolution, damping_squared, solve_sample
+from forgepath.planning.ik.joint_path import JointPath
+from forgepath.planning.ik.settings import IKSettings
+from forgepath.planning.ik.tool_kinematics import ToolKinematics
+from forgepath.planning.paths.cartesian_path import CartesianPath
+from forgepath.planning.paths.deviation import Deviation
+from forgepath.planning.paths.line import Line
+from forgepath.planning.paths.moves import Move
+from forgepath.planning.paths.orientation import RotationSweep
 
 __all__ = ["IKError", "IKSettings", "solve_path_ik", "solve_pose_ik"]
 
@@ -484,7 +484,7 @@ def solve_pose_ik(
             (a subclass) with the closest pose reached, only when no configuration reaches it.
     """
     if search == "global":
-        from .global_ik import solve_pose_ik_global  # global_ik imports this module
+        from forgepath.planning.ik.global_ik import solve_pose_ik_global  # global_ik imports this module
 
         return solve_pose_ik_global(robot, target, q_seed, tcp=tcp, is_valid=is_valid, settings=settings)
     if search != "local":

@@ -14,14 +14,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from forgepath.planning.collision.checker import DEFAULT_CLEARANCE
+from forgepath.planning.collision.shapes import AttachedSolid, Obstacle
+from forgepath.planning.task.segment_contact import SegmentContact
+from forgepath.planning.task.surface_patch import SurfacePatch
+from forgepath.planning.timing.segment_timing import SegmentTiming
+from forgepath.planning.timing.trajectory import Trajectory
 from forgepath.robots import Robot
-
-from .collision.checker import DEFAULT_CLEARANCE
-from .collision.shapes import AttachedSolid, Obstacle
-from .segment_contact import SegmentContact
-from .segment_timing import SegmentTiming
-from .surface_patch import SurfacePatch
-from .trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from typing import Sequence
 import numpy as np
 from scipy.interpolate import CubicSpline, PPoly
 
-from .deviation import Deviation
+from forgepath.planning.paths.deviation import Deviation
 
 
 class JointPath:

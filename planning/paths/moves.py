@@ -21,8 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .curve import PositionCurve
-from .orientation import OrientationProfile
+from forgepath.planning.paths.curve import PositionCurve
+from forgepath.planning.paths.orientation import OrientationProfile
 
 ORIENTATION_RADIUS = 0.25  # m per rad: how much path parameter one radian of tool rotation needs
 

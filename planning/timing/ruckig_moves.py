@@ -1,7 +1,7 @@
 """Jerk-limited joint-space motions with Ruckig: point-to-point moves, stopping, rejoining.
 
 - ``move``: from a state (at rest by default) to a joint goal (at rest by default). Cartesian
-  goals are turned into joint goals by IK before this (forgepath.planning.ik).
+  goals are turned into joint goals by IK before this (forgepath.planning.ik.path_ik).
 - ``stop``: from any state (q, qd, qdd) to standstill as fast as the limits allow (Ruckig's
   velocity interface); what control does when something goes wrong.
 - ``rejoin``: from any state to the state a reference trajectory has at a later time, arriving
@@ -23,10 +23,9 @@ import numpy as np
 import ruckig
 
 import forgepath.robots as fr
-
-from .inverse_dynamics import InverseDynamics, payload_parameters
-from .motion_limits import MotionLimits, default_motion_limits
-from .trajectory import RuckigInput, RuckigPiece, Trajectory
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.motion_limits import MotionLimits, default_motion_limits
+from forgepath.planning.timing.trajectory import RuckigInput, RuckigPiece, Trajectory
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
 logger = logging.getLogger(__name__)

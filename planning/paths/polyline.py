@@ -6,11 +6,11 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from .arc import Arc
-from .curve import PositionCurve, as_point
-from .line import Line
-from .move import ORIENTATION_RADIUS, Move
-from .orientation import OrientationProfile
+from forgepath.planning.paths.arc import Arc
+from forgepath.planning.paths.curve import PositionCurve, as_point
+from forgepath.planning.paths.line import Line
+from forgepath.planning.paths.moves import ORIENTATION_RADIUS, Move
+from forgepath.planning.paths.orientation import OrientationProfile
 
 # Turning less than this at a via point is treated as going straight on (no blend arc).
 _STRAIGHT_TURN = 1e-9  # rad

@@ -25,8 +25,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import lsq_linear
 
-from .ik_settings import IKSettings
-from .tool_kinematics import ToolKinematics, pose_error
+from forgepath.planning.ik.settings import IKSettings
+from forgepath.planning.ik.tool_kinematics import ToolKinematics, pose_error
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ The fix works on the causes:
 2. the torque constraint (``constraints.TorqueConstraint``) bounds friction exactly;
 3. TOPP-RA is solved with every limit lowered by a small ``margin``, then re-sampled densely
    (evenly in time, at every breakpoint, and inside every grid interval, both ends included)
-   and each limit's usage computed with ``forgepath.planning.verify``;
+   and each limit's usage computed with ``forgepath.planning.timing.verify``;
 4. where an interval overshoots a lot, it is split (the grid is too coarse where the path
    bends); where it overshoots a little, that constraint's limit is lowered on that interval by
    the overshoot (each constraint knows how: ``LimitConstraint.tighten``); solve again.
@@ -34,8 +34,7 @@ import numpy as np
 import toppra.algorithm as ta_algorithm
 
 import forgepath.robots as fr
-
-from .constraints import (
+from forgepath.planning.timing.constraints import (
     IntervalEvidence,
     LimitConstraint,
     ToolSpeedCap,
@@ -44,11 +43,11 @@ from .constraints import (
     path_constraints,
     plain_toppra_constraints,
 )
-from .inverse_dynamics import InverseDynamics, payload_parameters
-from .motion_limits import with_acceleration_max
-from .report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
-from .trajectory import PathPiece, path_breakpoints
-from .verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.motion_limits import with_acceleration_max
+from forgepath.planning.timing.report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
+from forgepath.planning.timing.trajectory import PathPiece, path_breakpoints
+from forgepath.planning.timing.verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
 
 logger = logging.getLogger(__name__)
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .chain_dynamics import SerialChain
+from forgepath.planning.timing.chain_dynamics import SerialChain
 
 TCP_FRAME_NAME = "forgepath_tcp"
 

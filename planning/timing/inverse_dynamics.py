@@ -16,10 +16,9 @@ import numpy as np
 import pinocchio as pin
 
 import forgepath.robots as fr
+from forgepath.planning.timing.chain_dynamics import SerialChain
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
 from forgepath.robots.payload import PAYLOAD_SIZE
-
-from .chain_dynamics import SerialChain
 
 
 def payload_parameters(payload: fr.Payload | np.ndarray | None) -> np.ndarray:

@@ -11,11 +11,17 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 import forgepath.robots as fr
-
-from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
-from .inverse_dynamics import InverseDynamics
-from .trajectory import Trajectory
-from .verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
+from forgepath.planning.timing.constraints import (
+    ACCELERATION,
+    JERK,
+    TOOL_ANGULAR_SPEED,
+    TOOL_LINEAR_SPEED,
+    TORQUE,
+    VELOCITY,
+)
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics
+from forgepath.planning.timing.trajectory import Trajectory
+from forgepath.planning.timing.verify import DEFAULT_SAMPLES, LimitUsage, piece_usage
 
 NONE_ACTIVE = "none"
 # A constraint counts as active on a grid interval where the trajectory uses at least this

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .curve import CurvePoints, as_point
+from forgepath.planning.paths.curve import CurvePoints, as_point
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,8 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 import forgepath.robots as fr
-
-from .inverse_dynamics import payload_parameters
+from forgepath.planning.timing.inverse_dynamics import payload_parameters
 
 JERK_RISE_TIME = 0.05  # s, time to build up the full acceleration
 _CONFIGURATION_SAMPLES = 256  # configurations for the torque-based acceleration estimate

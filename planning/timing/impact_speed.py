@@ -50,10 +50,9 @@ import numpy as np
 import pinocchio as pin
 
 import forgepath.robots as fr
-
-from .inverse_dynamics import payload_parameters
-from .joint_path import JointPath
-from .segment_contact import DEFAULT_APPROACH_DISTANCE  # noqa: E402  (re-exported)
+from forgepath.planning.ik.joint_path import JointPath
+from forgepath.planning.task.segment_contact import DEFAULT_APPROACH_DISTANCE  # noqa: E402  (re-exported)
+from forgepath.planning.timing.inverse_dynamics import payload_parameters
 
 # Cuts closer than this to an IK sample are moved onto it (the zone changes by < 1 um and the
 # two splines then reproduce the run's exactly).
@@ -227,7 +226,7 @@ class ApproachReport:
 def arrival_speed(robot: fr.Robot, pieces, s_from: float, samples: int = 4000) -> float:
     """Largest tool linear speed (m/s) of path `pieces` (PathPieces, in order) where the path
     parameter is >= s_from, sampled densely in time."""
-    from .constraints import tool_speeds
+    from forgepath.planning.timing.constraints import tool_speeds
 
     fastest = 0.0
     for piece in pieces:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .curve import CurvePoints, as_point, as_unit_vector
+from forgepath.planning.paths.curve import CurvePoints, as_point, as_unit_vector
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .force_profile import ForceHold, ForceProfile, ForceRamp
+from forgepath.planning.task.force_profile import ForceHold, ForceProfile, ForceRamp
 
 DEFAULT_APPROACH_DISTANCE = 0.002  # m (the scenario's default, forgepath.scenario.schema)
 MAX_FORCE_FACTOR = 1.5  # default max_force = max(1.5 F, F + 20 N), F the profile's largest force
@@ -36,7 +36,7 @@ class SegmentContact:
         max_force: N, the largest contact force allowed, impact included (default
             ``default_max_force(force)``); the planned approach to a contact entered from free
             motion arrives at most at (max_force - force.at(0)) / sqrt(k_e m_eff)
-            (``forgepath.planning.impact_speed``).
+            (``forgepath.planning.timing.impact_speed``).
         approach_distance: m, the last stretch of the approach path planned at that speed.
     """
 

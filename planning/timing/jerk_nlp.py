@@ -40,7 +40,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .constraints import ACCELERATION, JERK, TOOL_ANGULAR_SPEED, TOOL_LINEAR_SPEED, TORQUE, VELOCITY
+from forgepath.planning.timing.constraints import (
+    ACCELERATION,
+    JERK,
+    TOOL_ANGULAR_SPEED,
+    TOOL_LINEAR_SPEED,
+    TORQUE,
+    VELOCITY,
+)
 
 FAMILIES = (VELOCITY, ACCELERATION, TORQUE, JERK, TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED)
 SPEED_STEP = 0.25  # b is bounded by the speed caps at points this fraction of an interval apart

@@ -2,7 +2,7 @@
 and tool speed caps, as toppra constraint objects that forgepath can tighten per grid interval.
 
 toppra imposes a constraint only at its grid points, so the time-parametrized trajectory
-overshoots its limits between them (see ``forgepath.planning.topp``). Every constraint here
+overshoots its limits between them (see ``forgepath.planning.timing.topp``). Every constraint here
 therefore carries, besides the nominal limit, a *tightening* on the grid it is solved on:
 
 - speed-type constraints (joint velocity, tool speed) bound the squared path speed
@@ -11,7 +11,7 @@ therefore carries, besides the nominal limit, a *tightening* on the grid it is s
   friction: forgepath's) have rows ``+-value_j <= limit_j`` whose limit is lowered per grid
   interval and joint.
 
-``forgepath.planning.topp`` decides the tightening from a dense check of each solution; the
+``forgepath.planning.timing.topp`` decides the tightening from a dense check of each solution; the
 constraints only know how to apply it (``with_tightening``) and how to update it from what
 the check found (``tighten``).
 
@@ -31,11 +31,10 @@ import toppra.constraint as tc
 from toppra.constants import JVEL_MAXSD
 
 import forgepath.robots as fr
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
-from .inverse_dynamics import InverseDynamics, payload_parameters
-
-# Families of limits, as forgepath.planning.verify names them.
+# Families of limits, as forgepath.planning.timing.verify names them.
 VELOCITY = "velocity"
 ACCELERATION = "acceleration"
 TORQUE = "torque"
@@ -128,7 +127,7 @@ _SPEED_KINEMATICS: dict[tuple, tuple[fr.Robot, object]] = {}  # a dense check as
 def _speed_kinematics(robot: fr.Robot, tcp: tuple[str, pin.SE3] | None):
     """ToolKinematics of `tcp` on `robot`, kept for the last few (robot, tcp) pairs (building
     one copies the model: about 2 ms, as long as the speeds of 5 000 samples)."""
-    from .tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
+    from forgepath.planning.ik.tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
 
     key = (id(robot), None if tcp is None else (tcp[0], tcp[1].homogeneous.tobytes()))
     cached = _SPEED_KINEMATICS.get(key)
@@ -142,7 +141,7 @@ def _speed_kinematics(robot: fr.Robot, tcp: tuple[str, pin.SE3] | None):
 def tool_twist(robot: fr.Robot, q: np.ndarray, qd: np.ndarray, tcp: tuple[str, pin.SE3] | None = None) -> np.ndarray:
     """Twist (m, 6) = J(q) qd of the tool point `tcp` (default the robot's tool frame),
     LOCAL_WORLD_ALIGNED: linear velocity of the point (m/s), then angular velocity (rad/s)."""
-    from .tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
+    from forgepath.planning.ik.tool_kinematics import ToolKinematics  # the TCP as the path IK defines it
 
     kinematics = ToolKinematics.for_robot(robot, tcp)
     q, qd = np.atleast_2d(q), np.atleast_2d(qd)
@@ -380,7 +379,7 @@ class TorqueConstraint(PerIntervalRowsConstraint):
     and fc once the joint moves (below a few hundredths of a rad/s the dense check decides).
 
     The reference x_ref (``reference_x``, one value per grid point) is set by the caller, e.g.
-    to the previous solution (forgepath.planning.topp does); by default x_cap.
+    to the previous solution (forgepath.planning.timing.topp does); by default x_cap.
     """
 
     def __init__(

@@ -7,7 +7,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .move import Move, PathDerivatives
+from forgepath.planning.paths.moves import Move, PathDerivatives
 
 # Joins closer than this are continuous (m, and rad of rotation).
 JOIN_TOLERANCE = 1e-7
@@ -19,7 +19,7 @@ class CartesianPath:
     """Tool pose (world frame) along a chain of moves, parametrised by s in [0, length] (m).
 
     s is the sum of the moves' lengths: TCP arc length where translation dominates, and
-    orientation_radius * angle where rotation does (see `forgepath.planning.move`). The pose is
+    orientation_radius * angle where rotation does (see `forgepath.planning.paths.moves`). The pose is
     continuous; it is C1 inside each move and at smooth joins (blends), and only C0 at
     `corners`, where the tangent or angular rate jumps and a trajectory must come to rest.
 

@@ -22,13 +22,13 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import PPoly
 
-from .constraints import ToolSpeedCap
-from .inverse_dynamics import PAYLOAD_SIZE, payload_parameters
+from forgepath.planning.timing.constraints import ToolSpeedCap
+from forgepath.planning.timing.inverse_dynamics import PAYLOAD_SIZE, payload_parameters
 
 if TYPE_CHECKING:
     import ruckig
 
-    from .report import PieceReport
+    from forgepath.planning.timing.report import PieceReport
 
 CONTINUITY_TOLERANCE = 1e-6  # rad and rad/s: largest jump of q or qd accepted between pieces
 

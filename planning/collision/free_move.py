@@ -46,12 +46,11 @@ from typing import Literal
 import numpy as np
 
 import forgepath.robots as fr
-
-from .jerk import JerkRetimingError, jerk_limited_piece
-from .joint_path import JointPath
-from .ruckig_moves import MotionError
-from .topp import TimeParametrizationError, parametrize_path
-from .trajectory import PathPiece
+from forgepath.planning.ik.joint_path import JointPath
+from forgepath.planning.timing.jerk import JerkRetimingError, jerk_limited_piece
+from forgepath.planning.timing.ruckig_moves import MotionError
+from forgepath.planning.timing.topp import TimeParametrizationError, parametrize_path
+from forgepath.planning.timing.trajectory import PathPiece
 
 __all__ = [
     "CollisionFreeMoveError",
@@ -320,7 +319,7 @@ def time_collision_free_path(
     Raises:
         TimeParametrizationError: no timing within the limits.
     """
-    from .inverse_dynamics import payload_parameters
+    from forgepath.planning.timing.inverse_dynamics import payload_parameters
 
     start = payload_parameters(payload_start)
     end = start if payload_end is None else payload_parameters(payload_end)

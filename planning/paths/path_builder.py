@@ -7,13 +7,19 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .arc import Arc
-from .cartesian_path import CartesianPath
-from .curve import PositionCurve, as_point, as_unit_vector
-from .line import Line
-from .move import ORIENTATION_RADIUS, Move
-from .orientation import Easing, FixedOrientation, OrientationProfile, slerp_orientation, tilt_orientation
-from .polyline import BlendKind, blended_polyline_moves
+from forgepath.planning.paths.arc import Arc
+from forgepath.planning.paths.cartesian_path import CartesianPath
+from forgepath.planning.paths.curve import PositionCurve, as_point, as_unit_vector
+from forgepath.planning.paths.line import Line
+from forgepath.planning.paths.moves import ORIENTATION_RADIUS, Move
+from forgepath.planning.paths.orientation import (
+    Easing,
+    FixedOrientation,
+    OrientationProfile,
+    slerp_orientation,
+    tilt_orientation,
+)
+from forgepath.planning.paths.polyline import BlendKind, blended_polyline_moves
 
 
 class PathBuilder:

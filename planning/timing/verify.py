@@ -17,8 +17,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 import forgepath.robots as fr
-
-from .constraints import (
+from forgepath.planning.timing.constraints import (
     ACCELERATION,
     JERK,
     TOOL_ANGULAR_SPEED,
@@ -28,8 +27,8 @@ from .constraints import (
     ToolSpeedCap,
     tool_speeds,
 )
-from .inverse_dynamics import InverseDynamics
-from .trajectory import Piece, Trajectory
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics
+from forgepath.planning.timing.trajectory import Piece, Trajectory
 
 POSITION = "position"
 FAMILIES = (POSITION, VELOCITY, ACCELERATION, TORQUE, JERK, TOOL_LINEAR_SPEED, TOOL_ANGULAR_SPEED)

@@ -1,0 +1,1 @@
+"""Inverse kinematics: the TCP's kinematics, pose IK (damped, global over arm configurations), and whole paths to joint paths."""

@@ -1,0 +1,1 @@
+"""The planned task as plain values for control: surfaces, contacts and their force profiles, and the cell task."""
