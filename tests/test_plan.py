@@ -98,15 +98,14 @@ def test_payload_follows_the_scenario(planned):
 
 def test_a_pickled_plan_samples_bit_identically(planned):
     """A plan travels between processes (a sweep plans once and ships the plan to its Dask
-    workers): pickled as Dask pickles it (pickle, cloudpickle for what pickle refuses), its
-    Ruckig pieces compute their trajectories again from their inputs, and the copy samples to
-    the same bits everywhere: q, qd, qdd densely, at every piece boundary and every Ruckig
-    phase switch."""
-    import cloudpickle
+    workers): pickled with plain pickle (what Dask tries first), its Ruckig pieces compute their
+    trajectories again from their inputs, and the copy samples to the same bits everywhere:
+    q, qd, qdd densely, at every piece boundary and every Ruckig phase switch."""
+    import pickle
 
     from forgepath.planning.timing.ruckig_moves import phase_switch_times
 
-    copy = cloudpickle.loads(cloudpickle.dumps(planned))
+    copy = pickle.loads(pickle.dumps(planned))
     pieces = planned.trajectory.pieces
     assert [type(p) for p in copy.trajectory.pieces] == [type(p) for p in pieces]
     starts = planned.trajectory.start_times

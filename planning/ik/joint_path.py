@@ -109,6 +109,23 @@ class JointPath:
         piecewise spline, so TOPP-RA sees exactly the joint path checked against the
         Cartesian path. Put `corners` into TOPP-RA's grid and stop there.
         """
+        return _interpolator_class()(self)
+
+    def __repr__(self) -> str:
+        return (
+            f"JointPath({self.s_grid.size} samples, length {self.length:.4f} m, {len(self.corners)} corners, "
+            f"{len(self.deviations)} deviations)"
+        )
+
+
+_INTERPOLATOR = None
+
+
+def _interpolator_class() -> type:
+    """``_JointPathInterpolator``, made on first use (toppra is imported only then). It is a
+    module attribute (see ``__getattr__``), so that plain pickle finds it and a plan pickles."""
+    global _INTERPOLATOR
+    if _INTERPOLATOR is None:
         from toppra.interpolator import SplineInterpolator
 
         class _JointPathInterpolator(SplineInterpolator):
@@ -116,13 +133,15 @@ class JointPath:
                 super().__init__(joint_path.s_grid, joint_path.q_grid)
                 inner.cspl, inner.cspld, inner.cspldd = joint_path._spline, joint_path._first, joint_path._second
 
-        return _JointPathInterpolator(self)
+        _JointPathInterpolator.__qualname__ = "_JointPathInterpolator"
+        _INTERPOLATOR = _JointPathInterpolator
+    return _INTERPOLATOR
 
-    def __repr__(self) -> str:
-        return (
-            f"JointPath({self.s_grid.size} samples, length {self.length:.4f} m, {len(self.corners)} corners, "
-            f"{len(self.deviations)} deviations)"
-        )
+
+def __getattr__(name: str):
+    if name == "_JointPathInterpolator":  # what pickle looks up to load one
+        return _interpolator_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _piecewise_spline(
