@@ -962,26 +962,21 @@ static void protective_stop(fp_controller *c, double t, const double *q, const d
     int i, retract = 0;
     engage_stop(c, t, q, qd);
     memset(c->retract_dq, 0, sizeof c->retract_dq);
-    if (c->phase != 0 && c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0) {
-        norm = sqrt(dot3(c->contact_force, c->contact_force)); /* the surface's and the obstacle's push */
+    if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && (c->phase != 0 || c->has_force_baseline)) {
+        /* a tool collision: away along the force on the tool (pressing: the surface's and the
+         * obstacle's push; in free motion: its change over the slow baseline) */
         for (i = 0; i < 3; ++i) {
-            u[i] = norm > 0.0 ? c->contact_force[i] / norm : c->switch_normal[i];
-        }
-        retract = 1;
-    } else if (c->phase != 0) {
-        memcpy(u, c->switch_normal, sizeof u);
-        retract = 1;
-    } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && c->has_force_baseline) {
-        for (i = 0; i < 3; ++i) {
-            u[i] = c->contact_force[i] - c->force_baseline[i];
+            u[i] = c->contact_force[i] - (c->phase == 0 ? c->force_baseline[i] : 0.0);
         }
         norm = sqrt(dot3(u, u));
-        if (norm > 0.0) {
-            for (i = 0; i < 3; ++i) {
-                u[i] /= norm;
-            }
-            retract = 1;
+        for (i = 0; i < 3 && norm > 0.0; ++i) {
+            u[i] /= norm;
         }
+        retract = norm > 0.0;
+    }
+    if (!retract && c->phase != 0) {
+        memcpy(u, c->switch_normal, sizeof u);
+        retract = 1;
     }
     if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
         model_terms(c, q, qd, wrench);
