@@ -9,6 +9,7 @@ damping ratio: kp = w^2, kv = 2 zeta w.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, TypeVar
@@ -17,8 +18,12 @@ import numpy as np
 
 from forgepath.control.hybrid.force_loop import GAIN_MARGIN, max_bandwidth
 
-# The force schedule's default cap, rad/s: 1 kHz, one period of delay, gain margin 2 (213 rad/s).
-FORCE_BANDWIDTH_MAX = max_bandwidth(1e-3, delay=1) / GAIN_MARGIN
+
+@functools.cache
+def default_force_bandwidth_max() -> float:
+    """The force schedule's default cap, rad/s: 1 kHz, one period of delay, gain margin 2
+    (213 rad/s); computed on first use (a bisection, 8 ms), not at import."""
+    return max_bandwidth(1e-3, delay=1) / GAIN_MARGIN
 
 
 @dataclass(frozen=True)
@@ -96,7 +101,7 @@ class HybridGains:
     posture: PdGains = field(default_factory=lambda: PdGains.critically_damped(10.0))
     weights: TaskWeights = field(default_factory=TaskWeights)
     force_schedule: bool = True
-    force_bandwidth_max: float = FORCE_BANDWIDTH_MAX
+    force_bandwidth_max: float = field(default_factory=default_force_bandwidth_max)
 
 
 def _joint_vector(value: Any, name: str) -> tuple[float, ...]:
