@@ -22,15 +22,15 @@ import numpy as np
 
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.export_c.export import ExportedController
-from forgepath.control.hybrid.compiled_function import find_c_compiler
 from forgepath.control.hybrid.controller_library import ControllerBinding
+from forgepath.robots.build_cache import find_compiler
 
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
 
 
 def compiler() -> str:
     """The C compiler: $CC, else cc / gcc / clang (control/hybrid/compiled_function.py)."""
-    found = find_c_compiler()
+    found = find_compiler("c")
     if found is not None:
         return found
     raise RuntimeError("no C compiler found (install gcc, e.g. `apt install gcc`, or set CC)")

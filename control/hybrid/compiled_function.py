@@ -36,18 +36,13 @@ logger = logging.getLogger(__name__)
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 
-def find_c_compiler() -> str | None:
-    """The C compiler to use: $CC, else cc / gcc / clang on the PATH; None if there is none."""
-    return find_compiler("c")
-
-
 def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None]) -> Path | None:
     """The shared library ``<cache>/control/<stem>-<hash>.so`` for `key` (everything the
     build depends on: sources or their inputs, flags; the compiler's version is added here),
     built by ``build(compiler, path)`` the first time, once across processes (build_once).
     None when there is no C compiler or FORGEPATH_NO_COMPILE is set. Raises what `build`
     raises (the caller falls back)."""
-    compiler = find_c_compiler()
+    compiler = find_compiler("c")
     if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
         return None
     digest = hashlib.sha256(key + compiler_version(compiler).encode()).hexdigest()[:20]

@@ -107,8 +107,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from forgepath.control.hybrid.compiled_function import find_c_compiler
 from forgepath.control.hybrid.new_directory import new_directory
+from forgepath.robots.build_cache import find_compiler
 
 # OSQP's "infinite" bound (osqp_api_constants.h); osqp.OSQP clips l and u to it.
 OSQP_INFTY = 1e30
@@ -402,7 +402,7 @@ def _complete_initializer(init: str, fields: Sequence[str], type_name: str) -> s
 
 
 def _c_compiler() -> str:
-    compiler = find_c_compiler()
+    compiler = find_compiler("c")
     if compiler is not None:
         return compiler
     raise RuntimeError("no C compiler ($CC, cc, gcc, clang): its preprocessor reads OSQP's struct members")
