@@ -25,11 +25,13 @@ from forgepath.control.cell.scene import (
     OBSTACLE_PREFIX,
     PAYLOAD_BODY,
     PAYLOAD_SHAPE_PREFIX,
+    SOLID_PREFIX,
     SURFACE_PREFIX,
     TIP_GEOM,
     TOOL_SHAPE_BIT,
     TOOL_SITE,
     CellOptions,
+    contact_timeconst,
     scene_spec,
 )
 from forgepath.planning.task.surface_patch import SurfacePatch
@@ -161,7 +163,17 @@ class Cell:
         self._nominal = {name: self._surface_nominal(name) for name in self.surfaces}
         self._obstacle_geoms = {m.geom(f"{OBSTACLE_PREFIX}{name}_geom").id: name for name in self.obstacles}
         self._obstacle_rgba = {g: m.geom_rgba[g].copy() for g in self._obstacle_geoms}
+        # the geoms given the tip contact's parameters (scene._contact_parameters)
+        prefixes = (SURFACE_PREFIX, OBSTACLE_PREFIX, SOLID_PREFIX)
+        self._contact_geoms = np.array([g for g in range(m.ngeom) if m.geom(g).name == TIP_GEOM
+                                        or m.geom(g).name.startswith(prefixes)], dtype=int)  # fmt: skip
         self._init_contact_roles(task)
+
+    def set_physics_step(self, dt: float) -> None:
+        """MuJoCo's time step (s), and the contacts' time constant with it when the options
+        leave that to the step (``CellOptions.contact_timeconst`` None)."""
+        self.model.opt.timestep = dt
+        self.model.geom_solref[self._contact_geoms, 0] = contact_timeconst(self.options, dt)
 
     @property
     def nq(self) -> int:

@@ -61,6 +61,8 @@ PAYLOAD_BODY = "payload"
 FT_SITE = "ft_sensor"
 TOOL_SITE = "tool"
 TIP_GEOM = "tool_tip"
+DEFAULT_PHYSICS_DT = 0.001  # s: the scene's time step until a run sets its own
+CONTACT_STEPS = 2  # the smallest contact time constant MuJoCo allows, in physics steps
 FT_FORCE_SENSOR = "ft_force"
 FT_TORQUE_SENSOR = "ft_torque"
 SURFACE_PREFIX = "surface_"
@@ -102,7 +104,11 @@ class CellOptions:
         friction: Coulomb friction coefficient between tip and surfaces; 0 (the default) is the
             frictionless contact of the paper's environment model.
         contact_timeconst: s, reference time constant of the tip contact (MuJoCo ``solref``);
-            MuJoCo raises it to at least 2 physics steps.
+            MuJoCo raises it to at least 2 physics steps. None (the default): 2 physics steps
+            of the run (``Cell.set_physics_step``), the hardest contact MuJoCo allows; 2 ms at
+            the default 1 ms step. The contact's penetration settles at 1 / timeconst whatever
+            presses it, so a stiff surface simulated at a smaller step needs the smaller
+            constant: at 2 ms, the tip on a 10 kg plate adds a series spring of about 2e6 N/m.
         contact_impedance: MuJoCo ``solimp`` d of the tip contact (0 < d < 1); the closer to 1,
             the harder the contact and the smaller its series compliance.
     """
@@ -112,14 +118,14 @@ class CellOptions:
     surface_damping_ratio: float = 0.3
     surface_thickness: float | None = None
     friction: float = 0.0
-    contact_timeconst: float = 0.002
+    contact_timeconst: float | None = None
     contact_impedance: float = 0.9999
 
     def __post_init__(self) -> None:
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"contact_impedance must be in (0, 1), got {self.contact_impedance}")
         for name in ("tip_radius", "surface_frequency_hz", "surface_thickness", "contact_timeconst"):
-            if name == "surface_thickness" and self.surface_thickness is None:
+            if name in ("surface_thickness", "contact_timeconst") and getattr(self, name) is None:
                 continue
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -153,9 +159,14 @@ def flange_in_tool_parent(robot: Robot) -> tuple[str, pin.SE3]:
     return body, pin.SE3.Identity()
 
 
+def contact_timeconst(options: CellOptions, physics_dt: float) -> float:
+    """The tip contacts' reference time constant (s) at the physics step `physics_dt` (s)."""
+    return options.contact_timeconst if options.contact_timeconst is not None else CONTACT_STEPS * physics_dt
+
+
 def _contact_parameters(geom, options: CellOptions) -> None:
     d = options.contact_impedance
-    geom.solref = [options.contact_timeconst, 1.0]
+    geom.solref = [contact_timeconst(options, DEFAULT_PHYSICS_DT), 1.0]
     # Constant impedance d over any penetration (d0 = dwidth), reached within 1 mm.
     geom.solimp = [d, d, 0.001, 0.5, 2.0]
     geom.condim = 3 if options.friction > 0.0 else 1

@@ -234,7 +234,7 @@ def run(
         (``diverged_at``).
     """
     model = cell.model
-    model.opt.timestep = settings.physics_dt
+    cell.set_physics_step(settings.physics_dt)
     sub = settings.physics_steps_per_control
     steps = int(round(duration / settings.control_dt))
     n = cell.nq
