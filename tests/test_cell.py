@@ -297,3 +297,20 @@ def test_a_surface_patch_needs_a_unit_normal_an_in_plane_axis_and_a_stiffness():
         SurfacePatch("s", (0, 0, 0), normal=(0, 0, 1), x_axis=(1, 0, 0), stiffness=0.0)
     patch = SurfacePatch("s", (0, 0, 1), normal=(0, 0, 1), x_axis=(1, 0, 0), stiffness=1e5)
     assert patch.y_axis == (0.0, 1.0, 0.0) and patch.signed_distance((3, 4, 1.5)) == pytest.approx(0.5)
+
+
+def test_the_contacts_time_constant_follows_the_physics_step_unless_set(plan):
+    # MuJoCo's contact penetration settles at 1 / timeconst whatever presses it: a stiff plate
+    # simulated at a small step would otherwise sit behind a 2 ms (about 2e6 N/m) series spring
+    cell = build_cell(plan.robot, plan.surfaces)
+    contacts = [cell.tip_geom_id, cell.model.geom("surface_workpiece_geom").id]
+    np.testing.assert_allclose(cell.model.geom_solref[contacts, 0], 0.002)  # 2 steps of 1 ms
+    cell.set_physics_step(1e-4)
+    assert cell.model.opt.timestep == 1e-4
+    np.testing.assert_allclose(cell.model.geom_solref[contacts, 0], 2e-4)
+    robot_geoms = [g for g in range(cell.model.ngeom) if cell.model.geom_bodyid[g] != cell.model.geom_bodyid[contacts[0]]
+                   and g not in contacts and cell.model.geom_conaffinity[g] == 0]  # fmt: skip
+    assert robot_geoms and not np.allclose(cell.model.geom_solref[robot_geoms, 0], 2e-4)  # only the tip's contacts
+    fixed = build_cell(plan.robot, plan.surfaces, CellOptions(contact_timeconst=0.004))
+    fixed.set_physics_step(1e-4)
+    np.testing.assert_allclose(fixed.model.geom_solref[contacts, 0], 0.004)
