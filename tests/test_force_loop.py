@@ -101,3 +101,83 @@ def test_the_step_schedules_the_gains_of_a_stiff_contact():
             want = contact_frequency(k, m_eff) if expect is None else expect
             entered = w[entered]
             assert entered[-1] == pytest.approx(want, rel=0.02), (entered[-1], want)
+
+
+def test_a_contact_stiffer_than_the_loop_is_pressed_with_the_applied_force():
+    # 1e8 N/m, 26 times beyond what the 1 kHz loop can follow at 84 kg: the step compensates
+    # only the share m_eff w_max^2 / k_e of the reading (an independent Pinocchio m_eff at the
+    # logged pose) and applies the command for the rest. Before, compensating the whole reading
+    # one period late pushed back with what the spring gave a period ago, and the force ran
+    # away to the force limit within 15 ms of the touch.
+    import math
+    import tempfile
+    from pathlib import Path
+
+    import forgepath as fp
+    from forgepath.control.hybrid.gains import default_force_bandwidth_max
+    from forgepath.planning.timing.impact_speed import effective_mass
+    from forgepath.robots.payload import PAYLOAD_SIZE
+
+    k = 1e8
+    text = Path("scenarios/deburr_casting.yaml").read_text()
+    ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
+    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(ramp) == 1
+    text = text.replace(ramp, ramp + "\n      impact_force: 30 N").replace(
+        "stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "deburr.yaml"
+        path.write_text(text)
+        plan = fp.plan(path, jerk_limited=False)
+    loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+    dt = 1e-3 / 7  # the surface plate 4 k dt^2 = 8 kg, light next to the arm
+    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, physics_dt=dt,
+                         surface_frequency_hz=1.0 / (4.0 * math.pi * dt))  # fmt: skip
+    log = result.log
+    assert result.metrics.get("protective_stop") is None
+    share = log["force_share"]
+    scheduled = np.flatnonzero(np.diff(share) != 0) + 1
+    last = scheduled[-1]
+    m_eff = effective_mass(plan.robot, log["q"][last], plan.surfaces["workpiece"].normal, np.zeros(PAYLOAD_SIZE))
+    assert share[-1] == pytest.approx(m_eff * default_force_bandwidth_max() ** 2 / k, rel=0.02)
+    t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
+    steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
+    assert steady.sum() > 400 and np.all(f[steady] > 0.0)
+    assert np.sqrt(np.mean((f - ref)[steady] ** 2)) < 0.02 * 150.0
+    # the impact and the ramp stay below the contact's max_force (the start of the tangential
+    # motion, an acceleration step in this plan without jerk limits, spikes for 2 steps)
+    assert f[t <= loading.t_end].max() < 225.0
+
+
+def test_the_guarded_approach_arrives_at_the_speed_the_stiffness_allows():
+    # the workpiece 3 mm lower than planned, at 1e6 N/m: the guarded approach looks for it at
+    # approach_impact_force / sqrt(k_e m_eff) (30 N: 3.3 mm/s at 84 kg), not the 10 mm/s a
+    # soft casting allows, so the impact stays near that force
+    import tempfile
+    from pathlib import Path
+
+    import forgepath as fp
+    from forgepath.control import faults as F
+    from forgepath.planning.timing.impact_speed import effective_mass
+    from forgepath.robots.payload import PAYLOAD_SIZE
+
+    k = 1e6
+    text = Path("scenarios/deburr_casting.yaml").read_text()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "deburr.yaml"
+        path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
+        plan = fp.plan(path, jerk_limited=False)
+    loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+    lower = F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, -3e-3))
+    result = fp.simulate(None, plan=plan, duration=loading.t_start + 1.6, faults=[lower])
+    log = result.log
+    phase, t = log.controller_info["phase"], log["t"]
+    ramp = np.flatnonzero((phase == 1) & (t > loading.t_start + 0.3))  # the ramp's steady part
+    assert ramp.size > 100
+    normal = plan.surfaces["workpiece"].normal
+    speed = -np.gradient(log["tool_pos"] @ normal, t)[ramp]
+    m_eff = effective_mass(plan.robot, log["q"][ramp[-1]], normal, np.zeros(PAYLOAD_SIZE))
+    assert np.median(speed) == pytest.approx(30.0 / np.sqrt(k * m_eff), rel=0.05)
+    touched = np.flatnonzero(log["force_n"] > 0)
+    # the impact's peak, before the handover raises the force to the plan's (150 N by then)
+    assert touched.size and log["force_n"][touched[0] : touched[0] + 5].max() < 45.0

@@ -56,6 +56,9 @@ class GuardedApproach:
         detect_force: N, payload-compensated normal force at which contact is declared.
         lost_force: N, below this (with a command above 2 detect_force) contact is lost.
         approach_speed: m/s, speed of the approach ramp along -normal.
+        approach_impact_force: N, and at most this impact's speed, approach_impact_force /
+            sqrt(k_e m_eff) (the peak of a tool of effective mass m_eff arriving on a spring
+            k_e): 10.3 mm/s on a 1e5 N/m casting at 84 kg, 0.1 mm/s on a 1e9 N/m die; 0: no limit.
         max_depth: m, how far beyond the planned surface the approach may go; there the ramp
             stops and waits, rather than run into whatever is below.
         handover_time: s, blend from the measured force at contact to the plan's profile.
@@ -71,6 +74,7 @@ class GuardedApproach:
     detect_force: float = 5.0
     lost_force: float = 1.0
     approach_speed: float = 0.01
+    approach_impact_force: float = 30.0
     max_depth: float = 0.02
     handover_time: float = 0.1
     release_time: float = 0.2

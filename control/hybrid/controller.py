@@ -295,10 +295,11 @@ def _qp_data(robot: Robot, settings: HybridSettings, limits: Sequence[Limit]) ->
         OrientationTask(g.orientation, w.orientation),
         PostureTask(n, g.posture, w.posture),
     )
-    state = [Parameter("q", n), Parameter("qd", n), Parameter("wrench", 6), Parameter("disturbance", n)]
-    q, qd, wrench, disturbance = (p.symbol for p in state)
+    state = [Parameter("q", n), Parameter("qd", n), Parameter("wrench", 6), Parameter("disturbance", n),
+             Parameter("contact_force_offset", 3)]  # fmt: skip
+    q, qd, wrench, disturbance, force_offset = (p.symbol for p in state)
     terms = model_terms(robot, q, qd, wrench)
-    constraints = [RigidBodyDynamics(n).compute_qp_equality(terms, disturbance)]
+    constraints = [RigidBodyDynamics(n).compute_qp_equality(terms, disturbance, force_offset)]
     constraints += [limit.compute_qp_inequalities(terms) for limit in limits]
     # Hessian diagonal of the tau block: torque_regularization * sum (tau_i / tau_max_i)^2.
     torque_max = np.asarray(robot.limits.torque_max, dtype=float)
@@ -333,7 +334,7 @@ def c_settings(controller: HybridController):
         predict_warm_start=int(bool(s.qp.predict_warm_start)), failures_before_stop=int(f.failures_before_stop),
         stiffness_scale=s.stiffness_scale, acceleration_filter_time=s.acceleration_filter_time,
         torque_limit_slack=TORQUE_LIMIT_SLACK, max_iter_residual=MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs,
-        detect_force=a.detect_force, lost_force=a.lost_force, approach_speed=a.approach_speed,
+        detect_force=a.detect_force, lost_force=a.lost_force, approach_speed=a.approach_speed, approach_impact_force=a.approach_impact_force,
         max_depth=a.max_depth, handover_time=a.handover_time, release_time=a.release_time,
         early_contact_distance=a.early_contact_distance, early_contact_time=a.early_contact_time,
         integral_limit=a.integral_limit, estimator_forgetting_time=e.forgetting_time,
@@ -346,6 +347,7 @@ def c_settings(controller: HybridController):
         stop_kp=f.stop_gains.kp, stop_kv=f.stop_gains.kv, brake_velocity_max=velocity,
         brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
         force_schedule=int(bool(s.gains.force_schedule)), force_bandwidth_max=float(s.gains.force_bandwidth_max),
+        applied_force_integral=float(s.gains.applied_force_integral),
         qp_constants=np.concatenate([p.flat_value() for p in controller.qp_data.constants] or [np.zeros(1)]),
     )  # fmt: skip
     v = s.supervision

@@ -61,6 +61,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("detect_force", "double", 1, "N, contact declared"),
         ("lost_force", "double", 1, "N, contact lost below (command above 2 detect_force)"),
         ("approach_speed", "double", 1, "m/s, guarded approach ramp"),
+        ("approach_impact_force", "double", 1, "N, the ramp's speed is at most this / sqrt(k_e m_eff)"),
         ("max_depth", "double", 1, "m, the ramp stops this far beyond the planned surface"),
         ("handover_time", "double", 1, "s, measured force at contact -> the plan's profile"),
         ("release_time", "double", 1, "s, normal position offset faded out after contact"),
@@ -89,6 +90,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("qp_constants", "double", max(constants, 1), "the QP's constant parameters (gains, weights, limits), in order"),
         ("force_schedule", "int", 1, "schedule the force loop's bandwidth from k_e and the effective mass"),
         ("force_bandwidth_max", "double", 1, "rad/s, its cap (control/hybrid/force_loop.py)"),
+        ("applied_force_integral", "double", 1, "1/s, integral gain of the applied force on a contact stiffer than the cap"),
         # supervision (protective stop, issue 14)
         ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
         ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),
@@ -274,7 +276,9 @@ typedef struct fp_controller {{
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, approach_bottomed;
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
     double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
-    double base_force_gains[3], scheduled_contact_start; /* the force gains configured; the contact scheduled */
+    double base_force_gains[3], approach_speed_limit; /* the force gains configured; m/s, from the impact (0: none) */
+    double touch_normal[3], touch_stiffness, touch_measured, force_share; /* the surface in reach; the share of its force compensated */
+    int near_surface, switch_epoch, scheduled_epoch; /* in reach of a surface; its entries counted; the one scheduled */
     /* payload estimator */
     double estimate[10], covariance[100], filtered_regressor[60], filtered_wrench[6];
     int estimator_has_filter, estimator_has_last_t, estimator_has_update;
@@ -465,6 +469,7 @@ class ControllerBinding:
             "event_value": d[18 + n] if event else float("nan"),
             "event_threshold": d[19 + n] if event else float("nan"),
             "force_bandwidth": d[20 + n],
+            "force_share": d[21 + n],
         }
 
     def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:
@@ -496,5 +501,5 @@ def _info_type(n: int) -> type[ctypes.Structure]:
     fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
               ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
               ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
-              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d)]  # fmt: skip
+              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d), ("force_share", d)]  # fmt: skip
     return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})

@@ -92,6 +92,10 @@ class HybridGains:
             at most to `force_bandwidth_max` (control/hybrid/force_loop.py, docs/force_control.md).
         force_bandwidth_max: rad/s, the schedule's cap: the largest bandwidth of the sampled
             loop at 1 kHz with one period of measurement delay, over a gain margin of 2.
+        applied_force_integral: 1/s, on a contact stiffer than that cap can follow
+            (k_e > m_eff force_bandwidth_max^2, with the schedule on) the arm applies the
+            commanded force plus this gain times the force error's integral, instead of
+            moving into the spring to produce it (docs/force_control.md).
     """
 
     translation: PdGains = field(default_factory=lambda: PdGains.critically_damped(20.0))
@@ -102,6 +106,7 @@ class HybridGains:
     weights: TaskWeights = field(default_factory=TaskWeights)
     force_schedule: bool = True
     force_bandwidth_max: float = field(default_factory=default_force_bandwidth_max)
+    applied_force_integral: float = 20.0
 
 
 def _joint_vector(value: Any, name: str) -> tuple[float, ...]:

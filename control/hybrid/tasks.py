@@ -128,7 +128,9 @@ class NormalForceTask(Task):
         self.stiffness = Parameter("stiffness", 1)
         self.force = Parameter("force_command", 3)  # f, f', f''
         self.measured_force = Parameter("measured_force", 2)  # [f, int(f_d - f) dt]
-        self.mode = Parameter("normal_mode", 2)  # [active, approaching], 0 or 1 each
+        # [active, approaching] (0 or 1 each), and the share of the force law kept on a contact
+        # stiffer than the loop can follow (1 otherwise, docs/force_control.md)
+        self.mode = Parameter("normal_mode", 3)
         self.approach = Parameter("approach", 2)  # [target height above the TCP (m), speed (m/s)]
         self.parameters = (self.normal, self.stiffness, self.force, self.measured_force, self.mode, self.approach,
                            self.gains)  # fmt: skip
@@ -145,7 +147,12 @@ class NormalForceTask(Task):
         rate = -k * normal_velocity
         measured, integral = self.measured_force.symbol[0], self.measured_force.symbol[1]
         bracket = f[2] + kv * (f[1] - rate) + kp * (f[0] - measured) + ki * integral
-        return approaching * approach + (1.0 - approaching) * (-bracket / k)
+        # on a contact stiffer than the loop can follow, the arm applies the force (the
+        # dynamics constraint's offset) and this law keeps only its share, the rest of the
+        # normal motion damped at kv, so that a tool off the surface does not drift
+        share = self.mode.symbol[2]
+        pressing = share * (-bracket / k) - (1.0 - share) * kv * normal_velocity
+        return approaching * approach + (1.0 - approaching) * pressing
 
     def compute_jacobian(self, terms: ModelTerms) -> Any:
         return self.mode.symbol[0] * (self.normal.symbol.T @ terms.jacobian[:3, :])

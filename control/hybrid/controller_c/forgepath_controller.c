@@ -58,6 +58,11 @@ static double max2(double a, double b)
     return b > a ? b : a;
 }
 
+static double min2(double a, double b)
+{
+    return b < a ? b : a;
+}
+
 static double now_us(void)
 {
 #ifdef FP_STEP_TIMER
@@ -214,7 +219,8 @@ static void reset_state(fp_controller *c)
     c->base_force_gains[0] = c->p.normal_gains[1]; /* kp, kv, ki as configured */
     c->base_force_gains[1] = c->p.normal_gains[2];
     c->base_force_gains[2] = c->p.normal_gains[3];
-    c->scheduled_contact_start = -1.0;
+    c->scheduled_epoch = -1;
+    c->force_share = 1.0;
 
     fpqp_memory_init(&c->qp);
     c->switch_normal[2] = 1.0;
@@ -366,6 +372,7 @@ typedef struct {
 static void enter_approach(fp_controller *c, double t, double height)
 {
     c->phase = 1;
+    c->switch_epoch += 1;
     c->approach_bottomed = 0;
     c->approach_start = t;
     c->approach_height = height;
@@ -374,6 +381,7 @@ static void enter_approach(fp_controller *c, double t, double height)
 static void enter_contact(fp_controller *c, double t, double measured, double desired)
 {
     c->phase = 2;
+    c->switch_epoch += 1;
     c->handover_start = t;
     c->handover_offset = measured - desired;
     c->force_integral = 0.0;
@@ -486,6 +494,20 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     } else {
         free_transition(c, t, upcoming, measured, height, tool_position, reference_position);
     }
+    {
+        /* a surface within reach: pressed or approached, or the next segment's, close enough to
+         * be touched early (the force loop's schedule and the applied force need it) */
+        int near = target != NULL && (c->phase != 0 || height <= c->s.early_contact_distance);
+        if (near) {
+            if (!c->near_surface) {
+                c->switch_epoch += 1;
+            }
+            memcpy(c->touch_normal, target->normal, sizeof c->touch_normal);
+            c->touch_stiffness = target->stiffness * c->s.stiffness_scale;
+            c->touch_measured = measured;
+        }
+        c->near_surface = near;
+    }
     memset(out, 0, sizeof *out);
     if (c->phase == 0) {
         double T = c->s.release_time, sigma[3];
@@ -508,9 +530,10 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     out->stiffness = target->stiffness * c->s.stiffness_scale;
     out->measured = measured;
     if (c->phase == 1) {
-        double travelled = c->s.approach_speed * (t - c->approach_start);
+        double speed = c->approach_speed_limit > 0.0 ? min2(c->s.approach_speed, c->approach_speed_limit)
+                                                     : c->s.approach_speed;
+        double travelled = speed * (t - c->approach_start);
         double target_height = c->approach_height - travelled;
-        double speed = c->s.approach_speed;
         if (target_height <= -c->s.max_depth) {
             target_height = -c->s.max_depth;
             speed = 0.0;
@@ -672,6 +695,7 @@ static void set_task_targets(fp_controller *c, const fp_reference *r, const swit
         p->measured_force[1] = s->integral;
         p->normal_mode[0] = 1.0;
         p->normal_mode[1] = s->approach ? 1.0 : 0.0;
+        p->normal_mode[2] = c->force_share;
         p->approach[0] = s->approach_height;
         p->approach[1] = s->approach_speed;
     }
@@ -822,25 +846,58 @@ static double effective_mass(const fp_controller *c, const double *n)
     return quadratic > 0.0 ? 1.0 / quadratic : 0.0;
 }
 
-/* The force loop's gains for the contact just entered (control/hybrid/force_loop.py): bandwidth
- * w = clamp(sqrt(k_e / m_eff), w_nominal, force_bandwidth_max), the nominal damping ratio,
- * and the integral gain scaled with w^3, so that a disturbance force reaches the force error
- * at most one to one (error = (w_c / w)^2 F_d) within the sampled loop's stability margin. */
+/* The force loop for the surface in reach (control/hybrid/force_loop.py, docs/force_control.md):
+ * bandwidth w = clamp(sqrt(k_e / m_eff), w_nominal, force_bandwidth_max), the nominal damping
+ * ratio, and the integral gain scaled with w^3, so that a disturbance force reaches the force
+ * error at most one to one (error = (w_c / w)^2 F_d) within the sampled loop's stability
+ * margin. Beyond the cap (k_e > m_eff w_max^2) the share of the measured normal force the
+ * dynamics compensate, and of the force law, falls to m_eff w_max^2 / k_e: the compensation
+ * of a reading one period old would otherwise push back with what the stiff spring gave a
+ * period ago, a positive feedback that runs away once k_e T^2 / 2 exceeds m_eff. */
 static void schedule_force_gains(fp_controller *c, const double *q, const double *qd, const double *wrench,
                                  const double *normal, double stiffness)
 {
-    double w0 = sqrt(c->base_force_gains[0]), zeta = c->base_force_gains[1] / (2.0 * w0), w = w0, m;
+    double w0 = sqrt(c->base_force_gains[0]), zeta = c->base_force_gains[1] / (2.0 * w0), w = w0, m = 0.0;
+    c->force_share = 1.0;
     if (c->s.force_schedule && stiffness > 0.0 && w0 > 0.0) {
+        double w_max = max2(c->s.force_bandwidth_max, w0);
         model_terms(c, q, qd, wrench);
         m = effective_mass(c, normal);
         if (m > 0.0) {
-            w = clamp(sqrt(stiffness / m), w0, max2(c->s.force_bandwidth_max, w0));
+            w = clamp(sqrt(stiffness / m), w0, w_max);
+            c->force_share = clamp(m * w_max * w_max / stiffness, 0.0, 1.0);
         }
+    }
+    if (stiffness > 0.0 && c->s.approach_impact_force > 0.0) {
+        /* the guarded approach arrives at a speed whose impact peak v sqrt(k_e m_eff) stays
+         * within approach_impact_force */
+        if (!(c->s.force_schedule && w0 > 0.0)) {
+            model_terms(c, q, qd, wrench);
+            m = effective_mass(c, normal);
+        }
+        c->approach_speed_limit = m > 0.0 ? c->s.approach_impact_force / sqrt(stiffness * m) : 0.0;
     }
     c->p.normal_gains[1] = w * w;
     c->p.normal_gains[2] = 2.0 * zeta * w;
     c->p.normal_gains[3] = c->base_force_gains[2] * (w / w0) * (w / w0) * (w / w0);
     c->info.force_bandwidth = w;
+    c->info.force_share = c->force_share;
+}
+
+/* The force the dynamics compensate along the normal of the surface in reach: the share
+ * force_share of the reading, the rest the force the arm is to apply (the command plus the
+ * integral of its error, pressing; none, approaching or in reach). */
+static void set_applied_force(fp_controller *c, const switch_output *s)
+{
+    double offset = 0.0;
+    int i;
+    if (c->near_surface && c->force_share < 1.0) {
+        double applied = (s->has_command && !s->approach) ? s->force + c->s.applied_force_integral * s->integral : 0.0;
+        offset = (1.0 - c->force_share) * (applied - c->touch_measured);
+    }
+    for (i = 0; i < 3; ++i) {
+        c->p.contact_force_offset[i] = offset * c->touch_normal[i];
+    }
 }
 
 /* tau = M command + h - J^T w (terms of model_terms), non-finite entries replaced by h, then
@@ -1306,9 +1363,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     upcoming.force_accel = r->upcoming_force_accel;
     switch_update(c, t, r->in_contact ? &contact : NULL, (!r->in_contact && r->upcoming) ? &upcoming : NULL,
                   c->contact_force, c->tool_position, r->position, &s);
-    if (c->phase == 2 && c->handover_start != c->scheduled_contact_start) {
-        schedule_force_gains(c, q, qd, wrench, s.normal, s.stiffness); /* once per contact entered */
-        c->scheduled_contact_start = c->handover_start;
+    if (c->near_surface && c->scheduled_epoch != c->switch_epoch) {
+        /* once per surface come within reach, approach and contact entered */
+        schedule_force_gains(c, q, qd, wrench, c->touch_normal, c->touch_stiffness);
+        c->scheduled_epoch = c->switch_epoch;
     }
     if (c->phase == 0 && !r->in_contact && !c->s.known_payload) {
         estimator_observe(c, t, c->regressor, c->wrench_tool);
@@ -1320,6 +1378,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
     memcpy(c->p.disturbance, c->disturbance, sizeof c->p.disturbance);
     set_task_targets(c, r, &s);
+    set_applied_force(c, &s);
     supervise_motion(c, t, r);
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
         protective_stop(c, t, q, qd, stop_wrench(c, wrench));

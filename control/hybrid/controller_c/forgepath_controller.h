@@ -112,7 +112,9 @@ typedef struct {
     double event_time;         /* s, the event's step time */
     double event_value;        /* the value that crossed the threshold (units of the rule) */
     double event_threshold;    /* the threshold it crossed */
-    double force_bandwidth;    /* rad/s, the force loop's bandwidth in the last contact entered (0: none yet) */
+    double force_bandwidth;    /* rad/s, the force loop's bandwidth for the last surface in reach (0: none yet) */
+    double force_share;        /* the share of the measured normal force compensated there (1: all, less on a
+                                * contact stiffer than the loop can follow; 0: none yet) */
 } fp_step_info;
 
 /* The last step's QP in OSQP's form: P (upper triangle) and A values at their fixed
