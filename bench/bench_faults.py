@@ -6,7 +6,8 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
     python bench/bench_faults.py --stiffness          # the stiffness table (1e4 .. 1e9 N/m)
 
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
-first contact's ``impact_force: 30 N`` (20 % of the 150 N setpoint), planned jerk-limited,
+first contact's ``impact_force: 25 N`` (the 20 % budget of the 150 N setpoint, less 5 N for the
+arrival speed's tracking error), planned jerk-limited,
 simulated until 1.5 s into the first pressed edge. The physics step is the largest divisor of
 the 1 ms control period that keeps the surface plate (control/cell/scene.py: k_e / (2 pi f)^2 at
 f = 1 / (4 pi dt)) below 10 kg, i.e. well below the arm's 84 kg effective mass there: the
@@ -104,7 +105,7 @@ def stiffness_table(controller: str) -> None:
     text = Path(SCENARIO).read_text()
     ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
     assert text.count("stiffness: 1e5 N/m") == 1 and text.count(ramp) == 1
-    text = text.replace(ramp, ramp + "\n      impact_force: 30 N")
+    text = text.replace(ramp, ramp + "\n      impact_force: 25 N")
     print(
         "| k_e (N/m) | physics dt (us) | arrival (mm/s) | approach added (s) | force bandwidth (rad/s) "
         "| impact overshoot (% of 150 N) | steady RMS (% of 150 N) | steps without contact | stop | wall (s) |"

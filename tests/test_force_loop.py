@@ -181,3 +181,39 @@ def test_the_guarded_approach_arrives_at_the_speed_the_stiffness_allows():
     touched = np.flatnonzero(log["force_n"] > 0)
     # the impact's peak, before the handover raises the force to the plan's (150 N by then)
     assert touched.size and log["force_n"][touched[0] : touched[0] + 5].max() < 45.0
+
+
+@pytest.mark.parametrize("k, noise", [(1e7, None), (1e8, (2.0, 0.1))])
+def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise):
+    # the stiffness table's figures (bench_faults.py --stiffness, impact_force 25 N): 1e7 N/m
+    # is where the observer's friction of the slow approach pressed longest after the touch
+    # (56 % overshoot before it was released at the touch); 1e8 N/m with the sweeps' 2 N
+    # F/T noise, where believing a touch at once must not believe the noise
+    import math
+    import tempfile
+    from pathlib import Path
+
+    import forgepath as fp
+
+    text = Path("scenarios/deburr_casting.yaml").read_text()
+    ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
+    text = text.replace(ramp, ramp + "\n      impact_force: 25 N").replace(
+        "stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "deburr.yaml"
+        path.write_text(text)
+        plan = fp.plan(path)
+    loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+    dt = 1e-3 / max(1, math.ceil(math.sqrt(4.0 * k * 1e-6 / 10.0)))  # the plate below 10 kg
+    extra = {} if noise is None else {"noise_wrench": noise}
+    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, physics_dt=dt,
+                         surface_frequency_hz=1.0 / (4.0 * math.pi * dt), **extra)  # fmt: skip
+    log = result.log
+    assert result.metrics.get("protective_stop") is None
+    t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
+    load = (t >= loading.t_start - 0.05) & (t <= loading.t_end)
+    assert np.max((f - ref)[load]) <= 0.2 * 150.0
+    steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
+    assert steady.sum() > 400 and np.all(f[steady] > 0.0)
+    assert np.sqrt(np.mean((f - ref)[steady] ** 2)) <= 0.02 * 150.0

@@ -22,6 +22,10 @@ Transitions:
                            ``early_contact_distance``, the touch read for ``early_contact_time``):
                            the force then goes to the next segment's initial force instead of
                            growing with the position error.
+                           On a surface stiffer than the force loop can follow (docs/force_control.md)
+                           a touch read at the arrival speed with 3 detect_force is believed at
+                           once, and such an early touch that reads nothing any more (bounced
+                           off) goes back to FREE.
     APPROACH -> CONTACT    the reading reaches ``detect_force``.
     CONTACT -> APPROACH    the reading drops below ``lost_force`` while the command is well
                            above detection (contact lost, e.g. past an edge).

@@ -220,6 +220,7 @@ static void reset_state(fp_controller *c)
     c->base_force_gains[1] = c->p.normal_gains[2];
     c->base_force_gains[2] = c->p.normal_gains[3];
     c->scheduled_epoch = -1;
+    c->released_epoch = -1;
     c->force_share = 1.0;
 
     fpqp_memory_init(&c->qp);
@@ -427,21 +428,34 @@ static void contact_transition(fp_controller *c, double t, const contact_view *c
     c->early = 0;
 }
 
+/* On a surface stiffer than the force loop can follow, a touch read at the arrival speed is
+ * believed at once when it reads 3 detect_force (a reading's transient comes with a fast
+ * move, not at that speed, and 15 N is 7.5 sigma of a 2 N F/T noise), and force control
+ * takes over before the impact has built up (at 1e7 N/m the force rises 9 N a period). */
+static int slow_touch_of_stiff_surface(const fp_controller *c, const contact_view *surface, double measured)
+{
+    return c->force_share < 1.0 && c->approach_speed_limit > 0.0 && measured >= 3.0 * c->s.detect_force &&
+           fabs(dot3(surface->normal, c->tool_twist)) <= 2.0 * c->approach_speed_limit;
+}
+
 static void free_transition(fp_controller *c, double t, const contact_view *upcoming, double measured, double height,
                             const double *tool_position, const double *reference_position)
 {
     int i;
     if (upcoming != NULL) {
-        if (c->phase == 2 && c->early) {
+        if (c->phase == 2 && c->early && !(c->force_share < 1.0 && measured < c->s.lost_force)) {
             return;
         }
+        /* (a stiff surface touched early that reads nothing any more, bounced off or never
+         * touched: position control again, rather than a force command of nothing that
+         * holds the tool nowhere) */
         if (measured >= c->s.detect_force && height <= c->s.early_contact_distance) {
             /* believed once it has lasted c->s.early_contact_time (braking transients) */
             if (!c->has_early_touch) {
                 c->has_early_touch = 1;
                 c->early_touch_since = t;
             }
-            if (t - c->early_touch_since >= c->s.early_contact_time) {
+            if (t - c->early_touch_since >= c->s.early_contact_time || slow_touch_of_stiff_surface(c, upcoming, measured)) {
                 c->has_early_touch = 0;
                 enter_contact(c, t, measured, upcoming->force);
                 c->early = 1;
@@ -805,43 +819,65 @@ static void model_terms(fp_controller *c, const double *q, const double *qd, con
     call(c, fp_controller_terms, arg, res);
 }
 
+/* Solves the symmetric positive definite A x = b (n x n, column-major, n <= SOLVE_MAX) by
+ * Cholesky; returns 0 (x untouched) if A is not positive definite. */
+#define SOLVE_MAX (N > 6 ? N : 6)
+static int spd_solve(const double *A, const double *b, double *x, int n)
+{
+    double L[SOLVE_MAX * SOLVE_MAX], y[SOLVE_MAX];
+    int i, j, k;
+    for (j = 0; j < n; ++j) {
+        double d = A[j + n * j];
+        for (k = 0; k < j; ++k) {
+            d -= L[j + n * k] * L[j + n * k];
+        }
+        if (!(d > 0.0)) {
+            return 0;
+        }
+        L[j + n * j] = sqrt(d);
+        for (i = j + 1; i < n; ++i) {
+            double v = A[i + n * j];
+            for (k = 0; k < j; ++k) {
+                v -= L[i + n * k] * L[j + n * k];
+            }
+            L[i + n * j] = v / L[j + n * j];
+        }
+    }
+    for (i = 0; i < n; ++i) { /* L y = b */
+        double v = b[i];
+        for (k = 0; k < i; ++k) {
+            v -= L[i + n * k] * y[k];
+        }
+        y[i] = v / L[i + n * i];
+    }
+    for (i = n - 1; i >= 0; --i) { /* L^T x = y */
+        double v = y[i];
+        for (k = i + 1; k < n; ++k) {
+            v -= L[k + n * i] * x[k];
+        }
+        x[i] = v / L[i + n * i];
+    }
+    return 1;
+}
+
 /* The arm's effective mass along the unit vector n at the TCP, kg: 1 / (n^T J M^-1 J^T n) with
- * the linear rows of the TCP Jacobian and the mass matrix of model_terms (Cholesky solve).
- * 0 if M is not positive definite. */
+ * the linear rows of the TCP Jacobian and the mass matrix of model_terms. 0 if M is not
+ * positive definite. */
 static double effective_mass(const fp_controller *c, const double *n)
 {
-    double L[N * N], y[N], x[N], quadratic = 0.0;
-    int i, j, k;
+    double y[N], x[N], quadratic = 0.0;
+    int i, j;
     for (i = 0; i < N; ++i) {
         y[i] = 0.0;
         for (j = 0; j < 3; ++j) {
             y[i] += c->terms_jacobian[j + 6 * i] * n[j];
         }
     }
-    for (j = 0; j < N; ++j) { /* M = L L^T, L lower, column-major */
-        double d = c->terms_mass_matrix[j + N * j];
-        for (k = 0; k < j; ++k) {
-            d -= L[j + N * k] * L[j + N * k];
-        }
-        if (!(d > 0.0)) {
-            return 0.0;
-        }
-        L[j + N * j] = sqrt(d);
-        for (i = j + 1; i < N; ++i) {
-            double v = c->terms_mass_matrix[i + N * j];
-            for (k = 0; k < j; ++k) {
-                v -= L[i + N * k] * L[j + N * k];
-            }
-            L[i + N * j] = v / L[j + N * j];
-        }
+    if (!spd_solve(c->terms_mass_matrix, y, x, N)) {
+        return 0.0;
     }
-    for (i = 0; i < N; ++i) { /* L x' = y, then x'^T x' = y^T M^-1 y */
-        double v = y[i];
-        for (k = 0; k < i; ++k) {
-            v -= L[i + N * k] * x[k];
-        }
-        x[i] = v / L[i + N * i];
-        quadratic += x[i] * x[i];
+    for (i = 0; i < N; ++i) {
+        quadratic += y[i] * x[i];
     }
     return quadratic > 0.0 ? 1.0 / quadratic : 0.0;
 }
@@ -882,6 +918,41 @@ static void schedule_force_gains(fp_controller *c, const double *q, const double
     c->p.normal_gains[3] = c->base_force_gains[2] * (w / w0) * (w / w0) * (w / w0);
     c->info.force_bandwidth = w;
     c->info.force_share = c->force_share;
+}
+
+/* The tool has touched a surface stiffer than the force loop can follow: the model error the
+ * observer learned during the approach is mostly the joints' Coulomb friction of that slow
+ * motion (the model's friction is smooth, tanh(v / 0.01 rad/s), and nearly none at such
+ * speeds), and the arm has now stopped along the normal. Its part that pushes along the
+ * normal (the wrench w with J^T w = d_hat, least squares) is dropped: left in, it would press
+ * the tool on for the observer's filter time (57 N at 1e7 N/m on the deburring path). What
+ * remains of a model error along the normal the force error's integral takes over. */
+static void release_normal_disturbance(fp_controller *c, const double *q, const double *qd, const double *wrench)
+{
+    double A[36], b[6], w[6], along;
+    const double *J = c->terms_jacobian, *n = c->touch_normal;
+    int i, j, k;
+    model_terms(c, q, qd, wrench);
+    for (i = 0; i < 6; ++i) {
+        b[i] = 0.0;
+        for (k = 0; k < N; ++k) {
+            b[i] += J[i + 6 * k] * c->disturbance[k];
+        }
+        for (j = 0; j < 6; ++j) {
+            double sum = (i == j) ? 1e-9 : 0.0;
+            for (k = 0; k < N; ++k) {
+                sum += J[i + 6 * k] * J[j + 6 * k];
+            }
+            A[i + 6 * j] = sum;
+        }
+    }
+    if (!spd_solve(A, b, w, 6)) {
+        return;
+    }
+    along = dot3(n, w);
+    for (k = 0; k < N; ++k) {
+        c->disturbance[k] -= along * (J[6 * k] * n[0] + J[1 + 6 * k] * n[1] + J[2 + 6 * k] * n[2]);
+    }
 }
 
 /* The force the dynamics compensate along the normal of the surface in reach: the share
@@ -1373,6 +1444,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     }
 
     observer_update(c, t, q, qd, wrench);
+    if (c->phase == 2 && c->force_share < 1.0 && c->released_epoch != c->switch_epoch) {
+        release_normal_disturbance(c, q, qd, wrench); /* once per contact entered */
+        c->released_epoch = c->switch_epoch;
+    }
     memcpy(c->p.q, q, sizeof c->p.q);
     memcpy(c->p.qd, qd, sizeof c->p.qd);
     memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
