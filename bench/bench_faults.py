@@ -4,6 +4,7 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
     python bench/bench_faults.py                      # the hybrid controller
     python bench/bench_faults.py --controller pid --duration 8
     python bench/bench_faults.py --stiffness          # the stiffness table (1e4 .. 1e9 N/m)
+    python bench/bench_faults.py --stiffness --sensor-noise   # with F/T noise and a period of delay
 
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
 first contact's ``impact_force: 25 N`` (the 20 % budget of the 150 N setpoint, less 5 N for the
@@ -97,7 +98,10 @@ def physics_step(stiffness: float, control_dt: float = 1e-3) -> float:
     return control_dt / n
 
 
-def stiffness_table(controller: str) -> None:
+SENSOR_NOISE = {"noise_wrench": (2.0, 0.1), "delay_samples": 1}  # --sensor-noise: the sweeps' F/T noise, a period late
+
+
+def stiffness_table(controller: str, sensor: dict) -> None:
     import math
     import tempfile
     from pathlib import Path
@@ -121,7 +125,7 @@ def stiffness_table(controller: str) -> None:
             loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
             dt = physics_step(k)
             result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, physics_dt=dt,
-                                 surface_frequency_hz=1.0 / (4.0 * math.pi * dt))  # fmt: skip
+                                 surface_frequency_hz=1.0 / (4.0 * math.pi * dt), **sensor)  # fmt: skip
             log = result.log
             t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
             load = (t >= loading.t_start - 0.05) & (t <= loading.t_end)  # an early touch counts too
@@ -144,9 +148,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--only", help="run only the faults whose label contains this text")
     parser.add_argument("--stiffness", action="store_true", help="the stiff-surface table instead of the faults")
+    parser.add_argument("--sensor-noise", action="store_true",
+                        help="stiffness table with 2 N / 0.1 N m F/T noise and one period of extra delay")  # fmt: skip
     args = parser.parse_args()
     if args.stiffness:
-        stiffness_table(args.controller)
+        stiffness_table(args.controller, SENSOR_NOISE if args.sensor_noise else {})
         return
 
     tic = time.perf_counter()

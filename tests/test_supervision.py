@@ -171,23 +171,32 @@ def test_noiseless_zero_readings_of_an_unloaded_sensor_are_no_fault():
 BOLT = F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,), position=(1.13, -0.20, 0.62))
 
 
+POST = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(0.484, -0.098, 1.428))
+
+
 @pytest.mark.parametrize(
-    "faults, kind, duration",
+    "faults, kind, duration, options",
     [
-        ([F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", T + 0.05),
-        ([F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", T + 0.05),
-        ([F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", T + 0.05),
-        ([BOLT], "collision", T + 0.5),
+        ([F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", T + 0.05, {}),
+        ([F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", T + 0.05, {}),
+        ([F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", T + 0.05, {}),
+        ([F.FTFreeze(at=T, duration=0.5)], "ft_frozen", T + 0.05, {}),
+        ([BOLT], "collision", T + 0.5, {}),
+        ([POST], "collision", 1.2, {}),
+        ([F.SurfaceRemoved(surface="workpiece", at=T)], "surface_missing", T + 2.5, {}),
+        ([], "force_limit", T, {"supervision": {"force_limit": 100.0}}),
+        ([], "tracking", 1.0, {"supervision": {"tracking_error_max": 1e-5}}),
     ],
-    ids=["encoder_jump", "ft_nonfinite", "ft_zero", "tool_collision"],
-)
-def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, faults, kind, duration):
+    ids=["encoder_jump", "ft_nonfinite", "ft_zero", "ft_freeze", "tool_collision", "link_collision",
+         "surface_missing", "force_limit", "tracking"],
+)  # fmt: skip
+def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, faults, kind, duration, options):
     # the logged inputs of the simulated run replayed into the exported C controller's API
     from forgepath.control.export_c.export import export_controller
     from forgepath.control.export_c.library import CController, build_shared_library
     from forgepath.control.simulation.reference import ReferenceGenerator, upcoming_contacts
 
-    res = _run(plan, duration, faults)
+    res = _run(plan, duration, faults, **options)
     log = res.log
     event, k = _event(log)
     assert event == EVENTS[kind]

@@ -278,7 +278,7 @@ typedef struct fp_controller {{
     double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
     double base_force_gains[3], approach_speed_limit; /* the force gains configured; m/s, from the impact (0: none) */
     double touch_normal[3], touch_stiffness, touch_measured, force_share; /* the surface in reach; the share of its force compensated */
-    int near_surface, switch_epoch, scheduled_epoch, released_epoch; /* in reach of a surface; its entries counted; the one scheduled; the contact whose observer push was released */
+    int near_surface, touching, switch_epoch, scheduled_epoch, released_epoch; /* in reach of a surface; a touch read; its entries counted; the one scheduled; the contact whose observer push was released */
     /* payload estimator */
     double estimate[10], covariance[100], filtered_regressor[60], filtered_wrench[6];
     int estimator_has_filter, estimator_has_last_t, estimator_has_update;

@@ -961,9 +961,14 @@ static void release_normal_disturbance(fp_controller *c, const double *q, const 
 static void set_applied_force(fp_controller *c, const switch_output *s)
 {
     double offset = 0.0;
-    int i;
-    if (c->near_surface && c->force_share < 1.0) {
-        double applied = (s->has_command && !s->approach) ? s->force + c->s.applied_force_integral * s->integral : 0.0;
+    int i, pressing = s->has_command && !s->approach;
+    /* not pressing, only while a touch is read (from detect_force until it falls below
+     * lost_force): below that the reading is the payload compensation's error, which the
+     * dynamics had better compensate (it would push a light arm off: 1.7 N on the UR10's
+     * 0.9 kg along a plate's normal) */
+    c->touching = c->touch_measured >= c->s.detect_force || (c->touching && c->touch_measured >= c->s.lost_force);
+    if (c->near_surface && c->force_share < 1.0 && (pressing || c->touching)) {
+        double applied = pressing ? s->force + c->s.applied_force_integral * s->integral : 0.0;
         offset = (1.0 - c->force_share) * (applied - c->touch_measured);
     }
     for (i = 0; i < 3; ++i) {
