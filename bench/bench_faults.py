@@ -14,7 +14,8 @@ the 1 ms control period that keeps the surface plate (control/cell/scene.py: k_e
 f = 1 / (4 pi dt)) below 10 kg, i.e. well below the arm's 84 kg effective mass there: the
 plate then stands for the massless spring of eq. 16. Columns: the planned arrival speed and
 the approach time the slow-down adds; the scheduled force bandwidth (control/hybrid/force_loop.py);
-the impact overshoot (largest force above the reference while loading, % of the setpoint);
+the impact overshoot (largest force above the reference from the start of the approach segment,
+so that an early touch counts, to the end of the loading ramp, % of the setpoint);
 the steady RMS force error (from 0.3 s after the ramp ends, % of the setpoint); steps without
 contact after settling; a protective stop, if any.
 
@@ -122,13 +123,14 @@ def stiffness_table(controller: str, sensor: dict) -> None:
             path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
             plan = fp.plan(path)
             (approach,) = plan.approaches
-            loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+            index = next(i for i, c in enumerate(plan.contacts) if c is not None)
+            loading, approach_segment = plan.segments[index], plan.segments[index - 1]
             dt = physics_step(k)
             result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, physics_dt=dt,
                                  surface_frequency_hz=1.0 / (4.0 * math.pi * dt), **sensor)  # fmt: skip
             log = result.log
             t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
-            load = (t >= loading.t_start - 0.05) & (t <= loading.t_end)  # an early touch counts too
+            load = (t >= approach_segment.t_start) & (t <= loading.t_end)  # an early touch counts too
             overshoot = 100.0 * max(float(np.max((f - ref)[load])), 0.0) / 150.0
             steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
             rms = 100.0 * float(np.sqrt(np.mean((f - ref)[steady] ** 2))) / 150.0
