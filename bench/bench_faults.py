@@ -9,10 +9,11 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
 first contact's ``impact_force: 25 N`` (the 20 % budget of the 150 N setpoint, less 5 N for the
 arrival speed's tracking error), planned jerk-limited,
-simulated until 1.5 s into the first pressed edge. The physics step is the largest divisor of
-the 1 ms control period that keeps the surface plate (control/cell/scene.py: k_e / (2 pi f)^2 at
-f = 1 / (4 pi dt)) below 10 kg, i.e. well below the arm's 84 kg effective mass there: the
-plate then stands for the massless spring of eq. 16. Columns: the planned arrival speed and
+simulated until 1.5 s into the first pressed edge. The physics step is simulate's own for a
+stiff surface (control/cell/scene.py, stiff_surface_step): the largest divisor of the 1 ms
+control period that keeps the surface plate (k_e / (2 pi f)^2 at f = 1 / (4 pi dt)) below
+10 kg, well below the arm's 84 kg effective mass there, so that the plate stands for the
+massless spring of eq. 16. Columns: the planned arrival speed and
 the approach time the slow-down adds; the scheduled force bandwidth (control/hybrid/force_loop.py);
 the impact overshoot (largest force above the reference from the start of the approach segment,
 so that an early touch counts, to the end of the loading ramp, % of the setpoint);
@@ -88,22 +89,10 @@ def _detection(log, at: float) -> tuple[str, str, str]:
 
 
 STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
-PLATE_MASS_MAX = 10.0  # kg
-
-
-def physics_step(stiffness: float, control_dt: float = 1e-3) -> float:
-    """The largest control_dt / n with a surface plate of at most PLATE_MASS_MAX: 4 k dt^2."""
-    n = 1
-    while 4.0 * stiffness * (control_dt / n) ** 2 > PLATE_MASS_MAX:
-        n += 1
-    return control_dt / n
-
-
 SENSOR_NOISE = {"noise_wrench": (2.0, 0.1), "delay_samples": 1}  # --sensor-noise: the sweeps' F/T noise, a period late
 
 
 def stiffness_table(controller: str, sensor: dict) -> None:
-    import math
     import tempfile
     from pathlib import Path
 
@@ -125,9 +114,9 @@ def stiffness_table(controller: str, sensor: dict) -> None:
             (approach,) = plan.approaches
             index = next(i for i, c in enumerate(plan.contacts) if c is not None)
             loading, approach_segment = plan.segments[index], plan.segments[index - 1]
-            dt = physics_step(k)
-            result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, physics_dt=dt,
-                                 surface_frequency_hz=1.0 / (4.0 * math.pi * dt), **sensor)  # fmt: skip
+            # the physics step is simulate's own choice for a stiff surface (a plate below 10 kg)
+            result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, **sensor)
+            dt = result.settings.physics_dt
             log = result.log
             t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
             load = (t >= approach_segment.t_start) & (t <= loading.t_end)  # an early touch counts too

@@ -15,6 +15,7 @@ The same scenario, settings and seed give the same log (up to the wall-clock tim
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -22,7 +23,7 @@ from typing import Any
 
 from forgepath.control import faults as control_faults
 from forgepath.control.cell.cell import build_cell
-from forgepath.control.cell.scene import CellOptions
+from forgepath.control.cell.scene import PLATE_MASS_MAX, CellOptions, stiff_surface_step
 from forgepath.control.registry import factory
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
@@ -34,6 +35,8 @@ from .planner import Plan
 from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
 from .scenario.schema import FaultSpec
+
+logger = logging.getLogger(__name__)
 
 _SETTINGS_FIELDS = {f.name for f in fields(SimulationSettings)} - {"seed"}
 _CELL_FIELDS = {f.name for f in fields(CellOptions)}
@@ -67,6 +70,25 @@ def _split_overrides(overrides: dict[str, Any]) -> tuple[dict, dict, dict]:
     cell = {k: v for k, v in overrides.items() if k in _CELL_FIELDS}
     controller = {k: v for k, v in overrides.items() if k not in _SETTINGS_FIELDS | _CELL_FIELDS}
     return settings, cell, controller
+
+
+def _stiff_surface_step(plan: Plan, settings: dict, cell: dict) -> None:
+    """A stiff die the plan presses on is simulated at a smaller physics step (unless the step
+    or the plates' frequency is given): at 1 ms its plate would weigh tonnes (3958 kg at 1e9
+    N/m), a heavy mass on a spring rather than the elastic contact of a die
+    (docs/force_control.md)."""
+    if "physics_dt" in settings or "surface_frequency_hz" in cell or not plan.task.surfaces:
+        return
+    pressed = {c.surface for c in plan.contacts if c is not None}  # a fixture's stiffness is not the die's
+    if not pressed:
+        return
+    control_dt = float(settings.get("control_dt", SimulationSettings().control_dt))
+    name, surface = max(((n, plan.task.surfaces[n]) for n in pressed), key=lambda item: item[1].stiffness)
+    step = stiff_surface_step(surface.stiffness, control_dt)
+    if step is not None:
+        settings["physics_dt"], cell["surface_frequency_hz"] = step
+        logger.info("surface '%s' (%.3g N/m): physics step %.3g us, so that its plate stays below %g kg",
+                    name, surface.stiffness, step[0] * 1e6, PLATE_MASS_MAX)  # fmt: skip
 
 
 def _reference(task: CellTask, control_dt: float):
@@ -179,6 +201,7 @@ def simulate(
             raise ValueError(f"plan is of scenario '{plan.scenario.name}', not '{name}'")
 
     settings_overrides, cell_overrides, controller_options = _split_overrides(overrides)
+    _stiff_surface_step(plan, settings_overrides, cell_overrides)
     settings = replace(SimulationSettings(seed=seed), **settings_overrides)
     cell_options = CellOptions(**cell_overrides)
     if isinstance(controller, str):  # a factory gets the whole Plan (its CellTask attributes and more)

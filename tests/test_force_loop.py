@@ -130,9 +130,10 @@ def test_a_contact_stiffer_than_the_loop_is_pressed_with_the_applied_force():
         path.write_text(text)
         plan = fp.plan(path, jerk_limited=False)
     loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
-    dt = 1e-3 / 7  # the surface plate 4 k dt^2 = 8 kg, light next to the arm
-    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, physics_dt=dt,
-                         surface_frequency_hz=1.0 / (4.0 * math.pi * dt))  # fmt: skip
+    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8)
+    # simulate's own step for a stiff die: 1 ms / 7, the surface plate 4 k dt^2 = 8 kg
+    assert result.settings.physics_dt == pytest.approx(1e-3 / 7)
+    assert result.cell_options.surface_frequency_hz == pytest.approx(1.0 / (4.0 * math.pi * 1e-3 / 7))
     log = result.log
     assert result.metrics.get("protective_stop") is None
     share = log["force_share"]
@@ -208,10 +209,9 @@ def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise, overshoot_max
         plan = fp.plan(path)
     index = next(i for i, c in enumerate(plan.contacts) if c is not None)
     loading, approach = plan.segments[index], plan.segments[index - 1]
-    dt = 1e-3 / max(1, math.ceil(math.sqrt(4.0 * k * 1e-6 / 10.0)))  # the plate below 10 kg
     extra = {} if noise is None else {"noise_wrench": noise}
-    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, physics_dt=dt,
-                         surface_frequency_hz=1.0 / (4.0 * math.pi * dt), **extra)  # fmt: skip
+    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, **extra)  # its step: a plate below 10 kg
+    assert result.settings.physics_dt == pytest.approx(1e-3 / math.ceil(math.sqrt(4.0 * k * 1e-6 / 10.0)))
     log = result.log
     assert result.metrics.get("protective_stop") is None
     t, f, ref = log["t"], log["force_n"], log["force_n_ref"]

@@ -331,3 +331,20 @@ def test_log_saves_every_array(plan, cell, tmp_path):
         np.testing.assert_array_equal(saved[key], log[key])
     np.testing.assert_array_equal(saved["info.qp_solve_us"], log["qp_solve_us"])
     assert list(saved["surface_names"]) == list(plan.scenario.surfaces)
+
+
+def test_a_stiff_die_the_plan_presses_gets_a_physics_step_whose_plate_is_light(plan):
+    # 4 k dt^2 <= 10 kg with f = 1 / (4 pi dt); nothing changes up to 2.5e6 N/m
+    from forgepath.control.cell.scene import CellOptions, stiff_surface_step
+
+    assert stiff_surface_step(1e5, 1e-3) is None and stiff_surface_step(2.5e6, 1e-3) is None
+    for k, n in ((1e7, 2), (1e8, 7), (1e9, 20)):
+        dt, f = stiff_surface_step(k, 1e-3)
+        assert dt == pytest.approx(1e-3 / n) and f == pytest.approx(1.0 / (4.0 * np.pi * dt))
+        assert CellOptions(surface_frequency_hz=f).plate_mass(k) <= 10.0 + 1e-9 < 4.0 * k * (1e-3 / (n - 1)) ** 2
+    # the deburring scenario's fixture (5e6 N/m) is never pressed: its step stays 1 ms
+    assert max(s.stiffness for s in plan.task.surfaces.values()) > 2.5e6
+    result = fp.simulate(None, plan=plan, duration=0.01)
+    assert result.settings.physics_dt == 1e-3 and result.cell_options.surface_frequency_hz == 80.0
+    given = fp.simulate(None, plan=plan, duration=0.01, physics_dt=5e-4)
+    assert given.settings.physics_dt == 5e-4

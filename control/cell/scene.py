@@ -159,6 +159,24 @@ def flange_in_tool_parent(robot: Robot) -> tuple[str, pin.SE3]:
     return body, pin.SE3.Identity()
 
 
+PLATE_MASS_MAX = 10.0  # kg: a surface plate this light stands for the massless spring of eq. 16 next to an arm
+
+
+def stiff_surface_step(stiffness: float, control_dt: float) -> tuple[float, float] | None:
+    """The physics step (s) and plate frequency (Hz) that simulate a surface of `stiffness`
+    (N/m) as a plate of at most PLATE_MASS_MAX: the largest control_dt / n with
+    k_e / (2 pi f)^2 <= PLATE_MASS_MAX at f = 1 / (4 pi dt) (well resolved by the step, and
+    the default 80 Hz at 1 ms). None when the 1 ms step's default plate is light enough
+    already (up to 2.5e6 N/m)."""
+    if CellOptions().plate_mass(stiffness) <= PLATE_MASS_MAX:
+        return None
+    n = 1
+    while 4.0 * stiffness * (control_dt / n) ** 2 > PLATE_MASS_MAX:
+        n += 1
+    dt = control_dt / n
+    return dt, 1.0 / (4.0 * np.pi * dt)
+
+
 def contact_timeconst(options: CellOptions, physics_dt: float) -> float:
     """The tip contacts' reference time constant (s) at the physics step `physics_dt` (s)."""
     return options.contact_timeconst if options.contact_timeconst is not None else CONTACT_STEPS * physics_dt
