@@ -7,6 +7,8 @@ controllers, so that the cell and the loop are tested on their own.
 from __future__ import annotations
 
 import functools
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -74,6 +76,27 @@ class JointPDGravity:
             self.data = self.model.createData()
         g = pin.computeGeneralizedGravity(self.model, self.data, measurement.q)
         return g + self.kp * (reference.q - measurement.q) + self.kd * (reference.qd - measurement.qd)
+
+
+DEBURR_RAMP = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"  # the first pressed edge's
+
+
+def deburr_text(stiffness: float, impact_force: float | None = None) -> str:
+    """The deburring scenario's YAML with the workpiece's stiffness (N/m) changed and, if
+    given, the first contact's ``impact_force`` (N)."""
+    text = Path("scenarios/deburr_casting.yaml").read_text()
+    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(DEBURR_RAMP) == 1
+    if impact_force is not None:
+        text = text.replace(DEBURR_RAMP, DEBURR_RAMP + f"\n      impact_force: {impact_force:g} N")
+    return text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness:g} N/m")
+
+
+def deburr_plan_with(stiffness: float, impact_force: float | None = None, jerk_limited: bool = True):
+    """The plan of ``deburr_text(stiffness, impact_force)``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "deburr.yaml"
+        path.write_text(deburr_text(stiffness, impact_force))
+        return fp.plan(path, jerk_limited=jerk_limited)
 
 
 @functools.lru_cache(maxsize=None)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sim_helpers import deburr_plan_with
 
 from forgepath.control.hybrid.force_loop import (
     closed_loop_poles,
@@ -75,32 +76,24 @@ def test_the_step_schedules_the_gains_of_a_stiff_contact():
     # the C step on the deburring path with the workpiece at 1e6 N/m: the logged bandwidth is
     # sqrt(k_e / m_eff) with the planner's effective mass at the touch pose (an independent
     # Pinocchio computation), and nominal at 1e5 N/m
-    import tempfile
-    from pathlib import Path
-
     import forgepath as fp
     from forgepath.planning.timing.impact_speed import effective_mass
     from forgepath.robots.payload import PAYLOAD_SIZE
 
-    text = Path("scenarios/deburr_casting.yaml").read_text()
-    assert text.count("stiffness: 1e5 N/m") == 1
-    with tempfile.TemporaryDirectory() as tmp:
-        for k, expect in ((1e6, None), (1e5, 40.0)):
-            path = Path(tmp) / "deburr.yaml"
-            path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
-            plan = fp.plan(path, jerk_limited=False)
-            first = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
-            result = fp.simulate(None, plan=plan, duration=first.t_start + 0.3)
-            w = result.log["force_bandwidth"]
-            entered = np.flatnonzero(w > 0)
-            assert entered.size
-            # the step's model is the arm up to the wrist sensor (the payload is in the reading):
-            # Pinocchio's m_eff of the bare arm at the logged pose where the contact began
-            q = result.log["q"][entered[0]]
-            m_eff = effective_mass(plan.robot, q, plan.surfaces["workpiece"].normal, np.zeros(PAYLOAD_SIZE))
-            want = contact_frequency(k, m_eff) if expect is None else expect
-            entered = w[entered]
-            assert entered[-1] == pytest.approx(want, rel=0.02), (entered[-1], want)
+    for k, expect in ((1e6, None), (1e5, 40.0)):
+        plan = deburr_plan_with(k, jerk_limited=False)
+        first = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
+        result = fp.simulate(None, plan=plan, duration=first.t_start + 0.3)
+        w = result.log["force_bandwidth"]
+        entered = np.flatnonzero(w > 0)
+        assert entered.size
+        # the step's model is the arm up to the wrist sensor (the payload is in the reading):
+        # Pinocchio's m_eff of the bare arm at the logged pose where the contact began
+        q = result.log["q"][entered[0]]
+        m_eff = effective_mass(plan.robot, q, plan.surfaces["workpiece"].normal, np.zeros(PAYLOAD_SIZE))
+        want = contact_frequency(k, m_eff) if expect is None else expect
+        entered = w[entered]
+        assert entered[-1] == pytest.approx(want, rel=0.02), (entered[-1], want)
 
 
 def test_a_contact_stiffer_than_the_loop_is_pressed_with_the_applied_force():
@@ -110,8 +103,6 @@ def test_a_contact_stiffer_than_the_loop_is_pressed_with_the_applied_force():
     # one period late pushed back with what the spring gave a period ago, and the force ran
     # away to the force limit within 15 ms of the touch.
     import math
-    import tempfile
-    from pathlib import Path
 
     import forgepath as fp
     from forgepath.control.hybrid.gains import default_force_bandwidth_max
@@ -119,16 +110,7 @@ def test_a_contact_stiffer_than_the_loop_is_pressed_with_the_applied_force():
     from forgepath.robots.payload import PAYLOAD_SIZE
 
     k = 1e8
-    text = Path("scenarios/deburr_casting.yaml").read_text()
-    ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
-    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(ramp) == 1
-    text = text.replace(ramp, ramp + "\n      impact_force: 30 N").replace(
-        "stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"
-    )
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "deburr.yaml"
-        path.write_text(text)
-        plan = fp.plan(path, jerk_limited=False)
+    plan = deburr_plan_with(k, impact_force=30.0, jerk_limited=False)
     loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
     result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8)
     # simulate's own step for a stiff die: 1 ms / 7, the surface plate 4 k dt^2 = 8 kg
@@ -154,20 +136,13 @@ def test_the_guarded_approach_arrives_at_the_speed_the_stiffness_allows():
     # the workpiece 3 mm lower than planned, at 1e6 N/m: the guarded approach looks for it at
     # approach_impact_force / sqrt(k_e m_eff) (30 N: 3.3 mm/s at 84 kg), not the 10 mm/s a
     # soft casting allows, so the impact stays near that force
-    import tempfile
-    from pathlib import Path
-
     import forgepath as fp
     from forgepath.control import faults as F
     from forgepath.planning.timing.impact_speed import effective_mass
     from forgepath.robots.payload import PAYLOAD_SIZE
 
     k = 1e6
-    text = Path("scenarios/deburr_casting.yaml").read_text()
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "deburr.yaml"
-        path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
-        plan = fp.plan(path, jerk_limited=False)
+    plan = deburr_plan_with(k, jerk_limited=False)
     loading = next(s for s, c in zip(plan.segments, plan.contacts) if c is not None)
     lower = F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, -3e-3))
     result = fp.simulate(None, plan=plan, duration=loading.t_start + 1.6, faults=[lower])
@@ -193,20 +168,10 @@ def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise, overshoot_max
     # the noise), the touch comes 80 ms early and that friction still reaches the die within
     # the first period (46 %: docs/force_control.md), but the force stays far below max_force
     import math
-    import tempfile
-    from pathlib import Path
 
     import forgepath as fp
 
-    text = Path("scenarios/deburr_casting.yaml").read_text()
-    ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
-    text = text.replace(ramp, ramp + "\n      impact_force: 25 N").replace(
-        "stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"
-    )
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "deburr.yaml"
-        path.write_text(text)
-        plan = fp.plan(path)
+    plan = deburr_plan_with(k, impact_force=25.0)
     index = next(i for i, c in enumerate(plan.contacts) if c is not None)
     loading, approach = plan.segments[index], plan.segments[index - 1]
     extra = {} if noise is None else {"noise_wrench": noise}

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
+from sim_helpers import deburr_plan_with, deburr_text
 
 import forgepath as fp
 import forgepath.robots as fr
@@ -33,18 +34,10 @@ ROOT = Path(__file__).parent.parent
 DEBURR = ROOT / "scenarios" / "deburr_casting.yaml"
 
 
-def _deburr(tmp_path_factory, stiffness: str, name: str) -> Path:
-    text = DEBURR.read_text()
-    assert text.count("stiffness: 1e5 N/m") == 1
-    path = tmp_path_factory.mktemp(name) / "deburr.yaml"
-    path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness}"))
-    return path
-
-
 @pytest.fixture(scope="module")
-def stiff_plan(tmp_path_factory):
+def stiff_plan():
     """The deburring scenario with its surface stiffness alone changed to 1e9 N/m (issue 14)."""
-    return fp.plan(_deburr(tmp_path_factory, "1e9 N/m", "stiff"))
+    return deburr_plan_with(1e9)
 
 
 @pytest.fixture(scope="module")
@@ -313,7 +306,7 @@ def test_a_joint_move_into_contact_is_an_error_at_the_move(tmp_path):
 def test_impact_force_plans_the_arrival_for_a_smaller_impact(tmp_path, stiff_plan):
     # the 1e9 N/m workpiece with impact_force 30 N: arrival impact_force / sqrt(k_e m_eff),
     # slower than the default (the whole margin, 225 N), and the planned peak 30 N
-    text = _deburr_text("1e9 N/m").replace(RAMP, RAMP + "\n      impact_force: 30 N")
+    text = deburr_text(1e9, impact_force=30.0)
     path = tmp_path / "deburr.yaml"
     path.write_text(text)
     (a,) = fp.plan(path, jerk_limited=False).approaches
@@ -328,12 +321,3 @@ def test_impact_force_plans_the_arrival_for_a_smaller_impact(tmp_path, stiff_pla
         fp.ScenarioError, match="impact_force 300 N above the 0 N at first touch exceeds max_force 225 N"
     ):
         fp.plan(too_much, jerk_limited=False)
-
-
-RAMP = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
-
-
-def _deburr_text(stiffness: str) -> str:
-    text = DEBURR.read_text()
-    assert text.count("stiffness: 1e5 N/m") == 1 and text.count(RAMP) == 1
-    return text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness}")
