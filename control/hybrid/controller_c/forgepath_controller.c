@@ -541,7 +541,7 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     memcpy(c->switch_normal, target->normal, sizeof c->switch_normal);
     out->has_command = 1;
     memcpy(out->normal, c->switch_normal, sizeof out->normal);
-    out->stiffness = target->stiffness * c->s.stiffness_scale;
+    out->stiffness = c->touch_stiffness; /* in reach: set above */
     out->measured = measured;
     if (c->phase == 1) {
         double speed = c->approach_speed_limit > 0.0 ? min2(c->s.approach_speed, c->approach_speed_limit)
@@ -894,23 +894,20 @@ static void schedule_force_gains(fp_controller *c, const double *q, const double
                                  const double *normal, double stiffness)
 {
     double w0 = sqrt(c->base_force_gains[0]), zeta = c->base_force_gains[1] / (2.0 * w0), w = w0, m = 0.0;
+    int schedule = c->s.force_schedule && w0 > 0.0, limit_approach = c->s.approach_impact_force > 0.0;
     c->force_share = 1.0;
-    if (c->s.force_schedule && stiffness > 0.0 && w0 > 0.0) {
-        double w_max = max2(c->s.force_bandwidth_max, w0);
+    if (stiffness > 0.0 && (schedule || limit_approach)) {
         model_terms(c, q, qd, wrench);
         m = effective_mass(c, normal);
-        if (m > 0.0) {
-            w = clamp(sqrt(stiffness / m), w0, w_max);
-            c->force_share = clamp(m * w_max * w_max / stiffness, 0.0, 1.0);
-        }
     }
-    if (stiffness > 0.0 && c->s.approach_impact_force > 0.0) {
+    if (stiffness > 0.0 && schedule && m > 0.0) {
+        double w_max = max2(c->s.force_bandwidth_max, w0);
+        w = clamp(sqrt(stiffness / m), w0, w_max);
+        c->force_share = clamp(m * w_max * w_max / stiffness, 0.0, 1.0);
+    }
+    if (stiffness > 0.0 && limit_approach) {
         /* the guarded approach arrives at a speed whose impact peak v sqrt(k_e m_eff) stays
          * within approach_impact_force */
-        if (!(c->s.force_schedule && w0 > 0.0)) {
-            model_terms(c, q, qd, wrench);
-            m = effective_mass(c, normal);
-        }
         c->approach_speed_limit = m > 0.0 ? c->s.approach_impact_force / sqrt(stiffness * m) : 0.0;
     }
     c->p.normal_gains[1] = w * w;
