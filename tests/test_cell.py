@@ -314,3 +314,26 @@ def test_the_contacts_time_constant_follows_the_physics_step_unless_set(plan):
     fixed = build_cell(plan.robot, plan.surfaces, CellOptions(contact_timeconst=0.004))
     fixed.set_physics_step(1e-4)
     np.testing.assert_allclose(fixed.model.geom_solref[contacts, 0], 0.004)
+
+
+def test_a_joint_below_its_breakaway_torque_sticks_at_the_default_friction_time_constant(plan):
+    # MuJoCo's default joint friction (solreffriction 20 ms) lets a joint at rest creep under a
+    # torque below its Coulomb friction; at 2 physics steps it creeps about 10x less (MuJoCo's
+    # soft constraint leaves some: 13 urad in 0.2 s at 80 % of breakaway)
+    def creep(options: CellOptions) -> float:
+        cell = build_cell(plan.robot, plan.surfaces, options)
+        q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
+        cell.reset(q0)
+        friction = cell.model.dof_frictionloss[cell.dof_adr]
+        assert friction[0] > 0.0
+        push = np.zeros(cell.nq)
+        push[0] = 0.8 * friction[0]  # the base joint turns about the vertical: no gravity on it
+        for _ in range(200):  # 0.2 s
+            cell.forward()
+            cell.command_torque(cell.data.qfrc_bias[cell.dof_adr] + push)
+            cell.step()
+        return abs(float(cell.encoders()[0][0] - q0[0]))
+
+    np.testing.assert_allclose(build_cell(plan.robot, plan.surfaces).model.dof_solref[:6, 0], 0.002)
+    stuck, creeping = creep(CellOptions()), creep(CellOptions(joint_friction_timeconst=0.02))
+    assert stuck < 3e-5 and creeping > 5.0 * stuck, (stuck, creeping)

@@ -32,6 +32,7 @@ from forgepath.control.cell.scene import (
     TOOL_SITE,
     CellOptions,
     contact_timeconst,
+    joint_friction_timeconst,
     scene_spec,
 )
 from forgepath.planning.task.surface_patch import SurfacePatch
@@ -168,12 +169,15 @@ class Cell:
         self._contact_geoms = np.array([g for g in range(m.ngeom) if m.geom(g).name == TIP_GEOM
                                         or m.geom(g).name.startswith(prefixes)], dtype=int)  # fmt: skip
         self._init_contact_roles(task)
+        self.set_physics_step(float(m.opt.timestep))  # the joints' friction follows the step too
 
     def set_physics_step(self, dt: float) -> None:
-        """MuJoCo's time step (s), and the contacts' time constant with it when the options
-        leave that to the step (``CellOptions.contact_timeconst`` None)."""
+        """MuJoCo's time step (s), and the time constants of the contacts and of the joints'
+        friction with it when the options leave them to the step (``CellOptions``'s
+        ``contact_timeconst`` and ``joint_friction_timeconst`` None)."""
         self.model.opt.timestep = dt
         self.model.geom_solref[self._contact_geoms, 0] = contact_timeconst(self.options, dt)
+        self.model.dof_solref[self.dof_adr, 0] = joint_friction_timeconst(self.options, dt)
 
     @property
     def nq(self) -> int:
@@ -287,6 +291,8 @@ class Cell:
         ``Measurement.wrench``.
         """
         s = self.data.sensordata
+        if self._force.stop == self._torque.start:  # one slice (as the scene declares them)
+            return -s[self._force.start : self._torque.stop]
         return -np.concatenate([s[self._force], s[self._torque]])
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:

@@ -111,6 +111,11 @@ class CellOptions:
             constant: at 2 ms, the tip on a 10 kg plate adds a series spring of about 2e6 N/m.
         contact_impedance: MuJoCo ``solimp`` d of the tip contact (0 < d < 1); the closer to 1,
             the harder the contact and the smaller its series compliance.
+        joint_friction_timeconst: s, reference time constant of the joints' Coulomb friction
+            (MuJoCo ``solreffriction``). None (the default): 2 physics steps, like the contact,
+            so that a joint at rest sticks as a geared joint does. MuJoCo's own 20 ms lets a
+            slowed joint creep on against its friction for tens of ms: at a stiff die that
+            creep is the impact (46 % force overshoot at 1e8 N/m instead of 13 %).
     """
 
     tip_radius: float = 0.01
@@ -120,12 +125,14 @@ class CellOptions:
     friction: float = 0.0
     contact_timeconst: float | None = None
     contact_impedance: float = 0.9999
+    joint_friction_timeconst: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.contact_impedance < 1.0:
             raise ValueError(f"contact_impedance must be in (0, 1), got {self.contact_impedance}")
-        for name in ("tip_radius", "surface_frequency_hz", "surface_thickness", "contact_timeconst"):
-            if name in ("surface_thickness", "contact_timeconst") and getattr(self, name) is None:
+        optional = ("surface_thickness", "contact_timeconst", "joint_friction_timeconst")
+        for name in ("tip_radius", "surface_frequency_hz", *optional):
+            if name in optional and getattr(self, name) is None:
                 continue
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -180,6 +187,12 @@ def stiff_surface_step(stiffness: float, control_dt: float) -> tuple[float, floa
 def contact_timeconst(options: CellOptions, physics_dt: float) -> float:
     """The tip contacts' reference time constant (s) at the physics step `physics_dt` (s)."""
     return options.contact_timeconst if options.contact_timeconst is not None else CONTACT_STEPS * physics_dt
+
+
+def joint_friction_timeconst(options: CellOptions, physics_dt: float) -> float:
+    """The joints' friction reference time constant (s) at the physics step `physics_dt` (s)."""
+    given = options.joint_friction_timeconst
+    return given if given is not None else CONTACT_STEPS * physics_dt
 
 
 def _contact_parameters(geom, options: CellOptions) -> None:
