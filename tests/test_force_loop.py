@@ -159,14 +159,15 @@ def test_the_guarded_approach_arrives_at_the_speed_the_stiffness_allows():
     assert touched.size and log["force_n"][touched[0] : touched[0] + 5].max() < 45.0
 
 
-@pytest.mark.parametrize("k, noise, overshoot_max", [(1e7, None, 0.2), (1e8, (2.0, 0.1), 0.5)])
-def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise, overshoot_max):
-    # the stiffness table's figures (bench_faults.py --stiffness, impact_force 25 N): 1e7 N/m
-    # is where the observer's friction of the slow approach pressed longest after the touch
-    # (56 % overshoot before it was released at the touch), now within the 20 % budget; at
-    # 1e8 N/m, with the sweeps' 2 N F/T noise (believing a touch at once must not believe
-    # the noise), the touch comes 80 ms early and that friction still reaches the die within
-    # the first period (46 %: docs/force_control.md), but the force stays far below max_force
+@pytest.mark.parametrize("k, noise", [(1e7, None), (1e8, (2.0, 0.1)), (1e9, None)])
+def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise):
+    # the stiffness table's figures (bench_faults.py --stiffness, impact_force 25 N), each
+    # within the 20 % budget: 1e7 N/m is where the observer's friction of the slow approach
+    # pressed longest after the touch (56 % before it was released at the touch); at 1e8 N/m,
+    # with the sweeps' 2 N F/T noise (believing a touch at once must not believe the noise);
+    # at 1e9 N/m the touch comes early and is held until the plan's contact (faded to the
+    # ramp's 0 N it was struck again: 35 %), with the observer not winding up the friction of
+    # the joints at rest (their breakaway slipped the tool into the die: 23 %)
     import math
 
     import forgepath as fp
@@ -181,7 +182,7 @@ def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise, overshoot_max
     assert result.metrics.get("protective_stop") is None
     t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
     load = (t >= approach.t_start) & (t <= loading.t_end)  # an early touch counts
-    assert np.max((f - ref)[load]) <= overshoot_max * 150.0
+    assert np.max((f - ref)[load]) <= 0.2 * 150.0
     steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
     assert steady.sum() > 400 and np.all(f[steady] > 0.0)
     assert np.sqrt(np.mean((f - ref)[steady] ** 2)) <= 0.02 * 150.0

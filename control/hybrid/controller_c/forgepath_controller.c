@@ -379,6 +379,8 @@ static void enter_approach(fp_controller *c, double t, double height)
     c->approach_height = height;
 }
 
+#define EARLY_HOLD_DETECT 2.0 /* a stiff surface touched early is held at this many detect_force */
+
 static void enter_contact(fp_controller *c, double t, double measured, double desired)
 {
     c->phase = 2;
@@ -403,6 +405,15 @@ static void force_command(const fp_controller *c, double t, const contact_view *
     out[0] = target->force + e0 * (1.0 - sigma[0]);
     out[1] = target->force_rate - e0 * sigma[1] / T;
     out[2] = target->force_accel - e0 * sigma[2] / (T * T);
+    if (c->early && c->force_share < 1.0 && out[0] < EARLY_HOLD_DETECT * c->s.detect_force) {
+        /* A surface stiffer than the loop can follow, touched before the plan's contact: held
+         * at 2 detect_force until the plan's contact begins. Faded to the profile's start (0 N
+         * for a ramp), it would read below lost_force, go back to position control and be
+         * struck again, harder: 52 N at 1e9 N/m against the touch's 16 N. */
+        out[0] = EARLY_HOLD_DETECT * c->s.detect_force;
+        out[1] = 0.0;
+        out[2] = 0.0;
+    }
 }
 
 static void contact_transition(fp_controller *c, double t, const contact_view *contact, double measured,
@@ -411,7 +422,14 @@ static void contact_transition(fp_controller *c, double t, const contact_view *c
     if (c->phase == 2 && c->early) {
         /* touched early (the same profile, announced as upcoming): the handover already
          * runs from that touch; starting it again from the force read now would command
-         * whatever the impact transient has reached and hold it */
+         * whatever the impact transient has reached and hold it. A held stiff surface is
+         * handed over from its hold to the profile. */
+        double command[3];
+        force_command(c, t, contact, command);
+        if (c->force_share < 1.0 && command[0] != contact->force) {
+            c->handover_start = t;
+            c->handover_offset = command[0] - contact->force;
+        }
     } else if (c->phase != 2) {
         if (measured >= c->s.detect_force) {
             enter_contact(c, t, measured, contact->force);
@@ -627,6 +645,8 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
     c->accepted_time += elapsed;
 }
 
+#define STICTION_SPEED 1e-3 /* rad/s: a joint slower than this, pressed, is taken as stuck */
+
 /* One update of a low-passed joint torque residual tau - tau_model over the last period
  * (`state`, filtered with `filter_time`, bounded by `bound`); a non-finite result is dropped. */
 static void update_residual(fp_controller *c, double t, const double *qd, double *state, const double *filter_time,
@@ -657,7 +677,21 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
 {
     if (c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
         if (c->s.observer_enabled) {
+            double before[N];
+            int i;
+            memcpy(before, c->disturbance, sizeof before);
             update_residual(c, t, qd, c->disturbance, &c->s.observer_filter_time, c->s.observer_bound);
+            if (c->phase == 2 && c->force_share < 1.0) {
+                /* Pressed on a surface beyond the loop's reach, a joint at rest is held by its
+                 * static friction, whatever the torque below breakaway: the residual is that
+                 * friction, and learning it would raise the torque until the joint breaks
+                 * away and slips into the die (stick-slip; 35 N at 1e9 N/m). Kept as it was. */
+                for (i = 0; i < N; ++i) {
+                    if (fabs(qd[i]) < STICTION_SPEED) {
+                        c->disturbance[i] = before[i];
+                    }
+                }
+            }
         }
         if (c->s.supervision_enabled) {
             double bound[N];
