@@ -269,6 +269,11 @@ class HybridController:
             self._info = self.binding.info() if self._stepped else {}
         return self._info
 
+    def info_recorder(self, steps: int):
+        """What a simulation logs of `steps` steps: ``record(k)`` after step k keeps its
+        ``last_info``, ``columns(rows)`` gives them as arrays by key (the loop's log)."""
+        return self.binding.info_recorder(steps)
+
     @property
     def payload_estimate(self) -> np.ndarray:
         """The payload the last step compensated the wrench with (10, tool frame)."""

@@ -392,6 +392,7 @@ class ControllerBinding:
         raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(lib.fp_controller_last_info(self.address))
         self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
         self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_type.normal_force.offset)
+        self.info_record = np.frombuffer(raw, dtype=np.dtype(info_type), count=1)  # the same bytes, by field
 
     def init(self, settings: ctypes.Structure) -> None:
         self._settings = settings
@@ -445,32 +446,14 @@ class ControllerBinding:
             self._flags = flags
 
     def info(self) -> dict:
-        """The last step's fp_step_info as a dict (what the simulation logs)."""
-        status, phase, qp_status, iterations, stopping, event, event_index = self.info_ints.tolist()
-        array, n = self.info_doubles, self.nq
-        d = array.tolist()
-        return {
-            "status": status,
-            "qp_solve_us": d[16 + n],
-            "qp_iterations": iterations,
-            "qp_status": qp_status,
-            "fallback": int(status == 1 or status == 2),
-            "stopping": stopping,
-            "phase": phase,
-            "normal_force": d[0],
-            "contact_force": array[2:5].copy(),
-            "force_command": d[1],
-            "payload_mass": d[5],
-            "disturbance": array[15 : 15 + n].copy(),
-            "c_step_us": d[15 + n],
-            "event": event,
-            "event_index": event_index,
-            "event_t": d[17 + n] if event else float("nan"),
-            "event_value": d[18 + n] if event else float("nan"),
-            "event_threshold": d[19 + n] if event else float("nan"),
-            "force_bandwidth": d[20 + n],
-            "force_share": d[21 + n],
-        }
+        """The last step's fp_step_info as a dict of numbers and arrays (``info_columns`` of
+        that one record)."""
+        return {key: value[0].item() if value.ndim == 1 else value[0].copy()
+                for key, value in info_columns(self.info_record).items()}  # fmt: skip
+
+    def info_recorder(self, steps: int) -> InfoRecorder:
+        """A log of `steps` fp_step_info records, one copied per ``record(k)``."""
+        return InfoRecorder(self.info_record, steps)
 
     def qp_view(self, rows: int, p_nnz: int, a_nnz: int) -> dict[str, np.ndarray]:
         """Numpy views of the last step's QP (fp_controller_qp): P_x, q, A_x, l, u, x, y."""
@@ -489,6 +472,53 @@ def _contact_block(contact) -> np.ndarray:
     """A ContactReference as the 10 doubles of fp_reference's contact fields."""
     return np.concatenate((contact.normal, contact.point,
                            (contact.stiffness, contact.force, contact.force_rate, contact.force_accel)))  # fmt: skip
+
+
+def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:
+    """fp_step_info records (a structured array, one per step) as the columns the simulation
+    logs, by name: one row per record (the event's time and values NaN where it has none)."""
+    status, event = records["status"], records["event"]
+    none = np.where(event != 0, 0.0, np.nan)  # NaN where no event
+    return {
+        "status": status,
+        "qp_solve_us": records["qp_us"],
+        "qp_iterations": records["qp_iterations"],
+        "qp_status": records["qp_status"],
+        "fallback": ((status == 1) | (status == 2)).astype(int),
+        "stopping": records["stopping"],
+        "phase": records["phase"],
+        "normal_force": records["normal_force"],
+        "contact_force": records["contact_force"],
+        "force_command": records["force_command"],
+        "payload_mass": records["payload"][:, 0],
+        "disturbance": records["disturbance"],
+        "c_step_us": records["step_us"],
+        "event": event,
+        "event_index": records["event_index"],
+        "event_t": records["event_time"] + none,
+        "event_value": records["event_value"] + none,
+        "event_threshold": records["event_threshold"] + none,
+        "force_bandwidth": records["force_bandwidth"],
+        "force_share": records["force_share"],
+    }
+
+
+class InfoRecorder:
+    """The C step's fp_step_info of every step of a run, kept as records and turned into the
+    logged columns at the end (what ``info()`` per step and a dict per row would cost ~25 us
+    a step)."""
+
+    def __init__(self, live: np.ndarray, steps: int):
+        self._live = live
+        self._records = np.zeros(steps, dtype=live.dtype)
+
+    def record(self, k: int) -> None:
+        """Keep the last step's record as row `k`."""
+        self._records[k] = self._live[0]
+
+    def columns(self, rows: int) -> dict[str, np.ndarray]:
+        """The first `rows` records as float columns (the loop's log of a controller's info)."""
+        return {key: np.asarray(value, dtype=float) for key, value in info_columns(self._records[:rows]).items()}
 
 
 class _QpView(ctypes.Structure):

@@ -167,12 +167,9 @@ def _hold_damping(cell: Cell, fraction: float) -> np.ndarray:
     return np.asarray(limits.torque_max) / (fraction * np.asarray(limits.velocity_max))
 
 
-_DIVERGENCE_INDEX = np.array([int(w) for w in DIVERGENCE_WARNINGS])
-
-
 def _diverged(warnings: np.ndarray) -> bool:
     """Whether MuJoCo reported a diverging state (`warnings`: mjData's warning counters)."""
-    return bool(warnings[_DIVERGENCE_INDEX].any())
+    return bool(warnings[_BAD_QACC] or warnings[_BAD_QPOS] or warnings[_BAD_QVEL])  # not a fancy index: 5x faster
 
 
 def _step_after_forward(cell: Cell, warnings: np.ndarray) -> None:
@@ -195,7 +192,7 @@ def _step_after_forward(cell: Cell, warnings: np.ndarray) -> None:
     mujoco.mj_Euler(model, data)
 
 
-_BAD_QPOS, _BAD_QVEL = int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL)
+_BAD_QACC, _BAD_QPOS, _BAD_QVEL = (int(w) for w in DIVERGENCE_WARNINGS)
 _VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
@@ -265,10 +262,23 @@ def run(
     surface_index = {name: i for i, name in enumerate(cell.surfaces)}
     log = _Recorder(steps, n)
     a = log.arrays
+    # a controller that keeps its own record of each step (the C step's fp_step_info) is not
+    # asked for a dict of it each step
+    info_recorder = controller.info_recorder(steps) if hasattr(controller, "info_recorder") else None
     last_finite = np.zeros(n)
     rows = steps
     diverged_at = None
 
+    # the log's columns, bound once (a dict look-up per entry and step costs ~10 us a step)
+    times, q_log, qd_log, q_meas, qd_meas, wrench_log, wrench_true, tau_cmd_log, tau_log = (
+        a[key] for key in ("t", "q", "qd", "q_meas", "qd_meas", "wrench", "wrench_true", "tau_cmd", "tau")
+    )
+    tool_pos, tool_rot, tool_pos_ref, tool_rot_ref, force_n, in_contact, contact_surface = (
+        a[key] for key in ("tool_pos", "tool_rot", "tool_pos_ref", "tool_rot_ref", "force_n", "in_contact",
+                           "contact_surface"))  # fmt: skip
+    contact_ref, force_n_ref, contact_normal_ref, segment, payload_mass, saturated, step_us, nan_hold = (
+        a[key] for key in ("contact_ref", "force_n_ref", "contact_normal_ref", "segment", "payload_mass",
+                           "saturated", "step_us", "nan_hold"))  # fmt: skip
     warnings = cell.data.warning.number  # a live view of the counters (a new one costs ~10 us)
     euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
@@ -291,8 +301,11 @@ def run(
 
         tic = time.perf_counter_ns()
         tau_cmd = np.asarray(controller.compute(t, measured, ref), dtype=float)
-        a["step_us"][k] = (time.perf_counter_ns() - tic) * 1e-3
-        log.info_entry(k, getattr(controller, "last_info", None))
+        step_us[k] = (time.perf_counter_ns() - tic) * 1e-3
+        if info_recorder is not None:
+            info_recorder.record(k)
+        else:
+            log.info_entry(k, getattr(controller, "last_info", None))
         if tau_cmd.shape != (n,):
             raise ValueError(f"controller returned torques of shape {tau_cmd.shape}, expected ({n},)")
 
@@ -302,25 +315,25 @@ def run(
             last_finite = tau_cmd
         else:
             tau_sent = last_finite - damping * measured.qd
-            a["nan_hold"][k] = True
-        a["saturated"][k] = cell.command_torque(tau_sent)
+            nan_hold[k] = True
+        saturated[k] = cell.command_torque(tau_sent)
 
-        a["t"][k] = t
-        a["q"][k], a["qd"][k] = q, qd
-        a["q_meas"][k], a["qd_meas"][k] = measured.q, measured.qd
-        a["wrench"][k], a["wrench_true"][k] = measured.wrench, wrench
-        a["tau_cmd"][k] = tau_cmd
-        a["tool_pos"][k], a["tool_rot"][k] = cell.tool_pose()
-        a["tool_pos_ref"][k], a["tool_rot_ref"][k] = ref.position, ref.rotation
+        times[k] = t
+        q_log[k], qd_log[k] = q, qd
+        q_meas[k], qd_meas[k] = measured.q, measured.qd
+        wrench_log[k], wrench_true[k] = measured.wrench, wrench
+        tau_cmd_log[k] = tau_cmd
+        tool_pos[k], tool_rot[k] = cell.tool_pose()
+        tool_pos_ref[k], tool_rot_ref[k] = ref.position, ref.rotation
         contact = cell.tool_contact()
-        a["force_n"][k] = contact.force_n
-        a["in_contact"][k] = contact.in_contact
-        a["contact_surface"][k] = -1 if contact.surface is None else surface_index[contact.surface]
+        force_n[k] = contact.force_n
+        in_contact[k] = contact.in_contact
+        contact_surface[k] = -1 if contact.surface is None else surface_index[contact.surface]
         if ref.contact is not None:
-            a["contact_ref"][k] = True
-            a["force_n_ref"][k] = ref.contact.force
-            a["contact_normal_ref"][k] = ref.contact.normal
-        a["segment"][k] = ref.segment
+            contact_ref[k] = True
+            force_n_ref[k] = ref.contact.force
+            contact_normal_ref[k] = ref.contact.normal
+        segment[k] = ref.segment
         cell.set_segment(ref.segment)
         unplanned = cell.unplanned_contacts()
         if unplanned.pairs:
@@ -328,7 +341,7 @@ def run(
             for j, (g1, g2, f) in enumerate(unplanned.pairs):
                 a["unplanned_contact_geoms"][k, j] = g1, g2
                 a["unplanned_contact_pair_force_n"][k, j] = f
-        a["payload_mass"][k] = cell.payload[0]
+        payload_mass[k] = cell.payload[0]
 
         for j in range(sub):
             if j > 0 and payload_changes[k * sub + j]:
@@ -338,7 +351,7 @@ def run(
             else:
                 cell.step()
             if j == 0:  # qfrc_actuator of the step just taken: the torque held over this period
-                a["tau"][k] = cell.applied_torque()
+                tau_log[k] = cell.applied_torque()
         if _diverged(warnings):
             rows, diverged_at = k + 1, t + dt
             break
@@ -347,6 +360,8 @@ def run(
         progress(rows * dt, duration)
 
     arrays, info = log.truncated(rows)
+    if info_recorder is not None:
+        info = info_recorder.columns(rows)
     arrays.update(injector.arrays(rows))
     return SimulationLog(
         arrays=arrays,

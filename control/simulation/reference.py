@@ -149,7 +149,13 @@ class ReferenceGenerator:
         self._chunk = joint + self._tool_motion.samples(q, qd, qdd)
         self._chunk_index = chunk
         self._chunk_times = times.tolist()
-        self._chunk_references = [self._build(t, tuple(x[i] for x in self._chunk))
+        # a payload that does not change is one object from row to row, so that a controller
+        # can tell a change by identity (not by comparing 10 numbers a step)
+        payload_rows = list(payload)
+        for i in np.flatnonzero(np.all(payload[1:] == payload[:-1], axis=1)) + 1:
+            payload_rows[i] = payload_rows[i - 1]
+        self._chunk_references = [self._build(t, (*(x[i] for x in joint[:3]), payload_rows[i],
+                                                  *(x[i] for x in self._chunk[4:])))
                                   for i, t in enumerate(self._chunk_times)]  # fmt: skip
 
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
