@@ -63,6 +63,34 @@ def run(plan, controller: str, **options) -> dict:
     return metrics
 
 
+def physics_floor(plan, steps: int = 3000) -> dict:
+    """What a 1 ms period costs without any Python: MuJoCo's stages of the loop's step
+    (mj_forward for the sensors, the acceleration stage again with the new command, Euler),
+    timed on the states of a hybrid run, plus that run's C step on its own clock (p50)."""
+    import mujoco
+
+    from forgepath.control.cell.cell import build_cell
+
+    result = fp.simulate(None, controller="hybrid", plan=plan, seed=0, duration=steps * 1e-3, **MODEL_ERROR)
+    task = plan.task
+    cell = build_cell(task.robot, task.surfaces, result.cell_options, task=task)
+    cell.set_physics_step(result.settings.physics_dt)
+    m, d = cell.model, cell.data
+    log = result.log
+    times = np.empty(steps)
+    for k in range(steps):
+        d.qpos[cell.qpos_adr], d.qvel[cell.dof_adr] = log["q"][k], log["qd"][k]
+        cell.command_torque(log["tau_cmd"][k])
+        tic = time.perf_counter_ns()
+        mujoco.mj_forward(m, d)
+        mujoco.mj_forwardSkip(m, d, int(mujoco.mjtStage.mjSTAGE_VEL), 0)
+        mujoco.mj_Euler(m, d)
+        times[k] = (time.perf_counter_ns() - tic) * 1e-3
+    physics, c_step = float(np.median(times)), float(np.median(log["c_step_us"]))
+    floor = physics + c_step
+    return {"physics_us_p50": physics, "c_step_us_p50": c_step, "floor_us": floor, "max_realtime_factor": 1e3 / floor}
+
+
 def table(results: dict[str, dict], title: str) -> None:
     print(f"\n{title}")
     names = list(results)
@@ -91,6 +119,11 @@ def main() -> None:
                     f"{name:7s} {r['realtime_factor']:6.2f}x real time, step p50 {r['step_us_p50']:6.1f} us, "
                     f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm"
                 )
+        floor = physics_floor(plan20)
+        out["floor"] = floor
+        print(f"floor, without Python: MuJoCo's stages of a step p50 {floor['physics_us_p50']:.1f} us + the C step "
+              f"p50 {floor['c_step_us_p50']:.1f} us = {floor['floor_us']:.1f} us a 1 ms period: at most "
+              f"{floor['max_realtime_factor']:.1f}x real time")  # fmt: skip
         if args.json:
             Path(args.json).write_text(json.dumps(out, indent=2))
         return
