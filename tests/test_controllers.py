@@ -88,6 +88,14 @@ def test_reference_generator_agrees_with_numeric_pinocchio_and_the_scenario(plan
     # off the control grid the same values, sampled directly
     off = ReferenceGenerator(plan, period=None)(1.0)
     np.testing.assert_allclose(off.q, reference(1.0).q, atol=1e-12)
+    # the packed vector the C step is loaded with: the fields' values, in their order; a
+    # reference made anew from one (its twist changed) does not keep it
+    on = reference(1.0)
+    assert on.packed is not None and off.packed is None
+    fields = (on.q, on.qd, on.qdd, on.position, on.rotation.reshape(9), on.twist, on.accel)
+    np.testing.assert_array_equal(on.joint_and_tool(), np.concatenate(fields))
+    changed = dataclasses.replace(on, twist=np.full(6, np.nan))
+    assert changed.packed is None and np.isnan(changed.joint_and_tool()[3 * len(on.q) + 12 :][:6]).all()
 
 
 def test_free_space_tracking_error_decays_as_eq_13_14(plan):

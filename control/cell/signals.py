@@ -76,6 +76,10 @@ class Reference:
         payload: the 10 payload parameters the plan assumes carried (tool frame); a robust
             controller does not rely on it (the scenario says when it may).
         segment: index of the scenario segment being executed.
+        packed: the joint and tool values as one vector, in the order of ``joint_and_tool``,
+            or None: built when asked. Not an argument: a reference generator that has them
+            in one table sets its row (``with_packed``), and a reference made anew (also by
+            ``dataclasses.replace``) never keeps one that no longer matches its fields.
 
     The arrays may be read-only views into the reference generator's tables: copy before
     editing.
@@ -92,6 +96,20 @@ class Reference:
     contact: ContactReference | None = None
     payload: np.ndarray = field(default_factory=lambda: np.zeros(10))
     segment: int = 0
+    packed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def with_packed(self, packed: np.ndarray) -> Reference:
+        """This reference, its ``packed`` vector set to `packed` (its fields' values, by the
+        caller's construction)."""
+        object.__setattr__(self, "packed", packed)
+        return self
+
+    def joint_and_tool(self) -> np.ndarray:
+        """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 30,)."""
+        if self.packed is not None:
+            return self.packed
+        return np.concatenate((self.q, self.qd, self.qdd, self.position, np.reshape(self.rotation, 9), self.twist,
+                               self.accel))  # fmt: skip
 
     @property
     def pose(self) -> pin.SE3:

@@ -432,12 +432,12 @@ class ControllerBinding:
         r, contact = reference, reference.contact
         if contact is None:
             upcoming, flag = self._upcoming_block(r.segment)
-            np.concatenate((state.q, state.qd, state.wrench, r.q, r.qd, r.qdd, r.position, r.rotation.reshape(9),
-                            r.twist, r.accel, _NO_CONTACT, upcoming), out=self.inputs)  # fmt: skip
+            np.concatenate(
+                (state.q, state.qd, state.wrench, r.joint_and_tool(), _NO_CONTACT, upcoming), out=self.inputs
+            )
             flags = (0, flag)
         else:
-            np.concatenate((state.q, state.qd, state.wrench, r.q, r.qd, r.qdd, r.position, r.rotation.reshape(9),
-                            r.twist, r.accel, contact.normal, contact.point,
+            np.concatenate((state.q, state.qd, state.wrench, r.joint_and_tool(), contact.normal, contact.point,
                             (contact.stiffness, contact.force, contact.force_rate, contact.force_accel),
                             _NO_CONTACT), out=self.inputs)  # fmt: skip
             flags = (1, 0)

@@ -154,8 +154,12 @@ class ReferenceGenerator:
         payload_rows = list(payload)
         for i in np.flatnonzero(np.all(payload[1:] == payload[:-1], axis=1)) + 1:
             payload_rows[i] = payload_rows[i - 1]
+        # the joint and tool values of each row as one vector (Reference.joint_and_tool), at once
+        position, rotation, twist, accel = self._chunk[4:]
+        packed = np.concatenate((q, qd, qdd, position, rotation.reshape(-1, 9), twist, accel), axis=1)
+        packed.setflags(write=False)
         self._chunk_references = [self._build(t, (*(x[i] for x in joint[:3]), payload_rows[i],
-                                                  *(x[i] for x in self._chunk[4:])))
+                                                  *(x[i] for x in self._chunk[4:])), packed[i])
                                   for i, t in enumerate(self._chunk_times)]  # fmt: skip
 
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -190,11 +194,12 @@ class ReferenceGenerator:
             rows = (q, qd, qdd, payload, *self._tool_motion(q, qd, qdd))
         return self._build(t, rows)
 
-    def _build(self, t: float, rows: tuple[np.ndarray, ...]) -> Reference:
-        """The reference at time t (s, unclamped) from its joint and tool rows."""
+    def _build(self, t: float, rows: tuple[np.ndarray, ...], packed: np.ndarray | None = None) -> Reference:
+        """The reference at time t (s, unclamped) from its joint and tool rows (and their
+        ``packed`` vector, if built)."""
         q, qd, qdd, payload, position, rotation, twist, accel = rows
         segment = self.segment_at(t)
-        return Reference(
+        reference = Reference(
             t=t,
             q=q,
             qd=qd,
@@ -207,6 +212,7 @@ class ReferenceGenerator:
             payload=payload,
             segment=self.plan.segments[segment].index,
         )
+        return reference if packed is None else reference.with_packed(packed)
 
 
 def upcoming_contacts(plan, reference: ReferenceGenerator | None = None) -> dict[int, ContactReference]:
