@@ -186,3 +186,21 @@ def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise):
     steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
     assert steady.sum() > 400 and np.all(f[steady] > 0.0)
     assert np.sqrt(np.mean((f - ref)[steady] ** 2)) <= 0.02 * 150.0
+
+
+def test_a_stiff_die_is_pressed_along_the_whole_path_with_the_tool_on_it():
+    # the user case: only the stiffness changed, to 1e9 N/m (the default impact
+    # force). Along the path the joints reverse; keeping the observer's estimate of a joint
+    # passing through rest there (rather than of one that is to stay at rest) stuck it, and
+    # the tool lagged up to 5 mm with the force at 282 N
+    import forgepath as fp
+
+    plan = deburr_plan_with(1e9)
+    result = fp.simulate(None, plan=plan)
+    log, m = result.log, result.metrics
+    assert result.metrics.get("protective_stop") is None
+    assert m["rms_position_error_mm"] <= 0.5 and m["max_position_error_mm"] <= 1.5
+    pressed = log["contact_ref"]
+    limit = max(c.max_force for c in plan.contacts if c is not None)
+    assert np.max(log["force_n"][pressed]) < limit
+    assert np.sqrt(np.mean((log["force_n"] - log["force_n_ref"])[pressed] ** 2)) <= 0.03 * 150.0

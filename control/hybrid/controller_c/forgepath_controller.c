@@ -673,7 +673,8 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
 
 /* Disturbance observer: filtered tau - tau_model over the last period; with supervision, the
  * same residual filtered fast for the collision rule. */
-static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
+                            const double *qd_reference)
 {
     if (c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
         if (c->s.observer_enabled) {
@@ -682,12 +683,15 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
             memcpy(before, c->disturbance, sizeof before);
             update_residual(c, t, qd, c->disturbance, &c->s.observer_filter_time, c->s.observer_bound);
             if (c->phase == 2 && c->force_share < 1.0) {
-                /* Pressed on a surface beyond the loop's reach, a joint at rest is held by its
-                 * static friction, whatever the torque below breakaway: the residual is that
-                 * friction, and learning it would raise the torque until the joint breaks
-                 * away and slips into the die (stick-slip; 35 N at 1e9 N/m). Kept as it was. */
+                /* Pressed on a surface beyond the loop's reach, a joint at rest that is to stay
+                 * at rest is held by its static friction, whatever the torque below breakaway:
+                 * the residual is that friction, and learning it would raise the torque until
+                 * the joint breaks away and slips into the die (stick-slip; 35 N at 1e9 N/m).
+                 * Kept as it was. A joint whose reference moves is not: passing through rest
+                 * at a reversal, it needs the estimate to follow its friction's new sign (kept,
+                 * the joint stuck there, and the tool lagged 5 mm along the path). */
                 for (i = 0; i < N; ++i) {
-                    if (fabs(qd[i]) < STICTION_SPEED) {
+                    if (fabs(qd[i]) < STICTION_SPEED && fabs(qd_reference[i]) < STICTION_SPEED) {
                         c->disturbance[i] = before[i];
                     }
                 }
@@ -1479,7 +1483,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         estimator_observe(c, t, c->regressor, c->wrench_tool);
     }
 
-    observer_update(c, t, q, qd, wrench);
+    observer_update(c, t, q, qd, wrench, r->qd);
     if (c->phase == 2 && c->force_share < 1.0 && c->released_epoch != c->switch_epoch) {
         release_normal_disturbance(c, q, qd, wrench); /* once per contact entered */
         c->released_epoch = c->switch_epoch;
