@@ -96,8 +96,8 @@ def osqp_tolerance(size: float, settings=QpSettings()) -> float:
 
 def check_dynamics(robot, measurement, solution, disturbance, settings=QpSettings()):
     """Residual of M qdd + h + d_hat - J^T w - tau (dynamics from the generated functions on
-    numpy values, d_hat the disturbance observer's estimate the step used) over OSQP's own
-    termination bound eps_abs + eps_rel max(|A x|, |z|)."""
+    numpy values, d_hat the disturbance observer's estimate the step used plus the friction it
+    fed forward) over OSQP's own termination bound eps_abs + eps_rel max(|A x|, |z|)."""
     dyn = robot.dynamics()
     q, qd = measurement.q, measurement.qd
     zero = np.zeros(10)
@@ -121,7 +121,9 @@ def test_qp_solutions_satisfy_the_dynamics_equality_and_torque_bounds_in_free_mo
     worst = 0.0
     for measurement, _, tau, solution, info in controller.steps[::7]:
         assert info["fallback"] == 0 and solution.solved
-        worst = max(worst, check_dynamics(plan.robot, measurement, solution, info["disturbance"]))
+        worst = max(
+            worst, check_dynamics(plan.robot, measurement, solution, info["disturbance"] + info["friction_feedforward"])
+        )
         assert np.all(np.abs(solution.tau) <= tau_max * (1 + 1e-6))
         np.testing.assert_allclose(tau, solution.tau, atol=1e-9 * tau_max.max())
     assert worst <= 1.0, f"dynamics residual {worst:.2g} x tolerance"
@@ -141,7 +143,9 @@ def test_active_torque_bounds_hold_and_keep_the_dynamics(plan):
             continue
         # to OSQP's tolerance: rows of A x reach the largest torque
         assert np.all(np.abs(solution.tau) <= bound + osqp_tolerance(np.abs(solution.tau).max()))
-        assert check_dynamics(plan.robot, measurement, solution, info["disturbance"]) <= 1.0
+        assert (
+            check_dynamics(plan.robot, measurement, solution, info["disturbance"] + info["friction_feedforward"]) <= 1.0
+        )
         active += int(np.any(np.abs(solution.tau) >= bound * (1 - 1e-3)))
     assert active >= 10, "the reduced torque bound should be active in some steps"
 

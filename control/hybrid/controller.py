@@ -60,6 +60,7 @@ from forgepath.control.hybrid.qp import (
 )
 from forgepath.control.hybrid.tasks import NormalForceTask, OrientationTask, PostureTask, TangentialMotionTask
 from forgepath.robots import Robot
+from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
 # A QP torque beyond the limit by more than this fraction (OSQP's tolerance is far smaller)
 # means the solution is not trustworthy: fall back.
@@ -349,6 +350,9 @@ def c_settings(controller: HybridController):
         estimator_prior=np.zeros(10), estimator_prior_covariance=covariance.T.reshape(-1),
         estimator_row_weight=row_weight(e), observer_filter_time=o.filter_time,
         observer_bound=o.limit_fraction * controller.torque_max, hold_damping=f.hold_damping,
+        friction_coulomb=np.asarray(controller.robot.friction_coulomb, dtype=float),
+        friction_presliding=float(o.friction_presliding),
+        friction_smoothing=FRICTION_SMOOTHING,
         stop_kp=f.stop_gains.kp, stop_kv=f.stop_gains.kv, brake_velocity_max=velocity,
         brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
         force_schedule=int(bool(s.gains.force_schedule)), force_bandwidth_max=float(s.gains.force_bandwidth_max),

@@ -80,6 +80,9 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("estimator_row_weight", "double", 6, "1 / noise of the wrench rows"),
         ("observer_filter_time", "double", 1, "s, model error filter"),
         ("observer_bound", "double", n, "N m, bound of the model error estimate"),
+        ("friction_coulomb", "double", n, "N m, the model's Coulomb friction, fed forward in the reference's direction"),
+        ("friction_presliding", "double", 1, "rad the reference moves before that direction turns (0: no feed-forward)"),
+        ("friction_smoothing", "double", 1, "rad/s, the model's smoothing of its Coulomb friction on the measured speed"),
         ("hold_damping", "double", 1, "1/s, damped hold"),
         ("stop_kp", "double", 1, "1/s^2, tracking of the stop"),
         ("stop_kv", "double", 1, "1/s"),
@@ -128,7 +131,7 @@ def _is_array(name: str, count: int, n: int) -> bool:
     return count > 1 or name in _ARRAY_FIELDS
 
 
-_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
+_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "friction_coulomb", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
                  "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight"}  # fmt: skip
 
 
@@ -291,6 +294,9 @@ typedef struct fp_controller {{
     int has_last_tau, consecutive_failures, stopping;
     long total_failures;
     double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
+    double friction_feedforward[FP_NQ], last_friction_feedforward[FP_NQ]; /* this step's; the one in last_tau */
+    double friction_direction[FP_NQ], friction_last_t; /* -1..1 per joint, the way the reference last moved */
+    int friction_has_last_t;
     fp_stop_profile stop[FP_NQ];
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
@@ -500,6 +506,7 @@ def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:
         "event_threshold": records["event_threshold"] + none,
         "force_bandwidth": records["force_bandwidth"],
         "force_share": records["force_share"],
+        "friction_feedforward": records["friction_feedforward"],
     }
 
 
@@ -531,5 +538,6 @@ def _info_type(n: int) -> type[ctypes.Structure]:
     fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
               ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
               ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
-              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d), ("force_share", d)]  # fmt: skip
+              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d), ("force_share", d),
+              ("friction_feedforward", d * n)]  # fmt: skip
     return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})

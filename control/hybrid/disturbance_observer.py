@@ -36,11 +36,17 @@ class ObserverSettings:
     filter_time: s, time constant of the first-order filter on the raw estimate.
     limit_fraction: the estimate is bounded by this fraction of each joint's torque limit
         (a bad measurement must not take over the command).
+    friction_presliding: rad. Near rest, the model's Coulomb friction is fed forward in the
+        direction the reference last moved, which turns over this much of the reference's
+        motion (20 urad: about 20 um at the tool), so that the observer need not wind up a
+        joint's breakaway torque while it sticks (the wrist hunted at slow speeds). 0: off.
+        The C step's ``friction_feedforward`` has the law.
     """
 
     enabled: bool = True
     filter_time: float = 0.02
     limit_fraction: float = 0.3
+    friction_presliding: float = 2e-5
 
 
 def model_torque(robot: Robot, q, v, a, wrench_sensor):

@@ -645,6 +645,38 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
     c->accepted_time += elapsed;
 }
 
+/* Coulomb friction fed forward in the direction the reference moves. The model's friction
+ * follows the measured speed, smoothed at friction_smoothing (0.01 rad/s, robots/dynamics.py),
+ * so for a joint at rest it gives none: at a slow reference (the guarded approach's
+ * 0.1 mrad/s) the disturbance observer had to wind the breakaway torque up while the joint
+ * stuck 1 mrad off its reference, and the joint then slipped at up to 40 mrad/s (the wrist
+ * hunted). Near rest the friction is taken as the model's Coulomb torque in the direction the
+ * reference last moved, fading into the model's own as the joint speeds up:
+ *     ff = coulomb direction (1 - tanh(|qd| / friction_smoothing)),
+ * so that with the model's coulomb tanh(qd / friction_smoothing) it sums to coulomb at any
+ * speed along that direction. The direction turns (from -1 to 1) over friction_presliding
+ * rad of the reference's motion, so a reference at rest keeps it (a guarded approach goes on
+ * with the motion before it) and a fast reversal turns it at once. Pressed on a surface
+ * stiffer than the force loop can follow, none is fed forward: its part along the normal
+ * would press the tool on, as the observer's estimate would (release_normal_disturbance). */
+static void friction_feedforward(fp_controller *c, double t, const double *qd, const double *qd_reference)
+{
+    double dt = c->friction_has_last_t && t > c->friction_last_t ? t - c->friction_last_t : 0.0;
+    int i, pressed_beyond_reach = c->phase == 2 && c->force_share < 1.0;
+    c->friction_last_t = t;
+    c->friction_has_last_t = 1;
+    for (i = 0; i < N; ++i) {
+        c->friction_feedforward[i] = 0.0;
+        if (c->s.friction_presliding > 0.0) {
+            c->friction_direction[i] = clamp(c->friction_direction[i] + qd_reference[i] * dt / (0.5 * c->s.friction_presliding), -1.0, 1.0);
+            if (!pressed_beyond_reach) {
+                c->friction_feedforward[i] = c->s.friction_coulomb[i] * c->friction_direction[i] *
+                                             (1.0 - tanh(fabs(qd[i]) / c->s.friction_smoothing));
+            }
+        }
+    }
+}
+
 #define STICTION_SPEED 1e-3 /* rad/s: a joint slower than this, pressed, is taken as stuck */
 
 /* One update of a low-passed joint torque residual tau - tau_model over the last period
@@ -654,13 +686,18 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
-    double dt = t - c->observer_previous_t, next[N];
+    double dt = t - c->observer_previous_t, next[N], tau_model_side[N];
+    int i;
+    /* the torque the model accounts for: the friction fed forward was the model's too */
+    for (i = 0; i < N; ++i) {
+        tau_model_side[i] = c->last_tau[i] - c->last_friction_feedforward[i];
+    }
     arg[0] = c->observer_q0;
     arg[1] = c->observer_v0;
     arg[2] = c->observer_wrench0;
     arg[3] = qd;
     arg[4] = &dt;
-    arg[5] = c->last_tau;
+    arg[5] = tau_model_side;
     arg[6] = state;
     arg[7] = filter_time;
     arg[8] = bound;
@@ -1430,6 +1467,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
         track_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench), tau);
         memcpy(c->last_tau, tau, sizeof c->last_tau);
+        memset(c->last_friction_feedforward, 0, sizeof c->last_friction_feedforward);
         c->info.status = FP_STOPPING;
         c->info.stopping = 1;
         c->info.qp_status = 0;
@@ -1491,7 +1529,10 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     memcpy(c->p.q, q, sizeof c->p.q);
     memcpy(c->p.qd, qd, sizeof c->p.qd);
     memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
-    memcpy(c->p.disturbance, c->disturbance, sizeof c->p.disturbance);
+    friction_feedforward(c, t, qd, r->qd);
+    for (i = 0; i < N; ++i) {
+        c->p.disturbance[i] = c->disturbance[i] + c->friction_feedforward[i];
+    }
     set_task_targets(c, r, &s);
     set_applied_force(c, &s);
     supervise_motion(c, t, r);
@@ -1538,6 +1579,11 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     }
     memcpy(c->last_tau, tau, sizeof c->last_tau);
     c->has_last_tau = 1;
+    if (ok) {
+        memcpy(c->last_friction_feedforward, c->friction_feedforward, sizeof c->last_friction_feedforward);
+    } else {
+        memset(c->last_friction_feedforward, 0, sizeof c->last_friction_feedforward);
+    }
 
     c->info.status = status;
     c->info.phase = c->phase;
@@ -1546,6 +1592,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     c->info.force_command = (s.has_command && !s.approach) ? s.force : 0.0;
     memcpy(c->info.contact_force, c->contact_force, sizeof c->info.contact_force);
     memcpy(c->info.disturbance, c->disturbance, sizeof c->info.disturbance);
+    memcpy(c->info.friction_feedforward, c->last_friction_feedforward, sizeof c->info.friction_feedforward);
     c->info.step_us = now_us() - start;
     return status;
 }

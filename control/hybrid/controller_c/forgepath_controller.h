@@ -115,6 +115,8 @@ typedef struct {
     double force_bandwidth;    /* rad/s, the force loop's bandwidth for the last surface in reach (0: none yet) */
     double force_share;        /* the share of the measured normal force compensated there (1: all, less on a
                                 * contact stiffer than the loop can follow; 0: none yet) */
+    double friction_feedforward[FP_NQ]; /* N m, Coulomb friction fed forward in the reference's direction,
+                                         * with the disturbance in the dynamics (0 when no QP was solved) */
 } fp_step_info;
 
 /* The last step's QP in OSQP's form: P (upper triangle) and A values at their fixed
