@@ -129,3 +129,29 @@ def test_settings_change_without_a_new_library(robot):
     b = HybridController(robot, HybridSettings(gains=gains, stiffness_scale=0.5, acceleration_filter_time=0.02))
     assert a.binding.library == b.binding.library
     assert list(a.c_settings.qp_constants) != list(b.c_settings.qp_constants)
+
+
+def test_braking_a_heavy_payload_is_not_read_as_a_touch():
+    # 20 kg carried down to the casting, unknown to the controller, on a model 20 % heavy: at
+    # the end of the descent the arm brakes, and the payload's inertia taken out of the reading
+    # at the low-passed acceleration alone left 6 N for 50 ms, above the detection force: force
+    # control began 0.1 s before the tool touched, and the real touch then came 15 N behind the
+    # loading ramp
+    import re
+    from pathlib import Path
+
+    import forgepath as fp
+    from forgepath.scenario import parse_scenario
+
+    scenario = Path("scenarios/deburr_casting.yaml")
+    text, count = re.subn(r"mass: 6 kg", "mass: 20 kg", scenario.read_text())
+    assert count == 1
+    plan = fp.plan(parse_scenario(text, source=scenario))
+    load = next(s for s in plan.segments if s.name == "load_force")
+    result = fp.simulate(None, plan=plan, duration=load.t_end + 0.05, model_mass_scale=1.2)
+    log = result.log
+    touched = np.flatnonzero(log["force_n"] > 0.0)[0]
+    force_control = np.flatnonzero(log["phase"] == 2)[0]
+    assert log["t"][force_control] >= log["t"][touched] - 0.002
+    loading = (log["t"] >= load.t_start) & (log["t"] <= load.t_end)
+    assert np.sqrt(np.mean((log["force_n"] - log["force_n_ref"])[loading] ** 2)) < 2.0  # N

@@ -273,6 +273,7 @@ typedef struct fp_controller {{
     /* joint acceleration estimate */
     int has_last_t;
     double last_t, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ];
+    double qdd_command[FP_NQ], qdd_command_filtered[FP_NQ], qdd_contact[FP_NQ]; /* the last step's, the same filter; the payload's */
     /* tool measurement */
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
     /* contact switch */

@@ -346,9 +346,20 @@ static void acceleration_estimate(fp_controller *c, double t, const double *qd)
         for (i = 0; i < N; ++i) {
             c->qdd_raw[i] = (qd[i] - c->last_qd[i]) / dt;
             c->qdd_filtered[i] += k * (c->qdd_raw[i] - c->qdd_filtered[i]);
+            c->qdd_command_filtered[i] += k * (c->qdd_command[i] - c->qdd_command_filtered[i]);
         }
     } else {
         memset(c->qdd_raw, 0, sizeof c->qdd_raw);
+    }
+    /* Until force control, the payload's inertia is taken out of the reading at the filtered
+     * acceleration plus what the same filter holds back of the acceleration the last step
+     * commanded (which the last period's measured one follows): the filter's lag cancelled,
+     * and its noise kept out. Braking a 20 kg payload at the end of a descent, the lag alone
+     * read 6 N for 50 ms, and an early touch was believed. Not under force control, whose
+     * commanded acceleration carries the F/T noise: through the payload's mass it would come
+     * back into the reading (3.8 % RMS force error at 1e4 N/m with 2 N of noise). */
+    for (i = 0; i < N; ++i) {
+        c->qdd_contact[i] = c->qdd_filtered[i] + (c->phase != 2 ? c->qdd_command[i] - c->qdd_command_filtered[i] : 0.0);
     }
     c->has_last_t = 1;
     c->last_t = t;
@@ -1487,7 +1498,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     arg[0] = q;
     arg[1] = qd;
     arg[2] = c->qdd_raw;
-    arg[3] = c->qdd_filtered;
+    arg[3] = c->qdd_contact;
     arg[4] = wrench;
     arg[5] = payload;
     res[0] = c->tool_position;
@@ -1581,8 +1592,11 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     c->has_last_tau = 1;
     if (ok) {
         memcpy(c->last_friction_feedforward, c->friction_feedforward, sizeof c->last_friction_feedforward);
+        memcpy(c->qdd_command, c->qp_solution, sizeof c->qdd_command); /* [qdd, tau] */
     } else {
         memset(c->last_friction_feedforward, 0, sizeof c->last_friction_feedforward);
+        memcpy(c->qdd_command, c->qdd_filtered, sizeof c->qdd_command); /* none: no lag to cancel */
+        memcpy(c->qdd_command_filtered, c->qdd_filtered, sizeof c->qdd_command_filtered);
     }
 
     c->info.status = status;
