@@ -8,10 +8,11 @@ inertia (control.signals.Measurement). The force loop needs the contact alone:
 with Phi the payload wrench regressor (control/hybrid/payload_estimation.py) at the tool's measured
 motion (the acceleration from differentiated joint velocities, low-pass filtered; until force
 control the C step adds back what that filter holds back of its commanded acceleration,
-``acceleration_estimate``) and p the payload the controller knows or has estimated. One compiled CasADi function computes this
-together with the tool pose and twist that the contact switch needs, and the regressor at the
-unfiltered acceleration for the estimator (which filters it together with the wrench: both
-sides of its regression must pass through the same filter).
+``acceleration_estimate``) and p the payload the controller knows or has estimated. One
+compiled CasADi function computes this together with the tool pose and twist that the contact
+switch needs, and the regressor at the unfiltered acceleration for the estimator (which
+filters it together with the wrench: both sides of its regression must pass through the same
+filter).
 """
 
 from __future__ import annotations

@@ -60,6 +60,14 @@ class ContactReference:
     force_accel: float = 0.0
 
 
+def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndarray:
+    """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 30,),
+    the order the C step is loaded in; stacked rows (a leading axis, rotations (rows, 3, 3))
+    give one such vector per row."""
+    rotation = np.asarray(rotation)
+    return np.concatenate((q, qd, qdd, position, rotation.reshape(*rotation.shape[:-2], 9), twist, accel), axis=-1)
+
+
 @dataclass(frozen=True)
 class Reference:
     """What the plan wants at one instant.
@@ -108,8 +116,7 @@ class Reference:
         """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 30,)."""
         if self.packed is not None:
             return self.packed
-        return np.concatenate((self.q, self.qd, self.qdd, self.position, np.reshape(self.rotation, 9), self.twist,
-                               self.accel))  # fmt: skip
+        return pack_joint_and_tool(self.q, self.qd, self.qdd, self.position, self.rotation, self.twist, self.accel)
 
     @property
     def pose(self) -> pin.SE3:

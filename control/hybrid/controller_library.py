@@ -272,7 +272,7 @@ typedef struct fp_controller {{
     double payload[10];           /* set by fp_controller_set_payload */
     /* joint acceleration estimate */
     int has_last_t;
-    double last_t, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ];
+    double last_t, period, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ]; /* period: s since the last step (0: first) */
     double qdd_command[FP_NQ], qdd_command_filtered[FP_NQ], qdd_contact[FP_NQ]; /* the last step's, the same filter; the payload's */
     /* tool measurement */
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
@@ -295,9 +295,8 @@ typedef struct fp_controller {{
     int has_last_tau, consecutive_failures, stopping;
     long total_failures;
     double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
-    double friction_feedforward[FP_NQ], last_friction_feedforward[FP_NQ]; /* this step's; the one in last_tau */
-    double friction_direction[FP_NQ], friction_last_t; /* -1..1 per joint, the way the reference last moved */
-    int friction_has_last_t;
+    double friction_feedforward[FP_NQ]; /* N m, in last_tau (0 when no QP was solved) */
+    double friction_direction[FP_NQ]; /* -1..1 per joint, the way the reference last moved */
     fp_stop_profile stop[FP_NQ];
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];

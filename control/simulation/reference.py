@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from forgepath.control.cell.signals import ContactReference, Reference
+from forgepath.control.cell.signals import ContactReference, Reference, pack_joint_and_tool
 from forgepath.control.cell.tool_motion import ToolMotion
 from forgepath.planning.task.force_profile import ForceHold, ForceRamp
 
@@ -155,8 +155,7 @@ class ReferenceGenerator:
         for i in np.flatnonzero(np.all(payload[1:] == payload[:-1], axis=1)) + 1:
             payload_rows[i] = payload_rows[i - 1]
         # the joint and tool values of each row as one vector (Reference.joint_and_tool), at once
-        position, rotation, twist, accel = self._chunk[4:]
-        packed = np.concatenate((q, qd, qdd, position, rotation.reshape(-1, 9), twist, accel), axis=1)
+        packed = pack_joint_and_tool(q, qd, qdd, *self._chunk[4:])
         packed.setflags(write=False)
         self._chunk_references = [self._build(t, (*(x[i] for x in joint[:3]), payload_rows[i],
                                                   *(x[i] for x in self._chunk[4:])), packed[i])

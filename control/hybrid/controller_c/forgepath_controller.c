@@ -340,8 +340,9 @@ int fp_controller_qp(fp_controller *c, fp_qp_view *view)
 static void acceleration_estimate(fp_controller *c, double t, const double *qd)
 {
     int i;
-    if (c->has_last_t && t > c->last_t) {
-        double dt = t - c->last_t;
+    c->period = c->has_last_t && t > c->last_t ? t - c->last_t : 0.0;
+    if (c->period > 0.0) {
+        double dt = c->period;
         double k = dt / (c->s.acceleration_filter_time + dt);
         for (i = 0; i < N; ++i) {
             c->qdd_raw[i] = (qd[i] - c->last_qd[i]) / dt;
@@ -656,6 +657,13 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
     c->accepted_time += elapsed;
 }
 
+/* Pressed on a surface stiffer than the force loop can follow (the share of the reading the
+ * dynamics compensate below 1). */
+static int pressed_beyond_reach(const fp_controller *c)
+{
+    return c->phase == 2 && c->force_share < 1.0;
+}
+
 /* Coulomb friction fed forward in the direction the reference moves. The model's friction
  * follows the measured speed, smoothed at friction_smoothing (0.01 rad/s, robots/dynamics.py),
  * so for a joint at rest it gives none: at a slow reference (the guarded approach's
@@ -670,17 +678,15 @@ static void estimator_observe(fp_controller *c, double t, const double *regresso
  * with the motion before it) and a fast reversal turns it at once. Pressed on a surface
  * stiffer than the force loop can follow, none is fed forward: its part along the normal
  * would press the tool on, as the observer's estimate would (release_normal_disturbance). */
-static void friction_feedforward(fp_controller *c, double t, const double *qd, const double *qd_reference)
+static void friction_feedforward(fp_controller *c, const double *qd, const double *qd_reference)
 {
-    double dt = c->friction_has_last_t && t > c->friction_last_t ? t - c->friction_last_t : 0.0;
-    int i, pressed_beyond_reach = c->phase == 2 && c->force_share < 1.0;
-    c->friction_last_t = t;
-    c->friction_has_last_t = 1;
+    double dt = c->period;
+    int i, pressed = pressed_beyond_reach(c);
     for (i = 0; i < N; ++i) {
         c->friction_feedforward[i] = 0.0;
         if (c->s.friction_presliding > 0.0) {
             c->friction_direction[i] = clamp(c->friction_direction[i] + qd_reference[i] * dt / (0.5 * c->s.friction_presliding), -1.0, 1.0);
-            if (!pressed_beyond_reach) {
+            if (!pressed) {
                 c->friction_feedforward[i] = c->s.friction_coulomb[i] * c->friction_direction[i] *
                                              (1.0 - tanh(fabs(qd[i]) / c->s.friction_smoothing));
             }
@@ -699,9 +705,10 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
     double *res[FP_CASADI_SZ_RES];
     double dt = t - c->observer_previous_t, next[N], tau_model_side[N];
     int i;
-    /* the torque the model accounts for: the friction fed forward was the model's too */
+    /* the torque the model accounts for: the friction fed forward (the last step's, still
+     * there) was the model's too */
     for (i = 0; i < N; ++i) {
-        tau_model_side[i] = c->last_tau[i] - c->last_friction_feedforward[i];
+        tau_model_side[i] = c->last_tau[i] - c->friction_feedforward[i];
     }
     arg[0] = c->observer_q0;
     arg[1] = c->observer_v0;
@@ -730,7 +737,7 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
             int i;
             memcpy(before, c->disturbance, sizeof before);
             update_residual(c, t, qd, c->disturbance, &c->s.observer_filter_time, c->s.observer_bound);
-            if (c->phase == 2 && c->force_share < 1.0) {
+            if (pressed_beyond_reach(c)) {
                 /* Pressed on a surface beyond the loop's reach, a joint at rest that is to stay
                  * at rest is held by its static friction, whatever the torque below breakaway:
                  * the residual is that friction, and learning it would raise the torque until
@@ -1478,7 +1485,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
         track_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench), tau);
         memcpy(c->last_tau, tau, sizeof c->last_tau);
-        memset(c->last_friction_feedforward, 0, sizeof c->last_friction_feedforward);
+        memset(c->friction_feedforward, 0, sizeof c->friction_feedforward);
         c->info.status = FP_STOPPING;
         c->info.stopping = 1;
         c->info.qp_status = 0;
@@ -1533,14 +1540,14 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     }
 
     observer_update(c, t, q, qd, wrench, r->qd);
-    if (c->phase == 2 && c->force_share < 1.0 && c->released_epoch != c->switch_epoch) {
+    if (pressed_beyond_reach(c) && c->released_epoch != c->switch_epoch) {
         release_normal_disturbance(c, q, qd, wrench); /* once per contact entered */
         c->released_epoch = c->switch_epoch;
     }
     memcpy(c->p.q, q, sizeof c->p.q);
     memcpy(c->p.qd, qd, sizeof c->p.qd);
     memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
-    friction_feedforward(c, t, qd, r->qd);
+    friction_feedforward(c, qd, r->qd);
     for (i = 0; i < N; ++i) {
         c->p.disturbance[i] = c->disturbance[i] + c->friction_feedforward[i];
     }
@@ -1591,10 +1598,9 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     memcpy(c->last_tau, tau, sizeof c->last_tau);
     c->has_last_tau = 1;
     if (ok) {
-        memcpy(c->last_friction_feedforward, c->friction_feedforward, sizeof c->last_friction_feedforward);
         memcpy(c->qdd_command, c->qp_solution, sizeof c->qdd_command); /* [qdd, tau] */
     } else {
-        memset(c->last_friction_feedforward, 0, sizeof c->last_friction_feedforward);
+        memset(c->friction_feedforward, 0, sizeof c->friction_feedforward); /* none in this torque */
         memcpy(c->qdd_command, c->qdd_filtered, sizeof c->qdd_command); /* none: no lag to cancel */
         memcpy(c->qdd_command_filtered, c->qdd_filtered, sizeof c->qdd_command_filtered);
     }
@@ -1606,7 +1612,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
     c->info.force_command = (s.has_command && !s.approach) ? s.force : 0.0;
     memcpy(c->info.contact_force, c->contact_force, sizeof c->info.contact_force);
     memcpy(c->info.disturbance, c->disturbance, sizeof c->info.disturbance);
-    memcpy(c->info.friction_feedforward, c->last_friction_feedforward, sizeof c->info.friction_feedforward);
+    memcpy(c->info.friction_feedforward, c->friction_feedforward, sizeof c->info.friction_feedforward);
     c->info.step_us = now_us() - start;
     return status;
 }
