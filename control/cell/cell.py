@@ -368,6 +368,22 @@ class Cell:
                     self.model.geom_contype[g] = TOOL_SHAPE_BIT if name == carried else 0
             self._carried = carried
 
+    def contact_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`tool_contact` and :meth:`unplanned_contacts` know of each geom, as arrays
+        for a loop that reads the contacts without Python (control/simulation/loop_c): the
+        index of its surface in ``surfaces`` (-1: none), int32; nonzero for what moves with the
+        arm, int32; whether the tip may touch it in the segment of the last
+        :meth:`set_segment`, uint8."""
+        ngeom = self.model.ngeom
+        names = list(self.surfaces)
+        surface = np.full(ngeom, -1, dtype=np.int32)
+        for g, name in self._surface_of_geom.items():
+            surface[g] = names.index(name)
+        intended = np.zeros(ngeom, dtype=np.uint8)
+        if self._segment is not None:
+            intended[list(self._intended.get(self._segment, ()))] = 1
+        return surface, np.asarray(self._role, dtype=np.int32), intended
+
     def unplanned_contacts(self, segment: int | None = None) -> UnplannedContact:
         """The contacts now between what moves with the arm (its collision geoms, the tip, the
         tool's and carried payload's solids) and anything else, except the tip on a surface

@@ -263,6 +263,18 @@ class HybridController:
         self._info = None
         return b.tau.copy()
 
+    def c_step(self):
+        """The C step's binding (control/hybrid/controller_library.ControllerBinding), for a loop
+        that calls it without Python between the steps (control/simulation/loop_c) while the
+        reference's payload stays that of the last :meth:`compute`; call
+        :meth:`stepped_in_c` after."""
+        return self.binding
+
+    def stepped_in_c(self) -> None:
+        """Steps were taken through :meth:`c_step`: what the last one did is the C step's."""
+        self._stepped = True
+        self._info = None
+
     @property
     def last_info(self) -> dict:
         """What the last step did (read from the C step's fp_step_info when asked)."""

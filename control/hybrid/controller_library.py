@@ -395,7 +395,8 @@ class ControllerBinding:
         lib.fp_controller_last_info.restype = void
         lib.fp_controller_last_info.argtypes = [void]
         info_type = _info_type(n)
-        raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(lib.fp_controller_last_info(self.address))
+        self.info_address = lib.fp_controller_last_info(self.address)
+        raw = (ctypes.c_char * ctypes.sizeof(info_type)).from_address(self.info_address)
         self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
         self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_type.normal_force.offset)
         self.info_record = np.frombuffer(raw, dtype=np.dtype(info_type), count=1)  # the same bytes, by field
@@ -450,6 +451,31 @@ class ControllerBinding:
         if flags != self._flags:
             self.reference_flags[0], self.reference_flags[1] = flags
             self._flags = flags
+
+    def reference_rows(self, rows) -> np.ndarray:
+        """The fp_reference of each row of a chunk of the control grid (a
+        control.simulation.reference.GridRows): the doubles and the two flags that ``load``
+        writes for that row's reference, one row of (3 n + 45) doubles each (the flags in the
+        last one), for a loop that calls the step without Python."""
+        count, doubles = len(rows.times), rows.packed.shape[1]
+        out = np.zeros((count, self.reference.size + 1))
+        out[:, :doubles] = rows.packed
+        pressing = rows.pressing
+        out[pressing, doubles : doubles + 10] = rows.contact[pressing]
+        flags = out[:, -1:].view(np.int32)  # (in_contact, upcoming) of each row
+        flags[:, 0] = pressing
+        free = ~pressing
+        for segment in np.unique(rows.segment[free]):
+            block, flag = self._upcoming_block(int(segment))
+            chosen = free & (rows.segment == segment)
+            out[chosen, doubles + 10 : doubles + 20] = block
+            flags[chosen, 1] = flag
+        return out
+
+    @property
+    def step_address(self) -> int:
+        """fp_controller_step_reference's address, for C that calls it."""
+        return ctypes.cast(self._step, ctypes.c_void_p).value
 
     def info(self) -> dict:
         """The last step's fp_step_info as a dict of numbers and arrays (``info_columns`` of
@@ -518,6 +544,11 @@ class InfoRecorder:
     def __init__(self, live: np.ndarray, steps: int):
         self._live = live
         self._records = np.zeros(steps, dtype=live.dtype)
+
+    @property
+    def records(self) -> np.ndarray:
+        """The records kept (a structured array, one per step), which C may fill in place."""
+        return self._records
 
     def record(self, k: int) -> None:
         """Keep the last step's record as row `k`."""

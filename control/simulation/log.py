@@ -23,7 +23,7 @@ Arrays (numpy, first axis = control step; world frame, SI units):
     wrench_true     (N, 6)    F/T reading without noise and delay
     payload_mass    (N,)      kg carried by the simulated payload body
     segment         (N,)      scenario segment index of the reference
-    step_us         (N,)      wall time of controller.compute, microseconds
+    step_us         (N,)      wall time of controller.compute (or of the C step, for steps run in C), us
     fault_active    (N, F)    bool, fault i of ``faults`` acts at the step (its window holds t;
                               a regional stiffness change: the tip is also over its region)
     obstacle_force_n (N,)     with unplanned obstacles only: total normal contact force on them, N
@@ -69,6 +69,8 @@ class SimulationLog:
             ``fault_active``.
         geom_bodies: the body name of each MuJoCo geom of the cell, by geom id (names the
             ``unplanned_contact_geoms``).
+        steps_in_c: how many of the rows the loop ran in C (control/simulation/fast_loop.py),
+            the others in Python.
     """
 
     arrays: Mapping[str, np.ndarray]
@@ -80,6 +82,7 @@ class SimulationLog:
     diverged_at: float | None = None
     faults: tuple = ()
     geom_bodies: tuple[str, ...] = ()
+    steps_in_c: int = 0
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key in self.arrays:

@@ -35,6 +35,7 @@ from forgepath.control.cell.cell import MAX_UNPLANNED_PAIRS, PAYLOAD_SIZE, Cell
 from forgepath.control.cell.sensing import MeasurementChannel, SensorNoise
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.faults import Fault, FaultInjector
+from forgepath.control.simulation.fast_loop import FastLoop
 from forgepath.control.simulation.log import SimulationLog
 
 MAX_PHYSICS_DT = 0.001  # s: the physics step may not exceed 1 ms
@@ -282,8 +283,37 @@ def run(
     warnings = cell.data.warning.number  # a live view of the counters (a new one costs ~10 us)
     euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
+    fast = FastLoop.build(cell, controller, reference, settings, faulty, a, info_recorder, damping)
+    if fast is not None:
+        # the steps C may run: none of their physics steps changes the payload, and their
+        # reference is on the grid (not past the plan's end)
+        in_c = ~payload_changes.reshape(steps, sub).any(axis=1) & (np.arange(steps) * dt <= reference.duration)
+        in_c[::report_every] = False  # a progress report
     wall_start = time.perf_counter()
-    for k in range(steps):
+    k = steps_in_c = 0
+    while k < steps:
+        if fast is not None and k > 0 and in_c[k]:
+            grid = reference.grid_rows(k)
+            if grid.same_as_previous[k - grid.start]:
+                # the stretch k .. end-1: in C, within the chunk, the plan going on as before
+                last = min(grid.start + len(grid.times), steps)
+                goes_on = in_c[k + 1 : last] & grid.same_as_previous[k + 1 - grid.start : last - grid.start]
+                end = k + 1 + (len(goes_on) if goes_on.all() else int(np.argmin(goes_on)))
+                reached, last_finite = fast.run(k, end, grid, last_finite)
+                steps_in_c += reached - k
+                controller.stepped_in_c()
+                done, plan_rows = slice(k, reached), slice(k - grid.start, reached - grid.start)
+                tool_pos_ref[done], tool_rot_ref[done] = grid.position[plan_rows], grid.rotation[plan_rows]
+                segment[done] = grid.segment[plan_rows]
+                pressing = grid.pressing[plan_rows]
+                contact_ref[done] = pressing
+                force_n_ref[done] = np.where(pressing, grid.contact[plan_rows, 7], 0.0)
+                contact_normal_ref[done] = np.where(pressing[:, None], grid.contact[plan_rows, :3], 0.0)
+                if reached < end:  # diverged at the end of step reached - 1
+                    rows, diverged_at = reached, (reached - 1) * dt + dt
+                    break
+                k = end
+                continue
         t = k * dt
         if progress is not None and k % report_every == 0:
             progress(t, duration)
@@ -355,6 +385,7 @@ def run(
         if _diverged(warnings):
             rows, diverged_at = k + 1, t + dt
             break
+        k += 1
     wall = time.perf_counter() - wall_start
     if progress is not None:
         progress(rows * dt, duration)
@@ -373,4 +404,5 @@ def run(
         realtime_factor=(rows * dt) / wall if wall > 0 else float("inf"),
         wall_time_s=wall,
         diverged_at=diverged_at,
+        steps_in_c=steps_in_c,
     )

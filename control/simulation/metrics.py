@@ -197,7 +197,8 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         nan_hold_s: time a non-finite command was replaced by the damped hold.
         joint_limit_violations: steps with a joint outside its range.
         qp_solve_us_p50, qp_solve_us_p99: the controller's reported QP time (NaN if none).
-        step_us_p50, step_us_p99: wall time of controller.compute, microseconds.
+        step_us_p50, step_us_p99: wall time of controller.compute (of the C step, called from C, for
+            the steps the loop runs in C), microseconds.
         realtime_factor: simulated time / wall time.
         simulated_s: simulated time; diverged: 1 if the simulation blew up, else 0.
         faults: only for a run with injected faults, the list of :func:`fault_report` (not a

@@ -41,20 +41,56 @@ class ForceSample:
     accel: float
 
 
-def force_sample(profile, elapsed: float) -> ForceSample:
-    """The force profile of a scenario contact `elapsed` seconds after the segment start.
+def force_sample(profile, elapsed) -> ForceSample:
+    """The force profile of a scenario contact `elapsed` seconds after the segment start
+    (a float, or an array of times: then each field is an array).
 
     A ramp is piecewise linear: its rate is the slope inside the ramp and 0 outside; the
     second derivative is 0 except for the impulses at the corners, which are left out (a
     force loop cannot follow an impulse, and eq. 19 only needs it bounded).
     """
+    scalar = np.ndim(elapsed) == 0
+    elapsed = np.asarray(elapsed, dtype=float)
     if isinstance(profile, ForceRamp):
-        inside = 0.0 <= elapsed < profile.duration
-        rate = (profile.final - profile.initial) / profile.duration if inside else 0.0
-        return ForceSample(float(profile.at(elapsed)), float(rate), 0.0)
-    if isinstance(profile, ForceHold):
-        return ForceSample(float(profile.value), 0.0, 0.0)
-    raise TypeError(f"unknown force profile {profile!r}")
+        inside = (0.0 <= elapsed) & (elapsed < profile.duration)
+        rate = np.where(inside, (profile.final - profile.initial) / profile.duration, 0.0)
+        force = profile.at(elapsed)
+    elif isinstance(profile, ForceHold):
+        force, rate = np.full(elapsed.shape, profile.value), np.zeros(elapsed.shape)
+    else:
+        raise TypeError(f"unknown force profile {profile!r}")
+    if scalar:
+        return ForceSample(float(force), float(rate), 0.0)
+    return ForceSample(force, rate, np.zeros(elapsed.shape))
+
+
+@dataclass(frozen=True)
+class GridRows:
+    """One chunk of the control grid's references as arrays, row i at t = times[i]
+    (``ReferenceGenerator.rows``, what a loop that runs without Python reads).
+
+    Attributes:
+        start: the grid index of row 0 (times[i] = (start + i) * period, s).
+        times: s (rows,).
+        packed: ``Reference.joint_and_tool`` of each row (rows, 3 n + 24).
+        segment: the scenario segment's index (``Reference.segment``) (rows,).
+        pressing: the row has a desired contact (rows,) bool.
+        contact: its [normal (3), point (3, m), stiffness (N/m), force (N), force_rate (N/s),
+            force_accel (N/s^2)] (rows, 10), zeros in free motion.
+        position, rotation: desired TCP position (rows, 3) m and rotation (rows, 3, 3), world.
+        same_as_previous: the row's segment and payload are those of the row before (row 0:
+            False, its predecessor being in another chunk).
+    """
+
+    start: int
+    times: np.ndarray
+    packed: np.ndarray
+    segment: np.ndarray
+    pressing: np.ndarray
+    contact: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+    same_as_previous: np.ndarray
 
 
 def _frozen(values) -> np.ndarray:
@@ -90,7 +126,9 @@ class ReferenceGenerator:
         self._chunk_index: int | None = None
         self._chunk: tuple[np.ndarray, ...] = ()
         self._chunk_times: list[float] = []
-        self._chunk_references: list[Reference] = []
+        self._chunk_references: list[Reference | None] = []
+        self._payload_rows: list[np.ndarray] = []
+        self.rows: GridRows | None = None  # the chunk last loaded, as arrays
 
     @property
     def duration(self) -> float:
@@ -152,14 +190,46 @@ class ReferenceGenerator:
         # a payload that does not change is one object from row to row, so that a controller
         # can tell a change by identity (not by comparing 10 numbers a step)
         payload_rows = list(payload)
-        for i in np.flatnonzero(np.all(payload[1:] == payload[:-1], axis=1)) + 1:
+        same_payload = np.zeros(CHUNK_PERIODS, dtype=bool)
+        same_payload[1:] = np.all(payload[1:] == payload[:-1], axis=1)
+        for i in np.flatnonzero(same_payload):
             payload_rows[i] = payload_rows[i - 1]
+        self._payload_rows = payload_rows
         # the joint and tool values of each row as one vector (Reference.joint_and_tool), at once
         packed = pack_joint_and_tool(q, qd, qdd, *self._chunk[4:])
         packed.setflags(write=False)
-        self._chunk_references = [self._build(t, (*(x[i] for x in joint[:3]), payload_rows[i],
-                                                  *(x[i] for x in self._chunk[4:])), packed[i])
-                                  for i, t in enumerate(self._chunk_times)]  # fmt: skip
+        self.rows = self._grid_rows(chunk, times, packed, same_payload)
+        self._chunk_references = [None] * CHUNK_PERIODS  # each built when asked for
+
+    def _grid_rows(self, chunk: int, times: np.ndarray, packed: np.ndarray, same_payload: np.ndarray) -> GridRows:
+        """The chunk's references as arrays (what contact_at and segment_at give row by row)."""
+        segment = np.clip(np.searchsorted(self._segment_starts, times, side="right") - 1, 0,
+                          len(self._segment_starts) - 1)  # fmt: skip
+        contact = np.zeros((len(times), 10))
+        pressing = np.zeros(len(times), dtype=bool)
+        for index in np.unique(segment):
+            if self._contacts[index] is None:
+                continue
+            rows = segment == index
+            surface, profile, t_start = self._contacts[index]
+            f = force_sample(profile, times[rows] - t_start)
+            normal, point = self._surface_arrays[index]
+            contact[rows, :3], contact[rows, 3:6], contact[rows, 6] = normal, point, float(surface.stiffness)
+            contact[rows, 7], contact[rows, 8], contact[rows, 9] = f.force, f.rate, f.accel
+            pressing[rows] = True
+        scenario_index = np.array([s.index for s in self.plan.segments], dtype=np.int64)[segment]
+        same = same_payload.copy()
+        same[1:] &= segment[1:] == segment[:-1]
+        return GridRows(start=chunk * CHUNK_PERIODS, times=times, packed=packed, segment=scenario_index,
+                        pressing=pressing, contact=contact, position=self._chunk[4], rotation=self._chunk[5],
+                        same_as_previous=same)  # fmt: skip
+
+    def grid_rows(self, k: int) -> GridRows:
+        """The chunk of the control grid that holds grid index `k` (t = k * period), as arrays."""
+        if not self.period:
+            raise ValueError("a reference generator without a period has no grid")
+        self._load_chunk(int(k) // CHUNK_PERIODS)
+        return self.rows
 
     def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""
@@ -184,8 +254,13 @@ class ReferenceGenerator:
         if self.period and 0.0 <= t <= self.duration:
             chunk, offset = divmod(round(t / self.period), CHUNK_PERIODS)
             self._load_chunk(chunk)
-            if t == self._chunk_times[offset]:  # a grid time: built with its chunk
-                return self._chunk_references[offset]
+            if t == self._chunk_times[offset]:  # a grid time: its rows were built with its chunk
+                reference = self._chunk_references[offset]
+                if reference is None:
+                    rows = (*(x[offset] for x in self._chunk[:3]), self._payload_rows[offset],
+                            *(x[offset] for x in self._chunk[4:]))  # fmt: skip
+                    reference = self._chunk_references[offset] = self._build(t, rows, self.rows.packed[offset])
+                return reference
         clamped = min(max(t, 0.0), self.duration)
         rows = self._chunk_rows(clamped)
         if rows is None:  # off the grid

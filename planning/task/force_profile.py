@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Union
 
+import numpy as np
+
 
 def _force(value, what: str) -> float:
     value = float(value)
@@ -40,9 +42,10 @@ class ForceRamp:
             raise ValueError(f"ramp duration must be > 0 s, got {duration}")
         object.__setattr__(self, "duration", duration)
 
-    def at(self, t: float) -> float:
-        """Desired normal force (N) at time t (s) after the segment start."""
-        s = min(max(t / self.duration, 0.0), 1.0)
+    def at(self, t):
+        """Desired normal force (N) at time t (s) after the segment start; t may be an array
+        of times (the forces at each, as an array)."""
+        s = np.minimum(np.maximum(np.asarray(t, dtype=float) / self.duration, 0.0), 1.0)
         return self.initial + s * (self.final - self.initial)
 
 
@@ -55,9 +58,9 @@ class ForceHold:
     def __post_init__(self) -> None:
         object.__setattr__(self, "value", _force(self.value, "value"))
 
-    def at(self, t: float) -> float:
-        """Desired normal force (N) at any time t (s)."""
-        return self.value
+    def at(self, t):
+        """Desired normal force (N) at any time t (s); for an array of times, an array."""
+        return np.full(np.shape(t), self.value) if np.ndim(t) else self.value
 
 
 ForceProfile = Union[ForceRamp, ForceHold]
