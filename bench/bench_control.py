@@ -19,7 +19,8 @@ than the simulated robot's (``model_mass_scale=1.2``):
    best, and how many runs meet each target. The runs are identical but for the time the
    shared machine gives them, so the spread between them is that machine's, not the
    controller's. ``--timing-only``: this part alone, with a joint PID run after each hybrid
-   run (the loop's cost without the hybrid step). Targets of issue 11: >= 30x real time.
+   run (a controller in Python: every step in the Python loop), and the share of the hybrid
+   run's steps the loop ran in C. Targets of issue 11: >= 30x real time.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def run(plan, controller: str, **options) -> dict:
     metrics = {k: float(result.metrics.get(k, np.nan)) for k in KEYS}
     metrics["force_error_pct_of_setpoint"] = 100 * metrics["rms_force_error_N"] / SETPOINT_N
     metrics["wall_s"] = time.perf_counter() - tic
+    metrics["steps_in_c_pct"] = 100.0 * result.log.steps_in_c / max(1, len(result.log))
     return metrics
 
 
@@ -117,7 +119,8 @@ def main() -> None:
                 out.setdefault(name, []).append(r)
                 print(
                     f"{name:7s} {r['realtime_factor']:6.2f}x real time, step p50 {r['step_us_p50']:6.1f} us, "
-                    f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm"
+                    f"p99 {r['step_us_p99']:7.1f} us, RMS position error {r['rms_position_error_mm']:.4f} mm, "
+                    f"{r['steps_in_c_pct']:.1f} % of the steps in C"
                 )
         floor = physics_floor(plan20)
         out["floor"] = floor
