@@ -12,6 +12,7 @@ from test_unplanned_contact import BLOCK, SCENARIO
 
 import forgepath as fp
 from forgepath.control.cell.cell import build_cell
+from forgepath.control.cell.sensing import MeasurementChannel
 from forgepath.control.registry import factory
 from forgepath.control.simulation.fast_loop import FastLoop
 from forgepath.control.simulation.loop import SimulationSettings, _Recorder
@@ -58,14 +59,23 @@ def test_a_pick_and_place_with_payload_changes_is_logged_the_same(monkeypatch, p
     assert len(np.unique(c["payload_mass"])) > 1  # it picked something up
 
 
-def test_pressing_a_surface_is_logged_the_same(monkeypatch):
+@pytest.mark.parametrize(
+    "channel",
+    [{}, {"noise_q": 1e-5, "noise_qd": 1e-3, "noise_wrench": (2.0, 0.1), "delay_samples": 1}, {"delay_samples": 3}],
+    ids=["sensors", "noise-and-delay", "delay"],
+)
+def test_pressing_a_surface_is_logged_the_same(monkeypatch, channel):
     plan = fp.plan(ROOT / "scenarios" / "deburr_casting.yaml", jerk_limited=False)
-    python, c = _both(monkeypatch, plan, duration=4.0)
+    python, c = _both(monkeypatch, plan, duration=4.0, **channel)
     _assert_same(python, c)
-    assert c["in_contact"].any() and c["contact_ref"].any()
+    assert c["contact_ref"].any()
+    if channel:  # the controller got the channel's samples, not the sensors'
+        assert not np.array_equal(c["q_meas"], c["q"]) and not np.array_equal(c["wrench"], c["wrench_true"])
+    else:
+        assert c["in_contact"].any()
 
 
-def test_only_the_c_step_on_the_sensors_own_readings_runs_in_c():
+def test_only_the_c_step_without_faults_runs_in_c():
     plan = fp.plan(ROOT / "scenarios" / "deburr_casting.yaml", jerk_limited=False)
     cell = build_cell(plan.robot, plan.surfaces, task=plan.task)
     hybrid, pid = (factory(name)(plan, {}) for name in ("hybrid", "pid"))
@@ -74,11 +84,12 @@ def test_only_the_c_step_on_the_sensors_own_readings_runs_in_c():
         reference = ReferenceGenerator(plan.task, period=period)
         recorder = controller.info_recorder(10) if hasattr(controller, "info_recorder") else None
         arrays = _Recorder(10, cell.nq).arrays
-        return FastLoop.build(cell, controller, reference, settings, faulty, arrays, recorder, np.ones(cell.nq))
+        channel = MeasurementChannel(settings.noise, settings.delay_samples, settings.seed)
+        return FastLoop.build(cell, controller, reference, channel, faulty, arrays, recorder, settings,
+                              np.ones(cell.nq))  # fmt: skip
 
     assert fast(hybrid) is not None
+    assert fast(hybrid, SimulationSettings(noise_q=1e-5, delay_samples=2)) is not None
     assert fast(pid) is None  # a controller in Python
-    assert fast(hybrid, SimulationSettings(noise_q=1e-5)) is None
-    assert fast(hybrid, SimulationSettings(delay_samples=1)) is None
     assert fast(hybrid, faulty=True) is None
     assert fast(hybrid, period=0.002) is None  # the reference is not the control grid

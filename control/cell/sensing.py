@@ -109,3 +109,38 @@ class MeasurementChannel:
         self._buffer.append(self._faults.on_measurement(sample))
         delay = min(self.delay_samples + self._faults.extra_delay(true.t), len(self._buffer) - 1)
         return self._buffer[-1 - delay]
+
+    # --- for a loop that runs the channel in C (control/simulation/loop_c) ----------------
+
+    @property
+    def noiseless(self) -> bool:
+        return self._noiseless
+
+    def noise_std(self, n: int) -> np.ndarray:
+        """The standard deviations of one sample's noise, [q (n), qd (n), wrench (6)]."""
+        return np.concatenate((np.full(n, self.noise.q), np.full(n, self.noise.qd), self._wrench_std))
+
+    def take_noise(self, count: int, n: int) -> np.ndarray:
+        """The standard normal draws of the next samples, as ``sample`` would take them: up to
+        `count` rows (fewer at the end of a block), taken; :meth:`give_back_noise` returns
+        what was not used."""
+        if self._row >= len(self._block) or self._block.shape[1] != 2 * n + 6:
+            self._noise_row(n)  # draws the next block, then the row is given back
+            self._row -= 1
+        rows = self._block[self._row : self._row + count]
+        self._row += len(rows)
+        return rows
+
+    def give_back_noise(self, count: int) -> None:
+        """The last `count` rows taken by :meth:`take_noise` were not used."""
+        self._row -= count
+
+    @property
+    def held(self) -> list[Measurement]:
+        """The samples held for the delay, oldest first."""
+        return list(self._buffer)
+
+    def hold(self, samples: list[Measurement]) -> None:
+        """Hold `samples` (oldest first) instead, as if they had been taken through ``sample``."""
+        self._buffer.clear()
+        self._buffer.extend(samples)

@@ -23,6 +23,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from forgepath.control.cell.signals import Measurement
 from forgepath.control.hybrid.compiled_function import cached_library
 
 logger = logging.getLogger(__name__)
@@ -44,7 +45,9 @@ class _LoopData(ctypes.Structure):
         ("torque_adr", ctypes.c_int), ("ctrl_adr", _int_p), ("dof_adr", _int_p), ("gear", _double_p),
         ("ctrl_low", _double_p), ("ctrl_high", _double_p), ("damping", _double_p), ("last_finite", _double_p),
         ("tool_site", ctypes.c_int), ("tip_geom", ctypes.c_int), ("surface_of_geom", _int_p), ("role", _int_p),
-        ("intended", _uchar_p), ("payload_mass", ctypes.c_double), ("step", ctypes.c_void_p),
+        ("intended", _uchar_p), ("payload_mass", ctypes.c_double), ("noise_std", _double_p), ("noise", _double_p),
+        ("samples", _double_p), ("capacity", ctypes.c_int), ("held", ctypes.c_int), ("oldest", ctypes.c_int),
+        ("step", ctypes.c_void_p),
         ("controller", ctypes.c_void_p), ("info", _char_p), ("info_size", ctypes.c_long), ("reference", _char_p),
         ("reference_size", ctypes.c_long),
         *((name, _double_p) for name in ("t", "q", "qd", "q_meas", "qd_meas", "wrench", "wrench_true", "tau_cmd",
@@ -52,6 +55,7 @@ class _LoopData(ctypes.Structure):
                                          "unplanned_force", "unplanned_pair_force")),
         ("contact_surface", _long_long_p), ("unplanned_geoms", _long_long_p),
         ("saturated", _uchar_p), ("nan_hold", _uchar_p), ("in_contact", _uchar_p), ("info_rows", _char_p),
+        ("diverged", ctypes.c_int),
     ]  # fmt: skip
 
 
@@ -97,8 +101,8 @@ class FastLoop:
     stretch itself (the payload, the segment and the controller's payload set for it).
     """
 
-    def __init__(self, lib: ctypes.CDLL, cell, binding, arrays: dict, records: np.ndarray, settings, damping):
-        self._lib, self._cell, self._binding = lib, cell, binding
+    def __init__(self, lib: ctypes.CDLL, cell, binding, channel, arrays: dict, records: np.ndarray, settings, damping):
+        self._lib, self._cell, self._binding, self._channel = lib, cell, binding, channel
         n = cell.nq
         self._keep = keep = {
             "q_sensor": np.asarray(cell._q_index, dtype=np.int32),
@@ -110,6 +114,8 @@ class FastLoop:
             "ctrl_high": np.ascontiguousarray(cell._ctrl_high, dtype=float),
             "damping": np.ascontiguousarray(damping, dtype=float),
             "last_finite": np.zeros(n),
+            "noise_std": channel.noise_std(n),
+            "samples": np.zeros((channel.delay_samples + 1, 2 * n + 7)),
         }
         data = self._data = _LoopData()
         data.n, data.physics_steps = n, settings.physics_steps_per_control
@@ -117,6 +123,8 @@ class FastLoop:
         data.control_dt = settings.control_dt
         data.force_adr, data.torque_adr = cell._force.start, cell._torque.start
         data.tool_site, data.tip_geom = cell.tool_site_id, cell.tip_geom_id
+        data.noise_std = None if channel.noiseless else _pointer(keep["noise_std"], _double_p)
+        data.samples, data.capacity = _pointer(keep["samples"], _double_p), len(keep["samples"])
         for name in ("q_sensor", "qd_sensor", "ctrl_adr", "dof_adr"):
             setattr(data, name, _pointer(keep[name], _int_p))
         for name in ("gear", "ctrl_low", "ctrl_high", "damping", "last_finite"):
@@ -141,27 +149,41 @@ class FastLoop:
         self._reference_rows: tuple[int, np.ndarray] | None = None
 
     @classmethod
-    def build(cls, cell, controller, reference, settings, faulty: bool, arrays: dict, info_recorder, damping):
+    def build(cls, cell, controller, reference, channel, faulty: bool, arrays: dict, info_recorder, settings,
+              damping):  # fmt: skip
         """A FastLoop for this run, or None when no step of it can run in C: the controller
-        has no C step, the measurement is not the sensors' own, faults are injected, the
-        reference is not a grid at the control period, or there is no C compiler."""
-        noise = settings.noise
-        if (faulty or settings.delay_samples or any((noise.q, noise.qd, noise.force, noise.torque))
-                or not hasattr(controller, "c_step") or not hasattr(info_recorder, "records")
+        has no C step, faults are injected, the reference is not a grid at the control
+        period, or there is no C compiler. `channel`: the run's MeasurementChannel."""
+        if (faulty or not hasattr(controller, "c_step") or not hasattr(info_recorder, "records")
                 or getattr(reference, "period", None) != settings.control_dt or not hasattr(reference, "grid_rows")
                 or os.environ.get("FORGEPATH_PYTHON_LOOP")):  # fmt: skip
             return None
         lib = _library()
         if lib is None:
             return None
-        return cls(lib, cell, controller.c_step(), arrays, info_recorder.records, settings, damping)
+        return cls(lib, cell, controller.c_step(), channel, arrays, info_recorder.records, settings, damping)
 
-    def run(self, k0: int, k1: int, rows, last_finite: np.ndarray) -> tuple[int, np.ndarray]:
+    def run(self, k0: int, k1: int, rows, last_finite: np.ndarray) -> tuple[int, bool, np.ndarray]:
         """Control steps k0 .. k1-1 in C, all in the grid chunk `rows` (GridRows), whose segment
         and payload are those of step k0 - 1; `last_finite`: the last finite command (N m).
-        Returns (the step after the last one run: k1, or earlier when MuJoCo reported a
-        diverging state; the last finite command)."""
-        cell, data = self._cell, self._data
+        Returns (the step after the last one run: k1, or earlier at the end of the channel's
+        block of noise draws or when MuJoCo reported a diverging state; whether it did; the
+        last finite command)."""
+        cell, data, channel, n = self._cell, self._data, self._channel, self._cell.nq
+        if not channel.noiseless:
+            noise = self._keep["noise"] = channel.take_noise(k1 - k0, n)
+            k1 = k0 + len(noise)  # no further than the channel's block of draws
+            data.noise = _pointer(noise, _double_p)
+        held = channel.held  # the delay line, oldest first
+        samples = self._keep["samples"]
+        for row, sample in zip(samples, held):
+            row[0], row[1 : 1 + n], row[1 + n : 1 + 2 * n], row[1 + 2 * n :] = (
+                sample.t,
+                sample.q,
+                sample.qd,
+                sample.wrench,
+            )
+        data.held, data.oldest = len(held), 0
         if self._reference_rows is None or self._reference_rows[0] != rows.start:
             self._reference_rows = (rows.start, self._binding.reference_rows(rows))
         table = self._reference_rows[1]
@@ -175,4 +197,9 @@ class FastLoop:
         reached = self._lib.fp_loop_run(cell.model._address, cell.data._address, ctypes.addressof(data), k0, k1)
         if reached < 0:
             raise RuntimeError("fp_loop_run refused its arguments")
-        return int(reached), self._keep["last_finite"].copy()
+        if not channel.noiseless:
+            channel.give_back_noise(k1 - reached)
+        rows = (samples[(data.oldest + i) % data.capacity] for i in range(data.held))
+        channel.hold([Measurement(float(r[0]), r[1 : 1 + n].copy(), r[1 + n : 1 + 2 * n].copy(), r[1 + 2 * n :].copy())
+                      for r in rows])  # fmt: skip
+        return int(reached), bool(data.diverged), self._keep["last_finite"].copy()

@@ -283,7 +283,7 @@ def run(
     warnings = cell.data.warning.number  # a live view of the counters (a new one costs ~10 us)
     euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
     report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
-    fast = FastLoop.build(cell, controller, reference, settings, faulty, a, info_recorder, damping)
+    fast = FastLoop.build(cell, controller, reference, channel, faulty, a, info_recorder, settings, damping)
     if fast is not None:
         # the steps C may run: none of their physics steps changes the payload, and their
         # reference is on the grid (not past the plan's end)
@@ -299,7 +299,7 @@ def run(
                 last = min(grid.start + len(grid.times), steps)
                 goes_on = in_c[k + 1 : last] & grid.same_as_previous[k + 1 - grid.start : last - grid.start]
                 end = k + 1 + (len(goes_on) if goes_on.all() else int(np.argmin(goes_on)))
-                reached, last_finite = fast.run(k, end, grid, last_finite)
+                reached, diverged, last_finite = fast.run(k, end, grid, last_finite)
                 steps_in_c += reached - k
                 controller.stepped_in_c()
                 done, plan_rows = slice(k, reached), slice(k - grid.start, reached - grid.start)
@@ -309,10 +309,10 @@ def run(
                 contact_ref[done] = pressing
                 force_n_ref[done] = np.where(pressing, grid.contact[plan_rows, 7], 0.0)
                 contact_normal_ref[done] = np.where(pressing[:, None], grid.contact[plan_rows, :3], 0.0)
-                if reached < end:  # diverged at the end of step reached - 1
+                if diverged:  # at the end of step reached - 1
                     rows, diverged_at = reached, (reached - 1) * dt + dt
                     break
-                k = end
+                k = reached
                 continue
         t = k * dt
         if progress is not None and k % report_every == 0:

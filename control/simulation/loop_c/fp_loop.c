@@ -2,12 +2,14 @@
  *
  * fp_loop_run runs control steps k0 .. k1-1 of control/simulation/loop.py's loop in C, for
  * the steps in which that loop has nothing of Python's to do: the controller is the C step
- * (its fp_controller_step_reference called through a pointer), the measurement is the
- * sensors' own (no noise, delay or fault), and neither the payload nor the plan's segment
- * changes. loop.py runs every other step itself, and decides which are which.
+ * (its fp_controller_step_reference called through a pointer), no fault is injected, and
+ * neither the payload nor the plan's segment changes. loop.py runs every other step itself,
+ * and decides which are which.
  *
  * Each step does what loop.py's does, in its order: mj_forward (the sensors at t, the torque
- * of step k-1 still held), the step on the encoders and the wrist F/T reading, the damped
+ * of step k-1 still held), the measurement channel (control/cell/sensing.py: the true sample
+ * plus the standard deviations times the channel's own standard normal draws, then a delay
+ * of whole periods), the step on the encoders and the wrist F/T reading, the damped
  * hold for a non-finite command, ctrl = tau / gear, the log row, then the physics steps of
  * the period (the first one without recomputing the position and velocity stages, as
  * loop.py's _step_after_forward). The log goes straight into loop.py's arrays. */
@@ -44,6 +46,12 @@ typedef struct {
     const int *role;               /* per geom: nonzero when it moves with the arm */
     const unsigned char *intended; /* per geom: a surface the tip may touch in this segment */
     double payload_mass;           /* kg, carried during these steps */
+    /* the measurement channel */
+    const double *noise_std; /* [q (n), qd (n), wrench (6)]; NULL: noiseless */
+    const double *noise;     /* its standard normal draws, one row of 2 n + 6 per step from k0 */
+    double *samples;         /* the delay line: rows [t, q, qd, wrench] (2 n + 7), a ring */
+    int capacity;            /* rows of the ring: the delay + 1 */
+    int held, oldest;        /* rows held, and where the oldest is (kept between calls) */
     /* the controller */
     fp_step_function step;
     void *controller;
@@ -58,6 +66,7 @@ typedef struct {
     long long *contact_surface, *unplanned_geoms;
     unsigned char *saturated, *nan_hold, *in_contact;
     char *info_rows;
+    int diverged; /* set when MuJoCo reported a diverging state at the end of a step */
 } fp_loop_data;
 
 static double now_us(void) {
@@ -126,6 +135,32 @@ static void unplanned_contacts(const mjModel *m, const mjData *d, const fp_loop_
     }
 }
 
+/* The sample taken at t through the channel: [t, q, qd, wrench] with the noise of draw row
+ * `row` added, into the delay line; returns the row the controller receives now, the oldest
+ * held (MeasurementChannel.sample). */
+static const double *take_sample(fp_loop_data *s, long row, double t, const double *q, const double *qd,
+                                 const double *wrench) {
+    const int n = s->n, width = 2 * n + 7;
+    int slot;
+    if (s->held < s->capacity) {
+        slot = (s->oldest + s->held) % s->capacity;
+        ++s->held;
+    } else { /* full: the newest takes the oldest's place */
+        slot = s->oldest;
+        s->oldest = (s->oldest + 1) % s->capacity;
+    }
+    double *sample = s->samples + slot * width;
+    sample[0] = t;
+    memcpy(sample + 1, q, sizeof(double) * n);
+    memcpy(sample + 1 + n, qd, sizeof(double) * n);
+    memcpy(sample + 1 + 2 * n, wrench, sizeof(double) * 6);
+    if (s->noise_std != NULL) {
+        const double *z = s->noise + row * (2 * n + 6);
+        for (int i = 0; i < 2 * n + 6; ++i) sample[1 + i] += s->noise_std[i] * z[i];
+    }
+    return s->samples + s->oldest * width;
+}
+
 /* mj_step (Euler) of a state whose forward dynamics ran since it last changed: only the
  * acceleration stage with the new command, then the integration (loop.py's
  * _step_after_forward; a state mj_checkPos / mj_checkVel reset is computed in full). */
@@ -147,10 +182,13 @@ static int diverged(const mjData *d) {
 }
 
 /* Control steps k0 .. k1-1. Returns the step after the last one run: k1, or the step after
- * the one at whose end MuJoCo reported a diverging state; -1 for bad arguments. */
+ * the one at whose end MuJoCo reported a diverging state (s->diverged then set); -1 for bad
+ * arguments. */
 long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1) {
     const int n = s->n;
-    if (n <= 0 || n > FP_LOOP_MAX_NQ || s->max_pairs < 0 || s->max_pairs > FP_LOOP_MAX_PAIRS) return -1;
+    if (n <= 0 || n > FP_LOOP_MAX_NQ || s->max_pairs < 0 || s->max_pairs > FP_LOOP_MAX_PAIRS || s->capacity < 1 ||
+        s->held < 0 || s->held > s->capacity)
+        return -1;
     double q[FP_LOOP_MAX_NQ], qd[FP_LOOP_MAX_NQ], wrench[6], tau[FP_LOOP_MAX_NQ], sent[FP_LOOP_MAX_NQ];
     for (long k = k0; k < k1; ++k) {
         const double t = (double)k * s->control_dt;
@@ -163,8 +201,10 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
             wrench[i] = -d->sensordata[s->force_adr + i];
             wrench[3 + i] = -d->sensordata[s->torque_adr + i];
         }
+        const double *measured = take_sample(s, k - k0, t, q, qd, wrench);
+        const double *q_meas = measured + 1, *qd_meas = measured + 1 + n, *wrench_meas = measured + 1 + 2 * n;
         const double tic = now_us();
-        s->step(s->controller, t, s->reference + (k - k0) * s->reference_size, q, qd, wrench, tau);
+        s->step(s->controller, t, s->reference + (k - k0) * s->reference_size, q_meas, qd_meas, wrench_meas, tau);
         s->step_us[k] = now_us() - tic;
         memcpy(s->info_rows + k * s->info_size, s->info, (size_t)s->info_size);
 
@@ -174,7 +214,7 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
             memcpy(sent, tau, sizeof(double) * n);
             memcpy(s->last_finite, tau, sizeof(double) * n);
         } else {
-            for (int i = 0; i < n; ++i) sent[i] = s->last_finite[i] - s->damping[i] * qd[i];
+            for (int i = 0; i < n; ++i) sent[i] = s->last_finite[i] - s->damping[i] * qd_meas[i];
             s->nan_hold[k] = 1;
         }
         for (int i = 0; i < n; ++i) {
@@ -186,9 +226,9 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
         s->t[k] = t;
         memcpy(s->q + k * n, q, sizeof(double) * n);
         memcpy(s->qd + k * n, qd, sizeof(double) * n);
-        memcpy(s->q_meas + k * n, q, sizeof(double) * n);
-        memcpy(s->qd_meas + k * n, qd, sizeof(double) * n);
-        memcpy(s->wrench + k * 6, wrench, sizeof wrench);
+        memcpy(s->q_meas + k * n, q_meas, sizeof(double) * n);
+        memcpy(s->qd_meas + k * n, qd_meas, sizeof(double) * n);
+        memcpy(s->wrench + k * 6, wrench_meas, sizeof wrench);
         memcpy(s->wrench_true + k * 6, wrench, sizeof wrench);
         memcpy(s->tau_cmd + k * n, tau, sizeof(double) * n);
         memcpy(s->tool_pos + k * 3, d->site_xpos + 3 * s->tool_site, sizeof(double) * 3);
@@ -205,7 +245,10 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
             if (j == 0) /* the torque held over this period */
                 for (int i = 0; i < n; ++i) s->tau[k * n + i] = d->qfrc_actuator[s->dof_adr[i]];
         }
-        if (diverged(d)) return k + 1;
+        if (diverged(d)) {
+            s->diverged = 1;
+            return k + 1;
+        }
     }
     return k1;
 }
