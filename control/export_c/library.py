@@ -118,7 +118,7 @@ class CController:
         b = self.binding
         if self.feed_reference and reference is not None:
             b.load(measurement, reference)
-            b.step(t)
+            b.step(t, measurement.t)
         else:
             b.q[:], b.qd[:], b.wrench[:] = measurement.q, measurement.qd, measurement.wrench
             a = b._arguments

@@ -259,7 +259,7 @@ class HybridController:
             if self._payload is not None and not np.array_equal(reference.payload, self._payload):
                 b.set_payload(reference.payload)
             self._payload = reference.payload
-        b.step(t)
+        b.step(t, state.t)
         self._info = None
         return b.tau.copy()
 

@@ -4,7 +4,7 @@
     library = build_library(code)            # cached on disk: once per robot model and QP shape
     step = ControllerBinding(library, nq, n_constants)
     step.init(settings)                      # an fp_settings (settings_type): gains, limits, ...
-    status = step.step(t)                    # fp_controller_step_reference on the bound buffers
+    status = step.step(t)                    # fp_controller_step_measured on the bound buffers
 
 The library is the C step (``controller_c/forgepath_controller.c``), the controller's CasADi
 functions generated as C (casadi_code.py: QP data, tool measurement, observer and RLS
@@ -297,6 +297,10 @@ typedef struct fp_controller {{
     double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
     double friction_feedforward[FP_NQ]; /* N m, in last_tau (0 when no QP was solved) */
     double friction_direction[FP_NQ]; /* -1..1 per joint, the way the reference last moved */
+    /* the model's share of the torque of the last steps (last_tau - friction_feedforward) and
+     * when each was sent (s), a ring, the newest at torque_newest */
+    double torque_history[FP_MAX_MEASUREMENT_DELAY + 1][FP_NQ], torque_time[FP_MAX_MEASUREMENT_DELAY + 1];
+    int torque_held, torque_newest;
     fp_stop_profile stop[FP_NQ];
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
@@ -377,7 +381,7 @@ class ControllerBinding:
         lib.fp_controller_reset.argtypes = [void]
         # called without argtypes, on prebuilt pointer objects: converting seven arguments per
         # call costs more than the call itself
-        self._step = ctypes.CDLL(str(self.library)).fp_controller_step_reference
+        self._step = ctypes.CDLL(str(self.library)).fp_controller_step_measured
         self.memory = ctypes.create_string_buffer(int(lib.fp_controller_size()))
         self.address = ctypes.addressof(self.memory)
         reference_doubles = 3 * n + 44  # fp_reference's doubles; its two ints follow
@@ -419,11 +423,13 @@ class ControllerBinding:
         p = np.ascontiguousarray(parameters, dtype=float).reshape(10)
         return int(self.lib.fp_controller_set_payload(self.address, p.ctypes.data))
 
-    def step(self, t: float) -> int:
-        """fp_controller_step_reference on the buffers (what it did: info_ints, info_doubles,
-        views of the controller's fp_step_info). Returns the status."""
+    def step(self, t: float, t_measured: float | None = None) -> int:
+        """fp_controller_step_measured on the buffers, the measurement sampled at `t_measured`
+        (s; None: at t). What it did: info_ints, info_doubles, views of the controller's
+        fp_step_info. Returns the status."""
         a = self._arguments
-        return self._step(a[0], ctypes.c_double(t), a[2], a[3], a[4], a[5], a[6])
+        return self._step(a[0], ctypes.c_double(t), ctypes.c_double(t if t_measured is None else t_measured),
+                          a[2], a[3], a[4], a[5], a[6])  # fmt: skip
 
     def _upcoming_block(self, segment: int) -> tuple[np.ndarray, int]:
         block = self._upcoming.get(segment)
@@ -474,7 +480,7 @@ class ControllerBinding:
 
     @property
     def step_address(self) -> int:
-        """fp_controller_step_reference's address, for C that calls it."""
+        """fp_controller_step_measured's address, for C that calls it."""
         return ctypes.cast(self._step, ctypes.c_void_p).value
 
     def info(self) -> dict:

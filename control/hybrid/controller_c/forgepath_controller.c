@@ -696,6 +696,36 @@ static void friction_feedforward(fp_controller *c, const double *qd, const doubl
 
 #define STICTION_SPEED 1e-3 /* rad/s: a joint slower than this, pressed, is taken as stuck */
 
+/* Keep this step's torque (last_tau, less the friction fed forward), sent at t, for the
+ * measured intervals it acts on. */
+static void keep_torque(fp_controller *c, double t)
+{
+    int i;
+    c->torque_newest = (c->torque_newest + 1) % (FP_MAX_MEASUREMENT_DELAY + 1);
+    c->torque_time[c->torque_newest] = t;
+    for (i = 0; i < N; ++i) {
+        c->torque_history[c->torque_newest][i] = c->last_tau[i] - c->friction_feedforward[i];
+    }
+    if (c->torque_held < FP_MAX_MEASUREMENT_DELAY + 1) {
+        c->torque_held += 1;
+    }
+}
+
+/* The model's share of the torque that acted over a measured interval of `dt` s from
+ * `start`: the last one sent by then (half a period's slack for clocks that jitter), or the
+ * oldest kept when none is that old. */
+static const double *acting_torque(const fp_controller *c, double start, double dt)
+{
+    int back, k = c->torque_newest;
+    for (back = 0; back < c->torque_held - 1; ++back) {
+        if (c->torque_time[k] <= start + 0.5 * dt) {
+            break;
+        }
+        k = (k + FP_MAX_MEASUREMENT_DELAY) % (FP_MAX_MEASUREMENT_DELAY + 1);
+    }
+    return c->torque_history[k];
+}
+
 /* One update of a low-passed joint torque residual tau - tau_model over the last period
  * (`state`, filtered with `filter_time`, bounded by `bound`); a non-finite result is dropped. */
 static void update_residual(fp_controller *c, double t, const double *qd, double *state, const double *filter_time,
@@ -703,13 +733,10 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
-    double dt = t - c->observer_previous_t, next[N], tau_model_side[N];
-    int i;
-    /* the torque the model accounts for: the friction fed forward (the last step's, still
-     * there) was the model's too */
-    for (i = 0; i < N; ++i) {
-        tau_model_side[i] = c->last_tau[i] - c->friction_feedforward[i];
-    }
+    double dt = t - c->observer_previous_t, next[N];
+    /* the torque that acted while the interval was measured, of which the model accounts for
+     * all but the friction fed forward (which was the model's too) */
+    const double *tau_model_side = acting_torque(c, c->observer_previous_t, dt);
     arg[0] = c->observer_q0;
     arg[1] = c->observer_v0;
     arg[2] = c->observer_wrench0;
@@ -726,8 +753,9 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
     }
 }
 
-/* Disturbance observer: filtered tau - tau_model over the last period; with supervision, the
- * same residual filtered fast for the collision rule. */
+/* Disturbance observer: filtered tau - tau_model over the interval from the last sample to
+ * this one (taken at t, s); with supervision, the same residual filtered fast for the
+ * collision rule. */
 static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                             const double *qd_reference)
 {
@@ -1446,6 +1474,13 @@ static void safe_torque(fp_controller *c, const double *q, const double *qd, dou
 int fp_controller_step_reference(fp_controller *c, double t, const fp_reference *r, const double q[FP_NQ],
                                  const double qd[FP_NQ], const double wrench[6], double tau[FP_NQ])
 {
+    return fp_controller_step_measured(c, t, t, r, q, qd, wrench, tau);
+}
+
+int fp_controller_step_measured(fp_controller *c, double t, double t_measured, const fp_reference *r,
+                                const double q[FP_NQ], const double qd[FP_NQ], const double wrench[6],
+                                double tau[FP_NQ])
+{
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
     const double *payload;
@@ -1486,6 +1521,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         track_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench), tau);
         memcpy(c->last_tau, tau, sizeof c->last_tau);
         memset(c->friction_feedforward, 0, sizeof c->friction_feedforward);
+        keep_torque(c, t);
         c->info.status = FP_STOPPING;
         c->info.stopping = 1;
         c->info.qp_status = 0;
@@ -1539,7 +1575,9 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         estimator_observe(c, t, c->regressor, c->wrench_tool);
     }
 
-    observer_update(c, t, q, qd, wrench, r->qd);
+    /* the observer's interval is the measurements': a sample delivered again (a delay line
+     * still filling) adds no interval, a late one pairs with the torque of its time */
+    observer_update(c, (isfinite(t_measured) && t_measured <= t) ? t_measured : t, q, qd, wrench, r->qd);
     if (pressed_beyond_reach(c) && c->released_epoch != c->switch_epoch) {
         release_normal_disturbance(c, q, qd, wrench); /* once per contact entered */
         c->released_epoch = c->switch_epoch;
@@ -1604,6 +1642,7 @@ int fp_controller_step_reference(fp_controller *c, double t, const fp_reference 
         memcpy(c->qdd_command, c->qdd_filtered, sizeof c->qdd_command); /* none: no lag to cancel */
         memcpy(c->qdd_command_filtered, c->qdd_filtered, sizeof c->qdd_command_filtered);
     }
+    keep_torque(c, t);
 
     c->info.status = status;
     c->info.phase = c->phase;

@@ -29,6 +29,9 @@
 #include "fp_sizes.h"    /* FP_NQ and the QP's sizes */
 #include "fp_settings.h" /* fp_settings: every gain, limit and threshold */
 
+/* Control periods a measurement may be late by (fp_controller_step_measured). */
+#define FP_MAX_MEASUREMENT_DELAY 8
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -162,6 +165,16 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10]);
 int fp_controller_step_reference(fp_controller *c, double t, const fp_reference *reference,
                                  const double q[FP_NQ], const double qd[FP_NQ], const double wrench[6],
                                  double tau[FP_NQ]);
+
+/* The same step for measurements sampled at t_measured (s, <= t), e.g. a fieldbus that
+ * delivers the last cycle's samples: the model-error observer and the collision rule pair the
+ * motion measured since the last sample with the torque that acted meanwhile (the last one
+ * sent by the last sample's time; up to FP_MAX_MEASUREMENT_DELAY steps back), and a sample
+ * delivered twice adds nothing to them. fp_controller_step_reference is this step with
+ * t_measured = t. */
+int fp_controller_step_measured(fp_controller *c, double t, double t_measured, const fp_reference *reference,
+                                const double q[FP_NQ], const double qd[FP_NQ], const double wrench[6],
+                                double tau[FP_NQ]);
 
 /* What the last step did. */
 int fp_controller_info(const fp_controller *c, fp_step_info *info);

@@ -19,8 +19,9 @@
 
 #include <mujoco/mujoco.h>
 
-typedef int (*fp_step_function)(void *controller, double t, const void *reference, const double *q,
-                                const double *qd, const double *wrench, double *tau);
+/* fp_controller_step_measured */
+typedef int (*fp_step_function)(void *controller, double t, double t_measured, const void *reference,
+                                const double *q, const double *qd, const double *wrench, double *tau);
 
 #define FP_LOOP_MAX_NQ 16
 #define FP_LOOP_MAX_PAIRS 8
@@ -204,7 +205,8 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
         const double *measured = take_sample(s, k - k0, t, q, qd, wrench);
         const double *q_meas = measured + 1, *qd_meas = measured + 1 + n, *wrench_meas = measured + 1 + 2 * n;
         const double tic = now_us();
-        s->step(s->controller, t, s->reference + (k - k0) * s->reference_size, q_meas, qd_meas, wrench_meas, tau);
+        s->step(s->controller, t, measured[0], s->reference + (k - k0) * s->reference_size, q_meas, qd_meas,
+                wrench_meas, tau);
         s->step_us[k] = now_us() - tic;
         memcpy(s->info_rows + k * s->info_size, s->info, (size_t)s->info_size);
 
