@@ -5,6 +5,7 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
     python bench/bench_faults.py --controller pid --duration 8
     python bench/bench_faults.py --stiffness          # the stiffness table (1e4 .. 1e9 N/m)
     python bench/bench_faults.py --stiffness --sensor-noise   # with F/T noise and a period of delay
+    python bench/bench_faults.py --delay              # late measurements: 0 .. 4 control periods
 
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
 first contact's ``impact_force: 25 N`` (the 20 % budget of the 150 N setpoint, less 5 N for the
@@ -19,6 +20,12 @@ the impact overshoot (largest force above the reference from the start of the ap
 so that an early touch counts, to the end of the loading ramp, % of the setpoint);
 the steady RMS force error (from 0.3 s after the ramp ends, % of the setpoint); steps without
 contact after settling; a protective stop, if any.
+
+Delay table: the deburring scenario planned without jerk limits (the torque steps at every
+TOPP-RA grid point, which is what a torque paired with the wrong measured interval turns into
+a residual), simulated for --duration s with supervision on and the measurements delivered
+0 .. 4 control periods late (``delay_samples``): the protective stop, if any; the supervision
+events raised (onsets); the RMS position error.
 
 Faults table columns: the fault; whether the controller detected it (the first supervision
 ``event`` in the log after the fault starts; "n/a" for a controller that reports none, as
@@ -132,6 +139,24 @@ def stiffness_table(controller: str, sensor: dict) -> None:
                   f"| {time.perf_counter() - tic:.0f} |", flush=True)  # fmt: skip
 
 
+def delay_table(controller: str, duration: float) -> None:
+    plan = fp.plan(SCENARIO, jerk_limited=False)
+    print("| delay (control periods) | stop | events | RMS position error (mm) | wall (s) |")
+    print("|---|---|---|---|---|")
+    for delay in range(5):
+        tic = time.perf_counter()
+        result = fp.simulate(None, plan=plan, controller=controller, duration=duration, delay_samples=delay)
+        stop = result.metrics.get("protective_stop")
+        info = result.log.controller_info
+        raised = np.asarray(info["event"]) != 0 if "event" in info else np.zeros(1, bool)
+        events = int(np.count_nonzero(raised[1:] & ~raised[:-1]) + raised[0])  # onsets, not steps held
+        print(
+            f"| {delay} | {stop['kind'] + ' at ' + format(stop['t'], '.3f') + ' s' if stop else '-'} | {events} "
+            f"| {result.metrics['rms_position_error_mm']:.3f} | {time.perf_counter() - tic:.0f} |",
+            flush=True,
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--controller", default="hybrid")
@@ -141,7 +166,11 @@ def main() -> None:
     parser.add_argument("--stiffness", action="store_true", help="the stiff-surface table instead of the faults")
     parser.add_argument("--sensor-noise", action="store_true",
                         help="stiffness table with 2 N / 0.1 N m F/T noise and one period of extra delay")  # fmt: skip
+    parser.add_argument("--delay", action="store_true", help="the late-measurement table instead of the faults")
     args = parser.parse_args()
+    if args.delay:
+        delay_table(args.controller, args.duration)
+        return
     if args.stiffness:
         stiffness_table(args.controller, SENSOR_NOISE if args.sensor_noise else {})
         return
