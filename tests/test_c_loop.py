@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_unplanned_contact import BLOCK, SCENARIO
+from blocked_descent import BLOCK, SCENARIO
 
 import forgepath as fp
 from forgepath.control.cell.cell import build_cell

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 from sim_helpers import deburr_plan_with
-from test_sensor_readout import DT, PAYLOAD, model_error, reference_at, state
+from step_inputs import DT, PAYLOAD, model_error, reference_at, state
 
 import forgepath.robots as fr
 from forgepath.control.cell.signals import Measurement

@@ -14,15 +14,13 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 import pytest
+from step_inputs import DT, PAYLOAD, model_error, reference_at, state
 
 import forgepath.robots as fr
-from forgepath.control.cell.signals import ContactReference, Measurement, Reference
+from forgepath.control.cell.signals import Measurement
 from forgepath.control.cell.wrist_sensor import sensor_in_tool
 from forgepath.control.hybrid.controller import HybridController, HybridSettings
 from forgepath.control.hybrid.disturbance_observer import ObserverSettings
-
-PAYLOAD = np.array([20.0, 0.0, 0.0, 2.4, 0.5, 0.0, 0.0, 0.5, 0.0, 0.2])  # 20 kg, com 0.12 m along z
-DT = 0.001
 
 
 @pytest.fixture(scope="module")
@@ -35,24 +33,6 @@ def make_controller(robot, enabled=True):
     controller = HybridController(robot, settings)
     controller.set_payload(PAYLOAD)
     return controller
-
-
-def state(robot, seed):
-    rng = np.random.default_rng(seed)
-    q = np.asarray(robot.neutral, dtype=float) + rng.normal(scale=0.2, size=robot.nq)
-    return q, rng.normal(scale=0.3, size=robot.nq), np.array([5.0, -3.0, -190.0, 2.0, -1.0, 0.5])
-
-
-def reference_at(robot, q, contact=None):
-    """A reference at the measured state (pressing on a horizontal surface under the TCP)."""
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    pose = data.oMf[robot.tool_frame_id]
-    if contact is not None:
-        contact = ContactReference(np.array([0.0, 0.0, 1.0]), pose.translation - [0, 0, 0.001], 1e5, 50.0)
-    n = robot.nq
-    return Reference(0.0, q, np.zeros(n), np.zeros(n), pose.translation.copy(), pose.rotation.copy(), np.zeros(6),
-                     np.zeros(6), contact, PAYLOAD)  # fmt: skip
 
 
 def contact_force_at_rest(robot, q, wrench):
@@ -78,20 +58,6 @@ def test_the_contact_force_is_the_wrist_reading_without_the_payloads_weight(robo
     np.testing.assert_allclose(controller.last_info["contact_force"], expected, atol=1e-9 * np.abs(wrench).max())
     # the surface's normal is +z: the normal force is the force's z component
     assert controller.last_info["normal_force"] == pytest.approx(expected[2], abs=1e-9)
-
-
-def model_error(robot, q0, v0, wrench0, v, tau, dt):
-    """tau - (rnea(q0, v0, (v - v0) / dt) + friction(v0) - J^T w): the generated dynamics
-    functions on numpy values, the wrench moved with pinocchio.SE3."""
-    dyn = robot.dynamics()
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q0)
-    R = data.oMf[robot.tool_frame_id].rotation
-    in_tool = sensor_in_tool(robot).act(pin.Force(wrench0))
-    w = np.concatenate([R @ in_tool.linear, R @ in_tool.angular])
-    J = np.array(dyn.jacobian(q0))
-    model = np.array(dyn.rnea(q0, v0, (v - v0) / dt, np.zeros(10))).ravel() + np.array(dyn.friction(v0)).ravel()
-    return tau - (model - J.T @ w)
 
 
 def test_the_observer_filters_the_model_error_of_the_last_period(robot):

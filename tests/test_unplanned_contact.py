@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from blocked_descent import BLOB, BLOCK, SCENARIO
 
 import forgepath as fp
 from forgepath.control.cell.cell import build_cell
@@ -19,48 +20,6 @@ from forgepath.exit_codes import ExitCode
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
 
 ROOT = Path(__file__).parent.parent
-
-# smec6, tool 250 mm out, pointing down: a line down from (0.95, 0, 1.14) to (0.95, 0, 0.90) m
-# at 100 mm/s; `extra` adds sections (an obstacle on the way, a fault).
-SCENARIO = """\
-version: 1
-name: {name}
-robot: smec6
-tool:
-  offset: {{position: [0 mm, 0 mm, 250 mm], rpy: [0 deg, 0 deg, 0 deg]}}
-start:
-  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
-surfaces:
-  table:
-    position: [0.95 m, 0.0 m, 0.60 m]
-    normal: [0, 0, 1]
-    stiffness: 1e5 N/m
-    size: [0.4 m, 0.4 m]
-{extra}
-segments:
-  - type: line
-    name: down
-    to: [0.95 m, 0.0 m, 0.90 m]
-    speed: {{linear: 100 mm/s, angular: 30 deg/s}}
-"""
-
-BLOCK = """\
-obstacles:
-  block:
-    type: box
-    size: [0.20 m, 0.20 m, 0.05 m]
-    pose: {position: [0.95 m, 0.0 m, 1.00 m], rpy: [0 deg, 0 deg, 0 deg]}
-"""
-
-BLOB = """\
-faults:
-  - kind: unplanned_obstacle
-    name: blob
-    shape: sphere
-    radius: 40 mm
-    position: [0.95 m, 0.0 m, 0.98 m]
-    at: 0 s
-"""
 
 
 def _scenario(tmp_path: Path, name: str, extra: str) -> Path:

@@ -1,4 +1,4 @@
-"""Where the wrist force/torque sensor sits, and its reading moved to the TCP.
+"""Where the wrist force/torque sensor sits, and how its reading moves to the TCP.
 
 The sensor frame is the flange (the MJCF site ``ft_sensor``, the Pinocchio frame ``flange``);
 robots without a flange frame have it at the origin of the link that carries the tool. Its
@@ -31,15 +31,7 @@ def sensor_in_tool(robot: Robot) -> pin.SE3:
     return tool.placement.inverse()
 
 
-class WristSensor:
-    """Moves sensor readings to the tool frame (TCP) and to world axes."""
-
-    def __init__(self, robot: Robot):
-        placement = sensor_in_tool(robot)
-        self.placement = placement
-        # The placement's action on forces: f_tool = R f, n_tool = R n + p x (R f).
-        self.to_tool_matrix = placement.toDualActionMatrix().copy()
-
-    def to_tool(self, wrench: np.ndarray) -> np.ndarray:
-        """The sensor reading (6,) as the same wrench in the tool frame, torque about the TCP."""
-        return self.to_tool_matrix @ wrench
+def sensor_to_tool_matrix(robot: Robot) -> np.ndarray:
+    """(6, 6) matrix that moves a sensor reading to the same wrench in the tool frame, torque
+    about the TCP: the placement's action on forces, f_tool = R f, n_tool = R n + p x (R f)."""
+    return sensor_in_tool(robot).toDualActionMatrix().copy()

@@ -411,11 +411,6 @@ class ControllerBinding:
         if status != 0:
             raise ValueError(f"fp_controller_init refused the settings (status {status})")
 
-    def set_settings(self, settings: ctypes.Structure) -> None:
-        self._settings = settings
-        if self.lib.fp_controller_set_settings(self.address, ctypes.addressof(settings)) != 0:
-            raise ValueError("fp_controller_set_settings refused the settings")
-
     def reset(self) -> None:
         self.lib.fp_controller_reset(self.address)
 

@@ -19,7 +19,7 @@ from typing import Any
 import casadi
 import numpy as np
 
-from forgepath.control.cell.wrist_sensor import WristSensor
+from forgepath.control.cell.wrist_sensor import sensor_to_tool_matrix
 from forgepath.control.hybrid.compiled_function import bind_buffers, compiled, output_arrays
 from forgepath.robots import Robot
 from forgepath.robots.payload import PAYLOAD_SIZE
@@ -74,7 +74,7 @@ def model_terms(robot: Robot, q, qd, wrench_sensor) -> ModelTerms:
     pose = dyn.fk(q)
     rotation = pose[:3, :3]
     jacobian = dyn.jacobian(q)
-    wrench_tool = casadi.DM(WristSensor(robot).to_tool_matrix) @ wrench_sensor
+    wrench_tool = casadi.DM(sensor_to_tool_matrix(robot)) @ wrench_sensor
     return ModelTerms(
         q=q,
         qd=qd,

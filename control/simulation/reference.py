@@ -231,14 +231,6 @@ class ReferenceGenerator:
         self._load_chunk(int(k) // CHUNK_PERIODS)
         return self.rows
 
-    def joint_sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """q, qd, qdd (n,) and payload (10,) at time t (clamped to the trajectory)."""
-        t = min(max(float(t), 0.0), self.duration)
-        rows = self._chunk_rows(t)
-        if rows is not None:
-            return tuple(x.copy() for x in rows[:4])  # type: ignore[return-value]
-        return self._sample_one(t)
-
     def _sample_one(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd and payload at t (in [0, duration]), sampled on their own."""
         q, qd, qdd = (x[0] for x in self.trajectory.sample(np.array([t])))
