@@ -23,8 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-from test_sweep import SCENARIO as TINY_PRESS  # noqa: E402
-from test_video import read_video, synthetic_motion  # noqa: E402
+from tiny_press import SCENARIO as TINY_PRESS  # noqa: E402
+from video_frames import read_video, synthetic_motion  # noqa: E402
 
 import forgepath.robots as fr  # noqa: E402
 from forgepath.control.cell.cell import build_cell  # noqa: E402

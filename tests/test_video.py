@@ -12,12 +12,12 @@ import sys
 import textwrap
 from pathlib import Path
 
-import imageio_ffmpeg
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 from sim_helpers import deburr_plan
+from video_frames import read_video, synthetic_motion
 
 import forgepath as fp
 from forgepath.control.cell.cell import build_cell
@@ -31,29 +31,6 @@ from forgepath.control.simulation.video import (
 )
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def read_video(path: Path) -> tuple[dict, list[np.ndarray]]:
-    """The metadata and the RGB frames (H, W, 3) of a video, read back by imageio-ffmpeg's ffmpeg."""
-    reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    width, height = meta["size"]
-    frames = [np.frombuffer(frame, dtype=np.uint8).reshape(height, width, 3) for frame in reader]
-    return meta, frames
-
-
-def synthetic_motion(cell, n: int = 1000, dt: float = 0.001):
-    """A joint motion away from the neutral pose and its TCP positions (m, world): t, q, tool_pos."""
-    t = np.arange(n) * dt
-    s = 0.5 - 0.5 * np.cos(np.pi * t / t[-1])
-    q = cell.robot.neutral + s[:, None] * np.array([0.6, 0.3, -0.2, 0.3, 0.2, 0.5])
-    data = mujoco.MjData(cell.model)
-    tool = np.empty((n, 3))
-    for k in range(n):
-        data.qpos[cell.qpos_adr] = q[k]
-        mujoco.mj_kinematics(cell.model, data)
-        tool[k] = data.site_xpos[cell.tool_site_id]
-    return t, q, tool
 
 
 @pytest.fixture(scope="module")
