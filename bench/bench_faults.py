@@ -99,7 +99,7 @@ STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
 SENSOR_NOISE = {"noise_wrench": (2.0, 0.1), "delay_samples": 1}  # --sensor-noise: the sweeps' F/T noise, a period late
 
 
-def stiffness_table(controller: str, sensor: dict) -> None:
+def stiffness_table(controller: str, sensor: dict, seed: int = 0, only: str | None = None) -> None:
     import tempfile
     from pathlib import Path
 
@@ -114,6 +114,8 @@ def stiffness_table(controller: str, sensor: dict) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for k in STIFFNESSES:
+            if only and only not in f"{k:.0e}":
+                continue
             tic = time.perf_counter()
             path = Path(tmp) / "deburr.yaml"
             path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
@@ -122,7 +124,9 @@ def stiffness_table(controller: str, sensor: dict) -> None:
             index = next(i for i, c in enumerate(plan.contacts) if c is not None)
             loading, approach_segment = plan.segments[index], plan.segments[index - 1]
             # the physics step is simulate's own choice for a stiff surface (a plate below 10 kg)
-            result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, **sensor)
+            result = fp.simulate(
+                None, plan=plan, controller=controller, duration=loading.t_end + 1.5, seed=seed, **sensor
+            )
             dt = result.settings.physics_dt
             log = result.log
             t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
@@ -162,7 +166,9 @@ def main() -> None:
     parser.add_argument("--controller", default="hybrid")
     parser.add_argument("--duration", type=float, default=6.0, help="simulated s per run (default 6)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--only", help="run only the faults whose label contains this text")
+    parser.add_argument(
+        "--only", help="run only the faults (or the stiffnesses, e.g. 1e+09) whose label contains this text"
+    )
     parser.add_argument("--stiffness", action="store_true", help="the stiff-surface table instead of the faults")
     parser.add_argument("--sensor-noise", action="store_true",
                         help="stiffness table with 2 N / 0.1 N m F/T noise and one period of extra delay")  # fmt: skip
@@ -172,7 +178,7 @@ def main() -> None:
         delay_table(args.controller, args.duration)
         return
     if args.stiffness:
-        stiffness_table(args.controller, SENSOR_NOISE if args.sensor_noise else {})
+        stiffness_table(args.controller, SENSOR_NOISE if args.sensor_noise else {}, args.seed, args.only)
         return
 
     tic = time.perf_counter()
