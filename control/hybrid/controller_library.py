@@ -292,13 +292,13 @@ typedef struct fp_controller {{
     double disturbance[FP_NQ], observer_q0[FP_NQ], observer_v0[FP_NQ], observer_wrench0[6], observer_previous_t;
     int observer_has_previous;
     /* torque history, fallback */
-    int has_last_tau, consecutive_failures, stopping;
+    int consecutive_failures, stopping;
     long total_failures;
-    double last_tau[FP_NQ], last_finite_q[FP_NQ], stop_start;
-    double friction_feedforward[FP_NQ]; /* N m, in last_tau (0 when no QP was solved) */
+    double last_finite_q[FP_NQ], stop_start;
+    double friction_feedforward[FP_NQ]; /* N m, in the last torque (0 when no QP was solved) */
     double friction_direction[FP_NQ]; /* -1..1 per joint, the way the reference last moved */
-    /* the model's share of the torque of the last steps (last_tau - friction_feedforward) and
-     * when each was sent (s), a ring, the newest at torque_newest */
+    /* the model's share of the torque of the last steps (the torque less friction_feedforward)
+     * and when each was sent (s), a ring, the newest at torque_newest; torque_held: how many */
     double torque_history[FP_MAX_MEASUREMENT_DELAY + 1][FP_NQ], torque_time[FP_MAX_MEASUREMENT_DELAY + 1];
     int torque_held, torque_newest;
     fp_stop_profile stop[FP_NQ];

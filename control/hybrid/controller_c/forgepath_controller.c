@@ -696,15 +696,15 @@ static void friction_feedforward(fp_controller *c, const double *qd, const doubl
 
 #define STICTION_SPEED 1e-3 /* rad/s: a joint slower than this, pressed, is taken as stuck */
 
-/* Keep this step's torque (last_tau, less the friction fed forward), sent at t, for the
- * measured intervals it acts on. */
-static void keep_torque(fp_controller *c, double t)
+/* Keep this step's torque `tau` (less the friction fed forward: the model's share), sent at
+ * t, for the measured intervals it acts on. */
+static void keep_torque(fp_controller *c, double t, const double *tau)
 {
     int i;
     c->torque_newest = (c->torque_newest + 1) % (FP_MAX_MEASUREMENT_DELAY + 1);
     c->torque_time[c->torque_newest] = t;
     for (i = 0; i < N; ++i) {
-        c->torque_history[c->torque_newest][i] = c->last_tau[i] - c->friction_feedforward[i];
+        c->torque_history[c->torque_newest][i] = tau[i] - c->friction_feedforward[i];
     }
     if (c->torque_held < FP_MAX_MEASUREMENT_DELAY + 1) {
         c->torque_held += 1;
@@ -759,7 +759,7 @@ static void update_residual(fp_controller *c, double t, const double *qd, double
 static void observer_update(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                             const double *qd_reference)
 {
-    if (c->observer_has_previous && c->has_last_tau && t > c->observer_previous_t) {
+    if (c->observer_has_previous && c->torque_held > 0 && t > c->observer_previous_t) {
         if (c->s.observer_enabled) {
             double before[N];
             int i;
@@ -1519,9 +1519,8 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         }
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
         track_stop(c, t, q, qd, stop_wrench(c, c->last_good_wrench), tau);
-        memcpy(c->last_tau, tau, sizeof c->last_tau);
         memset(c->friction_feedforward, 0, sizeof c->friction_feedforward);
-        keep_torque(c, t);
+        keep_torque(c, t, tau);
         c->info.status = FP_STOPPING;
         c->info.stopping = 1;
         c->info.qp_status = 0;
@@ -1633,8 +1632,6 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             status = FP_QP_FAILED;
         }
     }
-    memcpy(c->last_tau, tau, sizeof c->last_tau);
-    c->has_last_tau = 1;
     if (ok) {
         memcpy(c->qdd_command, c->qp_solution, sizeof c->qdd_command); /* [qdd, tau] */
     } else {
@@ -1642,7 +1639,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         memcpy(c->qdd_command, c->qdd_filtered, sizeof c->qdd_command); /* none: no lag to cancel */
         memcpy(c->qdd_command_filtered, c->qdd_filtered, sizeof c->qdd_command_filtered);
     }
-    keep_torque(c, t);
+    keep_torque(c, t, tau);
 
     c->info.status = status;
     c->info.phase = c->phase;

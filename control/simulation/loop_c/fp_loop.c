@@ -2,7 +2,7 @@
  *
  * fp_loop_run runs control steps k0 .. k1-1 of control/simulation/loop.py's loop in C, for
  * the steps in which that loop has nothing of Python's to do: the controller is the C step
- * (its fp_controller_step_reference called through a pointer), no fault is injected, and
+ * (its fp_controller_step_measured called through a pointer), no fault is injected, and
  * neither the payload nor the plan's segment changes. loop.py runs every other step itself,
  * and decides which are which.
  *
