@@ -60,8 +60,24 @@ class ContactReference:
     force_accel: float = 0.0
 
 
+CONTACT_SIZE = 10  # doubles of fp_reference's contact fields (pack_contact)
+CONTACT_NORMAL = slice(0, 3)  # where pack_contact puts the normal
+CONTACT_FORCE = 7  # and the desired force
+
+
+def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np.ndarray:
+    """[normal (3), point (3, m), stiffness (N/m), force (N), force_rate (N/s), force_accel
+    (N/s^2)] as one vector (10,): a ContactReference's fields in the order the C step is loaded
+    in. With arrays of rows (the scalars (rows,), normal and point (3,) or (rows, 3)), one such
+    vector per row."""
+    scalars = np.stack(np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (stiffness, force, force_rate,
+                                                                                  force_accel))), axis=-1)  # fmt: skip
+    rows = scalars.shape[:-1]
+    return np.concatenate((np.broadcast_to(normal, (*rows, 3)), np.broadcast_to(point, (*rows, 3)), scalars), axis=-1)
+
+
 def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndarray:
-    """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 30,),
+    """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 24,),
     the order the C step is loaded in; stacked rows (a leading axis, rotations (rows, 3, 3))
     give one such vector per row."""
     rotation = np.asarray(rotation)
@@ -113,7 +129,7 @@ class Reference:
         return self
 
     def joint_and_tool(self) -> np.ndarray:
-        """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 30,)."""
+        """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 24,)."""
         if self.packed is not None:
             return self.packed
         return pack_joint_and_tool(self.q, self.qd, self.qdd, self.position, self.rotation, self.twist, self.accel)

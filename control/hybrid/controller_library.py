@@ -33,6 +33,7 @@ import casadi
 import numpy as np
 import osqp
 
+from forgepath.control.cell.signals import CONTACT_SIZE, pack_contact
 from forgepath.control.hybrid.casadi_code import CasadiCode, write_casadi_code
 from forgepath.control.hybrid.compiled_function import cached_library
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_qp
@@ -384,7 +385,8 @@ class ControllerBinding:
         self._step = ctypes.CDLL(str(self.library)).fp_controller_step_measured
         self.memory = ctypes.create_string_buffer(int(lib.fp_controller_size()))
         self.address = ctypes.addressof(self.memory)
-        reference_doubles = 3 * n + 44  # fp_reference's doubles; its two ints follow
+        # fp_reference's doubles (joint and tool, contact, upcoming contact); its two ints follow
+        reference_doubles = 3 * n + 24 + 2 * CONTACT_SIZE
         self.buffer = np.zeros(2 * n + 6 + reference_doubles + 1 + n)
         b = self.buffer
         self.q, self.qd, self.wrench = b[:n], b[n : 2 * n], b[2 * n : 2 * n + 6]
@@ -445,9 +447,8 @@ class ControllerBinding:
             )
             flags = (0, flag)
         else:
-            np.concatenate((state.q, state.qd, state.wrench, r.joint_and_tool(), contact.normal, contact.point,
-                            (contact.stiffness, contact.force, contact.force_rate, contact.force_accel),
-                            _NO_CONTACT), out=self.inputs)  # fmt: skip
+            np.concatenate((state.q, state.qd, state.wrench, r.joint_and_tool(), _contact_block(contact), _NO_CONTACT),
+                           out=self.inputs)  # fmt: skip
             flags = (1, 0)
         if flags != self._flags:
             self.reference_flags[0], self.reference_flags[1] = flags
@@ -462,14 +463,14 @@ class ControllerBinding:
         out = np.zeros((count, self.reference.size + 1))
         out[:, :doubles] = rows.packed
         pressing = rows.pressing
-        out[pressing, doubles : doubles + 10] = rows.contact[pressing]
+        out[pressing, doubles : doubles + CONTACT_SIZE] = rows.contact[pressing]
         flags = out[:, -1:].view(np.int32)  # (in_contact, upcoming) of each row
         flags[:, 0] = pressing
         free = ~pressing
         for segment in np.unique(rows.segment[free]):
             block, flag = self._upcoming_block(int(segment))
             chosen = free & (rows.segment == segment)
-            out[chosen, doubles + 10 : doubles + 20] = block
+            out[chosen, doubles + CONTACT_SIZE : doubles + 2 * CONTACT_SIZE] = block
             flags[chosen, 1] = flag
         return out
 
@@ -498,13 +499,13 @@ class ControllerBinding:
                                             (size,)) for name, size in sizes.items()}  # fmt: skip
 
 
-_NO_CONTACT = np.zeros(10)
+_NO_CONTACT = np.zeros(CONTACT_SIZE)
 
 
 def _contact_block(contact) -> np.ndarray:
-    """A ContactReference as the 10 doubles of fp_reference's contact fields."""
-    return np.concatenate((contact.normal, contact.point,
-                           (contact.stiffness, contact.force, contact.force_rate, contact.force_accel)))  # fmt: skip
+    """A ContactReference as the doubles of fp_reference's contact fields."""
+    return pack_contact(contact.normal, contact.point, contact.stiffness, contact.force, contact.force_rate,
+                        contact.force_accel)  # fmt: skip
 
 
 def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:

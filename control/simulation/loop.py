@@ -33,7 +33,7 @@ import numpy as np
 
 from forgepath.control.cell.cell import MAX_UNPLANNED_PAIRS, PAYLOAD_SIZE, Cell
 from forgepath.control.cell.sensing import MeasurementChannel, SensorNoise
-from forgepath.control.cell.signals import Measurement, Reference
+from forgepath.control.cell.signals import CONTACT_FORCE, CONTACT_NORMAL, Measurement, Reference
 from forgepath.control.faults import Fault, FaultInjector
 from forgepath.control.simulation.fast_loop import FastLoop
 from forgepath.control.simulation.log import SimulationLog
@@ -307,8 +307,8 @@ def run(
                 segment[done] = grid.segment[plan_rows]
                 pressing = grid.pressing[plan_rows]
                 contact_ref[done] = pressing
-                force_n_ref[done] = np.where(pressing, grid.contact[plan_rows, 7], 0.0)
-                contact_normal_ref[done] = np.where(pressing[:, None], grid.contact[plan_rows, :3], 0.0)
+                force_n_ref[done] = np.where(pressing, grid.contact[plan_rows, CONTACT_FORCE], 0.0)
+                contact_normal_ref[done] = np.where(pressing[:, None], grid.contact[plan_rows, CONTACT_NORMAL], 0.0)
                 if diverged:  # at the end of step reached - 1
                     rows, diverged_at = reached, (reached - 1) * dt + dt
                     break

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from forgepath.control.cell.signals import ContactReference, Reference, pack_joint_and_tool
+from forgepath.control.cell.signals import CONTACT_SIZE, ContactReference, Reference, pack_contact, pack_joint_and_tool
 from forgepath.control.cell.tool_motion import ToolMotion
 from forgepath.planning.task.force_profile import ForceHold, ForceRamp
 
@@ -75,8 +75,8 @@ class GridRows:
         packed: ``Reference.joint_and_tool`` of each row (rows, 3 n + 24).
         segment: the scenario segment's index (``Reference.segment``) (rows,).
         pressing: the row has a desired contact (rows,) bool.
-        contact: its [normal (3), point (3, m), stiffness (N/m), force (N), force_rate (N/s),
-            force_accel (N/s^2)] (rows, 10), zeros in free motion.
+        contact: its desired contact, ``pack_contact`` of each row (rows, 10), zeros in free
+            motion.
         position, rotation: desired TCP position (rows, 3) m and rotation (rows, 3, 3), world.
         same_as_previous: the row's segment and payload are those of the row before (row 0:
             False, its predecessor being in another chunk).
@@ -205,7 +205,7 @@ class ReferenceGenerator:
         """The chunk's references as arrays (what contact_at and segment_at give row by row)."""
         segment = np.clip(np.searchsorted(self._segment_starts, times, side="right") - 1, 0,
                           len(self._segment_starts) - 1)  # fmt: skip
-        contact = np.zeros((len(times), 10))
+        contact = np.zeros((len(times), CONTACT_SIZE))
         pressing = np.zeros(len(times), dtype=bool)
         for index in np.unique(segment):
             if self._contacts[index] is None:
@@ -214,8 +214,7 @@ class ReferenceGenerator:
             surface, profile, t_start = self._contacts[index]
             f = force_sample(profile, times[rows] - t_start)
             normal, point = self._surface_arrays[index]
-            contact[rows, :3], contact[rows, 3:6], contact[rows, 6] = normal, point, float(surface.stiffness)
-            contact[rows, 7], contact[rows, 8], contact[rows, 9] = f.force, f.rate, f.accel
+            contact[rows] = pack_contact(normal, point, float(surface.stiffness), f.force, f.rate, f.accel)
             pressing[rows] = True
         scenario_index = np.array([s.index for s in self.plan.segments], dtype=np.int64)[segment]
         same = same_payload.copy()
