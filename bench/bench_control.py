@@ -19,8 +19,8 @@ than the simulated robot's (``model_mass_scale=1.2``):
    best, and how many runs meet each target. The runs are identical but for the time the
    shared machine gives them, so the spread between them is that machine's, not the
    controller's. ``--timing-only``: this part alone, with a joint PID run after each hybrid
-   run (a controller in Python: every step in the Python loop), and the share of the hybrid
-   run's steps the loop ran in C. Targets of issue 11: >= 30x real time.
+   run (a controller in Python: the loop calls it back each step), and the share of the hybrid
+   run's steps the C step took from C. Targets of issue 11: >= 30x real time.
 """
 
 from __future__ import annotations

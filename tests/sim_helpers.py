@@ -122,3 +122,22 @@ def solve_tcp_pose(robot: fr.Robot, target: pin.SE3, q0: np.ndarray, iterations:
         J = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL)
         q = q + np.linalg.solve(J, error)
     return q
+
+
+def tip_surface_force(cell) -> float:
+    """Normal force between the tool tip and the cell's surfaces in MuJoCo's data now, N: its
+    contact forces summed here, on their own (what the loop logs as ``force_n``)."""
+    import mujoco
+
+    from forgepath.control.cell.scene import SURFACE_PREFIX, TIP_GEOM
+
+    m, d = cell.model, cell.data
+    tip = m.geom(TIP_GEOM).id
+    surfaces = {m.geom(f"{SURFACE_PREFIX}{name}_geom").id for name in cell.surfaces}
+    force, total = np.zeros(6), 0.0
+    for i in range(d.ncon):
+        pair = {int(d.contact[i].geom1), int(d.contact[i].geom2)}
+        if tip in pair and pair - {tip} <= surfaces and len(pair) == 2:
+            mujoco.mj_contactForce(m, d, i, force)
+            total += max(force[0], 0.0)
+    return total

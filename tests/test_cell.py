@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose
+from sim_helpers import JointPDGravity, PlanJointReference, deburr_plan, solve_tcp_pose, tcp_pose, tip_surface_force
 
 import forgepath.robots as fr
 from forgepath.control.cell.cell import Cell, build_cell
@@ -113,7 +113,7 @@ def _press(cell, robot, q_touch, normal, depths, payload, steps=700):
         cell.forward()
         assert np.max(np.abs(cell.encoders()[1])) < 1e-3, "not settled"
         position, _ = cell.tool_pose()
-        samples.append((float((touch.translation - position) @ normal), cell.tool_contact().force_n))
+        samples.append((float((touch.translation - position) @ normal), tip_surface_force(cell)))
     return np.array(samples)
 
 
@@ -269,7 +269,7 @@ def test_a_pressed_surface_follows_a_retracting_tool_without_losing_contact(plan
         cell.command_torque(pin.computeGeneralizedGravity(model, data, q) + kp * (target - q) - kd * qd)
         cell.step()
         cell.forward()
-        forces.append(cell.tool_contact().force_n)
+        forces.append(tip_surface_force(cell))
         springs.append(surface.stiffness * cell.surface_displacement("workpiece"))
     forces, springs = np.array(forces)[300:], np.array(springs)[300:]
     assert np.min(springs) > 20.0  # always pressed

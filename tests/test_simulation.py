@@ -152,13 +152,21 @@ class Faulty(JointPDGravity):
         return tau
 
 
-def test_nan_torques_never_reach_mujoco(plan, cell, monkeypatch):
+def test_nan_torques_never_reach_mujoco(plan, cell):
     bad = list(range(100, 160)) + [300, 301, 450]
-    sent = []
-    command = cell.command_torque
-    monkeypatch.setattr(cell, "command_torque", lambda tau: (sent.append(np.array(tau)), command(tau))[1])
-    log = _run(plan, cell, Faulty(plan.robot, bad), duration=0.6)
-    assert len(sent) == 601 and np.all(np.isfinite(sent)) and np.all(np.isfinite(cell.data.ctrl))  # reset + steps
+    sent = []  # MuJoCo's controls as each step finds them: what the step before sent
+
+    class Watched(Faulty):
+        def compute(self, t, measurement, reference):
+            sent.append(cell.data.ctrl.copy())
+            return super().compute(t, measurement, reference)
+
+    log = _run(plan, cell, Watched(plan.robot, bad), duration=0.6)
+    sent.append(cell.data.ctrl.copy())
+    assert len(sent) == 601 and np.all(np.isfinite(sent))  # the reset's, then each step's
+    ctrl = np.array(sent)[1:][:, cell.actuator_ids]  # (steps, n): what each step sent
+    finite = ~log["nan_hold"]
+    np.testing.assert_allclose(ctrl[finite] * cell.gear, log["tau_cmd"][finite], rtol=1e-12)
     assert np.flatnonzero(log["nan_hold"]).tolist() == bad
     assert np.all(np.isnan(log["tau_cmd"][bad]).any(axis=1))  # the log keeps what was commanded
     assert np.all(np.isfinite(log["tau"])) and np.all(np.isfinite(log["q"]))

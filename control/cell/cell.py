@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -40,8 +39,6 @@ from forgepath.robots import Robot
 from forgepath.robots.mjcf import ROBOT_COLLISION_BIT
 from forgepath.robots.payload import PAYLOAD_SIZE
 
-MAX_UNPLANNED_PAIRS = 4  # geom pairs in unplanned contact logged per step (the hardest ones)
-
 # Roles of geoms for the unplanned-contact check.
 _OTHER, _ARM, _TIP, _CARRIED = 0, 1, 2, 3
 
@@ -56,38 +53,6 @@ def intended_contacts(task) -> dict[int, frozenset[str]]:
         near = [contacts[j] for j in (i - 1, i, i + 1) if 0 <= j < len(contacts)]
         out[int(timing.index)] = frozenset(c.surface for c in near if c is not None)
     return out
-
-
-@dataclass(frozen=True)
-class UnplannedContact:
-    """Unplanned contacts at one instant: the total normal force and the hardest pairs.
-
-    Attributes:
-        force_n: total normal force of the contacts between the arm, the tool tip, the tool's
-            and the carried payload's solids and anything else than an intended contact, N.
-        pairs: (geom id, geom id, normal force N) of the hardest such contacts, at most
-            ``MAX_UNPLANNED_PAIRS``, hardest first.
-    """
-
-    force_n: float
-    pairs: tuple[tuple[int, int, float], ...] = ()
-
-
-@dataclass(frozen=True)
-class ToolContact:
-    """The true contact between the tool tip and the surfaces at one instant.
-
-    Attributes:
-        force_n: total normal force between the tip and the surfaces, N (>= 0).
-        surface: name of the surface pressed hardest, or None without contact.
-    """
-
-    force_n: float
-    surface: str | None
-
-    @property
-    def in_contact(self) -> bool:
-        return self.surface is not None
 
 
 def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
@@ -305,25 +270,6 @@ class Cell:
         site = self.ft_site_id
         return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
 
-    def tool_contact(self) -> ToolContact:
-        """True normal force between tool tip and surfaces, from MuJoCo's contact forces."""
-        d = self.data
-        total, pressed, hardest = 0.0, None, 0.0
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            pair = (int(contact.geom1), int(contact.geom2))
-            if self.tip_geom_id not in pair:
-                continue
-            other = pair[1] if pair[0] == self.tip_geom_id else pair[0]
-            if other not in self._surface_of_geom:
-                continue
-            mujoco.mj_contactForce(self.model, d, i, self._contact_force)
-            normal = max(float(self._contact_force[0]), 0.0)  # contact frame: normal first
-            total += normal
-            if normal > hardest or pressed is None:
-                pressed, hardest = self._surface_of_geom[other], normal
-        return ToolContact(total, pressed)
-
     # --- unplanned contacts --------------------------------------------------------------
 
     def _init_contact_roles(self, task) -> None:
@@ -369,11 +315,11 @@ class Cell:
             self._carried = carried
 
     def contact_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """What :meth:`tool_contact` and :meth:`unplanned_contacts` know of each geom, as arrays
-        for a loop that reads the contacts without Python (control/simulation/loop_c): the
-        index of its surface in ``surfaces`` (-1: none), int32; nonzero for what moves with the
-        arm, int32; whether the tip may touch it in the segment of the last
-        :meth:`set_segment`, uint8."""
+        """What the simulation loop (control/simulation/loop_c/fp_loop.c) needs of each geom to
+        tell the tool's contacts from unplanned ones: the index of its surface in ``surfaces``
+        (-1: none), int32; nonzero for what moves with the arm (its collision geoms, the tip,
+        the tool's and the carried payload's solids), int32; whether the tip may touch it in
+        the segment of the last :meth:`set_segment` (:func:`intended_contacts`), uint8."""
         ngeom = self.model.ngeom
         names = list(self.surfaces)
         surface = np.full(ngeom, -1, dtype=np.int32)
@@ -383,36 +329,6 @@ class Cell:
         if self._segment is not None:
             intended[list(self._intended.get(self._segment, ()))] = 1
         return surface, np.asarray(self._role, dtype=np.int32), intended
-
-    def unplanned_contacts(self, segment: int | None = None) -> UnplannedContact:
-        """The contacts now between what moves with the arm (its collision geoms, the tip, the
-        tool's and carried payload's solids) and anything else, except the tip on a surface
-        the plan touches in `segment` or the segments next to it (:func:`intended_contacts`;
-        None: the segment of the last :meth:`set_segment`)."""
-        d = self.data
-        if d.ncon == 0:
-            return _NO_CONTACT
-        segment = self._segment if segment is None else segment
-        intended = self._intended.get(segment, frozenset()) if segment is not None else frozenset()
-        role, tip = self._role, self.tip_geom_id
-        total, pairs = 0.0, []
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if not (role[g1] or role[g2]):
-                continue
-            if (g1 == tip and g2 in intended) or (g2 == tip and g1 in intended):
-                continue
-            mujoco.mj_contactForce(self.model, d, i, self._contact_force)
-            normal = max(float(self._contact_force[0]), 0.0)
-            if normal <= 0.0 and float(contact.dist) > 0.0:
-                continue
-            total += normal
-            pairs.append((g1, g2, normal))
-        if not pairs:
-            return _NO_CONTACT
-        pairs.sort(key=lambda p: -p[2])
-        return UnplannedContact(total, tuple(pairs[:MAX_UNPLANNED_PAIRS]))
 
     def geom_bodies(self) -> tuple[str, ...]:
         """The body name of each geom (by geom id), for naming contacts."""
@@ -511,9 +427,6 @@ class Cell:
         return -float(self.data.qpos[int(joint.qposadr[0])])
 
 
-_NO_CONTACT = UnplannedContact(0.0)
-
-
 def _rotational_inertia_about_com(parameters: np.ndarray) -> np.ndarray:
     """3x3 inertia about the centre of mass from Pinocchio's dynamic parameters."""
     import pinocchio as pin
@@ -533,7 +446,7 @@ def build_cell(
     (``forgepath.control.faults.UnplannedObstacle``; other faults need nothing compiled in).
     `task` (``plan.task``, a ``CellTask``): its planned obstacles, tool and payload solids
     become geoms, and its contact segments say which tip contacts are intended
-    (:meth:`Cell.unplanned_contacts`). The robot starts at its neutral pose."""
+    (the log's ``unplanned_contact_*``). The robot starts at its neutral pose."""
     cell = Cell(robot, surfaces, options, scene_spec(robot, surfaces, options, obstacles, task), obstacles, task)
     cell.reset(robot.neutral)
     return cell

@@ -36,14 +36,15 @@ logger = logging.getLogger(__name__)
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 
-def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None]) -> Path | None:
+def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None], required: bool = False) -> Path | None:
     """The shared library ``<cache>/control/<stem>-<hash>.so`` for `key` (everything the
     build depends on: sources or their inputs, flags; the compiler's version is added here),
     built by ``build(compiler, path)`` the first time, once across processes (build_once).
-    None when there is no C compiler or FORGEPATH_NO_COMPILE is set. Raises what `build`
+    None when there is no C compiler, or FORGEPATH_NO_COMPILE is set and the library is not
+    `required` (the simulation loop, which has no other form, is). Raises what `build`
     raises (the caller falls back)."""
     compiler = find_compiler("c")
-    if compiler is None or os.environ.get("FORGEPATH_NO_COMPILE"):
+    if compiler is None or (os.environ.get("FORGEPATH_NO_COMPILE") and not required):
         return None
     digest = hashlib.sha256(key + compiler_version(compiler).encode()).hexdigest()[:20]
     library = cache_dir() / "control" / f"{stem}-{digest}.so"

@@ -69,8 +69,8 @@ class SimulationLog:
             ``fault_active``.
         geom_bodies: the body name of each MuJoCo geom of the cell, by geom id (names the
             ``unplanned_contact_geoms``).
-        steps_in_c: how many of the rows the loop ran in C (control/simulation/fast_loop.py),
-            the others in Python.
+        steps_in_c: how many of the rows the controller's C step took from C, without Python
+            (control/simulation/loop.py); 0 for a controller written in Python.
     """
 
     arrays: Mapping[str, np.ndarray]

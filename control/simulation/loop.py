@@ -9,6 +9,12 @@
         ctrl = tau / gear, clipped to Table 1 by MuJoCo      (a non-finite tau: damped hold)
         control_dt / physics_dt physics steps (mj_step), the torque held (zero-order hold)
 
+The steps run in C (loop_c/fp_loop.c, through loop_binding.py), which calls back here only
+for what needs Python: progress reports, payload changes, faults, and a controller written in
+Python. The hybrid controller's C step is called from C on the steps whose reference is a row
+of the plan's control grid and whose segment and payload are the last step's, so most of a
+run goes without Python.
+
 Reading the sensors after mj_forward (rather than what the last mj_step left) makes the wrist
 F/T reading at t that of the state at t under the torque actually acting at t, as a real sensor
 sampled just before the new command is sent.
@@ -21,31 +27,25 @@ Usage::
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from numbers import Real
 from typing import Protocol
 
-import mujoco
 import numpy as np
 
-from forgepath.control.cell.cell import MAX_UNPLANNED_PAIRS, PAYLOAD_SIZE, Cell
-from forgepath.control.cell.sensing import MeasurementChannel, SensorNoise
+from forgepath.control.cell.cell import PAYLOAD_SIZE, Cell
+from forgepath.control.cell.sensing import SensorNoise
 from forgepath.control.cell.signals import CONTACT_FORCE, CONTACT_NORMAL, Measurement, Reference
 from forgepath.control.faults import Fault, FaultInjector
-from forgepath.control.simulation.fast_loop import FastLoop
 from forgepath.control.simulation.log import SimulationLog
+from forgepath.control.simulation.loop_binding import HOOK_BEFORE, HOOK_CONTROL, HOOK_PAYLOAD, HOOK_SENSED, LoopData
 
 MAX_PHYSICS_DT = 0.001  # s: the physics step may not exceed 1 ms
 PROGRESS_EVERY_S = 0.25  # s of simulated time between progress reports
-# MuJoCo warnings meaning the state blew up (MuJoCo then resets the data and goes on silently).
-DIVERGENCE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-)
+CHUNK_STEPS = 500  # control steps per call into C, when the reference is not the control grid
+MAX_UNPLANNED_PAIRS = 4  # geom pairs in unplanned contact logged per step, the hardest (fp_loop.c: <= 8)
 
 PayloadSchedule = Callable[[np.ndarray], np.ndarray]
 """Payload over time: times (N,) in s -> (N, 10) Pinocchio dynamic parameters in the tool
@@ -168,35 +168,6 @@ def _hold_damping(cell: Cell, fraction: float) -> np.ndarray:
     return np.asarray(limits.torque_max) / (fraction * np.asarray(limits.velocity_max))
 
 
-def _diverged(warnings: np.ndarray) -> bool:
-    """Whether MuJoCo reported a diverging state (`warnings`: mjData's warning counters)."""
-    return bool(warnings[_BAD_QACC] or warnings[_BAD_QPOS] or warnings[_BAD_QVEL])  # not a fancy index: 5x faster
-
-
-def _step_after_forward(cell: Cell, warnings: np.ndarray) -> None:
-    """``mj_step`` (Euler) for a state whose forward dynamics ran since it last changed
-    (cell.forward() before the command): the position and velocity stages (kinematics,
-    collisions, inertia, bias forces: most of a step) do not depend on the command and are
-    not computed again, only the acceleration stage with the new command, then the
-    integration: the same stages in the same order as mj_step, so the same numbers.
-    `warnings`: the live view of mjData's warning counters (reading it anew costs more than
-    the stages saved); a state mj_checkPos / mj_checkVel reset is computed in full."""
-    model, data = cell.model, cell.data
-    before = warnings[_BAD_QPOS] + warnings[_BAD_QVEL]
-    mujoco.mj_checkPos(model, data)
-    mujoco.mj_checkVel(model, data)
-    if warnings[_BAD_QPOS] + warnings[_BAD_QVEL] != before:  # reset: nothing computed is valid
-        mujoco.mj_forward(model, data)
-    else:
-        mujoco.mj_forwardSkip(model, data, _VELOCITY_STAGE, 0)
-    mujoco.mj_checkAcc(model, data)
-    mujoco.mj_Euler(model, data)
-
-
-_BAD_QACC, _BAD_QPOS, _BAD_QVEL = (int(w) for w in DIVERGENCE_WARNINGS)
-_VELOCITY_STAGE = int(mujoco.mjtStage.mjSTAGE_VEL)
-
-
 def run(
     cell: Cell,
     controller: Controller,
@@ -230,8 +201,10 @@ def run(
     Returns:
         The log. If MuJoCo reports a diverging state, the run stops there and the log says when
         (``diverged_at``).
+
+    Raises:
+        RuntimeError: no C compiler to build the loop with (control/simulation/loop_binding.py).
     """
-    model = cell.model
     cell.set_physics_step(settings.physics_dt)
     sub = settings.physics_steps_per_control
     steps = int(round(duration / settings.control_dt))
@@ -246,9 +219,8 @@ def run(
     injector = FaultInjector(faults, cell, settings.seed, steps)
     faulty = bool(injector)
     payloads = injector.true_payloads(physics_times, payloads) if faulty else payloads  # what is really carried
-
-    # Rows at which the payload changes: set_payload (a comparison of 10 numbers and, on a
-    # change, mj_setConst) runs only there.
+    # the physics steps at which the payload changes: set_payload (a comparison of 10 numbers
+    # and, on a change, mj_setConst) runs only there
     payload_changes = np.ones(len(payloads), dtype=bool)
     payload_changes[1:] = np.any(payloads[1:] != payloads[:-1], axis=1)
 
@@ -258,134 +230,120 @@ def run(
     cell.reset(q0, None if initial_qd is None else np.asarray(initial_qd, dtype=float))
     if hasattr(controller, "reset"):
         controller.reset()
-    channel = MeasurementChannel(settings.noise, int(settings.delay_samples), settings.seed, injector)
-    damping = _hold_damping(cell, settings.hold_speed_fraction)
-    surface_index = {name: i for i, name in enumerate(cell.surfaces)}
     log = _Recorder(steps, n)
     a = log.arrays
     # a controller that keeps its own record of each step (the C step's fp_step_info) is not
     # asked for a dict of it each step
     info_recorder = controller.info_recorder(steps) if hasattr(controller, "info_recorder") else None
-    last_finite = np.zeros(n)
-    rows = steps
-    diverged_at = None
-
-    # the log's columns, bound once (a dict look-up per entry and step costs ~10 us a step)
-    times, q_log, qd_log, q_meas, qd_meas, wrench_log, wrench_true, tau_cmd_log, tau_log = (
-        a[key] for key in ("t", "q", "qd", "q_meas", "qd_meas", "wrench", "wrench_true", "tau_cmd", "tau")
-    )
-    tool_pos, tool_rot, tool_pos_ref, tool_rot_ref, force_n, in_contact, contact_surface = (
-        a[key] for key in ("tool_pos", "tool_rot", "tool_pos_ref", "tool_rot_ref", "force_n", "in_contact",
-                           "contact_surface"))  # fmt: skip
-    contact_ref, force_n_ref, contact_normal_ref, segment, payload_mass, saturated, step_us, nan_hold = (
-        a[key] for key in ("contact_ref", "force_n_ref", "contact_normal_ref", "segment", "payload_mass",
-                           "saturated", "step_us", "nan_hold"))  # fmt: skip
-    warnings = cell.data.warning.number  # a live view of the counters (a new one costs ~10 us)
-    euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    # the C step runs from C on the steps whose reference is a row of the control grid's
+    # table and whose segment and payload are the last Python step's
+    on_grid = getattr(reference, "period", None) == dt and hasattr(reference, "grid_rows")
+    c_step = controller.c_step() if hasattr(controller, "c_step") and hasattr(info_recorder, "records") else None
     report_every = max(1, int(round(PROGRESS_EVERY_S / dt)))
-    fast = FastLoop.build(cell, controller, reference, channel, faulty, a, info_recorder, settings, damping)
-    if fast is not None:
-        # the steps C may run: none of their physics steps changes the payload, and their
-        # reference is on the grid (not past the plan's end)
-        in_c = ~payload_changes.reshape(steps, sub).any(axis=1) & (np.arange(steps) * dt <= reference.duration)
-        in_c[::report_every] = False  # a progress report
-    wall_start = time.perf_counter()
-    k = steps_in_c = 0
-    while k < steps:
-        if fast is not None and k > 0 and in_c[k]:
-            grid = reference.grid_rows(k)
-            if grid.same_as_previous[k - grid.start]:
-                # the stretch k .. end-1: in C, within the chunk, the plan going on as before
-                last = min(grid.start + len(grid.times), steps)
-                goes_on = in_c[k + 1 : last] & grid.same_as_previous[k + 1 - grid.start : last - grid.start]
-                end = k + 1 + (len(goes_on) if goes_on.all() else int(np.argmin(goes_on)))
-                reached, diverged, last_finite = fast.run(k, end, grid, last_finite)
-                steps_in_c += reached - k
-                controller.stepped_in_c()
-                done, plan_rows = slice(k, reached), slice(k - grid.start, reached - grid.start)
-                tool_pos_ref[done], tool_rot_ref[done] = grid.position[plan_rows], grid.rotation[plan_rows]
-                segment[done] = grid.segment[plan_rows]
-                pressing = grid.pressing[plan_rows]
-                contact_ref[done] = pressing
-                force_n_ref[done] = np.where(pressing, grid.contact[plan_rows, CONTACT_FORCE], 0.0)
-                contact_normal_ref[done] = np.where(pressing[:, None], grid.contact[plan_rows, CONTACT_NORMAL], 0.0)
-                if diverged:  # at the end of step reached - 1
-                    rows, diverged_at = reached, (reached - 1) * dt + dt
-                    break
-                k = reached
-                continue
-        t = k * dt
+    tool_pos_ref, tool_rot_ref, force_n_ref, contact_normal_ref, contact_ref, segment, step_us = (
+        a[key] for key in ("tool_pos_ref", "tool_rot_ref", "force_n_ref", "contact_normal_ref", "contact_ref",
+                           "segment", "step_us"))  # fmt: skip
+
+    def before(k: int) -> None:  # HOOK_BEFORE: progress, payload, cell faults
         if progress is not None and k % report_every == 0:
-            progress(t, duration)
+            progress(k * dt, duration)
         if payload_changes[k * sub]:
             cell.set_payload(payloads[k * sub])
+            loop.payload_mass = cell.payload[0]
         if faulty:
-            injector.on_cell(k, t)
-        cell.forward()
-        if faulty:
-            injector.on_sensed(k)
-        q, qd = cell.encoders()
-        wrench = cell.wrist_wrench()
-        measured = channel.sample(Measurement(t, q, qd, wrench))
-        ref = reference(t)
+            injector.on_cell(k, k * dt)
 
+    def sensed(k: int) -> int:  # HOOK_SENSED: the sensor faults on the noisy sample
+        injector.on_sensed(k)
+        s = loop.sample
+        sample = Measurement(float(s[0]), s[1 : 1 + n].copy(), s[1 + n : 1 + 2 * n].copy(), s[1 + 2 * n :].copy())
+        faulted = injector.on_measurement(sample)
+        if faulted is not sample:
+            s[1 : 1 + n], s[1 + n : 1 + 2 * n], s[1 + 2 * n :] = faulted.q, faulted.qd, faulted.wrench
+        return injector.extra_delay(sample.t)
+
+    def control(k: int) -> None:  # HOOK_CONTROL: the controller in Python
+        t = k * dt
+        m = loop.measured
+        measured = Measurement(float(m[0]), m[1 : 1 + n].copy(), m[1 + n : 1 + 2 * n].copy(), m[1 + 2 * n :].copy())
+        ref = reference(t)
         tic = time.perf_counter_ns()
-        tau_cmd = np.asarray(controller.compute(t, measured, ref), dtype=float)
+        tau = np.asarray(controller.compute(t, measured, ref), dtype=float)
         step_us[k] = (time.perf_counter_ns() - tic) * 1e-3
         if info_recorder is not None:
             info_recorder.record(k)
         else:
             log.info_entry(k, getattr(controller, "last_info", None))
-        if tau_cmd.shape != (n,):
-            raise ValueError(f"controller returned torques of shape {tau_cmd.shape}, expected ({n},)")
-
-        # A NaN (or inf) must never reach MuJoCo: it would poison the whole state.
-        if math.isfinite(tau_cmd.sum()):  # a NaN or inf anywhere makes the sum non-finite
-            tau_sent = tau_cmd
-            last_finite = tau_cmd
-        else:
-            tau_sent = last_finite - damping * measured.qd
-            nan_hold[k] = True
-        saturated[k] = cell.command_torque(tau_sent)
-
-        times[k] = t
-        q_log[k], qd_log[k] = q, qd
-        q_meas[k], qd_meas[k] = measured.q, measured.qd
-        wrench_log[k], wrench_true[k] = measured.wrench, wrench
-        tau_cmd_log[k] = tau_cmd
-        tool_pos[k], tool_rot[k] = cell.tool_pose()
+        if tau.shape != (n,):
+            raise ValueError(f"controller returned torques of shape {tau.shape}, expected ({n},)")
+        loop.command[:] = tau
         tool_pos_ref[k], tool_rot_ref[k] = ref.position, ref.rotation
-        contact = cell.tool_contact()
-        force_n[k] = contact.force_n
-        in_contact[k] = contact.in_contact
-        contact_surface[k] = -1 if contact.surface is None else surface_index[contact.surface]
         if ref.contact is not None:
             contact_ref[k] = True
             force_n_ref[k] = ref.contact.force
             contact_normal_ref[k] = ref.contact.normal
         segment[k] = ref.segment
-        cell.set_segment(ref.segment)
-        unplanned = cell.unplanned_contacts()
-        if unplanned.pairs:
-            a["unplanned_contact_force_n"][k] = unplanned.force_n
-            for j, (g1, g2, f) in enumerate(unplanned.pairs):
-                a["unplanned_contact_geoms"][k, j] = g1, g2
-                a["unplanned_contact_pair_force_n"][k, j] = f
-        payload_mass[k] = cell.payload[0]
+        if ref.segment != current_segment[0]:
+            cell.set_segment(ref.segment)
+            loop.contacts_changed()
+            current_segment[0] = ref.segment
 
-        for j in range(sub):
-            if j > 0 and payload_changes[k * sub + j]:
-                cell.set_payload(payloads[k * sub + j])
-            if j == 0 and euler:
-                _step_after_forward(cell, warnings)
-            else:
-                cell.step()
-            if j == 0:  # qfrc_actuator of the step just taken: the torque held over this period
-                tau_log[k] = cell.applied_torque()
-        if _diverged(warnings):
-            rows, diverged_at = k + 1, t + dt
+    def within(k: int, j: int) -> None:  # HOOK_PAYLOAD: a payload change within the period
+        if payload_changes[k * sub + j]:
+            cell.set_payload(payloads[k * sub + j])
+            loop.payload_mass = cell.payload[0]
+
+    handlers = {HOOK_BEFORE: lambda k, j: before(k), HOOK_SENSED: lambda k, j: sensed(k),
+                HOOK_CONTROL: lambda k, j: control(k), HOOK_PAYLOAD: within}  # fmt: skip
+    current_segment = [None]
+    capacity = int(settings.delay_samples) + 1 + injector.max_extra_delay
+    loop = LoopData(cell, settings, _hold_damping(cell, settings.hold_speed_fraction), a, capacity,
+                    lambda event, k, j: handlers[event](k, j), c_step,
+                    None if c_step is None else info_recorder.records)  # fmt: skip
+    loop.payload_mass = cell.payload[0]
+    rng = np.random.default_rng(settings.seed)  # the sensor noise's draws, 2 n + 6 a sample
+
+    hooks = np.zeros(steps, dtype=np.uint8)
+    if progress is not None:
+        hooks[::report_every] |= HOOK_BEFORE
+    hooks[payload_changes[::sub]] |= HOOK_BEFORE
+    if sub > 1:
+        hooks[payload_changes.reshape(steps, sub)[:, 1:].any(axis=1)] |= HOOK_PAYLOAD
+    if faulty:
+        hooks |= HOOK_BEFORE | HOOK_SENSED
+    if c_step is None or not on_grid:
+        hooks |= HOOK_CONTROL
+
+    wall_start = time.perf_counter()
+    rows, diverged_at, steps_in_c = steps, None, 0
+    k0 = 0
+    while k0 < steps:
+        k1, table, grid = min(k0 + CHUNK_STEPS, steps), None, None
+        if c_step is not None and on_grid:
+            grid = reference.grid_rows(k0)  # the grid's chunk that holds k0, as arrays
+            k1 = min(grid.start + len(grid.times), steps)
+            plan_rows = slice(k0 - grid.start, k1 - grid.start)
+            in_c = grid.same_as_previous[plan_rows] & (grid.times[plan_rows] <= reference.duration)
+            hooks[k0:k1][~in_c] |= HOOK_CONTROL
+            table = c_step.reference_rows(grid)[plan_rows]
+        noise = None if loop.noiseless else rng.standard_normal((k1 - k0, 2 * n + 6))
+        reached = loop.run(k0, k1, hooks[k0:k1], noise, table)
+        if grid is not None:
+            done = np.flatnonzero((hooks[k0:reached] & HOOK_CONTROL) == 0)
+            if done.size:  # the reference of the steps the C step took: the grid's rows
+                steps_in_c += done.size
+                controller.stepped_in_c()
+                logged, plan = done + k0, done + (k0 - grid.start)
+                tool_pos_ref[logged], tool_rot_ref[logged] = grid.position[plan], grid.rotation[plan]
+                segment[logged] = grid.segment[plan]
+                pressing = grid.pressing[plan]
+                contact_ref[logged] = pressing
+                force_n_ref[logged] = np.where(pressing, grid.contact[plan, CONTACT_FORCE], 0.0)
+                contact_normal_ref[logged] = np.where(pressing[:, None], grid.contact[plan, CONTACT_NORMAL], 0.0)
+        if loop.diverged:  # at the end of step reached - 1
+            rows, diverged_at = reached, (reached - 1) * dt + dt
             break
-        k += 1
+        k0 = k1
     wall = time.perf_counter() - wall_start
     if progress is not None:
         progress(rows * dt, duration)

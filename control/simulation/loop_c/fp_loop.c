@@ -1,18 +1,21 @@
-/* The simulation loop's control periods without Python: the C hybrid step driving MuJoCo.
+/* The simulation loop's control periods: a controller driving MuJoCo (the one implementation,
+ * control/simulation/loop.py drives it).
  *
- * fp_loop_run runs control steps k0 .. k1-1 of control/simulation/loop.py's loop in C, for
- * the steps in which that loop has nothing of Python's to do: the controller is the C step
- * (its fp_controller_step_measured called through a pointer), no fault is injected, and
- * neither the payload nor the plan's segment changes. loop.py runs every other step itself,
- * and decides which are which.
- *
- * Each step does what loop.py's does, in its order: mj_forward (the sensors at t, the torque
- * of step k-1 still held), the measurement channel (control/cell/sensing.py: the true sample
- * plus the standard deviations times the channel's own standard normal draws, then a delay
- * of whole periods), the step on the encoders and the wrist F/T reading, the damped
- * hold for a non-finite command, ctrl = tau / gear, the log row, then the physics steps of
- * the period (the first one without recomputing the position and velocity stages, as
- * loop.py's _step_after_forward). The log goes straight into loop.py's arrays. */
+ * fp_loop_run runs control steps k0 .. k1-1. Each step, in this order:
+ *   [hook BEFORE]   Python: progress report, payload carried, cell faults
+ *   mj_forward      the sensors at t, the torque of step k-1 still held
+ *   the sample      encoders and wrist F/T, plus the noise (standard deviations times the
+ *                   standard normal draws Python gives, one row a step)
+ *   [hook SENSED]   Python: sensor faults change the noisy sample, and may add delay
+ *   the delay line  the controller gets the sample of `delay` periods ago (fewer at the start)
+ *   the controller  the C step through a pointer, or [hook CONTROL]: one written in Python
+ *   the command     a non-finite one replaced by a damped hold; ctrl = tau / gear
+ *   the log row     states, samples, torques, the tool's pose and contacts
+ *   physics steps   of the period, the torque held ([hook PAYLOAD]: a payload change within
+ *                   the period); the first without recomputing the position and velocity
+ *                   stages that mj_forward computed
+ * A step calls Python only where hooks[k] has the event's bit, so a run of the C controller
+ * goes through its stretches without Python. */
 #include <math.h>
 #include <string.h>
 #include <time.h>
@@ -22,12 +25,18 @@
 /* fp_controller_step_measured */
 typedef int (*fp_step_function)(void *controller, double t, double t_measured, const void *reference,
                                 const double *q, const double *qd, const double *wrench, double *tau);
+/* Python's part of step k (physics step j for FP_HOOK_PAYLOAD): < 0 stops the run; for
+ * FP_HOOK_SENSED, the periods of delay the faults add. */
+typedef int (*fp_hook_function)(int event, long k, int j);
+
+enum { FP_HOOK_BEFORE = 1, FP_HOOK_SENSED = 2, FP_HOOK_CONTROL = 4, FP_HOOK_PAYLOAD = 8 };
 
 #define FP_LOOP_MAX_NQ 16
 #define FP_LOOP_MAX_PAIRS 8
+#define FP_LOOP_HOOK_FAILED (-2)
 
-/* The cell's indices, the controller and the log; control/simulation/fast_loop.py fills it
- * (its ctypes mirror _LoopData lists the fields in this order). */
+/* The cell's indices, the controller and the log; control/simulation/loop_binding.py fills
+ * it (its ctypes mirror _LoopData lists the fields in this order). */
 typedef struct {
     int n;                 /* robot joints */
     int physics_steps;     /* physics steps per control period */
@@ -41,25 +50,31 @@ typedef struct {
     const int *dof_adr;    /* each joint's dof */
     const double *gear, *ctrl_low, *ctrl_high; /* ctrl = tau / gear; its range */
     const double *damping; /* N m s/rad: the hold that replaces a non-finite command */
-    double *last_finite;   /* the last finite command (kept between calls) */
+    double *last_finite;   /* the last finite command */
     int tool_site, tip_geom;
     const int *surface_of_geom;    /* per geom: the surface's index, or -1 */
     const int *role;               /* per geom: nonzero when it moves with the arm */
     const unsigned char *intended; /* per geom: a surface the tip may touch in this segment */
-    double payload_mass;           /* kg, carried during these steps */
+    double payload_mass;           /* kg, carried now */
     /* the measurement channel */
     const double *noise_std; /* [q (n), qd (n), wrench (6)]; NULL: noiseless */
     const double *noise;     /* its standard normal draws, one row of 2 n + 6 per step from k0 */
-    double *samples;         /* the delay line: rows [t, q, qd, wrench] (2 n + 7), a ring */
-    int capacity;            /* rows of the ring: the delay + 1 */
-    int held, oldest;        /* rows held, and where the oldest is (kept between calls) */
-    /* the controller */
-    fp_step_function step;
+    int delay;               /* periods */
+    double *sample;          /* the step's noisy sample [t, q, qd, wrench] (2 n + 7) */
+    double *samples;         /* the delay line: rows like `sample`, a ring */
+    int capacity;            /* rows of the ring: the longest delay + 1 */
+    int held, oldest;        /* rows held, and where the oldest is */
+    double *measured;        /* what the controller gets, a row like `sample` */
+    double *command;         /* the controller's torques (n), N m */
+    /* the controller and Python */
+    fp_step_function step; /* NULL: every step has FP_HOOK_CONTROL */
     void *controller;
-    const char *info;      /* its fp_step_info, read after each step */
+    const char *info;      /* the C step's fp_step_info, read after each of its steps */
     long info_size;
     const char *reference; /* fp_reference of step k at reference + (k - k0) * reference_size */
     long reference_size;
+    fp_hook_function hook;
+    const unsigned char *hooks; /* per step from k0: the FP_HOOK_ events Python handles */
     /* the log, rows indexed by k */
     double *t, *q, *qd, *q_meas, *qd_meas, *wrench, *wrench_true, *tau_cmd, *tau;
     double *tool_pos, *tool_rot, *force_n, *payload_mass_log, *step_us;
@@ -77,7 +92,7 @@ static double now_us(void) {
 }
 
 /* The tip on the surfaces: the total normal force and the surface pressed hardest (the
- * first one touched when none presses), as Cell.tool_contact. */
+ * first one touched when none presses). */
 static void tool_contact(const mjModel *m, const mjData *d, const fp_loop_data *s, long k) {
     double total = 0.0, hardest = 0.0, force[6];
     long long pressed = -1;
@@ -99,9 +114,9 @@ static void tool_contact(const mjModel *m, const mjData *d, const fp_loop_data *
     s->contact_surface[k] = pressed;
 }
 
-/* Contacts of what moves with the arm other than the tip on an intended surface, as
- * Cell.unplanned_contacts: their total normal force and the hardest pairs, hardest first
- * (of equal forces, the one found first). */
+/* Contacts of what moves with the arm other than the tip on an intended surface: their total
+ * normal force and the hardest pairs, hardest first (of equal forces, the one found first);
+ * a pair that only comes near (distance > 0, no force) is not one. */
 static void unplanned_contacts(const mjModel *m, const mjData *d, const fp_loop_data *s, long k) {
     int pairs = 0, g[FP_LOOP_MAX_PAIRS][2];
     double total = 0.0, pair_force[FP_LOOP_MAX_PAIRS], force[6];
@@ -136,21 +151,11 @@ static void unplanned_contacts(const mjModel *m, const mjData *d, const fp_loop_
     }
 }
 
-/* The sample taken at t through the channel: [t, q, qd, wrench] with the noise of draw row
- * `row` added, into the delay line; returns the row the controller receives now, the oldest
- * held (MeasurementChannel.sample). */
-static const double *take_sample(fp_loop_data *s, long row, double t, const double *q, const double *qd,
-                                 const double *wrench) {
-    const int n = s->n, width = 2 * n + 7;
-    int slot;
-    if (s->held < s->capacity) {
-        slot = (s->oldest + s->held) % s->capacity;
-        ++s->held;
-    } else { /* full: the newest takes the oldest's place */
-        slot = s->oldest;
-        s->oldest = (s->oldest + 1) % s->capacity;
-    }
-    double *sample = s->samples + slot * width;
+/* The sample taken at t with the noise of draw row `row` into s->sample. */
+static void take_sample(fp_loop_data *s, long row, double t, const double *q, const double *qd,
+                        const double *wrench) {
+    const int n = s->n;
+    double *sample = s->sample;
     sample[0] = t;
     memcpy(sample + 1, q, sizeof(double) * n);
     memcpy(sample + 1 + n, qd, sizeof(double) * n);
@@ -159,12 +164,30 @@ static const double *take_sample(fp_loop_data *s, long row, double t, const doub
         const double *z = s->noise + row * (2 * n + 6);
         for (int i = 0; i < 2 * n + 6; ++i) sample[1 + i] += s->noise_std[i] * z[i];
     }
-    return s->samples + s->oldest * width;
+}
+
+/* s->sample into the delay line, and the one `delay` periods older than it (the oldest held,
+ * if fewer are) into s->measured. */
+static void delay_sample(fp_loop_data *s, int delay) {
+    const int width = 2 * s->n + 7;
+    int newest;
+    if (s->held < s->capacity) {
+        newest = (s->oldest + s->held) % s->capacity;
+        ++s->held;
+    } else { /* full: the newest takes the oldest's place */
+        newest = s->oldest;
+        s->oldest = (s->oldest + 1) % s->capacity;
+    }
+    memcpy(s->samples + newest * width, s->sample, sizeof(double) * width);
+    if (delay > s->held - 1) delay = s->held - 1;
+    const int slot = (newest - delay + s->capacity) % s->capacity;
+    memcpy(s->measured, s->samples + slot * width, sizeof(double) * width);
 }
 
 /* mj_step (Euler) of a state whose forward dynamics ran since it last changed: only the
- * acceleration stage with the new command, then the integration (loop.py's
- * _step_after_forward; a state mj_checkPos / mj_checkVel reset is computed in full). */
+ * acceleration stage with the new command, then the integration, the same stages in the
+ * same order as mj_step, so the same numbers (a state mj_checkPos / mj_checkVel reset is
+ * computed in full). */
 static void step_after_forward(const mjModel *m, mjData *d) {
     int before = d->warning[mjWARN_BADQPOS].number + d->warning[mjWARN_BADQVEL].number;
     mj_checkPos(m, d);
@@ -177,22 +200,27 @@ static void step_after_forward(const mjModel *m, mjData *d) {
     mj_Euler(m, d);
 }
 
+/* MuJoCo resets a diverging state and goes on silently; its warnings tell. */
 static int diverged(const mjData *d) {
     return d->warning[mjWARN_BADQACC].number || d->warning[mjWARN_BADQPOS].number ||
            d->warning[mjWARN_BADQVEL].number;
 }
 
 /* Control steps k0 .. k1-1. Returns the step after the last one run: k1, or the step after
- * the one at whose end MuJoCo reported a diverging state (s->diverged then set); -1 for bad
+ * the one at whose end MuJoCo reported a diverging state (s->diverged then set);
+ * FP_LOOP_HOOK_FAILED when Python's part of a step failed (it knows why); -1 for bad
  * arguments. */
 long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1) {
     const int n = s->n;
     if (n <= 0 || n > FP_LOOP_MAX_NQ || s->max_pairs < 0 || s->max_pairs > FP_LOOP_MAX_PAIRS || s->capacity < 1 ||
-        s->held < 0 || s->held > s->capacity)
+        s->delay < 0 || s->held < 0 || s->held > s->capacity || s->hook == NULL)
         return -1;
-    double q[FP_LOOP_MAX_NQ], qd[FP_LOOP_MAX_NQ], wrench[6], tau[FP_LOOP_MAX_NQ], sent[FP_LOOP_MAX_NQ];
+    double q[FP_LOOP_MAX_NQ], qd[FP_LOOP_MAX_NQ], wrench[6], sent[FP_LOOP_MAX_NQ];
+    double *tau = s->command;
     for (long k = k0; k < k1; ++k) {
         const double t = (double)k * s->control_dt;
+        const unsigned char hooks = s->hooks[k - k0];
+        if ((hooks & FP_HOOK_BEFORE) && s->hook(FP_HOOK_BEFORE, k, 0) < 0) return FP_LOOP_HOOK_FAILED;
         mj_forward(m, d);
         for (int i = 0; i < n; ++i) {
             q[i] = d->sensordata[s->q_sensor[i]];
@@ -202,24 +230,35 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
             wrench[i] = -d->sensordata[s->force_adr + i];
             wrench[3 + i] = -d->sensordata[s->torque_adr + i];
         }
-        const double *measured = take_sample(s, k - k0, t, q, qd, wrench);
-        const double *q_meas = measured + 1, *qd_meas = measured + 1 + n, *wrench_meas = measured + 1 + 2 * n;
-        const double tic = now_us();
-        s->step(s->controller, t, measured[0], s->reference + (k - k0) * s->reference_size, q_meas, qd_meas,
-                wrench_meas, tau);
-        s->step_us[k] = now_us() - tic;
-        memcpy(s->info_rows + k * s->info_size, s->info, (size_t)s->info_size);
+        take_sample(s, k - k0, t, q, qd, wrench);
+        int delay = s->delay;
+        if (hooks & FP_HOOK_SENSED) {
+            const int extra = s->hook(FP_HOOK_SENSED, k, 0);
+            if (extra < 0) return FP_LOOP_HOOK_FAILED;
+            delay += extra;
+        }
+        delay_sample(s, delay);
+        const double *q_meas = s->measured + 1, *qd_meas = s->measured + 1 + n, *wrench_meas = s->measured + 1 + 2 * n;
+        if ((hooks & FP_HOOK_CONTROL) || s->step == NULL) {
+            if (s->hook(FP_HOOK_CONTROL, k, 0) < 0) return FP_LOOP_HOOK_FAILED;
+        } else {
+            const double tic = now_us();
+            s->step(s->controller, t, s->measured[0], s->reference + (k - k0) * s->reference_size, q_meas, qd_meas,
+                    wrench_meas, tau);
+            s->step_us[k] = now_us() - tic;
+            memcpy(s->info_rows + k * s->info_size, s->info, (size_t)s->info_size);
+        }
 
-        double sum = 0.0; /* a NaN or inf anywhere makes the sum non-finite, as in loop.py */
+        double sum = 0.0; /* a NaN or inf anywhere makes the sum non-finite */
         for (int i = 0; i < n; ++i) sum += tau[i];
         if (isfinite(sum)) {
             memcpy(sent, tau, sizeof(double) * n);
             memcpy(s->last_finite, tau, sizeof(double) * n);
-        } else {
+        } else { /* a NaN must never reach MuJoCo: it would poison the whole state */
             for (int i = 0; i < n; ++i) sent[i] = s->last_finite[i] - s->damping[i] * qd_meas[i];
             s->nan_hold[k] = 1;
         }
-        for (int i = 0; i < n; ++i) {
+        for (int i = 0; i < n; ++i) { /* MuJoCo clips ctrl to the motor's range (Table 1) */
             const double ctrl = sent[i] / s->gear[i];
             d->ctrl[s->ctrl_adr[i]] = ctrl;
             s->saturated[k * n + i] = ctrl < s->ctrl_low[i] || ctrl > s->ctrl_high[i];
@@ -240,6 +279,7 @@ long fp_loop_run(const mjModel *m, mjData *d, fp_loop_data *s, long k0, long k1)
         s->payload_mass_log[k] = s->payload_mass;
 
         for (int j = 0; j < s->physics_steps; ++j) {
+            if (j > 0 && (hooks & FP_HOOK_PAYLOAD) && s->hook(FP_HOOK_PAYLOAD, k, j) < 0) return FP_LOOP_HOOK_FAILED;
             if (j == 0 && s->euler)
                 step_after_forward(m, d);
             else

@@ -1,0 +1,236 @@
+"""The binding of loop_c/fp_loop.c, the loop's control periods: its library, its data, and
+the buffers Python shares with it.
+
+control/simulation/loop.py drives it: ``LoopData.run`` runs a stretch of control steps in C
+and calls Python back (``hook(event, k, j)``) only for the events a step's bit in ``hooks``
+asks for (``HOOK_*``: progress and cell faults before the sensors, sensor faults on the
+sample, a controller written in Python, a payload change within a period).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import logging
+import os
+import subprocess
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from forgepath.control.hybrid.compiled_function import cached_library
+
+logger = logging.getLogger(__name__)
+
+SOURCE = Path(__file__).resolve().parent / "loop_c" / "fp_loop.c"
+COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-D_POSIX_C_SOURCE=199309L")
+
+# the events of a step that Python handles (fp_loop.c's FP_HOOK_*), bits of `hooks`
+HOOK_BEFORE = 1  # before mj_forward: progress report, payload carried, cell faults
+HOOK_SENSED = 2  # the noisy sample (LoopData.sample): sensor faults; returns their extra delay
+HOOK_CONTROL = 4  # the controller in Python: LoopData.measured in, LoopData.command out
+HOOK_PAYLOAD = 8  # physics step j > 0 of the period: the payload may change
+HOOK_FAILED = -2  # fp_loop_run's result when a hook failed
+
+HookFunction = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_long, ctypes.c_int)
+
+_int_p, _double_p = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
+_char_p, _uchar_p = ctypes.c_void_p, ctypes.POINTER(ctypes.c_ubyte)
+_long_long_p = ctypes.POINTER(ctypes.c_longlong)
+
+_LOG_DOUBLES = (
+    ("t", "t"), ("q", "q"), ("qd", "qd"), ("q_meas", "q_meas"), ("qd_meas", "qd_meas"), ("wrench", "wrench"),
+    ("wrench_true", "wrench_true"), ("tau_cmd", "tau_cmd"), ("tau", "tau"), ("tool_pos", "tool_pos"),
+    ("tool_rot", "tool_rot"), ("force_n", "force_n"), ("payload_mass_log", "payload_mass"), ("step_us", "step_us"),
+    ("unplanned_force", "unplanned_contact_force_n"), ("unplanned_pair_force", "unplanned_contact_pair_force_n"),
+)  # fmt: skip
+_LOG_LONGS = (("contact_surface", "contact_surface"), ("unplanned_geoms", "unplanned_contact_geoms"))
+_LOG_BOOLS = (("saturated", "saturated"), ("nan_hold", "nan_hold"), ("in_contact", "in_contact"))
+
+
+class _LoopData(ctypes.Structure):
+    """fp_loop_data of fp_loop.c, field by field."""
+
+    _fields_ = [
+        ("n", ctypes.c_int), ("physics_steps", ctypes.c_int), ("euler", ctypes.c_int), ("max_pairs", ctypes.c_int),
+        ("control_dt", ctypes.c_double), ("q_sensor", _int_p), ("qd_sensor", _int_p), ("force_adr", ctypes.c_int),
+        ("torque_adr", ctypes.c_int), ("ctrl_adr", _int_p), ("dof_adr", _int_p), ("gear", _double_p),
+        ("ctrl_low", _double_p), ("ctrl_high", _double_p), ("damping", _double_p), ("last_finite", _double_p),
+        ("tool_site", ctypes.c_int), ("tip_geom", ctypes.c_int), ("surface_of_geom", _int_p), ("role", _int_p),
+        ("intended", _uchar_p), ("payload_mass", ctypes.c_double), ("noise_std", _double_p), ("noise", _double_p),
+        ("delay", ctypes.c_int), ("sample", _double_p), ("samples", _double_p), ("capacity", ctypes.c_int),
+        ("held", ctypes.c_int), ("oldest", ctypes.c_int), ("measured", _double_p), ("command", _double_p),
+        ("step", ctypes.c_void_p), ("controller", ctypes.c_void_p), ("info", _char_p), ("info_size", ctypes.c_long),
+        ("reference", _char_p), ("reference_size", ctypes.c_long), ("hook", HookFunction), ("hooks", _uchar_p),
+        *((name, _double_p) for name, _ in _LOG_DOUBLES),
+        *((name, _long_long_p) for name, _ in _LOG_LONGS),
+        *((name, _uchar_p) for name, _ in _LOG_BOOLS),
+        ("info_rows", _char_p), ("diverged", ctypes.c_int),
+    ]  # fmt: skip
+
+
+@functools.cache
+def loop_library() -> ctypes.CDLL:
+    """fp_loop.c compiled against the MuJoCo this process runs (cached on disk).
+
+    Raises:
+        RuntimeError: no C compiler, or the build failed.
+    """
+    package = Path(mujoco.__file__).resolve().parent
+    shared = sorted(package.glob("libmujoco.so*")) or sorted(package.glob("libmujoco*.dylib"))
+    if not shared or not (package / "include" / "mujoco" / "mujoco.h").exists():
+        raise RuntimeError(f"the simulation loop needs MuJoCo's library and headers, not found in {package}")
+    key = SOURCE.read_bytes() + " ".join(COMPILE_FLAGS).encode() + mujoco.__version__.encode()
+
+    def build(compiler: str, library: Path) -> None:
+        with tempfile.TemporaryDirectory(dir=library.parent) as work:
+            partial = Path(work) / library.name
+            command = [compiler, *COMPILE_FLAGS, f"-I{package / 'include'}", str(SOURCE), "-o", str(partial),
+                       f"-L{package}", f"-l:{shared[0].name}", f"-Wl,-rpath,{package}", "-lm"]  # fmt: skip
+            subprocess.run(command, check=True, capture_output=True, text=True)
+            os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing
+
+    try:
+        path = cached_library("fp_loop", key, build, required=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", None) or exc
+        raise RuntimeError(f"building the simulation loop ({SOURCE.name}) failed: {detail}") from exc
+    if path is None:
+        raise RuntimeError(
+            "the simulation loop is C and needs a C compiler (cc or gcc; scripts/system-packages.sh installs one)"
+        )
+    lib = ctypes.CDLL(str(path))
+    lib.fp_loop_run.restype = ctypes.c_long
+    lib.fp_loop_run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
+    return lib
+
+
+def _pointer(array: np.ndarray, kind):
+    return array.ctypes.data_as(kind)
+
+
+class LoopData:
+    """fp_loop.c's data for one run of `cell`: its indices, the measurement channel, the
+    controller and the log arrays (`arrays`, loop.py's, written in place).
+
+    Args:
+        cell: the simulated cell (control/cell/cell.Cell).
+        settings: the run's SimulationSettings.
+        damping: N m s/rad per joint, the hold that replaces a non-finite command.
+        arrays: the log's arrays by key, one row per control step.
+        capacity: rows of the delay line, the longest delay + 1.
+        hook: ``hook(event, k, j) -> int``, Python's part of a step (HOOK_*); an exception it
+            raises stops the run and is raised again by :meth:`run`.
+        c_step: the C step's binding (ControllerBinding), called from C, or None: every step's
+            controller is Python's (HOOK_CONTROL).
+        info_rows: the records the C step's info is copied to after each of its steps.
+    """
+
+    def __init__(self, cell, settings, damping: np.ndarray, arrays: dict, capacity: int,
+                 hook: Callable[[int, int, int], int], c_step=None, info_rows: np.ndarray | None = None):  # fmt: skip
+        self._cell, n = cell, cell.nq
+        width = 2 * n + 7  # a sample: [t, q, qd, wrench]
+        noise = settings.noise
+        self._keep = keep = {
+            "q_sensor": np.asarray(cell._q_index, dtype=np.int32),
+            "qd_sensor": np.asarray(cell._qd_index, dtype=np.int32),
+            "ctrl_adr": np.asarray(cell.actuator_ids, dtype=np.int32),
+            "dof_adr": np.asarray(cell.dof_adr, dtype=np.int32),
+            "gear": np.ascontiguousarray(cell.gear, dtype=float),
+            "ctrl_low": np.ascontiguousarray(cell._ctrl_low, dtype=float),
+            "ctrl_high": np.ascontiguousarray(cell._ctrl_high, dtype=float),
+            "damping": np.ascontiguousarray(damping, dtype=float),
+            "last_finite": np.zeros(n),
+            "noise_std": noise.std_vector(n),
+            "sample": np.zeros(width), "samples": np.zeros((capacity, width)), "measured": np.zeros(width),
+            "command": np.zeros(n),
+        }  # fmt: skip
+        surface, role, intended = cell.contact_tables()
+        keep.update(surface=surface, role=role, intended=intended)
+        self.sample, self.measured, self.command = keep["sample"], keep["measured"], keep["command"]
+        self.noiseless = not keep["noise_std"].any()
+        data = self._data = _LoopData()
+        data.n, data.physics_steps = n, settings.physics_steps_per_control
+        data.euler = int(cell.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER)
+        data.control_dt = settings.control_dt
+        data.force_adr, data.torque_adr = cell._force.start, cell._torque.start
+        data.tool_site, data.tip_geom = cell.tool_site_id, cell.tip_geom_id
+        data.noise_std = None if self.noiseless else _pointer(keep["noise_std"], _double_p)
+        data.delay, data.capacity = int(settings.delay_samples), capacity
+        for name in ("q_sensor", "qd_sensor", "ctrl_adr", "dof_adr"):
+            setattr(data, name, _pointer(keep[name], _int_p))
+        for name in ("gear", "ctrl_low", "ctrl_high", "damping", "last_finite", "sample", "samples", "measured",
+                     "command"):  # fmt: skip
+            setattr(data, name, _pointer(keep[name], _double_p))
+        data.surface_of_geom, data.role = _pointer(surface, _int_p), _pointer(role, _int_p)
+        data.intended = _pointer(intended, _uchar_p)
+        data.max_pairs = arrays["unplanned_contact_geoms"].shape[1]
+        for name, key in _LOG_DOUBLES:
+            setattr(data, name, _pointer(arrays[key], _double_p))
+        for name, key in _LOG_LONGS:
+            setattr(data, name, _pointer(arrays[key], _long_long_p))
+        for name, key in _LOG_BOOLS:
+            setattr(data, name, _pointer(arrays[key], _uchar_p))
+        if c_step is not None:
+            data.step, data.controller = c_step.step_address, c_step.address
+            data.info, data.info_size = c_step.info_address, info_rows.dtype.itemsize
+            data.reference_size = 8 * (c_step.reference.size + 1)
+            data.info_rows = info_rows.ctypes.data
+        self.error: BaseException | None = None
+
+        def guarded(event: int, k: int, j: int) -> int:
+            try:
+                return hook(event, k, j) or 0
+            except BaseException as exc:  # noqa: BLE001 -- it cannot cross C; run() raises it
+                self.error = exc
+                return -1
+
+        self._hook = data.hook = HookFunction(guarded)  # kept: C holds a pointer to it
+
+    @property
+    def payload_mass(self) -> float:
+        return self._data.payload_mass
+
+    @payload_mass.setter
+    def payload_mass(self, mass: float) -> None:
+        """kg, the payload carried (the log's payload_mass from the next row on)."""
+        self._data.payload_mass = float(mass)
+
+    def contacts_changed(self) -> None:
+        """The cell's segment changed: the geoms the tip may touch, anew (in place: C holds it)."""
+        self._keep["intended"][:] = self._cell.contact_tables()[2]
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self._data.diverged)
+
+    def run(self, k0: int, k1: int, hooks: np.ndarray, noise: np.ndarray | None = None,
+            reference: np.ndarray | None = None) -> int:  # fmt: skip
+        """Control steps k0 .. k1-1 (``fp_loop_run``). `hooks`: the HOOK_* events of each
+        (uint8, k1 - k0); `noise`: the standard normal draws of their samples (k1 - k0,
+        2 n + 6), when the channel is noisy; `reference`: the C step's fp_reference of each
+        (ControllerBinding.reference_rows), for the steps without HOOK_CONTROL.
+
+        Returns the step after the last one run: k1, or the one after the step at whose end
+        MuJoCo reported a diverging state (``diverged``). Raises what a hook raised."""
+        data, cell = self._data, self._cell
+        hooks = np.ascontiguousarray(hooks, dtype=np.uint8)
+        data.hooks = _pointer(hooks, _uchar_p)
+        if not self.noiseless:
+            noise = np.ascontiguousarray(noise, dtype=float)
+            data.noise = _pointer(noise, _double_p)
+        data.reference = None if reference is None else reference.ctypes.data
+        reached = self._lib().fp_loop_run(cell.model._address, cell.data._address, ctypes.addressof(data), k0, k1)
+        if reached == HOOK_FAILED:
+            error, self.error = self.error, None
+            raise error
+        if reached < 0:
+            raise RuntimeError("fp_loop_run refused its arguments")
+        return int(reached)
+
+    @staticmethod
+    def _lib() -> ctypes.CDLL:
+        return loop_library()
