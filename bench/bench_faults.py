@@ -34,7 +34,7 @@ first touch of an unplanned obstacle); the peak true contact force against the c
 limit (1.5 x the 150 N setpoint); the peak joint torque against Table 1 (worst joint, % of
 its max); the peak force on an unplanned obstacle; whether the log is complete (every step
 up to the end, no divergence); whether a second run with the same seed gives the identical
-log (wall-clock entries aside).
+log (wall-clock entries aside); the first run's real-time factor.
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def main() -> None:
     plan = fp.plan(SCENARIO)
     print(f"planned in {time.perf_counter() - tic:.1f} s; controller {args.controller}, {args.duration} s per run")
     torque_max = np.asarray(plan.robot.limits.torque_max)
-    header = f"{'fault':30s} {'detected':>8s} {'event':>15s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'obstacle':>9s} {'complete':>8s} {'same seed':>9s}"
+    header = f"{'fault':30s} {'detected':>8s} {'event':>15s} {'reaction':>9s} {'peak F [N]':>14s} {'peak tau':>9s} {'obstacle':>9s} {'complete':>8s} {'same seed':>9s} {'real time':>9s}"
     print(header + "\n" + "-" * len(header))
     for label, faults in faults_to_try(plan).items():
         if args.only and args.only not in label:
@@ -204,7 +204,7 @@ def main() -> None:
                else f"{'-':>9s}")  # fmt: skip
         complete = len(log) == int(round(args.duration / log.control_dt)) and log.diverged_at is None
         print(f"{label:30s} {detected:>8s} {kind:>15s} {reaction:>9s} {force:6.0f} / {FORCE_LIMIT_N:<5.0f} {100 * tau:8.0f}% {hit} "
-              f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s}")  # fmt: skip
+              f"{'yes' if complete else 'NO':>8s} {'yes' if _same(log, runs[1].log) else 'NO':>9s} {log.realtime_factor:8.1f}x")  # fmt: skip
 
 
 if __name__ == "__main__":
