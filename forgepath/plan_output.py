@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.hybrid.new_directory import staging_directory
+from forgepath.control.new_directory import staging_directory
 from forgepath.planning.collision.task import task_obstacles
 from forgepath.planning.ik.tool_kinematics import ToolKinematics
 from forgepath.planning.timing.constraints import tool_speeds

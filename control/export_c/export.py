@@ -26,8 +26,8 @@ from forgepath.control.export_c.c_literal import c_double
 from forgepath.control.export_c.reference_table import ReferenceTable, sample_plan, write_reference_table
 from forgepath.control.hybrid.controller import HybridController
 from forgepath.control.hybrid.controller_library import Sources, write_sources
-from forgepath.control.hybrid.new_directory import new_directory
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp
+from forgepath.control.new_directory import new_directory
 
 TEMPLATES = ("fp_reference.c", "fp_reference.h", "demo.c", "README.md")
 PLAN_SOURCES = ("fp_reference.c", "fp_reference_table.c", "fp_scenario_settings.c")

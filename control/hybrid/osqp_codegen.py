@@ -107,7 +107,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from forgepath.control.hybrid.new_directory import new_directory
+from forgepath.control.new_directory import new_directory
 from forgepath.robots.build_cache import find_compiler
 
 # OSQP's "infinite" bound (osqp_api_constants.h); osqp.OSQP clips l and u to it.
