@@ -153,3 +153,17 @@ def test_an_error_in_a_python_step_stops_the_run_and_is_raised(blocked):
 
     with pytest.raises(KeyboardInterrupt):
         run(cell, factory("hybrid")(blocked, {}), ReferenceGenerator(blocked.task), 1.0, progress=progress)
+
+
+def test_without_a_c_compiler_the_loop_says_what_is_missing(tmp_path, monkeypatch):
+    from forgepath.control.simulation import loop_binding
+
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # no compiler on it
+    monkeypatch.setenv("FORGEPATH_CACHE_DIR", str(tmp_path / "cache"))  # nothing built yet
+    loop_binding.loop_library.cache_clear()
+    try:
+        with pytest.raises(RuntimeError, match="needs a C compiler.*system-packages.sh"):
+            loop_binding.loop_library()
+    finally:
+        loop_binding.loop_library.cache_clear()  # the next run builds (or finds) it again
