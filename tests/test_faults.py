@@ -413,3 +413,23 @@ def test_fp_simulate_injects_api_faults_with_pid(plan):
     assert [f["kind"] for f in result.metrics["faults"]] == ["ft_dropout", "encoder_jump"]
     with pytest.raises(ValueError, match=r"faults\[0\]"):
         fp.simulate(None, controller="pid", plan=plan, duration=0.01, faults=[{"kind": "ft_freeze", "at": 1}])
+
+
+def test_the_faults_call_python_only_where_they_change_something(plan):
+    """The loop runs in C and calls the injector back only at the steps python_steps names:
+    a cell fault where its activity changes, a regional stiffness change all through its
+    window (its region follows the TCP), sensor faults while active and one step before (a
+    freeze holds the sample taken before it); fault_active is known for every step anyway."""
+    cell = build_cell(plan.robot, plan.surfaces)
+    faults = [F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, 0.001), at=0.2),
+              F.StiffnessChange(surface="workpiece", factor=2.0, at=0.3, duration=0.05, center=(1.1, 0.0, 0.6),
+                                radius=0.01),
+              F.FTFreeze(at=0.5, duration=0.1), F.FTBiasDrift(rate=(0, 0, 1.0, 0, 0, 0), at=0.9)]  # fmt: skip
+    injector = F.FaultInjector(faults, cell, seed=0, steps=1000, control_dt=0.001)
+    on_cell, on_sensed = injector.python_steps()
+    assert np.flatnonzero(on_cell).tolist() == [0, 200, *range(300, 351)]
+    assert np.flatnonzero(on_sensed).tolist() == [*range(499, 600), *range(899, 1000)]
+    active = injector.active
+    assert active[:, 0].tolist() == [k >= 200 for k in range(1000)]
+    assert np.flatnonzero(active[:, 2]).tolist() == list(range(500, 600))
+    assert active[:, 3].tolist() == [k >= 900 for k in range(1000)]  # the drift's bias stays after it

@@ -1,15 +1,21 @@
 """FaultInjector: applies a run's faults to the simulated cell and to the measurements.
 
-The closed loop (:func:`forgepath.control.simulation.loop.run`) calls it at these points of each
-control step k (t = k control_dt):
+The closed loop (:func:`forgepath.control.simulation.loop.run`) calls it at these points of a
+control step k (t = k control_dt), at the steps ``python_steps()`` names (the loop runs in C and
+calls Python only there):
 
     payloads = injector.true_payloads(times, planned)   once, before the loop: what is really
                                                         carried (the controller keeps the plan's)
     injector.on_cell(k, t)          before the sensors are computed: surfaces moved, removed,
-                                    stiffer; obstacles appearing; which faults are active
+                                    stiffer; obstacles appearing; a regional stiffness change's
+                                    region test
     injector.on_sensed(k)           after mj_forward: contact forces on unplanned obstacles
-    channel.sample(...)             calls injector.on_measurement(m) after the sensor noise and
-                                    injector.extra_delay(t) for the transport delay
+    injector.on_measurement(m)      on the sample, after the sensor noise, and
+    injector.extra_delay(t)         the transport delay it adds
+
+Which faults are active at each step (``active``, the log's ``fault_active``) is known from
+their windows before the run, but for a regional stiffness change, whose region ``on_cell``
+tests against the TCP.
 
 Randomness (the encoder noise burst) is drawn from one generator per fault, seeded by
 ``SeedSequence(seed, spawn_key=(FAULT_STREAM, index))``: the same seed and faults give the
@@ -48,12 +54,13 @@ class FaultInjector:
             Its fault state (surfaces, obstacles) is reset to nominal here.
         seed: the run's seed (``SimulationSettings.seed``).
         steps: control steps of the run (rows of the activity log).
+        control_dt: s, the control period (step k is at k control_dt).
 
     Raises:
         ValueError: a fault names a surface, joint or obstacle the cell does not have.
     """
 
-    def __init__(self, faults: Sequence[Fault], cell: "Cell", seed: int, steps: int):
+    def __init__(self, faults: Sequence[Fault], cell: "Cell", seed: int, steps: int, control_dt: float = 0.001):
         self.faults = tuple(faults)
         self.cell = cell
         for fault in self.faults:
@@ -67,7 +74,10 @@ class FaultInjector:
         self._delays = [(i, f) for i, f in enumerate(self.faults) if isinstance(f, ExtraDelay)]
         self.max_extra_delay = sum(f.samples for _, f in self._delays)
         self.has_obstacles = any(isinstance(f, UnplannedObstacle) for f in self.faults)
+        times = (np.arange(steps) * control_dt).tolist()  # each k * control_dt, as on_cell gets it
         self.active = np.zeros((steps, len(self.faults)), dtype=bool)
+        for i, fault in enumerate(self.faults):
+            self.active[:, i] = np.fromiter(map(fault.active, times), dtype=bool, count=steps)
         self.obstacle_force = np.zeros(steps) if self.has_obstacles else None
         self._k = 0
         self._last_wrench: np.ndarray | None = None
@@ -76,6 +86,26 @@ class FaultInjector:
 
     def __bool__(self) -> bool:
         return bool(self.faults)
+
+    def python_steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """The steps at which the faults need Python, each (steps,) bool: ``on_cell`` (the
+        first step, where a cell fault's activity changes, and each step of a regional
+        stiffness change's window and the one after it); ``on_sensed`` with
+        ``on_measurement`` and ``extra_delay`` (the steps a sensor fault, an extra delay or
+        an obstacle is active, and the one before each window: a freeze holds the sample
+        taken before it). On the others the faults change nothing."""
+        steps = len(self.active)
+        cell, sensed = np.zeros(steps, dtype=bool), np.zeros(steps, dtype=bool)
+        for i, fault in enumerate(self.faults):
+            active = self.active[:, i]
+            if isinstance(fault, _CELL_FAULTS):
+                cell[:1] = True
+                cell[1:] |= active[1:] != active[:-1]
+                if isinstance(fault, StiffnessChange) and fault.center is not None:
+                    cell |= active | np.concatenate(([False], active[:-1]))
+            if isinstance(fault, (*_SENSOR_FAULTS, ExtraDelay, UnplannedObstacle)):
+                sensed |= active | np.concatenate((active[1:], [False]))
+        return cell, sensed
 
     def _check(self, fault: Fault) -> None:
         cell = self.cell
@@ -105,11 +135,10 @@ class FaultInjector:
         return payloads
 
     def on_cell(self, k: int, t: float) -> None:
-        """Step k at time t, before the sensors: set the cell's faulted state, log activity."""
+        """Step k at time t, before the sensors: set the cell's faulted state (and a regional
+        stiffness change's activity, which depends on where the TCP is)."""
         self._k = k
         active = self.active[k]
-        for i, fault in enumerate(self.faults):
-            active[i] = fault.active(t)
         if not self._cell_faults:
             return
         cell = self.cell
@@ -146,6 +175,7 @@ class FaultInjector:
 
     def on_sensed(self, k: int) -> None:
         """After mj_forward at step k: record the contact force on the unplanned obstacles."""
+        self._k = k
         if self.obstacle_force is not None:
             self.obstacle_force[k] = self.cell.obstacle_force()
 

@@ -216,7 +216,7 @@ def run(
         payloads = np.zeros((len(physics_times), PAYLOAD_SIZE))
     else:
         payloads = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
-    injector = FaultInjector(faults, cell, settings.seed, steps)
+    injector = FaultInjector(faults, cell, settings.seed, steps, dt)
     faulty = bool(injector)
     payloads = injector.true_payloads(physics_times, payloads) if faulty else payloads  # what is really carried
     # the physics steps at which the payload changes: set_payload (a comparison of 10 numbers
@@ -250,7 +250,7 @@ def run(
         if payload_changes[k * sub]:
             cell.set_payload(payloads[k * sub])
             loop.payload_mass = cell.payload[0]
-        if faulty:
+        if fault_cell[k]:
             injector.on_cell(k, k * dt)
 
     def sensed(k: int) -> int:  # HOOK_SENSED: the sensor faults on the noisy sample
@@ -309,8 +309,9 @@ def run(
     hooks[payload_changes[::sub]] |= HOOK_BEFORE
     if sub > 1:
         hooks[payload_changes.reshape(steps, sub)[:, 1:].any(axis=1)] |= HOOK_PAYLOAD
-    if faulty:
-        hooks |= HOOK_BEFORE | HOOK_SENSED
+    fault_cell, fault_sensed = injector.python_steps()
+    hooks[fault_cell] |= HOOK_BEFORE
+    hooks[fault_sensed] |= HOOK_SENSED
     if c_step is None or not on_grid:
         hooks |= HOOK_CONTROL
 
