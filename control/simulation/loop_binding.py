@@ -28,19 +28,32 @@ logger = logging.getLogger(__name__)
 SOURCE = Path(__file__).resolve().parent / "loop_c" / "fp_loop.c"
 COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-D_POSIX_C_SOURCE=199309L")
 
-# the events of a step that Python handles (fp_loop.c's FP_HOOK_*), bits of `hooks`
+# the events of a step that Python handles, bits of `hooks` (fp_loop.c's FP_HOOK_*, written from these)
 HOOK_BEFORE = 1  # before mj_forward: progress report, payload carried, cell faults
 HOOK_SENSED = 2  # the noisy sample (LoopData.sample): sensor faults; returns their extra delay
 HOOK_CONTROL = 4  # the controller in Python: LoopData.measured in, LoopData.command out
 HOOK_PAYLOAD = 8  # physics step j > 0 of the period: the payload may change
 HOOK_FAILED = -2  # fp_loop_run's result when a hook failed
+_EVENTS = {"HOOK_BEFORE": HOOK_BEFORE, "HOOK_SENSED": HOOK_SENSED, "HOOK_CONTROL": HOOK_CONTROL,
+           "HOOK_PAYLOAD": HOOK_PAYLOAD}  # fmt: skip
 
 HookFunction = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int, ctypes.c_long, ctypes.c_int)
 
-_int_p, _double_p = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
-_char_p, _uchar_p = ctypes.c_void_p, ctypes.POINTER(ctypes.c_ubyte)
+_int_p, _double_p, _uchar_p = (
+    ctypes.POINTER(ctypes.c_int),
+    ctypes.POINTER(ctypes.c_double),
+    ctypes.POINTER(ctypes.c_ubyte),
+)
 _long_long_p = ctypes.POINTER(ctypes.c_longlong)
+# the C types of fp_loop_data's fields, as ctypes sees them
+_CTYPES = {
+    "int": ctypes.c_int, "long": ctypes.c_long, "double": ctypes.c_double, "const int *": _int_p,
+    "const double *": _double_p, "double *": _double_p, "const unsigned char *": _uchar_p, "unsigned char *": _uchar_p,
+    "long long *": _long_long_p, "const char *": ctypes.c_void_p, "char *": ctypes.c_void_p, "void *": ctypes.c_void_p,
+    "fp_step_function": ctypes.c_void_p, "fp_hook_function": HookFunction,
+}  # fmt: skip
 
+# the log's columns C writes, rows indexed by k: (field, the log's key)
 _LOG_DOUBLES = (
     ("t", "t"), ("q", "q"), ("qd", "qd"), ("q_meas", "q_meas"), ("qd_meas", "qd_meas"), ("wrench", "wrench"),
     ("wrench_true", "wrench_true"), ("tau_cmd", "tau_cmd"), ("tau", "tau"), ("tool_pos", "tool_pos"),
@@ -50,26 +63,70 @@ _LOG_DOUBLES = (
 _LOG_LONGS = (("contact_surface", "contact_surface"), ("unplanned_geoms", "unplanned_contact_geoms"))
 _LOG_BOOLS = (("saturated", "saturated"), ("nan_hold", "nan_hold"), ("in_contact", "in_contact"))
 
+# fp_loop_data, what fp_loop_run runs on: (C type, field, what it is). The one definition: the
+# C typedef (fp_loop_data.h) is written from it into the build, the ctypes mirror made from it.
+FIELDS = (
+    ("int", "n", "robot joints"),
+    ("int", "physics_steps", "physics steps per control period"),
+    ("int", "euler", "the model integrates with Euler"),
+    ("int", "max_pairs", "unplanned geom pairs logged per step"),
+    ("double", "control_dt", "s"),
+    ("const int *", "q_sensor", "sensordata index of each joint's position"),
+    ("const int *", "qd_sensor", "... and velocity"),
+    ("int", "force_adr", "sensordata index of the wrist F/T force"),
+    ("int", "torque_adr", "... and torque"),
+    ("const int *", "ctrl_adr", "the ctrl entry of each joint's motor"),
+    ("const int *", "dof_adr", "each joint's dof"),
+    ("const double *", "gear", "ctrl = tau / gear"),
+    ("const double *", "ctrl_low", "the ctrl range"),
+    ("const double *", "ctrl_high", ""),
+    ("const double *", "damping", "N m s/rad: the hold that replaces a non-finite command"),
+    ("double *", "last_finite", "the last finite command"),
+    ("int", "tool_site", ""),
+    ("int", "tip_geom", ""),
+    ("const int *", "surface_of_geom", "per geom: the surface's index, or -1"),
+    ("const int *", "role", "per geom: nonzero when it moves with the arm"),
+    ("const unsigned char *", "intended", "per geom: a surface the tip may touch in this segment"),
+    ("double", "payload_mass", "kg, carried now"),
+    ("const double *", "noise_std", "the channel's noise [q (n), qd (n), wrench (6)]; NULL: noiseless"),
+    ("const double *", "noise", "its standard normal draws, one row of 2 n + 6 per step from k0"),
+    ("int", "delay", "periods"),
+    ("double *", "sample", "the step's noisy sample [t, q, qd, wrench] (2 n + 7)"),
+    ("double *", "samples", "the delay line: rows like `sample`, a ring"),
+    ("int", "capacity", "rows of the ring: the longest delay + 1"),
+    ("int", "held", "rows held"),
+    ("int", "oldest", "where the oldest is"),
+    ("double *", "measured", "what the controller gets, a row like `sample`"),
+    ("double *", "command", "the controller's torques (n), N m"),
+    ("fp_step_function", "step", "the C step; NULL: every step has FP_HOOK_CONTROL"),
+    ("void *", "controller", ""),
+    ("const char *", "info", "the C step's fp_step_info, read after each of its steps"),
+    ("long", "info_size", ""),
+    ("const char *", "reference", "fp_reference of step k at reference + (k - k0) * reference_size"),
+    ("long", "reference_size", ""),
+    ("fp_hook_function", "hook", "Python's part of a step"),
+    ("const unsigned char *", "hooks", "per step from k0: the FP_HOOK_ events Python handles"),
+    *(("double *", name, f"the log's {key}") for name, key in _LOG_DOUBLES),
+    *(("long long *", name, f"the log's {key}") for name, key in _LOG_LONGS),
+    *(("unsigned char *", name, f"the log's {key}") for name, key in _LOG_BOOLS),
+    ("char *", "info_rows", "the log's C step records"),
+    ("int", "diverged", "set when MuJoCo reported a diverging state at the end of a step"),
+)
+
 
 class _LoopData(ctypes.Structure):
-    """fp_loop_data of fp_loop.c, field by field."""
+    """fp_loop_data (FIELDS)."""
 
-    _fields_ = [
-        ("n", ctypes.c_int), ("physics_steps", ctypes.c_int), ("euler", ctypes.c_int), ("max_pairs", ctypes.c_int),
-        ("control_dt", ctypes.c_double), ("q_sensor", _int_p), ("qd_sensor", _int_p), ("force_adr", ctypes.c_int),
-        ("torque_adr", ctypes.c_int), ("ctrl_adr", _int_p), ("dof_adr", _int_p), ("gear", _double_p),
-        ("ctrl_low", _double_p), ("ctrl_high", _double_p), ("damping", _double_p), ("last_finite", _double_p),
-        ("tool_site", ctypes.c_int), ("tip_geom", ctypes.c_int), ("surface_of_geom", _int_p), ("role", _int_p),
-        ("intended", _uchar_p), ("payload_mass", ctypes.c_double), ("noise_std", _double_p), ("noise", _double_p),
-        ("delay", ctypes.c_int), ("sample", _double_p), ("samples", _double_p), ("capacity", ctypes.c_int),
-        ("held", ctypes.c_int), ("oldest", ctypes.c_int), ("measured", _double_p), ("command", _double_p),
-        ("step", ctypes.c_void_p), ("controller", ctypes.c_void_p), ("info", _char_p), ("info_size", ctypes.c_long),
-        ("reference", _char_p), ("reference_size", ctypes.c_long), ("hook", HookFunction), ("hooks", _uchar_p),
-        *((name, _double_p) for name, _ in _LOG_DOUBLES),
-        *((name, _long_long_p) for name, _ in _LOG_LONGS),
-        *((name, _uchar_p) for name, _ in _LOG_BOOLS),
-        ("info_rows", _char_p), ("diverged", ctypes.c_int),
-    ]  # fmt: skip
+    _fields_ = [(name, _CTYPES[c_type]) for c_type, name, _ in FIELDS]
+
+
+def struct_header() -> str:
+    """fp_loop_data.h, which fp_loop.c includes: the HOOK_* events and the typedef of FIELDS."""
+    events = ", ".join(f"FP_{name} = {value}" for name, value in _EVENTS.items())
+    lines = [f"    {c_type}{'' if c_type.endswith('*') else ' '}{name};" + (f" /* {what} */" if what else "")
+             for c_type, name, what in FIELDS]  # fmt: skip
+    return (f"/* Written by control/simulation/loop_binding.py. */\nenum {{ {events} }};\n"
+            f"#define FP_LOOP_HOOK_FAILED ({HOOK_FAILED})\ntypedef struct {{\n" + "\n".join(lines) + "\n} fp_loop_data;\n")  # fmt: skip
 
 
 @functools.cache
@@ -83,12 +140,14 @@ def loop_library() -> ctypes.CDLL:
     shared = sorted(package.glob("libmujoco.so*")) or sorted(package.glob("libmujoco*.dylib"))
     if not shared or not (package / "include" / "mujoco" / "mujoco.h").exists():
         raise RuntimeError(f"the simulation loop needs MuJoCo's library and headers, not found in {package}")
-    key = SOURCE.read_bytes() + " ".join(COMPILE_FLAGS).encode() + mujoco.__version__.encode()
+    header = struct_header()
+    key = SOURCE.read_bytes() + header.encode() + " ".join(COMPILE_FLAGS).encode() + mujoco.__version__.encode()
 
     def build(compiler: str, library: Path) -> None:
         with tempfile.TemporaryDirectory(dir=library.parent) as work:
+            (Path(work) / "fp_loop_data.h").write_text(header)
             partial = Path(work) / library.name
-            command = [compiler, *COMPILE_FLAGS, f"-I{package / 'include'}", str(SOURCE), "-o", str(partial),
+            command = [compiler, *COMPILE_FLAGS, f"-I{work}", f"-I{package / 'include'}", str(SOURCE), "-o", str(partial),
                        f"-L{package}", f"-l:{shared[0].name}", f"-Wl,-rpath,{package}", "-lm"]  # fmt: skip
             subprocess.run(command, check=True, capture_output=True, text=True)
             os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing

@@ -29,61 +29,14 @@ typedef int (*fp_step_function)(void *controller, double t, double t_measured, c
  * FP_HOOK_SENSED, the periods of delay the faults add. */
 typedef int (*fp_hook_function)(int event, long k, int j);
 
-enum { FP_HOOK_BEFORE = 1, FP_HOOK_SENSED = 2, FP_HOOK_CONTROL = 4, FP_HOOK_PAYLOAD = 8 };
-
 #define FP_LOOP_MAX_NQ 16
 #define FP_LOOP_MAX_PAIRS 8
-#define FP_LOOP_HOOK_FAILED (-2)
 
-/* The cell's indices, the controller and the log; control/simulation/loop_binding.py fills
- * it (its ctypes mirror _LoopData lists the fields in this order). */
-typedef struct {
-    int n;                 /* robot joints */
-    int physics_steps;     /* physics steps per control period */
-    int euler;             /* the model integrates with Euler */
-    int max_pairs;         /* unplanned geom pairs logged per step */
-    double control_dt;     /* s */
-    const int *q_sensor;   /* sensordata index of each joint's position, velocity */
-    const int *qd_sensor;
-    int force_adr, torque_adr; /* sensordata index of the wrist F/T force, torque */
-    const int *ctrl_adr;   /* the ctrl entry of each joint's motor */
-    const int *dof_adr;    /* each joint's dof */
-    const double *gear, *ctrl_low, *ctrl_high; /* ctrl = tau / gear; its range */
-    const double *damping; /* N m s/rad: the hold that replaces a non-finite command */
-    double *last_finite;   /* the last finite command */
-    int tool_site, tip_geom;
-    const int *surface_of_geom;    /* per geom: the surface's index, or -1 */
-    const int *role;               /* per geom: nonzero when it moves with the arm */
-    const unsigned char *intended; /* per geom: a surface the tip may touch in this segment */
-    double payload_mass;           /* kg, carried now */
-    /* the measurement channel */
-    const double *noise_std; /* [q (n), qd (n), wrench (6)]; NULL: noiseless */
-    const double *noise;     /* its standard normal draws, one row of 2 n + 6 per step from k0 */
-    int delay;               /* periods */
-    double *sample;          /* the step's noisy sample [t, q, qd, wrench] (2 n + 7) */
-    double *samples;         /* the delay line: rows like `sample`, a ring */
-    int capacity;            /* rows of the ring: the longest delay + 1 */
-    int held, oldest;        /* rows held, and where the oldest is */
-    double *measured;        /* what the controller gets, a row like `sample` */
-    double *command;         /* the controller's torques (n), N m */
-    /* the controller and Python */
-    fp_step_function step; /* NULL: every step has FP_HOOK_CONTROL */
-    void *controller;
-    const char *info;      /* the C step's fp_step_info, read after each of its steps */
-    long info_size;
-    const char *reference; /* fp_reference of step k at reference + (k - k0) * reference_size */
-    long reference_size;
-    fp_hook_function hook;
-    const unsigned char *hooks; /* per step from k0: the FP_HOOK_ events Python handles */
-    /* the log, rows indexed by k */
-    double *t, *q, *qd, *q_meas, *qd_meas, *wrench, *wrench_true, *tau_cmd, *tau;
-    double *tool_pos, *tool_rot, *force_n, *payload_mass_log, *step_us;
-    double *unplanned_force, *unplanned_pair_force;
-    long long *contact_surface, *unplanned_geoms;
-    unsigned char *saturated, *nan_hold, *in_contact;
-    char *info_rows;
-    int diverged; /* set when MuJoCo reported a diverging state at the end of a step */
-} fp_loop_data;
+/* The events (FP_HOOK_BEFORE, _SENSED, _CONTROL, _PAYLOAD), FP_LOOP_HOOK_FAILED and
+ * fp_loop_data (the cell's indices, the measurement channel, the controller and the log):
+ * control/simulation/loop_binding.py writes them into the build from its one definition of
+ * them, which also gives the ctypes mirror that fills fp_loop_data. */
+#include "fp_loop_data.h"
 
 static double now_us(void) {
     struct timespec ts;
