@@ -9,8 +9,10 @@
 The library is the C step (``controller_c/forgepath_controller.c``), the controller's CasADi
 functions generated as C (casadi_code.py: QP data, tool measurement, observer and RLS
 updates, model terms), OSQP's embedded code generated for the QP's shape
-(osqp_codegen.py) and three generated headers: ``fp_sizes.h`` (sizes), ``fp_settings.h``
-(struct fp_settings, from SETTINGS_FIELDS) and ``fp_memory.h`` (struct fp_controller). Gains,
+(osqp_codegen.py) and four generated headers: ``fp_sizes.h`` (sizes), ``fp_settings.h``
+and ``fp_step_info.h`` (the settings and the step's report, from ``settings_fields`` and
+``info_fields``, which the ctypes mirrors are made from too) and ``fp_memory.h`` (struct
+fp_controller). Gains,
 weights and limits are constant Parameters of the QP data (control/hybrid/parameter.py) that the
 settings carry (``qp_constants``), so the compiled code depends on the robot model, the QP's
 shape and OSQP's settings only. ``forgepath export-c`` writes the same sources
@@ -119,32 +121,77 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
     ]  # fmt: skip
 
 
-@functools.cache
-def settings_type(n: int, constants: int) -> type[ctypes.Structure]:
-    """The ctypes mirror of struct fp_settings (the same field list as its header)."""
-    kinds = {"int": ctypes.c_int, "double": ctypes.c_double}
-    fields = [(name, kinds[kind] * count if _is_array(name, count, n) else kinds[kind])
-              for name, kind, count, _ in settings_fields(n, constants)]  # fmt: skip
-    return type("fp_settings", (ctypes.Structure,), {"_fields_": fields})
+def info_fields(n: int) -> list[tuple[str, str, int, str]]:
+    """Fields of fp_step_info, what the last step did (for logs and tests): (name, "int" or
+    "double", count, comment)."""
+    return [
+        ("status", "int", 1, "what the step returned"),
+        ("phase", "int", 1, "normal direction: 0 free motion, 1 approach, 2 force control"),
+        ("qp_status", "int", 1, "OSQP's status value (0: no QP solved, FP_QP_REFUSED)"),
+        ("qp_iterations", "int", 1, "ADMM iterations"),
+        ("stopping", "int", 1, "the stop is engaged (latched)"),
+        ("event", "int", 1, "fp_event of the first supervision event (0: none), latched"),
+        ("event_index", "int", 1, "its joint or wrench component (-1: none)"),
+        ("normal_force", "double", 1, "payload-compensated normal force measured, N"),
+        ("force_command", "double", 1, "normal force commanded, N (0 outside force control)"),
+        ("contact_force", "double", 3, "payload-compensated contact force on the tool, N, world"),
+        ("payload", "double", 10, "payload the step compensated the wrench with (estimate), tool frame"),
+        ("disturbance", "double", n, "model error the observer compensates, N m"),
+        ("step_us", "double", 1, "the step's duration, us (0 unless built with FP_STEP_TIMER)"),
+        ("qp_us", "double", 1, "its QP's, us"),
+        ("event_time", "double", 1, "s, the event's step time"),
+        ("event_value", "double", 1, "the value that crossed the threshold (units of the rule)"),
+        ("event_threshold", "double", 1, "the threshold it crossed"),
+        ("force_bandwidth", "double", 1, "rad/s, the force loop's bandwidth for the last surface in reach (0: none yet)"),
+        ("force_share", "double", 1, "the share of the measured normal force compensated there (1: all, less on a "
+                                     "contact stiffer than the loop can follow; 0: none yet)"),
+        ("friction_feedforward", "double", n, "N m, Coulomb friction fed forward in the reference's direction, with "
+                                              "the disturbance in the dynamics (0 when no QP was solved)"),
+    ]  # fmt: skip
 
 
-def _is_array(name: str, count: int, n: int) -> bool:
+# fields that are arrays even of one element (one per joint: a one-joint arm keeps them arrays)
+_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "friction_coulomb", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
+                 "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight",
+                 "contact_force", "payload", "disturbance", "friction_feedforward"}  # fmt: skip
+_KINDS = {"int": ctypes.c_int, "double": ctypes.c_double}
+
+
+def _is_array(name: str, count: int) -> bool:
     return count > 1 or name in _ARRAY_FIELDS
 
 
-_ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "friction_coulomb", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
-                 "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight"}  # fmt: skip
+def _struct_type(type_name: str, fields: list[tuple[str, str, int, str]]) -> type[ctypes.Structure]:
+    """The ctypes mirror of a struct the library's header is written from (the same list)."""
+    members = [
+        (name, _KINDS[kind] * count if _is_array(name, count) else _KINDS[kind]) for name, kind, count, _ in fields
+    ]
+    return type(type_name, (ctypes.Structure,), {"_fields_": members})
 
 
-def _settings_header(n: int, constants: int) -> str:
-    lines = ["/* Settings of the hybrid controller (generated by forgepath from control/hybrid/controller_library.py;",
-             " * the Python controller fills them from HybridSettings). */", "#ifndef FP_SETTINGS_H",
-             "#define FP_SETTINGS_H", "", '#include "fp_sizes.h"', "", "typedef struct {"]  # fmt: skip
-    for name, kind, count, comment in settings_fields(n, constants):
-        dim = f"[{count}]" if _is_array(name, count, n) else ""
+def _struct_header(type_name: str, title: str, fields: list[tuple[str, str, int, str]]) -> str:
+    """A header with the typedef of struct `type_name` from `fields` (what settings_fields and
+    info_fields give)."""
+    guard = f"{type_name.upper()}_H"
+    lines = [f"/* {title} (generated by forgepath from control/hybrid/controller_library.py). */",
+             f"#ifndef {guard}", f"#define {guard}", "", "typedef struct {"]  # fmt: skip
+    for name, kind, count, comment in fields:
+        dim = f"[{count}]" if _is_array(name, count) else ""
         lines.append(f"    {kind} {name}{dim}; /* {comment} */")
-    lines += ["} fp_settings;", "", "#endif", ""]
+    lines += [f"}} {type_name};", "", "#endif", ""]
     return "\n".join(lines)
+
+
+@functools.cache
+def settings_type(n: int, constants: int) -> type[ctypes.Structure]:
+    """The ctypes mirror of struct fp_settings (the same field list as its header)."""
+    return _struct_type("fp_settings", settings_fields(n, constants))
+
+
+@functools.cache
+def _info_type(n: int) -> type[ctypes.Structure]:
+    """The ctypes mirror of fp_step_info (the same field list as its header)."""
+    return _struct_type("fp_step_info", info_fields(n))
 
 
 @dataclass(frozen=True)
@@ -175,7 +222,11 @@ class ControllerCode:
         parts = [f.serialize() for f in self.functions]
         parts += [repr(sorted(self.osqp_settings.items())), osqp.__version__, " ".join(COMPILE_FLAGS)]
         parts += [(C_DIRECTORY / name).read_text() for name in C_SOURCES]
-        parts += [repr(settings_fields(self.nq, self.constants)), self.equality_rows.tobytes().hex()]
+        parts += [
+            repr(settings_fields(self.nq, self.constants)),
+            repr(info_fields(self.nq)),
+            self.equality_rows.tobytes().hex(),
+        ]
         return "\n".join(parts).encode()
 
 
@@ -207,7 +258,12 @@ def write_sources(code: ControllerCode, directory: Path, extra_functions: Sequen
     for name in C_SOURCES:
         shutil.copyfile(C_DIRECTORY / name, directory / name)
     n, constants = code.nq, code.constants
-    (directory / "fp_settings.h").write_text(_settings_header(n, constants))
+    (directory / "fp_settings.h").write_text(
+        _struct_header("fp_settings", "Settings of the hybrid controller: every gain, limit and threshold (the "
+                       "Python controller fills them from HybridSettings)", settings_fields(n, constants)))  # fmt: skip
+    (directory / "fp_step_info.h").write_text(
+        _struct_header("fp_step_info", "What the hybrid controller's last step did", info_fields(n))
+    )
     (directory / "fp_sizes.h").write_text(_sizes_header(code, qp))
     (directory / "fp_memory.h").write_text(_memory_header(code, casadi_code, qp))
     solver = tuple(str(p.relative_to(directory)) for p in qp.sources)
@@ -563,14 +619,3 @@ class InfoRecorder:
 
 class _QpView(ctypes.Structure):
     _fields_ = [(name, ctypes.c_void_p) for name in ("P_x", "q", "A_x", "l", "u", "x", "y")]
-
-
-@functools.cache
-def _info_type(n: int) -> type[ctypes.Structure]:
-    d, i = ctypes.c_double, ctypes.c_int
-    fields = [("status", i), ("phase", i), ("qp_status", i), ("qp_iterations", i), ("stopping", i), ("event", i),
-              ("event_index", i), ("normal_force", d), ("force_command", d), ("contact_force", d * 3), ("payload", d * 10),
-              ("disturbance", d * n), ("step_us", d), ("qp_us", d), ("event_time", d),
-              ("event_value", d), ("event_threshold", d), ("force_bandwidth", d), ("force_share", d),
-              ("friction_feedforward", d * n)]  # fmt: skip
-    return type("fp_step_info", (ctypes.Structure,), {"_fields_": fields})

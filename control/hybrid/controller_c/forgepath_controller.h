@@ -97,30 +97,11 @@ typedef struct {
     int upcoming;   /* the upcoming_ fields hold a contact */
 } fp_reference;
 
-/* What the last step did (for logs and tests). */
-typedef struct {
-    int status;                /* what the step returned */
-    int phase;                 /* normal direction: 0 free motion, 1 approach, 2 force control */
-    int qp_status;             /* OSQP's status value (0: no QP solved, FP_QP_REFUSED) */
-    int qp_iterations;         /* ADMM iterations */
-    int stopping;              /* the stop is engaged (latched) */
-    int event;                 /* fp_event of the first supervision event (0: none), latched */
-    int event_index;           /* its joint or wrench component (-1: none) */
-    double normal_force;       /* payload-compensated normal force measured, N */
-    double force_command;      /* normal force commanded, N (0 outside force control) */
-    double contact_force[3];   /* payload-compensated contact force on the tool, N, world */
-    double payload[10];        /* payload the step compensated the wrench with (estimate), tool frame */
-    double disturbance[FP_NQ]; /* model error the observer compensates, N m */
-    double step_us, qp_us;     /* the step's and its QP's duration, us (0 unless built with FP_STEP_TIMER) */
-    double event_time;         /* s, the event's step time */
-    double event_value;        /* the value that crossed the threshold (units of the rule) */
-    double event_threshold;    /* the threshold it crossed */
-    double force_bandwidth;    /* rad/s, the force loop's bandwidth for the last surface in reach (0: none yet) */
-    double force_share;        /* the share of the measured normal force compensated there (1: all, less on a
-                                * contact stiffer than the loop can follow; 0: none yet) */
-    double friction_feedforward[FP_NQ]; /* N m, Coulomb friction fed forward in the reference's direction,
-                                         * with the disturbance in the dynamics (0 when no QP was solved) */
-} fp_step_info;
+/* What the last step did (for logs and tests): status, phase, QP status and iterations, the
+ * stop, the first supervision event (fp_event, its index, time, value and threshold), the
+ * measured and commanded normal force, the contact force, the payload estimate, the model
+ * error, the durations, the force loop's bandwidth and share, the friction feed-forward. */
+#include "fp_step_info.h" /* fp_step_info */
 
 /* The last step's QP in OSQP's form: P (upper triangle) and A values at their fixed
  * sparsity (CSC), q, l, u; its primal solution x = [qdd, tau] and dual y. Pointers into
