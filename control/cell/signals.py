@@ -60,28 +60,78 @@ class ContactReference:
     force_accel: float = 0.0
 
 
-CONTACT_SIZE = 10  # doubles of fp_reference's contact fields (pack_contact)
-CONTACT_NORMAL = slice(0, 3)  # where pack_contact puts the normal
-CONTACT_FORCE = 7  # and the desired force
+# fp_reference, what the C step gets of the plan at one instant (world frame): its fields as
+# (name, "double" or "int", count, what it is), the one definition of its layout. The C
+# typedef (fp_reference_type.h, control/hybrid/controller_library.py) is written from it, and
+# the packing below follows it.
+def _joint_and_tool_fields(n: int) -> list[tuple[str, str, int, str]]:
+    return [
+        ("q", "double", n, "joint reference, rad"),
+        ("qd", "double", n, "rad/s"),
+        ("qdd", "double", n, "rad/s^2"),
+        ("position", "double", 3, "TCP position, m"),
+        ("rotation", "double", 9, "tool orientation, row-major 3x3"),
+        ("twist", "double", 6, "[v (m/s), omega (rad/s)] at the TCP"),
+        ("accel", "double", 6, "classical [a (m/s^2), alpha (rad/s^2)]"),
+    ]
+
+
+_CONTACT_FIELDS = [
+    ("normal", "double", 3, "contact: the surface's unit normal, out of it"),
+    ("point", "double", 3, "a point of the undeformed surface, m"),
+    ("stiffness", "double", 1, "its stiffness k_e, N/m"),
+    ("force", "double", 1, "desired normal force, N"),
+    ("force_rate", "double", 1, "N/s"),
+    ("force_accel", "double", 1, "N/s^2"),
+]
+
+
+def reference_fields(n: int) -> list[tuple[str, str, int, str]]:
+    """The fields of fp_reference for `n` joints, in memory order: the joint and tool values
+    (pack_joint_and_tool), the contact (pack_contact), the upcoming contact (the same fields:
+    in free motion, the contact the next segment asks for at its start, so that an early touch
+    of that surface switches to force control), then two flags."""
+    upcoming = [(f"upcoming_{name}", kind, count, "" if i else "free motion: the next segment's contact, the same fields")
+                for i, (name, kind, count, _) in enumerate(_CONTACT_FIELDS)]  # fmt: skip
+    return [*_joint_and_tool_fields(n), *_CONTACT_FIELDS, *upcoming,
+            ("in_contact", "int", 1, "the plan presses on the surface above now"),
+            ("upcoming", "int", 1, "the upcoming_ fields hold a contact")]  # fmt: skip
+
+
+def _offsets(fields) -> dict[str, slice]:
+    out, at = {}, 0
+    for name, _, count, _ in fields:
+        out[name], at = slice(at, at + count), at + count
+    return out
+
+
+CONTACT_SIZE = sum(count for _, _, count, _ in _CONTACT_FIELDS)  # doubles of fp_reference's contact fields
+CONTACT_NORMAL = _offsets(_CONTACT_FIELDS)["normal"]  # where pack_contact puts the normal
+CONTACT_FORCE = _offsets(_CONTACT_FIELDS)["force"].start  # and the desired force
 
 
 def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np.ndarray:
-    """[normal (3), point (3, m), stiffness (N/m), force (N), force_rate (N/s), force_accel
-    (N/s^2)] as one vector (10,): a ContactReference's fields in the order the C step is loaded
-    in. With arrays of rows (the scalars (rows,), normal and point (3,) or (rows, 3)), one such
-    vector per row."""
-    scalars = np.stack(np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (stiffness, force, force_rate,
-                                                                                  force_accel))), axis=-1)  # fmt: skip
-    rows = scalars.shape[:-1]
-    return np.concatenate((np.broadcast_to(normal, (*rows, 3)), np.broadcast_to(point, (*rows, 3)), scalars), axis=-1)
+    """A contact's fields (normal (3), point (3, m), stiffness (N/m), force (N), force_rate
+    (N/s), force_accel (N/s^2)) as one vector (CONTACT_SIZE,) in fp_reference's order. With
+    arrays of rows (the scalars (rows,), normal and point (3,) or (rows, 3)), one such vector
+    per row."""
+    values = dict(normal=normal, point=point, stiffness=stiffness, force=force, force_rate=force_rate,
+                  force_accel=force_accel)  # fmt: skip
+    values = {name: np.asarray(value, dtype=float) for name, value in values.items()}
+    rows = np.broadcast_shapes(*(v.shape if count == 1 else v.shape[:-1] for (name, _, count, _), v in
+                                 zip(_CONTACT_FIELDS, values.values())))  # fmt: skip
+    return np.concatenate([np.broadcast_to(values[name] if count > 1 else values[name][..., None], (*rows, count))
+                           for name, _, count, _ in _CONTACT_FIELDS], axis=-1)  # fmt: skip
 
 
 def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndarray:
-    """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 24,),
-    the order the C step is loaded in; stacked rows (a leading axis, rotations (rows, 3, 3))
-    give one such vector per row."""
+    """The joint and tool values as one vector (3 n + 24,) in fp_reference's order, the
+    rotation row by row; stacked rows (a leading axis, rotations (rows, 3, 3)) give one such
+    vector per row."""
     rotation = np.asarray(rotation)
-    return np.concatenate((q, qd, qdd, position, rotation.reshape(*rotation.shape[:-2], 9), twist, accel), axis=-1)
+    values = dict(q=q, qd=qd, qdd=qdd, position=position, rotation=rotation.reshape(*rotation.shape[:-2], 9),
+                  twist=twist, accel=accel)  # fmt: skip
+    return np.concatenate([values[name] for name, _, _, _ in _joint_and_tool_fields(0)], axis=-1)
 
 
 @dataclass(frozen=True)

@@ -78,24 +78,15 @@ enum fp_event {
 /* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */
 #define FP_QP_REFUSED (-100)
 
-/* What the plan wants at one instant (all world frame). */
-typedef struct {
-    double q[FP_NQ], qd[FP_NQ], qdd[FP_NQ]; /* joint reference, rad, rad/s, rad/s^2 */
-    double position[3];                     /* TCP position, m */
-    double rotation[9];                     /* tool orientation, row-major 3x3 */
-    double twist[6];                        /* [v (m/s), omega (rad/s)] at the TCP */
-    double accel[6];                        /* classical [a (m/s^2), alpha (rad/s^2)] */
-    double normal[3];                       /* contact: the surface's unit normal, out of it */
-    double point[3];                        /* a point of the undeformed surface, m */
-    double stiffness;                       /* its stiffness k_e, N/m */
-    double force, force_rate, force_accel;  /* desired normal force, N, N/s, N/s^2 */
-    /* In free motion: the contact the next segment asks for (at its start), so that an
-     * early touch of that surface switches to force control; same fields. */
-    double upcoming_normal[3], upcoming_point[3], upcoming_stiffness;
-    double upcoming_force, upcoming_force_rate, upcoming_force_accel;
-    int in_contact; /* the plan presses on the surface above now */
-    int upcoming;   /* the upcoming_ fields hold a contact */
-} fp_reference;
+/* What the plan wants at one instant (all world frame): the joint reference q, qd, qdd (rad,
+ * rad/s, rad/s^2); the TCP's position (m), rotation (row-major 3x3), twist [v, omega] and
+ * classical acceleration [a, alpha]; the contact: the surface's unit normal (out of it), a
+ * point of it (m), its stiffness k_e (N/m), the desired normal force (N) and its rate and
+ * acceleration (N/s, N/s^2); in free motion, the contact the next segment asks for at its
+ * start in the same fields with an upcoming_ prefix (an early touch of that surface switches
+ * to force control); in_contact: the plan presses on the surface now; upcoming: the
+ * upcoming_ fields hold a contact. */
+#include "fp_reference_type.h" /* fp_reference */
 
 /* What the last step did (for logs and tests): status, phase, QP status and iterations, the
  * stop, the first supervision event (fp_event, its index, time, value and threshold), the
