@@ -21,6 +21,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from forgepath.control.c_struct import c_typedef, ctypes_struct
 from forgepath.control.hybrid.compiled_function import cached_library
 
 logger = logging.getLogger(__name__)
@@ -63,70 +64,65 @@ _LOG_DOUBLES = (
 _LOG_LONGS = (("contact_surface", "contact_surface"), ("unplanned_geoms", "unplanned_contact_geoms"))
 _LOG_BOOLS = (("saturated", "saturated"), ("nan_hold", "nan_hold"), ("in_contact", "in_contact"))
 
-# fp_loop_data, what fp_loop_run runs on: (C type, field, what it is). The one definition: the
+# fp_loop_data, what fp_loop_run runs on: (field, C type, count, what it is). The one definition: the
 # C typedef (fp_loop_data.h) is written from it into the build, the ctypes mirror made from it.
 FIELDS = (
-    ("int", "n", "robot joints"),
-    ("int", "physics_steps", "physics steps per control period"),
-    ("int", "euler", "the model integrates with Euler"),
-    ("int", "max_pairs", "unplanned geom pairs logged per step"),
-    ("double", "control_dt", "s"),
-    ("const int *", "q_sensor", "sensordata index of each joint's position"),
-    ("const int *", "qd_sensor", "... and velocity"),
-    ("int", "force_adr", "sensordata index of the wrist F/T force"),
-    ("int", "torque_adr", "... and torque"),
-    ("const int *", "ctrl_adr", "the ctrl entry of each joint's motor"),
-    ("const int *", "dof_adr", "each joint's dof"),
-    ("const double *", "gear", "ctrl = tau / gear"),
-    ("const double *", "ctrl_low", "the ctrl range"),
-    ("const double *", "ctrl_high", ""),
-    ("const double *", "damping", "N m s/rad: the hold that replaces a non-finite command"),
-    ("double *", "last_finite", "the last finite command"),
-    ("int", "tool_site", ""),
-    ("int", "tip_geom", ""),
-    ("const int *", "surface_of_geom", "per geom: the surface's index, or -1"),
-    ("const int *", "role", "per geom: nonzero when it moves with the arm"),
-    ("const unsigned char *", "intended", "per geom: a surface the tip may touch in this segment"),
-    ("double", "payload_mass", "kg, carried now"),
-    ("const double *", "noise_std", "the channel's noise [q (n), qd (n), wrench (6)]; NULL: noiseless"),
-    ("const double *", "noise", "its standard normal draws, one row of 2 n + 6 per step from k0"),
-    ("int", "delay", "periods"),
-    ("double *", "sample", "the step's noisy sample [t, q, qd, wrench] (2 n + 7)"),
-    ("double *", "samples", "the delay line: rows like `sample`, a ring"),
-    ("int", "capacity", "rows of the ring: the longest delay + 1"),
-    ("int", "held", "rows held"),
-    ("int", "oldest", "where the oldest is"),
-    ("double *", "measured", "what the controller gets, a row like `sample`"),
-    ("double *", "command", "the controller's torques (n), N m"),
-    ("fp_step_function", "step", "the C step; NULL: every step has FP_HOOK_CONTROL"),
-    ("void *", "controller", ""),
-    ("const char *", "info", "the C step's fp_step_info, read after each of its steps"),
-    ("long", "info_size", ""),
-    ("const char *", "reference", "fp_reference of step k at reference + (k - k0) * reference_size"),
-    ("long", "reference_size", ""),
-    ("fp_hook_function", "hook", "Python's part of a step"),
-    ("const unsigned char *", "hooks", "per step from k0: the FP_HOOK_ events Python handles"),
-    *(("double *", name, f"the log's {key}") for name, key in _LOG_DOUBLES),
-    *(("long long *", name, f"the log's {key}") for name, key in _LOG_LONGS),
-    *(("unsigned char *", name, f"the log's {key}") for name, key in _LOG_BOOLS),
-    ("char *", "info_rows", "the log's C step records"),
-    ("int", "diverged", "set when MuJoCo reported a diverging state at the end of a step"),
+    ("n", "int", 1, "robot joints"),
+    ("physics_steps", "int", 1, "physics steps per control period"),
+    ("euler", "int", 1, "the model integrates with Euler"),
+    ("max_pairs", "int", 1, "unplanned geom pairs logged per step"),
+    ("control_dt", "double", 1, "s"),
+    ("q_sensor", "const int *", 1, "sensordata index of each joint's position"),
+    ("qd_sensor", "const int *", 1, "... and velocity"),
+    ("force_adr", "int", 1, "sensordata index of the wrist F/T force"),
+    ("torque_adr", "int", 1, "... and torque"),
+    ("ctrl_adr", "const int *", 1, "the ctrl entry of each joint's motor"),
+    ("dof_adr", "const int *", 1, "each joint's dof"),
+    ("gear", "const double *", 1, "ctrl = tau / gear"),
+    ("ctrl_low", "const double *", 1, "the ctrl range"),
+    ("ctrl_high", "const double *", 1, ""),
+    ("damping", "const double *", 1, "N m s/rad: the hold that replaces a non-finite command"),
+    ("last_finite", "double *", 1, "the last finite command"),
+    ("tool_site", "int", 1, ""),
+    ("tip_geom", "int", 1, ""),
+    ("surface_of_geom", "const int *", 1, "per geom: the surface's index, or -1"),
+    ("role", "const int *", 1, "per geom: nonzero when it moves with the arm"),
+    ("intended", "const unsigned char *", 1, "per geom: a surface the tip may touch in this segment"),
+    ("payload_mass", "double", 1, "kg, carried now"),
+    ("noise_std", "const double *", 1, "the channel's noise [q (n), qd (n), wrench (6)]; NULL: noiseless"),
+    ("noise", "const double *", 1, "its standard normal draws, one row of 2 n + 6 per step from k0"),
+    ("delay", "int", 1, "periods"),
+    ("sample", "double *", 1, "the step's noisy sample [t, q, qd, wrench] (2 n + 7)"),
+    ("samples", "double *", 1, "the delay line: rows like `sample`, a ring"),
+    ("capacity", "int", 1, "rows of the ring: the longest delay + 1"),
+    ("held", "int", 1, "rows held"),
+    ("oldest", "int", 1, "where the oldest is"),
+    ("measured", "double *", 1, "what the controller gets, a row like `sample`"),
+    ("command", "double *", 1, "the controller's torques (n), N m"),
+    ("step", "fp_step_function", 1, "the C step; NULL: every step has FP_HOOK_CONTROL"),
+    ("controller", "void *", 1, ""),
+    ("info", "const char *", 1, "the C step's fp_step_info, read after each of its steps"),
+    ("info_size", "long", 1, ""),
+    ("reference", "const char *", 1, "fp_reference of step k at reference + (k - k0) * reference_size"),
+    ("reference_size", "long", 1, ""),
+    ("hook", "fp_hook_function", 1, "Python's part of a step"),
+    ("hooks", "const unsigned char *", 1, "per step from k0: the FP_HOOK_ events Python handles"),
+    *((name, "double *", 1, f"the log's {key}") for name, key in _LOG_DOUBLES),
+    *((name, "long long *", 1, f"the log's {key}") for name, key in _LOG_LONGS),
+    *((name, "unsigned char *", 1, f"the log's {key}") for name, key in _LOG_BOOLS),
+    ("info_rows", "char *", 1, "the log's C step records"),
+    ("diverged", "int", 1, "set when MuJoCo reported a diverging state at the end of a step"),
 )
 
 
-class _LoopData(ctypes.Structure):
-    """fp_loop_data (FIELDS)."""
-
-    _fields_ = [(name, _CTYPES[c_type]) for c_type, name, _ in FIELDS]
+_LoopData = ctypes_struct("fp_loop_data", FIELDS, _CTYPES)
 
 
 def struct_header() -> str:
     """fp_loop_data.h, which fp_loop.c includes: the HOOK_* events and the typedef of FIELDS."""
     events = ", ".join(f"FP_{name} = {value}" for name, value in _EVENTS.items())
-    lines = [f"    {c_type}{'' if c_type.endswith('*') else ' '}{name};" + (f" /* {what} */" if what else "")
-             for c_type, name, what in FIELDS]  # fmt: skip
     return (f"/* Written by control/simulation/loop_binding.py. */\nenum {{ {events} }};\n"
-            f"#define FP_LOOP_HOOK_FAILED ({HOOK_FAILED})\ntypedef struct {{\n" + "\n".join(lines) + "\n} fp_loop_data;\n")  # fmt: skip
+            f"#define FP_LOOP_HOOK_FAILED ({HOOK_FAILED})\n" + c_typedef("fp_loop_data", FIELDS))  # fmt: skip
 
 
 @functools.cache
