@@ -212,8 +212,10 @@ def test_killed_sweep_resumes_to_the_same_table(reference, files, client):
     )
     try:
         deadline = time.monotonic() + 150
-        while _journal_lines(out) < 10 and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
+        # killed after a few rows: the runs take tens of ms, so the rest of the 16 must not finish
+        # between the poll and the kill
+        while _journal_lines(out) < 3 and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
         assert process.poll() is None, (
             f"the sweep ended before it could be killed: {process.stderr.read().decode()[-2000:]}"
         )
@@ -221,7 +223,7 @@ def test_killed_sweep_resumes_to_the_same_table(reference, files, client):
     finally:
         process.wait(timeout=30)
     done = _journal_lines(out)
-    assert 10 <= done < RUNS and not (out / "results.parquet").exists()
+    assert 3 <= done < RUNS and not (out / "results.parquet").exists()
     # The same command again: the folder holds the same sweep, so no --force is needed.
     finished = subprocess.run(_cli(files, out, *scheduler), capture_output=True, text=True, timeout=170)
     assert finished.returncode == 0, finished.stderr[-2000:]
