@@ -182,10 +182,15 @@ class LoopData:
         c_step: the C step's binding (ControllerBinding), called from C, or None: every step's
             controller is Python's (HOOK_CONTROL).
         info_rows: the records the C step's info is copied to after each of its steps.
+
+    Raises:
+        RuntimeError: the loop's library cannot be built (``loop_library``).
     """
 
     def __init__(self, cell, settings, damping: np.ndarray, arrays: dict, capacity: int,
                  hook: Callable[[int, int, int], int], c_step=None, info_rows: np.ndarray | None = None):  # fmt: skip
+        # built (or found) now, before the run's clock starts: not a cost of the first stretch
+        self._lib = loop_library()
         self._cell, n = cell, cell.nq
         width = 2 * n + 7  # a sample: [t, q, qd, wrench]
         noise = settings.noise
@@ -278,14 +283,10 @@ class LoopData:
             noise = np.ascontiguousarray(noise, dtype=float)
             data.noise = _pointer(noise, _double_p)
         data.reference = None if reference is None else reference.ctypes.data
-        reached = self._lib().fp_loop_run(cell.model._address, cell.data._address, ctypes.addressof(data), k0, k1)
+        reached = self._lib.fp_loop_run(cell.model._address, cell.data._address, ctypes.addressof(data), k0, k1)
         if reached == HOOK_FAILED:
             error, self.error = self.error, None
             raise error
         if reached < 0:
             raise RuntimeError("fp_loop_run refused its arguments")
         return int(reached)
-
-    @staticmethod
-    def _lib() -> ctypes.CDLL:
-        return loop_library()
