@@ -152,10 +152,11 @@ def info_fields(n: int) -> list[tuple[str, str, int, str]]:
     ]  # fmt: skip
 
 
-# fields that are arrays even of one element (one per joint: a one-joint arm keeps them arrays)
+# fields that are arrays even of one element (one per joint: a one-joint arm keeps them arrays),
+# of fp_settings, fp_step_info and fp_reference
 _ARRAY_FIELDS = {"collision_torque_floor", "observer_bound", "friction_coulomb", "brake_velocity_max", "brake_acceleration_max", "brake_jerk_max", "torque_max",
                  "qp_constants", "estimator_prior", "estimator_prior_covariance", "estimator_row_weight",
-                 "contact_force", "payload", "disturbance", "friction_feedforward"}  # fmt: skip
+                 "contact_force", "payload", "disturbance", "friction_feedforward", "q", "qd", "qdd"}  # fmt: skip
 _KINDS = {"int": ctypes.c_int, "double": ctypes.c_double}
 
 
