@@ -117,11 +117,13 @@ def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np
     per row."""
     values = dict(normal=normal, point=point, stiffness=stiffness, force=force, force_rate=force_rate,
                   force_accel=force_accel)  # fmt: skip
-    values = {name: np.asarray(value, dtype=float) for name, value in values.items()}
-    rows = np.broadcast_shapes(*(v.shape if count == 1 else v.shape[:-1] for (name, _, count, _), v in
-                                 zip(_CONTACT_FIELDS, values.values())))  # fmt: skip
-    return np.concatenate([np.broadcast_to(values[name] if count > 1 else values[name][..., None], (*rows, count))
-                           for name, _, count, _ in _CONTACT_FIELDS], axis=-1)  # fmt: skip
+    columns = [np.asarray(values[name], dtype=float) for name, _, _, _ in _CONTACT_FIELDS]
+    columns = [c if count > 1 else c[..., None] for c, (_, _, count, _) in zip(columns, _CONTACT_FIELDS)]
+    rows = np.broadcast_shapes(*(c.shape[:-1] for c in columns))
+    return np.concatenate([np.broadcast_to(c, (*rows, c.shape[-1])) for c in columns], axis=-1)
+
+
+_JOINT_AND_TOOL = tuple(name for name, _, _, _ in _joint_and_tool_fields(0))  # their order
 
 
 def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndarray:
@@ -131,7 +133,7 @@ def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndar
     rotation = np.asarray(rotation)
     values = dict(q=q, qd=qd, qdd=qdd, position=position, rotation=rotation.reshape(*rotation.shape[:-2], 9),
                   twist=twist, accel=accel)  # fmt: skip
-    return np.concatenate([values[name] for name, _, _, _ in _joint_and_tool_fields(0)], axis=-1)
+    return np.concatenate([values[name] for name in _JOINT_AND_TOOL], axis=-1)
 
 
 @dataclass(frozen=True)
