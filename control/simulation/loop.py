@@ -244,12 +244,15 @@ def run(
         a[key] for key in ("tool_pos_ref", "tool_rot_ref", "force_n_ref", "contact_normal_ref", "contact_ref",
                            "segment", "step_us"))  # fmt: skip
 
+    def carry(row: int) -> None:  # the payload of physics step `row`, and the log's mass from now on
+        if payload_changes[row]:
+            cell.set_payload(payloads[row])
+            loop.payload_mass = cell.payload[0]
+
     def before(k: int) -> None:  # HOOK_BEFORE: progress, payload, cell faults
         if progress is not None and k % report_every == 0:
             progress(k * dt, duration)
-        if payload_changes[k * sub]:
-            cell.set_payload(payloads[k * sub])
-            loop.payload_mass = cell.payload[0]
+        carry(k * sub)
         if fault_cell[k]:
             injector.on_cell(k, k * dt)
 
@@ -263,6 +266,7 @@ def run(
         return injector.extra_delay(sample.t)
 
     def control(k: int) -> None:  # HOOK_CONTROL: the controller in Python
+        nonlocal current_segment
         t = k * dt
         m = loop.measured
         measured = Measurement(float(m[0]), m[1 : 1 + n].copy(), m[1 + n : 1 + 2 * n].copy(), m[1 + 2 * n :].copy())
@@ -283,19 +287,14 @@ def run(
             force_n_ref[k] = ref.contact.force
             contact_normal_ref[k] = ref.contact.normal
         segment[k] = ref.segment
-        if ref.segment != current_segment[0]:
+        if ref.segment != current_segment:
             cell.set_segment(ref.segment)
             loop.contacts_changed()
-            current_segment[0] = ref.segment
-
-    def within(k: int, j: int) -> None:  # HOOK_PAYLOAD: a payload change within the period
-        if payload_changes[k * sub + j]:
-            cell.set_payload(payloads[k * sub + j])
-            loop.payload_mass = cell.payload[0]
+            current_segment = ref.segment
 
     handlers = {HOOK_BEFORE: lambda k, j: before(k), HOOK_SENSED: lambda k, j: sensed(k),
-                HOOK_CONTROL: lambda k, j: control(k), HOOK_PAYLOAD: within}  # fmt: skip
-    current_segment = [None]
+                HOOK_CONTROL: lambda k, j: control(k), HOOK_PAYLOAD: lambda k, j: carry(k * sub + j)}  # fmt: skip
+    current_segment = None
     capacity = int(settings.delay_samples) + 1 + injector.max_extra_delay
     loop = LoopData(cell, settings, _hold_damping(cell, settings.hold_speed_fraction), a, capacity,
                     lambda event, k, j: handlers[event](k, j), c_step,
