@@ -37,3 +37,24 @@ def test_the_typedef_and_the_ctypes_mirror_have_the_compilers_layout(tmp_path):
     ]
     assert printed == [getattr(mirror, name).offset for name, *_ in FIELDS] + [ctypes.sizeof(mirror)]
     assert ctypes.sizeof(mirror) == 8 + 8 + 8 + 8 + 8 + 80 + 8  # the int's padding both ways
+
+
+def test_the_controller_librarys_cache_key_holds_every_generated_struct_header(smec6, monkeypatch):
+    """A change to a shared struct (a field, or which fields stay arrays) builds a new library:
+    one compiled against the old layout would read the new struct wrongly, without an error."""
+    from forgepath.control.hybrid import controller_library
+    from forgepath.control.hybrid.controller import HybridController
+
+    code = HybridController(smec6).code
+    before = code.key()
+    for text in controller_library.struct_headers(code.nq, code.constants).values():
+        assert text.encode() in before
+    reference_fields = controller_library.reference_fields
+    monkeypatch.setattr(
+        controller_library, "reference_fields", lambda n: [*reference_fields(n), ("spare", "double", 1, "")]
+    )
+    assert code.key() != before
+    monkeypatch.undo()
+    # a one-element field declared an array (what a one-joint arm's per-joint fields are)
+    monkeypatch.setattr(controller_library, "_ARRAY_FIELDS", controller_library._ARRAY_FIELDS | {"event_time"})
+    assert code.key() != before

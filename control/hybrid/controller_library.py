@@ -168,6 +168,19 @@ def _struct_header(type_name: str, title: str, fields: list[tuple[str, str, int,
             f"#ifndef {guard}\n#define {guard}\n\n{c_typedef(type_name, fields, _ARRAY_FIELDS)}\n#endif\n")  # fmt: skip
 
 
+def struct_headers(n: int, constants: int) -> dict[str, str]:
+    """The generated headers of the structs C and Python share, by file name: what the
+    library is compiled against, so its cache key holds them whole (field lists and shapes)."""
+    return {
+        "fp_settings.h": _struct_header("fp_settings", "Settings of the hybrid controller: every gain, limit and "
+                                        "threshold (the Python controller fills them from HybridSettings)",
+                                        settings_fields(n, constants)),
+        "fp_reference_type.h": _struct_header("fp_reference", "What the plan wants at one instant, world frame",
+                                              reference_fields(n)),
+        "fp_step_info.h": _struct_header("fp_step_info", "What the hybrid controller's last step did", info_fields(n)),
+    }  # fmt: skip
+
+
 @functools.cache
 def settings_type(n: int, constants: int) -> type[ctypes.Structure]:
     """The ctypes mirror of struct fp_settings (the same field list as its header)."""
@@ -208,11 +221,7 @@ class ControllerCode:
         parts = [f.serialize() for f in self.functions]
         parts += [repr(sorted(self.osqp_settings.items())), osqp.__version__, " ".join(COMPILE_FLAGS)]
         parts += [(C_DIRECTORY / name).read_text() for name in C_SOURCES]
-        parts += [
-            repr(settings_fields(self.nq, self.constants)),
-            repr(info_fields(self.nq)),
-            self.equality_rows.tobytes().hex(),
-        ]
+        parts += [*struct_headers(self.nq, self.constants).values(), self.equality_rows.tobytes().hex()]
         return "\n".join(parts).encode()
 
 
@@ -243,16 +252,8 @@ def write_sources(code: ControllerCode, directory: Path, extra_functions: Sequen
     qp = generate_embedded_qp(P, setup.q, A, setup.l, setup.u, code.osqp_settings, directory / "osqp", prefix=QP_PREFIX)
     for name in C_SOURCES:
         shutil.copyfile(C_DIRECTORY / name, directory / name)
-    n, constants = code.nq, code.constants
-    (directory / "fp_settings.h").write_text(
-        _struct_header("fp_settings", "Settings of the hybrid controller: every gain, limit and threshold (the "
-                       "Python controller fills them from HybridSettings)", settings_fields(n, constants)))  # fmt: skip
-    (directory / "fp_reference_type.h").write_text(
-        _struct_header("fp_reference", "What the plan wants at one instant, world frame", reference_fields(n))
-    )
-    (directory / "fp_step_info.h").write_text(
-        _struct_header("fp_step_info", "What the hybrid controller's last step did", info_fields(n))
-    )
+    for name, text in struct_headers(code.nq, code.constants).items():
+        (directory / name).write_text(text)
     (directory / "fp_sizes.h").write_text(_sizes_header(code, qp))
     (directory / "fp_memory.h").write_text(_memory_header(code, casadi_code, qp))
     solver = tuple(str(p.relative_to(directory)) for p in qp.sources)
