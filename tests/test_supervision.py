@@ -108,6 +108,39 @@ def test_a_workpiece_that_breaks_away_stops_the_arm_at_max_depth(plan):
     _at_rest(log, log["t"][k] + 0.6, plan)
 
 
+def test_the_search_for_a_missing_workpiece_is_bounded_in_time(plan):
+    # at a stiff die's slow approach speed max_depth would take minutes: the search also ends
+    # after max_search_time's worth of its ramp beyond the planned surface (0.5 s: 5 mm at 10
+    # mm/s here), below the depth the tool was pressed to when the surface went
+    res = _run(plan, T + 2.0, [F.SurfaceRemoved(surface="workpiece", at=T)], approach={"max_search_time": 0.5})
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["surface_missing"]
+    pressed = 150.0 / 1e5  # m: the workpiece's compression under the 150 N setpoint
+    assert log["event_threshold"][k] == pytest.approx(pressed + 0.005, abs=5e-4)
+    assert log["event_value"][k] == pytest.approx(log["event_threshold"][k], abs=1e-3)
+    assert 0.4 < log["t"][k] - T < 0.7
+    _at_rest(log, log["t"][k] + 0.6, plan)
+
+
+def test_a_contact_that_ends_before_the_surface_is_found_stops_the_arm(plan):
+    # the workpiece gone 0.5 s before the pressed stretch ends, with 2 s of search left: the
+    # plan's contact ends with nothing found, which is a missing workpiece too, not a run that
+    # goes on as if the edges had been pressed
+    index = next(i for i, c in enumerate(plan.contacts) if c is not None)
+    while plan.contacts[index + 1] is not None:
+        index += 1
+    end = plan.segments[index].t_end
+    res = _run(plan, end + 1.0, [F.SurfaceRemoved(surface="workpiece", at=end - 0.5)])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["surface_missing"]
+    assert abs(log["t"][k] - end) <= 2e-3
+    # searched 0.5 s at 10 mm/s below the pressed depth, short of max_depth
+    assert 0.004 < log["event_value"][k] == log["event_threshold"][k] < 0.008
+    _at_rest(log, log["t"][k] + 0.6, plan)
+
+
 def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(plan):
     # an unmodelled post where the forearm passes on the first free move (0.3 m/s)
     post = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(0.484, -0.098, 1.428))

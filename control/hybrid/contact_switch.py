@@ -65,6 +65,11 @@ class GuardedApproach:
             k_e): 10.3 mm/s on a 1e5 N/m casting at 84 kg, 0.1 mm/s on a 1e9 N/m die; 0: no limit.
         max_depth: m, how far beyond the planned surface the approach may go; there the ramp
             stops and waits, rather than run into whatever is below.
+        max_search_time: s, and at most what the ramp covers in this long beyond the planned
+            surface (from the approach's start if that is below it): the impact-limited speed
+            on a stiff die is slow (0.1 mm/s at 1e9 N/m, 84 kg), and 20 mm there would take
+            200 s to report a missing workpiece; 10 s searches 1 mm there, 10 mm at 1e7 N/m,
+            and all of max_depth at 10 mm/s.
         handover_time: s, blend from the measured force at contact to the plan's profile.
         release_time: s, blend of the normal position offset out after leaving contact.
         early_contact_distance: m, in free motion a touch of the next segment's surface is
@@ -80,6 +85,7 @@ class GuardedApproach:
     approach_speed: float = 0.01
     approach_impact_force: float = 30.0
     max_depth: float = 0.02
+    max_search_time: float = 10.0
     handover_time: float = 0.1
     release_time: float = 0.2
     early_contact_distance: float = 0.005

@@ -68,6 +68,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("approach_speed", "double", 1, "m/s, guarded approach ramp"),
         ("approach_impact_force", "double", 1, "N, the ramp's speed is at most this / sqrt(k_e m_eff)"),
         ("max_depth", "double", 1, "m, the ramp stops this far beyond the planned surface"),
+        ("max_search_time", "double", 1, "s, or once it has gone this long beyond it"),
         ("handover_time", "double", 1, "s, measured force at contact -> the plan's profile"),
         ("release_time", "double", 1, "s, normal position offset faded out after contact"),
         ("early_contact_distance", "double", 1, "m, an early touch is believed this close to the surface"),
@@ -327,6 +328,7 @@ typedef struct fp_controller {{
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, approach_bottomed;
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
     double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
+    double approach_reached, approach_floor; /* m above the planned surface: the tool's last in the approach; where its search ended */
     double base_force_gains[3], approach_speed_limit; /* the force gains configured; m/s, from the impact (0: none) */
     double touch_normal[3], touch_stiffness, touch_measured, force_share; /* the surface in reach; the share of its force compensated */
     int near_surface, touching, switch_epoch, scheduled_epoch, released_epoch; /* in reach of a surface; a touch read; its entries counted; the one scheduled; the contact whose observer push was released */

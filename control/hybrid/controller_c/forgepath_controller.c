@@ -246,7 +246,8 @@ static int settings_valid(const fp_settings *s)
            s->estimator_filter_time >= 0.0 && s->estimator_forgetting_time > 0.0 && s->failures_before_stop >= 1 &&
            all_finite(s->collision_torque_floor, N) && s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 &&
            s->collision_steps >= 1 && s->force_limit_steps >= 1 && s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
-           s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit);
+           s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit) &&
+           s->max_depth >= 0.0 && s->max_search_time >= 0.0;
 }
 
 int fp_controller_init(fp_controller *c, const fp_settings *settings)
@@ -536,6 +537,11 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     if (contact != NULL) {
         contact_transition(c, t, contact, measured, height);
     } else {
+        if (c->phase == 1) {
+            /* the plan's contact ended while the approach still searched: no surface found */
+            c->approach_bottomed = 1;
+            c->approach_floor = c->approach_reached;
+        }
         free_transition(c, t, upcoming, measured, height, tool_position, reference_position);
     }
     {
@@ -578,11 +584,17 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
                                                      : c->s.approach_speed;
         double travelled = speed * (t - c->approach_start);
         double target_height = c->approach_height - travelled;
-        if (target_height <= -c->s.max_depth) {
-            target_height = -c->s.max_depth;
+        /* the search's end: max_depth beyond the planned surface, or max_search_time's worth of
+         * the ramp beyond it (or beyond the start, if below it): at a stiff die's slow speed a
+         * missing workpiece is reported in seconds, not minutes */
+        double floor_height = max2(-c->s.max_depth, min2(c->approach_height, 0.0) - speed * c->s.max_search_time);
+        if (target_height <= floor_height) {
+            target_height = floor_height;
+            c->approach_floor = floor_height;
             speed = 0.0;
             c->approach_bottomed = 1; /* supervision: no surface where the plan has one */
         }
+        c->approach_reached = height;
         out->approach = 1;
         out->approach_height = target_height - height;
         out->approach_speed = speed;
@@ -1351,9 +1363,9 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
     if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
         return;
     }
-    if (c->phase == 1 && c->approach_bottomed) {
+    if (c->approach_bottomed) {
         /* the workpiece broke away or is not where the plan has it */
-        raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
+        raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->approach_reached, -c->approach_floor);
         return;
     }
     if (in_contact) {
