@@ -6,6 +6,7 @@ force loop on stiff surfaces (k_e 1e4 .. 1e9 N/m): a second table.
     python bench/bench_faults.py --stiffness          # the stiffness table (1e4 .. 1e9 N/m)
     python bench/bench_faults.py --stiffness --sensor-noise   # with F/T noise and a period of delay
     python bench/bench_faults.py --delay              # late measurements: 0 .. 4 control periods
+    python bench/bench_faults.py --missing            # a workpiece removed while pressing, 1e4 .. 1e9 N/m
 
 Stiffness table: the deburring scenario with only the workpiece's stiffness changed and the
 first contact's ``impact_force: 25 N`` (the 20 % budget of the 150 N setpoint, less 5 N for the
@@ -99,7 +100,9 @@ STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
 SENSOR_NOISE = {"noise_wrench": (2.0, 0.1), "delay_samples": 1}  # --sensor-noise: the sweeps' F/T noise, a period late
 
 
-def stiffness_table(controller: str, sensor: dict, seed: int = 0, only: str | None = None) -> None:
+def _stiff_plans(only: str | None):
+    """(k_e, plan, index of the first pressed segment) for each of STIFFNESSES (or `only`):
+    the deburring scenario with the workpiece's stiffness changed, impact_force 25 N."""
     import tempfile
     from pathlib import Path
 
@@ -107,40 +110,71 @@ def stiffness_table(controller: str, sensor: dict, seed: int = 0, only: str | No
     ramp = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"
     assert text.count("stiffness: 1e5 N/m") == 1 and text.count(ramp) == 1
     text = text.replace(ramp, ramp + "\n      impact_force: 25 N")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in STIFFNESSES:
+            if only and only not in f"{k:.0e}":
+                continue
+            path = Path(tmp) / "deburr.yaml"
+            path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
+            plan = fp.plan(path)
+            yield k, plan, next(i for i, c in enumerate(plan.contacts) if c is not None)
+
+
+def stiffness_table(controller: str, sensor: dict, seed: int = 0, only: str | None = None) -> None:
     print(
         "| k_e (N/m) | physics dt (us) | arrival (mm/s) | approach added (s) | force bandwidth (rad/s) "
         "| impact overshoot (% of 150 N) | steady RMS (% of 150 N) | steps without contact | stop | wall (s) |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
-    with tempfile.TemporaryDirectory() as tmp:
-        for k in STIFFNESSES:
-            if only and only not in f"{k:.0e}":
-                continue
-            tic = time.perf_counter()
-            path = Path(tmp) / "deburr.yaml"
-            path.write_text(text.replace("stiffness: 1e5 N/m", f"stiffness: {k:g} N/m"))
-            plan = fp.plan(path)
-            (approach,) = plan.approaches
-            index = next(i for i, c in enumerate(plan.contacts) if c is not None)
-            loading, approach_segment = plan.segments[index], plan.segments[index - 1]
-            # the physics step is simulate's own choice for a stiff surface (a plate below 10 kg)
-            result = fp.simulate(
-                None, plan=plan, controller=controller, duration=loading.t_end + 1.5, seed=seed, **sensor
-            )
-            dt = result.settings.physics_dt
-            log = result.log
-            t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
-            load = (t >= approach_segment.t_start) & (t <= loading.t_end)  # an early touch counts too
-            overshoot = 100.0 * max(float(np.max((f - ref)[load])), 0.0) / 150.0
-            steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
-            rms = 100.0 * float(np.sqrt(np.mean((f - ref)[steady] ** 2))) / 150.0
-            lost = int(np.count_nonzero(steady & (f <= 0.0)))
-            w = log["force_bandwidth"][log["force_bandwidth"] > 0] if "force_bandwidth" in log else np.zeros(0)
-            stop = result.metrics.get("protective_stop")
-            print(f"| {k:.0e} | {dt * 1e6:.0f} | {approach.arrival_speed * 1e3:.3g} | {approach.time_added:.2f} "
-                  f"| {w[0] if w.size else float('nan'):.0f} | {overshoot:.1f} | {rms:.2f} | {lost} "
-                  f"| {stop['kind'] + ' at ' + format(stop['t'], '.2f') + ' s' if stop else '-'} "
-                  f"| {time.perf_counter() - tic:.0f} |", flush=True)  # fmt: skip
+    tic = time.perf_counter()
+    for k, plan, index in _stiff_plans(only):
+        (approach,) = plan.approaches
+        loading, approach_segment = plan.segments[index], plan.segments[index - 1]
+        # the physics step is simulate's own choice for a stiff surface (a plate below 10 kg)
+        result = fp.simulate(None, plan=plan, controller=controller, duration=loading.t_end + 1.5, seed=seed, **sensor)
+        dt = result.settings.physics_dt
+        log = result.log
+        t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
+        load = (t >= approach_segment.t_start) & (t <= loading.t_end)  # an early touch counts too
+        overshoot = 100.0 * max(float(np.max((f - ref)[load])), 0.0) / 150.0
+        steady = log["contact_ref"] & (t >= loading.t_end + 0.3)
+        rms = 100.0 * float(np.sqrt(np.mean((f - ref)[steady] ** 2))) / 150.0
+        lost = int(np.count_nonzero(steady & (f <= 0.0)))
+        w = log["force_bandwidth"][log["force_bandwidth"] > 0] if "force_bandwidth" in log else np.zeros(0)
+        stop = result.metrics.get("protective_stop")
+        print(f"| {k:.0e} | {dt * 1e6:.0f} | {approach.arrival_speed * 1e3:.3g} | {approach.time_added:.2f} "
+              f"| {w[0] if w.size else float('nan'):.0f} | {overshoot:.1f} | {rms:.2f} | {lost} "
+              f"| {stop['kind'] + ' at ' + format(stop['t'], '.2f') + ' s' if stop else '-'} "
+              f"| {time.perf_counter() - tic:.0f} |", flush=True)  # fmt: skip
+        tic = time.perf_counter()
+
+
+def missing_table(controller: str, only: str | None = None) -> None:
+    """The workpiece removed 0.5 s after the loading ramp, on each stiffness: is it reported
+    (the first supervision event), how long after, how deep the search went, and how much of
+    the pressed stretch was left when it ended (a search that outlasts it was never reported
+    before the contact-end rule)."""
+    print(
+        "| k_e (N/m) | event | after removal (s) | depth reached / searched (mm) | pressed stretch left (s) | wall (s) |"
+    )
+    print("|---|---|---|---|---|---|")
+    tic = time.perf_counter()
+    for k, plan, index in _stiff_plans(only):
+        end = index
+        while plan.contacts[end + 1] is not None:
+            end += 1
+        at, stretch_end = plan.segments[index].t_end + 0.5, plan.segments[end].t_end
+        result = fp.simulate(None, plan=plan, controller=controller, duration=stretch_end + 1.0,
+                             faults=[F.SurfaceRemoved(surface="workpiece", at=at)])  # fmt: skip
+        log = result.log
+        detected, reaction, kind = _detection(log, at)
+        row = "- | - | -"
+        if detected == "yes":
+            j = int(np.flatnonzero((np.asarray(log["event"]) > 0) & (log["t"] >= at - 1e-9))[0])
+            row = (f"{log['t'][j] - at:.2f} | {1e3 * log['event_value'][j]:.2f} / {1e3 * log['event_threshold'][j]:.2f} "
+                   f"| {stretch_end - log['t'][j]:.2f}")  # fmt: skip
+        print(f"| {k:.0e} | {kind} | {row} | {time.perf_counter() - tic:.0f} |", flush=True)
+        tic = time.perf_counter()
 
 
 def delay_table(controller: str, duration: float) -> None:
@@ -173,7 +207,12 @@ def main() -> None:
     parser.add_argument("--sensor-noise", action="store_true",
                         help="stiffness table with 2 N / 0.1 N m F/T noise and one period of extra delay")  # fmt: skip
     parser.add_argument("--delay", action="store_true", help="the late-measurement table instead of the faults")
+    parser.add_argument("--missing", action="store_true",
+                        help="the workpiece removed while pressing, on each stiffness: when it is reported")  # fmt: skip
     args = parser.parse_args()
+    if args.missing:
+        missing_table(args.controller, args.only)
+        return
     if args.delay:
         delay_table(args.controller, args.duration)
         return
