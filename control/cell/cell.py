@@ -236,10 +236,6 @@ class Cell:
         self.data.ctrl[self._ctrl_entries] = ctrl
         return (ctrl < self._ctrl_low) | (ctrl > self._ctrl_high)
 
-    def applied_torque(self) -> np.ndarray:
-        """Joint torques the motors applied in the last computation of the dynamics, N m (n,)."""
-        return self.data.qfrc_actuator[self.dof_adr].copy()
-
     # --- sensors -------------------------------------------------------------------------
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray]:

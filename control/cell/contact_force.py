@@ -17,8 +17,6 @@ filter).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import casadi
 import numpy as np
 
@@ -28,30 +26,14 @@ from forgepath.robots import Robot
 from forgepath.robots.payload import PAYLOAD_SIZE
 
 
-class ToolMeasurement(NamedTuple):
-    """The measurement as the force loop sees it (world frame unless said otherwise).
-
-    Attributes:
-        position: TCP position, m (3,). rotation: tool orientation (3, 3).
-        twist: tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED.
-        regressor: payload wrench regressor Phi (6, 10), tool frame, at the unfiltered
-            acceleration.
-        wrench_tool: wrist reading in the tool frame, torque about the TCP (6,).
-        contact_force: force the surroundings exert on the tool, payload removed, N (3,).
-    """
-
-    position: np.ndarray
-    rotation: np.ndarray
-    twist: np.ndarray
-    regressor: np.ndarray
-    wrench_tool: np.ndarray
-    contact_force: np.ndarray
-
-
 def tool_measurement_function(robot: Robot) -> casadi.Function:
-    """casadi.Function ``tool_measurement(q, v, a, a_filtered, wrench, payload)`` -> the
-    ToolMeasurement fields; a is the joint acceleration from differentiated velocities,
-    a_filtered the same low-pass filtered, wrench the wrist reading (sensor frame)."""
+    """casadi.Function ``tool_measurement(q, v, a, a_filtered, wrench, payload)``: a is the
+    joint acceleration from differentiated velocities, a_filtered the same low-pass filtered,
+    wrench the wrist reading (sensor frame). Outputs (world frame unless said otherwise): TCP
+    position, m (3,); tool rotation (3, 3); tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED;
+    the payload wrench regressor Phi (6, 10), tool frame, at the unfiltered acceleration; the
+    wrist reading in the tool frame, torque about the TCP (6,); the force the surroundings
+    exert on the tool, payload removed, N (3,)."""
     n = robot.nq
     q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     a_filtered = casadi.SX.sym("a_filtered", n)
