@@ -236,8 +236,9 @@ def safety_problems(result: SimulationResult) -> list[str]:
     if m.get("joint_limit_violations", 0) > 0:
         problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
     if (stop := m.get("protective_stop")) is not None:
-        problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g} beyond "
-                        f"{stop['threshold']:.4g}")  # fmt: skip
+        unit = f" {stop['unit']}" if stop.get("unit") else ""
+        problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g}{unit} "
+                        f"(threshold {stop['threshold']:.4g}{unit})")  # fmt: skip
     for c in m.get("unplanned_contacts", ()):
         problems.append(f"unplanned contact {c['bodies'][0]} / {c['bodies'][1]} at t = {c['t_first']:.3f}"
                         f"..{c['t_last']:.3f} s, peak {c['peak_force_N']:.1f} N")  # fmt: skip

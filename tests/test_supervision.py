@@ -12,6 +12,7 @@ import pytest
 import forgepath as fp
 from forgepath.control import faults as F
 from forgepath.control.cell.signals import Measurement
+from forgepath.simulate import safety_problems
 
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
@@ -76,6 +77,9 @@ def test_force_limit_stops_and_relieves_the_force(plan):
     assert log["event_value"][k] > 100.0 and log["event_threshold"][k] == 100.0
     assert np.max(log["force_n"][log["t"] >= log["t"][k] + 0.1]) < 50.0
     _at_rest(log, log["t"][k] + 0.6, plan)
+    # what the CLI prints (and exits 4 with): the rule, the time, the value and its unit
+    (problem,) = safety_problems(res)
+    assert problem.startswith("protective stop (force_limit) at t = ") and problem.endswith(" N (threshold 100 N)")
 
 
 def test_a_tool_collision_while_pressing_is_caught_in_5_ms(plan):

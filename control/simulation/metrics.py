@@ -163,10 +163,21 @@ EVENT_KINDS = {1: "force_limit", 2: "collision", 3: "tracking", 4: "qp_failures"
 """fp_event values of the C step's supervision (control/hybrid/controller_c/forgepath_controller.h)."""
 
 
+def event_unit(kind: str, index: int) -> str:
+    """The unit of a supervision event's value and threshold (its rule's, docs/controllers.md):
+    index is the joint or wrench component, -1 none."""
+    if kind == "collision":
+        return "N m" if index >= 0 else "N"  # a joint's torque residual, or the tool's force
+    if kind == "ft_range":
+        return "N" if index < 3 else "N m"
+    return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps",
+            "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m"}.get(kind, "")  # fmt: skip
+
+
 def protective_stop_report(log: SimulationLog) -> dict | None:
     """The controller's first supervision event (its ``event`` log column), JSON-ready:
-    ``kind`` (EVENT_KINDS), ``t`` (s), ``value``, ``threshold``, ``index`` (joint or wrench
-    component, -1 none); None without one."""
+    ``kind`` (EVENT_KINDS), ``t`` (s), ``value``, ``threshold``, ``unit`` (theirs), ``index``
+    (joint or wrench component, -1 none); None without one."""
     if "event" not in log or not len(log):
         return None
     events = np.nan_to_num(np.asarray(log["event"], dtype=float))
@@ -175,8 +186,9 @@ def protective_stop_report(log: SimulationLog) -> dict | None:
         return None
     k = int(steps[0])
     value = lambda key: float(log[key][k]) if key in log else float("nan")  # noqa: E731
-    return {"kind": EVENT_KINDS.get(int(events[k]), str(int(events[k]))), "t": value("event_t"),
-            "value": value("event_value"), "threshold": value("event_threshold"), "index": int(value("event_index"))}  # fmt: skip
+    kind, index = EVENT_KINDS.get(int(events[k]), str(int(events[k]))), int(value("event_index"))
+    return {"kind": kind, "t": value("event_t"), "value": value("event_value"), "threshold": value("event_threshold"),
+            "unit": event_unit(kind, index), "index": index}  # fmt: skip
 
 
 def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[SegmentKind]) -> dict[str, float]:
