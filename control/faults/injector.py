@@ -137,7 +137,6 @@ class FaultInjector:
     def on_cell(self, k: int, t: float) -> None:
         """Step k at time t, before the sensors: set the cell's faulted state (and a regional
         stiffness change's activity, which depends on where the TCP is)."""
-        self._k = k
         active = self.active[k]
         if not self._cell_faults:
             return
