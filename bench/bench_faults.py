@@ -82,18 +82,23 @@ def _same(a, b) -> bool:
     return set(keys) <= set(b.keys()) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in keys)
 
 
+def _first_event(log, at: float) -> int | None:
+    """The row of the first supervision event at or after `at` (s); None without one."""
+    after = np.flatnonzero((np.asarray(log["event"]) > 0) & (log["t"] >= at - 1e-9))
+    return int(after[0]) if after.size else None
+
+
 def _detection(log, at: float) -> tuple[str, str, str]:
     """(detected, reaction time after `at`, the event's kind) from the log's supervision entries."""
     from forgepath.control.simulation.metrics import EVENT_KINDS
 
     if "event" not in log:
         return "n/a", "n/a", "-"
-    t, events = log["t"], np.asarray(log["event"])
-    after = np.flatnonzero((events > 0) & (t >= at - 1e-9))
-    if not after.size:
+    k = _first_event(log, at)
+    if k is None:
         return "no", "-", "-"
-    k = after[0]
-    return "yes", f"{1e3 * (t[k] - at):.0f} ms", EVENT_KINDS.get(int(events[k]), str(int(events[k])))
+    event = int(log["event"][k])
+    return "yes", f"{1e3 * (log['t'][k] - at):.0f} ms", EVENT_KINDS.get(event, str(event))
 
 
 STIFFNESSES = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
@@ -167,10 +172,9 @@ def missing_table(controller: str, only: str | None = None) -> None:
         result = fp.simulate(None, plan=plan, controller=controller, duration=stretch_end + 1.0,
                              faults=[F.SurfaceRemoved(surface="workpiece", at=at)])  # fmt: skip
         log = result.log
-        detected, reaction, kind = _detection(log, at)
+        _, _, kind = _detection(log, at)
         row = "- | - | -"
-        if detected == "yes":
-            j = int(np.flatnonzero((np.asarray(log["event"]) > 0) & (log["t"] >= at - 1e-9))[0])
+        if (j := _first_event(log, at)) is not None:
             row = (f"{log['t'][j] - at:.2f} | {1e3 * log['event_value'][j]:.2f} / {1e3 * log['event_threshold'][j]:.2f} "
                    f"| {stretch_end - log['t'][j]:.2f}")  # fmt: skip
         print(f"| {k:.0e} | {kind} | {row} | {time.perf_counter() - tic:.0f} |", flush=True)
