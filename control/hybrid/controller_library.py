@@ -325,7 +325,7 @@ typedef struct fp_controller {{
     /* tool measurement */
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
     /* contact switch */
-    int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, approach_bottomed;
+    int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, search_ended; /* search_ended: the approach found no surface (its depth, its time or the contact ran out) */
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
     double approach_start, approach_height, force_integral, switch_last_t, early_touch_since;
     double approach_reached, approach_floor; /* m above the planned surface: the tool's last in the approach; where its search ended */

@@ -387,7 +387,7 @@ static void enter_approach(fp_controller *c, double t, double height)
 {
     c->phase = 1;
     c->switch_epoch += 1;
-    c->approach_bottomed = 0;
+    c->search_ended = 0;
     c->approach_start = t;
     c->approach_height = height;
 }
@@ -539,7 +539,7 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
     } else {
         if (c->phase == 1) {
             /* the plan's contact ended while the approach still searched: no surface found */
-            c->approach_bottomed = 1;
+            c->search_ended = 1;
             c->approach_floor = c->approach_reached;
         }
         free_transition(c, t, upcoming, measured, height, tool_position, reference_position);
@@ -592,7 +592,7 @@ static void switch_update(fp_controller *c, double t, const contact_view *contac
             target_height = floor_height;
             c->approach_floor = floor_height;
             speed = 0.0;
-            c->approach_bottomed = 1; /* supervision: no surface where the plan has one */
+            c->search_ended = 1; /* supervision: no surface where the plan has one */
         }
         c->approach_reached = height;
         out->approach = 1;
@@ -1363,7 +1363,7 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
     if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
         return;
     }
-    if (c->approach_bottomed) {
+    if (c->search_ended) {
         /* the workpiece broke away or is not where the plan has it */
         raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->approach_reached, -c->approach_floor);
         return;
