@@ -106,8 +106,9 @@ def _offsets(fields) -> dict[str, slice]:
 
 
 CONTACT_SIZE = sum(count for _, _, count, _ in _CONTACT_FIELDS)  # doubles of fp_reference's contact fields
-CONTACT_NORMAL = _offsets(_CONTACT_FIELDS)["normal"]  # where pack_contact puts the normal
-CONTACT_FORCE = _offsets(_CONTACT_FIELDS)["force"].start  # and the desired force
+_CONTACT_OFFSETS = _offsets(_CONTACT_FIELDS)
+CONTACT_NORMAL = _CONTACT_OFFSETS["normal"]  # where pack_contact puts the normal
+CONTACT_FORCE = _CONTACT_OFFSETS["force"].start  # and the desired force
 
 
 def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np.ndarray:
@@ -117,6 +118,13 @@ def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np
     per row."""
     values = dict(normal=normal, point=point, stiffness=stiffness, force=force, force_rate=force_rate,
                   force_accel=force_accel)  # fmt: skip
+    if all(isinstance(x, (float, int)) for x in (stiffness, force, force_rate, force_accel)):  # np.float64 too
+        # one contact, each step of a Python-called controller: filled in place (the
+        # broadcasting below costs ~30 us, three times the C step)
+        out = np.empty(CONTACT_SIZE)
+        for name, where in _CONTACT_OFFSETS.items():
+            out[where] = values[name]
+        return out
     columns = [np.asarray(values[name], dtype=float) for name, _, _, _ in _CONTACT_FIELDS]
     columns = [c if count > 1 else c[..., None] for c, (_, _, count, _) in zip(columns, _CONTACT_FIELDS)]
     rows = np.broadcast_shapes(*(c.shape[:-1] for c in columns))
