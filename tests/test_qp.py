@@ -94,17 +94,18 @@ def osqp_tolerance(size: float, settings=QpSettings()) -> float:
     return settings.eps_abs + settings.eps_rel * size
 
 
-def check_dynamics(robot, measurement, solution, disturbance, settings=QpSettings()):
+def check_dynamics(robot, measurement, solution, disturbance, wrench, settings=QpSettings()):
     """Residual of M qdd + h + d_hat - J^T w - tau (dynamics from the generated functions on
     numpy values, d_hat the disturbance observer's estimate the step used plus the friction it
-    fed forward) over OSQP's own termination bound eps_abs + eps_rel max(|A x|, |z|)."""
+    fed forward, w the wrist reading `wrench` it compensated) over OSQP's own termination bound
+    eps_abs + eps_rel max(|A x|, |z|)."""
     dyn = robot.dynamics()
     q, qd = measurement.q, measurement.qd
     zero = np.zeros(10)
     M = np.array(dyn.mass_matrix(q, zero))
     h = np.array(dyn.nonlinear_effects(q, qd, zero)).ravel() + np.array(dyn.friction(qd)).ravel()
     J = np.array(dyn.jacobian(q))
-    rhs = J.T @ wrench_at_tcp_world(robot, q, measurement.wrench) - h - disturbance
+    rhs = J.T @ wrench_at_tcp_world(robot, q, wrench) - h - disturbance
     Ax = M @ solution.qdd - solution.tau
     # The other rows of A x are tau and qdd themselves (the limits' rows).
     size = max(np.abs(Ax).max(), np.abs(rhs).max(), np.abs(solution.tau).max(), np.abs(solution.qdd).max())
@@ -121,9 +122,10 @@ def test_qp_solutions_satisfy_the_dynamics_equality_and_torque_bounds_in_free_mo
     worst = 0.0
     for measurement, _, tau, solution, info in controller.steps[::7]:
         assert info["fallback"] == 0 and solution.solved
-        worst = max(
-            worst, check_dynamics(plan.robot, measurement, solution, info["disturbance"] + info["friction_feedforward"])
-        )
+        # a surface the force loop follows: the raw reading is compensated (tests/test_wrench_filter.py)
+        np.testing.assert_array_equal(info["compensated_wrench"], measurement.wrench)
+        disturbance = info["disturbance"] + info["friction_feedforward"]
+        worst = max(worst, check_dynamics(plan.robot, measurement, solution, disturbance, measurement.wrench))
         assert np.all(np.abs(solution.tau) <= tau_max * (1 + 1e-6))
         np.testing.assert_allclose(tau, solution.tau, atol=1e-9 * tau_max.max())
     assert worst <= 1.0, f"dynamics residual {worst:.2g} x tolerance"
@@ -143,9 +145,8 @@ def test_active_torque_bounds_hold_and_keep_the_dynamics(plan):
             continue
         # to OSQP's tolerance: rows of A x reach the largest torque
         assert np.all(np.abs(solution.tau) <= bound + osqp_tolerance(np.abs(solution.tau).max()))
-        assert (
-            check_dynamics(plan.robot, measurement, solution, info["disturbance"] + info["friction_feedforward"]) <= 1.0
-        )
+        disturbance = info["disturbance"] + info["friction_feedforward"]
+        assert check_dynamics(plan.robot, measurement, solution, disturbance, info["compensated_wrench"]) <= 1.0
         active += int(np.any(np.abs(solution.tau) >= bound * (1 - 1e-3)))
     assert active >= 10, "the reduced torque bound should be active in some steps"
 

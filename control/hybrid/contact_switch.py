@@ -70,6 +70,16 @@ class GuardedApproach:
             on a stiff die is slow (0.1 mm/s at 1e9 N/m, 84 kg), and 20 mm there would take
             200 s to report a missing workpiece; 10 s searches 1 mm there, 10 mm at 1e7 N/m,
             and all of max_depth at 10 mm/s.
+        wrench_filter_time: s, low-pass of the wrist reading that the dynamics compensate while
+            a surface stiffer than the force loop can follow (docs/force_control.md) is within
+            early_contact_distance and not yet pressed (free motion near it, or the approach).
+            There the tool creeps in at the impact-limited speed under a constant payload
+            wrench, but compensated sample by sample the F/T noise (2 N) shook it along the
+            normal by 47 um/s (std) against a 0.086 mm/s arrival on a 1e9 N/m die; filtered
+            over 20 ms, by 12 um/s. Elsewhere, and pressed, the raw reading: on a surface the
+            loop follows, the raw reading at the touch holds the tool on it. The filter starts
+            afresh from the reading whenever it is switched in, so that a contact just left is
+            not compensated on. 0: the raw reading everywhere.
         handover_time: s, blend from the measured force at contact to the plan's profile.
         release_time: s, blend of the normal position offset out after leaving contact.
         early_contact_distance: m, in free motion a touch of the next segment's surface is
@@ -86,6 +96,7 @@ class GuardedApproach:
     approach_impact_force: float = 30.0
     max_depth: float = 0.02
     max_search_time: float = 10.0
+    wrench_filter_time: float = 0.02
     handover_time: float = 0.1
     release_time: float = 0.2
     early_contact_distance: float = 0.005

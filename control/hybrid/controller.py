@@ -353,7 +353,7 @@ def c_settings(controller: HybridController):
         stiffness_scale=s.stiffness_scale, acceleration_filter_time=s.acceleration_filter_time,
         torque_limit_slack=TORQUE_LIMIT_SLACK, max_iter_residual=MAX_ITER_RESIDUAL_FACTOR * s.qp.eps_abs,
         detect_force=a.detect_force, lost_force=a.lost_force, approach_speed=a.approach_speed, approach_impact_force=a.approach_impact_force,
-        max_depth=a.max_depth, max_search_time=a.max_search_time, handover_time=a.handover_time, release_time=a.release_time,
+        max_depth=a.max_depth, max_search_time=a.max_search_time, wrench_filter_time=a.wrench_filter_time, handover_time=a.handover_time, release_time=a.release_time,
         early_contact_distance=a.early_contact_distance, early_contact_time=a.early_contact_time,
         integral_limit=a.integral_limit, estimator_forgetting_time=e.forgetting_time,
         estimator_filter_time=e.filter_time, estimator_force_noise=e.force_noise,

@@ -69,6 +69,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("approach_impact_force", "double", 1, "N, the ramp's speed is at most this / sqrt(k_e m_eff)"),
         ("max_depth", "double", 1, "m, the ramp stops this far beyond the planned surface"),
         ("max_search_time", "double", 1, "s, or once it has gone this long beyond it"),
+        ("wrench_filter_time", "double", 1, "s, low-pass of the reading the dynamics compensate near a stiff surface, unpressed"),
         ("handover_time", "double", 1, "s, measured force at contact -> the plan's profile"),
         ("release_time", "double", 1, "s, normal position offset faded out after contact"),
         ("early_contact_distance", "double", 1, "m, an early touch is believed this close to the surface"),
@@ -140,6 +141,8 @@ def info_fields(n: int) -> list[tuple[str, str, int, str]]:
         ("contact_force", "double", 3, "payload-compensated contact force on the tool, N, world"),
         ("payload", "double", 10, "payload the step compensated the wrench with (estimate), tool frame"),
         ("disturbance", "double", n, "model error the observer compensates, N m"),
+        ("compensated_wrench", "double", 6, "the wrist reading the dynamics compensated, sensor frame: the raw "
+                                          "one, or low-passed near a stiff surface, unpressed (wrench_filter_time)"),
         ("step_us", "double", 1, "the step's duration, us (0 unless built with FP_STEP_TIMER)"),
         ("qp_us", "double", 1, "its QP's, us"),
         ("event_time", "double", 1, "s, the event's step time"),
@@ -322,7 +325,9 @@ typedef struct fp_controller {{
     int has_last_t;
     double last_t, period, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ]; /* period: s since the last step (0: first) */
     double qdd_command[FP_NQ], qdd_command_filtered[FP_NQ], qdd_contact[FP_NQ]; /* the last step's, the same filter; the payload's */
-    /* tool measurement */
+    /* the reading the dynamics compensate: low-passed near a surface, unpressed (then filtered: 1) */
+    int wrench_filtered;
+    double wrench_lowpass[6];
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
     /* contact switch */
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, search_ended; /* search_ended: the approach found no surface (its depth, its time or the contact ran out) */
@@ -574,6 +579,7 @@ def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:
         "force_command": records["force_command"],
         "payload_mass": records["payload"][:, 0],
         "disturbance": records["disturbance"],
+        "compensated_wrench": records["compensated_wrench"],
         "c_step_us": records["step_us"],
         "event": event,
         "event_index": records["event_index"],

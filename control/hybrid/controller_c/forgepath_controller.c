@@ -247,7 +247,7 @@ static int settings_valid(const fp_settings *s)
            all_finite(s->collision_torque_floor, N) && s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 &&
            s->collision_steps >= 1 && s->force_limit_steps >= 1 && s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
            s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit) &&
-           s->max_depth >= 0.0 && s->max_search_time >= 0.0;
+           s->max_depth >= 0.0 && s->max_search_time >= 0.0 && s->wrench_filter_time >= 0.0;
 }
 
 int fp_controller_init(fp_controller *c, const fp_settings *settings)
@@ -806,6 +806,31 @@ static void observer_update(fp_controller *c, double t, const double *q, const d
     memcpy(c->observer_q0, q, sizeof c->observer_q0);
     memcpy(c->observer_v0, qd, sizeof c->observer_v0);
     memcpy(c->observer_wrench0, wrench, sizeof c->observer_wrench0);
+}
+
+/* The wrist reading the dynamics compensate (`out`): near a surface stiffer than the force
+ * loop can follow but not pressing it, the reading low-passed over wrench_filter_time, since
+ * there the tool creeps in at the impact-limited speed under a constant payload wrench, and
+ * the F/T noise, compensated sample by sample, would shake it along the normal and set the
+ * impact (GuardedApproach.wrench_filter_time); elsewhere the raw reading (on a surface the
+ * loop follows, it is the raw reading at the touch that holds the tool on: filtered, at 1e5
+ * N/m with 3 periods of delay the tool bounced off to 2.5 N). The filter starts from the
+ * reading of the step it is switched in: no transient, and no memory of a contact just left
+ * (a workpiece that broke away under 150 N would be compensated on, pushing the tool after it). */
+static void compensated_wrench(fp_controller *c, const double *wrench, double *out)
+{
+    double T = c->s.wrench_filter_time;
+    int i, filtered = T > 0.0 && c->near_surface && c->phase != 2 && c->force_share < 1.0;
+    if (filtered && c->wrench_filtered) {
+        double k = c->period / (T + c->period);
+        for (i = 0; i < 6; ++i) {
+            c->wrench_lowpass[i] += k * (wrench[i] - c->wrench_lowpass[i]);
+        }
+    } else {
+        memcpy(c->wrench_lowpass, wrench, sizeof c->wrench_lowpass);
+    }
+    c->wrench_filtered = filtered;
+    memcpy(out, c->wrench_lowpass, sizeof c->wrench_lowpass);
 }
 
 /* The tasks' targets into the QP's parameters . */
@@ -1595,7 +1620,8 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     }
     memcpy(c->p.q, q, sizeof c->p.q);
     memcpy(c->p.qd, qd, sizeof c->p.qd);
-    memcpy(c->p.wrench, wrench, sizeof c->p.wrench);
+    compensated_wrench(c, wrench, c->p.wrench);
+    memcpy(c->info.compensated_wrench, c->p.wrench, sizeof c->info.compensated_wrench);
     friction_feedforward(c, qd, r->qd);
     for (i = 0; i < N; ++i) {
         c->p.disturbance[i] = c->disturbance[i] + c->friction_feedforward[i];
