@@ -1,12 +1,17 @@
 """control/c_struct.py: the typedef written from a field list and the ctypes mirror made from
-it lay the struct out alike, member by member, as the C compiler sees it (gcc is the reference)."""
+it lay the struct out alike, member by member, as the C compiler sees it (gcc is the reference);
+the controller library's cache key holds the generated headers; pack_contact follows
+fp_reference's field list."""
 
 from __future__ import annotations
 
 import ctypes
 import subprocess
 
+import numpy as np
+
 from forgepath.control.c_struct import c_typedef, ctypes_struct
+from forgepath.control.cell.signals import pack_contact, reference_fields
 from forgepath.robots.build_cache import find_compiler
 
 FIELDS = [
@@ -58,3 +63,24 @@ def test_the_controller_librarys_cache_key_holds_every_generated_struct_header(s
     # a one-element field declared an array (what a one-joint arm's per-joint fields are)
     monkeypatch.setattr(controller_library, "_ARRAY_FIELDS", controller_library._ARRAY_FIELDS | {"event_time"})
     assert code.key() != before
+
+
+def test_pack_contact_puts_each_field_where_fp_reference_has_it():
+    # one contact (the per-step path) and rows (the reference generator's), against the
+    # offsets of fp_reference's own field list
+    n = 6
+    at, offsets = 0, {}
+    for name, _, count, _ in reference_fields(n):
+        offsets[name] = slice(at, at + count)
+        at += count
+    start = offsets["normal"].start
+    normal, point = np.array([0.0, 0.6, 0.8]), np.array([1.0, -0.2, 0.3])
+    scalars = {"stiffness": 1e9, "force": 150.0, "force_rate": -2.5, "force_accel": 7}
+    one = pack_contact(normal, point, *scalars.values())
+    rows = pack_contact(np.tile(normal, (4, 1)), point, *scalars.values())  # rows by the normal alone
+    assert one.shape == (10,) and rows.shape == (4, 10)
+    for packed in (one, *rows):
+        np.testing.assert_array_equal(packed[offsets["normal"].start - start : offsets["normal"].stop - start], normal)
+        np.testing.assert_array_equal(packed[offsets["point"].start - start : offsets["point"].stop - start], point)
+        for name, value in scalars.items():
+            assert packed[offsets[name].start - start] == value

@@ -118,9 +118,11 @@ def pack_contact(normal, point, stiffness, force, force_rate, force_accel) -> np
     per row."""
     values = dict(normal=normal, point=point, stiffness=stiffness, force=force, force_rate=force_rate,
                   force_accel=force_accel)  # fmt: skip
-    if all(isinstance(x, (float, int)) for x in (stiffness, force, force_rate, force_accel)):  # np.float64 too
-        # one contact, each step of a Python-called controller: filled in place (the
-        # broadcasting below costs ~30 us, three times the C step)
+    scalar = (float, int)  # np.float64 is a float
+    if (isinstance(stiffness, scalar) and isinstance(force, scalar) and isinstance(force_rate, scalar)
+            and isinstance(force_accel, scalar) and getattr(normal, "ndim", 0) == 1 and getattr(point, "ndim", 0) == 1):  # fmt: skip
+        # one contact (normal and point 1-D arrays), each step of a Python-called controller:
+        # filled in place (the broadcasting below costs ~30 us, three times the C step)
         out = np.empty(CONTACT_SIZE)
         for name, where in _CONTACT_OFFSETS.items():
             out[where] = values[name]
