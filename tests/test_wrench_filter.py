@@ -29,19 +29,25 @@ FILTER_TIME = GuardedApproach().wrench_filter_time
 DT = 1e-3  # s, the control period
 
 
+@functools.cache
+def _stiff_plan():
+    """The deburring plan on a 1e9 N/m die at a 25 N impact budget (planned once)."""
+    return deburr_plan_with(1e9, impact_force=25.0)
+
+
 @pytest.fixture(scope="module")
 def plan():
-    return deburr_plan_with(1e9, impact_force=25.0)
+    return _stiff_plan()
 
 
 def _first_contact(plan) -> int:
     return next(i for i, c in enumerate(plan.contacts) if c is not None)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _approach_log(wrench_filter_time: float):
     """The noisy 1e9 N/m run until 0.1 s into the first pressed segment."""
-    plan = deburr_plan_with(1e9, impact_force=25.0)
+    plan = _stiff_plan()
     duration = plan.segments[_first_contact(plan)].t_start + 0.1
     return plan, fp.simulate(None, plan=plan, duration=duration, approach={"wrench_filter_time": wrench_filter_time},
                              **NOISE).log  # fmt: skip

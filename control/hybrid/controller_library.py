@@ -325,7 +325,7 @@ typedef struct fp_controller {{
     int has_last_t;
     double last_t, period, last_qd[FP_NQ], qdd_raw[FP_NQ], qdd_filtered[FP_NQ]; /* period: s since the last step (0: first) */
     double qdd_command[FP_NQ], qdd_command_filtered[FP_NQ], qdd_contact[FP_NQ]; /* the last step's, the same filter; the payload's */
-    /* the reading the dynamics compensate: low-passed near a surface, unpressed (then filtered: 1) */
+    /* the reading the dynamics compensate: low-passed near a stiff surface, unpressed (then filtered: 1) */
     int wrench_filtered;
     double wrench_lowpass[6];
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
