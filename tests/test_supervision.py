@@ -145,6 +145,32 @@ def test_a_contact_that_ends_before_the_surface_is_found_stops_the_arm(plan):
     _at_rest(log, log["t"][k] + 0.6, plan)
 
 
+@pytest.fixture(scope="module")
+def soft_plan():
+    from sim_helpers import deburr_plan_with
+
+    return deburr_plan_with(1e4, jerk_limited=False)  # 150 N: 15 mm deep
+
+
+def test_a_soft_workpiece_that_breaks_away_is_reported_when_the_tool_falls_past_max_depth(soft_plan):
+    # at 1e4 N/m the 150 N press is 15 mm deep. When the workpiece goes, the tool falls, and
+    # the payload compensation, lagging the fall, reads as a contact for tens of ms: the tool
+    # was in force control, not in the search, when it passed max_depth, and the search's end
+    # was only found 70 ms later at 27.5 mm (31.6 mm deepest). The depth itself is the rule.
+    plan = soft_plan
+    index = next(i for i, c in enumerate(plan.contacts) if c is not None)
+    at = plan.segments[index].t_end + 0.5
+    log = _run(plan, at + 1.0, [F.SurfaceRemoved(surface="workpiece", at=at)]).log
+    event, k = _event(log)
+    assert event == EVENTS["surface_missing"]
+    assert 0.0 < log["t"][k] - at < 0.05, log["t"][k] - at
+    assert log["event_threshold"][k] == 0.02 and 0.02 <= log["event_value"][k] < 0.0205, log["event_value"][k]
+    surface = plan.surfaces["workpiece"]
+    depth = -(log["tool_pos"] - np.asarray(surface.position)) @ np.asarray(surface.normal)
+    assert np.max(depth[log["t"] >= at]) < 0.023, np.max(depth[log["t"] >= at])
+    _at_rest(log, log["t"][k] + 0.6, plan)
+
+
 def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(plan):
     # an unmodelled post where the forearm passes on the first free move (0.3 m/s)
     post = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(0.484, -0.098, 1.428))

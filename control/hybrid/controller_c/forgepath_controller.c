@@ -1393,6 +1393,14 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
         raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->approach_reached, -c->approach_floor);
         return;
     }
+    if (c->phase != 0 && c->switch_target && c->switch_height < -c->s.max_depth) {
+        /* deeper than any search goes: the tool falls through where the surface was. A soft
+         * workpiece that breaks away while pressed leaves the payload's compensation lagging
+         * the fall, which reads as a contact for tens of ms (at 1e4 N/m the tool fell 12 mm
+         * past the search's end before that reading faded). */
+        raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
+        return;
+    }
     if (in_contact) {
         /* the pressing force along the contact normal, which max_force limits: the
          * tangential part of the payload-compensated reading spikes by the payload's mass
