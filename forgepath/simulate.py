@@ -24,6 +24,7 @@ from typing import Any
 from forgepath.control import faults as control_faults
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.scene import PLATE_MASS_MAX, CellOptions, stiff_surface_step
+from forgepath.control.hybrid.controller import PressBeyondMaxDepth
 from forgepath.control.registry import factory
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
@@ -205,7 +206,10 @@ def simulate(
     settings = replace(SimulationSettings(seed=seed), **settings_overrides)
     cell_options = CellOptions(**cell_overrides)
     if isinstance(controller, str):  # a factory gets the whole Plan (its CellTask attributes and more)
-        controller = factory(controller)(plan, controller_options)
+        try:
+            controller = factory(controller)(plan, controller_options)
+        except PressBeyondMaxDepth as exc:  # the scenario's press, pointed at in its file
+            raise plan.scenario.error_at(exc.segment_index, exc.reason, key="contact") from None
     elif controller_options:
         raise TypeError(
             f"unknown options {', '.join(sorted(controller_options))}: controller options go to a named "

@@ -77,6 +77,21 @@ def test_a_payload_too_heavy_to_hold_names_file_line_payload_joint_and_excess(tm
     assert not (tmp_path / "out").exists()
 
 
+def test_a_press_deeper_than_the_hybrid_search_names_the_segment_and_runs_nothing(tmp_path):
+    # 150 N into 5e3 N/m is 30 mm, beyond the guarded approach's 20 mm max_depth, where the
+    # step would report surface_missing in the middle of the press
+    text = DEBURR.read_text()
+    assert text.count("stiffness: 1e5 N/m") == 1
+    soft = tmp_path / "soft.yaml"
+    soft.write_text(text.replace("stiffness: 1e5 N/m", "stiffness: 5e3 N/m"))
+    done = forgepath("simulate", str(soft), "-o", str(tmp_path / "out"))
+    assert done.returncode == ExitCode.BAD_INPUT
+    line = one_line(done.stderr)
+    assert "soft.yaml:" in line and ": segments[2].contact: presses 150 N on surface 'workpiece'" in line
+    assert "30.0 mm deep" in line and "max_depth (20 mm)" in line
+    assert not (tmp_path / "out").exists()
+
+
 def test_output_folders_are_refused_when_not_empty_and_replaced_with_force(tmp_path):
     out = tmp_path / "plan"
     out.mkdir()

@@ -12,6 +12,7 @@ import pytest
 import forgepath as fp
 from forgepath.control import faults as F
 from forgepath.control.cell.signals import Measurement
+from forgepath.scenario import ScenarioError
 from forgepath.simulate import safety_problems
 
 SCENARIO = "scenarios/deburr_casting.yaml"
@@ -169,6 +170,14 @@ def test_a_soft_workpiece_that_breaks_away_is_reported_when_the_tool_falls_past_
     depth = -(log["tool_pos"] - np.asarray(surface.position)) @ np.asarray(surface.normal)
     assert np.max(depth[log["t"] >= at]) < 0.023, np.max(depth[log["t"] >= at])
     _at_rest(log, log["t"][k] + 0.6, plan)
+
+
+def test_a_press_as_deep_as_max_depth_is_refused_before_the_run(soft_plan):
+    with pytest.raises(
+        ScenarioError,
+        match=r"segments\[2\].contact: presses 150 N on surface 'workpiece' \(10000 N/m\): 15.0 mm deep.*max_depth \(10 mm\)",
+    ):
+        _run(soft_plan, 0.1, approach={"max_depth": 0.01})
 
 
 def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(plan):

@@ -417,8 +417,49 @@ def make_hybrid(plan, options: dict) -> HybridController:
             from dataclasses import replace
 
             settings = replace(settings, supervision=replace(settings.supervision, force_limit=max(limits)))
+    check_press_depth(plan, settings.approach)
     robot = with_scaled_link_masses(plan.robot, mass_scale)
     return HybridController(robot, settings, upcoming_contact=upcoming_contacts(plan).get)
+
+
+class PressBeyondMaxDepth(ValueError):
+    """A plan presses a surface as deep as the guarded approach's ``max_depth`` or deeper.
+
+    Attributes:
+        segment_index: the segment's place in the scenario's segments.
+        reason: what is wrong, in words.
+    """
+
+    def __init__(self, segment_index: int, reason: str):
+        super().__init__(segment_index, reason)  # the constructor's arguments: it pickles intact
+        self.segment_index, self.reason = segment_index, reason
+
+    def __str__(self) -> str:
+        return f"segment {self.segment_index}: {self.reason}"
+
+
+def check_press_depth(plan, approach: GuardedApproach) -> None:
+    """Refuse a plan whose press goes as deep as ``approach.max_depth`` into its surface (its
+    largest force over the surface's stiffness, m): that deep the step reports surface_missing.
+
+    Raises:
+        PressBeyondMaxDepth: naming the segment, the surface and both depths.
+    """
+    from forgepath.planning.task.segment_contact import largest_force
+
+    for timing, contact in zip(plan.segments, plan.contacts):
+        if contact is None:
+            continue
+        force, stiffness = largest_force(contact.force), plan.surfaces[contact.surface].stiffness
+        if force / stiffness >= approach.max_depth:
+            raise PressBeyondMaxDepth(
+                timing.index,
+                f"presses {force:g} N on surface '{contact.surface}' ({stiffness:g} N/m): "
+                f"{1e3 * force / stiffness:.1f} mm deep, not within the guarded approach's max_depth "
+                f"({1e3 * approach.max_depth:g} mm), beyond which the hybrid controller reports surface_missing: "
+                f"press less, or give the approach a larger max_depth (the hybrid controller's option "
+                f"approach={{'max_depth': ...}}, m)",
+            )
 
 
 def _register() -> None:
