@@ -157,7 +157,8 @@ def test_a_soft_workpiece_that_breaks_away_is_reported_when_the_tool_falls_past_
     # at 1e4 N/m the 150 N press is 15 mm deep. When the workpiece goes, the tool falls, and
     # the payload compensation, lagging the fall, reads as a contact for tens of ms: the tool
     # was in force control, not in the search, when it passed max_depth, and the search's end
-    # was only found 70 ms later at 27.5 mm (31.6 mm deepest). The depth itself is the rule.
+    # was only found 70 ms later at 27.5 mm (31.6 mm deepest). The depth, with next to no
+    # force for it, is the rule.
     plan = soft_plan
     index = next(i for i, c in enumerate(plan.contacts) if c is not None)
     at = plan.segments[index].t_end + 0.5
@@ -170,6 +171,22 @@ def test_a_soft_workpiece_that_breaks_away_is_reported_when_the_tool_falls_past_
     depth = -(log["tool_pos"] - np.asarray(surface.position)) @ np.asarray(surface.normal)
     assert np.max(depth[log["t"] >= at]) < 0.023, np.max(depth[log["t"] >= at])
     _at_rest(log, log["t"][k] + 0.6, plan)
+
+
+def test_a_workpiece_that_softens_is_pressed_on_past_max_depth_without_a_stop(soft_plan):
+    # the same workpiece at half its stiffness: 150 N sink the tool 30 mm in, past max_depth,
+    # but the surface pushes back with the force asked for, so it is there (the depth rule
+    # alone called this surface_missing)
+    plan = soft_plan
+    index = next(i for i, c in enumerate(plan.contacts) if c is not None)
+    at = plan.segments[index].t_end + 0.5
+    log = _run(plan, at + 1.5, [F.StiffnessChange(surface="workpiece", factor=0.5, at=at)]).log
+    assert _event(log) == (None, None)
+    surface = plan.surfaces["workpiece"]
+    depth = -(log["tool_pos"] - np.asarray(surface.position)) @ np.asarray(surface.normal)
+    late = log["t"] >= at + 1.0
+    assert np.all(depth[late] > 0.025), np.min(depth[late])
+    assert np.all(np.abs(log["force_n"][late] - log["force_n_ref"][late]) < 5.0)
 
 
 def test_a_press_as_deep_as_max_depth_is_refused_before_the_run(soft_plan):

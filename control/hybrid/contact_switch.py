@@ -65,8 +65,9 @@ class GuardedApproach:
             k_e): 10.3 mm/s on a 1e5 N/m casting at 84 kg, 0.1 mm/s on a 1e9 N/m die; 0: no limit.
         max_depth: m, how far beyond the planned surface the approach may go; there the ramp
             stops and waits, rather than run into whatever is below. Deeper than this, in
-            the approach or pressing, the step reports surface_missing: the tool falls through
-            where the surface was (make_hybrid refuses a plan pressing that deep).
+            the approach or pressing, and reading under a quarter of the surface's force there
+            (k_e times the depth), the step reports surface_missing: the tool falls through where
+            the surface was (make_hybrid refuses a plan pressing that deep).
         max_search_time: s, and at most what the ramp covers in this long beyond the planned
             surface (from the approach's start if that is below it): the impact-limited speed
             on a stiff die is slow (0.1 mm/s at 1e9 N/m, 84 kg), and 20 mm there would take

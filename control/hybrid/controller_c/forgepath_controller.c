@@ -1372,6 +1372,11 @@ remember:
     memcpy(c->last_q, q, sizeof c->last_q);
 }
 
+/* Below max_depth, less than this share of the force the surface gives there (its stiffness
+ * times the depth) is no surface: a phantom contact of the payload's lagging compensation
+ * reads a few N where 1e4 N/m gives 200 N. */
+#define SURFACE_MISSING_FORCE_SHARE 0.25
+
 /* Force limit, collision and tracking rules (after the tool measurement and the switch). */
 static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
 {
@@ -1393,11 +1398,14 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
         raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->approach_reached, -c->approach_floor);
         return;
     }
-    if (c->phase != 0 && c->switch_target && c->switch_height < -c->s.max_depth) {
-        /* deeper than any search goes: the tool falls through where the surface was. A soft
-         * workpiece that breaks away while pressed leaves the payload's compensation lagging
-         * the fall, which reads as a contact for tens of ms (at 1e4 N/m the tool fell 12 mm
-         * past the search's end before that reading faded). */
+    if (c->phase != 0 && c->switch_target && c->switch_height < -c->s.max_depth &&
+        c->touch_measured < SURFACE_MISSING_FORCE_SHARE * c->touch_stiffness * -c->switch_height) {
+        /* deeper than any search goes, and the reading far below what the surface would push
+         * back with there: the tool falls through where the surface was. A soft workpiece that
+         * breaks away while pressed leaves the payload's compensation lagging the fall, which
+         * reads as a contact for tens of ms (at 1e4 N/m the tool fell 12 mm past the search's
+         * end before that reading faded). A press that deep on a surface that is there is
+         * the force limit's. */
         raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
         return;
     }
