@@ -3,6 +3,8 @@ the same recursion, and the gain schedule the C step applies, read back from a r
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from sim_helpers import deburr_plan_with
@@ -17,15 +19,18 @@ from forgepath.control.hybrid.force_loop import (
 )
 
 
-def _simulate(w: float, T: float, delay: int, steps: int, zeta: float = 1.0) -> np.ndarray:
-    """The loop written out step by step (force error after a 1 N step of the setpoint)."""
+def _simulate(w: float, T: float, delay: int, steps: int, zeta: float = 1.0, payload_frequency: float = np.inf):
+    """The loop written out step by step (force error after a 1 N step of the setpoint); with a
+    payload, each reading also holds its inertia m_p a of the period before it."""
     kp, kv = w * w, 2 * zeta * w
-    f, phi = [0.0] * (delay + 1), [0.0] * (delay + 1)  # histories, newest last
+    f, phi, read = [0.0] * (delay + 1), [0.0] * (delay + 1), [0.0] * (delay + 1)  # histories, newest last
+    u = 0.0
     out = []
     for _ in range(steps):
-        u = kv * (0.0 - phi[-1 - delay]) + kp * (1.0 - f[-1 - delay])  # k_e a
+        u = kv * (0.0 - phi[-1 - delay]) + kp * (1.0 - read[-1 - delay])  # k_e a
         f.append(f[-1] + T * phi[-1] + 0.5 * T * T * u)
         phi.append(phi[-1] + T * u)
+        read.append(f[-1] + u / payload_frequency**2)  # m_p a / k_e ... in force units: u / w_p^2
         out.append(1.0 - f[-1])
     return np.array(out)
 
@@ -61,6 +66,56 @@ def test_poles_at_small_w_T_are_the_continuous_ones():
     poles = np.sort_complex(closed_loop_poles(w, T, delay=1))
     big = poles[np.abs(poles) > 0.5]
     np.testing.assert_allclose(np.abs(big), np.exp(-w * T), rtol=1e-3)
+
+
+def test_a_payload_in_the_reading_limits_the_loop_to_its_frequency():
+    # the payload's inertia read back: a pole that leaves the unit circle at z = -1 once
+    # (w / w_p)^2 passes about 1; the step-by-step recursion agrees on both sides
+    T, w_p = 1e-3, 28.9  # 12 kg on 1e4 N/m
+    for delay in (0, 1):
+        w_max = max_bandwidth(T, delay, payload_frequency=w_p)
+        assert 0.95 * w_p < w_max < w_p
+        with np.errstate(over="ignore", invalid="ignore"):
+            inside = _simulate(0.9 * w_max, T, delay, 4000, payload_frequency=w_p)
+            outside = _simulate(1.1 * w_max, T, delay, 4000, payload_frequency=w_p)
+        assert abs(inside[-1]) < 1e-3
+        assert not np.isfinite(outside).all() or np.abs(outside[-200:]).max() > 10.0
+        poles = closed_loop_poles(1.1 * w_max, T, delay, payload_frequency=w_p)
+        dominant = poles[np.argmax(np.abs(poles))]
+        if delay == 0:  # a chatter at half the sampling rate: z < -1, the error alternates
+            assert dominant.real < -1.0 and abs(dominant.imag) < 1e-9
+            grown = outside[np.isfinite(outside)][-50:]
+            assert np.all(np.sign(np.diff(grown)[1:]) != np.sign(np.diff(grown)[:-1]))
+        else:  # a period's delay: at a quarter of it (z = +-j), as fast again
+            assert abs(abs(np.angle(dominant)) - np.pi / 2) < 0.1, dominant
+    # as w T -> 0 the limit is w_p itself (the pole is -(w / w_p)^2); without a payload, the old loop
+    assert max_bandwidth(1e-6, 0, payload_frequency=w_p) == pytest.approx(w_p, rel=1e-3)
+    assert max_bandwidth(T, 1, payload_frequency=1e9) == pytest.approx(max_bandwidth(T, 1), rel=1e-9)
+
+
+def test_the_step_keeps_the_force_loop_below_the_payloads_frequency():
+    # 12 kg on a 1e4 N/m casting: at the nominal 40 rad/s (w_p = 28.9 rad/s) the reading swung
+    # +-900 N about a 5 N contact and the force never built up (105 N RMS force error); the
+    # schedule now keeps w at sqrt(k_e / m_p), m_p the payload the step estimated
+    import re
+
+    from sim_helpers import deburr_text
+
+    import forgepath as fp
+    from forgepath.scenario import parse_scenario
+
+    text, count = re.subn(r"mass: 6 kg", "mass: 12 kg", deburr_text(1e4))
+    assert count == 1
+    plan = fp.plan(parse_scenario(text, source=Path("scenarios/deburr_casting.yaml")), jerk_limited=False)
+    result = fp.simulate(None, plan=plan)
+    log, metrics = result.log, result.metrics
+    assert metrics.get("protective_stop") is None
+    assert metrics["rms_force_error_N"] < 3.0, metrics["rms_force_error_N"]
+    w = log.controller_info["force_bandwidth"]
+    pressed = np.flatnonzero(w > 0)
+    estimate = log.controller_info["payload_mass"][pressed[0]]
+    assert estimate == pytest.approx(12.0, rel=0.02)
+    assert w[pressed[0]] == pytest.approx(np.sqrt(1e4 / estimate), rel=1e-9)
 
 
 def test_schedule_clamps_between_nominal_and_the_cap():

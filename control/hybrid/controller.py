@@ -369,6 +369,7 @@ def c_settings(controller: HybridController):
         brake_acceleration_max=acceleration, brake_jerk_max=jerk, torque_max=controller.torque_max,
         force_schedule=int(bool(s.gains.force_schedule)), force_bandwidth_max=float(s.gains.force_bandwidth_max),
         applied_force_integral=float(s.gains.applied_force_integral),
+        payload_gain_margin=float(s.gains.payload_gain_margin),
         qp_constants=np.concatenate([p.flat_value() for p in controller.qp_data.constants] or [np.zeros(1)]),
     )  # fmt: skip
     v = s.supervision

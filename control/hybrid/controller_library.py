@@ -101,6 +101,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("force_schedule", "int", 1, "schedule the force loop's bandwidth from k_e and the effective mass"),
         ("force_bandwidth_max", "double", 1, "rad/s, its cap (control/hybrid/force_loop.py)"),
         ("applied_force_integral", "double", 1, "1/s, integral gain of the applied force on a contact stiffer than the cap"),
+        ("payload_gain_margin", "double", 1, "the schedule keeps w^2 within k_e / (this x the payload's mass); 0: off"),
         # supervision (protective stop, issue 14)
         ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
         ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),

@@ -38,6 +38,17 @@ region by a gain `margin`. Above k_e = m_eff (w_max / margin)^2 the contact is f
 a loop sampled at T can follow; the schedule then stays at its cap and the error grows as
 (w_c / w_max)^2: such a contact needs a compliant tool or a faster loop, which
 ``stiffness_limit`` states.
+
+A payload beyond the wrist sensor (mass m_p) adds a loop of its own. Pressing, the reading is
+compensated for the payload's inertia at the low-passed acceleration only (the commanded one
+would carry the F/T noise back in), so at the sampling rate it reads f + m_p a_{k-1}: the law
+feeds back the acceleration it commanded with gain -kp m_p / k_e = -(w / w_p)^2, w_p =
+sqrt(k_e / m_p) the payload's own frequency on the contact (``payload_frequency``). Past 1
+that pole leaves the unit circle at z = -1, a 500 Hz chatter at 1 kHz: 12 kg on a 1e4 N/m
+casting at w = 40 rad/s (w_p = 28.9 rad/s) never built up its force. The C step's schedule
+keeps w within w_p / sqrt(payload_gain_margin) (``HybridGains``); the poles here, with the
+arm taking its commanded acceleration exactly, put the limit at 0.98 w_p, and the simulated
+arm, its QP and its filters, ran away only beyond about 1.25 w_p.
 """
 
 from __future__ import annotations
@@ -49,7 +60,8 @@ import numpy as np
 GAIN_MARGIN = 2.0  # the scheduled bandwidth stays this factor below the largest stable one
 
 
-def closed_loop_poles(bandwidth: float, period: float, delay: int = 0, damping_ratio: float = 1.0) -> np.ndarray:
+def closed_loop_poles(bandwidth: float, period: float, delay: int = 0, damping_ratio: float = 1.0,
+                      payload_frequency: float = math.inf) -> np.ndarray:  # fmt: skip
     """Poles (z plane) of the sampled normal force loop.
 
     Args:
@@ -57,43 +69,52 @@ def closed_loop_poles(bandwidth: float, period: float, delay: int = 0, damping_r
         period: T, s.
         delay: the readings' delay, whole periods (0: the sample taken at the step).
         damping_ratio: zeta.
+        payload_frequency: w_p = sqrt(k_e / m_p), rad/s, of a payload beyond the sensor whose
+            inertia the reading carries (f + m_p a_{k-1}); inf: none.
 
     State x_k = (f_k, phi_k, f_{k-1}, phi_{k-1}, ..., f_{k-d}, phi_{k-d}) with f_d = 0 (the
-    homogeneous loop); the poles are the eigenvalues of its transition matrix.
+    homogeneous loop), and with a payload u_{k-1} = k_e a_{k-1} of each sample too; the poles
+    are the eigenvalues of its transition matrix.
     """
-    if not (bandwidth > 0.0 and period > 0.0 and delay >= 0):
-        raise ValueError("bandwidth and period must be > 0, delay >= 0")
+    if not (bandwidth > 0.0 and period > 0.0 and delay >= 0 and payload_frequency > 0.0):
+        raise ValueError("bandwidth, period and payload_frequency must be > 0, delay >= 0")
     kp, kv, T = bandwidth**2, 2.0 * damping_ratio * bandwidth, period
-    n = 2 * (delay + 1)
+    width = 2 if math.isinf(payload_frequency) else 3  # (f, phi) or (f, phi, u_{-1}) per sample
+    n = width * (delay + 1)
     A = np.zeros((n, n))
-    # u_k = k_e a_k = -kv phi_{k-d} - kp f_{k-d}: columns of the delayed pair
-    f_old, phi_old = 2 * delay, 2 * delay + 1
+    # u_k = k_e a_k = -kv phi_{k-d} - kp (f_{k-d} + u_{k-1-d} / w_p^2): the delayed sample
+    u = np.zeros(n)
+    u[width * delay] = -kp
+    u[width * delay + 1] = -kv
+    if width == 3:
+        u[width * delay + 2] = -kp / payload_frequency**2
+        A[2] = u
     A[0, 0], A[0, 1] = 1.0, T
     A[1, 1] = 1.0
-    A[0, f_old] += -0.5 * T * T * kp
-    A[0, phi_old] += -0.5 * T * T * kv
-    A[1, f_old] += -T * kp
-    A[1, phi_old] += -T * kv
+    A[0] += 0.5 * T * T * u
+    A[1] += T * u
     for i in range(1, delay + 1):  # shift register of the older samples
-        A[2 * i, 2 * (i - 1)] = 1.0
-        A[2 * i + 1, 2 * (i - 1) + 1] = 1.0
+        A[width * i : width * (i + 1), width * (i - 1) : width * i] = np.eye(width)
     return np.linalg.eigvals(A)
 
 
-def spectral_radius(bandwidth: float, period: float, delay: int = 0, damping_ratio: float = 1.0) -> float:
+def spectral_radius(bandwidth: float, period: float, delay: int = 0, damping_ratio: float = 1.0,
+                    payload_frequency: float = math.inf) -> float:  # fmt: skip
     """Largest pole magnitude of the sampled loop (< 1: stable)."""
-    return float(np.max(np.abs(closed_loop_poles(bandwidth, period, delay, damping_ratio))))
+    return float(np.max(np.abs(closed_loop_poles(bandwidth, period, delay, damping_ratio, payload_frequency))))
 
 
-def max_bandwidth(period: float, delay: int = 0, damping_ratio: float = 1.0) -> float:
+def max_bandwidth(
+    period: float, delay: int = 0, damping_ratio: float = 1.0, payload_frequency: float = math.inf
+) -> float:
     """The largest w (rad/s) for which the sampled loop is stable (bisection on the spectral
     radius, which crosses 1 once as w grows from 0)."""
     low, high = 1e-6 / period, 1e-6 / period
-    while spectral_radius(high, period, delay, damping_ratio) < 1.0:
+    while spectral_radius(high, period, delay, damping_ratio, payload_frequency) < 1.0:
         low, high = high, 2.0 * high
     for _ in range(60):
         mid = 0.5 * (low + high)
-        if spectral_radius(mid, period, delay, damping_ratio) < 1.0:
+        if spectral_radius(mid, period, delay, damping_ratio, payload_frequency) < 1.0:
             low = mid
         else:
             high = mid

@@ -96,6 +96,11 @@ class HybridGains:
             (k_e > m_eff force_bandwidth_max^2, with the schedule on) the arm applies the
             commanded force plus this gain times the force error's integral, instead of
             moving into the spring to produce it (docs/force_control.md).
+        payload_gain_margin: with the schedule on, the bandwidth also stays within
+            w_p / sqrt(this), w_p = sqrt(k_e / m_p) the payload's own frequency on the contact
+            (m_p the payload's mass, as estimated, beyond the wrist sensor): pressing, the
+            reading carries the payload's inertia at the sampling rate, a loop gain (w / w_p)^2
+            (control/hybrid/force_loop.py, docs/force_control.md); 0: no such limit.
     """
 
     translation: PdGains = field(default_factory=lambda: PdGains.critically_damped(20.0))
@@ -107,6 +112,7 @@ class HybridGains:
     force_schedule: bool = True
     force_bandwidth_max: float = field(default_factory=default_force_bandwidth_max)
     applied_force_integral: float = 20.0
+    payload_gain_margin: float = 1.0
 
 
 def _joint_vector(value: Any, name: str) -> tuple[float, ...]:

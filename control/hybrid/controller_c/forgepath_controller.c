@@ -247,7 +247,8 @@ static int settings_valid(const fp_settings *s)
            all_finite(s->collision_torque_floor, N) && s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 &&
            s->collision_steps >= 1 && s->force_limit_steps >= 1 && s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
            s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit) &&
-           s->max_depth >= 0.0 && s->max_search_time >= 0.0 && s->wrench_filter_time >= 0.0;
+           s->max_depth >= 0.0 && s->max_search_time >= 0.0 && s->wrench_filter_time >= 0.0 &&
+           s->payload_gain_margin >= 0.0;
 }
 
 int fp_controller_init(fp_controller *c, const fp_settings *settings)
@@ -1062,6 +1063,18 @@ static void schedule_force_gains(fp_controller *c, const double *q, const double
         double w_max = max2(c->s.force_bandwidth_max, w0);
         w = clamp(sqrt(stiffness / m), w0, w_max);
         c->force_share = clamp(m * w_max * w_max / stiffness, 0.0, 1.0);
+    }
+    if (stiffness > 0.0 && schedule && c->s.payload_gain_margin > 0.0) {
+        /* the payload beyond the sensor: pressing, the reading is compensated for its inertia
+         * at the low-passed acceleration only, so the law reads back m_p a_{k-1} of the
+         * acceleration it commanded, a loop gain (w / w_p)^2 at the sampling rate, w_p =
+         * sqrt(k_e / m_p). Beyond about 1.5 the arm chatters at 500 Hz (12 kg at 1e4 N/m, w = 40
+         * rad/s, 1.9: the reading swung +-900 N about a 5 N contact and the force never
+         * built up). Kept within 1 / payload_gain_margin. */
+        double payload_mass = (c->s.known_payload ? c->payload : c->estimate)[0];
+        if (payload_mass > 0.0) {
+            w = min2(w, sqrt(stiffness / (c->s.payload_gain_margin * payload_mass)));
+        }
     }
     if (stiffness > 0.0 && limit_approach) {
         /* the guarded approach arrives at a speed whose impact peak v sqrt(k_e m_eff) stays
