@@ -18,7 +18,7 @@ from forgepath.simulate import safety_problems
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
 EVENTS = {"force_limit": 1, "collision": 2, "tracking": 3, "qp_failures": 4, "ft_frozen": 5, "ft_nonfinite": 6,
-          "ft_range": 7, "encoder_jump": 8, "surface_missing": 9}  # fmt: skip
+          "ft_range": 7, "encoder_jump": 8, "surface_missing": 9, "force_tracking": 10}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -197,6 +197,35 @@ def test_a_press_as_deep_as_max_depth_is_refused_before_the_run(soft_plan):
         _run(soft_plan, 0.1, approach={"max_depth": 0.01})
 
 
+def test_a_force_loop_that_chatters_is_stopped_by_force_tracking():
+    # 12 kg on a 1e4 N/m casting with the schedule's payload bound off: the loop, at 40 rad/s
+    # and 1.4 times the payload's frequency, chatters at 500 Hz, bouncing on the casting with
+    # 5-50 N of its 150 N. Nothing stopped it for the whole program before this rule.
+    import re
+    from pathlib import Path
+
+    from sim_helpers import deburr_text
+
+    from forgepath.scenario import parse_scenario
+
+    text, count = re.subn(r"mass: 6 kg", "mass: 12 kg", deburr_text(1e4))
+    assert count == 1
+    heavy = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
+    first = next(s for s, c in zip(heavy.segments, heavy.contacts) if c is not None)
+    res = _run(heavy, first.t_start + 3.0, gains={"payload_gain_margin": 0.0})
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["force_tracking"], res.metrics.get("protective_stop")
+    assert first.t_start + 0.5 <= log["t"][k] < first.t_start + 1.5, log["t"][k] - first.t_start
+    limit = 0.25 * log["force_n_ref"][k] + 5.0
+    assert log["event_threshold"][k] == pytest.approx(limit) and log["event_value"][k] > limit
+    assert res.metrics["protective_stop"]["unit"] == "N"
+    assert np.max(log["force_n"][log["t"] >= log["t"][k] + 0.1]) < 50.0
+    _at_rest(log, log["t"][k] + 0.6, heavy)
+    # with the bound (the default) the same press holds its force: no event
+    assert _event(_run(heavy, first.t_start + 3.0).log) == (None, None)
+
+
 def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(plan):
     # an unmodelled post where the forearm passes on the first free move (0.3 m/s)
     post = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(0.484, -0.098, 1.428))
@@ -304,3 +333,18 @@ def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, 
     assert replayed == k
     assert c.last_info["event"] == event and c.last_info["event_index"] == log["event_index"][k]
     assert c.last_info["event_value"] == pytest.approx(log["event_value"][k], rel=1e-9)
+
+
+def test_the_event_names_are_the_c_steps_enum():
+    # EVENT_KINDS names the fp_event values the logs carry: read the enum from the header
+    import re
+    from pathlib import Path
+
+    from forgepath.control.simulation.metrics import EVENT_KINDS
+
+    header = Path(F.__file__).parents[1] / "hybrid" / "controller_c" / "forgepath_controller.h"
+    body = re.search(r"enum fp_event \{(.*?)\};", header.read_text(), re.S).group(1)
+    enum = {int(v): name.lower() for name, v in re.findall(r"FP_EVENT_(\w+) = (\d+)", body)}
+    assert enum.pop(0) == "none"
+    assert enum == EVENT_KINDS
+    assert set(EVENTS.items()) == {(name, value) for value, name in EVENT_KINDS.items()}

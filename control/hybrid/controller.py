@@ -98,6 +98,11 @@ class SupervisionSettings:
             the payload's mass times the step: 600 N for 20 kg at a sharp turn without jerk
             limits).
         tracking_error_max: m, TCP position error (tangential in contact).
+        force_error_fraction, force_error_floor, force_error_time: pressing, the size of the
+            payload-compensated reading's error against the plan's force, low-passed over 20
+            ms, beyond this share of the plan's force plus this floor (N) for this long (s),
+            the time of a search for a lost touch not counted: the force loop does not hold the
+            plan's force, or oscillates (0 s: off).
         ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving / a
             non-finite one, that many steps in a row.
         ft_force_range, ft_torque_range: N, N m, the F/T sensor's range.
@@ -122,6 +127,9 @@ class SupervisionSettings:
     contact_side_force: float = 100.0
     reference_jump_accel: float = 0.5
     tracking_error_max: float = 0.02
+    force_error_fraction: float = 0.25
+    force_error_floor: float = 5.0
+    force_error_time: float = 0.5
     ft_frozen_steps: int = 10
     ft_invalid_steps: int = 5
     ft_force_range: float = 5000.0
@@ -382,6 +390,8 @@ def c_settings(controller: HybridController):
         collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
         collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
         contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
+        force_error_fraction=v.force_error_fraction, force_error_floor=v.force_error_floor,
+        force_error_time=v.force_error_time,
         tracking_error_max=v.tracking_error_max, ft_force_range=v.ft_force_range, ft_torque_range=v.ft_torque_range,
         encoder_jump_max=v.encoder_jump_max, retract_distance=v.retract_distance, retract_time=v.retract_time,
         collision_retract_angle=v.collision_retract_angle,

@@ -117,6 +117,9 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("reference_jump_accel", "double", 1, "m/s^2, a step of the reference acceleration this large holds that rule off"),
         ("collision_force_filter_time", "double", 1, "s, slow baseline of the wrist force in free motion"),
         ("tracking_error_max", "double", 1, "m, TCP position error (tangential in contact)"),
+        ("force_error_fraction", "double", 1, "pressing, a force error beyond this share of the command"),
+        ("force_error_floor", "double", 1, "N, plus this"),
+        ("force_error_time", "double", 1, "s, for this long: force tracking (0: off)"),
         ("ft_force_range", "double", 1, "N, F/T sensor range (force components)"),
         ("ft_torque_range", "double", 1, "N m, F/T sensor range (torque components)"),
         ("encoder_jump_max", "double", 1, "rad, position step beyond the velocities' integral"),
@@ -360,7 +363,8 @@ typedef struct fp_controller {{
     /* supervision */
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
     double retract_dq[FP_NQ], switch_height, last_free_wrench[6], last_reference_accel[3], reference_jump_t;
-    int zero_dropout, has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target;
+    double force_error_lowpass, force_error_since; /* N, the size of the reading's error against the plan's force, low-passed; s, since when beyond */
+    int zero_dropout, has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];

@@ -159,7 +159,7 @@ def unplanned_contact_report(log: SimulationLog) -> list[dict]:
 
 
 EVENT_KINDS = {1: "force_limit", 2: "collision", 3: "tracking", 4: "qp_failures", 5: "ft_frozen",
-               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump", 9: "surface_missing"}  # fmt: skip
+               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump", 9: "surface_missing", 10: "force_tracking"}  # fmt: skip
 """fp_event values of the C step's supervision (control/hybrid/controller_c/forgepath_controller.h)."""
 
 
@@ -171,7 +171,7 @@ def event_unit(kind: str, index: int) -> str:
     if kind == "ft_range":
         return "N" if index < 3 else "N m"
     return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps",
-            "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m"}.get(kind, "")  # fmt: skip
+            "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m", "force_tracking": "N"}.get(kind, "")  # fmt: skip
 
 
 def protective_stop_report(log: SimulationLog) -> dict | None:

@@ -1390,8 +1390,16 @@ remember:
  * reads a few N where 1e4 N/m gives 200 N. */
 #define SURFACE_MISSING_FORCE_SHARE 0.25
 
-/* Force limit, collision and tracking rules (after the tool measurement and the switch). */
-static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
+/* The force error's low-pass for the force tracking rule, s: long beside the loop's transients
+ * (the impact, a handover), short beside force_error_time; it averages out the reading's
+ * spikes where the payload-compensated reading lags a turn of the path. Of the error's size:
+ * a loop that chatters rectifies the reading (bouncing at 500 Hz, 20 kg read 100 N on
+ * average where the tool pressed with 10 N), so the signed error's mean says little there. */
+#define FORCE_ERROR_FILTER_TIME 0.02
+
+/* Force limit, force tracking, collision and tracking rules (after the tool measurement and
+ * the switch). */
+static void supervise_motion(fp_controller *c, double t, const fp_reference *r, const switch_output *s)
 {
     int i, j, in_contact = c->phase != 0 || r->in_contact;
     double e[3], e_tangential[3], error, jump[3];
@@ -1451,12 +1459,41 @@ static void supervise_motion(fp_controller *c, double t, const fp_reference *r)
             raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, pressing, c->s.force_limit);
             return;
         }
+        /* the force loop holds the plan's force: the reading's error against the plan's force
+         * (not the command, which each touch hands over from the reading anew), its size
+         * low-passed, beyond a share of it for force_error_time means it does not, or that
+         * the loop oscillates (gone unstable; a tool that cannot reach the force): nothing
+         * stopped a 12 kg spindle chattering at 500 Hz on a soft casting, bouncing on it with
+         * 5-50 N of its 150 N for the whole program */
+        if (c->phase == 2 && r->in_contact && s->has_command && !s->approach && c->s.force_error_time > 0.0) {
+            double error = fabs(r->force - s->measured), threshold;
+            double k = c->force_error_active ? c->period / (FORCE_ERROR_FILTER_TIME + c->period) : 1.0;
+            if (!c->force_error_active) {
+                c->force_error_since = t; /* pressing from this step on */
+            }
+            c->force_error_lowpass += k * (error - c->force_error_lowpass);
+            c->force_error_active = 1;
+            threshold = c->s.force_error_fraction * fabs(r->force) + c->s.force_error_floor;
+            if (c->force_error_lowpass <= threshold) {
+                c->force_error_since = t;
+            } else if (t - c->force_error_since >= c->s.force_error_time) {
+                raise_event(c, t, FP_EVENT_FORCE_TRACKING, -1, c->force_error_lowpass, threshold);
+                return;
+            }
+        } else if (c->force_error_active && r->in_contact) {
+            /* searching again within the contact (the touch was lost): that time is the
+             * search's (surface_missing), neither the loop's nor a reset */
+            c->force_error_since += c->period;
+        } else {
+            c->force_error_active = 0;
+        }
     } else {
         /* free motion: the joint torque residual (the arm: the measured wrench is in the
          * model, so neither the payload nor a tool contact is in it), and the wrist force's
          * change over its slow baseline (the tool: the payload estimate's error is slow) */
         int beyond = 0, index = 0;
         double value = 0.0, threshold = 0.0, change[3], k;
+        c->force_error_active = 0;
         for (i = 0; i < N; ++i) {
             double residual = c->fast_disturbance[i] - c->disturbance[i];
             double limit = c->s.collision_torque_floor[i] + c->s.collision_residual_factor * fabs(c->disturbance[i]);
@@ -1657,7 +1694,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     }
     set_task_targets(c, r, &s);
     set_applied_force(c, &s);
-    supervise_motion(c, t, r);
+    supervise_motion(c, t, r, &s);
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
         protective_stop(c, t, q, qd, stop_wrench(c, wrench));
     }
