@@ -338,6 +338,12 @@ int fp_controller_qp(fp_controller *c, fp_qp_view *view)
 /* ------------------------------------------------------------------ step parts */
 
 
+/* The payload the reading is compensated for: the plan's (known_payload) or the estimate. */
+static const double *compensated_payload(const fp_controller *c)
+{
+    return c->s.known_payload ? c->payload : c->estimate;
+}
+
 /* Joint acceleration from velocity differences, raw and first-order filtered. */
 static void acceleration_estimate(fp_controller *c, double t, const double *qd)
 {
@@ -1071,7 +1077,7 @@ static void schedule_force_gains(fp_controller *c, const double *q, const double
          * sqrt(k_e / m_p). Beyond about 1.5 the arm chatters at 500 Hz (12 kg at 1e4 N/m, w = 40
          * rad/s, 1.9: the reading swung +-900 N about a 5 N contact and the force never
          * built up). Kept within 1 / payload_gain_margin. */
-        double payload_mass = (c->s.known_payload ? c->payload : c->estimate)[0];
+        double payload_mass = compensated_payload(c)[0];
         if (payload_mass > 0.0) {
             w = min2(w, sqrt(stiffness / (c->s.payload_gain_margin * payload_mass)));
         }
@@ -1638,7 +1644,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     acceleration_estimate(c, t, qd);
 
     /* The contact force: the wrist reading without the payload's own wrench. */
-    payload = c->s.known_payload ? c->payload : c->estimate;
+    payload = compensated_payload(c);
     memcpy(c->info.payload, payload, sizeof c->info.payload); /* the one this step compensates */
     arg[0] = q;
     arg[1] = qd;
