@@ -81,21 +81,28 @@ class JointPDGravity:
 DEBURR_RAMP = "force: {profile: ramp, from: 0 N, to: 150 N, duration: 0.5 s}"  # the first pressed edge's
 
 
-def deburr_text(stiffness: float, impact_force: float | None = None) -> str:
+DEBURR_SPINDLE = "mass: 6 kg"  # the spindle's, the payload the arm carries
+
+
+def deburr_text(stiffness: float, impact_force: float | None = None, spindle_mass: float | None = None) -> str:
     """The deburring scenario's YAML with the workpiece's stiffness (N/m) changed and, if
-    given, the first contact's ``impact_force`` (N)."""
+    given, the first contact's ``impact_force`` (N) and the spindle's mass (kg)."""
     text = Path("scenarios/deburr_casting.yaml").read_text()
     assert text.count("stiffness: 1e5 N/m") == 1 and text.count(DEBURR_RAMP) == 1
+    assert text.count(DEBURR_SPINDLE) == 1
     if impact_force is not None:
         text = text.replace(DEBURR_RAMP, DEBURR_RAMP + f"\n      impact_force: {impact_force:g} N")
+    if spindle_mass is not None:
+        text = text.replace(DEBURR_SPINDLE, f"mass: {spindle_mass:g} kg")
     return text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness:g} N/m")
 
 
-def deburr_plan_with(stiffness: float, impact_force: float | None = None, jerk_limited: bool = True):
-    """The plan of ``deburr_text(stiffness, impact_force)``."""
+def deburr_plan_with(stiffness: float, impact_force: float | None = None, jerk_limited: bool = True,
+                     spindle_mass: float | None = None):  # fmt: skip
+    """The plan of ``deburr_text(stiffness, impact_force, spindle_mass)``."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "deburr.yaml"
-        path.write_text(deburr_text(stiffness, impact_force))
+        path.write_text(deburr_text(stiffness, impact_force, spindle_mass))
         return fp.plan(path, jerk_limited=jerk_limited)
 
 

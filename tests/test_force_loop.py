@@ -3,8 +3,6 @@ the same recursion, and the gain schedule the C step applies, read back from a r
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from sim_helpers import deburr_plan_with
@@ -24,13 +22,12 @@ def _simulate(w: float, T: float, delay: int, steps: int, zeta: float = 1.0, pay
     payload, each reading also holds its inertia m_p a of the period before it."""
     kp, kv = w * w, 2 * zeta * w
     f, phi, read = [0.0] * (delay + 1), [0.0] * (delay + 1), [0.0] * (delay + 1)  # histories, newest last
-    u = 0.0
     out = []
     for _ in range(steps):
         u = kv * (0.0 - phi[-1 - delay]) + kp * (1.0 - read[-1 - delay])  # k_e a
         f.append(f[-1] + T * phi[-1] + 0.5 * T * T * u)
         phi.append(phi[-1] + T * u)
-        read.append(f[-1] + u / payload_frequency**2)  # m_p a / k_e ... in force units: u / w_p^2
+        read.append(f[-1] + u / payload_frequency**2)  # + m_p a = (m_p / k_e) u = u / w_p^2
         out.append(1.0 - f[-1])
     return np.array(out)
 
@@ -97,16 +94,9 @@ def test_the_step_keeps_the_force_loop_below_the_payloads_frequency():
     # 12 kg on a 1e4 N/m casting: at the nominal 40 rad/s (w_p = 28.9 rad/s) the reading swung
     # +-900 N about a 5 N contact and the force never built up (105 N RMS force error); the
     # schedule now keeps w at sqrt(k_e / m_p), m_p the payload the step estimated
-    import re
-
-    from sim_helpers import deburr_text
-
     import forgepath as fp
-    from forgepath.scenario import parse_scenario
 
-    text, count = re.subn(r"mass: 6 kg", "mass: 12 kg", deburr_text(1e4))
-    assert count == 1
-    plan = fp.plan(parse_scenario(text, source=Path("scenarios/deburr_casting.yaml")), jerk_limited=False)
+    plan = deburr_plan_with(1e4, jerk_limited=False, spindle_mass=12.0)
     result = fp.simulate(None, plan=plan)
     log, metrics = result.log, result.metrics
     assert metrics.get("protective_stop") is None

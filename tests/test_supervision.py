@@ -12,13 +12,13 @@ import pytest
 import forgepath as fp
 from forgepath.control import faults as F
 from forgepath.control.cell.signals import Measurement
+from forgepath.control.simulation.metrics import EVENT_KINDS
 from forgepath.scenario import ScenarioError
 from forgepath.simulate import safety_problems
 
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
-EVENTS = {"force_limit": 1, "collision": 2, "tracking": 3, "qp_failures": 4, "ft_frozen": 5, "ft_nonfinite": 6,
-          "ft_range": 7, "encoder_jump": 8, "surface_missing": 9, "force_tracking": 10}  # fmt: skip
+EVENTS = {name: value for value, name in EVENT_KINDS.items()}  # its value by name (the C enum's, tested below)
 
 
 @pytest.fixture(scope="module")
@@ -201,16 +201,9 @@ def test_a_force_loop_that_chatters_is_stopped_by_force_tracking():
     # 12 kg on a 1e4 N/m casting with the schedule's payload bound off: the loop, at 40 rad/s
     # and 1.4 times the payload's frequency, chatters at 500 Hz, bouncing on the casting with
     # 5-50 N of its 150 N. Nothing stopped it for the whole program before this rule.
-    import re
-    from pathlib import Path
+    from sim_helpers import deburr_plan_with
 
-    from sim_helpers import deburr_text
-
-    from forgepath.scenario import parse_scenario
-
-    text, count = re.subn(r"mass: 6 kg", "mass: 12 kg", deburr_text(1e4))
-    assert count == 1
-    heavy = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
+    heavy = deburr_plan_with(1e4, jerk_limited=False, spindle_mass=12.0)
     first = next(s for s, c in zip(heavy.segments, heavy.contacts) if c is not None)
     res = _run(heavy, first.t_start + 3.0, gains={"payload_gain_margin": 0.0})
     log = res.log
@@ -252,14 +245,9 @@ def test_unknown_20kg_payload_does_not_trip_supervision():
     # from zero), on a model whose links are 20 % heavy: the free motion to the casting (the
     # collision rule) and the pressed edges (the force limit: at the sharp turn from edge_back
     # to edge_near the compensated reading spikes by 600 N tangentially, not along the normal)
-    import re
-    from pathlib import Path
+    from sim_helpers import deburr_plan_with
 
-    from forgepath.scenario import parse_scenario
-
-    text, count = re.subn(r"mass: 6 kg", "mass: 20 kg", Path(SCENARIO).read_text())
-    assert count == 1
-    plan20 = fp.plan(parse_scenario(text, source=Path(SCENARIO)), jerk_limited=False)
+    plan20 = deburr_plan_with(1e5, jerk_limited=False, spindle_mass=20.0)  # the scenario's casting
     first_contact = next(s.t_start for s, c in zip(plan20.segments, plan20.contacts) if c is not None)
     res = _run(plan20, None, model_mass_scale=1.2)
     assert _event(res.log)[0] is None, res.metrics.get("protective_stop")
@@ -340,11 +328,8 @@ def test_the_event_names_are_the_c_steps_enum():
     import re
     from pathlib import Path
 
-    from forgepath.control.simulation.metrics import EVENT_KINDS
-
     header = Path(F.__file__).parents[1] / "hybrid" / "controller_c" / "forgepath_controller.h"
     body = re.search(r"enum fp_event \{(.*?)\};", header.read_text(), re.S).group(1)
     enum = {int(v): name.lower() for name, v in re.findall(r"FP_EVENT_(\w+) = (\d+)", body)}
     assert enum.pop(0) == "none"
     assert enum == EVENT_KINDS
-    assert set(EVENTS.items()) == {(name, value) for value, name in EVENT_KINDS.items()}
