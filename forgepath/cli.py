@@ -19,11 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .exit_codes import ExitCode, describe
+from .exit_codes import ExitCode, describe, exit_code_of
 from .output_folder import OutputExistsError, check_output_folder
 from .progress import PlanProgress, SimulationProgress
 from .robots import RobotError, builtin_names, load
-from .robots.errors import DynamicsBuildError
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_json_schema
 
 _log = logging.getLogger("forgepath")
@@ -275,7 +274,8 @@ def cmd_compare(args: argparse.Namespace) -> ExitCode:
 
 def cmd_run(args: argparse.Namespace) -> ExitCode:
     """Plan, simulate hybrid and PID, write the report folder; with --sweep also the default
-    robustness sweep into its robustness/ (a pass rate below 100 % is a warning, not an exit code)."""
+    robustness sweep into its robustness/ (a pass rate below 100 % is a warning, not an exit code;
+    a run of it that ended in an internal error is INTERNAL_ERROR)."""
     from .plan_output import atomic_directory, write_plan_files
     from .report_html import ROBUSTNESS_FOLDER, write_html_report
     from .simulation_output import _json_ready, write_simulation_files
@@ -313,6 +313,12 @@ def cmd_run(args: argparse.Namespace) -> ExitCode:
         print(f"robustness: {swept['passed']} of {swept['runs']} runs passed ({100 * (swept['pass_rate'] or 0):.1f} %); "
               f"table {output / ROBUSTNESS_FOLDER / 'results.csv'}")  # fmt: skip
     code = _report_safety(results)
+    if robustness is not None:
+        from .sweep.command import errors_exit_code
+        from .sweep.results import JOURNAL
+
+        code = errors_exit_code(f"robustness sweep {name}", robustness.summary,
+                                output / ROBUSTNESS_FOLDER / JOURNAL) or code  # fmt: skip
     if not planned.summary()["within_limits"]:
         _log.error("%s: the plan goes beyond the limits (plan/summary.json says where)", name)
         code = ExitCode.LIMITS_OR_SAFETY
@@ -350,6 +356,7 @@ def cmd_export_c(args: argparse.Namespace) -> ExitCode:
 
 def cmd_sweep(args: argparse.Namespace) -> ExitCode:
     """Robustness sweep on Dask: OK when it ran (some runs may fail: a warning says how many),
+    INTERNAL_ERROR / ENVIRONMENT when a run ended in a bug / could not run on its worker,
     LIMITS_OR_SAFETY below the sweep's min_pass_rate; a bad sweep file is BAD_INPUT (SweepError)."""
     from .sweep.command import sweep_command
 
@@ -502,20 +509,7 @@ def configure_logging(verbose: int, quiet: bool) -> None:
 
 def _exit_code_of(exc: BaseException) -> ExitCode | None:
     """The exit code of an expected error (one line to the user), or None for a bug."""
-    if isinstance(exc, UsageError):
-        return ExitCode.USAGE
-    if isinstance(exc, (ScenarioError, RobotError, OutputExistsError, FileNotFoundError)):
-        return ExitCode.BAD_INPUT
-    if isinstance(exc, DynamicsBuildError):
-        return ExitCode.ENVIRONMENT
-    try:
-        from .video import RenderingUnavailableError
-        from .viewer import NoDisplayError
-    except ImportError:  # pragma: no cover - the optional modules are part of the package
-        return None
-    if isinstance(exc, (NoDisplayError, RenderingUnavailableError)):
-        return ExitCode.ENVIRONMENT
-    return None
+    return ExitCode.USAGE if isinstance(exc, UsageError) else exit_code_of(exc)
 
 
 def _offscreen_rendering_default() -> None:

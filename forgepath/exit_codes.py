@@ -31,6 +31,28 @@ MEANING = {
 }
 
 
+def exit_code_of(exc: BaseException) -> ExitCode | None:
+    """The exit code of an expected error (a bad input, a missing part of this machine), or
+    None for a bug (INTERNAL_ERROR). The command line's, and a sweep run's (its rows)."""
+    from .output_folder import OutputExistsError
+    from .robots import RobotError
+    from .robots.errors import DynamicsBuildError
+    from .scenario import ScenarioError
+
+    if isinstance(exc, (ScenarioError, RobotError, OutputExistsError, FileNotFoundError)):
+        return ExitCode.BAD_INPUT
+    if isinstance(exc, DynamicsBuildError):
+        return ExitCode.ENVIRONMENT
+    try:
+        from .video import RenderingUnavailableError
+        from .viewer import NoDisplayError
+    except ImportError:  # pragma: no cover - the optional modules are part of the package
+        return None
+    if isinstance(exc, (NoDisplayError, RenderingUnavailableError)):
+        return ExitCode.ENVIRONMENT
+    return None
+
+
 def describe() -> str:
     """One line per code, for ``--help``."""
     return "\n".join(f"  {int(code)}  {MEANING[code]}" for code in ExitCode)

@@ -315,3 +315,60 @@ def test_default_sweep_shares_one_plan(files):
     assert len(expansion.plans) == 1 and len(expansion.runs) == 3 * 2 * 2 * 2  # stiffness, model, noise, seeds
     assert sweep.criteria["rms_force_error_N"].max == pytest.approx(0.05 * 50)  # 5 % of the 50 N setpoint
     assert sweep.criteria["rms_position_error_mm"].max == 1.0
+
+
+class _BrokenController:
+    """A user's controller with a bug: it fails 0.1 s into the run."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def compute(self, t, measurement, reference):
+        if t > 0.1:
+            raise ZeroDivisionError("the user's controller divided by zero")
+        return np.zeros(self.n)
+
+
+def test_a_run_that_ends_in_a_bug_makes_the_sweep_exit_with_the_internal_error_code(files, tmp_path, capfd):
+    """A run whose controller raises is an error row with code INTERNAL_ERROR and its traceback
+    in the journal, and the sweep exits INTERNAL_ERROR, not 0; rows at a point that cannot be
+    planned (2000 kg) are results (code BAD_INPUT) and leave the exit code to the pass rate."""
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    from forgepath.cli import main
+    from forgepath.control.registry import CONTROLLERS, register
+    from forgepath.exit_codes import ExitCode
+
+    register("divides_by_zero")(lambda plan, options: _BrokenController(plan.robot.nq))
+    sweep = tmp_path / "bug.yaml"
+    sweep.write_text(textwrap.dedent(f"""\
+        scenario: {files / "tiny.yaml"}
+        planning: {{jerk_limited: false}}
+        duration: 0.2 s
+        controllers: [divides_by_zero]
+        dimensions:
+          payloads.spindle.mass: [6 kg, 2000 kg]
+        """))
+    unplannable = tmp_path / "unplannable.yaml"
+    unplannable.write_text(sweep.read_text().replace("[6 kg, 2000 kg]", "[2000 kg]"))
+    handlers = logging.getLogger("forgepath").handlers[:]  # main() logs to capfd's stderr, closed after this test
+    try:  # workers in this process: they see the controller registered here
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+            on = ("--scheduler", cluster.scheduler_address, "--no-plots", "-q")
+            assert main(["sweep", str(sweep), "-o", str(tmp_path / "bug"), *on]) == ExitCode.INTERNAL_ERROR
+            assert main(["sweep", str(unplannable), "-o", str(tmp_path / "unplannable"), *on]) == ExitCode.OK
+        err = capfd.readouterr().err
+    finally:
+        CONTROLLERS.pop("divides_by_zero")
+        logging.getLogger("forgepath").handlers[:] = handlers
+    assert "1 of 2 runs ended in an internal error" in err
+    rows = {r["params"]["payloads.spindle.mass"]: r for r in map(json.loads, (tmp_path / "bug" / JOURNAL).open())}
+    bug, heavy = rows[6.0], rows[2000.0]
+    assert bug["status"] == "error" and bug["error"] == "ZeroDivisionError: the user's controller divided by zero"
+    assert bug["error_code"] == ExitCode.INTERNAL_ERROR and "in compute" in bug["traceback"]
+    assert heavy["error_code"] == ExitCode.BAD_INPUT and heavy["error"].startswith("planning: ")
+    assert "traceback" not in heavy
+    summary = json.loads((tmp_path / "bug" / "summary.json").read_text())
+    assert summary["error_codes"] == {"1": 1, "3": 1}

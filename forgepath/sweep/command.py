@@ -96,6 +96,21 @@ def load_command_sweep(args: argparse.Namespace):
     return sweep_from_data(data, source=None, scenario_path=path, origin=origin)
 
 
+def errors_exit_code(name: str, summary: dict, journal: Path) -> ExitCode | None:
+    """INTERNAL_ERROR if a run of the sweep ended in a bug (or its worker was lost every time),
+    else ENVIRONMENT if a run could not run on its worker, each logged; None otherwise. A run
+    that went wrong is never exit code 0, whatever the pass rate (errors at points that cannot
+    be planned are results: they count against the pass rate only)."""
+    codes = summary.get("error_codes", {})
+    for code, why in ((ExitCode.INTERNAL_ERROR, "ended in an internal error (a bug, or a worker lost every time it "
+                       f"ran the run; the tracebacks are in {journal})"),
+                      (ExitCode.ENVIRONMENT, "could not run on their worker (it lacks something: see the errors)")):  # fmt: skip
+        if codes.get(int(code)):
+            _log.error("%s: %d of %d runs %s", name, codes[int(code)], summary["runs"], why)
+            return code
+    return None
+
+
 def sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep the arguments describe; the exit code (see ``forgepath sweep --help``)."""
     from .progress import SweepProgressBar
@@ -125,6 +140,9 @@ def sweep_command(args: argparse.Namespace) -> int:
     if not_passed:
         _log.warning("%s: %d of %d runs did not pass (%d failed, %d errors)", sweep.name, not_passed, summary["runs"],
                      summary["failed"], summary["errors"])  # fmt: skip
+    code = errors_exit_code(sweep.name, summary, outcome.folder / JOURNAL)
+    if code is not None:
+        return code
     if summary["meets_min_pass_rate"] is False:
         _log.error("%s: pass rate %.1f %% is below the minimum %.1f %%", sweep.name, 100 * summary["pass_rate"],
                    100 * sweep.min_pass_rate)  # fmt: skip
@@ -132,4 +150,4 @@ def sweep_command(args: argparse.Namespace) -> int:
     return ExitCode.OK
 
 
-__all__ = ["load_command_sweep", "sweep_command"]
+__all__ = ["errors_exit_code", "load_command_sweep", "sweep_command"]

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from forgepath.exit_codes import ExitCode
 from forgepath.output_folder import OutputExistsError
 
 from . import results
@@ -178,8 +179,10 @@ def record_of(run: Run, result: dict, sweep: Sweep) -> dict:
         "noise_seed": run.noise_seed,
         "plan_key": run.plan_key,
         "params": run.params,
-        **{k: result.get(k) for k in ("metrics", "events", "error", *results.TIMING_COLUMNS)},
+        **{k: result.get(k) for k in ("metrics", "events", "error", "error_code", *results.TIMING_COLUMNS)},
     }
+    if result.get("traceback"):  # an internal error: where it happened, for the bug report
+        record["traceback"] = result["traceback"]
     record["status"], record["reason"] = judge(record, sweep.criteria)
     return record
 
@@ -198,6 +201,7 @@ def _lost(run: Run, exc: BaseException) -> dict:
         "metrics": {},
         "events": [],
         "error": f"lost: {type(exc).__name__}: {text}".rstrip(": "),
+        "error_code": int(ExitCode.INTERNAL_ERROR),  # its worker died every time it ran it
     }
 
 

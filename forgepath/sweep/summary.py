@@ -3,6 +3,9 @@
 A run **passes** when it ran without error, had no safety problem (diverged, non-finite
 commands, joint limit violations) and every criterion holds (a metric that was not measured,
 NaN, fails its criterion). Errors count as not passing: the pass rate is passes / runs.
+``error_codes`` counts the errors by the exit code ``forgepath simulate`` would give each
+(3: this point cannot be planned or is not a valid scenario, 5: this machine lacks something,
+1: a bug or a lost worker), which the command's own exit code follows.
 
 Judging is done from the stored metrics whenever the table is built, so changing only the
 criteria of a finished sweep and rerunning it re-judges every row without running anything.
@@ -11,6 +14,7 @@ criteria of a finished sweep and rerunning it re-judges every row without runnin
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -141,6 +145,13 @@ def summarize(records: list[dict], sweep: Sweep, planned_runs: int | None = None
         "passed": statuses.count("pass"),
         "failed": statuses.count("fail"),
         "errors": statuses.count("error"),
+        "error_codes": dict(
+            sorted(
+                Counter(
+                    int(r["error_code"]) for r in records if r["status"] == "error" and r.get("error_code") is not None
+                ).items()
+            )
+        ),
         "pass_rate": pass_rate,
         "min_pass_rate": sweep.min_pass_rate,
         "meets_min_pass_rate": None
@@ -216,6 +227,12 @@ def format_summary(summary: dict) -> str:
         out += ["", _table(rows, ["dimension", "value", "runs", "pass rate"])]
     if summary["error_texts"]:
         out += ["", "errors:"] + [f"  {e['runs']} x {e['error']}" for e in summary["error_texts"]]
+    internal = summary.get("error_codes", {}).get(1)
+    if internal:
+        out += [
+            f"  {internal} of them internal errors (a bug, or a worker lost every time it ran the run): "
+            "their tracebacks are in the journal"
+        ]
     return "\n".join(out)
 
 

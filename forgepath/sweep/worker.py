@@ -21,9 +21,11 @@
 it) plans itself and keeps its plans per process (:func:`plan_for`).
 
 A run never raises: whatever fails (planning, an invalid variant, the controller, the
-simulation) becomes a row with status ``error`` and the error's text. Only the loss of the
-worker itself (a crash, a killed process, a lost machine) escapes, and Dask reruns the run
-elsewhere.
+simulation) becomes a row with status ``error``, the error's text and ``error_code``, the exit
+code ``forgepath simulate`` would give it (BAD_INPUT: this point of the sweep cannot be planned
+or is not a valid scenario; ENVIRONMENT; INTERNAL_ERROR: a bug, whose last frames the row
+keeps as ``traceback``). Only the loss of the worker itself (a crash, a killed process, a lost
+machine) escapes, and Dask reruns the run elsewhere.
 """
 
 from __future__ import annotations
@@ -47,9 +49,17 @@ _scenarios: "OrderedDict[str, Any]" = OrderedDict()
 
 @dataclasses.dataclass(frozen=True)
 class PlanFailure:
-    """Why a plan could not be made (kept in the cache like a plan)."""
+    """Why a plan could not be made (kept in the cache like a plan).
+
+    Attributes:
+        text: the error, one line; code: the ``ExitCode`` ``forgepath plan`` would exit with
+            (BAD_INPUT: the scenario at this point cannot be planned; INTERNAL_ERROR: a bug);
+        traceback: the last frames, for an internal error.
+    """
 
     text: str
+    code: int
+    traceback: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +134,20 @@ def _scenario_error_text(exc) -> str:
     return f"{exc.key_path}: {exc.reason}" if exc.key_path else exc.reason
 
 
+def _classified(exc: BaseException) -> tuple[str, int, str | None]:
+    """(text, exit code, traceback) of a run's error: the code ``forgepath simulate`` would
+    exit with for it; an internal error (a bug) keeps its last frames, for the journal."""
+    from forgepath.exit_codes import ExitCode, exit_code_of
+    from forgepath.scenario import ScenarioError
+
+    if isinstance(exc, ScenarioError):
+        return _scenario_error_text(exc), int(ExitCode.BAD_INPUT), None
+    code = exit_code_of(exc)
+    if code is None:
+        return _error_text(exc), int(ExitCode.INTERNAL_ERROR), traceback.format_exc(limit=-3)
+    return _error_text(exc), int(code), None
+
+
 def _parse(document: dict, scenario_path: str):
     import yaml
 
@@ -135,7 +159,6 @@ def _parse(document: dict, scenario_path: str):
 def make_plan(task: PlanTask) -> MadePlan:
     """Plan `task` (a plan task of the sweep); a plan that cannot be made is a PlanFailure."""
     from forgepath.planner import plan
-    from forgepath.scenario import ScenarioError
 
     tic = time.perf_counter()
     try:
@@ -143,10 +166,9 @@ def make_plan(task: PlanTask) -> MadePlan:
         # Loaded here, kept with the plan's robot and pickled with it: the workers the plan is
         # sent to need not load it, and the robot does not change while it is being sent.
         made.robot.dynamics()
-    except ScenarioError as exc:
-        made = PlanFailure(f"planning: {_scenario_error_text(exc)}")
     except Exception as exc:  # noqa: BLE001 - a plan that cannot be made is an error row
-        made = PlanFailure(f"planning: {_error_text(exc)}")
+        text, code, trace = _classified(exc)
+        made = PlanFailure(f"planning: {text}", code, trace)
     return MadePlan(made, time.perf_counter() - tic, uuid.uuid4().hex)
 
 
@@ -220,11 +242,12 @@ def execute(task: RunTask, made: MadePlan | None = None) -> dict:
     (token, seconds) of the plan used, from which the runner counts the plans made."""
     tic, cpu = time.perf_counter(), time.process_time()
     run = task.run
-    row: dict[str, Any] = {"run_id": run.run_id, "metrics": {}, "events": [], "error": None,
+    row: dict[str, Any] = {"run_id": run.run_id, "metrics": {}, "events": [], "error": None, "error_code": None,
                            "plan_s": 0.0, "worker": _worker_name()}  # fmt: skip
     try:
         from pydantic import ValidationError
 
+        from forgepath.exit_codes import ExitCode
         from forgepath.scenario import ScenarioError
         from forgepath.simulate import simulate
 
@@ -233,17 +256,17 @@ def execute(task: RunTask, made: MadePlan | None = None) -> dict:
         row["plan"] = (made.token, made.seconds)
         plan = made.plan
         if isinstance(plan, PlanFailure):
-            row["error"] = plan.text
+            row["error"], row["error_code"], row["traceback"] = plan.text, plan.code, plan.traceback
             return row
         try:
             scenario = scenario_for(task, plan)
         except ScenarioError as exc:
-            row["error"] = f"scenario: {_scenario_error_text(exc)}"
+            row["error"], row["error_code"] = f"scenario: {_scenario_error_text(exc)}", int(ExitCode.BAD_INPUT)
             return row
         except ValidationError as exc:
             first = exc.errors(include_url=False)[0]
             where = ".".join(str(p) for p in first["loc"])
-            row["error"] = f"scenario: {where}: {first['msg']}"
+            row["error"], row["error_code"] = f"scenario: {where}: {first['msg']}", int(ExitCode.BAD_INPUT)
             return row
         if scenario is not plan.scenario:
             plan = with_scenario(plan, scenario)
@@ -254,8 +277,7 @@ def execute(task: RunTask, made: MadePlan | None = None) -> dict:
         row["metrics"] = {k: _number(v) for k, v in result.metrics.items()}
         row["events"] = safety_problems(result)
     except Exception as exc:  # noqa: BLE001 - a failing run is a row with its error
-        row["error"] = _error_text(exc)
-        row["traceback"] = traceback.format_exc(limit=-3)
+        row["error"], row["error_code"], row["traceback"] = _classified(exc)
     finally:
         row["wall_s"] = time.perf_counter() - tic
         row["cpu_s"] = time.process_time() - cpu  # this process's CPU time: all its threads
