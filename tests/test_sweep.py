@@ -343,14 +343,16 @@ def test_a_run_that_ends_in_a_bug_makes_the_sweep_exit_with_the_internal_error_c
 
     register("divides_by_zero")(lambda plan, options: _BrokenController(plan.robot.nq))
     sweep = tmp_path / "bug.yaml"
-    sweep.write_text(textwrap.dedent(f"""\
+    sweep.write_text(
+        textwrap.dedent(f"""\
         scenario: {files / "tiny.yaml"}
         planning: {{jerk_limited: false}}
         duration: 0.2 s
         controllers: [divides_by_zero]
         dimensions:
           payloads.spindle.mass: [6 kg, 2000 kg]
-        """))
+        """)
+    )
     unplannable = tmp_path / "unplannable.yaml"
     unplannable.write_text(sweep.read_text().replace("[6 kg, 2000 kg]", "[2000 kg]"))
     handlers = logging.getLogger("forgepath").handlers[:]  # main() logs to capfd's stderr, closed after this test
