@@ -93,6 +93,24 @@ def _check_controllers(names: list[str]) -> None:
             raise UsageError(f"unknown controller '{name}' (choose from {', '.join(known)}){hint}")
 
 
+def _changed(args: argparse.Namespace, path, uses: tuple[str, ...] = ("simulation", "controller")):
+    """The scenario file `path` with the command's --set values (a ChangedScenario); a value
+    the command does not use (a simulation setting for ``plan``) is an error, not ignored."""
+    from .overrides import ChangedScenario, with_values
+
+    sets = getattr(args, "set", None) or []
+    if not sets:
+        return ChangedScenario(load_scenario(path))
+    changed = with_values(path, sets)
+    for key, kind in changed.kinds.items():
+        if kind != "scenario" and kind not in uses:
+            raise ScenarioError(Path(path), f"--set {key}", None,
+                                f"a {kind} {'setting' if kind == 'simulation' else 'option'}, which "
+                                f"'forgepath {args.command}' does not use")  # fmt: skip
+    _log.info("%s with %s", changed.scenario.name, ", ".join(f"{k}={v}" for k, v in changed.values.items()))
+    return changed
+
+
 def _plan(args: argparse.Namespace, scenario, jerk_limited: bool = True):
     from .planner import plan
 
@@ -105,15 +123,31 @@ def _plan(args: argparse.Namespace, scenario, jerk_limited: bool = True):
         bar.close()
 
 
-def _simulate(args: argparse.Namespace, planned, controller: str):
+def _simulate(args: argparse.Namespace, planned, controller: str, changed=None, controller_options: bool = True):
+    """Simulate `controller` on `planned` with the --set settings and options of `changed`
+    (its controller.* options only if `controller_options`)."""
+    from .control.registry import ControllerOptionError
     from .simulate import simulate
 
+    keywords = changed.simulate_keywords(controller_options) if changed is not None else {}
     bar = SimulationProgress(f"simulating {controller}", enabled=not args.quiet)
     try:
         duration = getattr(args, "duration", None)
-        return simulate(None, controller=controller, seed=args.seed, plan=planned, duration=duration, progress=bar)
+        return simulate(None, controller=controller, seed=args.seed, plan=planned, duration=duration, progress=bar,
+                        **keywords)  # fmt: skip
+    except ControllerOptionError as exc:  # name the --set it came from
+        keys = [k for k, kind in changed.kinds.items() if kind == "controller"] if changed is not None else []
+        if not keys:
+            raise
+        raise ScenarioError(planned.scenario.source, f"--set {', '.join(keys)}", None, f"{controller}: {exc}") from None
     finally:
         bar.close()
+
+
+def _write_values(folder: Path, changed) -> None:
+    """set.json: what --set changed, kept with the outputs it changed."""
+    if changed.values:
+        (folder / "set.json").write_text(json.dumps(changed.values, indent=2) + "\n")
 
 
 def _report_safety(results: dict) -> ExitCode:
@@ -220,11 +254,15 @@ def cmd_schema(args: argparse.Namespace) -> ExitCode:
 
 
 def cmd_plan(args: argparse.Namespace) -> ExitCode:
-    from .plan_output import write_plan
+    from .plan_output import atomic_directory, write_plan_files
 
     output = check_output_folder(args.output, args.force)
-    result = _plan(args, args.scenario, jerk_limited=not args.no_jerk_limit)
-    out = write_plan(result, output)
+    changed = _changed(args, args.scenario, uses=())
+    result = _plan(args, changed.scenario, jerk_limited=not args.no_jerk_limit)
+    with atomic_directory(output) as staging:
+        write_plan_files(result, staging)
+        _write_values(staging, changed)
+    out = output
     summary = result.summary()
     within = summary["within_limits"]
     print(f"{summary['scenario']}: {summary['duration_s']:.3f} s, "
@@ -252,10 +290,12 @@ def cmd_simulate(args: argparse.Namespace) -> ExitCode:
 
     _check_controllers([args.controller])
     output = check_output_folder(args.output, args.force)
-    planned = _plan(args, args.scenario)
-    result = _simulate(args, planned, args.controller)
+    changed = _changed(args, args.scenario)
+    planned = _plan(args, changed.scenario)
+    result = _simulate(args, planned, args.controller, changed)
     with atomic_directory(output) as out:
         write_simulation_files(out, result, f"{planned.scenario.name} / {args.controller}")
+        _write_values(out, changed)
         if args.video:
             _render_video(args, result, out / "video.mp4", args.controller)
     print(_metrics_table({args.controller: result}))
@@ -265,8 +305,14 @@ def cmd_simulate(args: argparse.Namespace) -> ExitCode:
 
 def cmd_compare(args: argparse.Namespace) -> ExitCode:
     _check_controllers(args.controllers)
-    planned = _plan(args, args.scenario)
-    results = {name: _simulate(args, planned, name) for name in args.controllers}
+    changed = _changed(args, args.scenario)
+    tuned = [k for k, kind in changed.kinds.items() if kind == "controller" and k.startswith("controller.")]
+    if tuned and "hybrid" not in args.controllers:
+        raise UsageError(f"--set {tuned[0]}: controller options tune the hybrid controller in compare, "
+                         "which --controllers leaves out (simulate --controller NAME --set ... tunes another)")  # fmt: skip
+    planned = _plan(args, changed.scenario)
+    # As in run: controller.* options tune the hybrid controller, the baselines run as tuned by default.
+    results = {name: _simulate(args, planned, name, changed, name == "hybrid") for name in args.controllers}
     print(f"{planned.scenario.name}: {planned.trajectory.duration:.2f} s, seed {args.seed}")
     print(_metrics_table(results))
     return _report_safety(results)
@@ -280,12 +326,17 @@ def cmd_run(args: argparse.Namespace) -> ExitCode:
     from .report_html import ROBUSTNESS_FOLDER, write_html_report
     from .simulation_output import _json_ready, write_simulation_files
 
-    scenario = load_scenario(args.scenario or _default_scenario())
+    changed = _changed(args, args.scenario or _default_scenario())
+    scenario = changed.scenario
     name = scenario.name
     output = check_output_folder(args.output or Path("out") / name, args.force)
     planned = _plan(args, scenario)
-    results = {controller: _simulate(args, planned, controller) for controller in ("hybrid", "pid")}
+    # controller.* options tune the hybrid controller; the PID baseline runs as industry tunes it
+    # (the model errors and settings apply to both).
+    results = {controller: _simulate(args, planned, controller, changed, controller == "hybrid")
+               for controller in ("hybrid", "pid")}  # fmt: skip
     with atomic_directory(output) as out:
+        _write_values(out, changed)
         (out / "plan").mkdir()
         write_plan_files(planned, out / "plan")
         for controller, result in results.items():
@@ -302,7 +353,8 @@ def cmd_run(args: argparse.Namespace) -> ExitCode:
 
             bar = SweepProgressBar(f"robustness sweep {name}", enabled=not args.quiet)
             try:  # on the plan just made: the sweep plans nothing
-                robustness = robustness_sweep(scenario, out / ROBUSTNESS_FOLDER, plan=planned, progress=bar)
+                robustness = robustness_sweep(scenario, out / ROBUSTNESS_FOLDER, plan=planned, progress=bar,
+                                              values=changed.values)  # fmt: skip
             finally:
                 bar.close()
         write_html_report(out, planned, results)
@@ -330,8 +382,9 @@ def cmd_view(args: argparse.Namespace) -> ExitCode:
 
     _check_controllers([args.controller])
     require_display()  # before planning and simulating: say at once when there is no display
-    planned = _plan(args, args.scenario)
-    result = _simulate(args, planned, args.controller)
+    changed = _changed(args, args.scenario)
+    planned = _plan(args, changed.scenario)
+    result = _simulate(args, planned, args.controller, changed)
     view_simulation(result)
     return _report_safety({args.controller: result})
 
@@ -341,9 +394,11 @@ def cmd_export_c(args: argparse.Namespace) -> ExitCode:
     from .plan_output import atomic_directory
 
     output = check_output_folder(args.output, args.force)  # before planning, which takes seconds
-    planned = _plan(args, args.scenario)
+    changed = _changed(args, args.scenario, uses=("controller",))
+    planned = _plan(args, changed.scenario)
     with atomic_directory(output) as staging:
-        exported = export_c(None, staging, plan=planned, control_dt=args.control_dt)
+        exported = export_c(None, staging, plan=planned, control_dt=args.control_dt, **changed.controller)
+        _write_values(staging, changed)
     sizes = exported.source_bytes()
     print(f"exported the hybrid controller of {args.scenario} to {output}")
     print(f"  reference: {exported.reference.samples} samples every {exported.reference.period * 1e3:g} ms "
@@ -370,6 +425,13 @@ def _output_options(p: argparse.ArgumentParser, required: bool = True, what: str
     p.add_argument("-o", "--output", required=required, metavar="FOLDER",
                    help=f"{what}: must be new or empty, unless --force (written whole, then renamed into place)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace the output folder if it exists")
+
+
+SET_HELP = (
+    "change one value for this command (repeatable), as a sweep's set: does (docs/cli.md): a scenario "
+    "value (payloads.spindle.mass=25kg), a simulation setting (noise_wrench=2) or a controller option "
+    "(controller.approach.max_depth=30mm)"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -404,6 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
     p.add_argument("--allow-collisions", action="store_true",
                    help="write a plan that collides or breaks the clearance, for inspection (exit code 4)")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_plan)
 
     p = command("simulate", "plan a scenario and track it with a controller in MuJoCo")
@@ -418,12 +481,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)"
     )
     _output_options(p)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = command("compare", "run several controllers on the same plan and print a table")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--controllers", nargs="+", default=["hybrid", "pid", "ctc"])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_compare)
 
     p = command("run", "the main job: plan, simulate hybrid and PID, write the report folder with index.html")
@@ -436,18 +501,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", action="store_true",
                    help="also run the default robustness sweep on the plan (24 runs of the whole plan with contact, 8 "
                         "without, on a local Dask cluster) into robustness/ and the report (docs/sweeps.md)")  # fmt: skip
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_run)
 
     p = command("view", "simulate a scenario and replay it in MuJoCo's interactive viewer (needs a display)")
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--controller", default="hybrid", help="hybrid (default), pid or ctc")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_view)
 
     p = command("export-c", "write the scenario's hybrid controller as a self-contained C99 library")
     p.add_argument("scenario", help="scenario YAML file")
     _output_options(p)
     p.add_argument("--control-dt", type=float, default=0.001, help="control period, s (default 0.001)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_export_c)
 
     p = command("sweep", "robustness sweep: many simulated runs over varied values, on Dask (docs/sweeps.md)")
@@ -456,6 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SWEEP_OR_SCENARIO",
         help="sweep file (YAML naming a scenario), or a scenario file with --vary",
     )
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a value set in every run (the sweep file's set:), e.g. --set noise_wrench=2")  # fmt: skip
     p.add_argument("--vary", action="append", metavar="KEY=VALUES",
                    help="a dimension: payloads.spindle.mass=0..25kg:11, surfaces.workpiece.stiffness=1e4..1e9N/m:6:log, noise_wrench=0,1,2")  # fmt: skip
     p.add_argument("--seeds", type=int, help="replicate seeds per point (default 1, or the sweep file's)")

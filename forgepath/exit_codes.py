@@ -34,12 +34,13 @@ MEANING = {
 def exit_code_of(exc: BaseException) -> ExitCode | None:
     """The exit code of an expected error (a bad input, a missing part of this machine), or
     None for a bug (INTERNAL_ERROR). The command line's, and a sweep run's (its rows)."""
+    from .control.registry import ControllerOptionError
     from .output_folder import OutputExistsError
     from .robots import RobotError
     from .robots.errors import DynamicsBuildError
     from .scenario import ScenarioError
 
-    if isinstance(exc, (ScenarioError, RobotError, OutputExistsError, FileNotFoundError)):
+    if isinstance(exc, (ScenarioError, RobotError, OutputExistsError, FileNotFoundError, ControllerOptionError)):
         return ExitCode.BAD_INPUT
     if isinstance(exc, DynamicsBuildError):
         return ExitCode.ENVIRONMENT

@@ -209,7 +209,8 @@ def simulate(
         try:
             controller = factory(controller)(plan, controller_options)
         except PressBeyondMaxDepth as exc:  # the scenario's press, pointed at in its file
-            raise plan.scenario.error_at(exc.segment_index, exc.reason, key="contact") from None
+            hint = " (on the command line: --set controller.approach.max_depth=...)"
+            raise plan.scenario.error_at(exc.segment_index, exc.reason + hint, key="contact") from None
     elif controller_options:
         raise TypeError(
             f"unknown options {', '.join(sorted(controller_options))}: controller options go to a named "

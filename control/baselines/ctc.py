@@ -17,6 +17,7 @@ from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.compiled_function import bind_buffers, compiled
 from forgepath.control.hybrid.gains import JointPdGains
 from forgepath.control.hybrid.model_terms import PAYLOAD_SIZE
+from forgepath.control.registry import ControllerOptionError
 from forgepath.robots import Robot
 
 
@@ -86,7 +87,7 @@ def make_ctc(plan, options: dict) -> ComputedTorque:
     known_payload = bool(options.pop("known_payload", False))
     options.pop("stiffness_scale", None)
     if options:
-        raise ValueError(f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload")
+        raise ControllerOptionError(f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload")
     n = plan.robot.nq
     if "kp" in gains_options or "kv" in gains_options:
         gains = JointPdGains(kp=gains_options["kp"], kv=gains_options["kv"])

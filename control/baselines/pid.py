@@ -15,6 +15,7 @@ import numpy as np
 
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.gains import PidGains
+from forgepath.control.registry import ControllerOptionError
 from forgepath.robots import Robot
 
 
@@ -86,13 +87,13 @@ def make_pid(plan, options: dict) -> JointPid:
     for key in MODEL_OPTIONS:
         options.pop(key, None)
     if options:
-        raise ValueError(f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}")
+        raise ControllerOptionError(f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}")
     q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
     gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
     if gains_options:
         unknown = set(gains_options) - {"kp", "ki", "kd"}
         if unknown:
-            raise ValueError(f"unknown pid gain(s) {sorted(unknown)}; known: kp, ki, kd, bandwidth")
+            raise ControllerOptionError(f"unknown pid gain(s) {sorted(unknown)}; known: kp, ki, kd, bandwidth")
         gains = PidGains(**{k: gains_options.get(k, getattr(gains, k)) for k in ("kp", "ki", "kd")})
     return JointPid(gains, plan.robot.limits.torque_max)
 

@@ -17,6 +17,7 @@ from typing import Any, Mapping, TypeVar
 import numpy as np
 
 from forgepath.control.hybrid.force_loop import GAIN_MARGIN, max_bandwidth
+from forgepath.control.registry import ControllerOptionError
 
 
 @functools.cache
@@ -178,14 +179,14 @@ def replace_from_options(value: T, options: Mapping[str, Any] | None) -> T:
     a dict for a dataclass field updates that field's own fields, a pair (w, zeta) or a dict
     {"natural_frequency": w, "damping_ratio": zeta} sets a PdGains, and lists set tuples.
 
-    Raises ValueError naming unknown keys.
+    Raises ControllerOptionError (a ValueError) naming unknown keys.
     """
     if not options:
         return value
     known = {f.name: f for f in dataclasses.fields(value)}  # type: ignore[arg-type]
     unknown = sorted(set(options) - set(known))
     if unknown:
-        raise ValueError(f"unknown option(s) {unknown} for {type(value).__name__}; known: {sorted(known)}")
+        raise ControllerOptionError(f"unknown option(s) {unknown} for {type(value).__name__}; known: {sorted(known)}")
     changes = {}
     for key, new in options.items():
         old = getattr(value, key)

@@ -54,7 +54,12 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     """Like :func:`load_scenario` for YAML `text`; `source` names it in errors and is the
     folder against which relative robot files are resolved (default: the working directory)."""
     source = None if source is None else Path(source)
-    document = read_yaml(text, source)
+    return scenario_from_document(read_yaml(text, source), source)
+
+
+def scenario_from_document(document: YamlDocument, source: Path | None = None) -> Scenario:
+    """Like :func:`parse_scenario` for a read YAML document (its data and line index), e.g.
+    one whose values were changed after reading (``forgepath.overrides``)."""
     if not isinstance(document.data, dict):
         found = "an empty file" if document.data is None else f"a {type(document.data).__name__}"
         raise ScenarioError(

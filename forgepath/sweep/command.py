@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 
 from forgepath.exit_codes import ExitCode
+from forgepath.overrides import parse_set_option
+from forgepath.scenario import ScenarioError
 from forgepath.scenario.yaml_source import read_yaml
 
 from .dimensions import DimensionError, parse_values_text
@@ -43,6 +45,13 @@ def _option_data(args: argparse.Namespace) -> tuple[dict, dict]:
         except DimensionError as exc:
             raise SweepError(None, f"--vary {key}", None, str(exc)) from None
         origin[("dimensions", key)] = f"--vary {key}"
+    for text in getattr(args, "set", None) or []:
+        try:
+            key, value = parse_set_option(text)
+        except ScenarioError as exc:
+            raise SweepError(None, exc.key_path, None, exc.reason) from None
+        data.setdefault("set", {})[key] = value
+        origin[("set", key)] = f"--set {key}"
     if args.seeds is not None:
         data["seeds"] = args.seeds
         origin[("seeds",)] = "--seeds"
@@ -83,8 +92,8 @@ def load_command_sweep(args: argparse.Namespace):
     if is_sweep_document(document.data):
         data = dict(document.data)
         for key, value in options.items():
-            if key == "dimensions":
-                data["dimensions"] = {**(data.get("dimensions") or {}), **value}
+            if key in ("dimensions", "set"):
+                data[key] = {**(data.get(key) or {}), **value}
             else:
                 data[key] = value
         return sweep_from_data(data, source=path, lines=dict(document.lines), origin=origin)

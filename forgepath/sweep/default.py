@@ -17,7 +17,9 @@ error <= 5 % of the largest force setpoint. 24 runs with contact, 8 without.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from forgepath.scenario import Scenario, load_scenario
 from forgepath.scenario.schema import ForceHold, ForceRamp
@@ -47,7 +49,8 @@ def _contacts(scenario: Scenario) -> tuple[list[str], float]:
 
 
 def default_sweep(scenario: str | Path | Scenario, seeds: int = 2, duration: float | None = None,
-                  controllers: tuple[str, ...] = ("hybrid",), jerk_limited: bool = True) -> Sweep:  # fmt: skip
+                  controllers: tuple[str, ...] = ("hybrid",), jerk_limited: bool = True,
+                  values: Mapping[str, Any] | None = None) -> Sweep:  # fmt: skip
     """The default robustness sweep of `scenario` (a file, or a Scenario loaded from one).
 
     Args:
@@ -56,6 +59,8 @@ def default_sweep(scenario: str | Path | Scenario, seeds: int = 2, duration: flo
         duration: simulated seconds per run (default: the whole plan).
         controllers: the controllers run at every point.
         jerk_limited: plan with jerk limits (as ``forgepath run`` does).
+        values: key path -> value set in every run (the sweep file's ``set:``; ``forgepath run
+            --set``'s values); a default dimension they name is not varied.
     """
     if isinstance(scenario, Scenario):
         source = getattr(scenario, "_source", None)
@@ -69,6 +74,8 @@ def default_sweep(scenario: str | Path | Scenario, seeds: int = 2, duration: flo
     dimensions: dict = {"stiffness_scale": [0.5, 1.0, 2.0]} if surfaces else {}
     dimensions["model_mass_scale"] = [1.0, 1.2]
     dimensions["noise_wrench"] = [[0.0, 0.0], [2.0, 0.1]]
+    for key in values or {}:  # a value set for every run is no longer varied
+        dimensions.pop(key, None)
     metrics: dict = {"rms_position_error_mm": {"max": POSITION_TOLERANCE_MM}}
     if peak > 0:
         metrics["rms_force_error_N"] = {"max": round(FORCE_TOLERANCE_FRACTION * peak, 6)}
@@ -83,6 +90,8 @@ def default_sweep(scenario: str | Path | Scenario, seeds: int = 2, duration: flo
     }
     if duration is not None:
         data["duration"] = f"{float(duration)!r} s"
+    if values:
+        data["set"] = dict(values)
     return sweep_from_data(data, scenario_path=path)
 
 

@@ -423,8 +423,9 @@ def parse_range_text(text: str) -> dict | None:
     return spec
 
 
-def _item(text: str) -> Any:
-    """One value written on the command line: a number, a quantity (kept as text), or YAML."""
+def parse_value_text(text: str) -> Any:
+    """One value written on the command line (``--vary``'s items, ``--set``'s value): a number,
+    a quantity (kept as text: ``25kg``), or YAML (``[2, 0.1]``, ``true``)."""
     import yaml
 
     quantity = parse_quantity(text) if _QUANTITY.match(text) else None
@@ -444,7 +445,7 @@ def parse_values_text(text: str) -> Any:
     items = [item.strip() for item in text.split(",")]
     if any(not item for item in items):
         raise DimensionError(f"'{text}' is not a range FROM..TO[UNIT][:COUNT[:log]] or a list of values a,b,c")
-    return [_item(item) for item in items]
+    return [parse_value_text(item) for item in items]
 
 
 def make_dimension(key: str, spec: Any, scenario_data: Mapping) -> Dimension:

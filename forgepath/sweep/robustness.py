@@ -14,8 +14,9 @@ failing points; it does not change the run's exit code.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 from .default import default_sweep
 from .dimensions import format_value
@@ -64,6 +65,7 @@ def robustness_sweep(
     scheduler: str | None = None,
     client=None,
     progress: Callable[[SweepProgress], None] | None = None,
+    values: Mapping[str, Any] | None = None,
 ) -> SweepOutcome:
     """Run :func:`~forgepath.sweep.default_sweep` of `scenario` (jerk-limited, the hybrid
     controller) into `folder`, plots included, and warn (logging) when not every run passed.
@@ -77,11 +79,13 @@ def robustness_sweep(
         seeds, duration: the default sweep's replicate seeds and simulated seconds per run
             (default: the whole plan).
         n_workers, scheduler, client, progress: as for :func:`~forgepath.sweep.run_sweep`.
+        values: key path -> value set in every run (``forgepath run --set``'s; `plan` must be
+            the plan of the scenario with them).
 
     Returns:
         The sweep's outcome (``summary``: summary.json; ``figures``: plots/*.png).
     """
-    sweep = default_sweep(scenario, seeds=seeds, duration=duration)
+    sweep = default_sweep(scenario, seeds=seeds, duration=duration, values=values)
     outcome = run_sweep(sweep, folder, plan=plan, n_workers=n_workers, scheduler=scheduler, client=client,
                         progress=progress)  # fmt: skip
     points = failing_points(outcome.records, sweep)
