@@ -27,6 +27,7 @@ class ControllerOptionError(ValueError):
     """An option a controller's factory does not take (a bad input, not a bug: the command
     line exits BAD_INPUT). Factories raise it naming the option and the ones they know."""
 
+
 CONTROLLERS: dict[str, ControllerFactory] = {}
 
 # Where the built-in controllers register themselves.

@@ -62,7 +62,11 @@ def test_a_scenario_value_and_a_controller_option_for_one_run(scenario, tmp_path
 
 def test_bad_values_fail_in_one_line_naming_the_option(scenario, tmp_path):
     cases = {
-        ("simulate", "--set", "payloads.spindel.mass=3kg"): "--set payloads.spindel.mass: payloads has no key 'spindel'",
+        (
+            "simulate",
+            "--set",
+            "payloads.spindel.mass=3kg",
+        ): "--set payloads.spindel.mass: payloads has no key 'spindel'",
         ("simulate", "--set", "payloads.spindle.mass=-3kg"): "--set payloads.spindle.mass: '-3.0 kg' must be at least",
         ("simulate", "--set", "payloads.spindle.mass"): "write --set KEY=VALUE",
         ("simulate", "--set", "controller.approach.max_dept=40mm"): "--set controller.approach.max_dept: hybrid: "

@@ -87,7 +87,9 @@ def make_ctc(plan, options: dict) -> ComputedTorque:
     known_payload = bool(options.pop("known_payload", False))
     options.pop("stiffness_scale", None)
     if options:
-        raise ControllerOptionError(f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload")
+        raise ControllerOptionError(
+            f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload"
+        )
     n = plan.robot.nq
     if "kp" in gains_options or "kv" in gains_options:
         gains = JointPdGains(kp=gains_options["kp"], kv=gains_options["kv"])

@@ -87,7 +87,9 @@ def make_pid(plan, options: dict) -> JointPid:
     for key in MODEL_OPTIONS:
         options.pop(key, None)
     if options:
-        raise ControllerOptionError(f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}")
+        raise ControllerOptionError(
+            f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}"
+        )
     q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
     gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
     if gains_options:
