@@ -399,7 +399,7 @@ def cmd_export_c(args: argparse.Namespace) -> ExitCode:
     with atomic_directory(output) as staging:
         exported = export_c(None, staging, plan=planned, control_dt=args.control_dt, **changed.controller)
         _write_values(staging, changed)
-    sizes = exported.source_bytes()
+        sizes = exported.source_bytes()  # here: the staging folder is renamed into place next
     print(f"exported the hybrid controller of {args.scenario} to {output}")
     print(f"  reference: {exported.reference.samples} samples every {exported.reference.period * 1e3:g} ms "
           f"({exported.reference.duration:.2f} s); QP {exported.qp.n} variables x {exported.qp.m} rows")  # fmt: skip

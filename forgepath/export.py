@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from forgepath.control.export_c.export import ExportedController, export_controller
-from forgepath.control.registry import factory
 
+from .controllers import build_controller
 from .planner import Plan, Progress
 from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
@@ -43,13 +43,14 @@ def export_c(
 
     Raises:
         FileExistsError: `directory` exists and is not empty.
-        ScenarioError: the scenario file is invalid.
+        ScenarioError: the scenario file is invalid, or presses deeper than the controller's
+            ``approach.max_depth`` (option ``approach={"max_depth": ...}``, m).
     """
     if plan is None:
         if scenario is None:
             raise ValueError("give a scenario or a plan")
         plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario), progress=progress)
-    controller = factory("hybrid")(plan, dict(controller_options))
+    controller = build_controller(plan, "hybrid", controller_options)
     return export_controller(controller, plan.task, directory, control_period=control_dt)
 
 

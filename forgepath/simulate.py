@@ -24,14 +24,13 @@ from typing import Any
 from forgepath.control import faults as control_faults
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.scene import PLATE_MASS_MAX, CellOptions, stiff_surface_step
-from forgepath.control.hybrid.controller import PressBeyondMaxDepth
-from forgepath.control.registry import factory
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
 from forgepath.control.simulation.metrics import compute_metrics
 from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
+from .controllers import build_controller
 from .planner import Plan
 from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
@@ -206,11 +205,7 @@ def simulate(
     settings = replace(SimulationSettings(seed=seed), **settings_overrides)
     cell_options = CellOptions(**cell_overrides)
     if isinstance(controller, str):  # a factory gets the whole Plan (its CellTask attributes and more)
-        try:
-            controller = factory(controller)(plan, controller_options)
-        except PressBeyondMaxDepth as exc:  # the scenario's press, pointed at in its file
-            hint = " (on the command line: --set controller.approach.max_depth=...)"
-            raise plan.scenario.error_at(exc.segment_index, exc.reason + hint, key="contact") from None
+        controller = build_controller(plan, controller, controller_options)
     elif controller_options:
         raise TypeError(
             f"unknown options {', '.join(sorted(controller_options))}: controller options go to a named "

@@ -125,3 +125,14 @@ def test_the_robustness_sweep_of_run_keeps_the_values(scenario):
     assert {d.key for d in sweep.dimensions} == {"stiffness_scale", "model_mass_scale"}  # noise_wrench is set
     assert {f.key: (f.value, f.unit) for f in sweep.fixed} == {"noise_wrench": (2, None),
                                                                "payloads.spindle.mass": (8.0, "kg")}  # fmt: skip
+
+
+def test_export_c_writes_the_controller_the_values_ask_for(scenario, tmp_path):
+    refused = forgepath("export-c", str(scenario), "-o", str(tmp_path / "refused"), "--set", SOFT)
+    assert refused.returncode == ExitCode.BAD_INPUT  # was an internal error: the refusal is the scenario's
+    assert "25.0 mm deep" in error_line(refused) and not (tmp_path / "refused").exists()
+    done = forgepath("export-c", str(scenario), "-o", str(tmp_path / "c"), "--set", SOFT, "--set", DEEPER)
+    assert done.returncode == ExitCode.OK, done.stderr
+    assert ".max_depth = 0.04," in (tmp_path / "c" / "fp_scenario_settings.c").read_text()
+    law = (tmp_path / "c" / "forgepath_controller.c").stat().st_size
+    assert f"controller law {law / 1024:.0f} KiB" in done.stdout  # sized before the folder moved into place
