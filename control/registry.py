@@ -16,7 +16,9 @@ imports that module on first use, so callers need not know where a controller li
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 ControllerFactory = Callable[[Any, dict], Any]
@@ -24,8 +26,47 @@ ControllerFactory = Callable[[Any, dict], Any]
 
 
 class ControllerOptionError(ValueError):
-    """An option a controller's factory does not take (a bad input, not a bug: the command
-    line exits BAD_INPUT). Factories raise it naming the option and the ones they know."""
+    """An option a controller's factory does not take, or a value it cannot use (a bad input,
+    not a bug: the command line exits BAD_INPUT). Factories raise it naming the option."""
+
+
+MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
+"""The model errors every controller's factory accepts (those that use no model ignore them)."""
+
+
+@dataclass(frozen=True)
+class ModelErrors:
+    """What a controller gets wrong about the cell, as factory options.
+
+    Attributes:
+        mass_scale: the controller's model has link masses this factor off (1.2: +20 %).
+        stiffness_scale: the surface stiffness k_e the controller assumes, times this.
+        known_payload: the controller is given the plan's payload (else it estimates it, or,
+            without an estimator, ignores it).
+    """
+
+    mass_scale: float = 1.0
+    stiffness_scale: float = 1.0
+    known_payload: bool = False
+
+
+def pop_model_errors(options: dict) -> ModelErrors:
+    """The model errors of `options` (a factory's own copy: they are removed from it).
+
+    Raises:
+        ControllerOptionError: a scale that is not a finite number > 0, a known_payload that
+            is not true or false.
+    """
+    scales = {}
+    for name in ("model_mass_scale", "stiffness_scale"):
+        value = options.pop(name, 1.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise ControllerOptionError(f"{name} is a factor > 0, got {value!r}")
+        scales[name] = float(value)
+    known = options.pop("known_payload", False)
+    if not isinstance(known, bool):
+        raise ControllerOptionError(f"known_payload is true or false, got {known!r}")
+    return ModelErrors(scales["model_mass_scale"], scales["stiffness_scale"], known)
 
 
 CONTROLLERS: dict[str, ControllerFactory] = {}

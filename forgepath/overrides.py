@@ -24,7 +24,15 @@ from typing import Any
 from .scenario import Scenario, ScenarioError
 from .scenario.loader import scenario_from_document
 from .scenario.yaml_source import YamlDocument, read_text_file, read_yaml
-from .sweep.dimensions import MODEL_OPTIONS, DimensionError, apply, fixed_value, parse_value_text, resolve_target
+from .sweep.dimensions import (
+    MODEL_OPTIONS,
+    DimensionError,
+    apply,
+    check_simulation_values,
+    fixed_value,
+    parse_value_text,
+    resolve_target,
+)
 
 
 @dataclass(frozen=True)
@@ -95,12 +103,31 @@ def with_values(path: str | Path, values: Mapping[str, Any] | Sequence[str]) -> 
         except DimensionError as exc:
             raise ScenarioError(path, f"--set {key}", None, str(exc)) from None
         targets[key] = target
+    _check_settings(simulation, targets, path)
     try:
         scenario = scenario_from_document(YamlDocument(data, document.lines), path)
     except ScenarioError as exc:
         raise _named(exc, path, targets) from None
     kinds = {key: t.kind if t.kind in ("scenario", "controller") else "simulation" for key, t in targets.items()}
     return ChangedScenario(scenario, dict(values), kinds, simulation, controller)
+
+
+def _check_settings(simulation: dict, targets: dict, path: Path) -> None:
+    """The simulation settings the values give, built once here so that a value they refuse
+    (``delay_samples=-1``) fails before any planning, naming its --set (or all of them, for
+    values refused only together)."""
+    keys = [k for k, t in targets.items() if t.kind not in ("scenario", "controller")]
+    for key in keys:
+        alone: dict = {}
+        apply(targets[key], simulation[targets[key].path[0]], {}, alone)
+        try:
+            check_simulation_values(alone)
+        except DimensionError as exc:
+            raise ScenarioError(path, f"--set {key}", None, str(exc)) from None
+    try:
+        check_simulation_values(simulation)
+    except DimensionError as exc:
+        raise ScenarioError(path, f"--set {', '.join(keys)}", None, str(exc)) from None
 
 
 def _named(exc: ScenarioError, path: Path, targets: dict) -> ScenarioError:

@@ -71,6 +71,10 @@ def test_bad_values_fail_in_one_line_naming_the_option(scenario, tmp_path):
         ("simulate", "--set", "payloads.spindle.mass"): "write --set KEY=VALUE",
         ("simulate", "--set", "controller.approach.max_dept=40mm"): "--set controller.approach.max_dept: hybrid: "
         "unknown option(s) ['max_dept'] for GuardedApproach",
+        ("simulate", "--set", "noise_wrench=abc"): "--set noise_wrench: noise_wrench is a number, or a pair",
+        ("simulate", "--set", "delay_samples=-1"): "--set delay_samples: delay_samples must be a whole number >= 0",
+        ("simulate", "--set", "controller.qp.max_iter=0"): "--set controller.qp.max_iter: hybrid: OSQP refused",
+        ("simulate", "--set", "stiffness_scale=-1"): "--set stiffness_scale: hybrid: stiffness_scale is a factor > 0",
         ("plan", "--set", "noise_wrench=2"): "--set noise_wrench: a simulation setting, which 'forgepath plan' does",
         ("export-c", "--set", "delay_samples=1"): "--set delay_samples: a simulation setting",
     }

@@ -245,6 +245,39 @@ def test_registry_options_reach_the_controller(plan):
     assert pid.kp.tolist() == [1.0] * 6 and pid.ki[0] > 0
 
 
+@pytest.mark.parametrize(
+    "name, options, message",
+    [
+        ("hybrid", {"gains": {"force": {"kp": -5.0}}}, r"gains\.force\.kp is a finite number >= 0, got -5"),
+        ("hybrid", {"qp": {"max_iter": "abc"}}, r"qp\.max_iter is a whole number >= 0, got 'abc'"),
+        ("hybrid", {"observer": {"enabled": 1}}, r"observer\.enabled is true or false, got 1"),
+        ("hybrid", {"approach": 5}, r"approach is a group of options, not 5"),
+        ("hybrid", {"estimator": {"prior_std": "wide"}}, r"estimator\.prior_std is a list of 3 numbers"),
+        ("hybrid", {"gains": {"force": {"natural_frequency": float("nan")}}}, r"gains\.force is a finite number"),
+        ("hybrid", {"stiffness_scale": 0.0}, r"stiffness_scale is a factor > 0, got 0\.0"),
+        ("hybrid", {"known_payload": "yes"}, r"known_payload is true or false"),
+        ("hybrid", {"fallback": {"failures_before_stop": 0}}, r"the C step refused the settings"),
+        ("pid", {"model_mass_scale": -1.0}, r"model_mass_scale is a factor > 0"),
+        ("pid", {"gains": {"bandwidth": "fast"}}, r"pid gains: could not convert"),
+        ("ctc", {"gains": {"kp": [1.0] * 6}}, r"ctc gains: .*give kp and kv per joint"),
+    ],
+)
+def test_a_bad_option_value_is_named_not_a_crash(plan, name, options, message):
+    """A value a setting cannot take fails in its factory as ControllerOptionError (the
+    command line's BAD_INPUT), naming the option, before any step runs."""
+    from forgepath.control.registry import ControllerOptionError
+
+    with pytest.raises(ControllerOptionError, match=message):
+        factory(name)(plan, options)
+
+
+def test_osqp_refusing_the_qp_settings_is_an_option_error(plan):
+    from forgepath.control.registry import ControllerOptionError
+
+    with pytest.raises(ControllerOptionError, match=r"OSQP refused the QP settings .*alpha=5\.0"):
+        factory("hybrid")(plan, {"qp": {"alpha": 5.0}})
+
+
 def test_step_time_of_the_hybrid_controller_is_reported(plan):
     """Not a timed test: prints the step and QP times of 3 s of the deburring plan (free motion
     and contact), so that test logs show them; they depend on the machine's load."""

@@ -17,7 +17,7 @@ from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.compiled_function import bind_buffers, compiled
 from forgepath.control.hybrid.gains import JointPdGains
 from forgepath.control.hybrid.model_terms import PAYLOAD_SIZE
-from forgepath.control.registry import ControllerOptionError
+from forgepath.control.registry import ControllerOptionError, pop_model_errors
 from forgepath.robots import Robot
 
 
@@ -83,20 +83,21 @@ def make_ctc(plan, options: dict) -> ComputedTorque:
 
     options = dict(options or {})
     gains_options = dict(options.pop("gains", {}) or {})
-    mass_scale = float(options.pop("model_mass_scale", 1.0))
-    known_payload = bool(options.pop("known_payload", False))
-    options.pop("stiffness_scale", None)
+    model = pop_model_errors(options)
     if options:
         raise ControllerOptionError(
             f"unknown ctc option(s) {sorted(options)}; known: gains, model_mass_scale, known_payload"
         )
     n = plan.robot.nq
-    if "kp" in gains_options or "kv" in gains_options:
-        gains = JointPdGains(kp=gains_options["kp"], kv=gains_options["kv"])
-    else:
-        gains = JointPdGains.uniform(n, float(gains_options.get("natural_frequency", 20.0)),
-                                     float(gains_options.get("damping_ratio", 1.0)))  # fmt: skip
-    return ComputedTorque(with_scaled_link_masses(plan.robot, mass_scale), gains, known_payload)
+    try:
+        if "kp" in gains_options or "kv" in gains_options:
+            gains = JointPdGains(kp=gains_options["kp"], kv=gains_options["kv"])
+        else:
+            gains = JointPdGains.uniform(n, float(gains_options.get("natural_frequency", 20.0)),
+                                         float(gains_options.get("damping_ratio", 1.0)))  # fmt: skip
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ControllerOptionError(f"ctc gains: {exc!s} (give kp and kv per joint, or natural_frequency)") from None
+    return ComputedTorque(with_scaled_link_masses(plan.robot, model.mass_scale), gains, model.known_payload)
 
 
 def _register() -> None:

@@ -15,7 +15,7 @@ import numpy as np
 
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.gains import PidGains
-from forgepath.control.registry import ControllerOptionError
+from forgepath.control.registry import MODEL_OPTIONS, ControllerOptionError, pop_model_errors
 from forgepath.robots import Robot
 
 
@@ -72,31 +72,28 @@ class JointPid:
         return tau
 
 
-# Options every controller accepts (the same study runs all of them); PID has no model of the
-# robot, the payload or the environment, so they do not change it.
-MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
-
-
 def make_pid(plan, options: dict) -> JointPid:
     """Registry factory: options ``gains`` = {"kp": [...], "ki": [...], "kd": [...]} (per joint)
-    or {"bandwidth": w} for the inertia-based defaults at the plan's start. The model options
-    (``model_mass_scale``, ``stiffness_scale``, ``known_payload``) are accepted and have no
-    effect: PID uses no model."""
+    or {"bandwidth": w} for the inertia-based defaults at the plan's start. The model errors
+    (``model_mass_scale``, ``stiffness_scale``, ``known_payload``) are accepted, checked, and
+    have no effect: PID uses no model of the robot, the payload or the environment."""
     options = dict(options or {})
     gains_options = dict(options.pop("gains", {}) or {})
-    for key in MODEL_OPTIONS:
-        options.pop(key, None)
+    pop_model_errors(options)
     if options:
         raise ControllerOptionError(
             f"unknown pid option(s) {sorted(options)}; known: gains, {', '.join(MODEL_OPTIONS)}"
         )
+    unknown = set(gains_options) - {"kp", "ki", "kd", "bandwidth"}
+    if unknown:
+        raise ControllerOptionError(f"unknown pid gain(s) {sorted(unknown)}; known: kp, ki, kd, bandwidth")
     q0 = plan.trajectory.sample(np.array([0.0]))[0][0]
-    gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
-    if gains_options:
-        unknown = set(gains_options) - {"kp", "ki", "kd"}
-        if unknown:
-            raise ControllerOptionError(f"unknown pid gain(s) {sorted(unknown)}; known: kp, ki, kd, bandwidth")
-        gains = PidGains(**{k: gains_options.get(k, getattr(gains, k)) for k in ("kp", "ki", "kd")})
+    try:
+        gains = default_pid_gains(plan.robot, q0, float(gains_options.pop("bandwidth", 20.0)))
+        if gains_options:
+            gains = PidGains(**{k: gains_options.get(k, getattr(gains, k)) for k in ("kp", "ki", "kd")})
+    except (TypeError, ValueError) as exc:
+        raise ControllerOptionError(f"pid gains: {exc}") from None
     return JointPid(gains, plan.robot.limits.torque_max)
 
 

@@ -415,21 +415,23 @@ def make_hybrid(plan, options: dict) -> HybridController:
         stiffness_scale: the surface stiffness k_e the controller assumes, times this;
         known_payload: compensate the wrist reading with the plan's payload (default: estimate).
     """
+    from dataclasses import replace
+
     from forgepath.control.hybrid.gains import replace_from_options
     from forgepath.control.hybrid.model_error import with_scaled_link_masses
+    from forgepath.control.registry import pop_model_errors
     from forgepath.control.simulation.reference import upcoming_contacts
 
     options = dict(options or {})
-    mass_scale = float(options.pop("model_mass_scale", 1.0))
+    model = pop_model_errors(options)
     settings = replace_from_options(HybridSettings(), options)
+    settings = replace(settings, stiffness_scale=model.stiffness_scale, known_payload=model.known_payload)
     if settings.supervision.force_limit is None:
         limits = [float(c.max_force) for c in plan.contacts if c is not None]
         if limits:
-            from dataclasses import replace
-
             settings = replace(settings, supervision=replace(settings.supervision, force_limit=max(limits)))
     check_press_depth(plan, settings.approach)
-    robot = with_scaled_link_masses(plan.robot, mass_scale)
+    robot = with_scaled_link_masses(plan.robot, model.mass_scale)
     return HybridController(robot, settings, upcoming_contact=upcoming_contacts(plan).get)
 
 

@@ -42,6 +42,7 @@ from forgepath.control.hybrid.casadi_code import CasadiCode, write_casadi_code
 from forgepath.control.hybrid.compiled_function import cached_library
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_qp
 from forgepath.control.hybrid.qp import QpData
+from forgepath.control.registry import ControllerOptionError
 
 C_DIRECTORY = Path(__file__).with_name("controller_c")
 C_SOURCES = ("forgepath_controller.c", "forgepath_controller.h")
@@ -469,7 +470,11 @@ class ControllerBinding:
         self._settings = settings
         status = self.lib.fp_controller_init(self.address, ctypes.addressof(settings))
         if status != 0:
-            raise ValueError(f"fp_controller_init refused the settings (status {status})")
+            raise ControllerOptionError(  # every other setting is checked as an option (>= 0) before
+                f"the C step refused the settings (fp_controller_init: status {status}): "
+                "fallback.failures_before_stop and supervision's *_steps count at least 1, "
+                "estimator.forgetting_time must be > 0"
+            )
 
     def reset(self) -> None:
         self.lib.fp_controller_reset(self.address)

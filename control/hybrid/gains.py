@@ -174,31 +174,67 @@ class PidGains:
 T = TypeVar("T")
 
 
-def replace_from_options(value: T, options: Mapping[str, Any] | None) -> T:
+def replace_from_options(value: T, options: Mapping[str, Any] | None, where: str = "") -> T:
     """`value` (a frozen dataclass) with the fields named in `options` replaced, recursively:
     a dict for a dataclass field updates that field's own fields, a pair (w, zeta) or a dict
     {"natural_frequency": w, "damping_ratio": zeta} sets a PdGains, and lists set tuples.
 
-    Raises ControllerOptionError (a ValueError) naming unknown keys.
+    Every setting is a physical quantity >= 0 (a time, force, gain, fraction or count) or a
+    switch, so a new value must be of its default's kind: true or false for a switch, a whole
+    number >= 0 for a count, a finite number >= 0 otherwise (a list of them for a tuple).
+
+    Raises:
+        ControllerOptionError (a ValueError): an unknown key, or a value not of its setting's
+            kind, naming the option's path (`where` + key).
     """
     if not options:
         return value
+    if not isinstance(options, Mapping):
+        raise ControllerOptionError(f"{where.rstrip('.') or 'the options'} is a group of options, not {options!r}")
     known = {f.name: f for f in dataclasses.fields(value)}  # type: ignore[arg-type]
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise ControllerOptionError(f"unknown option(s) {unknown} for {type(value).__name__}; known: {sorted(known)}")
     changes = {}
     for key, new in options.items():
-        old = getattr(value, key)
-        if isinstance(old, PdGains) and isinstance(new, Mapping) and "natural_frequency" in new:
-            w, zeta = float(new["natural_frequency"]), float(new.get("damping_ratio", 1.0))
-            changes[key] = PdGains.critically_damped(w, zeta)
-        elif dataclasses.is_dataclass(old) and isinstance(new, Mapping):
-            changes[key] = replace_from_options(old, new)
-        elif isinstance(old, PdGains) and isinstance(new, (tuple, list)) and len(new) == 2:
-            changes[key] = PdGains.critically_damped(float(new[0]), float(new[1]))
-        elif isinstance(new, (list, np.ndarray)):
-            changes[key] = tuple(float(x) for x in new)
-        else:
-            changes[key] = new
+        old, path = getattr(value, key), f"{where}{key}"
+        try:
+            if isinstance(old, PdGains) and isinstance(new, Mapping) and "natural_frequency" in new:
+                changes[key] = PdGains.critically_damped(_quantity(new["natural_frequency"], path),
+                                                         _quantity(new.get("damping_ratio", 1.0), path))  # fmt: skip
+            elif isinstance(old, PdGains) and isinstance(new, (tuple, list)) and len(new) == 2:
+                changes[key] = PdGains.critically_damped(_quantity(new[0], path), _quantity(new[1], path))
+            elif dataclasses.is_dataclass(old):
+                changes[key] = replace_from_options(old, new, f"{path}.")
+            else:
+                changes[key] = _setting(old, new, path)
+        except (TypeError, ValueError) as exc:  # a dataclass's own check (PdGains: gains >= 0)
+            if isinstance(exc, ControllerOptionError):
+                raise
+            raise ControllerOptionError(f"{path}: {exc}") from None
     return dataclasses.replace(value, **changes)  # type: ignore[type-var]
+
+
+def _quantity(new: Any, path: str) -> float:
+    if isinstance(new, bool) or not isinstance(new, (int, float, np.number)) or not (math.isfinite(new) and new >= 0):
+        raise ControllerOptionError(f"{path} is a finite number >= 0, got {new!r}")
+    return float(new)
+
+
+def _setting(old: Any, new: Any, path: str) -> Any:
+    """`new` as the setting whose default is `old` takes it (see replace_from_options)."""
+    if isinstance(old, bool):
+        if not isinstance(new, (bool, np.bool_)):
+            raise ControllerOptionError(f"{path} is true or false, got {new!r}")
+        return bool(new)
+    if isinstance(old, int):
+        if isinstance(new, float) and new.is_integer():
+            new = int(new)
+        if isinstance(new, bool) or not isinstance(new, (int, np.integer)) or new < 0:
+            raise ControllerOptionError(f"{path} is a whole number >= 0, got {new!r}")
+        return int(new)
+    if isinstance(old, tuple):
+        if not isinstance(new, (tuple, list, np.ndarray)):
+            raise ControllerOptionError(f"{path} is a list of {len(old)} numbers, got {new!r}")
+        return tuple(_quantity(x, path) for x in new)
+    return _quantity(new, path)  # a float, or None (unset: the setting's own default)

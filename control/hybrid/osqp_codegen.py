@@ -108,6 +108,7 @@ import osqp
 import scipy.sparse as sp
 
 from forgepath.control.new_directory import new_directory
+from forgepath.control.registry import ControllerOptionError
 from forgepath.robots.build_cache import find_compiler
 
 # OSQP's "infinite" bound (osqp_api_constants.h); osqp.OSQP clips l and u to it.
@@ -268,7 +269,13 @@ def _checked_problem(P, q, A, l, u):
 def _write(root: Path, P, q, A, l, u, setup_settings: dict[str, Any], prefix: str) -> None:
     """OSQP's codegen into root, then its workspace replaced by <prefix>memory.{h,c}."""
     solver = osqp.OSQP(algebra="builtin")  # codegen is a capability of the builtin algebra
-    solver.setup(P, q, A, l, u, **setup_settings)
+    try:
+        solver.setup(P, q, A, l, u, **setup_settings)
+    except osqp.interface.OSQPException as exc:  # the data is checked above: the settings are refused
+        raise ControllerOptionError(
+            f"OSQP refused the QP settings (error {exc}: OSQP's settings validation): check the qp options "
+            f"({', '.join(f'{k}={v}' for k, v in setup_settings.items())})"
+        ) from None
     generated = root / "osqp"  # OSQP's codegen copies its sources into a folder it creates
     solver.codegen(
         str(generated), parameters="matrices", extension_name=None, use_float=False, printing_enable=False,

@@ -217,6 +217,14 @@ def check_simulation_values(overrides: Mapping) -> None:
 
     names = {f.name for f in fields(SimulationSettings)} - {"seed"}
     cell_names = {f.name for f in fields(CellOptions)}
+    optional = {f.name for f in (*fields(SimulationSettings), *fields(CellOptions)) if f.default is None}
+    for key, value in overrides.items():  # the settings' own checks assume numbers
+        if key not in names | cell_names or (value is None and key in optional):
+            continue
+        pair = key == "noise_wrench" and isinstance(value, (list, tuple)) and len(value) == 2
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (value if pair else [value])):
+            kind = "a number, or a pair (force N, torque N m)" if key == "noise_wrench" else "a number"
+            raise DimensionError(f"{key} is {kind}, got {value!r}")
     settings = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items() if k in names}
     try:
         replace(SimulationSettings(), **settings)
