@@ -44,6 +44,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from forgepath.control.registry import MODEL_OPTIONS  # the model errors every controller accepts
 from forgepath.scenario import units
 
 KeyPart = "str | int"
@@ -54,8 +55,6 @@ KeyPart = "str | int"
 # their stiffness allows, collision solids), so surface values re-plan.
 SIMULATION_ONLY_SECTIONS = frozenset({"faults"})
 
-# Controller options every built-in controller accepts (control/baselines/pid.py MODEL_OPTIONS).
-MODEL_OPTIONS = ("model_mass_scale", "stiffness_scale", "known_payload")
 CONTROLLER_PREFIX = "controller"
 
 
