@@ -291,7 +291,7 @@ def cmd_simulate(args: argparse.Namespace) -> ExitCode:
     _check_controllers([args.controller])
     output = check_output_folder(args.output, args.force)
     changed = _changed(args, args.scenario)
-    planned = _plan(args, changed.scenario)
+    planned = _plan(args, changed.scenario, jerk_limited=not args.no_jerk_limit)
     result = _simulate(args, planned, args.controller, changed)
     with atomic_directory(output) as out:
         write_simulation_files(out, result, f"{planned.scenario.name} / {args.controller}")
@@ -476,6 +476,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--duration", type=float, metavar="S", help="simulate only the first S seconds (default: the whole plan)"
     )
+    p.add_argument("--no-jerk-limit", action="store_true", help="plan without jerk limits (as a sweep with "
+                   "planning: {jerk_limited: false} does)")  # fmt: skip
     p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps)")
     p.add_argument(
         "--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)"

@@ -374,3 +374,33 @@ def test_a_run_that_ends_in_a_bug_makes_the_sweep_exit_with_the_internal_error_c
     assert "traceback" not in heavy
     summary = json.loads((tmp_path / "bug" / "summary.json").read_text())
     assert summary["error_codes"] == {"1": 1, "3": 1}
+
+
+def test_a_runs_rerun_command_gives_its_row(reference, files, tmp_path):
+    """The summary's command for a run (forgepath simulate with the run's controller, noise
+    seed, duration, planning option and a --set per value the sweep gave it) gives the run's
+    metrics again, to the bit: the heaviest-payload, stiffest-assumed, delayed run of seed 1."""
+    import shlex
+
+    from forgepath.cli import main
+    from forgepath.sweep.rerun import rerun_command
+
+    sweep = load_sweep(files / "tiny_sweep.yaml")
+    rows = [json.loads(line) for line in (reference.folder / JOURNAL).open()]
+    record = next(r for r in rows if r["params"] == {"payloads.spindle.mass": 6.0, "stiffness_scale": 2.0,
+                                                     "delay_samples": 1} and r["seed"] == 1)  # fmt: skip
+    command = rerun_command(sweep, record, output=str(tmp_path / "again"))
+    words = shlex.split(command)
+    assert words[:2] == ["forgepath", "simulate"] and "--no-jerk-limit" in words
+    assert "payloads.spindle.mass=6.0 kg" in words and "stiffness_scale=2.0" in words and "noise_wrench=0.5" in words
+    assert main([*words[1:], "-q"]) == 0
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    for name, value in record["metrics"].items():
+        if name not in TIMING_METRICS and isinstance(value, float):
+            assert again[name] == value or (math.isnan(value) and math.isnan(again[name])), name
+    # ... which a run differing in one value does not: the comparison can tell them apart.
+    other = next(r for r in rows if r["params"] == {**record["params"], "stiffness_scale": 0.5} and r["seed"] == 1)
+    assert other["metrics"]["rms_force_error_N"] != again["rms_force_error_N"]
+    summary = json.loads((reference.folder / "summary.json").read_text())
+    worst = summary["metrics"]["rms_force_error_N"]["worst_run"]
+    assert worst["rerun"].startswith("forgepath simulate ") and f"_{worst['run_id']}" in worst["rerun"]

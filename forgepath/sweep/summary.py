@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .dimensions import Dimension, format_value
+from .rerun import rerun_command
 from .spec import Criterion, Sweep
 
 # Metrics summarised even without a criterion on them.
@@ -96,7 +97,7 @@ def metric_names(records: list[dict], sweep: Sweep) -> list[str]:
     return names
 
 
-def _metric_summary(records: list[dict], name: str, criterion: Criterion | None) -> dict:
+def _metric_summary(records: list[dict], name: str, criterion: Criterion | None, sweep: Sweep) -> dict:
     ran = [r for r in records if not r.get("error")]
     pairs = [(r, (r.get("metrics") or {}).get(name)) for r in ran]
     finite = [(r, float(v)) for r, v in pairs if isinstance(v, (int, float)) and math.isfinite(float(v))]
@@ -118,6 +119,7 @@ def _metric_summary(records: list[dict], name: str, criterion: Criterion | None)
             "controller": worst_record.get("controller"),
             "seed": worst_record.get("seed"),
             "params": worst_record.get("params"),
+            "rerun": rerun_command(sweep, worst_record),
         },  # fmt: skip
     )
     if criterion is not None:
@@ -163,7 +165,7 @@ def summarize(records: list[dict], sweep: Sweep, planned_runs: int | None = None
             for c, s in _group(records, lambda r: r.get("controller")).items()
         },  # fmt: skip
         "by_dimension": {d.key: {"label": d.label, "values": _per_dimension(records, d)} for d in sweep.dimensions},
-        "metrics": {m: _metric_summary(records, m, sweep.criteria.get(m)) for m in metric_names(records, sweep)},
+        "metrics": {m: _metric_summary(records, m, sweep.criteria.get(m), sweep) for m in metric_names(records, sweep)},
         "error_texts": [{"error": text, "runs": n} for text, n in sorted(errors.items(), key=lambda kv: -kv[1])[:10]],
         "failure_reasons": _failure_reasons(records),
     }
@@ -225,6 +227,10 @@ def format_summary(summary: dict) -> str:
         rows.append(["controller", controller, str(c["runs"]), _pct(c["pass_rate"])])
     if rows:
         out += ["", _table(rows, ["dimension", "value", "runs", "pass rate"])]
+    reruns = [(name, m) for name, m in summary["metrics"].items() if m["criterion"] and m.get("worst_run")]
+    if reruns:
+        out += ["", "the worst run of each judged metric, alone (plots, logs; --video for a video):"]
+        out += [f"  {name} {_num(m['worst'])}: {m['worst_run']['rerun']}" for name, m in reruns]
     if summary["error_texts"]:
         out += ["", "errors:"] + [f"  {e['runs']} x {e['error']}" for e in summary["error_texts"]]
     internal = summary.get("error_codes", {}).get(1)
