@@ -301,6 +301,13 @@ def _robustness_section(folder: Path) -> str:
     items = [f"<li>{_e(reason)}: {_e(runs)} runs</li>" for reason, runs in why]
     if items:
         parts.append('<p>Why runs did not pass:</p>\n<ul class="files">\n' + "\n".join(items) + "\n</ul>")
+    reruns = [(name, m) for name, m in (summary.get("metrics") or {}).items()
+              if isinstance(m, dict) and m.get("criterion") and (m.get("worst_run") or {}).get("rerun")]  # fmt: skip
+    if reruns:
+        items = [f"<li>{_e(name)} {_e(m.get('worst'))}: <code>{_e(m['worst_run']['rerun'])}</code></li>"
+                 for name, m in reruns]  # fmt: skip
+        parts.append("<p>The worst run of each judged metric, to run again alone (its plots and logs; "
+                     '<code>--video</code> for a video):</p>\n<ul class="files">\n' + "\n".join(items) + "\n</ul>")  # fmt: skip
     plots_dir = sweep_dir / "plots"
     known = dict(SWEEP_PLOTS)
     plots = [(name, known.get(name) or _sweep_caption(name)) for name, _ in _pngs(plots_dir, SWEEP_PLOTS)]

@@ -10,6 +10,7 @@ set-up script (scripts/system-packages.sh); without it these tests fail, they do
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import shutil
@@ -279,6 +280,8 @@ def test_forgepath_run_with_sweep_adds_the_robustness_section(tmp_path, chromium
         for value in dimension["values"]:
             assert f'<td title="{key}">{dimension["label"]}</td><td>{value["label"]}</td>' in section
     assert '<a href="robustness/results.csv">' in section and (sweep / "results.csv").stat().st_size > 0
+    rerun = html.escape(summary["metrics"]["rms_force_error_N"]["worst_run"]["rerun"], quote=True)
+    assert f"<code>{rerun}</code>" in section and rerun.startswith("forgepath simulate ")
     plots = sorted(f"robustness/plots/{p.name}" for p in (sweep / "plots").glob("*.png"))
     assert "robustness/plots/pass_map.png" in plots and "robustness/plots/metric_rms_force_error_N.png" in plots
     state = _probe(chromium, out)
