@@ -95,8 +95,10 @@ class HybridGains:
             loop at 1 kHz with one period of measurement delay, over a gain margin of 2.
         applied_force_integral: 1/s, on a contact stiffer than that cap can follow
             (k_e > m_eff force_bandwidth_max^2, with the schedule on) the arm applies the
-            commanded force plus this gain times the force error's integral, instead of
-            moving into the spring to produce it (docs/force_control.md).
+            commanded force plus a gain times the force error's integral, instead of
+            moving into the spring to produce it (docs/force_control.md): this gain at the
+            cap, raised with the contact's natural frequency (times sqrt(k_e / m_eff) /
+            force_bandwidth_max) up to force_bandwidth_max / 2.
         payload_gain_margin: with the schedule on, the bandwidth also stays within
             w_p / sqrt(this), w_p = sqrt(k_e / m_p) the payload's own frequency on the contact
             (m_p the payload's mass, as estimated, beyond the wrist sensor): pressing, the
