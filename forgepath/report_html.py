@@ -264,6 +264,16 @@ def _criteria(criteria: Any) -> str:
     return ", ".join(parts)
 
 
+def _values_set(folder: Path) -> str:
+    """What ``--set`` changed from the scenario file (``set.json``), so that the page does not
+    pass for the file's nominal run."""
+    values = _read_json(folder / "set.json")
+    if not isinstance(values, dict) or not values:
+        return ""
+    items = ", ".join(f"<code>{_e(key)}={_e(value)}</code>" for key, value in values.items())
+    return f'<p class="lead">Run with values changed from the scenario file (<code>--set</code>): {items}.</p>'
+
+
 def _robustness_section(folder: Path) -> str:
     """The robustness sweep's pass rate, overall and per dimension value, why runs did not
     pass, its plots and its table (``robustness/``; nothing without that folder)."""
@@ -394,6 +404,7 @@ def write_html_report(
         f"<h1>{_e(heading)}</h1>",
         f'<p class="lead">{_e(description)}</p>' if description else "",
         f'<p class="lead">Controllers: {_e(", ".join(names) or "none")}. Written by forgepath {_e(__version__)}.</p>',
+        _values_set(folder),
         "<h2>Metrics</h2>",
         _metrics_table(metrics) if metrics else '<p class="missing">no metrics found</p>',
         _videos(folder, names),

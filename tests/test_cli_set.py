@@ -140,3 +140,14 @@ def test_export_c_writes_the_controller_the_values_ask_for(scenario, tmp_path):
     assert ".max_depth = 0.04," in (tmp_path / "c" / "fp_scenario_settings.c").read_text()
     law = (tmp_path / "c" / "forgepath_controller.c").stat().st_size
     assert f"controller law {law / 1024:.0f} KiB" in done.stdout  # sized before the folder moved into place
+
+
+def test_the_report_of_run_says_which_values_were_changed(scenario, tmp_path):
+    done = forgepath("run", str(scenario), "-o", str(tmp_path / "report"), "--no-video", "--set", "noise_wrench=1",
+                     "--set", "payloads.spindle.mass=7kg")  # fmt: skip
+    assert done.returncode == ExitCode.OK, done.stderr
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "Run with values changed from the scenario file" in page
+    assert "<code>noise_wrench=1</code>, <code>payloads.spindle.mass=7kg</code>" in page
+    plain = forgepath("run", str(scenario), "-o", str(tmp_path / "plain"), "--no-video")
+    assert plain.returncode == ExitCode.OK and "values changed" not in (tmp_path / "plain" / "index.html").read_text()
