@@ -10,6 +10,8 @@ Public API::
     fp.write_plan(plan, "out/deburr")   # CSV, NPZ, JSON summary, PNG plots
     res = fp.simulate(sc, controller="hybrid", plan=plan)   # MuJoCo closed loop: res.log, res.metrics
     fp.export_c(sc, "build/controller", plan=plan)          # self-contained C99 controller
+    changed = fp.with_values("scenarios/deburr_casting.yaml", {"payloads.spindle.mass": "25 kg"})
+    fp.simulate(changed.scenario, **changed.simulate_keywords())  # as the CLI's --set KEY=VALUE
 
 ``import forgepath`` is light: each name above is imported on first use (PEP 562), so that
 ``import forgepath.robots`` does not load the planner, the controllers, MuJoCo, OSQP or
@@ -26,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # what the lazy names below resolve to, for type checkers and IDEs
     from . import robots  # noqa: F401
     from .export import export_c  # noqa: F401
+    from .overrides import ChangedScenario, with_values  # noqa: F401
     from .plan_output import write_plan  # noqa: F401
     from .planner import Plan, plan  # noqa: F401
     from .scenario import Scenario, ScenarioError, load_scenario  # noqa: F401
@@ -33,6 +36,7 @@ if TYPE_CHECKING:  # what the lazy names below resolve to, for type checkers and
 
 # public name -> (module, attribute in it; None for the module itself)
 _LAZY: dict[str, tuple[str, str | None]] = {
+    "ChangedScenario": ("forgepath.overrides", "ChangedScenario"),
     "Plan": ("forgepath.planner", "Plan"),
     "Scenario": ("forgepath.scenario", "Scenario"),
     "ScenarioError": ("forgepath.scenario", "ScenarioError"),
@@ -42,6 +46,7 @@ _LAZY: dict[str, tuple[str, str | None]] = {
     "plan": ("forgepath.planner", "plan"),
     "robots": ("forgepath.robots", None),
     "simulate": ("forgepath.simulate", "simulate"),
+    "with_values": ("forgepath.overrides", "with_values"),
     "write_plan": ("forgepath.plan_output", "write_plan"),
 }
 

@@ -146,12 +146,14 @@ def test_import_forgepath_is_lazy_and_resolves_each_public_name_on_first_use():
         out = {"loaded": sorted(m for m in sys.modules if m.startswith("forgepath.")), "dir": dir(fp),
                "all": fp.__all__}
         import forgepath.planner, forgepath.scenario, forgepath.simulate, forgepath.export, forgepath.plan_output
+        import forgepath.overrides
         out["same"] = {
             "plan": fp.plan is forgepath.planner.plan, "Plan": fp.Plan is forgepath.planner.Plan,
             "load_scenario": fp.load_scenario is forgepath.scenario.load_scenario,
             "simulate": fp.simulate is sys.modules["forgepath.simulate"].simulate,
             "export_c": fp.export_c is forgepath.export.export_c,
             "write_plan": fp.write_plan is forgepath.plan_output.write_plan,
+            "with_values": fp.with_values is forgepath.overrides.with_values,
             "robots": fp.robots is sys.modules["forgepath.robots"],
         }
         out["resolved"] = all(getattr(fp, name) is not None for name in fp.__all__)
@@ -163,8 +165,9 @@ def test_import_forgepath_is_lazy_and_resolves_each_public_name_on_first_use():
         print(json.dumps(out))
         """)  # fmt: skip
     assert result["loaded"] == []
-    assert set(result["all"]) == {"Plan", "Scenario", "ScenarioError", "SimulationResult", "__version__", "export_c",
-                                  "load_scenario", "plan", "robots", "simulate", "write_plan"}  # fmt: skip
+    assert set(result["all"]) == {"ChangedScenario", "Plan", "Scenario", "ScenarioError", "SimulationResult",
+                                  "__version__", "export_c", "load_scenario", "plan", "robots", "simulate",
+                                  "with_values", "write_plan"}  # fmt: skip
     assert set(result["all"]) <= set(result["dir"])
     # importing the module forgepath.simulate leaves fp.simulate the function
     assert result["same"] == dict.fromkeys(result["same"], True)
