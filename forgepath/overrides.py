@@ -77,7 +77,8 @@ def parse_set_option(text: str, source: Path | None = None) -> tuple[str, Any]:
 
 def with_values(path: str | Path, values: Mapping[str, Any] | Sequence[str]) -> ChangedScenario:
     """The scenario file `path` with `values` applied: a mapping key path -> value (``"25 kg"``,
-    ``0.03``, ``[2.0, 0.1]``), or ``--set`` texts ``KEY=VALUE``.
+    ``0.03``, ``[2.0, 0.1]``; a text is read as ``--set`` reads it), or ``--set`` texts
+    ``KEY=VALUE``.
 
     Raises:
         ScenarioError: the file is invalid; a key path names nothing (``--set KEY`` in the
@@ -85,7 +86,9 @@ def with_values(path: str | Path, values: Mapping[str, Any] | Sequence[str]) -> 
             problem is in a value it set, else the file's line, the values named).
     """
     path = Path(path)
-    if not isinstance(values, Mapping):
+    if isinstance(values, Mapping):  # a text value reads as --set's does: "2.0" is a number, "25 kg" a mass
+        values = {key: parse_value_text(v) if isinstance(v, str) else v for key, v in values.items()}
+    else:
         values = dict(parse_set_option(text, path) for text in values)
     document = read_yaml(read_text_file(path, "scenario"), path)
     data = copy.deepcopy(document.data)

@@ -54,3 +54,12 @@ def test_04_external_urdf_arm():
     difference = float(out.split("largest difference")[1].split("N m")[0])
     assert np.isfinite(difference) and difference < 1e-9
     assert "joint move to" in out
+
+
+def test_05_sweep_and_rerun(tmp_path):
+    out = run_example("05_sweep_and_rerun.py", str(ROOT / "scenarios" / "deburr_casting.yaml"), str(tmp_path / "sweep"))
+    assert "of 4 runs passed" in out and (tmp_path / "sweep" / "results.parquet").exists()
+    worst = float(out.split("worst run ")[1].split("RMS force error")[1].split("N")[0])
+    again = float(out.split("again, alone: RMS force error")[1].split("N")[0])
+    assert worst == again and "(the same: True)" in out
+    assert "on the command line: forgepath simulate " in out and "--set stiffness_scale=" in out
