@@ -233,6 +233,24 @@ def test_a_stiff_die_is_touched_within_the_impact_budget(k, noise):
     assert np.sqrt(np.mean((f - ref)[steady] ** 2)) <= 0.02 * 150.0
 
 
+def test_the_loading_ramp_on_a_stiff_die_ends_without_the_integral_overshooting():
+    # issue 15's campaign case (1e7 N/m, 1 N / 0.05 N m F/T noise, the default impact budget):
+    # the joints' stiction holds the 300 N/s ramp back, and the applied force's integral makes
+    # up for it. At 20 /s it lagged 18.6 N and overshot the end of the ramp by 33.6 N (22 %,
+    # above the campaign's 20 %); following the contact (34 /s here) 14.3 N and 20.1 N.
+    import forgepath as fp
+
+    plan = deburr_plan_with(1e7)
+    index = next(i for i, c in enumerate(plan.contacts) if c is not None)
+    loading = plan.segments[index]
+    result = fp.simulate(None, plan=plan, duration=loading.t_end + 0.8, noise_wrench=[1.0, 0.05])
+    log = result.log
+    assert result.metrics.get("protective_stop") is None
+    t, f, ref = log["t"], log["force_n"], log["force_n_ref"]
+    after = (t > loading.t_end) & (t <= loading.t_end + 0.5)
+    assert after.sum() > 400 and np.max((f - ref)[after]) <= 0.15 * 150.0
+
+
 def test_a_stiff_die_is_pressed_along_the_whole_path_with_the_tool_on_it():
     # the issue's user case: only the stiffness changed, to 1e9 N/m (the default impact
     # force). Along the path the joints reverse; keeping the observer's estimate of a joint
