@@ -313,7 +313,8 @@ def cmd_compare(args: argparse.Namespace) -> ExitCode:
     planned = _plan(args, changed.scenario)
     # As in run: controller.* options tune the hybrid controller, the baselines run as tuned by default.
     results = {name: _simulate(args, planned, name, changed, name == "hybrid") for name in args.controllers}
-    print(f"{planned.scenario.name}: {planned.trajectory.duration:.2f} s, seed {args.seed}")
+    changes = "".join(f", {key}={value}" for key, value in changed.values.items())
+    print(f"{planned.scenario.name}: {planned.trajectory.duration:.2f} s, seed {args.seed}{changes}")
     print(_metrics_table(results))
     return _report_safety(results)
 

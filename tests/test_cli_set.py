@@ -88,6 +88,9 @@ def test_bad_values_fail_in_one_line_naming_the_option(scenario, tmp_path):
 def test_compare_tunes_the_hybrid_controller_only(scenario):
     done = forgepath("compare", str(scenario), "--controllers", "hybrid", "pid", "--set", SOFT, "--set", DEEPER)
     assert done.returncode == ExitCode.OK, done.stderr  # PID would refuse approach= (an unknown pid option)
+    assert done.stdout.splitlines()[0].endswith(
+        ", seed 0, surfaces.plate.stiffness=2e3N/m, controller.approach.max_depth=40mm"
+    )
     assert forgepath("compare", str(scenario), "--controllers", "pid", "--set", DEEPER).returncode == ExitCode.USAGE
 
 
