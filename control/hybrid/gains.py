@@ -98,7 +98,7 @@ class HybridGains:
             commanded force plus a gain times the force error's integral, instead of
             moving into the spring to produce it (docs/force_control.md): this gain at the
             cap, raised with the contact's natural frequency (times sqrt(k_e / m_eff) /
-            force_bandwidth_max) up to force_bandwidth_max / 2.
+            force_bandwidth_max) up to force_bandwidth_max / 3.
         payload_gain_margin: with the schedule on, the bandwidth also stays within
             w_p / sqrt(this), w_p = sqrt(k_e / m_p) the payload's own frequency on the contact
             (m_p the payload's mass, as estimated, beyond the wrist sensor): pressing, the

@@ -1143,11 +1143,12 @@ static void set_applied_force(fp_controller *c, const switch_output *s)
     c->touching = c->touch_measured >= c->s.detect_force || (c->touching && c->touch_measured >= c->s.lost_force);
     if (c->near_surface && c->force_share < 1.0 && (pressing || c->touching)) {
         /* the integral's gain follows the contact's natural frequency, w_c / w_max = 1 /
-         * sqrt(force_share), as the motion loop's gains would have without the cap, up to half
-         * the cap: the ramp the joints' stiction held back lagged 19 N at 1e7 N/m and overshot
-         * by as much when it ended; at the cap itself 15 kg on a 1e9 N/m die ran away */
+         * sqrt(force_share), as the motion loop's gains would have without the cap, up to a
+         * third of the cap: the ramp the joints' stiction held back lagged 19 N at 1e7 N/m and
+         * overshot by as much when it ended; at the cap itself 15 kg on a 1e9 N/m die ran away,
+         * at half of it a 1e8 N/m ramp's end overshot 10 N (4 N at a third) */
         double gain = c->force_share > 0.0 ? min2(c->s.applied_force_integral / sqrt(c->force_share),
-                                                  max2(c->s.applied_force_integral, 0.5 * c->s.force_bandwidth_max))
+                                                  max2(c->s.applied_force_integral, c->s.force_bandwidth_max / 3.0))
                                             : c->s.applied_force_integral;
         double applied = pressing ? s->force + gain * s->integral : 0.0;
         offset = (1.0 - c->force_share) * (applied - c->touch_measured);
