@@ -117,9 +117,15 @@ def with_values(path: str | Path, values: Mapping[str, Any] | Sequence[str]) -> 
 
 def _check_settings(simulation: dict, targets: dict, path: Path) -> None:
     """The simulation settings the values give, built once here so that a value they refuse
-    (``delay_samples=-1``) fails before any planning, naming its --set (or all of them, for
-    values refused only together)."""
-    keys = [k for k, t in targets.items() if t.kind not in ("scenario", "controller")]
+    (``delay_samples=-1``) fails before any planning, naming its --set: the one refused alone,
+    or all of them for values refused only together (``control_dt`` not a multiple of the
+    ``physics_dt`` given with it)."""
+    keys = [k for k, t in targets.items() if t.kind == "simulation"]  # a registered kind checks its own
+    try:
+        check_simulation_values(simulation)
+        return
+    except DimensionError as exc:
+        together = exc
     for key in keys:
         alone: dict = {}
         apply(targets[key], simulation[targets[key].path[0]], {}, alone)
@@ -127,10 +133,7 @@ def _check_settings(simulation: dict, targets: dict, path: Path) -> None:
             check_simulation_values(alone)
         except DimensionError as exc:
             raise ScenarioError(path, f"--set {key}", None, str(exc)) from None
-    try:
-        check_simulation_values(simulation)
-    except DimensionError as exc:
-        raise ScenarioError(path, f"--set {', '.join(keys)}", None, str(exc)) from None
+    raise ScenarioError(path, f"--set {', '.join(keys)}", None, str(together)) from None
 
 
 def _named(exc: ScenarioError, path: Path, targets: dict) -> ScenarioError:

@@ -97,6 +97,7 @@ def test_compare_tunes_the_hybrid_controller_only(scenario):
 def test_with_values_keeps_the_file_and_its_lines(scenario):
     from forgepath import load_scenario
     from forgepath.overrides import with_values
+    from forgepath.scenario import ScenarioError
 
     original = load_scenario(scenario)
     changed = with_values(scenario, {"payloads.spindle.mass": "25 kg", "noise_wrench": [2.0, 0.1],
@@ -107,6 +108,11 @@ def test_with_values_keeps_the_file_and_its_lines(scenario):
     assert changed.simulation == {"noise_wrench": [2.0, 0.1]}
     assert changed.controller == {"approach": {"max_depth": pytest.approx(0.03)}, "model_mass_scale": 1.2}
     assert changed.simulate_keywords(controller_options=False) == {"noise_wrench": [2.0, 0.1], "model_mass_scale": 1.2}
+    # settings refused only together name both; given together, they are taken
+    together = with_values(scenario, ["physics_dt=0.0005", "control_dt=0.0015"])
+    assert together.simulation == {"physics_dt": 0.0005, "control_dt": 0.0015}
+    with pytest.raises(ScenarioError, match=r"--set control_dt: control_dt \(0.0015 s\) must be a whole multiple"):
+        with_values(scenario, ["control_dt=0.0015"])
     assert changed.kinds == {"payloads.spindle.mass": "scenario", "noise_wrench": "simulation",
                              "controller.approach.max_depth": "controller", "model_mass_scale": "controller"}  # fmt: skip
 
