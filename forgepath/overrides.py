@@ -121,6 +121,8 @@ def _check_settings(simulation: dict, targets: dict, path: Path) -> None:
     or all of them for values refused only together (``control_dt`` not a multiple of the
     ``physics_dt`` given with it)."""
     keys = [k for k, t in targets.items() if t.kind == "simulation"]  # a registered kind checks its own
+    if not keys:
+        return  # (the check imports the cell, and MuJoCo with it)
     try:
         check_simulation_values(simulation)
         return
