@@ -404,3 +404,35 @@ def test_a_runs_rerun_command_gives_its_row(reference, files, tmp_path):
     summary = json.loads((reference.folder / "summary.json").read_text())
     worst = summary["metrics"]["rms_force_error_N"]["worst_run"]
     assert worst["rerun"].startswith("forgepath simulate ") and f"_{worst['run_id']}" in worst["rerun"]
+
+
+def test_run_values_give_the_sweeps_own_variant_offsets_and_factors_resolved(files):
+    """What the rerun command sets (run_values, read back as --set reads it) is, for every run,
+    the scenario and the simulate keywords the sweep itself gives that run: an offset added to
+    the plate's height and a factor on the spindle's mass become absolute values."""
+    import yaml
+
+    from forgepath import with_values
+    from forgepath.scenario import parse_scenario
+    from forgepath.sweep import expand, sweep_from_data
+    from forgepath.sweep.rerun import run_values
+    from forgepath.sweep.runs import _apply_all
+
+    sweep = sweep_from_data({
+        "scenario": str(files / "tiny.yaml"),
+        "set": {"noise_wrench": [2.0, 0.1]},
+        "dimensions": {"surfaces.plate.position[2]": {"from": "-1 mm", "to": "1 mm", "count": 3, "relative": "add"},
+                       "payloads.spindle.mass": {"values": [0.5, 1.5], "relative": "scale"},
+                       "controller.approach.max_depth": ["15 mm", "30 mm"]},
+    }, scenario_path=files / "tiny.yaml")  # fmt: skip
+    expansion = expand(sweep)
+    runs = expansion.runs
+    assert len(runs) == 12
+    for run in runs:
+        values = run_values(sweep, {"params": run.params})
+        changed = with_values(files / "tiny.yaml", values)
+        data, overrides = _apply_all(sweep, expansion.points[run.point])
+        assert changed.scenario == parse_scenario(yaml.safe_dump(data, sort_keys=False), source=files / "tiny.yaml")
+        assert changed.simulate_keywords() == overrides
+    first = run_values(sweep, {"params": runs[0].params})
+    assert first["surfaces.plate.position[2]"] == f"{1.10 - 0.001!r} m" and first["payloads.spindle.mass"] == "3.0 kg"
