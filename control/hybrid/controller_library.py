@@ -118,7 +118,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("reference_jump_accel", "double", 1, "m/s^2, a step of the reference acceleration this large holds that rule off"),
         ("collision_force_filter_time", "double", 1, "s, slow baseline of the wrist force in free motion"),
         ("tracking_error_max", "double", 1, "m, TCP position error (tangential in contact)"),
-        ("force_error_fraction", "double", 1, "pressing, a force error beyond this share of the command"),
+        ("force_error_fraction", "double", 1, "pressing, a force error beyond this share of the plan's force"),
         ("force_error_floor", "double", 1, "N, plus this"),
         ("force_error_time", "double", 1, "s, for this long: force tracking (0: off)"),
         ("ft_force_range", "double", 1, "N, F/T sensor range (force components)"),

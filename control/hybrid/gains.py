@@ -210,9 +210,9 @@ def replace_from_options(value: T, options: Mapping[str, Any] | None, where: str
                 changes[key] = replace_from_options(old, new, f"{path}.")
             else:
                 changes[key] = _setting(old, new, path)
+        except ControllerOptionError:
+            raise
         except (TypeError, ValueError) as exc:  # a dataclass's own check (PdGains: gains >= 0)
-            if isinstance(exc, ControllerOptionError):
-                raise
             raise ControllerOptionError(f"{path}: {exc}") from None
     return dataclasses.replace(value, **changes)  # type: ignore[type-var]
 
