@@ -439,6 +439,7 @@ class ControllerBinding:
                      "fp_controller_qp"):  # fmt: skip
             getattr(lib, name).argtypes = [void, void]
         lib.fp_controller_reset.argtypes = [void]
+        lib.fp_settings_problem.argtypes, lib.fp_settings_problem.restype = [void], ctypes.c_char_p
         # called without argtypes, on prebuilt pointer objects: converting seven arguments per
         # call costs more than the call itself
         self._step = ctypes.CDLL(str(self.library)).fp_controller_step_measured
@@ -469,11 +470,10 @@ class ControllerBinding:
     def init(self, settings: ctypes.Structure) -> None:
         self._settings = settings
         status = self.lib.fp_controller_init(self.address, ctypes.addressof(settings))
-        if status != 0:
-            raise ControllerOptionError(  # every other setting is checked as an option (>= 0) before
-                f"the C step refused the settings (fp_controller_init: status {status}): "
-                "fallback.failures_before_stop and supervision's *_steps count at least 1, "
-                "estimator.forgetting_time must be > 0"
+        if status != 0:  # the options were checked for type and sign before; the C knows the rest
+            problem = self.lib.fp_settings_problem(ctypes.addressof(settings))
+            raise ControllerOptionError(
+                f"the C step refused the settings (fp_controller_init: status {status}): {problem.decode()}"
             )
 
     def reset(self) -> None:

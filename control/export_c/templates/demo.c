@@ -29,7 +29,7 @@ int main(void)
     const double period = fp_reference_period();
 
     if (fp_controller_init(&controller, &fp_scenario_settings) != FP_OK) {
-        fprintf(stderr, "init failed\n");
+        fprintf(stderr, "init failed: %s\n", fp_settings_problem(&fp_scenario_settings));
         return 1;
     }
     fp_reference_at(&controller, 0.0, &reference);

@@ -236,24 +236,41 @@ static void reset_state(fp_controller *c)
     c->info.event_index = -1;
 }
 
-static int settings_valid(const fp_settings *s)
+const char *fp_settings_problem(const fp_settings *s)
 {
-    return all_finite(s->torque_max, N) && all_finite(s->qp_constants, FP_QP_CONSTANTS) &&
-           all_finite(s->brake_velocity_max, N) && all_finite(s->brake_acceleration_max, N) &&
-           all_finite(s->brake_jerk_max, N) && all_finite(s->observer_bound, N) &&
-           all_finite(s->estimator_prior, 10) && all_finite(s->estimator_prior_covariance, 100) &&
-           s->acceleration_filter_time >= 0.0 && s->observer_filter_time >= 0.0 &&
-           s->estimator_filter_time >= 0.0 && s->estimator_forgetting_time > 0.0 && s->failures_before_stop >= 1 &&
-           all_finite(s->collision_torque_floor, N) && s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 &&
-           s->collision_steps >= 1 && s->force_limit_steps >= 1 && s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
-           s->retract_distance >= 0.0 && s->retract_time >= 0.0 && !isnan(s->force_limit) &&
-           s->max_depth >= 0.0 && s->max_search_time >= 0.0 && s->wrench_filter_time >= 0.0 &&
-           s->payload_gain_margin >= 0.0;
+    /* the one copy of these rules: the Python binding reports this text when init refuses */
+#define REQUIRE(holds, why) \
+    if (!(holds)) {         \
+        return why;         \
+    }
+    REQUIRE(s != NULL, "no settings");
+    REQUIRE(all_finite(s->torque_max, N) && all_finite(s->qp_constants, FP_QP_CONSTANTS) &&
+                all_finite(s->brake_velocity_max, N) && all_finite(s->brake_acceleration_max, N) &&
+                all_finite(s->brake_jerk_max, N) && all_finite(s->observer_bound, N) &&
+                all_finite(s->collision_torque_floor, N) && !isnan(s->force_limit),
+            "torque_max, qp_constants, brake_*_max, observer_bound and collision_torque_floor must be finite, "
+            "force_limit a number");
+    REQUIRE(all_finite(s->estimator_prior, 10) && all_finite(s->estimator_prior_covariance, 100),
+            "estimator_prior and estimator_prior_covariance must be finite");
+    REQUIRE(s->acceleration_filter_time >= 0.0 && s->observer_filter_time >= 0.0 && s->estimator_filter_time >= 0.0 &&
+                s->collision_filter_time >= 0.0 && s->collision_force_filter_time >= 0.0 &&
+                s->wrench_filter_time >= 0.0,
+            "every *_filter_time must be >= 0 s");
+    REQUIRE(s->estimator_forgetting_time > 0.0, "estimator_forgetting_time must be > 0 s");
+    REQUIRE(s->failures_before_stop >= 1, "failures_before_stop must count at least 1");
+    REQUIRE(s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 && s->collision_steps >= 1 &&
+                s->force_limit_steps >= 1,
+            "ft_frozen_steps, ft_invalid_steps, collision_steps and force_limit_steps must count at least 1");
+    REQUIRE(s->retract_distance >= 0.0 && s->retract_time >= 0.0 && s->max_depth >= 0.0 &&
+                s->max_search_time >= 0.0 && s->payload_gain_margin >= 0.0,
+            "retract_distance, retract_time, max_depth, max_search_time and payload_gain_margin must be >= 0");
+#undef REQUIRE
+    return NULL;
 }
 
 int fp_controller_init(fp_controller *c, const fp_settings *settings)
 {
-    if (c == NULL || settings == NULL || !settings_valid(settings)) {
+    if (c == NULL || fp_settings_problem(settings) != NULL) {
         return FP_BAD_ARGUMENT;
     }
     c->s = *settings;
@@ -264,7 +281,7 @@ int fp_controller_init(fp_controller *c, const fp_settings *settings)
 
 int fp_controller_set_settings(fp_controller *c, const fp_settings *settings)
 {
-    if (c == NULL || settings == NULL || !settings_valid(settings)) {
+    if (c == NULL || fp_settings_problem(settings) != NULL) {
         return FP_BAD_ARGUMENT;
     }
     if (c->initialized != INITIALIZED_MAGIC) {

@@ -117,8 +117,11 @@ typedef struct {
 size_t fp_controller_size(void);
 
 /* Set up `c` (any memory of fp_controller_size() bytes) with `settings` (copied).
- * FP_BAD_ARGUMENT for NULL or invalid settings (non-finite limits, ...). */
+ * FP_BAD_ARGUMENT for NULL or invalid settings (fp_settings_problem says which). */
 int fp_controller_init(fp_controller *c, const fp_settings *settings);
+
+/* Why init would refuse `settings`, the fields named (static text), or NULL when they hold. */
+const char *fp_settings_problem(const fp_settings *settings);
 
 /* Other settings from now on (gains, limits, ...), the state kept. */
 int fp_controller_set_settings(fp_controller *c, const fp_settings *settings);
