@@ -613,13 +613,16 @@ def main(argv: list[str] | None = None) -> int:
             hint = "" if args.verbose else "; run with -v for the traceback"
             print(f"forgepath: internal error: {type(exc).__name__}{where}: {exc}{hint}", file=sys.stderr)
             return int(ExitCode.INTERNAL_ERROR)
-        text = str(exc).strip()
-        first, _, details = text.partition("\n")
-        if details and args.verbose:
-            first += "\n" + details
-        elif details:
-            first += " (run with -v for the details)"
-        print(f"forgepath: error: {first}", file=sys.stderr)
+        # a scenario's problems one line each, as a compiler lists them; any one's details with -v
+        problems = [exc, *exc.more] if isinstance(exc, ScenarioError) else [exc]
+        for problem in problems:
+            text = (problem.problem_text() if isinstance(problem, ScenarioError) else str(problem)).strip()
+            first, _, details = text.partition("\n")
+            if details and args.verbose:
+                first += "\n" + details
+            elif details:
+                first += " (run with -v for the details)"
+            print(f"forgepath: error: {first}", file=sys.stderr)
         return int(code)
 
 

@@ -483,3 +483,40 @@ def test_every_default_in_the_schema_is_valid_where_it_stands():
     assert resolver_schema is not None
     walk(schema)
     assert checked >= 3
+
+
+def test_every_problem_of_a_file_is_reported_at_once_each_at_its_line(tmp_path):
+    """Three problems in three places: the error is the first, its `more` the other two, and the
+    command line prints one line per problem (a user fixes them all in one edit)."""
+    text = GOOD
+    for old, new in [("[0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]", "[0, 0, 0, 0, 90, 0]"),
+                     ("to: [1.1 m, 0 m, 0.6 m]", "to: [1.1, 0, 0.6]"), ("duration: 1 s", "duration: 1 m")]:  # fmt: skip
+        assert old in text
+        text = text.replace(old, new, 1)
+    lines = {key: next(n for n, line in enumerate(text.splitlines(), 1) if marker in line)
+             for key, marker in [("start.joints", "[0, 0, 0, 0, 90, 0]"), ("segments[1].to", "[1.1, 0, 0.6]"),
+                                 ("segments[4].duration", "duration: 1 m")]}  # fmt: skip
+    path = write(tmp_path, text, "three.yaml")
+    with pytest.raises(fp.ScenarioError) as caught:
+        fp.load_scenario(path)
+    problems = [caught.value, *caught.value.more]
+    assert {(p.key_path, p.line) for p in problems} == set(lines.items())
+    assert str(caught.value).splitlines() == [p.problem_text() for p in problems]
+
+    result = run_cli("plan", str(path), "-o", str(tmp_path / "plan"))
+    assert result.returncode == ExitCode.BAD_INPUT
+    printed = result.stderr.strip().splitlines()
+    assert len(printed) == 3, result.stderr
+    for key, line in lines.items():
+        assert any(f"three.yaml:{line}: {key}: " in p and p.startswith("forgepath: error: ") for p in printed), key
+    assert not (tmp_path / "plan").exists()
+
+
+def test_a_list_made_empty_by_its_bad_item_reports_the_item_alone(tmp_path):
+    """pydantic also says the segment list is too short once its only item fails: that follows
+    from the item's problem and is not listed beside it."""
+    path = write(tmp_path, "name: x\nrobot: smec6\nstart: {joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}\n"
+                           "segments:\n  - line: {to: [1 m, 0 m, 1 m]}\n", "one_item.yaml")  # fmt: skip
+    with pytest.raises(fp.ScenarioError) as caught:
+        fp.load_scenario(path)
+    assert caught.value.key_path == "segments[0].type" and caught.value.line == 5 and caught.value.more == ()

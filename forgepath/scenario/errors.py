@@ -34,22 +34,36 @@ class ScenarioError(ValueError):
         key_path: where in the document, e.g. ``'segments[3].contact.surface'`` ('' = whole file).
         line: 1-based line number in the file, or None when unknown.
         reason: what is wrong, in words.
+        more: the other problems found in the same pass (all in one go, as a compiler lists
+            them); ``str()`` gives one line per problem, this one first.
     """
 
-    def __init__(self, path: "str | Path | None", key_path: "str | KeyPath", line: int | None, reason: str):
+    def __init__(
+        self,
+        path: "str | Path | None",
+        key_path: "str | KeyPath",
+        line: int | None,
+        reason: str,
+        more: "Sequence[ScenarioError]" = (),
+    ):
         path = None if path is None else Path(path)
         key_path = format_key_path(key_path)
         # args keeps the constructor arguments, so the error pickles (multiprocessing) intact.
-        super().__init__(path, key_path, line, reason)
+        super().__init__(path, key_path, line, reason, tuple(more))
         self.path = path
         self.key_path = key_path
         self.line = line
         self.reason = reason
+        self.more = tuple(more)  # further problems found in the same pass, one line each
 
-    def __str__(self) -> str:
+    def problem_text(self) -> str:
+        """This problem alone: ``file:line: key.path: reason``."""
         where = str(self.path) if self.path is not None else "<scenario>"
         if self.line is not None:
             where += f":{self.line}"
         if self.key_path:
             where += f": {self.key_path}"
         return f"{where}: {self.reason}"
+
+    def __str__(self) -> str:
+        return "\n".join(problem.problem_text() for problem in (self, *self.more))

@@ -139,10 +139,12 @@ def _reason(error: dict, data: Any, path: tuple) -> tuple[tuple, str]:
 
 
 def _scenario_error(exc: ValidationError, document: YamlDocument, source: Path | None) -> ScenarioError:
-    errors = exc.errors(include_url=False)
+    """Every problem of the file, in one error: the first, and the others in ``more``."""
+    found = [_reason(error, document.data, _document_path(error["loc"])) for error in exc.errors(include_url=False)]
+    # a list's own complaint (too short once its bad item is dropped, say) follows from the
+    # problem inside it, which says more: only the innermost is kept
+    problems = [(path, reason) for path, reason in found
+                if not any(len(inner) > len(path) and tuple(inner[: len(path)]) == tuple(path) for inner, _ in found)]  # fmt: skip
+    errors = [ScenarioError(source, path, document.line_of(path), reason) for path, reason in problems or found]
     first = errors[0]
-    path, reason = _reason(first, document.data, _document_path(first["loc"]))
-    if len(errors) > 1:
-        more = len(errors) - 1
-        reason += f" (and {more} more problem{'s' if more > 1 else ''})"
-    return ScenarioError(source, path, document.line_of(path), reason)
+    return ScenarioError(first.path, first.key_path, first.line, first.reason, errors[1:])

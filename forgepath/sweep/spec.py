@@ -57,11 +57,11 @@ class SweepError(ScenarioError):
     """A sweep cannot be used as written: file, line, key path and reason (like ScenarioError,
     which it is, so the command line reports it the same way, exit code BAD_INPUT)."""
 
-    def __str__(self) -> str:
+    def problem_text(self) -> str:
         if self.path is None:  # built from command-line options
             where = "forgepath sweep"
             return f"{where}: {self.key_path}: {self.reason}" if self.key_path else f"{where}: {self.reason}"
-        return super().__str__()
+        return super().problem_text()
 
 
 # -- the schema ------------------------------------------------------------------------------------
