@@ -292,6 +292,11 @@ def test_sweep_file_errors_name_file_line_and_key(files, tmp_path):
     with pytest.raises(SweepError, match=r"bad.yaml:4: metrics.rms_force_eror_N: .*did you mean 'rms_force_error_N'"):
         load_sweep(bad)
 
+    bad.write_text(f"scenario: {files / 'tiny.yaml'}\ndimensions: 3\nmin_pass_rate: often\n")
+    with pytest.raises(SweepError) as error:  # both problems, each at its line
+        load_sweep(bad)
+    assert [(p.key_path, p.line) for p in (error.value, *error.value.more)] == [("dimensions", 2), ("min_pass_rate", 3)]
+
 
 def test_command_line_errors_and_folder_rule(files, reference, tmp_path):
     from forgepath.cli import main

@@ -322,18 +322,18 @@ def sweep_from_data(data: dict, source: Path | None = None, lines: dict | None =
 
     try:
         spec = SweepFile.model_validate(data)
-    except ValidationError as exc:
-        error = exc.errors(include_url=False)[0]
-        loc = _document_path(error["loc"], data)
-        reason = error["msg"]
-        if error["type"] == "unknown_key":
-            loc = (*loc, error["ctx"]["key"])
-        elif error["type"] == "missing":
-            reason = f"missing key '{loc[-1]}'" + (" (the scenario file to sweep)" if loc[-1] == "scenario" else "")
-        more = len(exc.errors()) - 1
-        if more:
-            reason += f" (and {more} more problem{'s' if more > 1 else ''})"
-        raise fail(loc, reason[:1].lower() + reason[1:]) from None
+    except ValidationError as exc:  # every problem at once, as a scenario's are
+        problems = []
+        for error in exc.errors(include_url=False):
+            loc = _document_path(error["loc"], data)
+            reason = error["msg"]
+            if error["type"] == "unknown_key":
+                loc = (*loc, error["ctx"]["key"])
+            elif error["type"] == "missing":
+                reason = f"missing key '{loc[-1]}'" + (" (the scenario file to sweep)" if loc[-1] == "scenario" else "")
+            problems.append(fail(loc, reason[:1].lower() + reason[1:]))
+        first = problems[0]
+        raise SweepError(first.path, first.key_path, first.line, first.reason, problems[1:]) from None
 
     base = source.parent if source is not None else Path.cwd()
     if scenario_path is None:
