@@ -273,11 +273,14 @@ def test_a_bad_option_value_is_named_not_a_crash(plan, name, options, message):
         factory(name)(plan, options)
 
 
-def test_osqp_refusing_the_qp_settings_is_an_option_error(plan):
+def test_osqp_refusing_the_qp_settings_is_an_option_error(plan, capsys):
+    """OSQP's own reason is in the error, not printed beside it (the command line's one line)."""
     from forgepath.control.registry import ControllerOptionError
 
-    with pytest.raises(ControllerOptionError, match=r"OSQP refused the QP settings .*alpha=5\.0"):
+    with pytest.raises(ControllerOptionError, match=r"OSQP refused the QP settings \(error 2: validate_settings: "
+                       r"alpha must be strictly between 0 and 2\).*alpha=5\.0"):  # fmt: skip
         factory("hybrid")(plan, {"qp": {"alpha": 5.0}})
+    assert capsys.readouterr().out == ""
 
 
 def test_step_time_of_the_hybrid_controller_is_reported(plan):

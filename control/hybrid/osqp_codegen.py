@@ -96,9 +96,12 @@ otherwise FileExistsError.
 from __future__ import annotations
 
 import codecs
+import contextlib
+import io
 import re
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -269,13 +272,18 @@ def _checked_problem(P, q, A, l, u):
 def _write(root: Path, P, q, A, l, u, setup_settings: dict[str, Any], prefix: str) -> None:
     """OSQP's codegen into root, then its workspace replaced by <prefix>memory.{h,c}."""
     solver = osqp.OSQP(algebra="builtin")  # codegen is a capability of the builtin algebra
+    printed = io.StringIO()  # OSQP prints why it refuses (through Python's stdout): into the error
     try:
-        solver.setup(P, q, A, l, u, **setup_settings)
+        with contextlib.redirect_stdout(printed):
+            solver.setup(P, q, A, l, u, **setup_settings)
     except osqp.interface.OSQPException as exc:  # the data is checked above: the settings are refused
+        lines = printed.getvalue().splitlines()  # its first line names the setting
+        why = lines[0].removeprefix("ERROR in ").strip() if lines else "settings validation"
         raise ControllerOptionError(
-            f"OSQP refused the QP settings (error {exc}: OSQP's settings validation): check the qp options "
+            f"OSQP refused the QP settings (error {exc}: {why}): check the qp options "
             f"({', '.join(f'{k}={v}' for k, v in setup_settings.items())})"
         ) from None
+    sys.stdout.write(printed.getvalue())  # what it prints when it accepts them (qp.verbose) is the user's
     generated = root / "osqp"  # OSQP's codegen copies its sources into a folder it creates
     solver.codegen(
         str(generated), parameters="matrices", extension_name=None, use_float=False, printing_enable=False,
