@@ -247,10 +247,18 @@ def cmd_schema(args: argparse.Namespace) -> ExitCode:
     if not args.check:
         print(json.dumps(scenario_json_schema(), indent=2))
         return ExitCode.OK
-    for path in args.check:  # the first bad file raises ScenarioError: main reports it
-        scenario = load_scenario(path)
+    bad = 0
+    for path in args.check:  # every file, as a linter checks them: all the bad ones are listed
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError as exc:
+            _print_error(exc, args.verbose)
+            bad += 1
+            continue
         print(f"{path}: ok ({len(scenario.segments)} segments)")
-    return ExitCode.OK
+    if bad and len(args.check) > 1:
+        print(f"{bad} of {len(args.check)} scenario files have problems", file=sys.stderr)
+    return ExitCode.BAD_INPUT if bad else ExitCode.OK
 
 
 def cmd_plan(args: argparse.Namespace) -> ExitCode:
@@ -613,17 +621,22 @@ def main(argv: list[str] | None = None) -> int:
             hint = "" if args.verbose else "; run with -v for the traceback"
             print(f"forgepath: internal error: {type(exc).__name__}{where}: {exc}{hint}", file=sys.stderr)
             return int(ExitCode.INTERNAL_ERROR)
-        # a scenario's problems one line each, as a compiler lists them; any one's details with -v
-        problems = [exc, *exc.more] if isinstance(exc, ScenarioError) else [exc]
-        for problem in problems:
-            text = (problem.problem_text() if isinstance(problem, ScenarioError) else str(problem)).strip()
-            first, _, details = text.partition("\n")
-            if details and args.verbose:
-                first += "\n" + details
-            elif details:
-                first += " (run with -v for the details)"
-            print(f"forgepath: error: {first}", file=sys.stderr)
+        _print_error(exc, args.verbose)
         return int(code)
+
+
+def _print_error(exc: Exception, verbose: int) -> None:
+    """A user's error on stderr: one line, a scenario's problems one line each (as a compiler
+    lists them); any one's further lines only with -v."""
+    problems = [exc, *exc.more] if isinstance(exc, ScenarioError) else [exc]
+    for problem in problems:
+        text = (problem.problem_text() if isinstance(problem, ScenarioError) else str(problem)).strip()
+        first, _, details = text.partition("\n")
+        if details and verbose:
+            first += "\n" + details
+        elif details:
+            first += " (run with -v for the details)"
+        print(f"forgepath: error: {first}", file=sys.stderr)
 
 
 if __name__ == "__main__":

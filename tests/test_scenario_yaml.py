@@ -520,3 +520,16 @@ def test_a_list_made_empty_by_its_bad_item_reports_the_item_alone(tmp_path):
     with pytest.raises(fp.ScenarioError) as caught:
         fp.load_scenario(path)
     assert caught.value.key_path == "segments[0].type" and caught.value.line == 5 and caught.value.more == ()
+
+
+def test_schema_check_lists_every_bad_file_and_exits_bad_input(tmp_path):
+    good = write(tmp_path, GOOD, "good.yaml")
+    one = write(tmp_path, variant("duration: 1 s", "duration: 1 m")[0], "one.yaml")
+    two = write(tmp_path, variant("blend_radius: 20 mm", "blend_radius: 20")[0], "two.yaml")
+    result = run_cli("schema", "--check", str(one), str(good), str(two))
+    assert result.returncode == ExitCode.BAD_INPUT
+    assert result.stdout.strip() == f"{good}: ok (5 segments)"
+    errors = result.stderr.strip().splitlines()
+    assert [line.split(": ")[2] for line in errors[:2]] == [f"{one}:{variant('duration: 1 s', 'x')[1]}",
+                                                            f"{two}:{variant('blend_radius: 20 mm', 'x')[1]}"]  # fmt: skip
+    assert errors[2] == "2 of 3 scenario files have problems"
