@@ -123,7 +123,7 @@ int fp_controller_init(fp_controller *c, const fp_settings *settings);
 /* Why init would refuse `settings`, the fields named (static text), or NULL when they hold. */
 const char *fp_settings_problem(const fp_settings *settings);
 
-/* Other settings from now on (gains, limits, ...), the state kept. */
+/* Other settings from now on (gains, limits, ...), the state kept; refused as by init. */
 int fp_controller_set_settings(fp_controller *c, const fp_settings *settings);
 
 /* Back to the state after init (contact phase, estimates, warm start, latched stop). */
