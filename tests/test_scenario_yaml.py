@@ -9,6 +9,7 @@ wherever the JSON Schema can say what is wrong.
 from __future__ import annotations
 
 import json
+import pickle
 import re
 import subprocess
 import sys
@@ -502,6 +503,7 @@ def test_every_problem_of_a_file_is_reported_at_once_each_at_its_line(tmp_path):
     problems = [caught.value, *caught.value.more]
     assert {(p.key_path, p.line) for p in problems} == set(lines.items())
     assert str(caught.value).splitlines() == [p.problem_text() for p in problems]
+    assert str(pickle.loads(pickle.dumps(caught.value))) == str(caught.value)  # sweep workers send it
 
     result = run_cli("plan", str(path), "-o", str(tmp_path / "plan"))
     assert result.returncode == ExitCode.BAD_INPUT

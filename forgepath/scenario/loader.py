@@ -141,6 +141,7 @@ def _reason(error: dict, data: Any, path: tuple) -> tuple[tuple, str]:
 def _scenario_error(exc: ValidationError, document: YamlDocument, source: Path | None) -> ScenarioError:
     """Every problem of the file, in one error: the first, and the others in ``more``."""
     found = [_reason(error, document.data, _document_path(error["loc"])) for error in exc.errors(include_url=False)]
+    found = list(dict.fromkeys(found))  # a union's alternatives can say the same thing twice
     # a list's own complaint (too short once its bad item is dropped, say) follows from the
     # problem inside it, which says more: only the innermost is kept
     problems = [(path, reason) for path, reason in found
