@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from forgepath.control.simulation.metrics import pose_steps, position_errors
+
 from .plan_output import atomic_directory
 from .simulate import SimulationResult
 
@@ -80,7 +82,13 @@ def plot_torques(path: Path, result: SimulationResult, label: str, joints=(0, 1,
 
 
 def plot_cartesian_path(path: Path, result: SimulationResult, label: str) -> None:
-    """Paper Fig. 13: desired against actual tool path (3D, and the tracking error)."""
+    cartesian_path_figure(result, label).savefig(path, dpi=110)
+
+
+def cartesian_path_figure(result: SimulationResult, label: str) -> Figure:
+    """Paper Fig. 13: desired against actual tool path (3D, m), and the tracking error (mm) in
+    three lines: the error the metrics count, the joint moves they leave out, the press along
+    the contact normal."""
     log = result.log
     fig = Figure(figsize=(12, 5), layout="constrained")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -91,12 +99,24 @@ def plot_cartesian_path(path: Path, result: SimulationResult, label: str) -> Non
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8)
     err = fig.add_subplot(1, 2, 2)
-    err.plot(log["t"], 1e3 * np.linalg.norm(log["tool_pos"] - log["tool_pos_ref"], axis=1), "C3", lw=1)
+    # the error the metrics report (tangential in contact, on the segments that prescribe the tool
+    # pose), then what they leave out: joint moves, whose Cartesian path is not prescribed, and the
+    # part along the contact normal, which force control sets (the press, F / k_e), not position
+    counted = pose_steps(log, result.plan.segments)
+    tangential = 1e3 * position_errors(log)
+    along_normal = 1e3 * np.abs(np.sum((log["tool_pos"] - log["tool_pos_ref"]) * log["contact_normal_ref"], axis=1))
+    err.plot(log["t"], np.where(counted, tangential, np.nan), "C3", lw=1, label="position-controlled (the metrics')")
+    err.plot(
+        log["t"], np.where(counted, np.nan, tangential), "C3", lw=0.8, alpha=0.35, label="joint moves (not counted)"
+    )
+    if np.any(along_normal):
+        err.plot(log["t"], along_normal, color="0.6", lw=0.8, label="along the contact normal (force-controlled)")
+    err.legend(fontsize=8)
     err.set_xlabel("time [s]")
     err.set_ylabel("tool position error [mm]")
     err.grid(alpha=0.3)
     fig.suptitle(f"{label}: working path, desired vs actual")
-    fig.savefig(path, dpi=110)
+    return fig
 
 
 def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:

@@ -316,6 +316,28 @@ def test_simulate_runs_a_controller_object_and_passes_overrides(plan):
         fp.simulate(None, controller=JointPDGravity(plan.robot), plan=plan, duration=0.1, gain=3.0)
 
 
+def test_the_path_error_plot_draws_what_the_metrics_count_and_apart_what_they_leave_out(plan):
+    """The working-path figure's first error line is the metric's error (its max is
+    max_position_error_mm); the joint moves and the press along the contact normal are drawn
+    apart, so that the figure and the table agree (3.5 s: a move, the approach and the press)."""
+    from forgepath.simulation_output import cartesian_path_figure
+
+    result = fp.simulate(None, "hybrid", plan=plan, duration=3.5)
+    counted, moves, along_normal = cartesian_path_figure(result, "test").axes[1].lines
+    assert np.nanmax(counted.get_ydata()) == pytest.approx(result.metrics["max_position_error_mm"], rel=1e-12)
+    steps = len(result.log)
+    assert np.isfinite(counted.get_ydata()).sum() + np.isfinite(moves.get_ydata()).sum() == steps
+    assert np.isfinite(moves.get_ydata()).any()  # the plan starts with a joint move
+    pressed = result.log["contact_ref"] & (result.log["force_n"] > 100.0)
+    stiffness = plan.scenario.surfaces["workpiece"].stiffness
+    np.testing.assert_allclose(  # the press is F / k_e deep, where the metrics do not look
+        np.asarray(along_normal.get_ydata())[pressed],
+        1e3 * result.log["force_n"][pressed] / stiffness,
+        rtol=0.05,
+        atol=0.02,
+    )
+
+
 def test_simulate_resolves_controller_names_through_the_registry(plan, monkeypatch):
     monkeypatch.setattr(registry, "CONTROLLERS", dict(registry.CONTROLLERS))
     received = {}
