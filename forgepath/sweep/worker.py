@@ -131,7 +131,8 @@ def _error_text(exc: BaseException) -> str:
 
 
 def _scenario_error_text(exc) -> str:
-    return f"{exc.key_path}: {exc.reason}" if exc.key_path else exc.reason
+    """Every problem of the run's scenario, ``key.path: reason`` each, in one row's line."""
+    return "; ".join(f"{p.key_path}: {p.reason}" if p.key_path else p.reason for p in (exc, *exc.more))
 
 
 def _classified(exc: BaseException) -> tuple[str, int, str | None]:
