@@ -356,7 +356,8 @@ def test_simulate_resolves_controller_names_through_the_registry(plan, monkeypat
 
 def test_log_saves_every_array(plan, cell, tmp_path):
     log = _run(plan, cell, Faulty(plan.robot, []), duration=0.05)
-    saved = np.load(log.save(tmp_path / "log.npz"))
+    saved = np.load(log.save(tmp_path / "new" / "log.npz"))  # its folder is made
+    assert [p.name for p in (tmp_path / "new").iterdir()] == ["log.npz"]  # nothing partial beside it
     for key in log.arrays:
         np.testing.assert_array_equal(saved[key], log[key])
     np.testing.assert_array_equal(saved["info.qp_solve_us"], log["qp_solve_us"])

@@ -42,6 +42,7 @@ logged array and the controller's value is in ``log.controller_info[key]``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -113,13 +114,22 @@ class SimulationLog:
         return [key for key in self.keys() if key.endswith(WALL_CLOCK_SUFFIXES)]
 
     def save(self, path: str | Path) -> Path:
-        """Write all arrays to a compressed ``.npz`` (controller info keys prefixed ``info.``)."""
+        """Write all arrays to a compressed ``.npz`` (controller info keys prefixed ``info.``),
+        its folder made if missing; written whole beside it, then renamed into place, so that an
+        interrupted save leaves no half-written file under `path`."""
         path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = dict(self.arrays)
         arrays.update({f"info.{key}": value for key, value in self.controller_info.items()})
         arrays["surface_names"] = np.array(self.surface_names, dtype=str)
         arrays["realtime_factor"] = np.array(self.realtime_factor)
         arrays["fault_kinds"] = np.array([fault.kind for fault in self.faults], dtype=str)
         arrays["geom_bodies"] = np.array(self.geom_bodies, dtype=str)
-        np.savez_compressed(path, **arrays)
+        partial = path.with_name(f".{path.name}.partial")
+        try:
+            with open(partial, "wb") as file:  # a file object: numpy adds no ".npz" to its name
+                np.savez_compressed(file, **arrays)
+            os.replace(partial, path)
+        finally:
+            partial.unlink(missing_ok=True)
         return path
