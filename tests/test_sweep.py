@@ -441,3 +441,23 @@ def test_run_values_give_the_sweeps_own_variant_offsets_and_factors_resolved(fil
         assert changed.simulate_keywords() == overrides
     first = run_values(sweep, {"params": runs[0].params})
     assert first["surfaces.plate.position[2]"] == f"{1.10 - 0.001!r} m" and first["payloads.spindle.mass"] == "3.0 kg"
+
+
+def test_a_script_without_the_main_guard_is_told_so(files, tmp_path):
+    """The local cluster's spawned workers import the calling script; without the
+    ``if __name__ == "__main__":`` guard each would run the sweep again. run_sweep refuses in
+    them with the reason, instead of the folder lock's message, and the script fails."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from forgepath.sweep import load_sweep, run_sweep\n"
+        f"run_sweep(load_sweep({str(files / 'tiny_sweep.yaml')!r}), {str(tmp_path / 'out')!r}, n_workers=1)\n"
+    )
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode != 0
+    assert (
+        "run_sweep was called while a spawned worker process imported the calling script: put the script" in done.stderr
+    )
+    assert "another sweep is writing this folder" not in done.stderr

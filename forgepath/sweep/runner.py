@@ -23,6 +23,7 @@
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import time
 import uuid
@@ -205,6 +206,19 @@ def _lost(run: Run, exc: BaseException) -> dict:
     }
 
 
+def _refuse_in_a_spawned_import() -> None:
+    """A worker the local cluster spawns imports the user's script while it starts: without
+    the main guard the script's run_sweep call would run the whole sweep again in each worker
+    (and stop on the folder's lock, a message that hides why). Said plainly instead, with the
+    test multiprocessing itself makes (``_check_not_importing_main``): a process still
+    inheriting its parent's state is importing the main script."""
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError(
+            "run_sweep was called while a spawned worker process imported the calling script: put the "
+            "script's sweep under if __name__ == \"__main__\": (the local cluster's workers import the script)"
+        )
+
+
 def run_sweep(
     sweep: Sweep,
     output: str | Path,
@@ -238,9 +252,12 @@ def run_sweep(
     Raises:
         OutputExistsError: `output` holds something else and `force` is False.
         SweepError: the sweep's design repeats a run.
+        RuntimeError: called while a spawned process imports the calling script (a script
+            without the ``if __name__ == "__main__":`` guard, run on a local cluster).
     """
     from filelock import FileLock, Timeout
 
+    _refuse_in_a_spawned_import()
     tic = time.perf_counter()
     try:
         expansion = expand(sweep)
