@@ -37,6 +37,7 @@ METRIC_ROWS = (
     ("torque_saturation_s", "torque saturation [s]", 3),
     ("joint_limit_violations", "joint limit violations", 0),
     ("unplanned_contact_peak_force_N", "unplanned contact peak [N]", 1),
+    ("failed_solves", "failed QP solves (held)", 0),
     ("qp_solve_us_p50", "QP solve p50 [us]", 1),
     ("qp_solve_us_p99", "QP solve p99 [us]", 1),
     ("step_us_p99", "controller step p99 [us]", 1),
@@ -151,10 +152,12 @@ def _write_values(folder: Path, changed) -> None:
 
 
 def _report_safety(results: dict) -> ExitCode:
-    from .simulate import safety_problems  # here: the simulator (MuJoCo) loads after MUJOCO_GL is chosen
+    from .simulate import safety_problems, warnings_of  # here: the simulator (MuJoCo) loads after MUJOCO_GL is chosen
 
     code = ExitCode.OK
     for name, result in results.items():
+        for warning in warnings_of(result):  # held within limits: said, not an error
+            _log.warning("%s: %s", name, warning)
         for problem in safety_problems(result):
             _log.error("%s: %s", name, problem)
             code = ExitCode.LIMITS_OR_SAFETY

@@ -43,6 +43,7 @@ METRICS: tuple[tuple[str, str, str, int], ...] = (
     ("torque_saturation_s", "torque saturation", "s", 3),
     ("nan_hold_s", "non-finite commands held", "s", 3),
     ("joint_limit_violations", "joint limit violations", "", 0),
+    ("failed_solves", "failed QP solves, held by the fallback", "", 0),
     ("qp_solve_us_p50", "QP solve p50", "µs", 1),
     ("qp_solve_us_p99", "QP solve p99", "µs", 1),
     ("step_us_p50", "controller step p50", "µs", 1),
@@ -55,6 +56,7 @@ METRICS: tuple[tuple[str, str, str, int], ...] = (
 LOWER_IS_BETTER = frozenset({
     "rms_position_error_mm", "max_position_error_mm", "rms_orientation_error_deg", "max_orientation_error_deg",
     "rms_force_error_N", "force_overshoot_pct", "torque_saturation_s", "nan_hold_s", "joint_limit_violations",
+    "failed_solves",
 })  # fmt: skip
 _UNIT_SUFFIXES = (("_mm", "mm"), ("_deg", "deg"), ("_pct", "%"), ("_us", "µs"), ("_ms", "ms"), ("_N", "N"), ("_s", "s"))
 

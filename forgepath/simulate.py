@@ -21,12 +21,14 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from forgepath.control import faults as control_faults
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.scene import PLATE_MASS_MAX, CellOptions, stiff_surface_step
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
-from forgepath.control.simulation.metrics import compute_metrics
+from forgepath.control.simulation.metrics import QP_FAILED_STATUS, compute_metrics
 from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
@@ -245,4 +247,18 @@ def safety_problems(result: SimulationResult) -> list[str]:
     return problems
 
 
-__all__ = ["SimulationResult", "safety_problems", "simulate"]
+def warnings_of(result: SimulationResult) -> list[str]:
+    """What a run did that its controller held within limits but that an engineer should know,
+    in words (empty: nothing): failed QP solves, each held for one control period by the
+    fallback's damped hold (``failures_before_stop`` in a row would have been a protective
+    stop, which safety_problems reports)."""
+    failed = result.metrics.get("failed_solves")
+    if not failed or not np.isfinite(failed):
+        return []
+    status = result.log.controller_info["status"]
+    times = result.log["t"][status == QP_FAILED_STATUS]
+    return [f"{int(failed)} failed QP solve{'s' if failed > 1 else ''} held by the fallback for one control period each "
+            f"(first at t = {times[0]:.3f} s; the step's qp_status and qp_iterations are in the log)"]  # fmt: skip
+
+
+__all__ = ["SimulationResult", "safety_problems", "simulate", "warnings_of"]

@@ -104,6 +104,19 @@ def joint_limit_violations(log: SimulationLog, robot: Robot) -> int:
     return int(np.count_nonzero(outside.any(axis=1)))
 
 
+# fp_step_info.status of a step whose QP failed, so that the fallback held the arm (FP_QP_FAILED
+# in control/hybrid/controller_c/forgepath_controller.h); steps of a stop have their own status
+QP_FAILED_STATUS = 1
+
+
+def failed_solves(log: SimulationLog) -> float:
+    """Steps whose QP failed and were held by the fallback's damped hold (not those of a
+    protective stop); NaN for a controller without a QP (no ``status`` in its info)."""
+    if "status" not in log.controller_info or "qp_status" not in log.controller_info:
+        return float("nan")
+    return float(np.count_nonzero(log.controller_info["status"] == QP_FAILED_STATUS))
+
+
 def _percentile(log: SimulationLog, key: str, p: float) -> float:
     if key not in log:
         return float("nan")
@@ -208,6 +221,8 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         torque_saturation_s: time with some motor commanded beyond its Table 1 max torque.
         nan_hold_s: time a non-finite command was replaced by the damped hold.
         joint_limit_violations: steps with a joint outside its range.
+        failed_solves: steps whose QP failed and the fallback held the arm (NaN without a QP);
+            failures_before_stop of them in a row make a protective stop instead.
         qp_solve_us_p50, qp_solve_us_p99: the controller's reported QP time (NaN if none).
         step_us_p50, step_us_p99: wall time of controller.compute (of the C step, called from C, for
             the steps the loop runs in C), microseconds.
@@ -238,6 +253,7 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
         "torque_saturation_s": float(np.count_nonzero(log["saturated"].any(axis=1)) * dt),
         "nan_hold_s": float(np.count_nonzero(log["nan_hold"]) * dt),
         "joint_limit_violations": joint_limit_violations(log, robot),
+        "failed_solves": failed_solves(log),
         "qp_solve_us_p50": _percentile(log, "qp_solve_us", 50),
         "qp_solve_us_p99": _percentile(log, "qp_solve_us", 99),
         "step_us_p50": _percentile(log, "step_us", 50),

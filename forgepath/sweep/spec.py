@@ -47,7 +47,7 @@ from .dimensions import Dimension, DimensionError, Target, fixed_value, make_dim
 KNOWN_METRICS = (
     "rms_position_error_mm", "max_position_error_mm", "rms_orientation_error_deg", "max_orientation_error_deg",
     "rms_force_error_N", "max_force_N", "force_overshoot_pct", "torque_saturation_s", "nan_hold_s",
-    "joint_limit_violations", "qp_solve_us_p50", "qp_solve_us_p99", "step_us_p50", "step_us_p99",
+    "joint_limit_violations", "failed_solves", "qp_solve_us_p50", "qp_solve_us_p99", "step_us_p50", "step_us_p99",
     "realtime_factor", "simulated_s", "diverged", "unplanned_contact_peak_force_N", "unplanned_contacts",
     "protective_stop", "faults", "max_obstacle_force_N",
 )  # fmt: skip
