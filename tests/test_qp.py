@@ -426,3 +426,20 @@ def test_the_step_runs_osqps_iterations_on_its_qp_data(plan):
         np.testing.assert_allclose(x[n:], solution.tau, rtol=0, atol=1e-9 * np.abs(x[n:]).max())
         history = (history + [(x, y)])[-2:]
     assert np.median([s.iterations for s in recorded]) <= 6
+
+
+def test_the_qps_of_fast_joint_moves_converge_in_tens_of_iterations():
+    """In the billet transfer's fast joint moves (velocity and torque bounds near) a single
+    Ruiz pass left the QP ill-scaled: the 99th percentile of the moves' solves took 254
+    iterations and one reached the 1000-iteration cap. The default equilibration (five passes)
+    keeps them to tens of iterations, with a worst case well clear of the cap."""
+    import forgepath as fp
+
+    plan = fp.plan("scenarios/billet_transfer.yaml")
+    moves = [s.index for s in plan.segments if s.kind == "move"]
+    result = fp.simulate(None, "hybrid", plan=plan)
+    iterations = result.log.controller_info["qp_iterations"][np.isin(result.log["segment"], moves)]
+    assert iterations.size > 500
+    assert np.percentile(iterations, 99) <= 100, np.percentile(iterations, 99)
+    assert iterations.max() < QpSettings().max_iter / 2, iterations.max()
+    assert result.metrics["failed_solves"] == 0

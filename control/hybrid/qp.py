@@ -64,8 +64,11 @@ class QpSettings:
             the last two accepted solutions (primal and dual). The QP moves smoothly at the
             control rate, so the prediction is O(dt^2) off where the last solution is O(dt).
         scaling: Ruiz equilibration passes OSQP makes over the data, at setup and at every
-            matrix update (so at every step). One pass gives the same iterations and
-            accuracy as 3 or 10 on this QP, and costs less.
+            matrix update (so at every step, about a quarter of a microsecond a pass here).
+            On paths and presses one pass does as well as 10; in fast joint moves, with
+            velocity and torque bounds near, a single pass leaves the QP ill-scaled and a
+            solve can take hundreds of iterations, up to the cap. Five passes keep those
+            solves to tens of iterations (bench/RESULTS.md, 2026-12-24, session 16).
         torque_regularization: weight of sum (tau_i / tau_max_i)^2 in the cost; tiny, it only
             makes the Hessian positive definite (tau is fixed by the dynamics given qdd).
 
@@ -85,7 +88,7 @@ class QpSettings:
     adaptive_rho_interval: int = 25
     alpha: float = 1.3
     predict_warm_start: bool = True
-    scaling: int = 1
+    scaling: int = 5
     torque_regularization: float = 1e-9
 
 
