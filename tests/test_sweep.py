@@ -146,6 +146,7 @@ def test_sweep_end_to_end(reference, files):
     force_errors = sorted(v for v, s in zip(table["rms_force_error_N"], table["status"]) if s != "error")
     assert summary["metrics"]["rms_force_error_N"]["worst"] == pytest.approx(force_errors[-1])
     assert summary["metrics"]["rms_force_error_N"]["p50"] == pytest.approx(float(np.percentile(force_errors, 50)))
+    assert summary["metrics"]["failed_solves"]["worst"] == 0  # summarised without a criterion: held steps show
     plots = {p.name for p in (reference.folder / "plots").iterdir()}
     assert {"metric_rms_force_error_N.png", "metric_rms_position_error_mm.png", "pass_map.png"} <= plots
     # Running it again finds every row done and runs nothing (no cluster is started).

@@ -25,7 +25,7 @@ from .spec import Criterion, Sweep
 
 # Metrics summarised even without a criterion on them.
 DEFAULT_METRICS = ("rms_position_error_mm", "max_position_error_mm", "rms_force_error_N", "force_overshoot_pct",
-                   "torque_saturation_s")  # fmt: skip
+                   "torque_saturation_s", "failed_solves")  # fmt: skip
 SAMPLED_BINS = 5
 
 
