@@ -26,9 +26,10 @@ import numpy as np
 from forgepath.control import faults as control_faults
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.scene import PLATE_MASS_MAX, CellOptions, stiff_surface_step
+from forgepath.control.hybrid import step_status
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
-from forgepath.control.simulation.metrics import QP_FAILED_STATUS, compute_metrics
+from forgepath.control.simulation.metrics import compute_metrics
 from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
@@ -256,7 +257,7 @@ def warnings_of(result: SimulationResult) -> list[str]:
     if not failed or not np.isfinite(failed):
         return []
     status = result.log.controller_info["status"]
-    times = result.log["t"][status == QP_FAILED_STATUS]
+    times = result.log["t"][status == step_status.QP_FAILED]
     return [f"{int(failed)} failed QP solve{'s' if failed > 1 else ''} held by the fallback for one control period each "
             f"(first at t = {times[0]:.3f} s; the step's qp_status and qp_iterations are in the log)"]  # fmt: skip
 

@@ -38,6 +38,7 @@ import osqp
 
 from forgepath.control.c_struct import c_typedef, ctypes_struct
 from forgepath.control.cell.signals import CONTACT_SIZE, pack_contact, reference_fields
+from forgepath.control.hybrid import step_status
 from forgepath.control.hybrid.casadi_code import CasadiCode, write_casadi_code
 from forgepath.control.hybrid.compiled_function import cached_library
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_qp
@@ -581,7 +582,7 @@ def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:
         "qp_solve_us": records["qp_us"],
         "qp_iterations": records["qp_iterations"],
         "qp_status": records["qp_status"],
-        "fallback": ((status == 1) | (status == 2)).astype(int),
+        "fallback": ((status == step_status.QP_FAILED) | (status == step_status.STOPPING)).astype(int),
         "stopping": records["stopping"],
         "phase": records["phase"],
         "normal_force": records["normal_force"],

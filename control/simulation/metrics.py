@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from forgepath.control.hybrid import step_status
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.robots import Robot
 
@@ -104,17 +105,12 @@ def joint_limit_violations(log: SimulationLog, robot: Robot) -> int:
     return int(np.count_nonzero(outside.any(axis=1)))
 
 
-# fp_step_info.status of a step whose QP failed, so that the fallback held the arm (FP_QP_FAILED
-# in control/hybrid/controller_c/forgepath_controller.h); steps of a stop have their own status
-QP_FAILED_STATUS = 1
-
-
 def failed_solves(log: SimulationLog) -> float:
     """Steps whose QP failed and were held by the fallback's damped hold (not those of a
     protective stop); NaN for a controller without a QP (no ``status`` in its info)."""
     if "status" not in log.controller_info or "qp_status" not in log.controller_info:
         return float("nan")
-    return float(np.count_nonzero(log.controller_info["status"] == QP_FAILED_STATUS))
+    return float(np.count_nonzero(log.controller_info["status"] == step_status.QP_FAILED))
 
 
 def _percentile(log: SimulationLog, key: str, p: float) -> float:
