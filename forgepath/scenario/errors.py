@@ -56,6 +56,13 @@ class ScenarioError(ValueError):
         self.reason = reason
         self.more = tuple(more)  # further problems found in the same pass, one line each
 
+    @classmethod
+    def all_of(cls, problems: "Sequence[ScenarioError]") -> "ScenarioError":
+        """One error for `problems` (at least one, found in one pass): the first, of its own
+        class, with the others in ``more``."""
+        first, *rest = problems
+        return type(first)(first.path, first.key_path, first.line, first.reason, rest)
+
     def problem_text(self) -> str:
         """This problem alone: ``file:line: key.path: reason``."""
         where = str(self.path) if self.path is not None else "<scenario>"

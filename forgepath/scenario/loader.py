@@ -146,6 +146,6 @@ def _scenario_error(exc: ValidationError, document: YamlDocument, source: Path |
     # problem inside it, which says more: only the innermost is kept
     problems = [(path, reason) for path, reason in found
                 if not any(len(inner) > len(path) and tuple(inner[: len(path)]) == tuple(path) for inner, _ in found)]  # fmt: skip
-    errors = [ScenarioError(source, path, document.line_of(path), reason) for path, reason in problems or found]
-    first = errors[0]
-    return ScenarioError(first.path, first.key_path, first.line, first.reason, errors[1:])
+    return ScenarioError.all_of(
+        [ScenarioError(source, path, document.line_of(path), reason) for path, reason in problems]
+    )

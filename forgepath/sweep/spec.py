@@ -332,8 +332,7 @@ def sweep_from_data(data: dict, source: Path | None = None, lines: dict | None =
             elif error["type"] == "missing":
                 reason = f"missing key '{loc[-1]}'" + (" (the scenario file to sweep)" if loc[-1] == "scenario" else "")
             problems.append(fail(loc, reason[:1].lower() + reason[1:]))
-        first = problems[0]
-        raise SweepError(first.path, first.key_path, first.line, first.reason, problems[1:]) from None
+        raise SweepError.all_of(problems) from None
 
     base = source.parent if source is not None else Path.cwd()
     if scenario_path is None:
