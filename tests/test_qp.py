@@ -247,6 +247,12 @@ def test_failed_solves_are_counted_and_said_and_the_run_that_ends_in_the_stop_is
     starved = fp.simulate(None, "hybrid", plan=plan, duration=0.05, qp={"max_iter": 1})
     held = HybridSettings().fallback.failures_before_stop - 1  # the next failure starts the stop
     assert starved.metrics["failed_solves"] == held
+    # the status values read from the header are those the step returns: held, then the stop
+    from forgepath.control.hybrid import step_status
+
+    status = starved.log.controller_info["status"]
+    assert list(status[: held + 1]) == [step_status.QP_FAILED] * held + [step_status.STOPPING]
+    assert step_status.QP_FAILED != step_status.STOPPING
     assert warnings_of(starved) == [f"{held} failed QP solves held by the fallback for one control period each "
                                     "(first at t = 0.000 s; the step's qp_status and qp_iterations are in the log)"]  # fmt: skip
     assert any(p.startswith("protective stop (qp_failures)") for p in safety_problems(starved))

@@ -333,9 +333,3 @@ def test_the_event_names_are_the_c_steps_enum():
     enum = {int(v): name.lower() for name, v in re.findall(r"FP_EVENT_(\w+) = (\d+)", body)}
     assert enum.pop(0) == "none"
     assert enum == EVENT_KINDS
-    from forgepath.control.hybrid import step_status
-
-    statuses = dict(
-        re.findall(r"FP_(\w+) = (\d+)", re.search(r"enum fp_status \{(.*?)\};", header.read_text(), re.S).group(1))
-    )
-    assert (step_status.QP_FAILED, step_status.STOPPING) == (int(statuses["QP_FAILED"]), int(statuses["STOPPING"]))

@@ -1,5 +1,13 @@
-"""The C step's status values that its logs carry: ``enum fp_status`` of
-controller_c/forgepath_controller.h, which tests/test_supervision.py reads to hold these equal."""
+"""The C step's status values that its logs carry, read from ``enum fp_status`` of
+controller_c/forgepath_controller.h itself (the library is built from that header), so that no
+second copy of them has to be kept equal."""
 
-QP_FAILED = 1  # FP_QP_FAILED: the QP failed this step, the fallback's damped hold held the arm
-STOPPING = 2  # FP_STOPPING: the protective stop (after failures_before_stop failures, or an event)
+import re
+from pathlib import Path
+
+_HEADER = Path(__file__).with_name("controller_c") / "forgepath_controller.h"
+_ENUM = re.search(r"enum fp_status \{(.*?)\};", _HEADER.read_text(encoding="utf-8"), re.S)
+_VALUES = {name: int(value) for name, value in re.findall(r"FP_(\w+) = (\d+)", _ENUM.group(1))}
+
+QP_FAILED = _VALUES["QP_FAILED"]  # the QP failed this step: the fallback's damped hold held the arm
+STOPPING = _VALUES["STOPPING"]  # the protective stop (after failures_before_stop failures, or an event)
