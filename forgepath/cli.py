@@ -152,12 +152,10 @@ def _write_values(folder: Path, changed) -> None:
 
 
 def _report_safety(results: dict) -> ExitCode:
-    from .simulate import safety_problems, warnings_of  # here: the simulator (MuJoCo) loads after MUJOCO_GL is chosen
+    from .simulate import safety_problems  # here: the simulator (MuJoCo) loads after MUJOCO_GL is chosen
 
     code = ExitCode.OK
     for name, result in results.items():
-        for warning in warnings_of(result):  # held within limits: said, not an error
-            _log.warning("%s: %s", name, warning)
         for problem in safety_problems(result):
             _log.error("%s: %s", name, problem)
             code = ExitCode.LIMITS_OR_SAFETY

@@ -228,14 +228,20 @@ def simulate(
 
 def safety_problems(result: SimulationResult) -> list[str]:
     """What went wrong in a simulated run, in words (empty: nothing): divergence, non-finite
-    torque commands, joint limit violations, a protective stop, unplanned contacts. The CLI
-    exits with the safety code when this is not empty; a sweep's "pass" requires it empty."""
+    torque commands, failed QP solves (each held by the fallback for one control period; as
+    many in a row as ``failures_before_stop`` make the protective stop), joint limit violations,
+    a protective stop, unplanned contacts. The CLI exits with the safety code when this is not
+    empty; a sweep's "pass" requires it empty."""
     m = result.metrics
     problems = []
     if m.get("diverged"):
         problems.append(f"the simulation diverged at t = {result.log.diverged_at:.3f} s")
     if m.get("nan_hold_s", 0.0) > 0:
         problems.append(f"non-finite torque commands for {m['nan_hold_s']:.3f} s (held and damped)")
+    if (failed := m.get("failed_solves")) and np.isfinite(failed):
+        times = result.log["t"][result.log.controller_info["status"] == step_status.QP_FAILED]
+        problems.append(f"{int(failed)} failed QP solve{'s' if failed > 1 else ''} held by the fallback for one control "
+                        f"period each (first at t = {times[0]:.3f} s; the step's qp_status and qp_iterations are in the log)")  # fmt: skip
     if m.get("joint_limit_violations", 0) > 0:
         problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
     if (stop := m.get("protective_stop")) is not None:
@@ -248,18 +254,4 @@ def safety_problems(result: SimulationResult) -> list[str]:
     return problems
 
 
-def warnings_of(result: SimulationResult) -> list[str]:
-    """What a run did that its controller held within limits but that an engineer should know,
-    in words (empty: nothing): failed QP solves, each held for one control period by the
-    fallback's damped hold (``failures_before_stop`` in a row would have been a protective
-    stop, which safety_problems reports)."""
-    failed = result.metrics.get("failed_solves")
-    if not failed or not np.isfinite(failed):
-        return []
-    status = result.log.controller_info["status"]
-    times = result.log["t"][status == step_status.QP_FAILED]
-    return [f"{int(failed)} failed QP solve{'s' if failed > 1 else ''} held by the fallback for one control period each "
-            f"(first at t = {times[0]:.3f} s; the step's qp_status and qp_iterations are in the log)"]  # fmt: skip
-
-
-__all__ = ["SimulationResult", "safety_problems", "simulate", "warnings_of"]
+__all__ = ["SimulationResult", "safety_problems", "simulate"]

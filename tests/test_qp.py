@@ -237,12 +237,13 @@ def test_a_failed_qp_falls_back_to_a_damped_hold_then_a_stop_with_finite_torques
     assert not np.any(log["nan_hold"])
 
 
-def test_failed_solves_are_counted_and_said_and_the_run_that_ends_in_the_stop_is_a_safety_problem(plan):
-    """A QP held by the fallback is counted (failed_solves), named as a warning with its time,
-    and the stop that failures_before_stop of them in a row make is a safety problem; a run
-    without a QP (PID) has no count, a run whose QPs all solve a count of 0 and no warning."""
+def test_failed_solves_are_counted_and_named_as_safety_problems_as_is_the_stop_they_make(plan):
+    """A QP held by the fallback is counted (failed_solves) and named, with its time, as a
+    safety problem (the command line's exit 4), and so is the stop that failures_before_stop of
+    them in a row make; a run without a QP (PID) has no count, a run whose QPs all solve a count
+    of 0 and no problem."""
     import forgepath as fp
-    from forgepath.simulate import safety_problems, warnings_of
+    from forgepath.simulate import safety_problems
 
     starved = fp.simulate(None, "hybrid", plan=plan, duration=0.05, qp={"max_iter": 1})
     held = HybridSettings().fallback.failures_before_stop - 1  # the next failure starts the stop
@@ -253,13 +254,14 @@ def test_failed_solves_are_counted_and_said_and_the_run_that_ends_in_the_stop_is
     status = starved.log.controller_info["status"]
     assert list(status[: held + 1]) == [step_status.QP_FAILED] * held + [step_status.STOPPING]
     assert step_status.QP_FAILED != step_status.STOPPING
-    assert warnings_of(starved) == [f"{held} failed QP solves held by the fallback for one control period each "
-                                    "(first at t = 0.000 s; the step's qp_status and qp_iterations are in the log)"]  # fmt: skip
-    assert any(p.startswith("protective stop (qp_failures)") for p in safety_problems(starved))
+    problems = safety_problems(starved)
+    assert f"{held} failed QP solves held by the fallback for one control period each (first at t = 0.000 s; " \
+           "the step's qp_status and qp_iterations are in the log)" in problems  # fmt: skip
+    assert any(p.startswith("protective stop (qp_failures)") for p in problems)
     solved = fp.simulate(None, "hybrid", plan=plan, duration=0.05)
-    assert solved.metrics["failed_solves"] == 0 and warnings_of(solved) == []
+    assert solved.metrics["failed_solves"] == 0 and safety_problems(solved) == []
     pid = fp.simulate(None, "pid", plan=plan, duration=0.05)
-    assert np.isnan(pid.metrics["failed_solves"]) and warnings_of(pid) == []
+    assert np.isnan(pid.metrics["failed_solves"]) and not any("failed QP" in p for p in safety_problems(pid))
 
 
 @pytest.fixture(scope="module")
