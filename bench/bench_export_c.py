@@ -1,14 +1,14 @@
 """Step time of the exported C controller alone against the in-simulation controller (the same C
 step called from Python through ctypes), on the same inputs.
 
-    python bench/bench_export_c.py [--seconds 26.3] [--repeats 5] [--c-repeats 25] [--flags -O2] [--json out.json]
+    python bench/bench_export_c.py [--seconds 26.3] [--repeats 5] [--c-repeats 25] [--flags -O3] [--json out.json]
 
 1. Runs the Python hybrid controller in the MuJoCo cell on the deburring plan (its 6 kg
    spindle unknown to it) for `--seconds` and records every step's measurement.
 2. Exports the controller (forgepath.control.export_c), builds bench/export_c_loop.c against
-   it with gcc -std=c99 `--flags`, and replays the recorded measurements through
-   fp_controller_step `--c-repeats` times (reset in between), timing each step with
-   clock_gettime.
+   it with gcc -std=c99 `--flags` (default -O3, the exported Makefile's), and replays the
+   recorded measurements through fp_controller_step `--c-repeats` times (reset in between),
+   timing each step with clock_gettime.
 3. Replays the same measurements into the Python controller `--repeats` times. The C replays
    (~0.2 s each) are split into `--repeats` rounds between the Python replays (~1.5 s each),
    so that they are spread over the benchmark instead of all falling into one slow spell of
@@ -77,7 +77,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=None, help="simulated time (default: the whole plan)")
     parser.add_argument("--repeats", type=int, default=5, help="replays of the Python controller")
     parser.add_argument("--c-repeats", type=int, default=25, help="replays of the C controller")
-    parser.add_argument("--flags", default="-O2", help="C compiler flags (default -O2)")
+    parser.add_argument("--flags", default="-O3", help="C compiler flags (default -O3, the Makefile's)")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -53,6 +54,24 @@ def compiler_version(compiler: str) -> str:
     return subprocess.run([compiler, "--version"], capture_output=True, text=True).stdout
 
 
+@functools.cache
+def native_cpu(compiler: str) -> str | None:
+    """The CPU that ``-march=native`` stands for with `compiler` ("znver3", "skylake"), from
+    the command it would run (``-###``), or None when it does not take the flag.
+
+    Builds made for this machine's CPU (the controller's step library) add it to their cache
+    key, so that a cache shared by machines with other CPUs (a cluster's home directory) never
+    hands one of them a library with instructions it lacks."""
+    probe = subprocess.run([compiler, "-march=native", "-###", "-x", "c", "-c", os.devnull, "-o", os.devnull],
+                           capture_output=True, text=True)  # fmt: skip
+    if probe.returncode != 0:
+        return None
+    # gcc: "-march=znver3" (after its own "-march=native"); clang: "-target-cpu" "znver3"
+    found = [m for m in re.findall(r"-march=([\w.-]+)", probe.stderr) if m != "native"]
+    found += re.findall(r'"-target-cpu" "([\w.-]+)"', probe.stderr)
+    return found[-1] if found else None
+
+
 def build_once(target: Path, build: Callable[[], None], ready: Callable[[], bool] | None = None,
                lock: Path | None = None) -> Path:  # fmt: skip
     """`target`, built by ``build()`` unless ``ready()`` (default: `target` exists) says it is
@@ -67,4 +86,4 @@ def build_once(target: Path, build: Callable[[], None], ready: Callable[[], bool
     return target
 
 
-__all__ = ["build_once", "cache_dir", "compiler_version", "find_compiler"]
+__all__ = ["build_once", "cache_dir", "compiler_version", "find_compiler", "native_cpu"]

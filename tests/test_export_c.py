@@ -44,6 +44,8 @@ def exported(plan, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def library(exported):
+    # -O2 and no -march, where the simulation's library is -O3 -march=native: the torques
+    # compared to the bit below then show that the build's flags do not change the numbers.
     return build_shared_library(exported, ("-O2",))
 
 

@@ -1,6 +1,6 @@
 """An exported controller folder built as a shared library and driven from Python (ctypes).
 
-    library = build_shared_library(exported)              # cc -std=c99 -O2 -shared ...
+    library = build_shared_library(exported)              # cc -std=c99 -O3 -shared ...
     controller = CController(library, exported.nq, exported.constants)   # a Controller for the simulation
     tau = controller.compute(t, measurement, reference)   # fp_controller_step, embedded reference
 
@@ -37,7 +37,7 @@ def compiler() -> str:
 
 
 def build_shared_library(
-    exported: ExportedController, flags: Sequence[str] = ("-O2",), name: str = "libforgepath_controller.so"
+    exported: ExportedController, flags: Sequence[str] = ("-O3",), name: str = "libforgepath_controller.so"
 ) -> Path:
     """Compile the exported sources into ``<directory>/build/<name>`` (-std=c99 and `flags`);
     returns its path. The strict warnings are the Makefile's (tests build it with make).

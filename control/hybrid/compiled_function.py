@@ -29,7 +29,7 @@ from typing import Any
 import casadi
 import numpy as np
 
-from forgepath.robots.build_cache import build_once, cache_dir, compiler_version, find_compiler
+from forgepath.robots.build_cache import build_once, cache_dir, compiler_version, find_compiler, native_cpu
 
 logger = logging.getLogger(__name__)
 
@@ -38,7 +38,8 @@ COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None], required: bool = False) -> Path | None:
     """The shared library ``<cache>/control/<stem>-<hash>.so`` for `key` (everything the
-    build depends on: sources or their inputs, flags; the compiler's version is added here),
+    build depends on: sources or their inputs, flags; the compiler's version and the CPU that
+    -march=native stands for are added here, so a build may use that flag),
     built by ``build(compiler, path)`` the first time, once across processes (build_once).
     None when there is no C compiler, or FORGEPATH_NO_COMPILE is set and the library is not
     `required` (the simulation loop, which has no other form, is). Raises what `build`
@@ -46,7 +47,8 @@ def cached_library(stem: str, key: bytes, build: Callable[[str, Path], None], re
     compiler = find_compiler("c")
     if compiler is None or (os.environ.get("FORGEPATH_NO_COMPILE") and not required):
         return None
-    digest = hashlib.sha256(key + compiler_version(compiler).encode()).hexdigest()[:20]
+    machine = f"{compiler_version(compiler)}\n{native_cpu(compiler)}"
+    digest = hashlib.sha256(key + machine.encode()).hexdigest()[:20]
     library = cache_dir() / "control" / f"{stem}-{digest}.so"
     return build_once(library, lambda: build(compiler, library))
 

@@ -44,12 +44,16 @@ from forgepath.control.hybrid.compiled_function import cached_library
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_qp
 from forgepath.control.hybrid.qp import QpData
 from forgepath.control.registry import ControllerOptionError
+from forgepath.robots.build_cache import native_cpu
 
 C_DIRECTORY = Path(__file__).with_name("controller_c")
 C_SOURCES = ("forgepath_controller.c", "forgepath_controller.h")
 QP_PREFIX = "fpqp_"
-# IEEE arithmetic: no -ffast-math (nor FMA contraction, which -std=c99 keeps off).
-COMPILE_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-DFP_STEP_TIMER")
+# IEEE arithmetic: no -ffast-math (nor FMA contraction, which -std=c99 keeps off), so the
+# step's numbers are those of the exported C at any optimisation level. -O3 and this machine's
+# instructions (-march=native, when the compiler takes it) make the step about a quarter
+# faster than -O2 (bench/RESULTS.md, 2026-12-24, session 17); the cache key has the CPU.
+COMPILE_FLAGS = ("-std=c99", "-O3", "-fPIC", "-shared", "-DFP_STEP_TIMER")
 # Outputs of controller_terms (control/hybrid/model_terms.py) the damped hold and the stop read.
 TERMS_OUTPUTS = ("mass_matrix", "bias", "jacobian", "wrench")
 
@@ -406,7 +410,8 @@ def _build(code: ControllerCode, compiler: str, library: Path) -> None:
         sources = write_sources(code, Path(work))
         root = sources.directory
         partial = root / library.name
-        command = [compiler, *COMPILE_FLAGS, *(f"-I{root / d}" for d in sources.include_dirs),
+        native = ("-march=native",) if native_cpu(compiler) else ()
+        command = [compiler, *COMPILE_FLAGS, *native, *(f"-I{root / d}" for d in sources.include_dirs),
                    *(str(root / s) for s in sources.own + sources.solver), "-o", str(partial), "-lm"]  # fmt: skip
         subprocess.run(command, check=True, capture_output=True, text=True)
         os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing
