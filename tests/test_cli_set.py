@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from tiny_press import SCENARIO
 
+from forgepath.control.hybrid.controller_library import C_LAW
 from forgepath.exit_codes import ExitCode
 
 # 50 N on 2e3 N/m is 25 mm deep: beyond the guarded approach's default max_depth of 20 mm.
@@ -147,7 +148,7 @@ def test_export_c_writes_the_controller_the_values_ask_for(scenario, tmp_path):
     done = forgepath("export-c", str(scenario), "-o", str(tmp_path / "c"), "--set", SOFT, "--set", DEEPER)
     assert done.returncode == ExitCode.OK, done.stderr
     assert ".max_depth = 0.04," in (tmp_path / "c" / "fp_scenario_settings.c").read_text()
-    law = (tmp_path / "c" / "forgepath_controller.c").stat().st_size
+    law = sum((tmp_path / "c" / name).stat().st_size for name in C_LAW)
     assert f"controller law {law / 1024:.0f} KiB" in done.stdout  # sized before the folder moved into place
 
 

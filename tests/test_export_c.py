@@ -26,6 +26,7 @@ from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.signals import Measurement
 from forgepath.control.export_c.export import export_controller
 from forgepath.control.export_c.library import SANITIZERS, CController, build_shared_library, compiler
+from forgepath.control.hybrid.controller_library import C_LAW
 from forgepath.control.registry import factory
 from forgepath.control.simulation.loop import run
 from forgepath.control.simulation.reference import ReferenceGenerator, upcoming_contacts
@@ -128,6 +129,21 @@ def test_the_library_has_no_writable_globals_and_needs_only_libc_and_libm(export
     # no heap: neither malloc nor its relatives are referenced
     undefined = subprocess.run(["nm", "-u", str(library)], capture_output=True, text=True, check=True).stdout
     assert not any(f in undefined.split() for f in ("malloc", "calloc", "realloc", "free")), undefined
+
+
+def test_the_steps_own_files_define_no_global_name_outside_fp(exported, tmp_path):
+    """The step's files share functions through fp_internal.h, prefixed fpc_: a program linking
+    the library keeps every other name for itself."""
+    defined = []
+    for name in C_LAW:
+        obj = tmp_path / f"{name}.o"
+        subprocess.run([compiler(), "-std=c99", "-O2", "-c", *exported.compiler_inputs()[: len(exported.include_dirs)],
+                        str(exported.directory / name), "-o", str(obj)], check=True)  # fmt: skip
+        symbols = subprocess.run(["nm", "--defined-only", "--extern-only", str(obj)], capture_output=True, text=True,
+                                 check=True).stdout.split()[2::3]  # fmt: skip
+        defined += symbols
+    assert "fpc_switch_update" in defined and "fp_controller_step_measured" in defined
+    assert [s for s in defined if not s.startswith(("fp_", "fpc_"))] == []
 
 
 def test_the_exported_library_computes_the_in_simulation_controllers_torques(plan, exported, library):

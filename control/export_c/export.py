@@ -25,7 +25,7 @@ from forgepath.control.cell.tool_motion import reference_tool_motion_function
 from forgepath.control.export_c.c_literal import c_double
 from forgepath.control.export_c.reference_table import ReferenceTable, sample_plan, write_reference_table
 from forgepath.control.hybrid.controller import HybridController
-from forgepath.control.hybrid.controller_library import Sources, write_sources
+from forgepath.control.hybrid.controller_library import C_LAW, Sources, write_sources
 from forgepath.control.hybrid.osqp_codegen import EmbeddedQp
 from forgepath.control.new_directory import new_directory
 
@@ -82,7 +82,7 @@ class ExportedController:
                 parts["CasADi terms"] += size
             elif path.name.startswith("fp_reference_table"):
                 parts["reference table"] += size
-            elif path.name == "forgepath_controller.c":
+            elif path.name in C_LAW:
                 parts["controller law"] += size
             else:
                 parts["headers"] += size

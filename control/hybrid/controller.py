@@ -1,7 +1,7 @@
 """The QP-resolved hybrid position/force controller (paper section 3, eq. 6-21).
 
-Each control step, in C (control/hybrid/controller_c/forgepath_controller.c, the one implementation,
-which ``forgepath export-c`` ships too):
+Each control step, in C (control/hybrid/controller_c/: forgepath_controller.c and its parts, the one
+implementation, which ``forgepath export-c`` ships too):
 
 1. the wrist wrench moved to the TCP and the payload's own wrench (known, or estimated online
    in free motion by recursive least squares, control/hybrid/payload_estimation.py) subtracted to

@@ -6,7 +6,8 @@
     step.init(settings)                      # an fp_settings (settings_type): gains, limits, ...
     status = step.step(t)                    # fp_controller_step_measured on the bound buffers
 
-The library is the C step (``controller_c/forgepath_controller.c``), the controller's CasADi
+The library is the C step (``controller_c/``: the API in forgepath_controller.c, the step's parts
+in fp_*.c, fp_internal.h lists them), the controller's CasADi
 functions generated as C (casadi_code.py: QP data, tool measurement, observer and RLS
 updates, model terms), OSQP's embedded code generated for the QP's shape
 (osqp_codegen.py) and generated headers: ``fp_sizes.h`` (sizes); ``fp_settings.h``,
@@ -47,7 +48,9 @@ from forgepath.control.registry import ControllerOptionError
 from forgepath.robots.build_cache import native_cpu
 
 C_DIRECTORY = Path(__file__).with_name("controller_c")
-C_SOURCES = ("forgepath_controller.c", "forgepath_controller.h")
+# The step's own sources (the API in forgepath_controller.c/.h, its parts in fp_*.c, fp_internal.h).
+C_SOURCES = tuple(sorted(p.name for p in C_DIRECTORY.iterdir() if p.suffix in (".c", ".h")))
+C_LAW = tuple(name for name in C_SOURCES if name.endswith(".c"))
 QP_PREFIX = "fpqp_"
 # IEEE arithmetic: no -ffast-math (nor FMA contraction, which -std=c99 keeps off), so the
 # step's numbers are those of the exported C at any optimisation level. -O3 and this machine's
@@ -272,7 +275,7 @@ def write_sources(code: ControllerCode, directory: Path, extra_functions: Sequen
     (directory / "fp_memory.h").write_text(_memory_header(code, casadi_code, qp))
     solver = tuple(str(p.relative_to(directory)) for p in qp.sources)
     includes = (".",) + tuple(str(p.relative_to(directory)) for p in qp.include_dirs if p != directory)
-    return Sources(directory, ("forgepath_controller.c", "fp_casadi.c"), solver, includes, casadi_code, qp)
+    return Sources(directory, (*C_LAW, "fp_casadi.c"), solver, includes, casadi_code, qp)
 
 
 def _sizes_header(code: ControllerCode, qp: EmbeddedQp) -> str:

@@ -1,0 +1,379 @@
+/*
+ * fp_supervision.c -- the step's supervision: the sensor and motion rules that raise an
+ * fp_event, and the protective stop they engage (retract along the contact's normal, then
+ * every joint's jerk-limited braking, tracked by computed torque; latched).
+ */
+#include "fp_internal.h"
+
+/* Plans the stop from the measured state (each joint its own jerk-limited braking profile). */
+static void engage_stop(fp_controller *c, double t, const double *q, const double *qd)
+{
+    int i;
+    for (i = 0; i < N; ++i) {
+        double a = isfinite(c->qdd_filtered[i]) ? c->qdd_filtered[i] : 0.0;
+        fp_stop_plan(q[i], qd[i], a, c->s.brake_velocity_max[i], c->s.brake_acceleration_max[i],
+                     c->s.brake_jerk_max[i], &c->stop[i]);
+    }
+    c->stopping = 1;
+    c->stop_start = t;
+}
+
+/* The first supervision event (latched with its time, value and threshold). */
+void fpc_raise_event(fp_controller *c, double t, int kind, int index, double value, double threshold)
+{
+    if (c->info.event != FP_EVENT_NONE) {
+        return;
+    }
+    c->info.event = kind;
+    c->info.event_index = index;
+    c->info.event_time = t;
+    c->info.event_value = value;
+    c->info.event_threshold = threshold;
+}
+
+/* Joint offsets that move the TCP by the unit vector u (damped least squares on the linear
+ * rows of the tool Jacobian of model_terms). */
+static void retract_direction(fp_controller *c, const double *u, double *dq)
+{
+    double A[9], inv[9], det, y[3];
+    int i, j, k;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) {
+            double sum = (i == j) ? 1e-4 : 0.0;
+            for (k = 0; k < N; ++k) {
+                sum += c->terms_jacobian[i + 6 * k] * c->terms_jacobian[j + 6 * k];
+            }
+            A[3 * i + j] = sum;
+        }
+    }
+    inv[0] = A[4] * A[8] - A[5] * A[7];
+    inv[1] = A[2] * A[7] - A[1] * A[8];
+    inv[2] = A[1] * A[5] - A[2] * A[4];
+    inv[3] = A[5] * A[6] - A[3] * A[8];
+    inv[4] = A[0] * A[8] - A[2] * A[6];
+    inv[5] = A[2] * A[3] - A[0] * A[5];
+    inv[6] = A[3] * A[7] - A[4] * A[6];
+    inv[7] = A[1] * A[6] - A[0] * A[7];
+    inv[8] = A[0] * A[4] - A[1] * A[3];
+    det = A[0] * inv[0] + A[1] * inv[3] + A[2] * inv[6];
+    for (i = 0; i < 3; ++i) {
+        y[i] = (inv[3 * i] * u[0] + inv[3 * i + 1] * u[1] + inv[3 * i + 2] * u[2]) / det;
+    }
+    for (k = 0; k < N; ++k) {
+        dq[k] = c->terms_jacobian[6 * k] * y[0] + c->terms_jacobian[1 + 6 * k] * y[1] + c->terms_jacobian[2 + 6 * k] * y[2];
+        if (!isfinite(dq[k])) {
+            memset(dq, 0, sizeof(double) * N);
+            return;
+        }
+    }
+}
+
+/* The wrench the stop's computed torque compensates: the reading, unless the event is the
+ * F/T sensor's own (frozen, failed, out of range). Then the reading would keep pressing the
+ * tool with the force it held when it failed, so the last reading taken in free motion (the
+ * payload without contact) stands in, or none. */
+const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
+{
+    static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    int kind = c->info.event;
+    if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_NONFINITE || kind == FP_EVENT_FT_RANGE) {
+        return c->has_free_wrench ? c->last_free_wrench : none;
+    }
+    return wrench;
+}
+
+/* The protective stop: the jerk-limited braking of every joint (engage_stop) plus, to
+ * relieve the force first, a retraction of retract_distance along the contact normal (in
+ * contact) or along the force of a collision on the tool (free motion). */
+void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+{
+    double u[3] = {0.0, 0.0, 0.0}, norm;
+    int i, retract = 0;
+    engage_stop(c, t, q, qd);
+    memset(c->retract_dq, 0, sizeof c->retract_dq);
+    if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && (c->phase != 0 || c->has_force_baseline)) {
+        /* a tool collision: away along the force on the tool (pressing: the surface's and the
+         * obstacle's push; in free motion: its change over the slow baseline) */
+        for (i = 0; i < 3; ++i) {
+            u[i] = c->contact_force[i] - (c->phase == 0 ? c->force_baseline[i] : 0.0);
+        }
+        norm = sqrt(dot3(u, u));
+        for (i = 0; i < 3 && norm > 0.0; ++i) {
+            u[i] /= norm;
+        }
+        retract = norm > 0.0;
+    }
+    if (!retract && c->phase != 0) {
+        memcpy(u, c->switch_normal, sizeof u);
+        retract = 1;
+    }
+    if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
+        fpc_model_terms(c, q, qd, wrench);
+        retract_direction(c, u, c->retract_dq);
+        for (i = 0; i < N; ++i) {
+            c->retract_dq[i] *= c->s.retract_distance;
+        }
+    } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index >= 0 && c->s.retract_time > 0.0) {
+        /* a link hit something: give way along the external joint torque (minus the fast
+         * residual, tau - tau_model = -tau_ext), which moves the contact point away along
+         * the force the obstacle pushes with, by collision_retract_angle in joint space */
+        double r[N], size = 0.0;
+        for (i = 0; i < N; ++i) {
+            r[i] = -(c->fast_disturbance[i] - c->disturbance[i]) / c->s.torque_max[i]; /* per joint's scale */
+            size += r[i] * r[i];
+        }
+        size = sqrt(size);
+        for (i = 0; i < N && size > 0.0; ++i) {
+            c->retract_dq[i] = c->s.collision_retract_angle * r[i] / size;
+        }
+    }
+}
+
+/* Tracks the stop by computed torque (then holds where it ended), plus the retraction. */
+void fpc_track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
+                    double *tau)
+{
+    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->s.retract_time;
+    int i;
+    fpc_model_terms(c, q, qd, wrench);
+    if (T > 0.0) {
+        smoothstep((t - c->stop_start) / T, sigma);
+    }
+    for (i = 0; i < N; ++i) {
+        double dq = c->retract_dq[i];
+        fp_stop_sample(&c->stop[i], t - c->stop_start, sample);
+        if (T > 0.0 && dq != 0.0) {
+            sample[0] += dq * sigma[0];
+            sample[1] += dq * sigma[1] / T;
+            sample[2] += dq * sigma[2] / (T * T);
+        }
+        command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
+    }
+    fpc_computed_torque(c, command, tau);
+}
+
+/* The F/T reading and the encoders, before anything uses them (finite inputs). */
+void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+{
+    int i, moving = 0, loaded = 0;
+    for (i = 0; i < N; ++i) {
+        moving |= fabs(qd[i]) > 1e-3;
+    }
+    /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
+     * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit.
+     * But a sensor pressing in force control that jumps from a load (over twice the contact
+     * threshold) to all zeros has stopped reading (a dropout to zero): those zeros count as
+     * a frozen reading for as long as they last. (Not the zeros of a payload released by the
+     * tongs, nor of the approach before a touch, nor of a tool that unloads to 0 N and lifts
+     * off: those do not jump from a load while pressing.) */
+    for (i = 0; i < 6; ++i) {
+        loaded |= wrench[i] != 0.0;
+    }
+    if (loaded) {
+        c->zero_dropout = 0;
+    } else if (c->has_last_wrench && c->phase == 2 &&
+               sqrt(dot3(c->last_wrench, c->last_wrench)) > 2.0 * c->s.detect_force) {
+        c->zero_dropout = 1;
+    }
+    loaded |= c->zero_dropout;
+    if (c->has_last_wrench && moving && loaded && memcmp(wrench, c->last_wrench, sizeof c->last_wrench) == 0) {
+        c->frozen_count += 1;
+    } else {
+        c->frozen_count = 0;
+    }
+    c->has_last_wrench = 1;
+    memcpy(c->last_wrench, wrench, sizeof c->last_wrench);
+    if (c->phase == 0 && c->frozen_count == 0 && !c->stopping) {
+        c->has_free_wrench = 1; /* the payload alone, for a stop after an F/T fault */
+        memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
+    }
+    if (c->stopping || !c->s.supervision_enabled) {
+        goto remember;
+    }
+    if (c->frozen_count >= c->s.ft_frozen_steps) {
+        fpc_raise_event(c, t, FP_EVENT_FT_FROZEN, -1, (double)c->frozen_count, (double)c->s.ft_frozen_steps);
+    }
+    for (i = 0; i < 6 && c->info.event == FP_EVENT_NONE; ++i) {
+        double range = i < 3 ? c->s.ft_force_range : c->s.ft_torque_range;
+        if (fabs(wrench[i]) > range) {
+            fpc_raise_event(c, t, FP_EVENT_FT_RANGE, i, wrench[i], range);
+        }
+    }
+    if (c->has_last_q && t > c->last_t) {
+        double dt = t - c->last_t;
+        for (i = 0; i < N && c->info.event == FP_EVENT_NONE; ++i) {
+            double jump = q[i] - c->last_q[i] - 0.5 * (qd[i] + c->last_qd[i]) * dt;
+            if (fabs(jump) > c->s.encoder_jump_max) {
+                fpc_raise_event(c, t, FP_EVENT_ENCODER_JUMP, i, jump, c->s.encoder_jump_max);
+            }
+        }
+    }
+remember:
+    c->has_last_q = 1;
+    memcpy(c->last_q, q, sizeof c->last_q);
+}
+
+/* Below max_depth, less than this share of the force the surface gives there (its stiffness
+ * times the depth) is no surface: a phantom contact of the payload's lagging compensation
+ * reads a few N where 1e4 N/m gives 200 N. */
+#define SURFACE_MISSING_FORCE_SHARE 0.25
+
+/* The force error's low-pass for the force tracking rule, s: long beside the loop's transients
+ * (the impact, a handover), short beside force_error_time; it averages out the reading's
+ * spikes where the payload-compensated reading lags a turn of the path. Of the error's size:
+ * a loop that chatters rectifies the reading (bouncing at 500 Hz, 20 kg read 100 N on
+ * average where the tool pressed with 10 N), so the signed error's mean says little there. */
+#define FORCE_ERROR_FILTER_TIME 0.02
+
+/* Force limit, force tracking, collision and tracking rules (after the tool measurement and
+ * the switch). */
+void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, const switch_output *s)
+{
+    int i, j, in_contact = c->phase != 0 || r->in_contact;
+    double e[3], e_tangential[3], error, jump[3];
+    for (i = 0; i < 3; ++i) {
+        jump[i] = r->accel[i] - c->last_reference_accel[i];
+    }
+    if (!c->has_reference_accel || sqrt(dot3(jump, jump)) > c->s.reference_jump_accel) {
+        c->reference_jump_t = t;
+    }
+    c->has_reference_accel = 1;
+    memcpy(c->last_reference_accel, r->accel, sizeof c->last_reference_accel);
+    if (c->stopping || !c->s.supervision_enabled || c->info.event != FP_EVENT_NONE) {
+        return;
+    }
+    if (c->search_ended) {
+        /* the workpiece broke away or is not where the plan has it */
+        fpc_raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->approach_reached, -c->approach_floor);
+        return;
+    }
+    if (c->phase != 0 && c->switch_target && c->switch_height < -c->s.max_depth &&
+        c->touch_measured < SURFACE_MISSING_FORCE_SHARE * c->touch_stiffness * -c->switch_height) {
+        /* deeper than any search goes, and the reading far below what the surface would push
+         * back with there: the tool falls through where the surface was. A soft workpiece that
+         * breaks away while pressed leaves the payload's compensation lagging the fall, which
+         * reads as a contact for tens of ms (at 1e4 N/m the tool fell 12 mm past the search's
+         * end before that reading faded). A press that deep on a surface that is there is
+         * the force limit's. */
+        fpc_raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
+        return;
+    }
+    if (in_contact) {
+        /* the pressing force along the contact normal, which max_force limits: the
+         * tangential part of the payload-compensated reading spikes by the payload's mass
+         * times the acceleration estimate's lag where the path turns (600 N for 20 kg at a
+         * corner without jerk limits) while the tool presses steadily */
+        double pressing = dot3(c->p.normal, c->contact_force), sideways[3], side;
+        c->has_force_baseline = 0;
+        c->collision_count = 0;
+        /* a tool collision while pressing (the tool runs into something along the surface):
+         * the contact force across the normal, which a frictionless surface does not give;
+         * not within the compensation's lag after the plan's acceleration jumps (where the
+         * payload-compensated reading spikes by the payload's mass times the jump) */
+        for (i = 0; i < 3; ++i) {
+            sideways[i] = c->contact_force[i] - pressing * c->p.normal[i];
+        }
+        side = sqrt(dot3(sideways, sideways));
+        c->side_count = (c->phase == 2 && side > c->s.contact_side_force &&
+                         t - c->reference_jump_t > 3.0 * c->s.acceleration_filter_time) ? c->side_count + 1 : 0;
+        if (c->side_count >= c->s.force_limit_steps) {
+            fpc_raise_event(c, t, FP_EVENT_COLLISION, -1, side, c->s.contact_side_force);
+            return;
+        }
+        /* believed after force_limit_steps in a row (the compensated reading spikes for a
+         * few samples where the plan's acceleration jumps) */
+        c->force_count = (c->phase != 0 && pressing > c->s.force_limit) ? c->force_count + 1 : 0;
+        if (c->force_count >= c->s.force_limit_steps) {
+            fpc_raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, pressing, c->s.force_limit);
+            return;
+        }
+        /* the force loop holds the plan's force: the reading's error against the plan's force
+         * (not the command, which each touch hands over from the reading anew), its size
+         * low-passed, beyond a share of it for force_error_time means it does not, or that
+         * the loop oscillates (gone unstable; a tool that cannot reach the force): nothing
+         * stopped a 12 kg spindle chattering at 500 Hz on a soft casting, bouncing on it with
+         * 5-50 N of its 150 N for the whole program */
+        if (c->phase == 2 && r->in_contact && s->has_command && !s->approach && c->s.force_error_time > 0.0) {
+            double error = fabs(r->force - s->measured), threshold;
+            double k = c->force_error_active ? c->period / (FORCE_ERROR_FILTER_TIME + c->period) : 1.0;
+            if (!c->force_error_active) {
+                c->force_error_since = t; /* pressing from this step on */
+            }
+            c->force_error_lowpass += k * (error - c->force_error_lowpass);
+            c->force_error_active = 1;
+            threshold = c->s.force_error_fraction * fabs(r->force) + c->s.force_error_floor;
+            if (c->force_error_lowpass <= threshold) {
+                c->force_error_since = t;
+            } else if (t - c->force_error_since >= c->s.force_error_time) {
+                fpc_raise_event(c, t, FP_EVENT_FORCE_TRACKING, -1, c->force_error_lowpass, threshold);
+                return;
+            }
+        } else if (c->force_error_active && r->in_contact) {
+            /* searching again within the contact (the touch was lost): that time is the
+             * search's (surface_missing), neither the loop's nor a reset */
+            c->force_error_since += c->period;
+        } else {
+            c->force_error_active = 0;
+        }
+    } else {
+        /* free motion: the joint torque residual (the arm: the measured wrench is in the
+         * model, so neither the payload nor a tool contact is in it), and the wrist force's
+         * change over its slow baseline (the tool: the payload estimate's error is slow) */
+        int beyond = 0, index = 0;
+        double value = 0.0, threshold = 0.0, change[3], k;
+        c->force_error_active = 0;
+        for (i = 0; i < N; ++i) {
+            double residual = c->fast_disturbance[i] - c->disturbance[i];
+            double limit = c->s.collision_torque_floor[i] + c->s.collision_residual_factor * fabs(c->disturbance[i]);
+            if (fabs(residual) > limit && (!beyond || fabs(residual) / limit > fabs(value) / threshold)) {
+                beyond = 1;
+                index = i;
+                value = residual;
+                threshold = limit;
+            }
+        }
+        if (!c->s.known_payload && c->accepted_time < c->s.estimator_warmup_time) {
+            c->has_force_baseline = 0; /* the payload estimate still converging: no baseline yet */
+        }
+        if (!c->has_force_baseline) {
+            memcpy(c->force_baseline, c->contact_force, sizeof c->force_baseline);
+            c->has_force_baseline = 1;
+        }
+        for (i = 0; i < 3; ++i) {
+            change[i] = c->contact_force[i] - c->force_baseline[i];
+        }
+        /* an early touch of the next surface is a contact, not a collision */
+        if (!beyond && !(r->upcoming && c->switch_target && c->switch_height <= c->s.early_contact_distance) &&
+            sqrt(dot3(change, change)) > c->s.collision_force) {
+            beyond = 1;
+            index = -1;
+            value = sqrt(dot3(change, change));
+            threshold = c->s.collision_force;
+        }
+        c->collision_count = beyond ? c->collision_count + 1 : 0;
+        if (c->collision_count >= (index < 0 ? c->s.force_limit_steps : c->s.collision_steps)) {
+            fpc_raise_event(c, t, FP_EVENT_COLLISION, index, value, threshold);
+            return;
+        }
+        if (!beyond) {
+            k = c->last_t > 0.0 ? 1e-3 / (c->s.collision_force_filter_time + 1e-3) : 1.0;
+            for (i = 0; i < 3; ++i) {
+                c->force_baseline[i] += k * change[i];
+            }
+        }
+    }
+    /* tracking: the TCP against the tasks' position target, tangential in contact */
+    for (i = 0; i < 3; ++i) {
+        e[i] = c->tool_position[i] - c->p.tangential_position[i];
+    }
+    for (i = 0; i < 3; ++i) {
+        e_tangential[i] = 0.0;
+        for (j = 0; j < 3; ++j) {
+            e_tangential[i] += c->p.tangential_projector[i + 3 * j] * e[j];
+        }
+    }
+    error = sqrt(dot3(e_tangential, e_tangential));
+    if (error > c->s.tracking_error_max) {
+        fpc_raise_event(c, t, FP_EVENT_TRACKING, -1, error, c->s.tracking_error_max);
+    }
+}
