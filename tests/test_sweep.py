@@ -298,6 +298,14 @@ def test_sweep_file_errors_name_file_line_and_key(files, tmp_path):
         load_sweep(bad)
     assert [(p.key_path, p.line) for p in (error.value, *error.value.more)] == [("dimensions", 2), ("min_pass_rate", 3)]
 
+    # one reason for a bad seeds value (the union of a count and a list gave one per member)
+    for seeds, reason in (('"three"', 'not "three"'), ("true", "not true"), ("[1, x]", 'seed 1 is "x"')):
+        bad.write_text(f"scenario: {files / 'tiny.yaml'}\nseeds: {seeds}\n")
+        with pytest.raises(SweepError) as error:
+            load_sweep(bad)
+        assert error.value.more == () and reason in str(error.value)
+        assert str(error.value).startswith(f"{bad}:2: seeds: ")
+
 
 def test_command_line_errors_and_folder_rule(files, reference, tmp_path):
     from forgepath.cli import main

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from forgepath.scenario import ScenarioError, load_scenario, units
@@ -160,6 +160,25 @@ class SweepFile(_Model):
     sampling: SamplingSpec | None = None
     metrics: dict[str, Criterion] = {}
     min_pass_rate: float | None = Field(default=None, ge=0.0, le=1.0)
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _count_or_list(cls, seeds: Any) -> Any:
+        # one reason for a bad value, where the union's two members would each give theirs
+        def is_integer(x: Any) -> bool:
+            return isinstance(x, int) and not isinstance(x, bool)
+
+        if is_integer(seeds):
+            return seeds
+        if isinstance(seeds, list):
+            bad = next((i for i, x in enumerate(seeds) if not is_integer(x)), None)
+            if bad is None:
+                return seeds
+            raise PydanticCustomError("seeds", "seed {index} is {value}: seeds are integers",
+                                      {"index": bad, "value": json.dumps(seeds[bad], default=str)})  # fmt: skip
+        raise PydanticCustomError(
+            "seeds", "give a count >= 1 or a list of integers, not {value}", {"value": json.dumps(seeds, default=str)}
+        )
 
 
 # -- the resolved sweep ----------------------------------------------------------------------------
