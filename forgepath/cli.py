@@ -415,6 +415,7 @@ def cmd_export_c(args: argparse.Namespace) -> ExitCode:
           f"({exported.reference.duration:.2f} s); QP {exported.qp.n} variables x {exported.qp.m} rows")  # fmt: skip
     print("  sources: " + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in sizes.items()))
     print(f"  build: make -C {output}   (or: cmake -S {output} -B {output}/build && cmake --build {output}/build)")
+    print(f'  on the target\'s own CPU: make -C {output} CFLAGS="-O3 -march=native"   (about a quarter faster)')
     print(f"  API: {output / Path(exported.header).name}")
     return ExitCode.OK
 
