@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from forgepath.control.hybrid import compiled_function
+from forgepath.control.hybrid.controller import HybridController
 from forgepath.robots.build_cache import find_compiler, native_cpu
 
 
@@ -48,3 +49,22 @@ def test_the_cache_key_holds_the_cpu(compiler, tmp_path, monkeypatch):
     elsewhere = compiled_function.cached_library("probe", b"same sources and flags", build)
     assert here == again and built == [here, elsewhere]
     assert elsewhere != here
+
+
+def test_the_controller_builds_without_march_native_when_that_build_fails(compiler, smec6, tmp_path, monkeypatch,
+                                                                          caplog):  # fmt: skip
+    # a compiler that names this CPU but cannot build for it (an assembler older than the compiler)
+    fake = tmp_path / "cc-without-assembler"
+    fake.write_text(f"""#!/bin/sh
+for a in "$@"; do [ "$a" = "-###" ] && exec {compiler} "$@"; done
+for a in "$@"; do [ "$a" = -march=native ] && {{ echo "cc: error: no such instruction: vpdpbusd" >&2; exit 1; }}; done
+exec {compiler} "$@"
+""")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("FORGEPATH_CACHE_DIR", str(tmp_path / "cache"))
+    assert native_cpu(str(fake)) == native_cpu(compiler)
+    with caplog.at_level("WARNING"):
+        controller = HybridController(smec6)
+    assert "(-march=native) failed (cc: error: no such instruction: vpdpbusd)" in caplog.text
+    assert controller.binding.library.exists()

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import logging
 import os
 import shutil
 import subprocess
@@ -46,6 +47,8 @@ from forgepath.control.hybrid.osqp_codegen import EmbeddedQp, generate_embedded_
 from forgepath.control.hybrid.qp import QpData
 from forgepath.control.registry import ControllerOptionError
 from forgepath.robots.build_cache import native_cpu
+
+logger = logging.getLogger(__name__)
 
 C_DIRECTORY = Path(__file__).with_name("controller_c")
 # The step's own sources (the API in forgepath_controller.c/.h, its parts in fp_*.c, fp_internal.h).
@@ -413,10 +416,20 @@ def _build(code: ControllerCode, compiler: str, library: Path) -> None:
         sources = write_sources(code, Path(work))
         root = sources.directory
         partial = root / library.name
+        inputs = [*(f"-I{root / d}" for d in sources.include_dirs), *(str(root / s) for s in sources.own + sources.solver),
+                  "-o", str(partial), "-lm"]  # fmt: skip
         native = ("-march=native",) if native_cpu(compiler) else ()
-        command = [compiler, *COMPILE_FLAGS, *native, *(f"-I{root / d}" for d in sources.include_dirs),
-                   *(str(root / s) for s in sources.own + sources.solver), "-o", str(partial), "-lm"]  # fmt: skip
-        subprocess.run(command, check=True, capture_output=True, text=True)
+        try:
+            subprocess.run([compiler, *COMPILE_FLAGS, *native, *inputs], check=True, capture_output=True, text=True)
+        except subprocess.CalledProcessError as exc:
+            if not native:
+                raise
+            # an assembler older than the compiler's idea of this CPU, say: the portable build
+            # gives the same torques, a quarter slower
+            reason = next((line for line in exc.stderr.splitlines() if "error" in line), exc.stderr.strip()[:200])
+            logger.warning("building the controller for this CPU (-march=native) failed (%s); building it without",
+                           reason)  # fmt: skip
+            subprocess.run([compiler, *COMPILE_FLAGS, *inputs], check=True, capture_output=True, text=True)
         os.replace(partial, library)  # atomic: concurrent processes see all of it or nothing
 
 
