@@ -23,7 +23,7 @@ from forgepath.control.cell.signals import Measurement
 from forgepath.control.cell.wrist_sensor import sensor_in_tool
 from forgepath.control.hybrid.contact_switch import ContactPhase
 from forgepath.control.hybrid.controller import HybridController, HybridSettings, SupervisionSettings, default_limits
-from forgepath.control.hybrid.controller_library import ControllerBinding
+from forgepath.control.hybrid.controller_binding import ControllerBinding
 from forgepath.control.hybrid.limits import Constraint, JointPositionLimit, JointVelocityLimit, Limit, TorqueLimit
 from forgepath.control.hybrid.payload_estimation import body_wrench_regressor
 from forgepath.control.hybrid.qp import QpSettings, osqp_settings

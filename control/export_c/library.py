@@ -4,7 +4,7 @@
     controller = CController(library, exported.nq, exported.constants)   # a Controller for the simulation
     tau = controller.compute(t, measurement, reference)   # fp_controller_step, embedded reference
 
-The same binding as the in-simulation controller's (control/hybrid/controller_library.py), on the
+The same binding as the in-simulation controller's (control/hybrid/controller_binding.py), on the
 exported build, initialised with the scenario's settings (fp_scenario_settings); the
 reference argument of ``compute`` is ignored by default (the embedded table is read), or
 passed sample by sample with ``feed_reference=True`` (fp_controller_step_reference).
@@ -22,7 +22,7 @@ import numpy as np
 
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.export_c.export import ExportedController
-from forgepath.control.hybrid.controller_library import ControllerBinding
+from forgepath.control.hybrid.controller_binding import ControllerBinding
 from forgepath.robots.build_cache import find_compiler
 
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")

@@ -36,7 +36,8 @@ import numpy as np
 from forgepath.control.cell.contact_force import tool_measurement_function
 from forgepath.control.cell.signals import ContactReference, Measurement, Reference
 from forgepath.control.hybrid.contact_switch import GuardedApproach
-from forgepath.control.hybrid.controller_library import ControllerBinding, ControllerCode, build_library
+from forgepath.control.hybrid.controller_binding import ControllerBinding
+from forgepath.control.hybrid.controller_library import ControllerCode, build_library
 from forgepath.control.hybrid.disturbance_observer import ObserverSettings, observer_update_function
 from forgepath.control.hybrid.dynamics_constraint import RigidBodyDynamics
 from forgepath.control.hybrid.fallback import FallbackSettings, stop_limits
@@ -272,7 +273,7 @@ class HybridController:
         return b.tau.copy()
 
     def c_step(self):
-        """The C step's binding (control/hybrid/controller_library.ControllerBinding), for a loop
+        """The C step's binding (control/hybrid/controller_binding.ControllerBinding), for a loop
         that calls it without Python between the steps (control/simulation/loop_c) while the
         reference's payload stays that of the last :meth:`compute`; call
         :meth:`stepped_in_c` after."""
