@@ -291,6 +291,17 @@ def test_cli_export_c_writes_the_folder_and_refuses_to_overwrite(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+def test_reading_the_embedded_reference_between_steps_changes_no_torque(plan, exported, library):
+    """embedded_reference has its own buffer: it once wrote into the one the fed reference is
+    loaded into, whose contact flags load rewrites only when they change."""
+    c = c_controller(exported, library, feed_reference=True, upcoming_contact=upcoming_contacts(plan).get)
+    look = {k: (lambda python, c: c.embedded_reference(0.0)) for k in range(2000, 4000, 25)}  # free, before contact
+    _, rows = shadow_run(plan, c, 4.0, events=look)
+    in_contact = ReferenceGenerator(plan)(3.5).contact is not None
+    assert in_contact  # the looks fall in force control too
+    np.testing.assert_array_equal(np.array([r[1] for r in rows]), np.array([r[0] for r in rows]))
+
+
 def test_the_embedded_reference_is_the_python_reference(plan, exported, library):
     c = c_controller(exported, library)
     python = ReferenceGenerator(plan)

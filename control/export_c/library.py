@@ -97,10 +97,13 @@ class CController:
     def embedded_reference(self, t: float) -> dict[str, np.ndarray]:
         """fp_reference_at: the embedded reference at t as arrays (rotation 3x3)."""
         b = self.binding
-        status = b.lib.fp_reference_at(b.address, float(t), b.reference.ctypes.data)
+        # its own fp_reference (the doubles, then the two int flags in the last slot), not the
+        # binding's: load rewrites that one's flags only when they change
+        written = np.zeros(b.reference.size + 1)
+        status = b.lib.fp_reference_at(b.address, float(t), written.ctypes.data)
         if status != 0:
             raise ValueError(f"fp_reference_at returned {status}")
-        n, r = self.nq, b.reference.copy()
+        n, r, flags = self.nq, written[:-1], written[-1:].view(np.int32)
         names = [("q", n), ("qd", n), ("qdd", n), ("position", 3), ("rotation", 9), ("twist", 6), ("accel", 6),
                  ("normal", 3), ("point", 3), ("stiffness", 1), ("force", 1), ("force_rate", 1), ("force_accel", 1),
                  ("upcoming_normal", 3), ("upcoming_point", 3), ("upcoming_stiffness", 1), ("upcoming_force", 1),
@@ -110,7 +113,7 @@ class CController:
             out[name] = r[k : k + size] if size > 1 else np.array(r[k])
             k += size
         out["rotation"] = out["rotation"].reshape(3, 3)
-        out["in_contact"], out["upcoming"] = (int(x) for x in b.reference_flags)
+        out["in_contact"], out["upcoming"] = (int(x) for x in flags)
         return out
 
     def compute(self, t: float, measurement: Measurement, reference: Reference | None = None) -> np.ndarray:
