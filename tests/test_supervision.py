@@ -333,3 +333,35 @@ def test_the_event_names_are_the_c_steps_enum():
     enum = {int(v): name.lower() for name, v in re.findall(r"FP_EVENT_(\w+) = (\d+)", body)}
     assert enum.pop(0) == "none"
     assert enum == EVENT_KINDS
+
+
+def test_the_tool_force_baseline_filters_over_seconds_at_any_control_period():
+    """A wrist force drifting at 40 N/s in free motion lags its 0.2 s baseline by 8 N: below a
+    10 N collision_force at a 1 ms period and at 4 ms alike (the baseline's filter once took
+    its step as 1 ms, so at 4 ms it lagged by 4 x 0.2 s and called the drift a collision)."""
+    import dataclasses
+
+    from step_inputs import reference_at
+
+    import forgepath.robots as fr
+    from forgepath.control.hybrid.controller import HybridController, HybridSettings, SupervisionSettings
+
+    robot = fr.load("smec6")
+    q = np.asarray(robot.neutral, dtype=float)
+    reference = dataclasses.replace(reference_at(robot, q), payload=np.zeros(10))
+    watch = SupervisionSettings(collision_force=10.0, collision_force_filter_time=0.2, collision_torque_fraction=10.0)
+    for period in (0.001, 0.004):
+        controller = HybridController(robot, HybridSettings(known_payload=True, supervision=watch))
+        for k in range(int(round(1.5 / period))):
+            t = k * period
+            wrench = np.array([0.0, 0.0, 40.0 * t, 0.0, 0.0, 0.0])
+            controller.compute(t, Measurement(t, q, np.zeros(robot.nq), wrench), dataclasses.replace(reference, t=t))
+            assert controller.last_info["event"] == 0, (period, t, controller.last_info["event_value"])
+        # the check can fail: the same drift over a 10x shorter threshold is a collision
+    strict = SupervisionSettings(collision_force=1.0, collision_force_filter_time=0.2, collision_torque_fraction=10.0)
+    controller = HybridController(robot, HybridSettings(known_payload=True, supervision=strict))
+    for k in range(1500):
+        t = k * 0.001
+        controller.compute(t, Measurement(t, q, np.zeros(robot.nq), np.array([0, 0, 40.0 * t, 0, 0, 0])),
+                           dataclasses.replace(reference, t=t))  # fmt: skip
+    assert controller.last_info["event"] == EVENTS["collision"] and controller.last_info["event_index"] == -1

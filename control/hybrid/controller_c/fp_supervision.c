@@ -356,7 +356,8 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
             return;
         }
         if (!beyond) {
-            k = c->last_t > 0.0 ? 1e-3 / (c->s.collision_force_filter_time + 1e-3) : 1.0;
+            /* over this step's period, so that the filter time is seconds at any control rate */
+            k = c->period > 0.0 ? c->period / (c->s.collision_force_filter_time + c->period) : 1.0;
             for (i = 0; i < 3; ++i) {
                 c->force_baseline[i] += k * change[i];
             }
