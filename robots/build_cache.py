@@ -59,9 +59,10 @@ def native_cpu(compiler: str) -> str | None:
     """The CPU that ``-march=native`` stands for with `compiler` ("znver3", "skylake"), from
     the command it would run (``-###``), or None when it does not take the flag.
 
-    Builds made for this machine's CPU (the controller's step library) add it to their cache
-    key, so that a cache shared by machines with other CPUs (a cluster's home directory) never
-    hands one of them a library with instructions it lacks."""
+    Every cached build's key holds it (control/hybrid/compiled_function.cached_library), so a
+    build may use -march=native (the controller's step library does) and a cache shared by
+    machines with other CPUs (a cluster's home directory) never hands one of them a library
+    with instructions it lacks."""
     probe = subprocess.run([compiler, "-march=native", "-###", "-x", "c", "-c", os.devnull, "-o", os.devnull],
                            capture_output=True, text=True)  # fmt: skip
     if probe.returncode != 0:

@@ -137,7 +137,7 @@ def test_the_steps_own_files_define_no_global_name_outside_fp(exported, tmp_path
     defined = []
     for name in C_LAW:
         obj = tmp_path / f"{name}.o"
-        subprocess.run([compiler(), "-std=c99", "-O2", "-c", *exported.compiler_inputs()[: len(exported.include_dirs)],
+        subprocess.run([compiler(), "-std=c99", "-O2", "-c", *(f"-I{exported.directory / d}" for d in exported.include_dirs),
                         str(exported.directory / name), "-o", str(obj)], check=True)  # fmt: skip
         symbols = subprocess.run(["nm", "--defined-only", "--extern-only", str(obj)], capture_output=True, text=True,
                                  check=True).stdout.split()[2::3]  # fmt: skip
