@@ -158,6 +158,9 @@ def test_the_exported_library_computes_the_in_simulation_controllers_torques(pla
 
 
 def test_non_finite_inputs_give_a_status_and_a_safe_finite_torque_without_touching_the_state(plan):
+    """A non-finite input sends the torque last sent again (as over a failed solve); before any
+    was sent, the model's static torque (the damped hold at rest) at the measured q, or at the
+    last finite one (zero before any) when q is not finite."""
     c, fresh = factory("hybrid")(plan, {}), factory("hybrid")(plan, {})
     reference = ReferenceGenerator(plan)
     r0 = reference(0.0)
@@ -168,10 +171,18 @@ def test_non_finite_inputs_give_a_status_and_a_safe_finite_torque_without_touchi
         tau = controller.compute(t, Measurement(t, q, qd, wrench), r)
         return controller.last_info["status"], tau
 
+    def static(q):
+        dyn = plan.robot.dynamics()
+        torque = np.array(dyn.nonlinear_effects(q, np.zeros(6), np.zeros(10))).ravel()
+        return np.clip(torque + np.array(dyn.friction(np.zeros(6))).ravel(), -tau_max, tau_max)
+
+    for bad_q, at in ((q, q), (np.full(6, np.nan), np.zeros(6))):  # nothing sent yet
+        status, tau = step(factory("hybrid")(plan, {}), 0.0, bad_q, qd, np.full(6, np.nan))
+        assert status == 3
+        np.testing.assert_allclose(tau, static(at), rtol=1e-9, atol=1e-9)
     for k in range(5):
-        step(c, k * 1e-3, q, qd, wrench)
+        _, sent = step(c, k * 1e-3, q, qd, wrench)
         step(fresh, k * 1e-3, q, qd, wrench)
-    gravity_hold = None
     for field, index in (("t", None), ("q", 2), ("qd", 4), ("wrench", 1)):
         for bad in (np.nan, np.inf, -np.inf):
             args = {"t": 5e-3, "q": q.copy(), "qd": qd.copy(), "wrench": wrench.copy()}
@@ -181,16 +192,7 @@ def test_non_finite_inputs_give_a_status_and_a_safe_finite_torque_without_touchi
                 args[field][index] = bad
             status, tau = step(c, args["t"], args["q"], args["qd"], args["wrench"])
             assert status == 3, (field, bad)  # FP_NONFINITE_INPUT
-            assert np.isfinite(tau).all() and (np.abs(tau) <= tau_max).all(), (field, bad)
-            if field == "q":
-                gravity_hold = tau  # the model's gravity at the last finite q
-    # gravity at the last finite q holds the arm: the generated dynamics' static torque there
-    dyn = plan.robot.dynamics()
-    static = (
-        np.array(dyn.nonlinear_effects(q, np.zeros(6), np.zeros(10))).ravel()
-        + np.array(dyn.friction(np.zeros(6))).ravel()
-    )
-    np.testing.assert_allclose(gravity_hold, np.clip(static, -tau_max, tau_max), rtol=1e-9, atol=1e-9)
+            np.testing.assert_array_equal(tau, sent, err_msg=f"{field} = {bad}")
     # nothing of the state moved: the next good samples give what a controller that never
     # saw the bad ones gives
     for k in range(5, 10):

@@ -1,6 +1,6 @@
 """The hybrid controller's QP and fallback: dynamics equality and torque bounds met, feedback
 linearization (eq. 8) recovered when no limit is active, the predicted warm start, a failed QP
-falling back to a damped hold and a jerk-limited stop, the CasADi pieces, determinism.
+falling back to the torque last sent (a damped hold before any) and a jerk-limited stop, the CasADi pieces, determinism.
 
 The controller is its C step (control/hybrid/controller_c/); every check computes what it compares
 against independently of it: the dynamics with the generated casadi.Functions called on numpy
@@ -21,6 +21,7 @@ from sim_helpers import deburr_plan
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.cell.signals import Measurement
 from forgepath.control.cell.wrist_sensor import sensor_in_tool
+from forgepath.control.hybrid import step_status
 from forgepath.control.hybrid.contact_switch import ContactPhase
 from forgepath.control.hybrid.controller import HybridController, HybridSettings, SupervisionSettings, default_limits
 from forgepath.control.hybrid.controller_binding import ControllerBinding
@@ -212,6 +213,48 @@ class CrossedBounds(Limit):
         return self.constraint
 
 
+class CrossedAtOneAngle(Limit):
+    """Bounds crossed (OSQP refuses the data) only within 1e-9 rad of one joint 1 angle: a
+    single failed solve in a move fed its own reference."""
+
+    def __init__(self, n, angle):
+        self.G, self.angle = np.hstack([np.eye(n)[:1], np.zeros((1, n))]), angle
+
+    def compute_qp_inequalities(self, terms):
+        at = casadi.fabs(terms.q[0] - self.angle) < 1e-9
+        return Constraint(self.G, casadi.if_else(at, 1.0, -1e9), casadi.if_else(at, -1.0, 1e9))
+
+
+def test_a_single_failed_solve_at_speed_holds_the_torque_sent_instead_of_stepping_it(plan):
+    """Over one failed solve the step sends the torque it sent last (its model share with this
+    step's friction feed forward), as a drive holds its command over a missed cycle; the QP
+    takes over again at the next step. The damped hold that this replaces, M (-kd qd) + h
+    (the generated dynamics on numpy values), would have stepped it by thousands of N m."""
+    reference = ReferenceGenerator(plan)
+    ts = np.arange(0.0, plan.trajectory.duration, 0.01)
+    t_fail = ts[np.argmax([abs(reference(t).qd[0]) for t in ts])]  # joint 1 at its fastest
+    assert abs(reference(t_fail).qd[0]) > 0.1  # rad/s: 1e-4 rad a step, far outside the band
+    settings = HybridSettings()
+    limits = [*default_limits(plan.robot, settings), CrossedAtOneAngle(plan.robot.nq, reference(t_fail).q[0])]
+    controller = HybridController(plan.robot, settings, limits=limits)
+    steps = []
+    for t in t_fail + 1e-3 * np.arange(-30, 3):
+        r = reference(t)
+        tau = controller.compute(t, Measurement(t, r.q, r.qd), r)
+        steps.append((r, tau, dict(controller.last_info)))
+    statuses = [info["status"] for *_, info in steps]
+    assert statuses == [0] * 30 + [step_status.QP_FAILED, 0, 0], statuses
+    (_, sent, before), (r, held, info) = steps[29], steps[30]
+    assert info["qp_status"] == -100 and info["fallback"] == 1  # FP_QP_REFUSED
+    np.testing.assert_allclose(held - info["friction_feedforward"], sent - before["friction_feedforward"],
+                               rtol=0, atol=1e-9)  # fmt: skip
+    dyn = plan.robot.dynamics()
+    damped = (np.array(dyn.rnea(r.q, r.qd, -settings.fallback.hold_damping * r.qd, np.zeros(10))).ravel()
+              + np.array(dyn.friction(r.qd)).ravel())  # fmt: skip
+    assert np.abs(held - sent).max() < 0.1 * np.abs(damped - sent).max(), (held - sent, damped - sent)
+    assert np.abs(damped - sent).max() > 500.0  # N m (2.7 kN m on joint 3 at 2.6 rad/s): what the hold spares the arm
+
+
 @pytest.mark.parametrize("bad_limit", ["infeasible", "crossed"])
 def test_a_failed_qp_falls_back_to_a_damped_hold_then_a_stop_with_finite_torques(plan, bad_limit):
     settings = HybridSettings()
@@ -227,7 +270,8 @@ def test_a_failed_qp_falls_back_to_a_damped_hold_then_a_stop_with_finite_torques
     assert first in (osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE, refused), first  # (rows merged: bounds crossed)
     taus = np.array([tau for _, _, tau, _, _ in controller.steps])
     assert np.all(np.isfinite(taus)) and np.all(np.abs(taus) <= tau_max * (1 + 1e-12))
-    # Damped hold for the first failures, then the stop (latched, no QP solved any more).
+    # The first failures held (the damped hold: nothing was sent before), then the stop
+    # (latched, no QP solved any more).
     k = settings.fallback.failures_before_stop
     assert [info["stopping"] for info in infos[: k - 1]] == [0] * (k - 1)
     assert all(info["stopping"] == 1 and info["qp_iterations"] == 0 for info in infos[k:])
@@ -249,8 +293,6 @@ def test_failed_solves_are_counted_and_named_as_safety_problems_as_is_the_stop_t
     held = HybridSettings().fallback.failures_before_stop - 1  # the next failure starts the stop
     assert starved.metrics["failed_solves"] == held
     # the status values read from the header are those the step returns: held, then the stop
-    from forgepath.control.hybrid import step_status
-
     status = starved.log.controller_info["status"]
     assert list(status[: held + 1]) == [step_status.QP_FAILED] * held + [step_status.STOPPING]
     assert step_status.QP_FAILED != step_status.STOPPING

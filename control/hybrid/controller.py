@@ -18,7 +18,7 @@ implementation, which ``forgepath export-c`` ships too):
    warm-started from the prediction of its last two solutions. When no limit is active, the
    QP's solution is the feedback-linearizing torque of eq. 8, so each task coordinate
    follows e'' + kv e' + kp e = 0 (eq. 13 and eq. 20);
-5. a failed QP falls back to a damped hold, then a jerk-limited stop (control/hybrid/fallback.py).
+5. a failed QP falls back to the torque last sent, then a jerk-limited stop (control/hybrid/fallback.py).
 
 What Python does: write the tasks, limits and model as CasADi expressions, have them
 generated and compiled with the C step into one library (cached, control/hybrid/controller_library.py),
@@ -149,7 +149,7 @@ class HybridSettings:
         gains: outer-loop gains and task weights.
         approach: guarded approach and switching thresholds.
         qp: OSQP settings.
-        fallback: damped hold and stop.
+        fallback: the hold and the stop of a failed QP.
         estimator: online payload estimation.
         observer: joint-torque disturbance observer that compensates model errors.
         position_horizon, velocity_horizon: s, look-ahead of the joint position and velocity

@@ -2,11 +2,15 @@
 
 Two stages, both computed from the controller's own model terms and the measured wrench:
 
-1. Damped hold, from the first failed step: tau = h - J^T w - M kd qd (compensate gravity,
-   friction, Coriolis and the wrench beyond the sensor, and brake every joint with the rate
-   kd), clipped to the torque limits. It needs no solver, so it is always available; a single
-   failed solve (a hiccup of the solver) costs one step of it and the QP is tried again next
-   step.
+1. Hold, from the first failed step: the torque last sent is sent again (its friction feed
+   forward taken at this step), as a drive holds its command over a missed cycle, and the QP
+   is tried again next step. A single failed solve (a hiccup of the solver) so costs one
+   period of a held torque. Braking at once instead (the damped hold below) stepped the
+   torque by kd M qd, thousands of N m in a fast move, which the collision residual then read
+   as a collision (bench/RESULTS.md, session 18). Before any torque was sent, and for a
+   non-finite input before it, the damped hold: tau = h - J^T w - M kd qd (compensate
+   gravity, friction, Coriolis and the wrench beyond the sensor, and brake every joint with
+   the rate kd), clipped to the torque limits.
 2. Stop within limits, after ``failures_before_stop`` consecutive failures: each joint brakes
    from its measured velocity and acceleration to rest along the time-optimal jerk-limited
    profile (at most three constant-jerk phases, closed form: ``fp_stop_plan`` in the C step)
@@ -35,8 +39,9 @@ class FallbackSettings:
 
     Attributes:
         hold_damping: 1/s, braking rate of the damped hold (joint velocities decay as
-            exp(-hold_damping t) while the torques suffice).
-        failures_before_stop: consecutive failed QP steps before the stop trajectory starts.
+            exp(-hold_damping t) while the torques suffice), used before any torque was sent.
+        failures_before_stop: consecutive failed QP steps before the stop trajectory starts:
+            also how many periods a torque is held.
         stop_gains: joint PD gains tracking the stop trajectory.
         stop_acceleration_fraction: the stop's acceleration limit, as a fraction of the
             acceleration the torque limits give the unloaded arm in its worst sampled pose (Table 1's

@@ -34,7 +34,7 @@ from forgepath.control.hybrid.tasks import Task
 # An iterate at the iteration cap is used when its primal residual is within this many times
 # eps_abs (constraints met to ~1e-3 N m): with torque bounds active ADMM can need more
 # iterations than a control period affords, and its last iterate is then still a consistent,
-# limited torque, better than a damped hold. Infeasible problems never get there.
+# limited torque, better than holding the last one. Infeasible problems never get there.
 MAX_ITER_RESIDUAL_FACTOR = 100.0
 
 

@@ -106,7 +106,7 @@ def joint_limit_violations(log: SimulationLog, robot: Robot) -> int:
 
 
 def failed_solves(log: SimulationLog) -> float:
-    """Steps whose QP failed and were held by the fallback's damped hold (not those of a
+    """Steps whose QP failed and were held by the fallback (not those of a
     protective stop); NaN for a controller without a QP (no ``status`` in its info)."""
     if "status" not in log.controller_info or "qp_status" not in log.controller_info:
         return float("nan")

@@ -352,6 +352,18 @@ void fpc_computed_torque(const fp_controller *c, const double *command, double *
     }
 }
 
+/* The torque last sent, its model share (torque_history) with this step's friction feed
+ * forward: a failed solve holds the command (as a drive does over a missed cycle) instead of
+ * stepping it, and keeps the loop's wrench compensation out of a stiff contact. */
+static void hold_torque(const fp_controller *c, double *tau)
+{
+    int i;
+    for (i = 0; i < N; ++i) {
+        tau[i] = clamp(c->torque_history[c->torque_newest][i] + c->friction_feedforward[i], -c->s.torque_max[i],
+                       c->s.torque_max[i]);
+    }
+}
+
 /* Damped hold tau = h - J^T w - M kd qd. */
 static void damped_hold(fp_controller *c, const double *q, const double *qd, const double *wrench, double *tau)
 {
@@ -375,10 +387,15 @@ static int reference_finite(const fp_reference *r)
            all_finite(r->upcoming_point, 3) && all_finite(scalars, (int)(sizeof scalars / sizeof scalars[0]));
 }
 
-/* The safe torque for a non-finite input (see FP_NONFINITE_INPUT). */
+/* The safe torque for a non-finite input (see FP_NONFINITE_INPUT): the last one sent, as for a
+ * failed solve; before any, the damped hold. */
 static void safe_torque(fp_controller *c, const double *q, const double *qd, double *tau)
 {
     static const double zero[FP_NQ > 6 ? FP_NQ : 6] = {0.0};
+    if (c->torque_held > 0) {
+        hold_torque(c, tau); /* this step's friction feed forward is not computed: the last one */
+        return;
+    }
     if (q != NULL && qd != NULL && all_finite(q, N) && all_finite(qd, N)) {
         damped_hold(c, q, qd, zero, tau);
         return;
@@ -403,7 +420,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     const double *payload;
     contact_view contact, upcoming;
     switch_output s;
-    int i, ok, status;
+    int i, ok, status, held = 0;
     double start = now_us(), qp_start;
 
     if (c == NULL || tau == NULL || r == NULL || q == NULL || qd == NULL || wrench == NULL) {
@@ -545,15 +562,21 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         if (c->stopping) {
             fpc_track_stop(c, t, q, qd, fpc_stop_wrench(c, wrench), tau);
             status = FP_STOPPING;
+        } else if (c->torque_held > 0) {
+            hold_torque(c, tau);
+            held = 1;
+            status = FP_QP_FAILED;
         } else {
-            damped_hold(c, q, qd, wrench, tau);
+            damped_hold(c, q, qd, wrench, tau); /* nothing sent yet: the arm is (nearly) at rest */
             status = FP_QP_FAILED;
         }
     }
     if (ok) {
         memcpy(c->qdd_command, c->qp_solution, sizeof c->qdd_command); /* [qdd, tau] */
     } else {
-        memset(c->friction_feedforward, 0, sizeof c->friction_feedforward); /* none in this torque */
+        if (!held) {
+            memset(c->friction_feedforward, 0, sizeof c->friction_feedforward); /* none in this torque */
+        }
         memcpy(c->qdd_command, c->qdd_filtered, sizeof c->qdd_command); /* none: no lag to cancel */
         memcpy(c->qdd_command_filtered, c->qdd_filtered, sizeof c->qdd_command_filtered);
     }

@@ -40,17 +40,20 @@ extern "C" {
 enum fp_status {
     FP_OK = 0,
     /* The QP failed this step (infeasible, not converged, refused, or torques beyond the
-     * limits): tau is the damped hold tau = h(q, qd) - J^T w - M kd qd, clipped to the torque
-     * limits. The QP is tried again next step. */
+     * limits): tau is the torque last sent (its friction feed forward taken at this step),
+     * as a drive holds its command over a missed cycle; before any was sent, the damped hold
+     * tau = h(q, qd) - J^T w - M kd qd. Clipped to the torque limits. The QP is tried again
+     * next step. */
     FP_QP_FAILED = 1,
     /* failures_before_stop consecutive failed steps: each joint brakes to rest along a
      * jerk-limited profile (fp_stop_plan) tracked by computed torque, then holds; latched (no
      * QP is solved any more) until fp_controller_reset. */
     FP_STOPPING = 2,
     /* A non-finite (NaN or Inf) input (t, q, qd, the wrench, or a number of the reference).
-     * Nothing of the controller's state is updated. tau is the damped hold with the wrench
-     * taken as zero when q and qd are finite, else the model's gravity torque at the last
-     * finite q (zero before any), clipped to the torque limits. */
+     * Nothing of the controller's state is updated. tau is the torque last sent; before any,
+     * the damped hold with the wrench taken as zero when q and qd are finite, else the
+     * model's gravity torque at the last finite q (zero before any), clipped to the torque
+     * limits. */
     FP_NONFINITE_INPUT = 3,
     /* fp_controller_init has not been called on this struct (tau is zero). */
     FP_NOT_INITIALIZED = 4,

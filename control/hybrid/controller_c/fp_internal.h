@@ -2,7 +2,7 @@
  * fp_internal.h -- what the files of the controller's step share; not part of the API.
  *
  *   forgepath_controller.c  the API (init, settings, payload, info) and the step itself: the QP
- *                           and its fallbacks (damped hold, safe torque)
+ *                           and its fallbacks (torque hold, damped hold, safe torque)
  *   fp_contact_switch.c     free motion / guarded approach / force control
  *   fp_estimation.c         acceleration, payload, model error, friction, compensated wrench
  *   fp_force_gains.c        the force loop's gains on a contact, the force applied
