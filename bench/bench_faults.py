@@ -90,7 +90,7 @@ def _first_event(log, at: float) -> int | None:
 
 def _detection(log, at: float) -> tuple[str, str, str]:
     """(detected, reaction time after `at`, the event's kind) from the log's supervision entries."""
-    from forgepath.control.simulation.metrics import EVENT_KINDS
+    from forgepath.control.hybrid.step_status import EVENT_KINDS
 
     if "event" not in log:
         return "n/a", "n/a", "-"

@@ -12,13 +12,13 @@ import pytest
 import forgepath as fp
 from forgepath.control import faults as F
 from forgepath.control.cell.signals import Measurement
-from forgepath.control.simulation.metrics import EVENT_KINDS
+from forgepath.control.hybrid.step_status import EVENT_KINDS
 from forgepath.scenario import ScenarioError
 from forgepath.simulate import safety_problems
 
 SCENARIO = "scenarios/deburr_casting.yaml"
 T = 4.0  # s: pressing on edge_front
-EVENTS = {name: value for value, name in EVENT_KINDS.items()}  # its value by name (the C enum's, tested below)
+EVENTS = {name: value for value, name in EVENT_KINDS.items()}  # its value by name (read from the C enum)
 
 
 @pytest.fixture(scope="module")
@@ -323,16 +323,19 @@ def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, 
     assert c.last_info["event_value"] == pytest.approx(log["event_value"][k], rel=1e-9)
 
 
-def test_the_event_names_are_the_c_steps_enum():
-    # EVENT_KINDS names the fp_event values the logs carry: read the enum from the header
-    import re
+def test_every_event_of_the_c_steps_enum_is_named_documented_and_has_a_unit():
+    """The names come from the header's enum fp_event (step_status); each has its row in
+    docs/controllers.md's table, "`name` (value)", and a unit for its value and threshold."""
     from pathlib import Path
 
-    header = Path(F.__file__).parents[1] / "hybrid" / "controller_c" / "forgepath_controller.h"
-    body = re.search(r"enum fp_event \{(.*?)\};", header.read_text(), re.S).group(1)
-    enum = {int(v): name.lower() for name, v in re.findall(r"FP_EVENT_(\w+) = (\d+)", body)}
-    assert enum.pop(0) == "none"
-    assert enum == EVENT_KINDS
+    from forgepath.control.simulation.metrics import event_unit
+
+    assert EVENT_KINDS[1] == "force_limit" and EVENT_KINDS[5] == "ft_frozen" and 0 not in EVENT_KINDS
+    assert len(EVENT_KINDS) >= 10
+    table = (Path(__file__).parents[1] / "docs" / "controllers.md").read_text()
+    for value, kind in EVENT_KINDS.items():
+        assert f"| `{kind}` ({value})" in table, f"docs/controllers.md has no row for {kind} ({value})"
+        assert event_unit(kind, -1) and event_unit(kind, 0), kind
 
 
 def test_the_tool_force_baseline_filters_over_seconds_at_any_control_period():

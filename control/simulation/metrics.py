@@ -167,11 +167,6 @@ def unplanned_contact_report(log: SimulationLog) -> list[dict]:
     return report
 
 
-EVENT_KINDS = {1: "force_limit", 2: "collision", 3: "tracking", 4: "qp_failures", 5: "ft_frozen",
-               6: "ft_nonfinite", 7: "ft_range", 8: "encoder_jump", 9: "surface_missing", 10: "force_tracking"}  # fmt: skip
-"""fp_event values of the C step's supervision (control/hybrid/controller_c/forgepath_controller.h)."""
-
-
 def event_unit(kind: str, index: int) -> str:
     """The unit of a supervision event's value and threshold (its rule's, docs/controllers.md):
     index is the joint or wrench component, -1 none."""
@@ -185,7 +180,7 @@ def event_unit(kind: str, index: int) -> str:
 
 def protective_stop_report(log: SimulationLog) -> dict | None:
     """The controller's first supervision event (its ``event`` log column), JSON-ready:
-    ``kind`` (EVENT_KINDS), ``t`` (s), ``value``, ``threshold``, ``unit`` (theirs), ``index``
+    ``kind`` (step_status.EVENT_KINDS), ``t`` (s), ``value``, ``threshold``, ``unit`` (theirs), ``index``
     (joint or wrench component, -1 none); None without one."""
     if "event" not in log or not len(log):
         return None
@@ -195,7 +190,7 @@ def protective_stop_report(log: SimulationLog) -> dict | None:
         return None
     k = int(steps[0])
     value = lambda key: float(log[key][k]) if key in log else float("nan")  # noqa: E731
-    kind, index = EVENT_KINDS.get(int(events[k]), str(int(events[k]))), int(value("event_index"))
+    kind, index = step_status.EVENT_KINDS.get(int(events[k]), str(int(events[k]))), int(value("event_index"))
     return {"kind": kind, "t": value("event_t"), "value": value("event_value"), "threshold": value("event_threshold"),
             "unit": event_unit(kind, index), "index": index}  # fmt: skip
 
