@@ -49,7 +49,7 @@ def _run(plan, duration, faults=(), **options):
     [
         ("F/T NaN", [F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", 0.006),
         ("encoder jump", [F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", 0.002),
-        ("F/T dropout to zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", 0.012),
+        ("F/T dropout to zero", [F.FTDropout(at=T, duration=0.1, value="zero")], "ft_dropout", 0.012),
         ("F/T freeze", [F.FTFreeze(at=T, duration=0.5)], "ft_frozen", 0.012),
     ],
 )
@@ -285,7 +285,7 @@ POST = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(
     [
         ([F.EncoderJump(joint=1, offset=2e-3, at=T)], "encoder_jump", T + 0.05, {}),
         ([F.FTDropout(at=T, duration=0.1)], "ft_nonfinite", T + 0.05, {}),
-        ([F.FTDropout(at=T, duration=0.1, value="zero")], "ft_frozen", T + 0.05, {}),
+        ([F.FTDropout(at=T, duration=0.1, value="zero")], "ft_dropout", T + 0.05, {}),
         ([F.FTFreeze(at=T, duration=0.5)], "ft_frozen", T + 0.05, {}),
         ([BOLT], "collision", T + 0.5, {}),
         ([POST], "collision", 1.2, {}),

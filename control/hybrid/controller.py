@@ -104,8 +104,9 @@ class SupervisionSettings:
             ms, beyond this share of the plan's force plus this floor (N) for this long (s),
             the time of a search for a lost touch not counted: the force loop does not hold the
             plan's force, or oscillates (0 s: off).
-        ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving / a
-            non-finite one, that many steps in a row.
+        ft_frozen_steps, ft_invalid_steps: a bit-identical F/T reading while moving (or all
+            zeros after a load while pressing: ft_dropout) / a non-finite one, that many steps
+            in a row.
         ft_force_range, ft_torque_range: N, N m, the F/T sensor's range.
         encoder_jump_max: rad, a position step beyond the velocities' trapezoidal integral.
         retract_distance, retract_time: m, s, the stop's retraction (quintic) along the contact

@@ -112,7 +112,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("payload_gain_margin", "double", 1, "the schedule keeps w^2 within k_e / (this x the payload's mass); 0: off"),
         # supervision (protective stop, issue 14)
         ("supervision_enabled", "int", 1, "check the rules below and stop on an event"),
-        ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving: frozen sensor"),
+        ("ft_frozen_steps", "int", 1, "steps of a bit-identical F/T reading while moving (frozen), or of zeros after a load (dropout)"),
         ("ft_invalid_steps", "int", 1, "consecutive non-finite F/T readings: failed sensor"),
         ("collision_steps", "int", 1, "consecutive steps beyond a collision threshold"),
         ("force_limit_steps", "int", 1, "consecutive steps beyond force_limit"),

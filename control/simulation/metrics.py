@@ -174,7 +174,7 @@ def event_unit(kind: str, index: int) -> str:
         return "N m" if index >= 0 else "N"  # a joint's torque residual, or the tool's force
     if kind == "ft_range":
         return "N" if index < 3 else "N m"
-    return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps",
+    return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps", "ft_dropout": "steps",
             "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m", "force_tracking": "N"}.get(kind, "")  # fmt: skip
 
 

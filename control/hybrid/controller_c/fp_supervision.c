@@ -76,7 +76,8 @@ const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
 {
     static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     int kind = c->info.event;
-    if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_NONFINITE || kind == FP_EVENT_FT_RANGE) {
+    if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
+        kind == FP_EVENT_FT_RANGE) {
         return c->has_free_wrench ? c->last_free_wrench : none;
     }
     return wrench;
@@ -162,10 +163,11 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
     /* An all-zero reading is an unloaded sensor without noise (a simulated one carrying
      * nothing), not a frozen one: a real sensor's noise never repeats a reading bit for bit.
      * But a sensor pressing in force control that jumps from a load (over twice the contact
-     * threshold) to all zeros has stopped reading (a dropout to zero): those zeros count as
-     * a frozen reading for as long as they last. (Not the zeros of a payload released by the
-     * tongs, nor of the approach before a touch, nor of a tool that unloads to 0 N and lifts
-     * off: those do not jump from a load while pressing.) */
+     * threshold) to all zeros has stopped reading (a dropout to zero, a zero-filled frame):
+     * those zeros count as a frozen reading for as long as they last, under their own event's
+     * name. (Not the zeros of a payload released by the tongs, nor of the approach before a
+     * touch, nor of a tool that unloads to 0 N and lifts off: those do not jump from a load
+     * while pressing.) */
     for (i = 0; i < 6; ++i) {
         loaded |= wrench[i] != 0.0;
     }
@@ -191,7 +193,8 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
         goto remember;
     }
     if (c->frozen_count >= c->s.ft_frozen_steps) {
-        fpc_raise_event(c, t, FP_EVENT_FT_FROZEN, -1, (double)c->frozen_count, (double)c->s.ft_frozen_steps);
+        fpc_raise_event(c, t, c->zero_dropout ? FP_EVENT_FT_DROPOUT : FP_EVENT_FT_FROZEN, -1, (double)c->frozen_count,
+                        (double)c->s.ft_frozen_steps);
     }
     for (i = 0; i < 6 && c->info.event == FP_EVENT_NONE; ++i) {
         double range = i < 3 ? c->s.ft_force_range : c->s.ft_torque_range;
