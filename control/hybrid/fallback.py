@@ -41,7 +41,7 @@ class FallbackSettings:
         hold_damping: 1/s, braking rate of the damped hold (joint velocities decay as
             exp(-hold_damping t) while the torques suffice), used before any torque was sent.
         failures_before_stop: consecutive failed QP steps before the stop trajectory starts:
-            also how many periods a torque is held.
+            also how many periods a torque is held, open loop (1 to 20).
         stop_gains: joint PD gains tracking the stop trajectory.
         stop_acceleration_fraction: the stop's acceleration limit, as a fraction of the
             acceleration the torque limits give the unloaded arm in its worst sampled pose (Table 1's

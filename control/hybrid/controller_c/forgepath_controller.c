@@ -23,6 +23,8 @@
 #include "fp_internal.h"
 
 #define INITIALIZED_MAGIC 0x46504332UL /* "FPC2" */
+#define DIGITS(value) #value
+#define AS_TEXT(macro) DIGITS(macro) /* a macro's value as a string literal */
 
 /* ------------------------------------------------------------------ init / reset / settings */
 
@@ -91,7 +93,10 @@ const char *fp_settings_problem(const fp_settings *s)
                 s->wrench_filter_time >= 0.0,
             "every *_filter_time must be >= 0 s");
     REQUIRE(s->estimator_forgetting_time > 0.0, "estimator_forgetting_time must be > 0 s");
-    REQUIRE(s->failures_before_stop >= 1, "failures_before_stop must count at least 1");
+    /* a failed solve holds the torque sent, open loop: a hiccup's worth, not a drift */
+    REQUIRE(s->failures_before_stop >= 1 && s->failures_before_stop <= FP_MAX_FAILURES_BEFORE_STOP,
+            "failures_before_stop must count 1 to " AS_TEXT(FP_MAX_FAILURES_BEFORE_STOP)
+            " (each failed solve holds the torque sent, open loop)");
     REQUIRE(s->ft_frozen_steps >= 1 && s->ft_invalid_steps >= 1 && s->collision_steps >= 1 &&
                 s->force_limit_steps >= 1,
             "ft_frozen_steps, ft_invalid_steps, collision_steps and force_limit_steps must count at least 1");

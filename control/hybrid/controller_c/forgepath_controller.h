@@ -31,6 +31,9 @@
 
 /* Control periods a measurement may be late by (fp_controller_step_measured). */
 #define FP_MAX_MEASUREMENT_DELAY 8
+/* The most consecutive failed solves before the stop (fp_settings.failures_before_stop): each
+ * one holds the torque last sent, open loop. */
+#define FP_MAX_FAILURES_BEFORE_STOP 20
 
 #ifdef __cplusplus
 extern "C" {
