@@ -240,8 +240,10 @@ def safety_problems(result: SimulationResult) -> list[str]:
         problems.append(f"non-finite torque commands for {m['nan_hold_s']:.3f} s (held and damped)")
     if (failed := m.get("failed_solves")) and np.isfinite(failed):
         times = result.log["t"][result.log.controller_info["status"] == step_status.QP_FAILED]
-        problems.append(f"{int(failed)} failed QP solve{'s' if failed > 1 else ''} held by the fallback for one control "
-                        f"period each (first at t = {times[0]:.3f} s; the step's qp_status and qp_iterations are in the log)")  # fmt: skip
+        many = failed > 1
+        problems.append(f"{int(failed)} failed QP solve{'s' if many else ''} held by the fallback for one control "
+                        f"period{' each' if many else ''} (first at t = {times[0]:.3f} s; the step's qp_status and "
+                        "qp_iterations are in the log)")  # fmt: skip
     if m.get("joint_limit_violations", 0) > 0:
         problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
     if (stop := m.get("protective_stop")) is not None:
