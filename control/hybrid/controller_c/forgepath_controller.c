@@ -358,8 +358,8 @@ void fpc_computed_torque(const fp_controller *c, const double *command, double *
 }
 
 /* The torque last sent, its model share (torque_history) with this step's friction feed
- * forward: a failed solve holds the command (as a drive does over a missed cycle) instead of
- * stepping it, and keeps the loop's wrench compensation out of a stiff contact. */
+ * forward: a failed solve holds the command, as a drive does over a missed cycle, where braking
+ * at once (the damped hold) would step it by kd M qd, thousands of N m in a fast move. */
 static void hold_torque(const fp_controller *c, double *tau)
 {
     int i;
@@ -572,7 +572,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             held = 1;
             status = FP_QP_FAILED;
         } else {
-            damped_hold(c, q, qd, wrench, tau); /* nothing sent yet: the arm is (nearly) at rest */
+            damped_hold(c, q, qd, wrench, tau); /* nothing sent yet to hold */
             status = FP_QP_FAILED;
         }
     }
