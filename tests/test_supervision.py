@@ -12,6 +12,8 @@ import pytest
 import forgepath as fp
 from forgepath.control import faults as F
 from forgepath.control.cell.signals import Measurement
+from forgepath.control.hybrid.controller import HybridSettings
+from forgepath.control.hybrid.fallback import stop_limits
 from forgepath.control.hybrid.step_status import EVENT_KINDS
 from forgepath.scenario import ScenarioError
 from forgepath.simulate import safety_problems
@@ -64,6 +66,12 @@ def test_sensor_faults_stop_the_arm(plan, label, faults, kind, within):
     after = log["t"] >= log["t"][k] + 0.1
     assert np.max(log["force_n"][after]) < 50.0, np.max(log["force_n"][after])
     _at_rest(log, log["t"][k] + 0.6, plan)
+    # nothing pushes after a sensor fault: braking and retraction within the braking's own
+    # acceleration limits (MuJoCo's velocities differenced against fallback.stop_limits)
+    _, acceleration_max, _ = stop_limits(plan.robot, HybridSettings().fallback)
+    stop = slice(k, k + 300)
+    qdd = np.gradient(log["qd"][stop], log.control_dt, axis=0)
+    assert np.all(np.abs(qdd).max(axis=0) <= acceleration_max), np.abs(qdd).max(axis=0) / acceleration_max
     assert len(log) == int(round((T + 1.0) / log.control_dt))
     m = res.metrics["protective_stop"]
     assert m["kind"] == kind and abs(m["t"] - log["t"][k]) < 1e-12

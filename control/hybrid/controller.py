@@ -110,7 +110,10 @@ class SupervisionSettings:
         ft_force_range, ft_torque_range: N, N m, the F/T sensor's range.
         encoder_jump_max: rad, a position step beyond the velocities' trapezoidal integral.
         retract_distance, retract_time: m, s, the stop's retraction (quintic) along the contact
-            normal, or along the force of a tool collision.
+            normal, or along the force of a tool collision. retract_time is its duration after
+            a collision or the force limit (a reflex); after other events (nothing pushes) it
+            is at least that, and long enough to keep each joint's share of the retraction
+            within the braking's acceleration and jerk limits.
         collision_retract_angle: rad, after a link collision (the joint-torque residual rule)
             the stop gives way by this much in joint space along the external joint torque,
             each joint's share scaled by its Table 1 torque (a reflex, as industrial arms

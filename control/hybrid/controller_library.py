@@ -132,7 +132,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("ft_torque_range", "double", 1, "N m, F/T sensor range (torque components)"),
         ("encoder_jump_max", "double", 1, "rad, position step beyond the velocities' integral"),
         ("retract_distance", "double", 1, "m, retraction of the protective stop"),
-        ("retract_time", "double", 1, "s, its duration (quintic)"),
+        ("retract_time", "double", 1, "s, its duration (quintic; at least, after an event where nothing pushes)"),
         ("collision_retract_angle", "double", 1, "rad, a link collision's give-way along the external joint torque"),
     ]  # fmt: skip
 
@@ -360,7 +360,7 @@ typedef struct fp_controller {{
     /* torque history, fallback */
     int consecutive_failures, stopping;
     long total_failures;
-    double last_finite_q[FP_NQ], stop_start;
+    double last_finite_q[FP_NQ], stop_start, retract_duration; /* s, when it started; s, its retraction's */
     double friction_feedforward[FP_NQ]; /* N m, in the last torque (0 when no QP was solved) */
     double friction_direction[FP_NQ]; /* -1..1 per joint, the way the reference last moved */
     /* the model's share of the torque of the last steps (the torque less friction_feedforward)

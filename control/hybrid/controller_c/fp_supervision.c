@@ -83,6 +83,26 @@ const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
     return wrench;
 }
 
+/* How long the retraction takes. Away from a force on the arm (a collision, the force limit):
+ * retract_time, a reflex, as fast as the torques allow. After any other event (a sensor
+ * fault, a tracking or QP failure, a missing surface) nothing pushes: the retraction only
+ * makes room, so it takes longer where a joint's share of it would pass the braking's own
+ * acceleration or jerk limit (a quintic over d in T peaks at 5.7735 d / T^2 and, as it
+ * starts, 60 d / T^3). */
+static double retract_duration(const fp_controller *c)
+{
+    double T = c->s.retract_time;
+    int i;
+    if (c->info.event == FP_EVENT_COLLISION || c->info.event == FP_EVENT_FORCE_LIMIT) {
+        return T;
+    }
+    for (i = 0; i < N; ++i) {
+        double d = fabs(c->retract_dq[i]);
+        T = max2(T, max2(sqrt(5.7735 * d / c->s.brake_acceleration_max[i]), cbrt(60.0 * d / c->s.brake_jerk_max[i])));
+    }
+    return T;
+}
+
 /* The protective stop: the jerk-limited braking of every joint (engage_stop) plus, to
  * relieve the force first, a retraction of retract_distance along the contact normal (in
  * contact) or along the force of a collision on the tool (free motion). */
@@ -128,13 +148,14 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
             c->retract_dq[i] = c->s.collision_retract_angle * r[i] / size;
         }
     }
+    c->retract_duration = retract_duration(c);
 }
 
 /* Tracks the stop by computed torque (then holds where it ended), plus the retraction. */
 void fpc_track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                     double *tau)
 {
-    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->s.retract_time;
+    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration;
     int i;
     fpc_model_terms(c, q, qd, wrench);
     if (T > 0.0) {
