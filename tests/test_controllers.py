@@ -258,6 +258,7 @@ def test_registry_options_reach_the_controller(plan):
         ("hybrid", {"known_payload": "yes"}, r"known_payload is true or false"),
         ("hybrid", {"fallback": {"failures_before_stop": 0}}, r"refused .*: failures_before_stop must count 1 to 20"),
         ("hybrid", {"fallback": {"failures_before_stop": 21}}, r"refused .*: failures_before_stop .* open loop\)"),
+        ("hybrid", {"fallback": {"stop_acceleration_fraction": 0.0}}, r"refused .*brake_acceleration_max .* > 0"),
         ("hybrid", {"estimator": {"forgetting_time": 0.0}}, r"refused .*: estimator_forgetting_time must be > 0 s"),
         ("hybrid", {"supervision": {"collision_steps": 0}}, r"refused .*collision_steps and .* at least 1"),
         ("pid", {"model_mass_scale": -1.0}, r"model_mass_scale is a factor > 0"),

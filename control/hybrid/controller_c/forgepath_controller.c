@@ -72,6 +72,18 @@ static void reset_state(fp_controller *c)
     c->info.event_index = -1;
 }
 
+/* Every one of the n values is > 0 (and not NaN). */
+static int all_positive(const double *x, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!(x[i] > 0.0)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 const char *fp_settings_problem(const fp_settings *s)
 {
     /* the one copy of these rules: the Python binding reports this text when init refuses */
@@ -86,6 +98,10 @@ const char *fp_settings_problem(const fp_settings *s)
                 all_finite(s->collision_torque_floor, N) && !isnan(s->force_limit),
             "torque_max, qp_constants, brake_*_max, observer_bound and collision_torque_floor must be finite, "
             "force_limit a number");
+    /* the stop plans each joint's braking within them (fp_stop_plan refuses limits <= 0) */
+    REQUIRE(all_positive(s->brake_velocity_max, N) && all_positive(s->brake_acceleration_max, N) &&
+                all_positive(s->brake_jerk_max, N),
+            "brake_velocity_max, brake_acceleration_max and brake_jerk_max must be > 0");
     REQUIRE(all_finite(s->estimator_prior, 10) && all_finite(s->estimator_prior_covariance, 100),
             "estimator_prior and estimator_prior_covariance must be finite");
     REQUIRE(s->acceleration_filter_time >= 0.0 && s->observer_filter_time >= 0.0 && s->estimator_filter_time >= 0.0 &&

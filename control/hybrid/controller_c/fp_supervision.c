@@ -84,7 +84,7 @@ const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
 }
 
 /* How long the retraction takes. Away from a force on the arm (a collision, the force limit):
- * retract_time, a reflex, as fast as the torques allow. After any other event (a sensor
+ * retract_time, a reflex (its torques clipped to the limits as any). After any other event (a sensor
  * fault, a tracking or QP failure, a missing surface) nothing pushes: the retraction only
  * makes room, so it takes longer where a joint's share of it would pass the braking's own
  * acceleration or jerk limit (a quintic over d in T peaks at 5.7735 d / T^2 and, as it
@@ -97,8 +97,10 @@ static double retract_duration(const fp_controller *c)
         return T;
     }
     for (i = 0; i < N; ++i) {
-        double d = fabs(c->retract_dq[i]);
-        T = max2(T, max2(sqrt(5.7735 * d / c->s.brake_acceleration_max[i]), cbrt(60.0 * d / c->s.brake_jerk_max[i])));
+        double d = fabs(c->retract_dq[i]), a = c->s.brake_acceleration_max[i], j = c->s.brake_jerk_max[i];
+        if (d > 0.0) { /* (a, j > 0: fp_settings_problem) */
+            T = max2(T, max2(sqrt(5.7735 * d / a), cbrt(60.0 * d / j)));
+        }
     }
     return T;
 }
