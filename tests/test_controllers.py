@@ -275,6 +275,25 @@ def test_a_bad_option_value_is_named_not_a_crash(plan, name, options, message):
         factory(name)(plan, options)
 
 
+def test_the_c_step_refuses_limits_its_clipping_and_its_stop_cannot_use(plan):
+    """A torque limit <= 0 would clip every torque to a wrong sign or to zero; a braking limit
+    <= 0 left the stop's profile unset (the stop then drove every joint to 0 rad): init and
+    set_settings refuse both, with the field's name."""
+    import ctypes
+
+    controller = factory("hybrid")(plan, {})
+    lib = controller.binding.lib
+    for field, value, named in (("torque_max", 0.0, b"torque_max must be > 0"),
+                                ("torque_max", -100.0, b"torque_max must be > 0"),
+                                ("brake_jerk_max", 0.0, b"brake_jerk_max must be > 0"),
+                                ("brake_velocity_max", float("nan"), b"must be finite")):  # fmt: skip
+        settings = type(controller.c_settings).from_buffer_copy(controller.c_settings)
+        getattr(settings, field)[2] = value
+        assert named in lib.fp_settings_problem(ctypes.addressof(settings)), (field, value)
+        assert lib.fp_controller_set_settings(controller.binding.address, ctypes.addressof(settings)) == 5
+    assert lib.fp_settings_problem(ctypes.addressof(controller.c_settings)) is None
+
+
 def test_osqp_refusing_the_qp_settings_is_an_option_error(plan, capsys):
     """OSQP's own reason is in the error, not printed beside it (the command line's one line)."""
     from forgepath.control.registry import ControllerOptionError

@@ -98,7 +98,9 @@ const char *fp_settings_problem(const fp_settings *s)
                 all_finite(s->collision_torque_floor, N) && !isnan(s->force_limit),
             "torque_max, qp_constants, brake_*_max, observer_bound and collision_torque_floor must be finite, "
             "force_limit a number");
-    /* the stop plans each joint's braking within them (fp_stop_plan refuses limits <= 0) */
+    /* every torque is clipped to +-torque_max; the stop plans each joint's braking within the
+     * brake limits (fp_stop_plan refuses limits <= 0) */
+    REQUIRE(all_positive(s->torque_max, N), "torque_max must be > 0");
     REQUIRE(all_positive(s->brake_velocity_max, N) && all_positive(s->brake_acceleration_max, N) &&
                 all_positive(s->brake_jerk_max, N),
             "brake_velocity_max, brake_acceleration_max and brake_jerk_max must be > 0");
