@@ -111,9 +111,10 @@ class SupervisionSettings:
         encoder_jump_max: rad, a position step beyond the velocities' trapezoidal integral.
         retract_distance, retract_time: m, s, the stop's retraction (quintic) along the contact
             normal, or along the force of a tool collision. retract_time is its duration after
-            a collision or the force limit (a reflex); after other events (nothing pushes) it
-            is at least that, and long enough to keep each joint's share of the retraction
-            within the braking's acceleration and jerk limits.
+            a collision, the force limit or a fall (surface_missing): a reflex. After other
+            events (nothing pushes) it is at least that, and long enough to keep each joint's
+            share within half the braking's acceleration and jerk limits (the braking takes
+            the other half).
         collision_retract_angle: rad, after a link collision (the joint-torque residual rule)
             the stop gives way by this much in joint space along the external joint torque,
             each joint's share scaled by its Table 1 torque (a reflex, as industrial arms

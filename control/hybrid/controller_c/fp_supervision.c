@@ -5,14 +5,19 @@
  */
 #include "fp_internal.h"
 
-/* Plans the stop from the measured state (each joint its own jerk-limited braking profile). */
-static void engage_stop(fp_controller *c, double t, const double *q, const double *qd)
+/* The share of the braking's acceleration and jerk limits a retraction that only makes room
+ * takes; the braking itself the rest, so that the two superposed stay within the limits. */
+#define RETRACT_SHARE 0.5
+
+/* Plans the stop from the measured state (each joint its own jerk-limited braking profile,
+ * within `share` of the acceleration and jerk limits). */
+static void engage_stop(fp_controller *c, double t, const double *q, const double *qd, double share)
 {
     int i;
     for (i = 0; i < N; ++i) {
         double a = isfinite(c->qdd_filtered[i]) ? c->qdd_filtered[i] : 0.0;
-        fp_stop_plan(q[i], qd[i], a, c->s.brake_velocity_max[i], c->s.brake_acceleration_max[i],
-                     c->s.brake_jerk_max[i], &c->stop[i]);
+        fp_stop_plan(q[i], qd[i], a, c->s.brake_velocity_max[i], share * c->s.brake_acceleration_max[i],
+                     share * c->s.brake_jerk_max[i], &c->stop[i]);
     }
     c->stopping = 1;
     c->stop_start = t;
@@ -83,21 +88,31 @@ const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
     return wrench;
 }
 
-/* How long the retraction takes. Away from a force on the arm (a collision, the force limit):
- * retract_time, a reflex (its torques clipped to the limits as any). After any other event (a sensor
- * fault, a tracking or QP failure, a missing surface) nothing pushes: the retraction only
- * makes room, so it takes longer where a joint's share of it would pass the braking's own
- * acceleration or jerk limit (a quintic over d in T peaks at 5.7735 d / T^2 and, as it
- * starts, 60 d / T^3). */
+/* Whether the stop is a reflex: away from a force on the arm (a collision, the force limit) or
+ * out of a fall (the surface gone from under a pressing tool: the arm moves at speed). The
+ * braking then takes the whole of its limits and the retraction retract_time, their torques
+ * clipped to the limits as any. */
+static int retract_is_reflex(const fp_controller *c)
+{
+    return c->info.event == FP_EVENT_COLLISION || c->info.event == FP_EVENT_FORCE_LIMIT ||
+           c->info.event == FP_EVENT_SURFACE_MISSING;
+}
+
+/* How long the retraction takes: a reflex, retract_time. After any other event (a sensor
+ * fault, a tracking, force tracking or QP failure) nothing pushes and the retraction only
+ * makes room: it takes longer where a joint's share of it would pass RETRACT_SHARE of the
+ * braking's acceleration or jerk limit (a quintic over d in T peaks at 5.7735 d / T^2 and, as
+ * it starts, 60 d / T^3). */
 static double retract_duration(const fp_controller *c)
 {
     double T = c->s.retract_time;
     int i;
-    if (c->info.event == FP_EVENT_COLLISION || c->info.event == FP_EVENT_FORCE_LIMIT) {
+    if (retract_is_reflex(c)) {
         return T;
     }
     for (i = 0; i < N; ++i) {
-        double d = fabs(c->retract_dq[i]), a = c->s.brake_acceleration_max[i], j = c->s.brake_jerk_max[i];
+        double d = fabs(c->retract_dq[i]), a = RETRACT_SHARE * c->s.brake_acceleration_max[i],
+               j = RETRACT_SHARE * c->s.brake_jerk_max[i];
         if (d > 0.0) { /* (a, j > 0: fp_settings_problem) */
             T = max2(T, max2(sqrt(5.7735 * d / a), cbrt(60.0 * d / j)));
         }
@@ -111,8 +126,7 @@ static double retract_duration(const fp_controller *c)
 void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
 {
     double u[3] = {0.0, 0.0, 0.0}, norm;
-    int i, retract = 0;
-    engage_stop(c, t, q, qd);
+    int i, retract = 0, moves = 0;
     memset(c->retract_dq, 0, sizeof c->retract_dq);
     if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && (c->phase != 0 || c->has_force_baseline)) {
         /* a tool collision: away along the force on the tool (pressing: the surface's and the
@@ -150,6 +164,11 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
             c->retract_dq[i] = c->s.collision_retract_angle * r[i] / size;
         }
     }
+    for (i = 0; i < N; ++i) {
+        moves |= c->retract_dq[i] != 0.0;
+    }
+    /* a retraction that only makes room shares the limits with the braking */
+    engage_stop(c, t, q, qd, moves && !retract_is_reflex(c) ? 1.0 - RETRACT_SHARE : 1.0);
     c->retract_duration = retract_duration(c);
 }
 
