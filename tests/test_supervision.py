@@ -77,6 +77,21 @@ def test_sensor_faults_stop_the_arm(plan, label, faults, kind, within):
     assert m["kind"] == kind and abs(m["t"] - log["t"][k]) < 1e-12
 
 
+def test_an_out_of_range_reading_in_free_motion_is_not_compensated_by_the_stop(plan):
+    # the wrist torque reading jumps to 10 kN m (20x the sensor's range) one period into the
+    # run, in free motion: the stop must hold the arm with the payload it carried, not
+    # press with the reading that raised it (which drove every joint into saturation and the
+    # tool 0.9 m across the cell)
+    jump = F.FTBiasDrift(rate=(0, 0, 0, 1e7, 0, 0), at=0.0, duration=0.001)
+    res = _run(plan, 0.6, [jump])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["ft_range"] and log["event_index"][k] == 3 and log["t"][k] <= 0.002
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.01, np.max(travel)
+    _at_rest(log, 0.3, plan)
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

@@ -227,10 +227,6 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
     }
     c->has_last_wrench = 1;
     memcpy(c->last_wrench, wrench, sizeof c->last_wrench);
-    if (c->phase == 0 && c->frozen_count == 0 && !c->stopping) {
-        c->has_free_wrench = 1; /* the payload alone, for a stop after an F/T fault */
-        memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
-    }
     if (c->stopping || !c->s.supervision_enabled) {
         goto remember;
     }
@@ -252,6 +248,13 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
                 fpc_raise_event(c, t, FP_EVENT_ENCODER_JUMP, i, jump, c->s.encoder_jump_max);
             }
         }
+    }
+    /* The payload alone, for a stop after an F/T fault: a reading in free motion that passed
+     * the checks above (not the out-of-range reading that raised the stop, which the stop would
+     * then press with). */
+    if (c->phase == 0 && c->frozen_count == 0 && c->info.event == FP_EVENT_NONE) {
+        c->has_free_wrench = 1;
+        memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
     }
 remember:
     c->has_last_q = 1;
