@@ -121,3 +121,24 @@ def test_braking_a_heavy_payload_is_not_read_as_a_touch():
     assert log["t"][force_control] >= log["t"][touched] - 0.002
     loading = (log["t"] >= load.t_start) & (log["t"] <= load.t_end)
     assert np.sqrt(np.mean((log["force_n"] - log["force_n_ref"])[loading] ** 2)) < 2.0  # N
+
+
+def test_the_payloads_own_reading_is_what_the_sensor_gives_of_the_payload_at_rest(robot):
+    """The wrench the protective stop compensates (tool_measurement's payload_wrench_sensor,
+    the payload alone as the wrist sensor reads it) at rest: the payload's weight moved to the
+    sensor frame with numeric Pinocchio; and with it as the reading, no contact force."""
+    from forgepath.control.cell.contact_force import tool_measurement_function
+
+    measure = tool_measurement_function(robot)
+    q, _, _ = state(robot, 1)
+    zero = np.zeros(robot.nq)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    R = data.oMf[robot.tool_frame_id].rotation
+    gravity = pin.Motion(np.concatenate([R.T @ np.array([0.0, 0.0, 9.81]), np.zeros(3)]))
+    own = pin.Force(-pin.bodyRegressor(pin.Motion.Zero(), gravity) @ PAYLOAD)  # tool frame, about the TCP
+    expected = sensor_in_tool(robot).actInv(own).vector
+    out = measure(q=q, v=zero, a=zero, a_filtered=zero, wrench_sensor=expected, payload=PAYLOAD)
+    tolerance = 1e-9 * np.abs(expected).max()
+    np.testing.assert_allclose(out["payload_wrench_sensor"].full().ravel(), expected, atol=tolerance)
+    np.testing.assert_allclose(out["contact_force"].full().ravel(), 0.0, atol=tolerance)

@@ -92,6 +92,21 @@ def test_an_out_of_range_reading_in_free_motion_is_not_compensated_by_the_stop(p
     _at_rest(log, 0.3, plan)
 
 
+def test_a_drifting_reading_does_not_drive_the_arm_after_its_stop(plan):
+    # a bias growing at 2 kN/s along z in free motion, within the sensor's range: no F/T event,
+    # but the arm compensating it leaves its path, and a stop follows. The stop compensates the
+    # payload the controller knows, not the reading, so the drift no longer drives the arm
+    # (compensated, it went on 148 mm in the 0.66 s left, and never came to rest)
+    drift = F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.2)
+    res = _run(plan, 2.0, [drift])
+    log = res.log
+    event, k = _event(log)
+    assert event is not None and log["t"][k] > 0.2
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.005, np.max(travel)
+    _at_rest(log, log["t"][k] + 0.5, plan)
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

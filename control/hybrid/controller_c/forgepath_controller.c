@@ -467,7 +467,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         c->invalid_count += 1;
         if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
             fpc_raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
-            fpc_protective_stop(c, t, q, qd, fpc_stop_wrench(c, c->last_good_wrench));
+            fpc_protective_stop(c, t, q, qd, c->last_good_wrench);
         }
         if (!c->stopping) {
             safe_torque(c, q, qd, tau);
@@ -475,7 +475,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             return FP_NONFINITE_INPUT;
         }
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
-        fpc_track_stop(c, t, q, qd, fpc_stop_wrench(c, c->last_good_wrench), tau);
+        fpc_track_stop(c, t, q, qd, c->last_good_wrench, tau);
         memset(c->friction_feedforward, 0, sizeof c->friction_feedforward);
         fpc_keep_torque(c, t, tau);
         c->info.status = FP_STOPPING;
@@ -506,6 +506,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     res[3] = c->regressor;
     res[4] = c->wrench_tool;
     res[5] = c->contact_force;
+    res[6] = c->payload_wrench;
     call(c, fp_tool_measurement, arg, res);
 
     contact.normal = r->normal;
@@ -527,7 +528,9 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         fpc_schedule_force_gains(c, q, qd, wrench, c->touch_normal, c->touch_stiffness);
         c->scheduled_epoch = c->switch_epoch;
     }
-    if (c->phase == 0 && !r->in_contact && !c->s.known_payload) {
+    if (c->phase == 0 && !r->in_contact && !c->s.known_payload && c->info.event == FP_EVENT_NONE) {
+        /* (not from the step an event is raised on: the estimate the stop compensates does
+         * not learn the readings of a fault) */
         fpc_estimator_observe(c, t, c->regressor, c->wrench_tool);
     }
 
@@ -550,7 +553,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     fpc_set_applied_force(c, &s);
     fpc_supervise_motion(c, t, r, &s);
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
-        fpc_protective_stop(c, t, q, qd, fpc_stop_wrench(c, wrench));
+        fpc_protective_stop(c, t, q, qd, wrench);
     }
 
     ok = 0;
@@ -579,11 +582,11 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             if (c->consecutive_failures >= c->s.failures_before_stop) {
                 fpc_raise_event(c, t, FP_EVENT_QP_FAILURES, -1, (double)c->consecutive_failures,
                                 (double)c->s.failures_before_stop);
-                fpc_protective_stop(c, t, q, qd, fpc_stop_wrench(c, wrench));
+                fpc_protective_stop(c, t, q, qd, wrench);
             }
         }
         if (c->stopping) {
-            fpc_track_stop(c, t, q, qd, fpc_stop_wrench(c, wrench), tau);
+            fpc_track_stop(c, t, q, qd, wrench, tau);
             status = FP_STOPPING;
         } else if (c->torque_held > 0) {
             hold_torque(c, tau);

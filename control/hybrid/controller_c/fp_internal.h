@@ -149,7 +149,6 @@ void fpc_set_applied_force(fp_controller *c, const switch_output *s);
 /* ------------------------------------------------------------------ fp_supervision.c */
 
 void fpc_raise_event(fp_controller *c, double t, int kind, int index, double value, double threshold);
-const double *fpc_stop_wrench(const fp_controller *c, const double *wrench);
 void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench);
 void fpc_track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                     double *tau);

@@ -73,14 +73,25 @@ static void retract_direction(fp_controller *c, const double *u, double *dq)
     }
 }
 
-/* The wrench the stop's computed torque compensates: the reading, unless the event is the
- * F/T sensor's own (frozen, failed, out of range). Then the reading would keep pressing the
- * tool with the force it held when it failed, so the last reading taken in free motion (the
- * payload without contact) stands in, or none. */
-const double *fpc_stop_wrench(const fp_controller *c, const double *wrench)
+/* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
+ * reading. Once the payload is known (the plan's, or the estimate warmed up, which stops
+ * learning at the event), the wrench the payload alone gives at the wrist, by its model
+ * (payload_wrench): not the reading, whatever else it holds. A real force on the tool (a
+ * surface pressed, an obstacle) pushes it the way the retraction goes, and the arm gives way
+ * to it; a false one (a drifting sensor) compensated would drive the arm: a bias drifting at
+ * 2 kN/s in free motion took the tool 148 mm on after the stop the deviation raised, and it
+ * never came to rest. Before the warm-up the reading is what tells the payload (an estimate
+ * of a few samples left the wrist turning at 0.09 rad/s after a stop at speed), except after
+ * the F/T sensor's own events: then the last reading taken in free motion that passed the
+ * F/T checks (the payload alone), or none, since a frozen reading of the 150 N the tool
+ * pressed with would keep pushing it into the surface while it retracts. */
+static const double *stop_wrench(const fp_controller *c, const double *wrench)
 {
     static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     int kind = c->info.event;
+    if (c->s.known_payload || c->accepted_time >= c->s.estimator_warmup_time) {
+        return c->payload_wrench;
+    }
     if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
         kind == FP_EVENT_FT_RANGE) {
         return c->has_free_wrench ? c->last_free_wrench : none;
@@ -145,7 +156,7 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
         retract = 1;
     }
     if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
-        fpc_model_terms(c, q, qd, wrench);
+        fpc_model_terms(c, q, qd, stop_wrench(c, wrench));
         retract_direction(c, u, c->retract_dq);
         for (i = 0; i < N; ++i) {
             c->retract_dq[i] *= c->s.retract_distance;
@@ -178,7 +189,7 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
 {
     double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration;
     int i;
-    fpc_model_terms(c, q, qd, wrench);
+    fpc_model_terms(c, q, qd, stop_wrench(c, wrench));
     if (T > 0.0) {
         smoothstep((t - c->stop_start) / T, sigma);
     }
@@ -249,14 +260,13 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
             }
         }
     }
-    /* The payload alone, for a stop after an F/T fault: a reading in free motion that passed
-     * the checks above (not the out-of-range reading that raised the stop, which the stop would
-     * then press with). */
+remember:
     if (c->phase == 0 && c->frozen_count == 0 && c->info.event == FP_EVENT_NONE) {
+        /* the payload alone, for a stop before the estimate has warmed up (stop_wrench): a
+         * reading in free motion that passed the checks above */
         c->has_free_wrench = 1;
         memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
     }
-remember:
     c->has_last_q = 1;
     memcpy(c->last_q, q, sizeof c->last_q);
 }
