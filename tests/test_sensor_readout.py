@@ -124,9 +124,10 @@ def test_braking_a_heavy_payload_is_not_read_as_a_touch():
 
 
 def test_the_payloads_own_reading_is_what_the_sensor_gives_of_the_payload_at_rest(robot):
-    """The wrench the protective stop compensates (tool_measurement's payload_wrench_sensor,
-    the payload alone as the wrist sensor reads it) at rest: the payload's weight moved to the
-    sensor frame with numeric Pinocchio; and with it as the reading, no contact force."""
+    """The wrench the protective stop compensates (tool_measurement's payload_regressor_sensor
+    times the payload: the payload alone as the wrist sensor reads it) at rest: the payload's
+    weight moved to the sensor frame with numeric Pinocchio; and with it as the reading, no
+    contact force."""
     from forgepath.control.cell.contact_force import tool_measurement_function
 
     measure = tool_measurement_function(robot)
@@ -140,5 +141,5 @@ def test_the_payloads_own_reading_is_what_the_sensor_gives_of_the_payload_at_res
     expected = sensor_in_tool(robot).actInv(own).vector
     out = measure(q=q, v=zero, a=zero, a_filtered=zero, wrench_sensor=expected, payload=PAYLOAD)
     tolerance = 1e-9 * np.abs(expected).max()
-    np.testing.assert_allclose(out["payload_wrench_sensor"].full().ravel(), expected, atol=tolerance)
+    np.testing.assert_allclose((out["payload_regressor_sensor"] @ PAYLOAD).full().ravel(), expected, atol=tolerance)
     np.testing.assert_allclose(out["contact_force"].full().ravel(), 0.0, atol=tolerance)

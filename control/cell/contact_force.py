@@ -34,8 +34,9 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
     position, m (3,); tool rotation (3, 3); tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED;
     the payload wrench regressor Phi (6, 10), tool frame, at the unfiltered acceleration; the
     wrist reading in the tool frame, torque about the TCP (6,); the force the surroundings
-    exert on the tool, payload removed, N (3,); the reading the payload alone would give
-    (6, sensor frame), which the protective stop compensates instead of the reading."""
+    exert on the tool, payload removed, N (3,); the payload wrench regressor at the filtered
+    acceleration in the sensor frame (6, 10): times a payload, the reading that payload alone
+    gives, which the protective stop compensates instead of the reading."""
     n = robot.nq
     q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     a_filtered = casadi.SX.sym("a_filtered", n)
@@ -48,8 +49,8 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
         return payload_wrench_regressor(terms.tool_rotation, terms.tool_twist, accel, gravity)
 
     Phi = regressor(a)
-    payload_wrench = regressor(a_filtered) @ payload  # tool frame
-    contact = terms.wrench_tool - payload_wrench
+    Phi_filtered = regressor(a_filtered)
+    contact = terms.wrench_tool - Phi_filtered @ payload
     tool_to_sensor = casadi.DM(sensor_in_tool(robot).inverse().toDualActionMatrix())
     outputs = {
         "position": terms.tool_position,
@@ -58,7 +59,7 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
         "regressor": Phi,
         "wrench_in_tool": terms.wrench_tool,
         "contact_force": terms.tool_rotation @ contact[:3],
-        "payload_wrench_sensor": tool_to_sensor @ payload_wrench,
+        "payload_regressor_sensor": tool_to_sensor @ Phi_filtered,
     }
     return casadi.Function("tool_measurement", [q, v, a, a_filtered, wrench, payload], list(outputs.values()),
                            ["q", "v", "a", "a_filtered", "wrench_sensor", "payload"], list(outputs))  # fmt: skip

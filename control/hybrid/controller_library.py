@@ -341,7 +341,7 @@ typedef struct fp_controller {{
     int wrench_filtered;
     double wrench_lowpass[6];
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
-    double payload_wrench[6]; /* N, N m, sensor frame: the reading the payload alone gives, by its model */
+    double payload_regressor[60]; /* sensor frame, at the filtered acceleration: the reading a payload alone gives is it times the payload */
     /* contact switch */
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, search_ended; /* search_ended: the approach found no surface (its depth, its time or the contact ran out) */
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];
@@ -370,10 +370,10 @@ typedef struct fp_controller {{
     int torque_held, torque_newest;
     fp_stop_profile stop[FP_NQ];
     /* supervision */
-    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_good_wrench[6], last_q[FP_NQ];
-    double retract_dq[FP_NQ], switch_height, last_free_wrench[6], last_reference_accel[3], reference_jump_t;
+    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_q[FP_NQ], stop_wrench[6];
+    double retract_dq[FP_NQ], switch_height, last_reference_accel[3], reference_jump_t;
     double force_error_lowpass, force_error_since; /* N, the size of the reading's error against the plan's force, low-passed; s, since when beyond */
-    int zero_dropout, has_reference_accel, side_count, has_free_wrench, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;
+    int zero_dropout, has_reference_accel, side_count, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;
     double P_x[FP_P_NNZ], q_linear[FP_QP_VARIABLES], A_x[FP_A_NNZ], lower[FP_QP_ROWS], upper[FP_QP_ROWS];

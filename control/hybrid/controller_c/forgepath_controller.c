@@ -463,11 +463,11 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     }
     if (!all_finite(wrench, 6)) {
         /* a failed F/T sensor: held as any non-finite input, then (ft_invalid_steps in a
-         * row) the protective stop, on the last finite reading */
+         * row) the protective stop */
         c->invalid_count += 1;
         if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
             fpc_raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
-            fpc_protective_stop(c, t, q, qd, c->last_good_wrench);
+            fpc_protective_stop(c, t, q, qd, NULL);
         }
         if (!c->stopping) {
             safe_torque(c, q, qd, tau);
@@ -475,7 +475,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             return FP_NONFINITE_INPUT;
         }
         memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
-        fpc_track_stop(c, t, q, qd, c->last_good_wrench, tau);
+        fpc_track_stop(c, t, q, qd, NULL, tau);
         memset(c->friction_feedforward, 0, sizeof c->friction_feedforward);
         fpc_keep_torque(c, t, tau);
         c->info.status = FP_STOPPING;
@@ -485,7 +485,6 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         return FP_STOPPING;
     }
     c->invalid_count = 0;
-    memcpy(c->last_good_wrench, wrench, sizeof c->last_good_wrench);
     memcpy(c->last_finite_q, q, sizeof c->last_finite_q);
 
     fpc_supervise_sensors(c, t, q, qd, wrench);
@@ -506,7 +505,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     res[3] = c->regressor;
     res[4] = c->wrench_tool;
     res[5] = c->contact_force;
-    res[6] = c->payload_wrench;
+    res[6] = c->payload_regressor;
     call(c, fp_tool_measurement, arg, res);
 
     contact.normal = r->normal;

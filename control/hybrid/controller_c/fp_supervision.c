@@ -74,29 +74,31 @@ static void retract_direction(fp_controller *c, const double *u, double *dq)
 }
 
 /* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
- * reading. Once the payload is known (the plan's, or the estimate warmed up, which stops
- * learning at the event), the wrench the payload alone gives at the wrist, by its model
- * (payload_wrench): not the reading, whatever else it holds. A real force on the tool (a
- * surface pressed, an obstacle) pushes it the way the retraction goes, and the arm gives way
- * to it; a false one (a drifting sensor) compensated would drive the arm: a bias drifting at
- * 2 kN/s in free motion took the tool 148 mm on after the stop the deviation raised, and it
- * never came to rest. Before the warm-up the reading is what tells the payload (an estimate
- * of a few samples left the wrist turning at 0.09 rad/s after a stop at speed), except after
- * the F/T sensor's own events: then the last reading taken in free motion that passed the
- * F/T checks (the payload alone), or none, since a frozen reading of the 150 N the tool
- * pressed with would keep pushing it into the surface while it retracts. */
-static const double *stop_wrench(const fp_controller *c, const double *wrench)
+ * reading (NULL: none this step). Once the payload is known (the plan's, or the estimate warmed
+ * up, which stops learning at the event), the one the payload alone gives at the wrist by its
+ * model, at the measured motion: not the reading, whatever else it holds. A real force on the
+ * tool (a surface pressed, an obstacle) pushes it the way the retraction goes, and the arm
+ * gives way to it; a false one compensated drives the arm: a bias drifting at 2 kN/s in free
+ * motion took the tool 148 mm on after the stop the deviation it caused raised, and it never
+ * came to rest. Before the warm-up the reading is what tells the payload (on the prior, a 6 kg
+ * spindle unknown, a stop at speed left the wrist turning for 0.4 s), except after the F/T
+ * sensor's own events, whose readings are not to be believed (a frozen reading of the 150 N the
+ * tool pressed with would keep pushing it into the surface): then the prior's model. */
+static const double *stop_wrench(fp_controller *c, const double *wrench)
 {
-    static const double none[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    int kind = c->info.event;
-    if (c->s.known_payload || c->accepted_time >= c->s.estimator_warmup_time) {
-        return c->payload_wrench;
+    int kind = c->info.event, i, j, warm = c->s.known_payload || c->accepted_time >= c->s.estimator_warmup_time;
+    const double *p = (!c->s.known_payload && warm) ? c->estimate : c->payload;
+    if (!warm && wrench != NULL && kind != FP_EVENT_FT_FROZEN && kind != FP_EVENT_FT_DROPOUT &&
+        kind != FP_EVENT_FT_NONFINITE && kind != FP_EVENT_FT_RANGE) {
+        return wrench;
     }
-    if (kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
-        kind == FP_EVENT_FT_RANGE) {
-        return c->has_free_wrench ? c->last_free_wrench : none;
+    for (i = 0; i < 6; ++i) {
+        c->stop_wrench[i] = 0.0;
+        for (j = 0; j < 10; ++j) {
+            c->stop_wrench[i] += c->payload_regressor[i + 6 * j] * p[j];
+        }
     }
-    return wrench;
+    return c->stop_wrench;
 }
 
 /* Whether the stop is a reflex: away from a force on the arm (a collision, the force limit) or
@@ -261,12 +263,6 @@ void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const do
         }
     }
 remember:
-    if (c->phase == 0 && c->frozen_count == 0 && c->info.event == FP_EVENT_NONE) {
-        /* the payload alone, for a stop before the estimate has warmed up (stop_wrench): a
-         * reading in free motion that passed the checks above */
-        c->has_free_wrench = 1;
-        memcpy(c->last_free_wrench, wrench, sizeof c->last_free_wrench);
-    }
     c->has_last_q = 1;
     memcpy(c->last_q, q, sizeof c->last_q);
 }
