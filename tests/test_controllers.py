@@ -261,6 +261,9 @@ def test_registry_options_reach_the_controller(plan):
         ("hybrid", {"fallback": {"stop_acceleration_fraction": 0.0}}, r"refused .*brake_acceleration_max .* > 0"),
         ("hybrid", {"estimator": {"forgetting_time": 0.0}}, r"refused .*: estimator_forgetting_time must be > 0 s"),
         ("hybrid", {"supervision": {"collision_steps": 0}}, r"refused .*collision_steps and .* at least 1"),
+        # 10 for 10 mm: a 10 m joint step from the Jacobian (it drove the arm past its joint limits)
+        ("hybrid", {"supervision": {"retract_distance": 10.0}}, r"refused .*retract_distance must be <= 0\.05 m"),
+        ("hybrid", {"supervision": {"collision_retract_angle": 0.3}}, r"refused .*collision_retract_angle <= 0\.2 rad"),
         ("pid", {"model_mass_scale": -1.0}, r"model_mass_scale is a factor > 0"),
         ("pid", {"gains": {"bandwidth": "fast"}}, r"pid gains: could not convert"),
         ("ctc", {"gains": {"kp": [1.0] * 6}}, r"ctc gains: .*give kp and kv per joint"),

@@ -119,8 +119,12 @@ const char *fp_settings_problem(const fp_settings *s)
                 s->force_limit_steps >= 1,
             "ft_frozen_steps, ft_invalid_steps, collision_steps and force_limit_steps must count at least 1");
     REQUIRE(s->retract_distance >= 0.0 && s->retract_time >= 0.0 && s->max_depth >= 0.0 &&
-                s->max_search_time >= 0.0 && s->payload_gain_margin >= 0.0,
-            "retract_distance, retract_time, max_depth, max_search_time and payload_gain_margin must be >= 0");
+                s->max_search_time >= 0.0 && s->payload_gain_margin >= 0.0 && s->collision_retract_angle >= 0.0,
+            "retract_distance, retract_time, max_depth, max_search_time, payload_gain_margin and "
+            "collision_retract_angle must be >= 0");
+    REQUIRE(s->retract_distance <= FP_MAX_RETRACT_DISTANCE && s->collision_retract_angle <= FP_MAX_RETRACT_ANGLE,
+            "retract_distance must be <= " AS_TEXT(FP_MAX_RETRACT_DISTANCE) " m and collision_retract_angle <= "
+            AS_TEXT(FP_MAX_RETRACT_ANGLE) " rad (the retraction is a joint step from the Jacobian at the stop)");
 #undef REQUIRE
     return NULL;
 }

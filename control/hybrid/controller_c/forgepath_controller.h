@@ -34,6 +34,11 @@
 /* The most consecutive failed solves before the stop (fp_settings.failures_before_stop): each
  * one holds the torque last sent, open loop. */
 #define FP_MAX_FAILURES_BEFORE_STOP 20
+/* The stop's largest retraction (fp_settings.retract_distance, m; collision_retract_angle,
+ * rad): a joint step taken from the Jacobian at the stop, whose direction holds for
+ * centimetres, not for metres (a 10 given for 10 mm). */
+#define FP_MAX_RETRACT_DISTANCE 0.05
+#define FP_MAX_RETRACT_ANGLE 0.2
 
 #ifdef __cplusplus
 extern "C" {
