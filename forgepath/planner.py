@@ -29,7 +29,7 @@ from forgepath.planning.collision.task import task_checker
 from forgepath.planning.collision.trajectory_check import SegmentClearance, check_trajectory
 from forgepath.planning.task.cell_task import CellTask
 from forgepath.planning.task.force_profile import ForceHold, ForceProfile, ForceRamp
-from forgepath.planning.task.segment_contact import SegmentContact
+from forgepath.planning.task.segment_contact import SegmentContact, force_extremes
 from forgepath.planning.task.surface_patch import SurfacePatch
 from forgepath.planning.timing.constraints import ToolSpeedCap
 from forgepath.planning.timing.impact_speed import (
@@ -40,6 +40,7 @@ from forgepath.planning.timing.impact_speed import (
     impact_speed_limit,
     peak_impact_force,
 )
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics
 from forgepath.planning.timing.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.timing.motion_limits import (
     PayloadTooHeavyError,
@@ -49,7 +50,7 @@ from forgepath.planning.timing.motion_limits import (
 from forgepath.planning.timing.report import ACTIVE_THRESHOLD, TrajectoryReport, trajectory_report
 from forgepath.planning.timing.ruckig_moves import MotionError, move
 from forgepath.planning.timing.segment_timing import SegmentTiming
-from forgepath.planning.timing.topp import TimeParametrizationError, parametrize_path
+from forgepath.planning.timing.topp import TimeParametrizationError, check_holdable, parametrize_path
 from forgepath.planning.timing.trajectory import Dwell, Trajectory
 
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -354,6 +355,7 @@ class _Planner:
                  allow_collisions: bool = False):  # fmt: skip
         self.scenario = scenario
         self.robot = _tcp_robot(scenario)
+        self.dynamics = InverseDynamics(self.robot)
         self.jerk_limited = jerk_limited
         self.q = np.array(scenario.start.joints, dtype=float)
         self.pieces: list = []
@@ -378,6 +380,17 @@ class _Planner:
             return np.zeros(10), np.zeros(10)
         return carried.at(fraction_start).dynamic_parameters(), carried.at(fraction_end).dynamic_parameters()
 
+    def contact_forces(self, i: int) -> tuple[np.ndarray, ...]:
+        """The force segment i's surface pushes the tool back with (N, world axes, along its
+        normal) at the extremes of the force profile: the torque limits are kept holding it.
+        () in free motion."""
+        contact = segment_contact(self.scenario.segments[i])
+        if contact is None:
+            return ()
+        normal = np.asarray(self.scenario.surfaces[contact.surface].normal, dtype=float)
+        normal = normal / np.linalg.norm(normal)
+        return tuple(force * normal for force in force_extremes(contact.force))
+
     def plan_segment(self, i: int, segment) -> None:
         first = len(self.pieces)
         t_start = sum(p.duration for p in self.pieces)
@@ -387,7 +400,9 @@ class _Planner:
                 self._move(i, segment)
             elif isinstance(segment, sc.Dwell):
                 p0, p1 = self.payloads(i)
-                self.pieces.append(Dwell(self.q.copy(), float(segment.duration), p0, p1))
+                forces = self.contact_forces(i)
+                check_holdable(self.robot, self.q, [p0, p1], forces, self.dynamics)
+                self.pieces.append(Dwell(self.q.copy(), float(segment.duration), p0, p1, contact_forces=forces))
             else:
                 extra = self._path(i, segment)
         except (IKError, TimeParametrizationError, MotionError) as exc:
@@ -498,14 +513,15 @@ class _Planner:
         p0, p1 = self.payloads(i, s0 / length, s1 / length)
         toppra_path = run.as_toppra_path()
         tic = time.perf_counter()
-        piece = parametrize_path(toppra_path, self.robot, p0, p1, tool_speed_cap=cap)
+        forces = self.contact_forces(i)
+        piece = parametrize_path(toppra_path, self.robot, p0, p1, tool_speed_cap=cap, contact_forces=forces)
         self.seconds["toppra"] += time.perf_counter() - tic
         toppra_duration = piece.duration
         if self.jerk_limited:
             tic = time.perf_counter()
             try:
                 piece = jerk_limited_piece(toppra_path, self.robot, payload_start=p0, payload_end=p1,
-                                           tool_speed_cap=cap, warm_start=piece)  # fmt: skip
+                                           tool_speed_cap=cap, warm_start=piece, contact_forces=forces)  # fmt: skip
             except JerkRetimingError as exc:
                 raise TimeParametrizationError(f"jerk-limited re-timing failed: {exc}") from None
             self.seconds["jerk"] += time.perf_counter() - tic

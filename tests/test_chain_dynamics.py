@@ -102,3 +102,24 @@ def test_inverse_dynamics_agrees_for_one_sample_and_many(smec6):
     one = np.array([dynamics.torque(a[None], b[None], c[None], payload)[0]
                     for a, b, c in zip(q[:50], qd[:50], qdd[:50])])  # fmt: skip
     np.testing.assert_allclose(many[:50], one, atol=1e-10 * np.abs(one).max())
+
+
+@pytest.mark.parametrize("robot_name", ["smec6", "ur5"])
+def test_the_torque_that_holds_a_contact_force_is_minus_the_jacobian_transpose(robot_name, request):
+    """InverseDynamics.contact_torque (the batched recursion's gravity torque of a unit point
+    mass at the TCP) against -J^T f with numeric Pinocchio's TCP Jacobian, in the chain and in
+    the per-sample fallback."""
+    robot = request.getfixturevalue(robot_name)
+    q, _, _ = random_samples(robot.nq, 8)
+    force = np.array([40.0, -120.0, 3000.0])  # N, world axes, on the tool at the TCP
+    model, data = robot.model, robot.model.createData()
+    expected = np.array([
+        -pin.computeFrameJacobian(model, data, x, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3].T @ force
+        for x in q
+    ])  # fmt: skip
+    dynamics = InverseDynamics(robot)
+    tolerance = 1e-10 * np.abs(expected).max()
+    np.testing.assert_allclose(dynamics.contact_torque(q, force), expected, rtol=0, atol=tolerance)
+    point_mass_model, point_mass_data, _ = dynamics._point_mass
+    dynamics._point_mass = (point_mass_model, point_mass_data, None)  # as for a model the chain does not handle
+    np.testing.assert_allclose(dynamics.contact_torque(q[:50], force), expected[:50], rtol=0, atol=tolerance)

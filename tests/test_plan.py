@@ -163,3 +163,46 @@ def test_cli_plan_writes_outputs_and_fails_cleanly(tmp_path):
     assert "Traceback" not in failed.stderr and "bad.yaml" in failed.stderr
     assert not (tmp_path / "never").exists()
     assert [p for p in tmp_path.iterdir() if p.name.startswith(".never")] == []
+
+
+def test_a_pressed_edge_is_timed_within_the_torque_the_contact_force_takes():
+    """Pressing with 4500 N, the surface's push back (-J^T f) is most of joint 3's Table 1
+    torque: the plan keeps the limit with it. Checked here with numeric Pinocchio (RNEA with
+    the spindle, the TCP Jacobian, the friction law) at 4000 samples of the pressed edge;
+    planned without the force, the edge used 179 % of joint 3's torque and 145 % of joint 2's."""
+    from forgepath.overrides import with_values
+    from forgepath.robots.dynamics import FRICTION_SMOOTHING
+
+    scenario = Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml"
+    changed = with_values(scenario, {"segments.edge_front.contact.force.value": "4500 N"}).scenario
+    plan = fp.plan(changed, jerk_limited=False)
+    edge = next(segment for segment in plan.segments if segment.name == "edge_front")
+    (k,) = edge.pieces
+    piece, robot = plan.trajectory.pieces[k], plan.robot
+    model = robot.model_with_payload(changed.payload_on(edge.index).at(0.0))
+    data = model.createData()
+    q, qd, qdd = piece.sample(np.linspace(0.0, piece.duration, 4000))
+    force = np.array([0.0, 0.0, 4500.0])  # the workpiece's normal is +z: it pushes the tool up
+    tau = np.array([
+        pin.rnea(model, data, a, b, c)
+        - pin.computeFrameJacobian(model, data, a, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3].T @ force
+        for a, b, c in zip(q, qd, qdd)
+    ])  # fmt: skip
+    tau += robot.friction_viscous * qd + robot.friction_coulomb * np.tanh(qd / FRICTION_SMOOTHING)
+    usage = np.abs(tau) / robot.limits.torque_max
+    assert usage[:, 2].max() > 0.9, usage.max(axis=0)  # the force is what limits joint 3 here
+    assert usage.max() <= 1.0 + 1e-3, usage.max(axis=0)
+
+
+def test_a_contact_force_the_arm_cannot_hold_is_a_scenario_error_naming_the_joint():
+    from forgepath.overrides import with_values
+
+    scenario = Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml"
+    for key, segment in (("segments.edge_front.contact.force.value", "segments[3]"),
+                         ("segments.load_force.contact.force.to", "segments[2]")):  # fmt: skip
+        changed = with_values(scenario, {key: "20000 N"}).scenario
+        with pytest.raises(fp.ScenarioError) as info:
+            fp.plan(changed, jerk_limited=False)
+        message = str(info.value)
+        assert segment in message and "holding 20000 N of contact force takes" in message, message
+        assert "on joint 3, beyond its 3672 N m" in message, message

@@ -17,6 +17,13 @@ def largest_force(force: ForceProfile) -> float:
     return max(force.initial, force.final) if isinstance(force, ForceRamp) else force.value
 
 
+def force_extremes(force: ForceProfile) -> tuple[float, ...]:
+    """The forces a profile passes between, N: a ramp's initial and final (the same once), a
+    hold's value. What depends on the force affinely (the joint torque) is largest at them."""
+    return (force.initial, force.final) if isinstance(force, ForceRamp) and force.initial != force.final else \
+        (largest_force(force),)  # fmt: skip
+
+
 def default_max_force(force: ForceProfile) -> float:
     """max(1.5 F, F + 20 N), F = largest_force(force): the default bound on the contact force."""
     largest = largest_force(force)

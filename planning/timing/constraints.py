@@ -365,7 +365,9 @@ def joint_acceleration_constraint(acceleration_max: np.ndarray) -> RowConstraint
 
 
 class TorqueConstraint(PerIntervalRowsConstraint):
-    """|tau_j| <= torque_max_j along the path, tau = RNEA(q, qd, qdd; payload) + friction(qd).
+    """|tau_j| <= torque_max_j along the path, tau = RNEA(q, qd, qdd; payload) + friction(qd),
+    plus, pressing on a surface, the torque that holds its force on the tool (``contact_force``,
+    N, world axes: -J^T f, InverseDynamics.contact_torque).
 
     With qd = q' sdot and qdd = q' sddot + q'' sdot^2, RNEA is a u + b x + c in toppra's terms
     (u = sddot, x = sdot^2). Friction is not: viscous friction fv q' sdot = fv q' sqrt(x) is
@@ -388,11 +390,13 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         payload: fr.Payload | np.ndarray | None = None,
         torque_max: np.ndarray | None = None,
         dynamics: InverseDynamics | None = None,
+        contact_force: np.ndarray | None = None,
     ):
         self.torque_max = robot.limits.torque_max if torque_max is None else np.asarray(torque_max, dtype=float)
         self.dynamics = InverseDynamics(robot) if dynamics is None else dynamics
         self.velocity_max = np.asarray(robot.limits.velocity_max, dtype=float)
         self.payload = payload_parameters(payload)
+        self.contact_force = None if contact_force is None else np.asarray(contact_force, dtype=float).reshape(3)
         self.reference_x: np.ndarray | None = None
         self._terms_on_grid = _GridCache()  # RNEA terms, shared by the tightened copies
         super().__init__(TORQUE, robot.nq, (TORQUE,))
@@ -413,8 +417,9 @@ class TorqueConstraint(PerIntervalRowsConstraint):
         dof = self.dof
         dq = path(gridpoints, 1)
         a, b, c = self._terms_on_grid.get(
-            path, gridpoints, lambda: self.dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self.payload)
-        )
+            path, gridpoints,
+            lambda: self.dynamics.rnea_terms(path(gridpoints), dq, path(gridpoints, 2), self.payload, self.contact_force),
+        )  # fmt: skip
         with np.errstate(divide="ignore"):
             x_cap = np.min(np.where(dq != 0, (self.velocity_max / np.abs(dq)) ** 2, np.inf), axis=1)
         x_cap = np.minimum(x_cap, _X_CEILING)[:, None]
@@ -451,10 +456,12 @@ def joint_torque_constraint(
     payload: fr.Payload | np.ndarray | None = None,
     torque_max: np.ndarray | None = None,
     dynamics: InverseDynamics | None = None,
+    contact_force: np.ndarray | None = None,
 ) -> TorqueConstraint:
     """|tau_j| <= torque_max_j (N m, default Table 1 peak torque, joint side), tau from the
-    robot's dynamics with `payload` and its friction (see TorqueConstraint)."""
-    return TorqueConstraint(robot, payload, torque_max, dynamics)
+    robot's dynamics with `payload`, its friction and the `contact_force` held (N, world axes,
+    on the tool at the TCP; see TorqueConstraint)."""
+    return TorqueConstraint(robot, payload, torque_max, dynamics, contact_force)
 
 
 def tool_speed_constraint(cap: ToolSpeedCap, tangent: ToolTangent, dof: int) -> SpeedConstraint | None:
@@ -539,13 +546,16 @@ def path_constraints(
     tool_tangent: ToolTangent | None = None,
     acceleration_max: np.ndarray | None = None,
     dynamics: InverseDynamics | None = None,
+    contact_forces: tuple[np.ndarray, ...] = (),
 ) -> list[LimitConstraint]:
-    """Every constraint of one path segment: Table 1 joint limits, torque with the payload, and
-    the segment's tool speed caps.
+    """Every constraint of one path segment: Table 1 joint limits, torque with the payload and
+    the contact force, and the segment's tool speed caps.
 
     A payload that changes along the segment (a pouring ladle) is bounded by a torque
     constraint for each end payload: torque is linear in the payload parameters, so keeping
-    both keeps every payload in between.
+    both keeps every payload in between. The same holds for the force the tool presses with:
+    one torque constraint for each of `contact_forces` (N, world axes, on the tool at the TCP:
+    the extremes of the segment's force profile), for each payload.
 
     Args:
         acceleration_max: joint acceleration limits, rad/s^2 (default: the robot's, inf skipped).
@@ -559,10 +569,10 @@ def path_constraints(
     constraints: list[LimitConstraint | None] = [
         joint_velocity_constraint(robot.limits.velocity_max),
         joint_acceleration_constraint(accel),
-        joint_torque_constraint(robot, start, dynamics=dynamics),
     ]
-    if not np.array_equal(start, end):
-        constraints.append(joint_torque_constraint(robot, end, dynamics=dynamics))
+    for payload in [start] if np.array_equal(start, end) else [start, end]:
+        for force in contact_forces or (None,):
+            constraints.append(joint_torque_constraint(robot, payload, dynamics=dynamics, contact_force=force))
     if tool_speed_cap is not None and tool_speed_cap.is_capped:
         if tool_tangent is None:
             raise ValueError("a tool speed cap needs the tool tangent (ToolTangent.from_kinematics(robot, path))")

@@ -8,9 +8,15 @@ payload added at the tool frame, and the friction law of ``forgepath.robots.dyna
 (viscous + tanh-smoothed Coulomb, joint side). Many samples at once go through
 ``chain_dynamics.SerialChain`` (the same recursion, vectorized over the samples); single
 samples, and models it does not handle, through ``pin.rnea``.
+
+In contact, the arm also holds the force the surface presses back with: -J^T f at the TCP
+(``contact_torque``), computed by the same recursion as the gravity torque of a unit point
+mass at the TCP under a "gravity" of f (a model without the links' inertias).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pinocchio as pin
@@ -44,6 +50,7 @@ class InverseDynamics:
         self.robot = robot
         self.friction = friction
         self._models: dict[bytes, tuple[pin.Model, pin.Data, SerialChain | None]] = {}
+        self._point_mass: tuple[pin.Model, pin.Data, SerialChain | None] | None = None
 
     def _model(self, params: np.ndarray) -> tuple[pin.Model, pin.Data, SerialChain | None]:
         key = np.round(params, 12).tobytes()
@@ -66,12 +73,38 @@ class InverseDynamics:
             return chain.rnea(q, qd, qdd)
         return np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd)]).reshape(q.shape)
 
-    def rnea_terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, payload=None):
+    def rnea_terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, payload=None, contact_force=None):
         """Along a path q(s): the rigid-body torque is A sddot + B sdot^2 + C with A = RNEA(q, 0,
-        q') - C, B = RNEA(q, q', q'') - C, C = RNEA(q, 0, 0) (gravity); each (m, n)."""
+        q') - C, B = RNEA(q, q', q'') - C, C = RNEA(q, 0, 0) (gravity) plus, given a
+        `contact_force`, the torque that holds it (``contact_torque``); each (m, n)."""
         zero = np.zeros_like(q)
         c = self.rnea(q, zero, zero, payload)
-        return self.rnea(q, zero, dq, payload) - c, self.rnea(q, dq, ddq, payload) - c, c
+        a, b = self.rnea(q, zero, dq, payload) - c, self.rnea(q, dq, ddq, payload) - c
+        return a, b, (c if contact_force is None else c + self.contact_torque(q, contact_force))
+
+    def contact_torque(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
+        """The joint torques (m, n) that hold `force` (3,), N, world axes, exerted on the tool at
+        the TCP by the surroundings (a surface pressed on pushes back along its normal): -J^T f,
+        J the TCP's linear Jacobian (LOCAL_WORLD_ALIGNED), at samples q (m, n).
+
+        It is the gravity torque of a unit point mass at the TCP under a gravity of f (RNEA at
+        rest gives -J^T m g for a mass m under gravity g), so the batched recursion computes it."""
+        if self._point_mass is None:
+            model = self.robot.model.copy()
+            for j in range(model.njoints):
+                model.inertias[j] = pin.Inertia.Zero()
+            model.armature[:] = 0.0
+            tool = model.frames[self.robot.tool_frame_id]
+            model.inertias[tool.parentJoint] = pin.Inertia(1.0, tool.placement.translation, np.zeros((3, 3)))
+            self._point_mass = (model, model.createData(), SerialChain.from_model(model))
+        model, data, chain = self._point_mass
+        force = np.asarray(force, dtype=float).reshape(3)
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        zero = np.zeros_like(q)
+        if chain is not None:
+            return dataclasses.replace(chain, gravity=force).rnea(q, zero, zero)
+        model.gravity = pin.Motion(force, np.zeros(3))
+        return np.array([pin.computeGeneralizedGravity(model, data, x) for x in q]).reshape(q.shape)
 
     def friction_torque(self, qd: np.ndarray) -> np.ndarray:
         """Viscous + smoothed Coulomb friction torque for joint velocities qd (..., n), N m."""
@@ -100,7 +133,8 @@ class InverseDynamics:
         fraction: np.ndarray,
     ) -> np.ndarray:
         """Joint torques (m, n) while the payload goes linearly from `payload_start` to
-        `payload_end` (10-vectors); sample k carries start + fraction[k] (end - start).
+        `payload_end` (10-vectors); sample k carries start + fraction[k] (end - start). No
+        contact force (add ``contact_torque``).
 
         Exact, not an approximation: RNEA is linear in the dynamic parameters, so the torque
         with the blended payload is the same blend of the torques with the two end payloads.

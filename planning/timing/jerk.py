@@ -105,10 +105,13 @@ def third_derivative_range(path, grid: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return low, high
 
 
-def jerk_path_data(path, grid, robot: fr.Robot, payloads, tool_speed_cap, tool_tangent, dynamics) -> JerkPathData:
-    """Path derivatives, torque coefficients and speed caps on the NLP grid."""
+def jerk_path_data(path, grid, robot: fr.Robot, payloads, tool_speed_cap, tool_tangent, dynamics,
+                   contact_forces=()) -> JerkPathData:  # fmt: skip
+    """Path derivatives, torque coefficients (per payload and contact force) and speed caps on
+    the NLP grid."""
     q, dq, ddq = path(grid), path(grid, 1), path(grid, 2)
-    torque = [dynamics.rnea_terms(q, dq, ddq, payload) for payload in payloads]
+    torque = [dynamics.rnea_terms(q, dq, ddq, payload, force) for payload in payloads
+              for force in contact_forces or (None,)]  # fmt: skip
     low, high = third_derivative_range(path, grid)
     inside = grid[:-1, None] + np.diff(grid)[:, None] * np.array(SPEED_FRACTIONS)[None, :]
     caps = _speed_caps(path, grid, robot, tool_speed_cap, tool_tangent)
@@ -138,6 +141,7 @@ def jerk_limited_piece(
     warm_start: PathPiece | None = None,
     acceleration_max: np.ndarray | None = None,
     settings: JerkSettings = JerkSettings(),
+    contact_forces: tuple[np.ndarray, ...] = (),
 ) -> PathPiece:
     """Rest-to-rest time scaling of `path` with joint jerk <= jerk_max (rad/s^3) and every other
     limit kept (velocity, acceleration, torque with payload, tool speed caps).
@@ -171,7 +175,9 @@ def jerk_limited_piece(
     grid = np.linspace(lo, hi, settings.intervals + 1)
 
     tic = time.perf_counter()
-    data = jerk_path_data(path, grid, robot, payloads, tool_speed_cap if capped else None, tool_tangent, dynamics)
+    contact_forces = tuple(np.asarray(f, dtype=float).reshape(3) for f in contact_forces)
+    data = jerk_path_data(path, grid, robot, payloads, tool_speed_cap if capped else None, tool_tangent, dynamics,
+                          contact_forces)  # fmt: skip
     friction = dynamics.friction
     limits = JointLimitsForNLP(
         acceleration_max=np.asarray(robot.limits.acceleration_max, dtype=float),
@@ -202,7 +208,8 @@ def jerk_limited_piece(
         x0 = x
         profile = RestToRestProfile(grid, *nlp.profile_arrays(x))
         scaling = profile.time_scaling()
-        piece = PathPiece(path, scaling, grid, start, end, tool_speed_cap, jerk_limited=True, kind="jerk-limited")
+        piece = PathPiece(path, scaling, grid, start, end, tool_speed_cap, contact_forces, jerk_limited=True,
+                          kind="jerk-limited")  # fmt: skip
         tic = time.perf_counter()
         check = dense_check(robot, piece, settings.samples, settings.samples_per_interval, dynamics, jerk_max)
         seconds["verify"] += time.perf_counter() - tic
@@ -241,8 +248,9 @@ def jerk_limited_piece(
         "jerk-limited", piece.duration, check.usage, active, grid, piece.grid_times, stats, jerk_checked=True
     )
     return PathPiece(
-        path, scaling, grid, start, end, tool_speed_cap, jerk_limited=True, report=report, kind="jerk-limited"
-    )
+        path, scaling, grid, start, end, tool_speed_cap, contact_forces, jerk_limited=True, report=report,
+        kind="jerk-limited",
+    )  # fmt: skip
 
 
 def _warm_start(path, grid: np.ndarray, warm: PathPiece | None, robot: fr.Robot) -> np.ndarray:

@@ -69,7 +69,8 @@ class JerkPathData:
         grid: (N + 1,) even grid.
         dq, ddq: (N + 1, n) q' and q'' at the grid points.
         dddq_low, dddq_high: (N, n) smallest and largest q''' inside each interval.
-        torque: per payload, (A, B, C), each (N + 1, n): RNEA = A sddot + B sdot^2 + C.
+        torque: per load (a payload, a contact force held), (A, B, C), each (N + 1, n): the
+            torque without friction is A sddot + B sdot^2 + C.
         speed_caps: family -> (N + 1,) largest b each speed-type limit allows (inf: none).
         speed_caps_inside: the same (N, len(SPEED_FRACTIONS)) at those fractions of each
             interval.

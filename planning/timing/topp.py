@@ -261,6 +261,29 @@ def check_joint_range(path, robot: fr.Robot, samples: int = 2001) -> None:
         )
 
 
+def check_holdable(robot: fr.Robot, q: np.ndarray, payloads, contact_forces, dynamics: InverseDynamics,
+                   s: np.ndarray | None = None) -> None:  # fmt: skip
+    """Raise TimeParametrizationError if at some joint position of `q` (m, n; at path positions
+    `s`, if given) the joint torque at rest (gravity with each payload, each contact force held,
+    N, world axes) is beyond the torque limit: no time scaling can fix that (TOPP-RA only says
+    the instance is not controllable)."""
+    q = np.atleast_2d(q)
+    zero = np.zeros_like(q)
+    for payload in payloads:
+        gravity = dynamics.rnea(q, zero, zero, payload)
+        for force in contact_forces or (None,):
+            held = gravity if force is None else gravity + dynamics.contact_torque(q, force)
+            usage = np.abs(held) / robot.limits.torque_max
+            if usage.max() > 1.0:
+                k, j = np.unravel_index(np.argmax(usage), usage.shape)
+                pressing = "" if force is None else f" and holding {np.linalg.norm(force):.0f} N of contact force"
+                where = "" if s is None else f" at s = {s[k]:.4f}"
+                raise TimeParametrizationError(
+                    f"at rest{where}, carrying the payload{pressing} takes {abs(held[k, j]):.0f} N m on joint "
+                    f"{j + 1}, beyond its {robot.limits.torque_max[j]:.0f} N m"
+                )
+
+
 def parametrize_path(
     path,
     robot: fr.Robot,
@@ -273,6 +296,7 @@ def parametrize_path(
     gridpoints: int | np.ndarray | None = None,
     acceleration_max: np.ndarray | None = None,
     settings: ToppSettings = ToppSettings(),
+    contact_forces: tuple[np.ndarray, ...] = (),
 ) -> PathPiece:
     """Time-optimal PathPiece along `path` that keeps every limit at every instant.
 
@@ -289,6 +313,9 @@ def parametrize_path(
         gridpoints: initial grid: a count (evenly spaced, plus the path's breakpoints) or
             increasing s values; default settings.gridpoints.
         acceleration_max: joint acceleration limits (rad/s^2) instead of the robot's.
+        contact_forces: pressing on a surface, the force it pushes the tool back with (N, world
+            axes, at the TCP; each (3,)) at the extremes of the force profile: the torque
+            constraint holds it (``path_constraints``).
 
     Returns:
         The piece; ``piece.report`` says which constraint is active on which grid interval,
@@ -296,8 +323,9 @@ def parametrize_path(
         TOPP-RA on the initial grid and the time spent per stage.
 
     Raises:
-        TimeParametrizationError: the path leaves the joint range, no parametrization, or the
-            check still fails after settings.max_iterations solves.
+        TimeParametrizationError: the path leaves the joint range, cannot be held even at rest
+            (``check_holdable``), has no parametrization, or the check still fails after
+            settings.max_iterations solves.
     """
     t_start = time.perf_counter()
     seconds = {"constraints": 0.0, "reference": 0.0, "solve": 0.0, "verify": 0.0}
@@ -307,7 +335,11 @@ def parametrize_path(
     end = start if payload_end is None else payload_parameters(payload_end)
     if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
         tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
-    constraints = path_constraints(robot, start, end, tool_speed_cap, tool_tangent, acceleration_max, dynamics)
+    contact_forces = tuple(np.asarray(f, dtype=float).reshape(3) for f in contact_forces)
+    s = np.linspace(*path.path_interval, 501)
+    check_holdable(robot, path(s), [start] if np.array_equal(start, end) else [start, end], contact_forces, dynamics, s)
+    constraints = path_constraints(robot, start, end, tool_speed_cap, tool_tangent, acceleration_max, dynamics,
+                                   contact_forces)  # fmt: skip
     if acceleration_max is not None:
         # Planning with other acceleration limits than the robot's means checking those.
         robot = with_acceleration_max(robot, acceleration_max)
@@ -318,7 +350,8 @@ def parametrize_path(
         grid = initial_gridpoints(path, int(gridpoints), settings.max_gridpoints // 2)
     else:
         grid = np.asarray(gridpoints, dtype=float)
-    piece_fields = dict(payload_start=start, payload_end=end, tool_speed_cap=tool_speed_cap)
+    piece_fields = dict(payload_start=start, payload_end=end, tool_speed_cap=tool_speed_cap,
+                        contact_forces=contact_forces)  # fmt: skip
 
     tic = time.perf_counter()
     plain = plain_toppra_constraints(robot, start, tool_speed_cap, tool_tangent, acceleration_max, dynamics)

@@ -41,6 +41,7 @@ class Piece(Protocol):
     payload_start: np.ndarray
     payload_end: np.ndarray
     tool_speed_cap: ToolSpeedCap | None
+    contact_forces: tuple[np.ndarray, ...]  # N, world axes, on the tool at the TCP: its extremes
 
     @property
     def duration(self) -> float: ...
@@ -114,6 +115,7 @@ class PathPiece:
     payload_start: np.ndarray = field(default_factory=lambda: np.zeros(PAYLOAD_SIZE))
     payload_end: np.ndarray | None = None
     tool_speed_cap: ToolSpeedCap | None = None
+    contact_forces: tuple[np.ndarray, ...] = ()
     jerk_limited: bool = False
     report: "PieceReport | None" = None
     kind: str = "path"
@@ -305,6 +307,7 @@ class RuckigPiece:
     payload_start: np.ndarray = field(default_factory=lambda: np.zeros(PAYLOAD_SIZE))
     payload_end: np.ndarray | None = None
     tool_speed_cap: ToolSpeedCap | None = None
+    contact_forces: tuple[np.ndarray, ...] = ()
     report: "PieceReport | None" = None
     kind: str = "ruckig"
     inputs: RuckigInput | None = None
@@ -354,6 +357,7 @@ class Dwell:
     payload_start: np.ndarray = field(default_factory=lambda: np.zeros(PAYLOAD_SIZE))
     payload_end: np.ndarray | None = None
     tool_speed_cap: ToolSpeedCap | None = None
+    contact_forces: tuple[np.ndarray, ...] = ()
     report: "PieceReport | None" = None
     kind: str = "dwell"
 

@@ -1,8 +1,9 @@
 """Dense check of every limit along a trajectory, by re-sampling it.
 
 Independent of how the trajectory was made: it samples q, qd, qdd (and jerk where the piece
-limits it) in time, computes the joint torque with the robot's dynamics and the payload carried
-at that instant, and the tool speed from the robot's kinematics, and divides each by its limit.
+limits it) in time, computes the joint torque with the robot's dynamics, the payload carried
+at that instant and the contact force held (each extreme of the piece's, the larger torque
+counting), and the tool speed from the robot's kinematics, and divides each by its limit.
 Planning uses it to tighten its own solutions; tests and control use it to check a trajectory.
 
 Limits (joint side): position range, velocity_max, acceleration_max (skipped where inf),
@@ -144,6 +145,10 @@ def piece_usage(
     q, qd, qdd = piece.sample(t)
     fraction = np.clip(t / piece.duration, 0.0, 1.0) if piece.duration > 0 else np.zeros_like(t)
     tau = dynamics.torque_varying_payload(q, qd, qdd, piece.payload_start, piece.payload_end, fraction)
+    if piece.contact_forces:
+        # the torque is affine in the force: at its extremes, the one furthest from zero
+        held = np.stack([tau + dynamics.contact_torque(q, force) for force in piece.contact_forces])
+        tau = np.take_along_axis(held, np.argmax(np.abs(held), axis=0)[None], axis=0)[0]
     jerk = piece.jerk(t) if jerk_max is not None else None
     return limit_usage(robot, t + time_offset, q, qd, qdd, tau, jerk, jerk_max, piece.tool_speed_cap)
 
