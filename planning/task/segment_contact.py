@@ -20,8 +20,9 @@ def largest_force(force: ForceProfile) -> float:
 def force_extremes(force: ForceProfile) -> tuple[float, ...]:
     """The forces a profile passes between, N: a ramp's initial and final (the same once), a
     hold's value. What depends on the force affinely (the joint torque) is largest at them."""
-    return (force.initial, force.final) if isinstance(force, ForceRamp) and force.initial != force.final else \
-        (largest_force(force),)  # fmt: skip
+    if isinstance(force, ForceRamp) and force.initial != force.final:
+        return (force.initial, force.final)
+    return (largest_force(force),)
 
 
 def default_max_force(force: ForceProfile) -> float:
