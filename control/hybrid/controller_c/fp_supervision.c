@@ -73,6 +73,13 @@ static void retract_direction(fp_controller *c, const double *u, double *dq)
     }
 }
 
+/* Whether the payload is known: the plan's (known_payload), or the estimate warmed up (from
+ * then on it rejects outliers). */
+static int payload_known(const fp_controller *c)
+{
+    return c->s.known_payload || c->accepted_time >= c->s.estimator_warmup_time;
+}
+
 /* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
  * reading (NULL: none this step). Once the payload is known (the plan's, or the estimate warmed
  * up, which stops learning at the event), the one the payload alone gives at the wrist by its
@@ -86,8 +93,8 @@ static void retract_direction(fp_controller *c, const double *u, double *dq)
  * tool pressed with would keep pushing it into the surface): then the prior's model. */
 static const double *stop_wrench(fp_controller *c, const double *wrench)
 {
-    int kind = c->info.event, i, j, warm = c->s.known_payload || c->accepted_time >= c->s.estimator_warmup_time;
-    const double *p = (!c->s.known_payload && warm) ? c->estimate : c->payload;
+    int kind = c->info.event, i, j, warm = payload_known(c);
+    const double *p = warm ? fpc_compensated_payload(c) : c->payload;
     if (!warm && wrench != NULL && kind != FP_EVENT_FT_FROZEN && kind != FP_EVENT_FT_DROPOUT &&
         kind != FP_EVENT_FT_NONFINITE && kind != FP_EVENT_FT_RANGE) {
         return wrench;
@@ -386,7 +393,7 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
                 threshold = limit;
             }
         }
-        if (!c->s.known_payload && c->accepted_time < c->s.estimator_warmup_time) {
+        if (!payload_known(c)) {
             c->has_force_baseline = 0; /* the payload estimate still converging: no baseline yet */
         }
         if (!c->has_force_baseline) {
