@@ -107,6 +107,24 @@ def test_a_drifting_reading_does_not_drive_the_arm_after_its_stop(plan):
     _at_rest(log, log["t"][k] + 0.5, plan)
 
 
+def test_a_stop_holding_a_payload_heavier_than_the_one_carried_comes_to_rest():
+    # press tending: the 12 kg preform slips out of the tongs at 1.2 s, and an encoder jump
+    # stops the arm at 1.5 s, while the controller still holds the preform it was told of
+    # (known_payload) or had estimated. The stop compensates the payload's model at the
+    # acceleration it commands; at the measured one (filtered, a period late) the model's
+    # inertia fed that acceleration back, and the wrist oscillated, growing to 4.4 rad/s within
+    # the second (the tool went 36 mm)
+    press = fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+    faults = [F.PayloadDrop(at=1.2), F.EncoderJump(joint=1, offset=3e-3, at=1.5)]
+    for known in (True, False):
+        log = _run(press, 2.6, faults, known_payload=known).log
+        event, k = _event(log)
+        assert event == EVENTS["encoder_jump"] and abs(log["t"][k] - 1.5) < 1e-9
+        travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+        assert np.max(travel) < 0.01, (known, np.max(travel))  # the model's 12 kg lift it 7.5 mm
+        _at_rest(log, 2.0, press)
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

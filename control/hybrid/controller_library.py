@@ -341,7 +341,6 @@ typedef struct fp_controller {{
     int wrench_filtered;
     double wrench_lowpass[6];
     double tool_position[3], tool_rotation[9], tool_twist[6], regressor[60], wrench_tool[6], contact_force[3];
-    double payload_regressor[60]; /* sensor frame, at the filtered acceleration: the reading a payload alone gives is it times the payload */
     /* contact switch */
     int phase, early, has_early_touch, has_release, switch_has_last_t, normal_command_active, search_ended; /* search_ended: the approach found no surface (its depth, its time or the contact ran out) */
     double handover_start, handover_offset, release_start, release_offset[3], switch_normal[3];

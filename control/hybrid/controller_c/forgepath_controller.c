@@ -471,7 +471,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         c->invalid_count += 1;
         if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
             fpc_raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
-            fpc_protective_stop(c, t, q, qd, NULL);
+            fpc_protective_stop(c, t, q, qd);
         }
         if (!c->stopping) {
             safe_torque(c, q, qd, tau);
@@ -509,7 +509,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     res[3] = c->regressor;
     res[4] = c->wrench_tool;
     res[5] = c->contact_force;
-    res[6] = c->payload_regressor;
+    res[6] = NULL; /* the payload's own wrench: the stop's, at its commanded acceleration */
     call(c, fp_tool_measurement, arg, res);
 
     contact.normal = r->normal;
@@ -556,7 +556,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     fpc_set_applied_force(c, &s);
     fpc_supervise_motion(c, t, r, &s);
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
-        fpc_protective_stop(c, t, q, qd, wrench);
+        fpc_protective_stop(c, t, q, qd);
     }
 
     ok = 0;
@@ -585,7 +585,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
             if (c->consecutive_failures >= c->s.failures_before_stop) {
                 fpc_raise_event(c, t, FP_EVENT_QP_FAILURES, -1, (double)c->consecutive_failures,
                                 (double)c->s.failures_before_stop);
-                fpc_protective_stop(c, t, q, qd, wrench);
+                fpc_protective_stop(c, t, q, qd);
             }
         }
         if (c->stopping) {

@@ -149,7 +149,7 @@ void fpc_set_applied_force(fp_controller *c, const switch_output *s);
 /* ------------------------------------------------------------------ fp_supervision.c */
 
 void fpc_raise_event(fp_controller *c, double t, int kind, int index, double value, double threshold);
-void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench);
+void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd);
 void fpc_track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                     double *tau);
 void fpc_supervise_sensors(fp_controller *c, double t, const double *q, const double *qd, const double *wrench);

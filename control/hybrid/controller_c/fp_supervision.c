@@ -81,28 +81,48 @@ static int payload_known(const fp_controller *c)
 }
 
 /* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
- * reading (NULL: none this step). Once the payload is known (the plan's, or the estimate warmed
- * up, which stops learning at the event), the one the payload alone gives at the wrist by its
- * model, at the measured motion: not the reading, whatever else it holds. A real force on the
- * tool (a surface pressed, an obstacle) pushes it the way the retraction goes, and the arm
- * gives way to it; a false one compensated drives the arm: a bias drifting at 2 kN/s in free
- * motion took the tool 148 mm on after the stop the deviation it caused raised, and it never
- * came to rest. Before the warm-up the reading is what tells the payload (on the prior, a 6 kg
- * spindle unknown, a stop at speed left the wrist turning for 0.4 s), except after the F/T
- * sensor's own events, whose readings are not to be believed (a frozen reading of the 150 N the
- * tool pressed with would keep pushing it into the surface): then the prior's model. */
-static const double *stop_wrench(fp_controller *c, const double *wrench)
+ * reading (NULL: none this step) and `acceleration` the joint acceleration the stop commands
+ * (rad/s^2). Once the payload is known (the plan's, or the estimate warmed up, which stops
+ * learning at the event), the one the payload alone gives at the wrist by its model: not the
+ * reading, whatever else it holds. A real force on the tool (a surface pressed, an obstacle)
+ * pushes it the way the retraction goes, and the arm gives way to it; a false one compensated
+ * drives the arm: a bias drifting at 2 kN/s in free motion took the tool 148 mm on after the
+ * stop the deviation it caused raised, and it never came to rest. The model is taken at the
+ * commanded acceleration, as the arm's own inertia is (computed torque with the payload in
+ * the model): at the measured one, filtered and a period late, its inertia fed the measured
+ * acceleration back, and a payload heavier than the one carried (a preform dropped from the
+ * tongs, an estimate that had learnt a drifting bias) made the hold oscillate at the wrist,
+ * growing to 4 rad/s within a second. Before the warm-up the reading is what tells the payload
+ * (on the prior, a 6 kg spindle unknown, a stop at speed left the wrist turning for 0.4 s),
+ * except after the F/T sensor's own events, whose readings are not to be believed (a frozen
+ * reading of the 150 N the tool pressed with would keep pushing it into the surface): then the
+ * prior's model. */
+static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
+                                 const double *acceleration)
 {
+    const double *arg[FP_CASADI_SZ_ARG];
+    double *res[FP_CASADI_SZ_RES], regressor[6 * 10];
     int kind = c->info.event, i, j, warm = payload_known(c);
     const double *p = warm ? fpc_compensated_payload(c) : c->payload;
     if (!warm && wrench != NULL && kind != FP_EVENT_FT_FROZEN && kind != FP_EVENT_FT_DROPOUT &&
         kind != FP_EVENT_FT_NONFINITE && kind != FP_EVENT_FT_RANGE) {
         return wrench;
     }
+    arg[0] = q;
+    arg[1] = qd;
+    arg[2] = acceleration;
+    arg[3] = acceleration;
+    arg[4] = NULL; /* (the reading enters no output used here) */
+    arg[5] = p;
+    for (i = 0; i < FP_CASADI_SZ_RES; ++i) {
+        res[i] = NULL;
+    }
+    res[6] = regressor;
+    call(c, fp_tool_measurement, arg, res);
     for (i = 0; i < 6; ++i) {
         c->stop_wrench[i] = 0.0;
         for (j = 0; j < 10; ++j) {
-            c->stop_wrench[i] += c->payload_regressor[i + 6 * j] * p[j];
+            c->stop_wrench[i] += regressor[i + 6 * j] * p[j];
         }
     }
     return c->stop_wrench;
@@ -143,7 +163,7 @@ static double retract_duration(const fp_controller *c)
 /* The protective stop: the jerk-limited braking of every joint (engage_stop) plus, to
  * relieve the force first, a retraction of retract_distance along the contact normal (in
  * contact) or along the force of a collision on the tool (free motion). */
-void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench)
+void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd)
 {
     double u[3] = {0.0, 0.0, 0.0}, norm;
     int i, retract = 0, moves = 0;
@@ -165,7 +185,8 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
         retract = 1;
     }
     if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
-        fpc_model_terms(c, q, qd, stop_wrench(c, wrench));
+        static const double no_wrench[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        fpc_model_terms(c, q, qd, no_wrench); /* (its Jacobian, which no wrench changes) */
         retract_direction(c, u, c->retract_dq);
         for (i = 0; i < N; ++i) {
             c->retract_dq[i] *= c->s.retract_distance;
@@ -198,7 +219,6 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
 {
     double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration;
     int i;
-    fpc_model_terms(c, q, qd, stop_wrench(c, wrench));
     if (T > 0.0) {
         smoothstep((t - c->stop_start) / T, sigma);
     }
@@ -212,6 +232,7 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
         }
         command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
     }
+    fpc_model_terms(c, q, qd, stop_wrench(c, q, qd, wrench, command));
     fpc_computed_torque(c, command, tau);
 }
 
