@@ -125,6 +125,21 @@ def test_a_stop_holding_a_payload_heavier_than_the_one_carried_comes_to_rest():
         _at_rest(log, 2.0, press)
 
 
+def test_a_reading_drifting_within_the_payload_estimates_warm_up_does_not_drive_the_arm():
+    # press tending: the F/T reading drifts at 20 kN/s along z from 0.2 s, before the payload
+    # estimate has warmed up (nothing else tells the payload then). The joint torque residual
+    # (whose model holds the reading) catches it as a collision; the stop then holds the
+    # prior's payload, not the reading, which drove the tool 0.76 m on and 21 kN into the press
+    press = fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+    log = _run(press, 1.2, [F.FTBiasDrift(rate=(0, 0, 2e4, 0, 0, 0), at=0.2)]).log
+    event, k = _event(log)
+    assert event == EVENTS["collision"] and log["event_index"][k] >= 0 and log["t"][k] < 0.5
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.1, np.max(travel)  # 57 mm: the reflex's give along the residual
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    _at_rest(log, log["t"][k] + 0.6, press)
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

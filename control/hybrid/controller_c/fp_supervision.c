@@ -94,18 +94,22 @@ static int payload_known(const fp_controller *c)
  * tongs, an estimate that had learnt a drifting bias) made the hold oscillate at the wrist,
  * growing to 4 rad/s within a second. Before the warm-up the reading is what tells the payload
  * (on the prior, a 6 kg spindle unknown, a stop at speed left the wrist turning for 0.4 s),
- * except after the F/T sensor's own events, whose readings are not to be believed (a frozen
- * reading of the 150 N the tool pressed with would keep pushing it into the surface): then the
- * prior's model. */
+ * except after the events that say the reading is not to be believed: the F/T sensor's own (a
+ * frozen reading of the 150 N the tool pressed with would keep pushing it into the surface),
+ * and the joint torque residual's, whose model holds the reading, so that it fires when the
+ * reading does not explain the torques (an arm that hit something, or a reading that drifts:
+ * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press).
+ * Then the prior's model. */
 static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
                                  const double *acceleration)
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES], regressor[6 * 10];
     int kind = c->info.event, i, j, warm = payload_known(c);
+    int disbelieved = kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
+                      kind == FP_EVENT_FT_RANGE || (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
     const double *p = warm ? fpc_compensated_payload(c) : c->payload;
-    if (!warm && wrench != NULL && kind != FP_EVENT_FT_FROZEN && kind != FP_EVENT_FT_DROPOUT &&
-        kind != FP_EVENT_FT_NONFINITE && kind != FP_EVENT_FT_RANGE) {
+    if (!warm && wrench != NULL && !disbelieved) {
         return wrench;
     }
     arg[0] = q;
