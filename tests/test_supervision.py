@@ -304,6 +304,18 @@ def test_a_link_collision_is_caught_by_the_joint_residual_and_the_arm_gives_way(
     _at_rest(log, t[k] + 0.6, plan)
 
 
+@pytest.mark.parametrize("scenario, until", [("ladle_pouring", 1.0), ("billet_transfer", 1.6)])
+def test_the_acceleration_steps_of_a_plan_without_jerk_limits_are_no_collision(scenario, until):
+    # TOPP-RA's timing steps the acceleration; the torque step changes the payload's inertial
+    # force within the interval the step is sent for, which the reading at its start does not
+    # hold: read there, the collision rule stopped the ladle at 0.56 s (34 N m on joint 5,
+    # threshold 27) and the billet at 1.42 s (267 N m on joint 3, threshold 190). The rule
+    # takes the reading of either end of the interval (the one nearer the model error)
+    plan = fp.plan(f"scenarios/{scenario}.yaml", jerk_limited=False)
+    res = _run(plan, until)
+    assert _event(res.log) == (None, None), res.metrics.get("protective_stop")
+
+
 def test_tracking_error_bound(plan):
     res = _run(plan, 1.0, supervision={"tracking_error_max": 1e-5})
     event, k = _event(res.log)

@@ -58,18 +58,25 @@ def model_torque(robot: Robot, q, v, a, wrench_sensor):
 
 
 def observer_update_function(robot: Robot) -> casadi.Function:
-    """casadi.Function ``observer_update(q0, v0, wrench0, v, dt, tau, estimate, filter_time, bound)
-    -> estimate_next``: one step of the filtered estimate from the previous sample (q0, v0,
-    wrench0), the velocity now and the torque applied over the dt (s) between them, bounded
-    by +-bound (n,); filter_time (s) and bound are the settings (ObserverSettings)."""
+    """casadi.Function ``observer_update(q0, v0, wrench0, wrench1, v, dt, tau, estimate,
+    filter_time, bound) -> (estimate_next, estimate_next_at_end)``: one step of the filtered
+    estimate from the previous sample (q0, v0, wrench0), the velocity now and the torque applied
+    over the dt (s) between them, bounded by +-bound (n,); filter_time (s) and bound are the
+    settings (ObserverSettings). ``estimate_next_at_end`` is the same step with the reading at
+    the interval's end (wrench1) in the model, for the collision rule (the C step's
+    fpc_observer_update says why); the two share everything but the J^T w term."""
     n = robot.nq
     q0, v0, v = casadi.SX.sym("q0", n), casadi.SX.sym("v0", n), casadi.SX.sym("v", n)
-    wrench0, dt = casadi.SX.sym("wrench0", 6), casadi.SX.sym("dt")
+    wrench0, wrench1, dt = casadi.SX.sym("wrench0", 6), casadi.SX.sym("wrench1", 6), casadi.SX.sym("dt")
     tau, estimate = casadi.SX.sym("tau", n), casadi.SX.sym("estimate", n)
     filter_time, bound = casadi.SX.sym("filter_time"), casadi.SX.sym("bound", n)
-    raw = tau - model_torque(robot, q0, v0, (v - v0) / dt, wrench0)
-    updated = estimate + dt / (filter_time + dt) * (raw - estimate)
-    updated = casadi.fmin(casadi.fmax(updated, -bound), bound)
-    names = ["q0", "v0", "wrench0", "v", "dt", "tau", "estimate", "filter_time", "bound"]
-    return casadi.Function("observer_update", [q0, v0, wrench0, v, dt, tau, estimate, filter_time, bound], [updated],
-                           names, ["estimate_next"])  # fmt: skip
+
+    def updated(wrench):
+        raw = tau - model_torque(robot, q0, v0, (v - v0) / dt, wrench)
+        step = estimate + dt / (filter_time + dt) * (raw - estimate)
+        return casadi.fmin(casadi.fmax(step, -bound), bound)
+
+    both = casadi.cse(casadi.vertcat(updated(wrench0), updated(wrench1)))  # one kinematics and RNEA
+    names = ["q0", "v0", "wrench0", "wrench1", "v", "dt", "tau", "estimate", "filter_time", "bound"]
+    return casadi.Function("observer_update", [q0, v0, wrench0, wrench1, v, dt, tau, estimate, filter_time, bound],
+                           [both[:n], both[n:]], names, ["estimate_next", "estimate_next_at_end"])  # fmt: skip

@@ -172,27 +172,34 @@ static const double *acting_torque(const fp_controller *c, double start, double 
 }
 
 /* One update of a low-passed joint torque residual tau - tau_model over the last period
- * (`state`, filtered with `filter_time`, bounded by `bound`); a non-finite result is dropped. */
-static void update_residual(fp_controller *c, double t, const double *qd, double *state, const double *filter_time,
-                            const double *bound)
+ * (`state`, filtered with `filter_time`, bounded by `bound`), with the reading of the
+ * interval's start in the model, and into `at_end` (when not NULL) the same with the reading
+ * at its end, `wrench`; a non-finite result is dropped. */
+static void update_residual(fp_controller *c, double t, const double *qd, const double *wrench, double *state,
+                            double *at_end, const double *filter_time, const double *bound)
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES];
-    double dt = t - c->observer_previous_t, next[N];
+    double dt = t - c->observer_previous_t, next[N], next_at_end[N];
     /* the torque that acted while the interval was measured, of which the model accounts for
      * all but the friction fed forward (which was the model's too) */
     const double *tau_model_side = acting_torque(c, c->observer_previous_t, dt);
     arg[0] = c->observer_q0;
     arg[1] = c->observer_v0;
     arg[2] = c->observer_wrench0;
-    arg[3] = qd;
-    arg[4] = &dt;
-    arg[5] = tau_model_side;
-    arg[6] = state;
-    arg[7] = filter_time;
-    arg[8] = bound;
+    arg[3] = wrench;
+    arg[4] = qd;
+    arg[5] = &dt;
+    arg[6] = tau_model_side;
+    arg[7] = state;
+    arg[8] = filter_time;
+    arg[9] = bound;
     res[0] = next;
+    res[1] = at_end != NULL ? next_at_end : NULL;
     call(c, fp_observer_update, arg, res);
+    if (at_end != NULL) {
+        memcpy(at_end, all_finite(next_at_end, N) ? next_at_end : state, sizeof next_at_end);
+    }
     if (all_finite(next, N)) {
         memcpy(state, next, sizeof next);
     }
@@ -209,7 +216,7 @@ void fpc_observer_update(fp_controller *c, double t, const double *q, const doub
             double before[N];
             int i;
             memcpy(before, c->disturbance, sizeof before);
-            update_residual(c, t, qd, c->disturbance, &c->s.observer_filter_time, c->s.observer_bound);
+            update_residual(c, t, qd, wrench, c->disturbance, NULL, &c->s.observer_filter_time, c->s.observer_bound);
             if (fpc_pressed_beyond_reach(c)) {
                 /* Pressed on a surface beyond the loop's reach, a joint at rest that is to stay
                  * at rest is held by its static friction, whatever the torque below breakaway:
@@ -226,12 +233,24 @@ void fpc_observer_update(fp_controller *c, double t, const double *q, const doub
             }
         }
         if (c->s.supervision_enabled) {
-            double bound[N];
+            /* The collision rule's: per joint with the reading of whichever end of the interval
+             * gives the residual nearer the model error. A wrench that changes at a sample (a
+             * payload let go of there; the payload's inertial force, when the torque sent at
+             * the start steps the acceleration) is the interval's at one end only: with the
+             * start's, a plan without jerk limits stopped at its first acceleration step
+             * (ladle pouring at 0.56 s, 34 N m on joint 5). A link that hits something, or a
+             * reading that drifts, is at both ends. */
+            double bound[N], at_end[N];
             int i;
             for (i = 0; i < N; ++i) {
                 bound[i] = 10.0 * c->s.torque_max[i];
             }
-            update_residual(c, t, qd, c->fast_disturbance, &c->s.collision_filter_time, bound);
+            update_residual(c, t, qd, wrench, c->fast_disturbance, at_end, &c->s.collision_filter_time, bound);
+            for (i = 0; i < N; ++i) {
+                if (fabs(at_end[i] - c->disturbance[i]) < fabs(c->fast_disturbance[i] - c->disturbance[i])) {
+                    c->fast_disturbance[i] = at_end[i];
+                }
+            }
         }
     }
     c->observer_has_previous = 1;
