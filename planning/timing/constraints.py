@@ -31,7 +31,7 @@ import toppra.constraint as tc
 from toppra.constants import JVEL_MAXSD
 
 import forgepath.robots as fr
-from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.inverse_dynamics import InverseDynamics, end_payloads, payload_parameters
 from forgepath.robots.dynamics import FRICTION_SMOOTHING
 
 # Families of limits, as forgepath.planning.timing.verify names them.
@@ -570,7 +570,7 @@ def path_constraints(
         joint_velocity_constraint(robot.limits.velocity_max),
         joint_acceleration_constraint(accel),
     ]
-    for payload in [start] if np.array_equal(start, end) else [start, end]:
+    for payload in end_payloads(start, end):
         for force in contact_forces or (None,):
             constraints.append(joint_torque_constraint(robot, payload, dynamics=dynamics, contact_force=force))
     if tool_speed_cap is not None and tool_speed_cap.is_capped:

@@ -39,6 +39,17 @@ def payload_parameters(payload: fr.Payload | np.ndarray | None) -> np.ndarray:
     return params
 
 
+def end_payloads(start: np.ndarray, end: np.ndarray) -> list[np.ndarray]:
+    """The payloads whose torque limits bound every payload between `start` and `end` (torque
+    is linear in the parameters): both ends, or one when they are equal."""
+    return [start] if np.array_equal(start, end) else [start, end]
+
+
+def contact_force_vectors(forces) -> tuple[np.ndarray, ...]:
+    """Contact forces (N, world axes, on the tool at the TCP) as (3,) float arrays."""
+    return tuple(np.asarray(f, dtype=float).reshape(3) for f in forces)
+
+
 class InverseDynamics:
     """tau = RNEA(q, qd, qdd; payload) + friction(qd) for one robot, N m joint side.
 

@@ -32,7 +32,12 @@ from forgepath.planning.timing.constraints import (
     ToolSpeedCap,
     ToolTangent,
 )
-from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.inverse_dynamics import (
+    InverseDynamics,
+    contact_force_vectors,
+    end_payloads,
+    payload_parameters,
+)
 from forgepath.planning.timing.jerk_nlp import (
     FAMILIES,
     SCREEN_BELOW,
@@ -161,7 +166,7 @@ def jerk_limited_piece(
     seconds = {"setup": 0.0, "solve": 0.0, "verify": 0.0}
     start = payload_parameters(payload_start)
     end = start if payload_end is None else payload_parameters(payload_end)
-    payloads = [start] if np.array_equal(start, end) else [start, end]
+    payloads = end_payloads(start, end)
     if jerk_max is None:
         jerk_max = default_motion_limits(robot, start).jerk_max
     jerk_max = np.asarray(jerk_max, dtype=float)
@@ -175,7 +180,7 @@ def jerk_limited_piece(
     grid = np.linspace(lo, hi, settings.intervals + 1)
 
     tic = time.perf_counter()
-    contact_forces = tuple(np.asarray(f, dtype=float).reshape(3) for f in contact_forces)
+    contact_forces = contact_force_vectors(contact_forces)
     data = jerk_path_data(path, grid, robot, payloads, tool_speed_cap if capped else None, tool_tangent, dynamics,
                           contact_forces)  # fmt: skip
     friction = dynamics.friction

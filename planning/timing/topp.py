@@ -43,7 +43,12 @@ from forgepath.planning.timing.constraints import (
     path_constraints,
     plain_toppra_constraints,
 )
-from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
+from forgepath.planning.timing.inverse_dynamics import (
+    InverseDynamics,
+    contact_force_vectors,
+    end_payloads,
+    payload_parameters,
+)
 from forgepath.planning.timing.motion_limits import with_acceleration_max
 from forgepath.planning.timing.report import ACTIVE_THRESHOLD, NONE_ACTIVE, SolveStats, piece_report
 from forgepath.planning.timing.trajectory import PathPiece, path_breakpoints
@@ -335,9 +340,9 @@ def parametrize_path(
     end = start if payload_end is None else payload_parameters(payload_end)
     if tool_speed_cap is not None and tool_speed_cap.is_capped and tool_tangent is None:
         tool_tangent = ToolTangent.from_kinematics(robot, path, tool_speed_cap.tcp)
-    contact_forces = tuple(np.asarray(f, dtype=float).reshape(3) for f in contact_forces)
+    contact_forces = contact_force_vectors(contact_forces)
     s = np.linspace(*path.path_interval, 501)
-    check_holdable(robot, path(s), [start] if np.array_equal(start, end) else [start, end], contact_forces, dynamics, s)
+    check_holdable(robot, path(s), end_payloads(start, end), contact_forces, dynamics, s)
     constraints = path_constraints(robot, start, end, tool_speed_cap, tool_tangent, acceleration_max, dynamics,
                                    contact_forces)  # fmt: skip
     if acceleration_max is not None:
