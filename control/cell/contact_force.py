@@ -34,9 +34,10 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
     position, m (3,); tool rotation (3, 3); tool twist [v, omega] (6,), LOCAL_WORLD_ALIGNED;
     the payload wrench regressor Phi (6, 10), tool frame, at the unfiltered acceleration; the
     wrist reading in the tool frame, torque about the TCP (6,); the force the surroundings
-    exert on the tool, payload removed, N (3,); the payload wrench regressor at the filtered
-    acceleration in the sensor frame (6, 10): times a payload, the reading that payload alone
-    gives, which the protective stop compensates instead of the reading."""
+    exert on the tool, payload removed, N (3,); the payload wrench regressor at a_filtered in
+    the sensor frame (6, 10): times a payload, the reading that payload alone gives. The
+    protective stop asks for it at the acceleration it commands, and compensates it instead of
+    the reading (the step itself leaves it out)."""
     n = robot.nq
     q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     a_filtered = casadi.SX.sym("a_filtered", n)

@@ -369,7 +369,7 @@ typedef struct fp_controller {{
     int torque_held, torque_newest;
     fp_stop_profile stop[FP_NQ];
     /* supervision */
-    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_q[FP_NQ], stop_wrench[6];
+    double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_q[FP_NQ];
     double retract_dq[FP_NQ], switch_height, last_reference_accel[3], reference_jump_t;
     double force_error_lowpass, force_error_since; /* N, the size of the reading's error against the plan's force, low-passed; s, since when beyond */
     int zero_dropout, has_reference_accel, side_count, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;

@@ -82,7 +82,7 @@ static int payload_known(const fp_controller *c)
 
 /* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
  * reading (NULL: none this step) and `acceleration` the joint acceleration the stop commands
- * (rad/s^2). Once the payload is known (the plan's, or the estimate warmed up, which stops
+ * (rad/s^2): the reading itself, or the model's wrench written into `model`. Once the payload is known (the plan's, or the estimate warmed up, which stops
  * learning at the event), the one the payload alone gives at the wrist by its model: not the
  * reading, whatever else it holds. A real force on the tool (a surface pressed, an obstacle)
  * pushes it the way the retraction goes, and the arm gives way to it; a false one compensated
@@ -101,7 +101,7 @@ static int payload_known(const fp_controller *c)
  * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press).
  * Then the prior's model. */
 static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
-                                 const double *acceleration)
+                                 const double *acceleration, double model[6])
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES], regressor[6 * 10];
@@ -124,12 +124,12 @@ static const double *stop_wrench(fp_controller *c, const double *q, const double
     res[6] = regressor;
     call(c, fp_tool_measurement, arg, res);
     for (i = 0; i < 6; ++i) {
-        c->stop_wrench[i] = 0.0;
+        model[i] = 0.0;
         for (j = 0; j < 10; ++j) {
-            c->stop_wrench[i] += regressor[i + 6 * j] * p[j];
+            model[i] += regressor[i + 6 * j] * p[j];
         }
     }
-    return c->stop_wrench;
+    return model;
 }
 
 /* Whether the stop is a reflex: away from a force on the arm (a collision, the force limit) or
@@ -221,7 +221,7 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
 void fpc_track_stop(fp_controller *c, double t, const double *q, const double *qd, const double *wrench,
                     double *tau)
 {
-    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration;
+    double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration, model[6];
     int i;
     if (T > 0.0) {
         smoothstep((t - c->stop_start) / T, sigma);
@@ -236,7 +236,7 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
         }
         command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
     }
-    fpc_model_terms(c, q, qd, stop_wrench(c, q, qd, wrench, command));
+    fpc_model_terms(c, q, qd, stop_wrench(c, q, qd, wrench, command, model));
     fpc_computed_torque(c, command, tau);
 }
 
