@@ -143,3 +143,43 @@ def test_the_payloads_own_reading_is_what_the_sensor_gives_of_the_payload_at_res
     tolerance = 1e-9 * np.abs(expected).max()
     np.testing.assert_allclose((out["payload_regressor_sensor"] @ PAYLOAD).full().ravel(), expected, atol=tolerance)
     np.testing.assert_allclose(out["contact_force"].full().ravel(), 0.0, atol=tolerance)
+
+
+def test_the_payloads_own_reading_in_motion_is_what_numeric_pinocchio_gives(robot):
+    """The same wrench at a joint velocity and acceleration (the stop asks for it at the
+    acceleration it commands): the payload's body regressor at the tool frame's velocity and
+    spatial acceleration (gravity added), from numeric Pinocchio's kinematics."""
+    from forgepath.control.cell.contact_force import tool_measurement_function
+
+    measure = tool_measurement_function(robot)
+    q, v, _ = state(robot, 4)
+    a = np.linspace(-2.0, 2.0, robot.nq)  # rad/s^2
+    model, data = robot.model, robot.model.createData()
+    pin.forwardKinematics(model, data, q, v, a)
+    pin.updateFramePlacements(model, data)
+    R = data.oMf[robot.tool_frame_id].rotation
+    velocity = pin.getFrameVelocity(model, data, robot.tool_frame_id, pin.LOCAL)
+    acceleration = pin.getFrameAcceleration(model, data, robot.tool_frame_id, pin.LOCAL)
+    acceleration.linear = acceleration.linear + R.T @ np.array([0.0, 0.0, 9.81])  # gravity, as an upward acceleration
+    own = pin.Force(-pin.bodyRegressor(velocity, acceleration) @ PAYLOAD)  # tool frame, about the TCP
+    expected = sensor_in_tool(robot).actInv(own).vector
+    out = measure(q=q, v=v, a=np.zeros(robot.nq), a_filtered=a, wrench_sensor=np.zeros(6), payload=PAYLOAD)
+    tolerance = 1e-9 * np.abs(expected).max()
+    np.testing.assert_allclose((out["payload_regressor_sensor"] @ PAYLOAD).full().ravel(), expected, atol=tolerance)
+
+
+def test_the_observers_two_readings_are_the_models_error_with_either(robot):
+    """observer_update's two outputs (the reading at the interval's start, and at its end, for
+    the collision rule) against the model error on the robot's generated dynamics with numpy."""
+    from forgepath.control.hybrid.disturbance_observer import observer_update_function
+
+    update = observer_update_function(robot)
+    q0, v0, w0 = state(robot, 5)
+    v1, w1 = v0 + 0.02, w0 + np.array([30.0, -10.0, 80.0, 2.0, -1.0, 0.5])
+    tau = np.linspace(-50.0, 50.0, robot.nq)
+    filter_time, bound = 0.002, 10.0 * np.asarray(robot.limits.torque_max)
+    with_start, with_end = update(q0, v0, w0, w1, v1, DT, tau, np.zeros(robot.nq), filter_time, bound)
+    for out, wrench in ((with_start, w0), (with_end, w1)):
+        expected = DT / (filter_time + DT) * model_error(robot, q0, v0, wrench, v1, tau, DT)
+        np.testing.assert_allclose(np.asarray(out).ravel(), expected, rtol=1e-9, atol=1e-9)
+    assert np.abs(np.asarray(with_end) - np.asarray(with_start)).max() > 1.0  # the readings differ enough to tell
