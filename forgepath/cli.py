@@ -24,6 +24,7 @@ from .output_folder import OutputExistsError, check_output_folder
 from .progress import PlanProgress, SimulationProgress
 from .robots import RobotError, builtin_names, load
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_json_schema
+from .termination import interrupt_exit_code, interrupt_reason, terminating_signals_interrupt
 
 _log = logging.getLogger("forgepath")
 
@@ -607,10 +608,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     configure_logging(args.verbose, args.quiet)
     try:
-        return int(args.func(args))
-    except KeyboardInterrupt:
-        print("forgepath: interrupted; no output was written", file=sys.stderr)
-        return 130
+        with terminating_signals_interrupt():
+            return int(args.func(args))
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (forgepath/termination.py)
+        print(f"forgepath: {interrupt_reason(exc)}; no output was written", file=sys.stderr)
+        return interrupt_exit_code(exc)
     except Exception as exc:  # noqa: BLE001 - every failure becomes one line and an exit code
         code = _exit_code_of(exc)
         if code is None:

@@ -55,5 +55,9 @@ def exit_code_of(exc: BaseException) -> ExitCode | None:
 
 
 def describe() -> str:
-    """One line per code, for ``--help``."""
-    return "\n".join(f"  {int(code)}  {MEANING[code]}" for code in ExitCode)
+    """One line per code, for ``--help``; then the signals' (forgepath/termination.py)."""
+    lines = [f"  {int(code)}  {MEANING[code]}" for code in ExitCode]
+    lines.append(
+        "  130  interrupted (Ctrl-C); 143 on SIGTERM, 129 on SIGHUP: no output folder written (a sweep keeps its finished runs)"
+    )
+    return "\n".join(lines)

@@ -3,9 +3,12 @@ treats -o the same everywhere, and the library under it prints nothing."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import mujoco
@@ -14,6 +17,7 @@ import pytest
 
 import forgepath as fp
 from forgepath.exit_codes import ExitCode
+from forgepath.termination import Terminated, interrupt_exit_code, terminating_signals_interrupt
 
 ROOT = Path(__file__).parent.parent
 DEBURR = ROOT / "scenarios" / "deburr_casting.yaml"
@@ -180,3 +184,41 @@ def test_the_library_prints_nothing_and_logs_when_asked(capfd, caplog):
     steps = []
     fp.plan(PRESS, jerk_limited=False, progress=lambda done, total, what: steps.append((done, total)))
     assert steps[0] == (0, len(plan.scenario.segments) + 1) and steps[-1][0] == steps[-1][1]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_while_writing_leaves_no_half_folder_and_exits_128_plus_its_number(tmp_path, signum):
+    """A supervisor's SIGTERM (docker stop, systemd, a scheduler) ends a command as Ctrl-C does:
+    the folder being written, under its temporary name, is removed, and the last line says why."""
+    out = tmp_path / "out"
+    script = "import sys\nfrom forgepath.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+    args = ["simulate", str(PRESS), "--video", "-o", str(out)]
+    process = subprocess.Popen([sys.executable, "-c", script, *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + 600.0
+    # the staging folder exists from the simulation's end until its files and video are written
+    while not list(tmp_path.glob(".out.*")) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert process.poll() is None, "the command ended before its output folder was staged"
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 128 + int(signum)
+    reason = "interrupted" if signum == signal.SIGINT else "terminated by SIGTERM"
+    assert stderr.strip().splitlines()[-1] == f"forgepath: {reason}; no output was written"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_terminating_signals_raise_in_the_main_thread_and_ignored_ones_stay_ignored():
+    previous_hup = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # as nohup starts a command
+    previous_term = signal.getsignal(signal.SIGTERM)
+    try:
+        with pytest.raises(Terminated) as raised, terminating_signals_interrupt():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)  # ignored: nothing happens
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1.0)  # the handler runs at the next bytecode; never reached
+        assert raised.value.signum == signal.SIGTERM and raised.value.signal_name == "SIGTERM"
+        assert interrupt_exit_code(raised.value) == 143 and interrupt_exit_code(KeyboardInterrupt()) == 130
+        assert signal.getsignal(signal.SIGTERM) is previous_term
+    finally:
+        signal.signal(signal.SIGHUP, previous_hup)

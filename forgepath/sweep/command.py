@@ -20,13 +20,12 @@ from forgepath.exit_codes import ExitCode
 from forgepath.overrides import parse_set_option
 from forgepath.scenario import ScenarioError
 from forgepath.scenario.yaml_source import read_yaml
+from forgepath.termination import interrupt_exit_code, interrupt_reason
 
 from .dimensions import DimensionError, parse_values_text
 from .spec import SweepError, is_sweep_document, parse_criterion, sweep_from_data
 
 _log = logging.getLogger("forgepath")
-
-INTERRUPTED = 130  # as the command line's other commands exit when interrupted
 
 
 def _option_data(args: argparse.Namespace) -> tuple[dict, dict]:
@@ -133,11 +132,11 @@ def sweep_command(args: argparse.Namespace) -> int:
     try:
         outcome = run_sweep(sweep, output, force=args.force, scheduler=args.scheduler, n_workers=args.workers,
                             progress=bar, plots=not args.no_plots)  # fmt: skip
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (forgepath/termination.py)
         bar.close()
-        print(f"forgepath: interrupted; the finished runs are kept in {output / JOURNAL}: "
+        print(f"forgepath: {interrupt_reason(exc)}; the finished runs are kept in {output / JOURNAL}: "
               "run the same command again to resume", file=sys.stderr)  # fmt: skip
-        return INTERRUPTED
+        return interrupt_exit_code(exc)
     finally:
         bar.close()
     summary = outcome.summary
