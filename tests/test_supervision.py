@@ -140,6 +140,60 @@ def test_a_reading_drifting_within_the_payload_estimates_warm_up_does_not_drive_
     _at_rest(log, log["t"][k] + 0.6, press)
 
 
+@pytest.fixture(scope="module")
+def billet_plans():
+    return {jerk: fp.plan("scenarios/billet_transfer.yaml", jerk_limited=jerk) for jerk in (True, False)}
+
+
+def _between(log, start: float, end: float) -> float:
+    """The largest joint speed (rad/s) over [start, end] s."""
+    window = (log["t"] >= start) & (log["t"] <= end)
+    assert window.any()
+    return float(np.max(np.abs(log["qd"][window])))
+
+
+def test_a_pick_that_comes_due_during_a_stop_does_not_hand_the_stop_a_drifting_reading(billet_plans):
+    # billet transfer: the reading drifts at 2 kN/s from 0.18 s; the arm, compensating it,
+    # leaves its path, and the tracking rule stops it at 1.34 s, before the tongs close on the
+    # billet (1.40 s in the plan). That pick restarted the payload estimate's warm-up, so the
+    # stop went back to compensating the reading, and the drift pushed the tongs 0.23 m on
+    # into the furnace's back wall (1967 N)
+    log = _run(billet_plans[True], 3.2, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.18)]).log
+    event, k = _event(log)
+    assert event == EVENTS["tracking"] and 1.3 < log["t"][k] < 1.4
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.005, np.max(travel)
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    assert _between(log, log["t"][k] + 0.3, 3.2) < 1e-2
+
+
+def test_a_stop_before_the_warm_up_holds_the_reading_it_had_when_the_arm_came_to_rest(billet_plans):
+    # the same drift from 0.5 s on the plan without jerk limits: the tracking stop comes at
+    # 1.58 s while the billet is carried, 0.26 s after the pick restarted the estimate's
+    # warm-up, so the stop compensates the reading. Live, the drift went on pushing the held
+    # arm (0.07 rad/s 1.4 s later, never at rest); its joint torques held once the arm has
+    # settled, the arm rests. The plan opens the tongs at 2.28 s: the stop takes the reading
+    # live again for 0.1 s (the billet leaves it), drift and all, and rests again
+    log = _run(billet_plans[False], 3.0, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.5)]).log
+    event, k = _event(log)
+    assert event == EVENTS["tracking"] and 1.5 < log["t"][k] < 1.7
+    assert _between(log, 2.7, 3.0) < 1e-2
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+
+
+def test_a_stop_before_the_warm_up_takes_a_payload_set_while_it_holds():
+    # ladle pouring: an encoder jump stops the arm at 0.2 s, before the estimate's warm-up,
+    # and the plan fills the ladle (8 to 25 kg) from 1.67 s while it is held. The stop takes
+    # the reading live for a moment after each payload set, so the arm stays at rest; holding
+    # the torque of the empty ladle, the wrist sank at 0.08 rad/s
+    ladle = fp.plan("scenarios/ladle_pouring.yaml", jerk_limited=False)
+    log = _run(ladle, 3.2, [F.EncoderJump(joint=1, offset=0.01, at=0.2)]).log
+    event, k = _event(log)
+    assert event == EVENTS["encoder_jump"] and log["t"][k] < 0.21
+    assert log["payload_mass"][-1] > 20.0  # filled while held
+    assert _between(log, 1.0, 3.2) < 1e-3
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

@@ -176,11 +176,20 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10])
     if (!all_finite(payload, 10)) {
         return FP_NONFINITE_INPUT;
     }
+    c->payload_told_in_stop |= c->stopping && memcmp(payload, c->payload, sizeof c->payload) != 0;
     memcpy(c->payload, payload, sizeof c->payload);
-    /* The estimator restarts from it: prior covariance, outlier rejection warming up again. */
+    /* The estimator restarts from it: prior covariance, outlier rejection warming up again.
+     * Not its warm-up within a protective stop, which learns nothing: a warm estimate is what
+     * makes the stop compensate the payload's model rather than the reading (stop_wrench), and
+     * a plan's pick that came due while the arm was held would switch it back to the reading.
+     * A bias drifting at 2 kN/s stopped a billet transfer on its tracking error at 1.34 s; the
+     * pick scheduled at 1.40 s restarted the warm-up, and the stop, compensating the drift,
+     * pushed the tongs 0.23 m on into the furnace's back wall (1967 N). */
     memcpy(c->estimate, payload, sizeof c->estimate);
     memcpy(c->covariance, c->s.estimator_prior_covariance, sizeof c->covariance);
-    c->accepted_time = 0.0;
+    if (!c->stopping) {
+        c->accepted_time = 0.0;
+    }
     return FP_OK;
 }
 
@@ -358,9 +367,10 @@ void fpc_model_terms(fp_controller *c, const double *q, const double *qd, const 
     call(c, fp_controller_terms, arg, res);
 }
 
-/* tau = M command + h - J^T w (terms of model_terms), non-finite entries replaced by h, then
- * by 0, clipped to the torque limits. */
-void fpc_computed_torque(const fp_controller *c, const double *command, double *tau)
+/* tau = M command + h - J^T w - external (terms of model_terms; `external`, N m, more joint
+ * torque the arm is to compensate, or NULL), non-finite entries replaced by h, then by 0,
+ * clipped to the torque limits. */
+void fpc_computed_torque(const fp_controller *c, const double *command, const double *external, double *tau)
 {
     int i, j;
     for (i = 0; i < N; ++i) {
@@ -371,7 +381,7 @@ void fpc_computed_torque(const fp_controller *c, const double *command, double *
         for (j = 0; j < 6; ++j) {
             jtw += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
         }
-        value = c->terms_bias[i] - jtw + inertial;
+        value = c->terms_bias[i] - jtw - (external != NULL ? external[i] : 0.0) + inertial;
         if (!isfinite(value)) {
             value = isfinite(c->terms_bias[i]) ? c->terms_bias[i] : 0.0;
         }
@@ -400,7 +410,7 @@ static void damped_hold(fp_controller *c, const double *q, const double *qd, con
     for (i = 0; i < N; ++i) {
         command[i] = -c->s.hold_damping * qd[i];
     }
-    fpc_computed_torque(c, command, tau);
+    fpc_computed_torque(c, command, NULL, tau);
 }
 
 /* Every number of a reference is finite. */

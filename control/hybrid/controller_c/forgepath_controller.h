@@ -143,8 +143,9 @@ int fp_controller_reset(fp_controller *c);
 
 /* The payload assumed from now on: 10 dynamic parameters in the tool frame,
  * [m, m c_x, m c_y, m c_z, Ixx, Ixy, Iyy, Ixz, Iyz, Izz] (kg, kg m, kg m^2; inertia about the
- * TCP, Pinocchio's order). With online estimation the estimator restarts from it; with
- * known_payload it is used as is. FP_NONFINITE_INPUT if any is not finite. */
+ * TCP, Pinocchio's order). With online estimation the estimator restarts from it (within a
+ * protective stop, without a new warm-up); with known_payload it is used as is.
+ * FP_NONFINITE_INPUT if any is not finite. */
 int fp_controller_set_payload(fp_controller *c, const double payload[10]);
 
 /* One control step at time t (s) with the plan's `reference`, the joint positions q (rad),

@@ -119,7 +119,7 @@ typedef struct {
 /* ------------------------------------------------------------------ forgepath_controller.c */
 
 void fpc_model_terms(fp_controller *c, const double *q, const double *qd, const double *wrench);
-void fpc_computed_torque(const fp_controller *c, const double *command, double *tau);
+void fpc_computed_torque(const fp_controller *c, const double *command, const double *external, double *tau);
 
 /* ------------------------------------------------------------------ fp_contact_switch.c */
 

@@ -9,6 +9,13 @@
  * takes; the braking itself the rest, so that the two superposed stay within the limits. */
 #define RETRACT_SHARE 0.5
 
+/* s after a payload set in a protective stop (fp_controller_set_payload) during which a stop
+ * that compensates the reading takes it live again, then holds it: a pick, a place or a
+ * ladle filling changes what the sensor reads of the payload, and the arm's jolt settles. */
+#define PAYLOAD_SETTLE_TIME 0.1
+/* Time constants (1 / sqrt(stop_kp)) the stop's tracking takes to settle after its profile. */
+#define STOP_SETTLE_TIME_CONSTANTS 5.0
+
 /* Plans the stop from the measured state (each joint its own jerk-limited braking profile,
  * within `share` of the acceleration and jerk limits). */
 static void engage_stop(fp_controller *c, double t, const double *q, const double *qd, double share)
@@ -21,6 +28,9 @@ static void engage_stop(fp_controller *c, double t, const double *q, const doubl
     }
     c->stopping = 1;
     c->stop_start = t;
+    c->has_stop_reading = 0;
+    c->payload_told_in_stop = 0;
+    c->stop_payload_time = t - PAYLOAD_SETTLE_TIME;
 }
 
 /* The first supervision event (latched with its time, value and threshold). */
@@ -93,25 +103,30 @@ static int payload_known(const fp_controller *c)
  * acceleration back, and a payload heavier than the one carried (a preform dropped from the
  * tongs, an estimate that had learnt a drifting bias) made the hold oscillate at the wrist,
  * growing to 4 rad/s within a second. Before the warm-up the reading is what tells the payload
- * (on the prior, a 6 kg spindle unknown, a stop at speed left the wrist turning for 0.4 s),
- * except after the events that say the reading is not to be believed: the F/T sensor's own (a
+ * (on the prior, a 6 kg spindle unknown, a stop at speed left the wrist turning for 0.4 s):
+ * live while the arm brakes (it holds the payload's inertia), then held (fpc_track_stop). Not
+ * the reading at all after the events that say it is not to be believed: the F/T sensor's own (a
  * frozen reading of the 150 N the tool pressed with would keep pushing it into the surface),
  * and the joint torque residual's, whose model holds the reading, so that it fires when the
  * reading does not explain the torques (an arm that hit something, or a reading that drifts:
  * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press).
  * Then the prior's model. */
-static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
-                                 const double *acceleration, double model[6])
+static int stop_reads_wrench(const fp_controller *c)
+{
+    int kind = c->info.event;
+    int disbelieved = kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
+                      kind == FP_EVENT_FT_RANGE || (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
+    return !payload_known(c) && !disbelieved;
+}
+
+/* The wrench payload `p` gives at the wrist (sensor frame) at joint acceleration
+ * `acceleration` (rad/s^2): its regressor (fp_tool_measurement) times p, into `model`. */
+static void payload_wrench(fp_controller *c, const double *q, const double *qd, const double *acceleration,
+                           const double *p, double model[6])
 {
     const double *arg[FP_CASADI_SZ_ARG];
     double *res[FP_CASADI_SZ_RES], regressor[6 * 10];
-    int kind = c->info.event, i, j, warm = payload_known(c);
-    int disbelieved = kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
-                      kind == FP_EVENT_FT_RANGE || (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
-    const double *p = warm ? fpc_compensated_payload(c) : c->payload;
-    if (!warm && wrench != NULL && !disbelieved) {
-        return wrench;
-    }
+    int i, j;
     arg[0] = q;
     arg[1] = qd;
     arg[2] = acceleration;
@@ -129,6 +144,15 @@ static const double *stop_wrench(fp_controller *c, const double *q, const double
             model[i] += regressor[i + 6 * j] * p[j];
         }
     }
+}
+
+static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
+                                 const double *acceleration, double model[6])
+{
+    if (wrench != NULL && stop_reads_wrench(c)) {
+        return wrench;
+    }
+    payload_wrench(c, q, qd, acceleration, payload_known(c) ? fpc_compensated_payload(c) : c->payload, model);
     return model;
 }
 
@@ -222,7 +246,9 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
                     double *tau)
 {
     double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration, model[6];
-    int i;
+    const double *w;
+    double settled;
+    int i, j, live;
     if (T > 0.0) {
         smoothstep((t - c->stop_start) / T, sigma);
     }
@@ -236,8 +262,43 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
         }
         command[i] = sample[2] + c->s.stop_kv * (sample[1] - qd[i]) + c->s.stop_kp * (sample[0] - q[i]);
     }
-    fpc_model_terms(c, q, qd, stop_wrench(c, q, qd, wrench, command, model));
-    fpc_computed_torque(c, command, tau);
+    /* Before the warm-up (stop_wrench), the reading's joint torques, J^T w, are held once the
+     * braking and the retraction are over and the arm has settled, and from PAYLOAD_SETTLE_TIME
+     * after a payload is set: the payload's own do not change while the arm is held unless it
+     * is told, and a reading that goes on changing then is not the payload's. Live in the hold, a bias drifting at 2 kN/s after a billet
+     * transfer's tracking stop carried the tongs 0.37 m on, never at rest; held as a wrench,
+     * the 3 kN it had reached turned with the wrist, a follower force that kept the wrist
+     * creeping; held through a ladle's filling (8 to 23 kg), the wrist sank at 0.08 rad/s. */
+    if (c->payload_told_in_stop) {
+        c->payload_told_in_stop = 0;
+        c->stop_payload_time = t;
+    }
+    settled = c->retract_duration;
+    for (i = 0; i < N; ++i) {
+        settled = max2(settled, c->stop[i].duration);
+    }
+    /* the computed torque's tracking settles at sqrt(stop_kp), critically damped: at the
+     * profile's end the arm still moves, and the payload's inertia is in the reading (held
+     * from there, a UR10's stops at speed went 1-30 mm further) */
+    settled += c->s.stop_kp > 0.0 ? STOP_SETTLE_TIME_CONSTANTS / sqrt(c->s.stop_kp) : 0.0;
+    live = t - c->stop_start < settled || t - c->stop_payload_time < PAYLOAD_SETTLE_TIME;
+    if (stop_reads_wrench(c) && c->has_stop_reading && (!live || wrench == NULL)) {
+        fpc_model_terms(c, q, qd, NULL); /* (the reading enters through the torque held) */
+        fpc_computed_torque(c, command, c->stop_reading_torque, tau);
+        return;
+    }
+    w = stop_wrench(c, q, qd, wrench, command, model);
+    fpc_model_terms(c, q, qd, w);
+    if (w == wrench) {
+        for (i = 0; i < N; ++i) {
+            c->stop_reading_torque[i] = 0.0;
+            for (j = 0; j < 6; ++j) {
+                c->stop_reading_torque[i] += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
+            }
+        }
+        c->has_stop_reading = 1;
+    }
+    fpc_computed_torque(c, command, NULL, tau);
 }
 
 /* The F/T reading and the encoders, before anything uses them (finite inputs). */
