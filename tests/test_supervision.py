@@ -194,6 +194,48 @@ def test_a_stop_before_the_warm_up_takes_a_payload_set_while_it_holds():
     assert _between(log, 1.0, 3.2) < 1e-3
 
 
+def test_the_stops_estimated_payload_is_a_point_mass_as_numeric_pinocchio_gives_it(plan):
+    """fpc_point_mass: the estimate's mass and first moments kept, its rotational inertia that
+    of the mass alone at its centre (about the TCP): pinocchio.Inertia(m, c, 0)'s dynamic
+    parameters. A mass not above zero is no payload."""
+    import ctypes
+
+    import pinocchio as pin
+
+    from forgepath.control.hybrid.controller import HybridController
+
+    lib = HybridController(plan.robot).binding.lib
+    lib.fpc_point_mass.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    rng = np.random.default_rng(7)
+    for m in (6.0, 0.3, 25.0):
+        c = rng.uniform(-0.3, 0.3, 3)
+        estimate = np.concatenate([[m], m * c, rng.normal(0.0, 0.1, 6)])  # inertia: anything, negative too
+        out = np.zeros(10)
+        lib.fpc_point_mass(estimate.ctypes.data, out.ctypes.data)
+        expected = pin.Inertia(m, c, np.zeros((3, 3))).toDynamicParameters()
+        np.testing.assert_allclose(out, expected, rtol=1e-12, atol=1e-15)
+    for m in (0.0, -1.5):
+        out = np.ones(10)
+        lib.fpc_point_mass(np.array([m, 0.1, 0.2, 0.3, 1, 0, 1, 0, 0, 1.0]).ctypes.data, out.ctypes.data)
+        assert np.all(out == 0.0)
+
+
+def test_a_stop_on_an_estimate_with_a_negative_inertia_stays_stable():
+    # ur10_deburr: the reading drifts at 100 N/s from 0.2 s, and the payload estimate, fitting
+    # it, comes out with Izz = -0.09 kg m^2 about the TCP. The tool-collision rule stops the
+    # arm while loading the force. Compensating that estimate at the commanded acceleration,
+    # the stop spun joint 6 to 245 rad/s within 14 ms and threw the arm into the plate and the
+    # stand (0.6 m, 1351 joint limit violations); as a point mass, it brakes and rests
+    ur10 = fp.plan("scenarios/ur10_deburr.yaml", jerk_limited=False)
+    log = _run(ur10, 2.4, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)]).log
+    event, k = _event(log)
+    assert event == EVENTS["collision"] and 1.5 < log["t"][k] < 1.7
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.02, np.max(travel)
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    _at_rest(log, log["t"][k] + 0.5, ur10)
+
+
 def test_force_limit_stops_and_relieves_the_force(plan):
     # a lower limit than the 150 N the plan presses with: the first press trips it
     res = _run(plan, T, supervision={"force_limit": 100.0})

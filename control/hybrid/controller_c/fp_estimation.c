@@ -12,6 +12,35 @@ const double *fpc_compensated_payload(const fp_controller *c)
     return c->s.known_payload ? c->payload : c->estimate;
 }
 
+/* The estimate `p` as a point mass at its centre of mass: its mass (none if not positive) and
+ * first moments, and the rotational inertia about the TCP that mass alone has there, in
+ * Pinocchio's order (Ixx, Ixy, Iyy, Ixz, Iyz, Izz) = (|h|^2 1 - h h^T) / m with h = m c.
+ * The regression pins mass and centre down from the static load; its rotational inertia
+ * needs a richer motion than a working path, and nothing keeps it physical: a UR10's estimate
+ * with a bias drifting at 100 N/s had Izz = -0.09 kg m^2 about the TCP, and a stop that
+ * compensated it at the commanded acceleration (negative inertia on the wrist, beyond the
+ * link's own) spun joint 6 to 245 rad/s within 14 ms and threw the arm into the cell. */
+void fpc_point_mass(const double *p, double out[10])
+{
+    double m = p[0], h2 = p[1] * p[1] + p[2] * p[2] + p[3] * p[3];
+    int i;
+    for (i = 0; i < 10; ++i) {
+        out[i] = 0.0;
+    }
+    if (!(m > 1e-9)) {
+        return;
+    }
+    for (i = 0; i < 4; ++i) {
+        out[i] = p[i];
+    }
+    out[4] = (h2 - p[1] * p[1]) / m;
+    out[5] = -p[1] * p[2] / m;
+    out[6] = (h2 - p[2] * p[2]) / m;
+    out[7] = -p[1] * p[3] / m;
+    out[8] = -p[2] * p[3] / m;
+    out[9] = (h2 - p[3] * p[3]) / m;
+}
+
 /* Joint acceleration from velocity differences, raw and first-order filtered. */
 void fpc_acceleration_estimate(fp_controller *c, double t, const double *qd)
 {

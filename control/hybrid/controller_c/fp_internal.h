@@ -130,6 +130,7 @@ void fpc_switch_update(fp_controller *c, double t, const contact_view *contact, 
 /* ------------------------------------------------------------------ fp_estimation.c */
 
 const double *fpc_compensated_payload(const fp_controller *c);
+void fpc_point_mass(const double *p, double out[10]);
 void fpc_acceleration_estimate(fp_controller *c, double t, const double *qd);
 void fpc_estimator_observe(fp_controller *c, double t, const double *regressor, const double *wrench_tool);
 int fpc_pressed_beyond_reach(const fp_controller *c);

@@ -149,10 +149,16 @@ static void payload_wrench(fp_controller *c, const double *q, const double *qd, 
 static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
                                  const double *acceleration, double model[6])
 {
+    double estimate[10];
     if (wrench != NULL && stop_reads_wrench(c)) {
         return wrench;
     }
-    payload_wrench(c, q, qd, acceleration, payload_known(c) ? fpc_compensated_payload(c) : c->payload, model);
+    if (payload_known(c) && !c->s.known_payload) {
+        fpc_point_mass(c->estimate, estimate);
+        payload_wrench(c, q, qd, acceleration, estimate, model);
+    } else {
+        payload_wrench(c, q, qd, acceleration, c->payload, model);
+    }
     return model;
 }
 
