@@ -158,7 +158,10 @@ def test_a_pick_that_comes_due_during_a_stop_does_not_hand_the_stop_a_drifting_r
     # billet (1.40 s in the plan). That pick restarted the payload estimate's warm-up, so the
     # stop went back to compensating the reading, and the drift pushed the tongs 0.23 m on
     # into the furnace's back wall (1967 N)
-    log = _run(billet_plans[True], 3.2, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.18)]).log
+    # (the model-error rule, which holds the payload's model, is off: this is the stop of any
+    # event that believes the reading)
+    off = {"supervision": {"model_error_fraction": 0.0}}
+    log = _run(billet_plans[True], 3.2, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.18)], **off).log
     event, k = _event(log)
     assert event == EVENTS["tracking"] and 1.3 < log["t"][k] < 1.4
     travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
@@ -174,7 +177,8 @@ def test_a_stop_before_the_warm_up_holds_the_reading_it_had_when_the_arm_came_to
     # arm (0.07 rad/s 1.4 s later, never at rest); its joint torques held once the arm has
     # settled, the arm rests. The plan opens the tongs at 2.28 s: the stop takes the reading
     # live again for 0.1 s (the billet leaves it), drift and all, and rests again
-    log = _run(billet_plans[False], 3.0, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.5)]).log
+    off = {"supervision": {"model_error_fraction": 0.0}}  # (as above)
+    log = _run(billet_plans[False], 3.0, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.5)], **off).log
     event, k = _event(log)
     assert event == EVENTS["tracking"] and 1.5 < log["t"][k] < 1.7
     assert _between(log, 2.7, 3.0) < 1e-2
@@ -234,6 +238,32 @@ def test_a_stop_on_an_estimate_with_a_negative_inertia_stays_stable():
     assert np.max(travel) < 0.02, np.max(travel)
     assert not np.any(log["unplanned_contact_force_n"] > 0)
     _at_rest(log, log["t"][k] + 0.5, ur10)
+
+
+def test_a_reading_that_drifts_beyond_what_the_model_error_may_carry_stops_the_arm(billet_plans):
+    # billet transfer, a bias drifting at 500 N/s from 0.2 s: the slow observer takes up what
+    # the model (the reading in it) does not explain of the joint torques, so the collision
+    # residual stays small, and the arm keeps its path: 1.8 kN of false reading by the end and
+    # no event at all. The observer near its bound names it
+    log = _run(billet_plans[True], 4.5, [F.FTBiasDrift(rate=(0, 0, 500.0, 0, 0, 0), at=0.2)]).log
+    event, k = _event(log)
+    assert event == EVENTS["model_error"] and 0 <= log["event_index"][k] < 6 and log["t"][k] < 3.75
+    assert abs(log["event_value"][k]) > log["event_threshold"][k] > 0.0
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    assert _between(log, log["t"][k] + 0.5, 4.5) < 1e-2
+
+
+def test_a_tool_pressing_on_a_drifting_reading_is_stopped_and_lifted_off(plan):
+    # deburring, a bias drifting at 300 N/s from 2.5 s: the force loop holds the reading at
+    # 150 N while the true force grows (1.5 kN, with force_limit reading 150 N). Nothing
+    # stopped it within 8 s; model_error does. The stop retracts from as deep below the
+    # planned surface as the tool is: retract_distance alone left it 9 mm in, pressing
+    log = _run(plan, 8.0, [F.FTBiasDrift(rate=(0, 0, 300.0, 0, 0, 0), at=2.5)]).log
+    event, k = _event(log)
+    assert event == EVENTS["model_error"] and log["t"][k] < 7.5
+    after = log["t"] > log["t"][k] + 0.5
+    assert np.max(log["force_n"][after]) == 0.0
+    _at_rest(log, log["t"][k] + 0.5, plan)
 
 
 def test_force_limit_stops_and_relieves_the_force(plan):

@@ -115,6 +115,13 @@ class SupervisionSettings:
             events (nothing pushes) it is at least that, and long enough to keep each joint's
             share within half the braking's acceleration and jerk limits (the braking takes
             the other half).
+        model_error_fraction: the disturbance observer's model-error estimate beyond this
+            share of its bound (``ObserverSettings.limit_fraction`` of Table 1's torque) on a
+            joint: the model, the reading in it, no longer explains the arm's torques (a
+            reading that drifts, a link leaning on something). 0: off. Normal runs reach 38 %
+            of the bound at most (ur10_deburr with its links' model 20 % heavier).
+        model_error_time: s, for this long (a link that hits something is the collision
+            rule's, within 2 ms; the observer's estimate takes up the hit too).
         collision_retract_angle: rad, after a link collision (the joint-torque residual rule)
             the stop gives way by this much in joint space along the external joint torque,
             each joint's share scaled by its Table 1 torque (a reflex, as industrial arms
@@ -144,6 +151,8 @@ class SupervisionSettings:
     retract_distance: float = 0.005
     retract_time: float = 0.04
     collision_retract_angle: float = 0.05
+    model_error_fraction: float = 0.9
+    model_error_time: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -395,6 +404,7 @@ def c_settings(controller: HybridController):
         collision_torque_floor=v.collision_torque_fraction * controller.torque_max,
         collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
         collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
+        model_error_fraction=v.model_error_fraction, model_error_time=v.model_error_time,
         contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
         force_error_fraction=v.force_error_fraction, force_error_floor=v.force_error_floor,
         force_error_time=v.force_error_time,

@@ -134,6 +134,8 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("retract_distance", "double", 1, "m, retraction of the protective stop"),
         ("retract_time", "double", 1, "s, its duration (quintic; at least, after an event where nothing pushes)"),
         ("collision_retract_angle", "double", 1, "rad, a link collision's give-way along the external joint torque"),
+        ("model_error_fraction", "double", 1, "the observer's model error beyond this share of observer_bound on a joint (0: off)"),
+        ("model_error_time", "double", 1, "s, for this long: model_error"),
     ]  # fmt: skip
 
 
@@ -374,6 +376,7 @@ typedef struct fp_controller {{
     double fast_disturbance[FP_NQ], force_baseline[3], last_wrench[6], last_q[FP_NQ];
     double retract_dq[FP_NQ], switch_height, last_reference_accel[3], reference_jump_t;
     double force_error_lowpass, force_error_since; /* N, the size of the reading's error against the plan's force, low-passed; s, since when beyond */
+    double model_error_since; /* s, since when no joint's model error is beyond its limit */
     int zero_dropout, has_reference_accel, side_count, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;

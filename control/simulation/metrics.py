@@ -175,7 +175,8 @@ def event_unit(kind: str, index: int) -> str:
     if kind == "ft_range":
         return "N" if index < 3 else "N m"
     return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps", "ft_dropout": "steps",
-            "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m", "force_tracking": "N"}.get(kind, "")  # fmt: skip
+            "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m", "force_tracking": "N",
+            "model_error": "N m"}.get(kind, "")  # fmt: skip
 
 
 def protective_stop_report(log: SimulationLog) -> dict | None:

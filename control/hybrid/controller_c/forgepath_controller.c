@@ -125,6 +125,8 @@ const char *fp_settings_problem(const fp_settings *s)
     REQUIRE(s->retract_distance <= FP_MAX_RETRACT_DISTANCE && s->collision_retract_angle <= FP_MAX_RETRACT_ANGLE,
             "retract_distance must be <= " AS_TEXT(FP_MAX_RETRACT_DISTANCE) " m and collision_retract_angle <= "
             AS_TEXT(FP_MAX_RETRACT_ANGLE) " rad (the retraction is a joint step from the Jacobian at the stop)");
+    REQUIRE(s->model_error_fraction >= 0.0 && s->model_error_time >= 0.0,
+            "model_error_fraction and model_error_time must be >= 0");
 #undef REQUIRE
     return NULL;
 }

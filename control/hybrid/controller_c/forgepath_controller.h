@@ -85,7 +85,8 @@ enum fp_event {
     FP_EVENT_ENCODER_JUMP = 8,  /* a joint position step the velocities do not explain, rad (index: joint) */
     FP_EVENT_SURFACE_MISSING = 9, /* max_depth past the planned surface: searched without a touch, or fallen, m */
     FP_EVENT_FORCE_TRACKING = 10, /* pressing, the force error (low-passed) beyond its share of the plan's force, N */
-    FP_EVENT_FT_DROPOUT = 11    /* pressing, the F/T reading all zeros after a load for ft_frozen_steps steps (a zero-filled frame) */
+    FP_EVENT_FT_DROPOUT = 11,   /* pressing, the F/T reading all zeros after a load for ft_frozen_steps steps (a zero-filled frame) */
+    FP_EVENT_MODEL_ERROR = 12   /* the observer's model error beyond model_error_fraction of its bound, N m (index: joint) */
 };
 
 /* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */

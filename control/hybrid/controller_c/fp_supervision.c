@@ -109,14 +109,20 @@ static int payload_known(const fp_controller *c)
  * frozen reading of the 150 N the tool pressed with would keep pushing it into the surface),
  * and the joint torque residual's, whose model holds the reading, so that it fires when the
  * reading does not explain the torques (an arm that hit something, or a reading that drifts:
- * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press).
- * Then the prior's model. */
-static int stop_reads_wrench(const fp_controller *c)
+ * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press),
+ * and model_error's (the same, of what the slow observer has taken up). Then the prior's
+ * model. */
+static int reading_disbelieved(const fp_controller *c)
 {
     int kind = c->info.event;
-    int disbelieved = kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
-                      kind == FP_EVENT_FT_RANGE || (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
-    return !payload_known(c) && !disbelieved;
+    return kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
+           kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR ||
+           (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
+}
+
+static int stop_reads_wrench(const fp_controller *c)
+{
+    return !payload_known(c) && !reading_disbelieved(c);
 }
 
 /* The wrench payload `p` gives at the wrist (sensor frame) at joint acceleration
@@ -199,7 +205,7 @@ static double retract_duration(const fp_controller *c)
  * contact) or along the force of a collision on the tool (free motion). */
 void fpc_protective_stop(fp_controller *c, double t, const double *q, const double *qd)
 {
-    double u[3] = {0.0, 0.0, 0.0}, norm;
+    double u[3] = {0.0, 0.0, 0.0}, norm, distance = c->s.retract_distance;
     int i, retract = 0, moves = 0;
     memset(c->retract_dq, 0, sizeof c->retract_dq);
     if (c->info.event == FP_EVENT_COLLISION && c->info.event_index < 0 && (c->phase != 0 || c->has_force_baseline)) {
@@ -217,13 +223,22 @@ void fpc_protective_stop(fp_controller *c, double t, const double *q, const doub
     if (!retract && c->phase != 0) {
         memcpy(u, c->switch_normal, sizeof u);
         retract = 1;
+        /* After an event that says the reading is not to be believed (then it cannot tell
+         * how deep the tool presses), out of the depth below the planned surface too, up to
+         * max_depth (and FP_MAX_RETRACT_DISTANCE in all): a tool that pressed on a reading
+         * drifting at 100 N/s was 13 mm into the casting when model_error stopped it, and held
+         * there at 190-260 N for the 13 s left, retract_distance short of lifting off. None of
+         * those events is a reflex, whose retract_time would keep the retraction short. */
+        if (reading_disbelieved(c) && c->switch_target && c->switch_height < 0.0) {
+            distance = min2(distance + min2(-c->switch_height, c->s.max_depth), FP_MAX_RETRACT_DISTANCE);
+        }
     }
     if (retract && c->s.retract_distance > 0.0 && c->s.retract_time > 0.0) {
         static const double no_wrench[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         fpc_model_terms(c, q, qd, no_wrench); /* (its Jacobian, which no wrench changes) */
         retract_direction(c, u, c->retract_dq);
         for (i = 0; i < N; ++i) {
-            c->retract_dq[i] *= c->s.retract_distance;
+            c->retract_dq[i] *= distance;
         }
     } else if (c->info.event == FP_EVENT_COLLISION && c->info.event_index >= 0 && c->s.retract_time > 0.0) {
         /* a link hit something: give way along the external joint torque (minus the fast
@@ -410,6 +425,28 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
          * the force limit's. */
         fpc_raise_event(c, t, FP_EVENT_SURFACE_MISSING, -1, -c->switch_height, c->s.max_depth);
         return;
+    }
+    /* The observer carrying most of the model error it may (observer_bound) on a joint, for
+     * model_error_time: the model, the reading in it, no longer explains the joint torques.
+     * A bias drifting at 500 N/s in billet transfer reached 1.8 kN with no event at all (the
+     * slow observer took the residual rule's share, and the arm kept its path); one drifting
+     * at 100 N/s while the deburring tool pressed had it press 1.6 kN for a 150 N setpoint,
+     * with force_limit reading 150 N, for 14 s until force_tracking. Or a link leaning on
+     * something. For that long, so that a link's hit is the collision rule's (2 ms) */
+    if (c->s.observer_enabled && c->s.model_error_fraction > 0.0) {
+        int beyond = -1;
+        for (i = 0; i < N && beyond < 0; ++i) {
+            if (fabs(c->disturbance[i]) > c->s.model_error_fraction * c->s.observer_bound[i]) {
+                beyond = i;
+            }
+        }
+        if (beyond < 0) {
+            c->model_error_since = t;
+        } else if (t - c->model_error_since >= c->s.model_error_time) {
+            fpc_raise_event(c, t, FP_EVENT_MODEL_ERROR, beyond, c->disturbance[beyond],
+                            c->s.model_error_fraction * c->s.observer_bound[beyond]);
+            return;
+        }
     }
     if (in_contact) {
         /* the pressing force along the contact normal, which max_force limits: the
