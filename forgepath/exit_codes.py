@@ -57,7 +57,10 @@ def exit_code_of(exc: BaseException) -> ExitCode | None:
 def describe() -> str:
     """One line per code, for ``--help``; then the signals' (forgepath/termination.py)."""
     lines = [f"  {int(code)}  {MEANING[code]}" for code in ExitCode]
+    from .termination import INTERRUPTED, TERMINATING_SIGNALS
+
+    others = ", ".join(f"{128 + int(s)} on {s.name}" for s in TERMINATING_SIGNALS)
     lines.append(
-        "  130  interrupted (Ctrl-C); 143 on SIGTERM, 129 on SIGHUP: no output folder written (a sweep keeps its finished runs)"
+        f"  {INTERRUPTED}  interrupted (Ctrl-C); {others}: no output folder written (a sweep keeps its finished runs)"
     )
     return "\n".join(lines)

@@ -369,6 +369,17 @@ void fpc_model_terms(fp_controller *c, const double *q, const double *qd, const 
     call(c, fp_controller_terms, arg, res);
 }
 
+/* J^T w of model_terms' Jacobian and wrench, joint i's (N m). */
+double fpc_terms_jtw(const fp_controller *c, int i)
+{
+    double jtw = 0.0;
+    int j;
+    for (j = 0; j < 6; ++j) {
+        jtw += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
+    }
+    return jtw;
+}
+
 /* tau = M command + h - J^T w - external (terms of model_terms; `external`, N m, more joint
  * torque the arm is to compensate, or NULL), non-finite entries replaced by h, then by 0,
  * clipped to the torque limits. */
@@ -376,14 +387,11 @@ void fpc_computed_torque(const fp_controller *c, const double *command, const do
 {
     int i, j;
     for (i = 0; i < N; ++i) {
-        double inertial = 0.0, jtw = 0.0, value;
+        double inertial = 0.0, value;
         for (j = 0; j < N; ++j) {
             inertial += c->terms_mass_matrix[i + N * j] * command[j];
         }
-        for (j = 0; j < 6; ++j) {
-            jtw += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
-        }
-        value = c->terms_bias[i] - jtw - (external != NULL ? external[i] : 0.0) + inertial;
+        value = c->terms_bias[i] - fpc_terms_jtw(c, i) - (external != NULL ? external[i] : 0.0) + inertial;
         if (!isfinite(value)) {
             value = isfinite(c->terms_bias[i]) ? c->terms_bias[i] : 0.0;
         }

@@ -119,6 +119,7 @@ typedef struct {
 /* ------------------------------------------------------------------ forgepath_controller.c */
 
 void fpc_model_terms(fp_controller *c, const double *q, const double *qd, const double *wrench);
+double fpc_terms_jtw(const fp_controller *c, int i);
 void fpc_computed_torque(const fp_controller *c, const double *command, const double *external, double *tau);
 
 /* ------------------------------------------------------------------ fp_contact_switch.c */

@@ -92,8 +92,9 @@ static int payload_known(const fp_controller *c)
 
 /* The wrench the stop's computed torque compensates (sensor frame), where `wrench` is the
  * reading (NULL: none this step) and `acceleration` the joint acceleration the stop commands
- * (rad/s^2): the reading itself, or the model's wrench written into `model`. Once the payload is known (the plan's, or the estimate warmed up, which stops
- * learning at the event), the one the payload alone gives at the wrist by its model: not the
+ * (rad/s^2): the reading itself, or the model's wrench written into `model`. Once the payload
+ * is known (the plan's, or the estimate warmed up, which stops learning at the event), the
+ * one the payload alone gives at the wrist by its model (an estimate as a point mass): not the
  * reading, whatever else it holds. A real force on the tool (a surface pressed, an obstacle)
  * pushes it the way the retraction goes, and the arm gives way to it; a false one compensated
  * drives the arm: a bias drifting at 2 kN/s in free motion took the tool 148 mm on after the
@@ -269,7 +270,7 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
     double command[N], sample[3], sigma[3] = {0.0, 0.0, 0.0}, T = c->retract_duration, model[6];
     const double *w;
     double settled;
-    int i, j, live;
+    int i, live;
     if (T > 0.0) {
         smoothstep((t - c->stop_start) / T, sigma);
     }
@@ -286,10 +287,11 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
     /* Before the warm-up (stop_wrench), the reading's joint torques, J^T w, are held once the
      * braking and the retraction are over and the arm has settled, and from PAYLOAD_SETTLE_TIME
      * after a payload is set: the payload's own do not change while the arm is held unless it
-     * is told, and a reading that goes on changing then is not the payload's. Live in the hold, a bias drifting at 2 kN/s after a billet
-     * transfer's tracking stop carried the tongs 0.37 m on, never at rest; held as a wrench,
-     * the 3 kN it had reached turned with the wrist, a follower force that kept the wrist
-     * creeping; held through a ladle's filling (8 to 23 kg), the wrist sank at 0.08 rad/s. */
+     * is told, and a reading that goes on changing then is not the payload's. Live in the
+     * hold, a bias drifting at 2 kN/s after a billet transfer's tracking stop carried the
+     * tongs 0.37 m on, never at rest; held as a wrench, the 3 kN it had reached turned with
+     * the wrist, a follower force that kept the wrist creeping; held through a ladle's
+     * filling (8 to 23 kg), the wrist sank at 0.08 rad/s. */
     if (c->payload_told_in_stop) {
         c->payload_told_in_stop = 0;
         c->stop_payload_time = t;
@@ -312,10 +314,7 @@ void fpc_track_stop(fp_controller *c, double t, const double *q, const double *q
     fpc_model_terms(c, q, qd, w);
     if (w == wrench) {
         for (i = 0; i < N; ++i) {
-            c->stop_reading_torque[i] = 0.0;
-            for (j = 0; j < 6; ++j) {
-                c->stop_reading_torque[i] += c->terms_jacobian[j + 6 * i] * c->terms_wrench[j];
-            }
+            c->stop_reading_torque[i] = fpc_terms_jtw(c, i);
         }
         c->has_stop_reading = 1;
     }
