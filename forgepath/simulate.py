@@ -248,8 +248,12 @@ def safety_problems(result: SimulationResult) -> list[str]:
         problems.append(f"{int(m['joint_limit_violations'])} joint limit violations")
     if (stop := m.get("protective_stop")) is not None:
         unit = f" {stop['unit']}" if stop.get("unit") else ""
-        problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g}{unit} "
-                        f"(threshold {stop['threshold']:.4g}{unit})")  # fmt: skip
+        if stop["kind"] == "stop_requested":
+            problems.append(f"protective stop (stop_requested) at t = {stop['t']:.3f} s: asked for by the cell, "
+                            f"joint {stop['index'] + 1} at {stop['value']:.3g} rad/s")  # fmt: skip
+        else:
+            problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g}{unit} "
+                            f"(threshold {stop['threshold']:.4g}{unit})")  # fmt: skip
     for c in m.get("unplanned_contacts", ()):
         problems.append(f"unplanned contact {c['bodies'][0]} / {c['bodies'][1]} at t = {c['t_first']:.3f}"
                         f"..{c['t_last']:.3f} s, peak {c['peak_force_N']:.1f} N")  # fmt: skip

@@ -319,3 +319,18 @@ def test_the_embedded_reference_is_the_python_reference(plan, exported, library)
             assert (e["force"], e["force_rate"], e["stiffness"]) == (r.contact.force, r.contact.force_rate,
                                                                      r.contact.stiffness)  # fmt: skip
             np.testing.assert_array_equal(e["normal"], r.contact.normal)
+
+
+def test_a_stop_the_cell_requests_is_the_same_in_the_export(plan, exported, library):
+    """fp_controller_request_stop in the shipped library: the same stop, to the bit."""
+    c = c_controller(exported, library, feed_reference=True, upcoming_contact=upcoming_contacts(plan).get)
+    request = 1200  # in the free move
+
+    def request_both(python, c):
+        python.request_stop()
+        c.request_stop()
+
+    log, rows = shadow_run(plan, c, 2.0, events={request: request_both})
+    np.testing.assert_array_equal(np.array([r[1] for r in rows]), np.array([r[0] for r in rows]))
+    assert np.abs(log["qd"][request]).max() > 0.05 and np.abs(log["qd"][-100:]).max() < 1e-2
+    assert c.last_info["stopping"] == 1

@@ -343,6 +343,7 @@ faults:
   - {kind: unplanned_obstacle, name: bolt, shape: sphere, radius: 20 mm, position: [1.0 m, 0 m, 0.9 m]}
   - {kind: ft_dropout, value: zero, at: 2 s, duration: 10 ms}
   - {kind: surface_removed, surface: workpiece, at: 20 s}
+  - {kind: stop_request, at: 1500 ms}
 """
 
 
@@ -365,6 +366,7 @@ def test_scenario_faults_load_convert_and_round_trip():
     assert values[3].rate == (0.0, 0.0, 2.0, 0.0, 0.1, 0.0)
     assert values[4].joints == (0, 1) and values[4].std == pytest.approx(np.radians(0.01))
     assert values[5].joint == 2 and values[7].fraction_kept == 0.0 and values[9].size == (0.02,)
+    assert values[12] == F.StopRequest(at=1.5)
 
 
 @pytest.mark.parametrize(
@@ -424,9 +426,11 @@ def test_the_faults_call_python_only_where_they_change_something(plan):
     faults = [F.SurfaceMoved(surface="workpiece", offset=(0.0, 0.0, 0.001), at=0.2),
               F.StiffnessChange(surface="workpiece", factor=2.0, at=0.3, duration=0.05, center=(1.1, 0.0, 0.6),
                                 radius=0.01),
-              F.FTFreeze(at=0.5, duration=0.1), F.FTBiasDrift(rate=(0, 0, 1.0, 0, 0, 0), at=0.9)]  # fmt: skip
+              F.FTFreeze(at=0.5, duration=0.1), F.FTBiasDrift(rate=(0, 0, 1.0, 0, 0, 0), at=0.9),
+              F.StopRequest(at=0.7)]  # fmt: skip
     injector = F.FaultInjector(faults, cell, seed=0, steps=1000, control_dt=0.001)
     on_cell, on_sensed = injector.python_steps()
+    assert np.flatnonzero(injector.stop_requests()).tolist() == [700]  # once: the request's edge
     assert np.flatnonzero(on_cell).tolist() == [0, 200, *range(300, 351)]
     assert np.flatnonzero(on_sensed).tolist() == [*range(499, 600), *range(899, 1000)]
     active = injector.active

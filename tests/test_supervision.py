@@ -577,3 +577,60 @@ def test_the_tool_force_baseline_filters_over_seconds_at_any_control_period():
         controller.compute(t, Measurement(t, q, np.zeros(robot.nq), np.array([0, 0, 40.0 * t, 0, 0, 0])),
                            dataclasses.replace(reference, t=t))  # fmt: skip
     assert controller.last_info["event"] == EVENTS["collision"] and controller.last_info["event_index"] == -1
+
+
+@pytest.mark.parametrize("label, at, options", [
+    ("at speed", 0.1, {}),
+    ("pressing", T, {}),
+    ("pressing, supervision off", T, {"supervision": {"enabled": False}}),
+])  # fmt: skip
+def test_a_stop_the_cell_requests_is_made_at_the_next_step_within_the_stop_limits(plan, label, at, options):
+    """The cell's safety input (fp_controller_request_stop): named at the very step, made with
+    supervision off too; out of a pressed surface, braking within the stop's limits, then at rest."""
+    res = _run(plan, at + 1.0, [F.StopRequest(at=at)], **options)
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["stop_requested"] and log["t"][k] == pytest.approx(at, abs=1e-9), (label, event)
+    assert np.all(log["stopping"][k:] == 1)
+    _at_rest(log, at + 0.6, plan)
+    # within the stop's acceleration limits, or the acceleration the arm had when asked (a
+    # move at full acceleration: the braking takes it away at the jerk limit), 5 % tracking
+    _, acceleration_max, _ = stop_limits(plan.robot, HybridSettings().fallback)
+    qdd = np.abs(np.gradient(log["qd"][k - 5 : k + 400], log.control_dt, axis=0))
+    allowed = np.maximum(acceleration_max, qdd[:5].max(axis=0))
+    assert np.all(qdd[5:].max(axis=0) <= 1.05 * allowed), (label, qdd[5:].max(axis=0) / allowed)
+    if at == T:  # lifted off the casting
+        assert log["force_n"][k - 1] > 100.0 and np.max(log["force_n"][log["t"] >= at + 0.1]) < 1.0
+    stop = res.metrics["protective_stop"]  # its value: how fast the arm went when asked
+    assert stop["index"] == int(np.argmax(np.abs(log["qd"][k]))) or stop["value"] < 0.01
+    assert stop["value"] == pytest.approx(np.abs(log["qd"][k]).max(), rel=0.05, abs=2e-3)
+    problems = safety_problems(res)
+    assert any("stop_requested" in p and "asked for by the cell" in p for p in problems), problems
+
+
+@pytest.mark.parametrize("controller", ["pid", "ctc"])
+def test_the_baselines_hold_where_the_stop_was_requested(plan, controller):
+    at = 0.1  # the first move, accelerating
+    res = fp.simulate(None, plan=plan, controller=controller, duration=at + 1.0, faults=[F.StopRequest(at=at)])
+    log = res.log
+    k = int(round(at / log.control_dt))
+    assert res.metrics["protective_stop"]["kind"] == "stop_requested"
+    assert res.metrics["protective_stop"]["t"] == pytest.approx(at)
+    moving = np.abs(log["qd"][k]).max()
+    assert moving > 0.1  # stopped in a move
+    travel = np.abs(log["q"][-1] - log["q"][k]).max()
+    assert travel < 0.02 and np.abs(log["qd"][-100:]).max() < 0.05, (travel, np.abs(log["qd"][-100:]).max())
+
+
+def test_a_stop_request_needs_a_controller_with_that_input(plan):
+    from forgepath.control.cell.cell import build_cell
+    from forgepath.control.simulation.loop import run
+    from forgepath.control.simulation.reference import ReferenceGenerator
+
+    class Gravityless:  # a user's controller without request_stop()
+        def compute(self, t, measurement, reference):
+            return np.zeros(plan.robot.nq)
+
+    cell = build_cell(plan.robot, plan.scenario.surfaces)
+    with pytest.raises(ValueError, match="stop_request needs a controller with a protective stop input"):
+        run(cell, Gravityless(), ReferenceGenerator(plan), 0.1, faults=[F.StopRequest(at=0.05)])

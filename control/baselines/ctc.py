@@ -13,6 +13,7 @@ from __future__ import annotations
 import casadi
 import numpy as np
 
+from forgepath.control.baselines.position_hold import PositionHold
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.compiled_function import bind_buffers, compiled
 from forgepath.control.hybrid.gains import JointPdGains
@@ -54,13 +55,20 @@ class ComputedTorque:
         self._inputs = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(PAYLOAD_SIZE)]
         self._tau = np.zeros(n)
         self._buffer, self._trigger = bind_buffers(self.function, self._inputs, [self._tau])
+        self.hold = PositionHold()
         self.last_info: dict = {}
 
+    def request_stop(self) -> None:
+        """The cell's protective stop: hold the position of the next step (position_hold.py)."""
+        self.hold.request()
+
     def reset(self) -> None:
+        self.hold.reset()
         self.last_info = {}
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m), clipped to the torque limits."""
+        reference = self.hold.reference(t, state, reference)
         q, qd = np.asarray(state.q, dtype=float), np.asarray(state.qd, dtype=float)
         command = reference.qdd + self.kv * (reference.qd - qd) + self.kp * (reference.q - q)
         self._inputs[0][:] = q
@@ -70,7 +78,7 @@ class ComputedTorque:
         self._trigger()
         tau = np.where(np.isfinite(self._tau), self._tau, 0.0)
         clipped = np.clip(tau, -self.torque_max, self.torque_max)
-        self.last_info = {"saturated": int(np.count_nonzero(clipped != tau))}
+        self.last_info = {"saturated": int(np.count_nonzero(clipped != tau)), **self.hold.info()}
         return clipped
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from forgepath.control.baselines.position_hold import PositionHold
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.gains import PidGains
 from forgepath.control.registry import MODEL_OPTIONS, ControllerOptionError, pop_model_errors
@@ -48,15 +49,22 @@ class JointPid:
         # The integral term alone may not exceed the torque limit.
         with np.errstate(divide="ignore"):
             self.integral_max = np.where(self.ki > 0, self.torque_max / self.ki, 0.0)
+        self.hold = PositionHold()
         self.reset()
 
+    def request_stop(self) -> None:
+        """The cell's protective stop: hold the position of the next step (position_hold.py)."""
+        self.hold.request()
+
     def reset(self) -> None:
+        self.hold.reset()
         self.integral = np.zeros_like(self.kp)
         self._last_t: float | None = None
         self.last_info: dict = {}
 
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (N m) from the joint errors."""
+        reference = self.hold.reference(t, state, reference)
         error = np.asarray(reference.q, dtype=float) - np.asarray(state.q, dtype=float)
         error_rate = np.asarray(reference.qd, dtype=float) - np.asarray(state.qd, dtype=float)
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
@@ -68,7 +76,7 @@ class JointPid:
         self.integral = np.where(winding_up, self.integral, self.integral + error * dt)
         self.integral = np.clip(self.integral, -self.integral_max, self.integral_max)
         tau = np.where(np.isfinite(tau), tau, 0.0)
-        self.last_info = {"saturated": int(np.count_nonzero(tau != unsaturated))}
+        self.last_info = {"saturated": int(np.count_nonzero(tau != unsaturated)), **self.hold.info()}
         return tau
 
 

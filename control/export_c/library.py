@@ -94,6 +94,9 @@ class CController:
     def set_payload(self, parameters: np.ndarray) -> int:
         return self.binding.set_payload(parameters)
 
+    def request_stop(self) -> None:
+        self.binding.request_stop()
+
     def embedded_reference(self, t: float) -> dict[str, np.ndarray]:
         """fp_reference_at: the embedded reference at t as arrays (rotation 3x3)."""
         b = self.binding

@@ -11,7 +11,8 @@ Families (one file each), SI units:
 - sensors (:mod:`.sensor`): :class:`FTDropout`, :class:`FTFreeze`, :class:`FTBiasDrift`,
   :class:`EncoderNoiseBurst`, :class:`EncoderJump`, :class:`ExtraDelay`;
 - payload (:mod:`.payload`): :class:`PayloadDrop`, :class:`PayloadSlip`;
-- obstacle (:mod:`.obstacle`): :class:`UnplannedObstacle` (the cell must be built with it).
+- obstacle (:mod:`.obstacle`): :class:`UnplannedObstacle` (the cell must be built with it);
+- the cell's safety input (:mod:`.stop_request`): :class:`StopRequest` (a protective stop asked for).
 
 Each is a frozen dataclass with ``kind``, ``at`` (s) and, for windowed faults, ``duration``
 (s, None: until the end); :class:`FaultInjector` holds a run's fault state.
@@ -29,13 +30,14 @@ from forgepath.control.faults.sensor import (
     FTDropout,
     FTFreeze,
 )
+from forgepath.control.faults.stop_request import StopRequest
 from forgepath.control.faults.surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
 from forgepath.control.faults.window import Fault, WindowedFault
 
 FAULT_TYPES = {
     cls.__dataclass_fields__["kind"].default: cls
     for cls in (SurfaceRemoved, SurfaceMoved, StiffnessChange, FTDropout, FTFreeze, FTBiasDrift, EncoderNoiseBurst,
-                EncoderJump, ExtraDelay, PayloadDrop, PayloadSlip, UnplannedObstacle)
+                EncoderJump, ExtraDelay, PayloadDrop, PayloadSlip, UnplannedObstacle, StopRequest)
 }  # fmt: skip
 """Fault classes by ``kind``."""
 
@@ -49,5 +51,5 @@ def describe(fault: Fault) -> dict:
 __all__ = [
     "FAULT_STREAM", "FAULT_TYPES", "FT_DROPOUT_VALUES", "OBSTACLE_SHAPES", "EncoderJump", "EncoderNoiseBurst",
     "ExtraDelay", "FTBiasDrift", "FTDropout", "FTFreeze", "Fault", "FaultInjector", "PayloadDrop", "PayloadSlip",
-    "StiffnessChange", "SurfaceMoved", "SurfaceRemoved", "UnplannedObstacle", "WindowedFault", "describe",
+    "StiffnessChange", "StopRequest", "SurfaceMoved", "SurfaceRemoved", "UnplannedObstacle", "WindowedFault", "describe",
 ]  # fmt: skip

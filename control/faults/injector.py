@@ -32,6 +32,7 @@ import numpy as np
 from forgepath.control.faults.obstacle import UnplannedObstacle
 from forgepath.control.faults.payload import PayloadDrop, PayloadSlip
 from forgepath.control.faults.sensor import EncoderJump, EncoderNoiseBurst, ExtraDelay, FTBiasDrift, FTDropout, FTFreeze
+from forgepath.control.faults.stop_request import StopRequest
 from forgepath.control.faults.surface import StiffnessChange, SurfaceMoved, SurfaceRemoved
 from forgepath.control.faults.window import Fault
 
@@ -86,6 +87,15 @@ class FaultInjector:
 
     def __bool__(self) -> bool:
         return bool(self.faults)
+
+    def stop_requests(self) -> np.ndarray:
+        """(steps,) bool: the steps at which a protective stop is asked for (a StopRequest's
+        first active step); the loop calls the controller's ``request_stop()`` before them."""
+        out = np.zeros(len(self.active), dtype=bool)
+        for i, fault in enumerate(self.faults):
+            if isinstance(fault, StopRequest) and self.active[:, i].any():
+                out[int(np.argmax(self.active[:, i]))] = True
+        return out
 
     def python_steps(self) -> tuple[np.ndarray, np.ndarray]:
         """The steps at which the faults need Python, each (steps,) bool: ``on_cell`` (the

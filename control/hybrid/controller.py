@@ -258,6 +258,13 @@ class HybridController:
             self._payload_override = parameters.copy()
         self.binding.set_payload(parameters)
 
+    def request_stop(self) -> None:
+        """A protective stop from the next step on, as the cell's safety controller asks for
+        one (a light curtain, a door, a stop button): out of a pressed surface along its
+        normal, then each joint's jerk-limited braking, held until ``reset()``; the event
+        ``stop_requested`` unless another came first (fp_controller_request_stop)."""
+        self.binding.request_stop()
+
     def reset(self) -> None:
         """Back to the state before the first step (phase, estimates, warm start, stop)."""
         self.binding.reset()

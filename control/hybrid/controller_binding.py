@@ -52,6 +52,7 @@ class ControllerBinding:
                      "fp_controller_qp"):  # fmt: skip
             getattr(lib, name).argtypes = [void, void]
         lib.fp_controller_reset.argtypes = [void]
+        lib.fp_controller_request_stop.argtypes = [void]
         lib.fp_settings_problem.argtypes, lib.fp_settings_problem.restype = [void], ctypes.c_char_p
         # called without argtypes, on prebuilt pointer objects: converting seven arguments per
         # call costs more than the call itself
@@ -95,6 +96,9 @@ class ControllerBinding:
     def set_payload(self, parameters: np.ndarray) -> int:
         p = np.ascontiguousarray(parameters, dtype=float).reshape(10)
         return int(self.lib.fp_controller_set_payload(self.address, p.ctypes.data))
+
+    def request_stop(self) -> None:
+        self.lib.fp_controller_request_stop(self.address)
 
     def step(self, t: float, t_measured: float | None = None) -> int:
         """fp_controller_step_measured on the buffers, the measurement sampled at `t_measured`

@@ -364,7 +364,7 @@ typedef struct fp_controller {{
     long total_failures;
     double last_finite_q[FP_NQ], stop_start, retract_duration; /* s, when it started; s, its retraction's */
     double stop_reading_torque[FP_NQ], stop_payload_time; /* N m, J^T w of the reading a stop before the warm-up compensates: held after the braking; s, the last payload set in it */
-    int has_stop_reading, payload_told_in_stop;
+    int has_stop_reading, payload_told_in_stop, stop_requested; /* stop_requested: by fp_controller_request_stop */
     double friction_feedforward[FP_NQ]; /* N m, in the last torque (0 when no QP was solved) */
     double friction_direction[FP_NQ]; /* -1..1 per joint, the way the reference last moved */
     /* the model's share of the torque of the last steps (the torque less friction_feedforward)

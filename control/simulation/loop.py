@@ -196,7 +196,8 @@ def run(
             PROGRESS_EVERY_S of simulated time and once at the end.
         faults: faults to inject (``forgepath.control.faults``), seeded by ``settings.seed``;
             unplanned obstacles must be in the cell (``build_cell(..., obstacles=...)``). The
-            log's ``fault_active`` says which were active at each step.
+            log's ``fault_active`` says which were active at each step. A ``StopRequest``
+            calls ``controller.request_stop()`` before its step.
 
     Returns:
         The log. If MuJoCo reports a diverging state, the run stops there and the log says when
@@ -218,6 +219,10 @@ def run(
         payloads = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
     injector = FaultInjector(faults, cell, settings.seed, steps, dt)
     faulty = bool(injector)
+    stop_requests = injector.stop_requests()
+    if stop_requests.any() and not hasattr(controller, "request_stop"):
+        raise ValueError(f"a stop_request needs a controller with a protective stop input (request_stop()); "
+                         f"{type(controller).__name__} has none")  # fmt: skip
     payloads = injector.true_payloads(physics_times, payloads) if faulty else payloads  # what is really carried
     # the physics steps at which the payload changes: set_payload (a comparison of 10 numbers
     # and, on a change, mj_setConst) runs only there
@@ -255,6 +260,8 @@ def run(
         carry(k * sub)
         if fault_cell[k]:
             injector.on_cell(k, k * dt)
+        if stop_requests[k]:  # the cell's safety input, read by this step
+            controller.request_stop()
 
     def sensed(k: int) -> int:  # HOOK_SENSED: the sensor faults on the noisy sample
         injector.on_sensed(k)
@@ -309,7 +316,7 @@ def run(
     if sub > 1:
         hooks[payload_changes.reshape(steps, sub)[:, 1:].any(axis=1)] |= HOOK_PAYLOAD
     fault_cell, fault_sensed = injector.python_steps()
-    hooks[fault_cell] |= HOOK_BEFORE
+    hooks[fault_cell | stop_requests] |= HOOK_BEFORE
     hooks[fault_sensed] |= HOOK_SENSED
     if c_step is None or not on_grid:
         hooks |= HOOK_CONTROL

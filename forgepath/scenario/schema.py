@@ -889,11 +889,19 @@ class UnplannedObstacleSpec(_FaultSpec):
         return self
 
 
+class StopRequestSpec(_FaultSpec):
+    """At `at` the cell's safety controller (a light curtain, a door, a stop button) asks the
+    controller for a protective stop."""
+
+    kind: Literal["stop_request"]
+
+
 FAULT_KINDS = {
     "surface_removed": SurfaceRemovedSpec, "surface_moved": SurfaceMovedSpec, "stiffness_change": StiffnessChangeSpec,
     "ft_dropout": FTDropoutSpec, "ft_freeze": FTFreezeSpec, "ft_bias_drift": FTBiasDriftSpec,
     "encoder_noise_burst": EncoderNoiseBurstSpec, "encoder_jump": EncoderJumpSpec, "extra_delay": ExtraDelaySpec,
     "payload_drop": PayloadDropSpec, "payload_slip": PayloadSlipSpec, "unplanned_obstacle": UnplannedObstacleSpec,
+    "stop_request": StopRequestSpec,
 }  # fmt: skip
 FaultSpec = _tagged_union("kind", FAULT_KINDS, "fault")
 

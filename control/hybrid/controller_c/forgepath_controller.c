@@ -195,6 +195,18 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10])
     return FP_OK;
 }
 
+int fp_controller_request_stop(fp_controller *c)
+{
+    if (c == NULL) {
+        return FP_BAD_ARGUMENT;
+    }
+    if (c->initialized != INITIALIZED_MAGIC) {
+        return FP_NOT_INITIALIZED;
+    }
+    c->stop_requested = 1;
+    return FP_OK;
+}
+
 int fp_controller_info(const fp_controller *c, fp_step_info *info)
 {
     if (c == NULL || info == NULL) {
@@ -452,6 +464,19 @@ static void safe_torque(fp_controller *c, const double *q, const double *qd, dou
 
 /* ------------------------------------------------------------------ step */
 
+/* The requested stop's event: its value the fastest joint's speed then (rad/s), which sets how
+ * far the braking goes; index that joint. */
+static void raise_stop_requested(fp_controller *c, double t, const double *qd)
+{
+    int i, fastest = 0;
+    for (i = 1; i < N; ++i) {
+        if (fabs(qd[i]) > fabs(qd[fastest])) {
+            fastest = i;
+        }
+    }
+    fpc_raise_event(c, t, FP_EVENT_STOP_REQUESTED, fastest, fabs(qd[fastest]), 0.0);
+}
+
 int fp_controller_step_reference(fp_controller *c, double t, const fp_reference *r, const double q[FP_NQ],
                                  const double qd[FP_NQ], const double wrench[6], double tau[FP_NQ])
 {
@@ -491,6 +516,11 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         c->invalid_count += 1;
         if (c->s.supervision_enabled && !c->stopping && c->invalid_count >= c->s.ft_invalid_steps) {
             fpc_raise_event(c, t, FP_EVENT_FT_NONFINITE, -1, (double)c->invalid_count, (double)c->s.ft_invalid_steps);
+        }
+        if (c->stop_requested) {
+            raise_stop_requested(c, t, qd);
+        }
+        if (c->info.event != FP_EVENT_NONE && !c->stopping) {
             fpc_protective_stop(c, t, q, qd);
         }
         if (!c->stopping) {
@@ -575,6 +605,9 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     set_task_targets(c, r, &s);
     fpc_set_applied_force(c, &s);
     fpc_supervise_motion(c, t, r, &s);
+    if (c->stop_requested) {
+        raise_stop_requested(c, t, qd); /* (the first event stays named) */
+    }
     if (c->info.event != FP_EVENT_NONE && !c->stopping) {
         fpc_protective_stop(c, t, q, qd);
     }

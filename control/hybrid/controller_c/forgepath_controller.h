@@ -86,7 +86,8 @@ enum fp_event {
     FP_EVENT_SURFACE_MISSING = 9, /* max_depth past the planned surface: searched without a touch, or fallen, m */
     FP_EVENT_FORCE_TRACKING = 10, /* pressing, the force error (low-passed) beyond its share of the plan's force, N */
     FP_EVENT_FT_DROPOUT = 11,   /* pressing, the F/T reading all zeros after a load for ft_frozen_steps steps (a zero-filled frame) */
-    FP_EVENT_MODEL_ERROR = 12   /* the observer's model error beyond model_error_fraction of its bound, N m (index: joint) */
+    FP_EVENT_MODEL_ERROR = 12,  /* the observer's model error beyond model_error_fraction of its bound, N m (index: joint) */
+    FP_EVENT_STOP_REQUESTED = 13 /* the cell asked for a protective stop (fp_controller_request_stop); the fastest joint's speed, rad/s (index: joint) */
 };
 
 /* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */
@@ -148,6 +149,13 @@ int fp_controller_reset(fp_controller *c);
  * protective stop, without a new warm-up); with known_payload it is used as is.
  * FP_NONFINITE_INPUT if any is not finite. */
 int fp_controller_set_payload(fp_controller *c, const double payload[10]);
+
+/* A protective stop from the next step on, asked for by the cell (its safety controller: a
+ * light curtain, a door, an operator's stop button), as any supervision event engages it, and
+ * with supervision disabled too: out of a pressed surface along its normal, then every joint's
+ * jerk-limited braking, held until fp_controller_reset (event FP_EVENT_STOP_REQUESTED, unless
+ * another event engaged the stop first). */
+int fp_controller_request_stop(fp_controller *c);
 
 /* One control step at time t (s) with the plan's `reference`, the joint positions q (rad),
  * velocities qd (rad/s) and the wrist wrench (sensor frame): joint torques tau (N m),
