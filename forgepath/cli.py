@@ -281,6 +281,18 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
     rows = [[j, f"{peaks['velocity'][j]:.0f}", f"{peaks['acceleration'][j]:.0f}", f"{peaks['torque'][j]:.0f}"]
             for j in result.robot.joint_names]  # fmt: skip
     print(_table(rows, ["joint", "peak speed %", "peak accel %", "peak torque %"]))
+    stops = summary.get("protective_stops")
+    if stops is not None:
+        closest = stops["min_clearance_m"]
+        where = f"{' / '.join(stops['closest_pair'] or ())} at t = {stops['t_s']:.2f} s" if closest is not None else ""
+        if closest is None:
+            room = "no braking near the cell"
+        elif closest < 0.0:
+            room = f"a collision {-1e3 * closest:.1f} mm deep ({where})"
+        else:
+            room = f"the closest {1e3 * closest:.1f} mm ({where})"
+        print(f"protective stops from {stops['stops_checked']} states of the free motion: {room}; braking up to "
+              f"{max(stops['braking_distance_deg']):.1f} deg in {stops['braking_time_s']:.2f} s")  # fmt: skip
     if not within:
         _log.error(
             "%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"]
@@ -290,6 +302,10 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
     if collision is not None and not collision["collision_free"]:
         _log.error("%s: segments %s collide or come closer than the clearance (summary.json, clearance.png); "
                    "written for inspection", summary["scenario"], ", ".join(collision["violations"]))  # fmt: skip
+        return ExitCode.LIMITS_OR_SAFETY
+    if stops is not None and stops["problems"]:
+        _log.error("%s: %s (summary.json: protective_stops); written for inspection", summary["scenario"],
+                   "; ".join(stops["problems"]))  # fmt: skip
         return ExitCode.LIMITS_OR_SAFETY
     return ExitCode.OK
 

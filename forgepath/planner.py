@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -80,6 +81,9 @@ class Plan:
         stage_seconds: planning time per stage (ik, toppra, jerk, ruckig, verify, collision), s.
         clearance: the dense collision check (``planning.collision.ClearanceReport``: minimum
             clearance and closest pair per segment), None when planned without checking.
+        stops: where a protective stop from the free motion takes the arm
+            (``control.hybrid.stop_envelope.StopEnvelope``: the least clearance while braking,
+            the joint range margin, the braking distances), None when planned without checking.
     """
 
     scenario: Scenario
@@ -88,6 +92,7 @@ class Plan:
     stage_seconds: dict[str, float] = field(default_factory=dict)
     clearance: ClearanceReport | None = None
     approaches: tuple[ApproachReport, ...] = ()
+    stops: Any = None  # control.hybrid.stop_envelope.StopEnvelope (the face builds it; planning knows no stop)
 
     @property
     def robot(self) -> fr.Robot:
@@ -133,6 +138,7 @@ class Plan:
             "within_limits": bool(r.max_ratio <= 1.0 + RATIO_ROUNDING),
             "segments": [self._segment_summary(s) for s in self.segments],
             "collision": self._collision_summary(),
+            "protective_stops": None if self.stops is None else self.stops.summary(),
             "approaches": [a.summary() for a in self.approaches],
             "planning_seconds": self.stage_seconds,
         }
@@ -631,17 +637,21 @@ def plan(
         progress: optional ``progress(done, total, what)`` callback, called before each
             segment and once at the end (the CLI draws its progress bar with it).
         check_collisions: check every segment densely against the cell's obstacles, the
-            surfaces' bodies and the arm itself (docs/cell-geometry.md); False skips it
-            (``plan.clearance`` is then None).
+            surfaces' bodies and the arm itself (docs/cell-geometry.md), and the braking of a
+            protective stop from every 10 ms of the free motion against the cell and the joint
+            ranges (``plan.stops``); False skips both (``plan.clearance`` and ``plan.stops``
+            are then None).
         allow_collisions: return the plan even when a segment collides or comes closer than
-            the scenario's clearance (``plan.clearance.violations()`` says where), for inspection.
+            the scenario's clearance (``plan.clearance.violations()`` says where), or a stop
+            would (``plan.stops.problems()``), for inspection.
 
     Raises:
         ScenarioError: naming the file, the segment's YAML line and the reason when a segment
             cannot be followed (unreachable pose, joint limit, singularity, no feasible timing)
             or a payload is too heavy to hold; or when a segment collides or comes closer than
             the scenario's ``clearance`` (naming the segment, the time, the two bodies and the
-            penetration or the clearance), unless `allow_collisions`.
+            penetration or the clearance), or a protective stop there would, or would brake a
+            joint past its range, unless `allow_collisions`.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -664,7 +674,7 @@ def plan(
     report = trajectory_report(planner.robot, trajectory, samples=VERIFY_SAMPLES, jerk_max=jerk_max)
     planner.seconds["verify"] = time.perf_counter() - tic
     if progress is not None:
-        progress(total, total, "planned")
+        progress(total - 1, total, "checking protective stops")
     task = cell_task(scenario, planner.robot, trajectory, tuple(planner.timings))
     clearance = None
     if planner.checker is not None:
@@ -673,7 +683,31 @@ def plan(
         values = np.concatenate([d for _, d in samples]) if samples else np.zeros(0)
         clearance = ClearanceReport(tuple(planner.clearances), planner.checker.required_clearance, times, values,
                                     planner.seconds["collision"])  # fmt: skip
-    return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports))
+    stops = None
+    if planner.checker is not None:
+        stops = _check_stops(scenario, task, planner, allow_collisions)
+    if progress is not None:
+        progress(total, total, "planned")
+    return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports),
+                stops=stops)  # fmt: skip
+
+
+def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_collisions: bool):
+    """The protective stops from the plan's free motion (control/hybrid/stop_envelope.py): a
+    ScenarioError at the segment where one would break the clearance or a joint range, unless
+    collisions are allowed."""
+    from forgepath.control.hybrid.stop_envelope import check_stop_envelope
+
+    stops = check_stop_envelope(task, planner.checker)
+    planner.seconds["stops"] = stops.seconds
+    problems = stops.problems()
+    if problems and not allow_collisions:
+        at = stops.time if stops.min_clearance < stops.required else stops.overrun_time
+        segment = next((s for s in task.segments if s.t_start <= at <= s.t_end), task.segments[-1])
+        hint = ("; slow the segment down (its speed) or give the arm more room "
+                "(forgepath plan --allow-collisions writes the plan for inspection)")  # fmt: skip
+        raise scenario.error_at(segment.index, "; ".join(problems) + hint)
+    return stops
 
 
 __all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path", "cell_task"]

@@ -302,7 +302,7 @@ obstacles:
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_shipped_scenarios_are_collision_free_with_their_clearance(path):
-    plan = fp.plan(path, jerk_limited=False)  # raises if not
+    plan = fp.plan(path)  # raises if not (as shipped: jerk-limited; without, press tending's stops hit the ram)
     summary = plan.summary()
     assert summary["collision"]["collision_free"]
     assert summary["collision"]["min_clearance_m"] >= plan.scenario.clearance

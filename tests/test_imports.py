@@ -183,7 +183,7 @@ def test_importing_and_writing_plots_keeps_the_matplotlib_backend_and_opens_no_p
         matplotlib.use("pdf")  # anything but Agg: what a user chose before importing forgepath
         import forgepath as fp
         from forgepath.simulation_output import write_simulation
-        plan = fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+        plan = fp.plan("scenarios/billet_transfer.yaml", jerk_limited=False)
         fp.write_plan(plan, {str(tmp_path / "plan")!r})
         run = fp.simulate(None, controller="pid", plan=plan, duration=0.05)
         write_simulation(run, {str(tmp_path / "run")!r})

@@ -144,7 +144,7 @@ def test_unreachable_pose_is_a_scenario_error_naming_file_and_line(tmp_path):
 def test_cli_plan_writes_outputs_and_fails_cleanly(tmp_path):
     out = tmp_path / "press"
     scenario = Path(__file__).parent.parent / "scenarios" / "press_tending.yaml"
-    done = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(scenario), "-o", str(out), "--no-jerk-limit"],
+    done = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(scenario), "-o", str(out)],
                           capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
     names = {p.name for p in out.iterdir()}

@@ -1,0 +1,187 @@
+"""Where a protective stop from any moment of a plan takes the arm, checked before it runs.
+
+    envelope = check_stop_envelope(task, checker)      # planning's CellTask and CollisionChecker
+    envelope.min_clearance, envelope.joint_overrun, envelope.problems()
+
+A stop (a supervision event, the cell's safety input) brakes every joint from the state it
+meets to rest along its own jerk-limited profile: the C step's ``fp_stop_plan``, sampled by
+``fp_stop_sample`` of the controller's library, so the path checked is the one the controller
+commands. The joints stop one by one, so the arm leaves the planned path: at 0.1 s into the
+deburring plan's first move, a stop takes the tool 0.25 m on. Stops start every `spacing` s of
+each segment that moves in free motion; each one's braking is checked against the joint ranges
+and, unless the distances at its start leave more room than its joints' travel can close
+(``CollisionModel.pair_reach`` times each joint's travel: the dense check's own bound), densely
+against the cell with the plan's clearance and the payload carried there.
+
+Not covered: stops in a contact segment, whose retraction (along the normal, off the surface,
+a few mm) comes first and whose braking from the pressing speed is short; the tracking error
+of the stop (millimetres); stop limits other than the defaults (``FallbackSettings()``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from forgepath.control.hybrid.fallback import FallbackSettings, stop_limits
+from forgepath.planning.collision.trajectory_check import CheckWindow, check_trajectory
+
+DEFAULT_SPACING = 0.01  # s between the stops checked (the plan's speeds move the tool <= 10 mm in it)
+MOVING = 1e-3  # rad/s: a state slower than this on every joint stops where it is
+PROFILE_SAMPLES = 16  # samples of a braking for its joints' travel and the joint ranges
+
+
+class _Profile(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_double) for name in
+                ("q0", "v0", "a0", "jerk1", "t1", "a_peak", "t2", "jerk3", "t3", "duration")]  # fmt: skip
+
+
+class Braking:
+    """Every joint's braking from one state to rest (``duration`` s): a trajectory whose
+    ``sample(t)`` gives (q, qd, qdd), each (len(t), n), as the collision check asks.
+
+    Args:
+        library: the controller's ctypes library (``HybridController.binding.lib``).
+        q, qd, qdd: the state the stop meets (rad, rad/s, rad/s^2).
+        limits: the stop's velocity, acceleration and jerk limits (``fallback.stop_limits``).
+    """
+
+    def __init__(self, library, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, limits) -> None:
+        self._sample = library.fp_stop_sample
+        self._sample.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+        self._sample.restype = None
+        self.profiles = [_Profile() for _ in range(len(q))]
+        for j, profile in enumerate(self.profiles):
+            values = (q[j], qd[j], qdd[j], limits[0][j], limits[1][j], limits[2][j])
+            status = library.fp_stop_plan(*(ctypes.c_double(float(v)) for v in values), ctypes.byref(profile))
+            if status != 0:
+                raise ValueError(f"fp_stop_plan refused joint {j + 1}'s state or limits (status {status})")
+        self.duration = max(p.duration for p in self.profiles)
+        self._addresses = [ctypes.addressof(p) for p in self.profiles]
+
+    def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((len(t), len(self.profiles), 3))  # fp_stop_sample writes [q, v, a] in place
+        base, stride = out.ctypes.data, 8 * 3
+        n = len(self.profiles)
+        for i, tk in enumerate(t.tolist()):
+            for j, address in enumerate(self._addresses):
+                self._sample(address, tk, base + stride * (i * n + j))
+        return out[..., 0], out[..., 1], out[..., 2]
+
+
+@dataclass(frozen=True)
+class StopEnvelope:
+    """What the stops from a plan's free motion do.
+
+    Attributes:
+        stops: stops checked; dense: how many of them needed the dense collision check.
+        min_clearance: m, the least distance between checked bodies over every braking (inf:
+            none checked densely, all kept more room than they could close).
+        time, segment, body_a, body_b: the stop (its start, s) that came closest, and the pair.
+        required: m, the clearance asked for (the plan's).
+        joint_overrun: rad, the farthest any braking goes past a joint's range (<= 0: within
+            it by that much), at the stop starting at ``overrun_time`` (s), on ``overrun_joint``
+            (0-based).
+        braking_distance: rad per joint, the longest braking; braking_time: s, the longest.
+        seconds: wall time of the check.
+    """
+
+    stops: int
+    dense: int
+    min_clearance: float
+    time: float
+    segment: str | None
+    body_a: str | None
+    body_b: str | None
+    required: float
+    joint_overrun: float
+    overrun_time: float
+    overrun_joint: int
+    braking_distance: np.ndarray
+    braking_time: float
+    seconds: float
+
+    def problems(self) -> list[str]:
+        """In words, where a stop would break the clearance or a joint range (empty: nowhere)."""
+        out = []
+        if self.min_clearance < self.required:
+            close = (f"collide ({-self.min_clearance * 1e3:.1f} mm deep)" if self.min_clearance < 0.0 else
+                     f"come {self.min_clearance * 1e3:.1f} mm apart, within the clearance {self.required * 1e3:g} mm")  # fmt: skip
+            out.append(f"a protective stop at t = {self.time:.3f} s (segment '{self.segment}') would make "
+                       f"{self.body_a} and {self.body_b} {close} while the arm brakes")  # fmt: skip
+        if self.joint_overrun > 0.0:
+            out.append(f"a protective stop at t = {self.overrun_time:.3f} s would brake joint {self.overrun_joint + 1} "
+                       f"{np.degrees(self.joint_overrun):.2f} deg past its range")  # fmt: skip
+        return out
+
+    def summary(self) -> dict:
+        finite = np.isfinite(self.min_clearance)
+        return {"stops_checked": self.stops, "checked_densely": self.dense,
+                "min_clearance_m": float(self.min_clearance) if finite else None,
+                "t_s": self.time if finite else None, "segment": self.segment,
+                "closest_pair": [self.body_a, self.body_b] if self.body_a else None,
+                "joint_range_margin_deg": float(np.degrees(-self.joint_overrun)),
+                "braking_distance_deg": np.degrees(self.braking_distance).round(3).tolist(),
+                "braking_time_s": self.braking_time, "problems": self.problems(), "seconds": self.seconds}  # fmt: skip
+
+
+def check_stop_envelope(task, checker, library=None, settings: FallbackSettings | None = None,
+                        spacing: float = DEFAULT_SPACING) -> StopEnvelope:  # fmt: skip
+    """Brake from every `spacing` s of the task's free motion and check each braking.
+
+    Args:
+        task: the plan's ``planning.task.CellTask`` (robot, trajectory, segments, contacts).
+        checker: its ``planning.collision.CollisionChecker`` (the cell, the clearance).
+        library: the controller's ctypes library; default: the hybrid controller's for the
+            task's robot (built and cached as simulate builds it).
+        settings: the stop's settings (its limits); default ``FallbackSettings()``.
+        spacing: s between the stops' starts.
+    """
+    tic = time.perf_counter()
+    robot = task.robot
+    if library is None:
+        from forgepath.control.hybrid.controller import HybridController
+
+        library = HybridController(robot).binding.lib
+    limits = stop_limits(robot, settings or FallbackSettings())
+    lower = np.asarray(robot.limits.position_min, dtype=float)
+    upper = np.asarray(robot.limits.position_max, dtype=float)
+    model = checker.model
+    best = (np.inf, np.nan, None, None, None)
+    overrun, overrun_time, overrun_joint = -np.inf, np.nan, -1
+    distance, longest, stops, dense = np.zeros(robot.nq), 0.0, 0, 0
+    for segment, contact, carried in zip(task.segments, task.contacts, task.carried or [None] * len(task.segments)):
+        if contact is not None:
+            continue
+        starts = np.arange(segment.t_start, segment.t_end, spacing)
+        q, qd, qdd = task.trajectory.sample(starts)
+        checker.carry(carried)
+        checker.exempt()
+        for t0, q0, v0, a0 in zip(starts, q, qd, qdd):
+            if np.abs(v0).max() < MOVING:
+                continue
+            braking = Braking(library, q0, v0, a0, limits)
+            stops += 1
+            path, _, _ = braking.sample(np.linspace(0.0, braking.duration, PROFILE_SAMPLES))
+            travel = np.abs(path - q0).max(axis=0)
+            distance = np.maximum(distance, travel)
+            longest = max(longest, braking.duration)
+            beyond = np.maximum(path - upper, lower - path).max(axis=0)
+            if beyond.max() > overrun:
+                overrun, overrun_time, overrun_joint = float(beyond.max()), float(t0), int(np.argmax(beyond))
+            room = checker.pair_distances(q0) - checker.pair_margins
+            if np.all(room > model.pair_reach @ travel):  # it cannot close the room it has
+                continue
+            dense += 1
+            window = CheckWindow(segment.index, segment.name, 0.0, braking.duration, carried, None)
+            found = check_trajectory(checker, braking, [window]).segments[0]
+            checker.carry(carried)
+            checker.exempt()
+            if found.min_clearance < best[0]:
+                best = (found.min_clearance, float(t0), segment.name, found.body_a, found.body_b)
+    return StopEnvelope(stops, dense, best[0], best[1], best[2], best[3], best[4], checker.required_clearance,
+                        overrun, overrun_time, overrun_joint, distance, longest, time.perf_counter() - tic)  # fmt: skip

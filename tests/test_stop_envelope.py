@@ -1,0 +1,136 @@
+"""Where a protective stop takes the arm, checked by `plan` (control/hybrid/stop_envelope.py):
+the braking against its closed form, the dense check against coal on a fine resampling, and
+plans whose stops would leave a joint's range or hit the cell, refused, then confirmed in
+MuJoCo by asking the simulated controller for that very stop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import forgepath as fp
+from forgepath.control import faults as F
+from forgepath.control.hybrid.controller import HybridController
+from forgepath.control.hybrid.fallback import FallbackSettings, stop_limits
+from forgepath.control.hybrid.stop_envelope import Braking
+from forgepath.planning.collision.task import task_checker
+from forgepath.scenario import ScenarioError, parse_scenario
+from forgepath.simulate import safety_problems
+
+SWING = """
+version: 1
+name: swing
+robot: smec6
+start:
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
+segments:
+  - {{type: move, name: swing, to: {{joints: [{end} deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}}}}
+"""
+
+
+def _swing(end_deg: float, post_deg: float | None = None, name: str = "swing.yaml"):
+    """J1 swings from 0 to `end_deg` at full speed; with `post_deg`, a 30 mm sphere sits where the
+    TCP would be at J1 = post_deg (past the end: the plan never goes there)."""
+    text = SWING.format(end=end_deg)
+    if post_deg is not None:
+        robot = fp.plan(parse_scenario(text, name), check_collisions=False).robot
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, np.radians([post_deg, 0, 0, 0, 90, 0]))
+        c = data.oMf[robot.tool_frame_id].translation
+        text += ("obstacles:\n  post:\n    type: sphere\n    radius: 30 mm\n"
+                 f"    pose: {{position: [{c[0]:.5f} m, {c[1]:.5f} m, {c[2]:.5f} m], rpy: [0 deg, 0 deg, 0 deg]}}\n")  # fmt: skip
+    return parse_scenario(text, name)
+
+
+@pytest.fixture(scope="module")
+def deburr():
+    return fp.plan("scenarios/deburr_casting.yaml")
+
+
+def test_a_braking_from_cruise_matches_its_closed_form(deburr):
+    """From v0 at a0 = 0: jerk to -a, hold, jerk back, T = v0 / a + a / j (v0 >= a^2 / j), or
+    without the hold to the peak sqrt(v0 j), T = 2 sqrt(v0 / j); by symmetry the distance is
+    v0 T / 2. Within the limits all along, at rest at the end."""
+    robot = deburr.robot
+    limits = stop_limits(robot, FallbackSettings())
+    library = HybridController(robot).binding.lib
+    v0 = np.array([1.5, -1.0, 2.0, 0.5, -3.0, 4.0])
+    q0 = np.linspace(-0.2, 0.3, 6)
+    braking = Braking(library, q0, v0, np.zeros(6), limits)
+    a, j, v = limits[1], limits[2], np.abs(v0)
+    held = v >= a**2 / j
+    assert held.any() and not held.all()  # both shapes
+    duration = np.where(held, v / a + a / j, 2 * np.sqrt(v / j))
+    assert braking.duration == pytest.approx(duration.max(), rel=1e-9)
+    t = np.linspace(0.0, braking.duration, 4001)
+    q, qd, qdd = braking.sample(t)
+    np.testing.assert_allclose(q[-1] - q0, v0 * duration / 2, rtol=1e-9, atol=1e-12)
+    assert np.all(np.abs(qdd) <= a * (1 + 1e-9)) and np.abs(qd[-1]).max() < 1e-12
+    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
+    assert np.all(np.abs(jerk) <= j * (1 + 1e-6))
+    np.testing.assert_allclose(np.gradient(q, t, axis=0)[1:-1], qd[1:-1], atol=2e-3)  # consistent samples
+
+
+def test_the_deburring_plans_stops_keep_their_room_by_a_fine_resampling(deburr):
+    stops = deburr.stops
+    assert stops is not None and not stops.problems()
+    assert stops.stops > 300 and 0 < stops.dense < stops.stops
+    assert stops.required <= stops.min_clearance < 0.05
+    assert deburr.summary()["protective_stops"]["stops_checked"] == stops.stops
+    # the stop that came closest, braked again and sampled every 0.1 ms, measured by coal
+    checker = task_checker(deburr.task)
+    segment = next(s for s in deburr.segments if s.name == stops.segment)
+    checker.carry(deburr.task.carried[deburr.segments.index(segment)])
+    q, qd, qdd = deburr.trajectory.sample(np.array([stops.time]))
+    braking = Braking(HybridController(deburr.robot).binding.lib, q[0], qd[0], qdd[0],
+                      stop_limits(deburr.robot, FallbackSettings()))  # fmt: skip
+    path, _, _ = braking.sample(np.arange(0.0, braking.duration, 1e-4))
+    pair = checker.model.pair_bodies.index((stops.body_a, stops.body_b)) if (stops.body_a, stops.body_b) in \
+        checker.model.pair_bodies else checker.model.pair_bodies.index((stops.body_b, stops.body_a))  # fmt: skip
+    distances = [checker.pair_distances(x, [pair])[0] for x in path]
+    assert min(distances) == pytest.approx(stops.min_clearance, abs=2e-4)
+
+
+def test_a_swing_that_ends_short_of_a_joint_stop_is_refused_and_its_stop_does_run_into_it():
+    scenario = _swing(184.0, name="short_of_the_stop.yaml")  # J1's range ends at 185 deg
+    with pytest.raises(ScenarioError, match=r"short_of_the_stop.yaml:\d+: segments\[0\]: a protective stop at t = "
+                       r"[\d.]+ s would brake joint 1 [\d.]+ deg past its range; slow the segment down"):  # fmt: skip
+        fp.plan(scenario)
+    plan = fp.plan(scenario, allow_collisions=True)
+    stops = plan.stops
+    assert stops.overrun_joint == 0 and math.degrees(stops.joint_overrun) > 5.0
+    assert fp.plan(_swing(150.0)).stops.joint_overrun < 0  # a swing that ends with room stops within it
+    # MuJoCo: the controller asked for that stop there runs J1 into its range's end
+    res = fp.simulate(None, plan=plan, duration=stops.overrun_time + 0.8, faults=[F.StopRequest(at=stops.overrun_time)])
+    assert res.log["q"][:, 0].max() > plan.robot.limits.position_max[0]
+    assert any("joint limit violations" in p for p in safety_problems(res))
+
+
+def test_a_post_past_the_end_of_a_swing_is_hit_by_its_stop_and_the_plan_is_refused(tmp_path):
+    scenario = _swing(60.0, post_deg=66.0, name="post.yaml")
+    with pytest.raises(ScenarioError, match=r"a protective stop at t = [\d.]+ s \(segment 'swing'\) would make tool "
+                       r"and obstacle post collide \([\d.]+ mm deep\) while the arm brakes"):  # fmt: skip
+        fp.plan(scenario)
+    plan = fp.plan(scenario, allow_collisions=True)
+    assert plan.clearance.collision_free  # the plan itself keeps its clearance
+    assert plan.stops.min_clearance < 0 and {plan.stops.body_a, plan.stops.body_b} == {"tool", "obstacle post"}
+    assert fp.plan(_swing(60.0, post_deg=90.0)).stops.problems() == []  # farther off: the stops keep clear
+    res = fp.simulate(None, plan=plan, duration=plan.stops.time + 0.8, faults=[F.StopRequest(at=plan.stops.time)])
+    contacts = res.metrics.get("unplanned_contacts", [])
+    assert any("obstacle_post" in c["bodies"] for c in contacts), contacts
+
+
+def test_press_tending_timed_without_jerk_limits_is_refused_for_a_stop_that_hits_the_ram():
+    """Found by this check: TOPP-RA's plan swings the preform to the chute at its torque limits;
+    braked from there (the stop takes away an acceleration beyond its own at the jerk limit), the
+    tool runs into the press's ram. The jerk-limited plan (as shipped) keeps its stops clear."""
+    with pytest.raises(ScenarioError, match=r"segment 'over_chute'\) would make payload preform and obstacle ram "
+                       r"collide"):  # fmt: skip
+        fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+    plan = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, allow_collisions=True)
+    at = plan.stops.time + 0.01  # MuJoCo's tool body is the planner's tool and preform together
+    res = fp.simulate(None, plan=plan, duration=at + 0.6, faults=[F.StopRequest(at=at)])
+    assert any("obstacle_ram" in c["bodies"] for c in res.metrics.get("unplanned_contacts", []))
