@@ -74,6 +74,7 @@ def faults_to_try(plan) -> dict[str, list]:
         "payload slipped 30 mm": [F.PayloadSlip(shift=(0.0, 0.0, 0.03), at=T)],
         "obstacle across the path": [F.UnplannedObstacle(name="bolt", shape="sphere", size=(0.02,),
                                                          position=(ahead[0] + 0.03, ahead[1], ahead[2] + 0.02))],
+        "stop requested by the cell": [F.StopRequest(at=T)],
     }  # fmt: skip
 
 

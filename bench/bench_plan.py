@@ -3,7 +3,9 @@
     python bench/bench_plan.py [--json OUT] [--no-jerk]
 
 1. Every shipped scenario through ``forgepath.plan``: wall time per stage (IK, TOPP-RA with
-   the feasibility refinement, jerk limiting, Ruckig moves, dense verification) and total.
+   the feasibility refinement, jerk limiting, Ruckig moves, dense verification, collision
+   check, OMPL re-planning, the protective stops' check) and total; the stops' share of it,
+   whether they keep the clearance and joint ranges, and their least clearance (mm).
 2. One Cartesian path (the billet carry of scenarios/billet_transfer.yaml: a blended polyline
    with the 20 kg billet and tool speed caps) at 100, 1 000 and 10 000 grid points:
    plain TOPP-RA alone (toppra's own constraint classes, same limits) against forgepath's
@@ -34,16 +36,21 @@ from forgepath.planning.timing.topp import ToppSettings, parametrize_path, toppr
 from forgepath.planning.timing.trajectory import path_breakpoints
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+STAGES = ("ik", "toppra", "jerk", "ruckig", "verify", "collision", "replan", "stops")  # plan.stage_seconds
 
 
 def bench_scenarios(jerk: bool) -> list[dict]:
     rows = []
     for path in sorted(SCENARIOS.glob("*.yaml")):
         tic = time.perf_counter()
-        plan = fp.plan(path, jerk_limited=jerk)
+        # timed whatever the checks find (press tending without jerk limits brakes into the ram)
+        plan = fp.plan(path, jerk_limited=jerk, allow_collisions=True)
         total = time.perf_counter() - tic
-        rows.append({"scenario": path.stem, "duration_s": plan.trajectory.duration, "total_s": total,
-                     **{f"{k}_s": v for k, v in plan.stage_seconds.items()}})  # fmt: skip
+        stages = {f"{k}_s": plan.stage_seconds.get(k, 0.0) for k in STAGES}
+        stops = plan.stops
+        rows.append({"scenario": path.stem, "duration_s": plan.trajectory.duration, "total_s": total, **stages,
+                     "stops_share": stages["stops_s"] / total, "stops_kept": not stops.problems(),
+                     "stop_room_mm": 1e3 * stops.min_clearance})  # fmt: skip
     return rows
 
 

@@ -282,6 +282,8 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
             for j in result.robot.joint_names]  # fmt: skip
     print(_table(rows, ["joint", "peak speed %", "peak accel %", "peak torque %"]))
     stops = summary.get("protective_stops")
+    if stops is None and summary.get("collision") is not None:
+        print("protective stops: not checked (no C compiler for the controller's braking)")
     if stops is not None:
         closest = stops["min_clearance_m"]
         where = f"{' / '.join(stops['closest_pair'] or ())} at t = {stops['t_s']:.2f} s" if closest is not None else ""

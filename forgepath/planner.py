@@ -695,10 +695,15 @@ def plan(
 def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_collisions: bool):
     """The protective stops from the plan's free motion (control/hybrid/stop_envelope.py): a
     ScenarioError at the segment where one would break the clearance or a joint range, unless
-    collisions are allowed."""
+    collisions are allowed; None, with a warning, without the C compiler the braking needs."""
+    from forgepath.control.hybrid.controller_library import NoCompilerError
     from forgepath.control.hybrid.stop_envelope import check_stop_envelope
 
-    stops = check_stop_envelope(task, planner.checker)
+    try:
+        stops = check_stop_envelope(task, planner.checker)
+    except NoCompilerError as exc:  # the braking is the C step's: without it, said and left out
+        _log.warning("%s: protective stops not checked: %s", scenario.name, exc)
+        return None
     planner.seconds["stops"] = stops.seconds
     problems = stops.problems()
     if problems and not allow_collisions:

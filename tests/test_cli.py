@@ -191,7 +191,10 @@ def test_a_signal_while_writing_leaves_no_half_folder_and_exits_128_plus_its_num
     """A supervisor's SIGTERM (docker stop, systemd, a scheduler) ends a command as Ctrl-C does:
     the folder being written, under its temporary name, is removed, and the last line says why."""
     out = tmp_path / "out"
-    script = "import sys\nfrom forgepath.cli import main\nsys.exit(main(sys.argv[1:]))\n"
+    # Ctrl-C as in a terminal, even when the tests run in the background (a non-interactive
+    # shell starts `&` jobs with SIGINT ignored, and Python then keeps it ignored)
+    script = ("import signal, sys\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+              "from forgepath.cli import main\nsys.exit(main(sys.argv[1:]))\n")  # fmt: skip
     args = ["simulate", str(PRESS), "--video", "-o", str(out)]
     process = subprocess.Popen([sys.executable, "-c", script, *args], cwd=ROOT, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True)  # fmt: skip

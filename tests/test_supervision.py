@@ -107,6 +107,13 @@ def test_a_drifting_reading_does_not_drive_the_arm_after_its_stop(plan):
     _at_rest(log, log["t"][k] + 0.5, plan)
 
 
+def _press_without_jerk_limits():
+    """Press tending timed by TOPP-RA alone (quick to plan). Its swing to the chute at 4.5 s
+    is refused as planned, a stop there would brake the tool into the ram
+    (test_stop_envelope.py); these runs stop well before it."""
+    return fp.plan("scenarios/press_tending.yaml", jerk_limited=False, allow_collisions=True)
+
+
 def test_a_stop_holding_a_payload_heavier_than_the_one_carried_comes_to_rest():
     # press tending: the 12 kg preform slips out of the tongs at 1.2 s, and an encoder jump
     # stops the arm at 1.5 s, while the controller still holds the preform it was told of
@@ -114,7 +121,7 @@ def test_a_stop_holding_a_payload_heavier_than_the_one_carried_comes_to_rest():
     # acceleration it commands; at the measured one (filtered, a period late) the model's
     # inertia fed that acceleration back, and the wrist oscillated, growing to 4.4 rad/s within
     # the second (the tool went 36 mm)
-    press = fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+    press = _press_without_jerk_limits()
     faults = [F.PayloadDrop(at=1.2), F.EncoderJump(joint=1, offset=3e-3, at=1.5)]
     for known in (True, False):
         log = _run(press, 2.6, faults, known_payload=known).log
@@ -130,7 +137,7 @@ def test_a_reading_drifting_within_the_payload_estimates_warm_up_does_not_drive_
     # estimate has warmed up (nothing else tells the payload then). The joint torque residual
     # (whose model holds the reading) catches it as a collision; the stop then holds the
     # prior's payload, not the reading, which drove the tool 0.76 m on and 21 kN into the press
-    press = fp.plan("scenarios/press_tending.yaml", jerk_limited=False)
+    press = _press_without_jerk_limits()
     log = _run(press, 1.2, [F.FTBiasDrift(rate=(0, 0, 2e4, 0, 0, 0), at=0.2)]).log
     event, k = _event(log)
     assert event == EVENTS["collision"] and log["event_index"][k] >= 0 and log["t"][k] < 0.5

@@ -398,17 +398,21 @@ typedef struct fp_controller {{
 """
 
 
+class NoCompilerError(RuntimeError):
+    """No C compiler (or FORGEPATH_NO_COMPILE is set): the hybrid controller is C."""
+
+
 def build_library(code: ControllerCode) -> Path:
     """The compiled library for `code` (cached by a hash of everything it is built from).
 
     Raises:
-        RuntimeError: no C compiler (or FORGEPATH_NO_COMPILE is set): the hybrid controller
+        NoCompilerError: no C compiler (or FORGEPATH_NO_COMPILE is set): the hybrid controller
             is C and cannot run without one.
         subprocess.CalledProcessError: the build failed.
     """
     library = cached_library("hybrid_controller", code.key(), lambda compiler, path: _build(code, compiler, path))
     if library is None:
-        raise RuntimeError("the hybrid controller is C: it needs a C compiler (gcc, clang, or $CC)")
+        raise NoCompilerError("the hybrid controller is C: it needs a C compiler (gcc, clang, or $CC)")
     return library
 
 

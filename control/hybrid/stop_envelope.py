@@ -5,13 +5,15 @@
 
 A stop (a supervision event, the cell's safety input) brakes every joint from the state it
 meets to rest along its own jerk-limited profile: the C step's ``fp_stop_plan``, sampled by
-``fp_stop_sample`` of the controller's library, so the path checked is the one the controller
-commands. The joints stop one by one, so the arm leaves the planned path: at 0.1 s into the
-deburring plan's first move, a stop takes the tool 0.25 m on. Stops start every `spacing` s of
-each segment that moves in free motion; each one's braking is checked against the joint ranges
-and, unless the distances at its start leave more room than its joints' travel can close
-(``CollisionModel.pair_reach`` times each joint's travel: the dense check's own bound), densely
-against the cell with the plan's clearance and the payload carried there.
+``fp_stop_sample_times`` of the controller's library, so the path checked is the one the
+controller commands. The joints stop one by one, so the arm leaves the planned path: at 0.1 s
+into the deburring plan's first move, a stop takes the tool 0.25 m on. Stops start every
+`spacing` s of each segment that moves in free motion; each one's braking is checked against
+the joint ranges and, unless the distances at its start leave more room than its joints' travel
+can close (``CollisionModel.pair_reach`` times each joint's travel: the dense check's own
+bound; the distances at the last start computed, less what the motion since can have closed,
+where that suffices), densely against the cell with the plan's clearance and the payload
+carried there.
 
 Not covered: stops in a contact segment, whose retraction (along the normal, off the surface,
 a few mm) comes first and whose braking from the pressing speed is short; the tracking error
@@ -50,8 +52,8 @@ class Braking:
     """
 
     def __init__(self, library, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, limits) -> None:
-        self._sample = library.fp_stop_sample
-        self._sample.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+        self._sample = library.fp_stop_sample_times
+        self._sample.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
         self._sample.restype = None
         self.profiles = [_Profile() for _ in range(len(q))]
         for j, profile in enumerate(self.profiles):
@@ -63,13 +65,11 @@ class Braking:
         self._addresses = [ctypes.addressof(p) for p in self.profiles]
 
     def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.zeros((len(t), len(self.profiles), 3))  # fp_stop_sample writes [q, v, a] in place
-        base, stride = out.ctypes.data, 8 * 3
+        t = np.ascontiguousarray(np.atleast_1d(t), dtype=float)
         n = len(self.profiles)
-        for i, tk in enumerate(t.tolist()):
-            for j, address in enumerate(self._addresses):
-                self._sample(address, tk, base + stride * (i * n + j))
+        out = np.zeros((len(t), n, 3))  # [q, v, a] of joint j at t[k]: out[k, j]
+        for j, address in enumerate(self._addresses):
+            self._sample(address, t.ctypes.data, len(t), 3 * n, out.ctypes.data + 8 * 3 * j)
         return out[..., 0], out[..., 1], out[..., 2]
 
 
@@ -161,6 +161,7 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
         q, qd, qdd = task.trajectory.sample(starts)
         checker.carry(carried)
         checker.exempt()
+        known_q, known_room = None, None  # the last start whose distances were computed, and its room
         for t0, q0, v0, a0 in zip(starts, q, qd, qdd):
             if np.abs(v0).max() < MOVING:
                 continue
@@ -173,8 +174,15 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
             beyond = np.maximum(path - upper, lower - path).max(axis=0)
             if beyond.max() > overrun:
                 overrun, overrun_time, overrun_joint = float(beyond.max()), float(t0), int(np.argmax(beyond))
-            room = checker.pair_distances(q0) - checker.pair_margins
-            if np.all(room > model.pair_reach @ travel):  # it cannot close the room it has
+            # the room each pair has at the start, from the last start computed less what the
+            # joints' motion since can have closed (a coal query only where that is not enough:
+            # the UR10's meshes take 23 ms a query)
+            closable = model.pair_reach @ travel
+            room = None if known_q is None else known_room - model.pair_reach @ np.abs(q0 - known_q)
+            if room is None or not np.all(room > closable):
+                known_q, known_room = q0, checker.pair_distances(q0) - checker.pair_margins
+                room = known_room
+            if np.all(room > closable):  # it cannot close the room it has
                 continue
             dense += 1
             window = CheckWindow(segment.index, segment.name, 0.0, braking.duration, carried, None)

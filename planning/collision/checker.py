@@ -14,6 +14,7 @@ planner (OMPL) or a global IK takes; they check the current carried payload and 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -72,6 +73,14 @@ class CollisionChecker:
         self._active = np.ones(n, dtype=bool)  # GeometryData starts with every pair active
         self.carried: str | None = None
         self.carry(carried)
+
+    @functools.cached_property
+    def acceleration_max(self) -> np.ndarray:
+        """rad/s^2 per joint, the planner's acceleration bound for the robot (the dense check's
+        speed bound between grid points): computed once per checker, as it samples poses."""
+        from forgepath.planning.timing.motion_limits import default_motion_limits
+
+        return default_motion_limits(self.model.robot).acceleration_max
 
     # -- what is checked ---------------------------------------------------------------------
 

@@ -126,8 +126,6 @@ class _Grid:
     v_j of |qd_j| between grid points."""
 
     def __init__(self, checker, trajectory, t0: float, t1: float):
-        from forgepath.planning.timing.motion_limits import default_motion_limits
-
         robot = checker.model.robot
         n = max(2, int(np.ceil((t1 - t0) / GRID_STEP - 1e-9)) + 1)
         self.t = np.minimum(t0 + GRID_STEP * np.arange(n), t1)
@@ -137,7 +135,7 @@ class _Grid:
         if not np.any(peak > 0.0):
             self.speed = np.zeros_like(peak)
             return
-        bound = peak + default_motion_limits(robot).acceleration_max * 0.5 * GRID_STEP
+        bound = peak + checker.acceleration_max * 0.5 * GRID_STEP
         vmax = np.asarray(robot.limits.velocity_max, dtype=float)
         self.speed = np.where(np.isfinite(vmax), np.minimum(bound, vmax), bound)
 

@@ -194,6 +194,11 @@ int fp_stop_plan(double q0, double v0, double a0, double velocity_max, double ac
 /* The profile at time t (s) after its start: out = [q, v, a]. */
 void fp_stop_sample(const fp_stop_profile *profile, double t, double out[3]);
 
+/* The profile at n times t[k]: [q, v, a] at out + k stride (stride >= 3 doubles; 3 * FP_NQ
+ * fills the joints of one time side by side): where a stop would take the arm, previewed
+ * without a call per sample (forgepath's plan checks it against the cell). */
+void fp_stop_sample_times(const fp_stop_profile *profile, const double *t, int n, int stride, double *out);
+
 #ifdef __cplusplus
 }
 #endif

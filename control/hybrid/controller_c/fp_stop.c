@@ -92,3 +92,11 @@ void fp_stop_sample(const fp_stop_profile *p, double t, double out[3])
     out[1] = v;
     out[2] = a;
 }
+
+void fp_stop_sample_times(const fp_stop_profile *p, const double *t, int n, int stride, double *out)
+{
+    int k;
+    for (k = 0; k < n; ++k) {
+        fp_stop_sample(p, t[k], out + (long)k * stride);
+    }
+}
