@@ -139,8 +139,9 @@ def write_plan_files(plan: Plan, out: Path) -> None:
     plots.plot_tool_path(out / "tool_path.png", data["tool_pos"], solids=task_obstacles(plan.task))
     if plan.clearance is not None and len(plan.clearance.times):
         segments = [(s.name, s.t_start, s.t_end) for s in plan.segments]
+        stops = None if plan.stops is None else (plan.stops.start_times, plan.stops.clearances)
         plots.plot_clearance(out / "clearance.png", plan.clearance.times, plan.clearance.clearances,
-                             plan.clearance.required, segments)  # fmt: skip
+                             plan.clearance.required, segments, stops)  # fmt: skip
     linear_cap, angular_cap = _speed_caps(plan, t)
     plots.plot_tool_speed(out / "tool_speed.png", t, data["tool_linear_speed"], data["tool_angular_speed"],
                           np.where(np.isfinite(linear_cap), linear_cap, np.nan),

@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -57,6 +57,9 @@ from forgepath.planning.timing.trajectory import Dwell, Trajectory
 from .scenario import Scenario, ScenarioError, load_scenario
 from .scenario import schema as sc
 
+if TYPE_CHECKING:  # loaded when a plan is checked: importing forgepath loads no controller
+    from forgepath.control.hybrid.stop_envelope import StopEnvelope
+
 _log = logging.getLogger(__name__)
 
 VERIFY_SAMPLES = 20_000  # dense re-sampling of the whole trajectory for the summary
@@ -92,7 +95,7 @@ class Plan:
     stage_seconds: dict[str, float] = field(default_factory=dict)
     clearance: ClearanceReport | None = None
     approaches: tuple[ApproachReport, ...] = ()
-    stops: Any = None  # control.hybrid.stop_envelope.StopEnvelope (the face builds it; planning knows no stop)
+    stops: StopEnvelope | None = None  # built here, by the face: planning knows no stop
 
     @property
     def robot(self) -> fr.Robot:

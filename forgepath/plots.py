@@ -131,13 +131,19 @@ def draw_solids(ax, solids) -> None:
             ax.plot(*line.T, color=colour, lw=0.6, alpha=0.7)
 
 
-def plot_clearance(path: Path, t: np.ndarray, clearance: np.ndarray, required: float, segments=()) -> None:
+def plot_clearance(path: Path, t: np.ndarray, clearance: np.ndarray, required: float, segments=(),
+                   stops: tuple[np.ndarray, np.ndarray] | None = None) -> None:  # fmt: skip
     """The smallest distance between checked bodies against time (mm), with the required
-    clearance; `segments` (name, t_start, t_end) shade every other segment and are labelled."""
+    clearance; `segments` (name, t_start, t_end) shade every other segment and are labelled;
+    `stops` (start times s, clearances m): the least clearance of a protective stop braking from
+    there (those checked densely; the others keep more room)."""
     fig = Figure(figsize=(9, 3.6), layout="constrained")
     ax = fig.add_subplot()
     finite = np.isfinite(clearance)
     ax.plot(t[finite], 1e3 * clearance[finite], color="C0", lw=1.0, marker=".", ms=2, label="clearance (dense check)")
+    if stops is not None and len(stops[0]):
+        ax.plot(stops[0], 1e3 * stops[1], ls="none", color="C1", marker="x", ms=3,
+                label="a protective stop from t, braking")  # fmt: skip
     ax.axhline(1e3 * required, color="C3", ls="--", lw=0.9, label=f"required {1e3 * required:g} mm")
     ax.axhline(0.0, color="k", lw=0.6)
     for k, (name, t0, t1) in enumerate(segments):

@@ -80,6 +80,7 @@ def test_the_deburring_plans_stops_keep_their_room_by_a_fine_resampling(deburr):
     assert stops.stops > 300 and 0 < stops.dense < stops.stops
     assert stops.required <= stops.min_clearance < 0.05
     assert deburr.summary()["protective_stops"]["stops_checked"] == stops.stops
+    assert len(stops.start_times) == stops.dense and stops.clearances.min() == stops.min_clearance  # clearance.png's
     # the stop that came closest, braked again and sampled every 0.1 ms, measured by coal
     checker = task_checker(deburr.task)
     segment = next(s for s in deburr.segments if s.name == stops.segment)

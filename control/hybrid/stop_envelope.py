@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -88,6 +88,8 @@ class StopEnvelope:
             (0-based).
         braking_distance: rad per joint, the longest braking; braking_time: s, the longest.
         seconds: wall time of the check.
+        start_times, clearances: per stop checked densely, its start (s) and the least clearance
+            while it brakes (m), for plots.
     """
 
     stops: int
@@ -104,6 +106,8 @@ class StopEnvelope:
     braking_distance: np.ndarray
     braking_time: float
     seconds: float
+    start_times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    clearances: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     def problems(self) -> list[str]:
         """In words, where a stop would break the clearance or a joint range (empty: nowhere)."""
@@ -124,7 +128,7 @@ class StopEnvelope:
                 "min_clearance_m": float(self.min_clearance) if finite else None,
                 "t_s": self.time if finite else None, "segment": self.segment,
                 "closest_pair": [self.body_a, self.body_b] if self.body_a else None,
-                "joint_range_margin_deg": float(np.degrees(-self.joint_overrun)),
+                "joint_range_margin_deg": float(np.degrees(-self.joint_overrun)) if self.stops else None,
                 "braking_distance_deg": np.degrees(self.braking_distance).round(3).tolist(),
                 "braking_time_s": self.braking_time, "problems": self.problems(), "seconds": self.seconds}  # fmt: skip
 
@@ -154,6 +158,7 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
     best = (np.inf, np.nan, None, None, None)
     overrun, overrun_time, overrun_joint = -np.inf, np.nan, -1
     distance, longest, stops, dense = np.zeros(robot.nq), 0.0, 0, 0
+    checked: list[tuple[float, float]] = []  # (start, least clearance) of the stops checked densely
     for segment, contact, carried in zip(task.segments, task.contacts, task.carried or [None] * len(task.segments)):
         if contact is not None:
             continue
@@ -189,7 +194,10 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
             found = check_trajectory(checker, braking, [window]).segments[0]
             checker.carry(carried)
             checker.exempt()
+            checked.append((float(t0), found.min_clearance))
             if found.min_clearance < best[0]:
                 best = (found.min_clearance, float(t0), segment.name, found.body_a, found.body_b)
+    times, clearances = (np.array(column, dtype=float) for column in zip(*checked)) if checked else (np.zeros(0),) * 2
     return StopEnvelope(stops, dense, best[0], best[1], best[2], best[3], best[4], checker.required_clearance,
-                        overrun, overrun_time, overrun_joint, distance, longest, time.perf_counter() - tic)  # fmt: skip
+                        overrun, overrun_time, overrun_joint, distance, longest, time.perf_counter() - tic,
+                        times, clearances)  # fmt: skip
