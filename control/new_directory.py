@@ -6,16 +6,30 @@
 
 The destination must not exist or be an empty folder (rename(2) replaces an empty one), so
 nothing a user has is overwritten; other processes see all of the folder or nothing.
+
+A staging folder is named ``.<destination>.<host>-<pid>.<random>``. A process killed outright
+(SIGKILL, the OOM killer) cannot remove its own; the next staging beside the same destination
+removes those of this host whose process no longer runs and that nothing has written to for
+ORPHAN_AGE_S (a folder of another host on a shared file system, of a live process, or of a
+process in another pid namespace that wrote to it lately is left alone).
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 import shutil
+import socket
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
+
+_log = logging.getLogger(__name__)
+
+ORPHAN_AGE_S = 600.0  # s without a write before a dead process's staging folder is removed
 
 
 def check_new_directory(directory: str | Path) -> Path:
@@ -26,11 +40,59 @@ def check_new_directory(directory: str | Path) -> Path:
     return directory
 
 
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9_-]", "_", socket.gethostname()) or "host"
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def _last_write(folder: Path) -> float:
+    """The latest modification time of `folder` and of anything in it (s since the epoch)."""
+    try:
+        latest = folder.stat().st_mtime
+    except OSError:  # removed meanwhile
+        return time.time()
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
+            try:
+                latest = max(latest, os.stat(os.path.join(root, name)).st_mtime)
+            except OSError:  # removed meanwhile
+                pass
+    return latest
+
+
+def remove_orphaned_staging(destination: Path) -> list[Path]:
+    """Remove the staging folders beside `destination` that a process of this host left when it
+    was killed (its pid no longer runs, nothing written for ORPHAN_AGE_S); return them."""
+    pattern = re.compile(rf"\.{re.escape(destination.name)}\.{re.escape(_host())}-(\d+)\.")
+    removed = []
+    for entry in destination.parent.iterdir() if destination.parent.is_dir() else ():
+        found = pattern.match(entry.name)
+        if not (found and entry.is_dir()) or int(found.group(1)) == os.getpid() or _running(int(found.group(1))):
+            continue
+        if time.time() - _last_write(entry) > ORPHAN_AGE_S:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+            _log.info("removed %s, left by process %s when it was killed", entry, found.group(1))
+    return removed
+
+
 def staging_directory(destination: Path) -> Path:
     """A new, empty folder next to `destination` (created with its parents) under a hidden
-    temporary name, with an ordinary folder's permissions, to be renamed into place."""
+    temporary name, with an ordinary folder's permissions, to be renamed into place; the ones
+    killed processes left beside it are removed first."""
     destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
+    remove_orphaned_staging(destination)
+    prefix = f".{destination.name}.{_host()}-{os.getpid()}."
+    staging = Path(tempfile.mkdtemp(prefix=prefix, dir=destination.parent))
     umask = os.umask(0)
     os.umask(umask)
     staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
