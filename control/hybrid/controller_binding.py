@@ -53,6 +53,10 @@ class ControllerBinding:
             getattr(lib, name).argtypes = [void, void]
         lib.fp_controller_reset.argtypes = [void]
         lib.fp_controller_request_stop.argtypes = [void]
+        # one joint's stop profile (control/hybrid/stop_envelope.py brakes with them)
+        lib.fp_stop_plan.argtypes, lib.fp_stop_plan.restype = [ctypes.c_double] * 6 + [void], ctypes.c_int
+        lib.fp_stop_sample_times.argtypes = [void, void, ctypes.c_int, ctypes.c_int, void]
+        lib.fp_stop_sample_times.restype = None
         lib.fp_settings_problem.argtypes, lib.fp_settings_problem.restype = [void], ctypes.c_char_p
         # called without argtypes, on prebuilt pointer objects: converting seven arguments per
         # call costs more than the call itself

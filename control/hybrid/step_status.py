@@ -1,6 +1,7 @@
-"""The C step's status and supervision event values that its logs carry, read from ``enum
-fp_status`` and ``enum fp_event`` of controller_c/forgepath_controller.h itself (the library is
-built from that header), so that no second copy of them has to be kept equal."""
+"""What Python reads of the C step's header, controller_c/forgepath_controller.h itself (the
+library is built from it), so that no second copy has to be kept equal: the status and
+supervision event values its logs carry (``enum fp_status``, ``enum fp_event``), and the fields
+of a joint's stop profile (``fp_stop_profile``, all doubles)."""
 
 import re
 from pathlib import Path
@@ -21,3 +22,18 @@ STOPPING = _VALUES["STOPPING"]  # the protective stop (after failures_before_sto
 
 # fp_event value -> its name in logs, metrics and docs ("force_limit", ...; 0, none, left out)
 EVENT_KINDS = {value: key.lower() for key, value in _enum("fp_event", "FP_EVENT_").items() if value != 0}
+
+
+def _double_fields(struct: str) -> list[str]:
+    body = re.search(rf"typedef struct \{{([^{{}}]*)\}} {struct};", _TEXT).group(1)
+    fields = []
+    for declaration in re.sub(r"/\*.*?\*/", "", body, flags=re.S).split(";"):
+        if declaration.strip():
+            kind, names = declaration.split(None, 1)
+            if kind != "double":
+                raise ValueError(f"{struct} holds a {kind}: only doubles are read")
+            fields += [name.strip() for name in names.split(",")]
+    return fields
+
+
+STOP_PROFILE_FIELDS = tuple(_double_fields("fp_stop_profile"))  # in order, as fp_stop_plan fills them

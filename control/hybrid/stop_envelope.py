@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from forgepath.control.hybrid.fallback import FallbackSettings, stop_limits
+from forgepath.control.hybrid.step_status import STOP_PROFILE_FIELDS
 from forgepath.planning.collision.trajectory_check import CheckWindow, check_trajectory
 
 DEFAULT_SPACING = 0.01  # s between the stops checked (the plan's speeds move the tool <= 10 mm in it)
@@ -37,8 +38,7 @@ PROFILE_SAMPLES = 16  # samples of a braking for its joints' travel and the join
 
 
 class _Profile(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_double) for name in
-                ("q0", "v0", "a0", "jerk1", "t1", "a_peak", "t2", "jerk3", "t3", "duration")]  # fmt: skip
+    _fields_ = [(name, ctypes.c_double) for name in STOP_PROFILE_FIELDS]  # fp_stop_profile, from the header
 
 
 class Braking:
@@ -46,19 +46,17 @@ class Braking:
     ``sample(t)`` gives (q, qd, qdd), each (len(t), n), as the collision check asks.
 
     Args:
-        library: the controller's ctypes library (``HybridController.binding.lib``).
+        library: the controller's ctypes library, bound (``ControllerBinding.lib``).
         q, qd, qdd: the state the stop meets (rad, rad/s, rad/s^2).
         limits: the stop's velocity, acceleration and jerk limits (``fallback.stop_limits``).
     """
 
     def __init__(self, library, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, limits) -> None:
         self._sample = library.fp_stop_sample_times
-        self._sample.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p]
-        self._sample.restype = None
         self.profiles = [_Profile() for _ in range(len(q))]
         for j, profile in enumerate(self.profiles):
             values = (q[j], qd[j], qdd[j], limits[0][j], limits[1][j], limits[2][j])
-            status = library.fp_stop_plan(*(ctypes.c_double(float(v)) for v in values), ctypes.byref(profile))
+            status = library.fp_stop_plan(*(float(v) for v in values), ctypes.byref(profile))
             if status != 0:
                 raise ValueError(f"fp_stop_plan refused joint {j + 1}'s state or limits (status {status})")
         self.duration = max(p.duration for p in self.profiles)
@@ -78,24 +76,22 @@ class StopEnvelope:
     """What the stops from a plan's free motion do.
 
     Attributes:
-        stops: stops checked; dense: how many of them needed the dense collision check.
-        min_clearance: m, the least distance between checked bodies over every braking (inf:
-            none checked densely, all kept more room than they could close).
-        time, segment, body_a, body_b: the stop (its start, s) that came closest, and the pair.
+        stops: stops checked.
+        start_times, clearances: per stop checked densely (the others kept more room than they
+            could close), its start (s) and the least distance between checked bodies while it
+            brakes (m).
+        segment, body_a, body_b: where the stop that came closest started, and the pair.
         required: m, the clearance asked for (the plan's).
         joint_overrun: rad, the farthest any braking goes past a joint's range (<= 0: within
             it by that much), at the stop starting at ``overrun_time`` (s), on ``overrun_joint``
             (0-based).
         braking_distance: rad per joint, the longest braking; braking_time: s, the longest.
         seconds: wall time of the check.
-        start_times, clearances: per stop checked densely, its start (s) and the least clearance
-            while it brakes (m), for plots.
     """
 
     stops: int
-    dense: int
-    min_clearance: float
-    time: float
+    start_times: np.ndarray = field(repr=False)
+    clearances: np.ndarray = field(repr=False)
     segment: str | None
     body_a: str | None
     body_b: str | None
@@ -106,8 +102,21 @@ class StopEnvelope:
     braking_distance: np.ndarray
     braking_time: float
     seconds: float
-    start_times: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
-    clearances: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    @property
+    def dense(self) -> int:
+        """How many stops needed the dense collision check."""
+        return len(self.clearances)
+
+    @property
+    def min_clearance(self) -> float:
+        """m, the least clearance over every braking checked densely (inf: none was)."""
+        return float(self.clearances.min()) if self.dense else np.inf
+
+    @property
+    def time(self) -> float:
+        """s, the start of the stop that came closest (nan: none checked densely)."""
+        return float(self.start_times[np.argmin(self.clearances)]) if self.dense else np.nan
 
     def problems(self) -> list[str]:
         """In words, where a stop would break the clearance or a joint range (empty: nowhere)."""
@@ -155,9 +164,9 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
     lower = np.asarray(robot.limits.position_min, dtype=float)
     upper = np.asarray(robot.limits.position_max, dtype=float)
     model = checker.model
-    best = (np.inf, np.nan, None, None, None)
+    closest = (np.inf, None, None, None)  # least clearance, and the segment and pair there
     overrun, overrun_time, overrun_joint = -np.inf, np.nan, -1
-    distance, longest, stops, dense = np.zeros(robot.nq), 0.0, 0, 0
+    distance, longest, stops = np.zeros(robot.nq), 0.0, 0
     checked: list[tuple[float, float]] = []  # (start, least clearance) of the stops checked densely
     for segment, contact, carried in zip(task.segments, task.contacts, task.carried or [None] * len(task.segments)):
         if contact is not None:
@@ -189,15 +198,11 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
                 room = known_room
             if np.all(room > closable):  # it cannot close the room it has
                 continue
-            dense += 1
             window = CheckWindow(segment.index, segment.name, 0.0, braking.duration, carried, None)
-            found = check_trajectory(checker, braking, [window]).segments[0]
-            checker.carry(carried)
-            checker.exempt()
+            found = check_trajectory(checker, braking, [window]).segments[0]  # (restores carry and exemptions)
             checked.append((float(t0), found.min_clearance))
-            if found.min_clearance < best[0]:
-                best = (found.min_clearance, float(t0), segment.name, found.body_a, found.body_b)
+            if found.min_clearance < closest[0]:
+                closest = (found.min_clearance, segment.name, found.body_a, found.body_b)
     times, clearances = (np.array(column, dtype=float) for column in zip(*checked)) if checked else (np.zeros(0),) * 2
-    return StopEnvelope(stops, dense, best[0], best[1], best[2], best[3], best[4], checker.required_clearance,
-                        overrun, overrun_time, overrun_joint, distance, longest, time.perf_counter() - tic,
-                        times, clearances)  # fmt: skip
+    return StopEnvelope(stops, times, clearances, *closest[1:], checker.required_clearance, overrun, overrun_time,
+                        overrun_joint, distance, longest, time.perf_counter() - tic)  # fmt: skip
