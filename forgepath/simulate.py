@@ -254,6 +254,10 @@ def safety_problems(result: SimulationResult) -> list[str]:
         else:
             problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g}{unit} "
                             f"(threshold {stop['threshold']:.4g}{unit})")  # fmt: skip
+        if (halted := m.get("program_halted_at_s")) is not None:
+            problems[-1] += (
+                f"; the cell's program halted with it (its picks, places and pours from t = {halted:.3f} s not made)"
+            )
     for c in m.get("unplanned_contacts", ()):
         problems.append(f"unplanned contact {c['bodies'][0]} / {c['bodies'][1]} at t = {c['t_first']:.3f}"
                         f"..{c['t_last']:.3f} s, peak {c['peak_force_N']:.1f} N")  # fmt: skip

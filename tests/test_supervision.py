@@ -15,6 +15,7 @@ from forgepath.control.cell.signals import Measurement
 from forgepath.control.hybrid.controller import HybridSettings
 from forgepath.control.hybrid.fallback import stop_limits
 from forgepath.control.hybrid.step_status import EVENT_KINDS
+from forgepath.controllers import build_controller
 from forgepath.scenario import ScenarioError
 from forgepath.simulate import safety_problems
 
@@ -164,7 +165,9 @@ def test_a_pick_that_comes_due_during_a_stop_does_not_hand_the_stop_a_drifting_r
     # leaves its path, and the tracking rule stops it at 1.34 s, before the tongs close on the
     # billet (1.40 s in the plan). That pick restarted the payload estimate's warm-up, so the
     # stop went back to compensating the reading, and the drift pushed the tongs 0.23 m on
-    # into the furnace's back wall (1967 N)
+    # into the furnace's back wall (1967 N). Since, the stop halts the cell's program, so the
+    # pick is not made and the controller not told of it (tests/test_program_halt.py); a pick
+    # the cell tells it of in a stop is the ladle's case below
     # (the model-error rule, which holds the payload's model, is off: this is the stop of any
     # event that believes the reading)
     off = {"supervision": {"model_error_fraction": 0.0}}
@@ -192,16 +195,41 @@ def test_a_stop_before_the_warm_up_holds_the_reading_it_had_when_the_arm_came_to
     assert not np.any(log["unplanned_contact_force_n"] > 0)
 
 
+class _ToldOfEachPayload:
+    """The hybrid controller, told by the cell of each payload change as it happens
+    (``set_payload``), stop or not; without ``stopped``, so the loop's cell program does not
+    halt with the stop (an operator filling a held ladle)."""
+
+    def __init__(self, controller):
+        self.controller, self.told = controller, None
+
+    def reset(self):
+        self.controller.reset()
+        self.told = None
+
+    def compute(self, t, measurement, reference):
+        if self.told is not None and not np.array_equal(reference.payload, self.told):
+            self.controller.set_payload(reference.payload)
+        self.told = reference.payload
+        return self.controller.compute(t, measurement, reference)
+
+    @property
+    def last_info(self):
+        return self.controller.last_info
+
+
 def test_a_stop_before_the_warm_up_takes_a_payload_set_while_it_holds():
     # ladle pouring: an encoder jump stops the arm at 0.2 s, before the estimate's warm-up,
-    # and the plan fills the ladle (8 to 25 kg) from 1.67 s while it is held. The stop takes
-    # the reading live for a moment after each payload set, so the arm stays at rest; holding
-    # the torque of the empty ladle, the wrist sank at 0.08 rad/s
+    # and the ladle is filled (8 to 25 kg) from 1.67 s while it is held, the controller told.
+    # The stop takes the reading live for a moment after each payload set, so the arm stays at
+    # rest; holding the torque of the empty ladle, the wrist sank at 0.08 rad/s
     ladle = fp.plan("scenarios/ladle_pouring.yaml", jerk_limited=False)
-    log = _run(ladle, 3.2, [F.EncoderJump(joint=1, offset=0.01, at=0.2)]).log
+    told = _ToldOfEachPayload(build_controller(ladle, "hybrid", {}))
+    log = fp.simulate(None, plan=ladle, controller=told, duration=3.2,
+                      faults=[F.EncoderJump(joint=1, offset=0.01, at=0.2)]).log  # fmt: skip
     event, k = _event(log)
     assert event == EVENTS["encoder_jump"] and log["t"][k] < 0.21
-    assert log["payload_mass"][-1] > 20.0  # filled while held
+    assert log.program_halted_at is None and log["payload_mass"][-1] > 20.0  # filled while held
     assert _between(log, 1.0, 3.2) < 1e-3
 
 

@@ -56,6 +56,11 @@ class JointPid:
         """The cell's protective stop: hold the position of the next step (position_hold.py)."""
         self.hold.request()
 
+    @property
+    def stopped(self) -> bool:
+        """In the requested stop (position_hold.py): the cell's program halts with it."""
+        return self.hold.engaged
+
     def reset(self) -> None:
         self.hold.reset()
         self.integral = np.zeros_like(self.kp)

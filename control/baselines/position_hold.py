@@ -1,7 +1,7 @@
 """The protective stop of the baselines, which have no braking profile of their own: from the
-step after the request the reference is the position measured there, at rest, and each joint's
-loop brakes as hard as its gains and torque limits let it (an industrial joint controller's
-"hold position"); held until reset. The step's info names it as the C step's does (value: the
+step after the request the reference is the position measured there, at rest, with the payload
+carried then, and each joint's loop brakes as hard as its gains and torque limits let it (an
+industrial joint controller's "hold position"); held until reset. The step's info names it as the C step's does (value: the
 fastest joint's speed then, rad/s; index: that joint)."""
 
 from __future__ import annotations
@@ -38,8 +38,14 @@ class PositionHold:
             self.position, self.since = np.array(state.q, dtype=float), t
             self.fastest = int(np.argmax(np.abs(state.qd)))
             self.speed = float(np.abs(state.qd[self.fastest]))
+            self.payload = reference.payload  # what is held: the cell's program halts with the arm
         rest = np.zeros_like(self.position)
-        return replace(reference, q=self.position, qd=rest, qdd=rest)
+        return replace(reference, q=self.position, qd=rest, qdd=rest, payload=self.payload)
+
+    @property
+    def engaged(self) -> bool:
+        """The hold has begun (the step after the request)."""
+        return self.position is not None
 
     def info(self) -> dict:
         """The step info's event entries (none before a request)."""

@@ -134,6 +134,17 @@ class FaultInjector:
 
     # --- the physics ---------------------------------------------------------------------
 
+    def payload_fault_starts(self, times: np.ndarray) -> np.ndarray:
+        """(N,) bool: the first of `times` (s) at or after each payload drop or slip, the only
+        rows where ``true_payloads`` changes what a constant program carries."""
+        starts = np.zeros(len(times), dtype=bool)
+        for fault in self.faults:
+            if isinstance(fault, (PayloadDrop, PayloadSlip)):
+                row = int(np.searchsorted(times, fault.at - 1e-12))
+                if row < len(times):
+                    starts[row] = True
+        return starts
+
     def true_payloads(self, times: np.ndarray, planned: np.ndarray) -> np.ndarray:
         """(N, 10) payload parameters really carried at `times` (s), from the planned ones."""
         payloads = np.array(planned, dtype=float, copy=True)

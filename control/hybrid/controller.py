@@ -274,21 +274,27 @@ class HybridController:
         self._info: dict | None = None
         self._stepped = False
 
+    @property
+    def stopped(self) -> bool:
+        """The last step was in the protective stop (latched until ``reset()``)."""
+        return self._stepped and self.binding.stopping
+
     def compute(self, t: float, state: Measurement, reference: Reference) -> np.ndarray:
-        """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`."""
+        """Joint torques (N m, joint side) for the measured `state` and the plan's `reference`.
+        In a protective stop the plan's picks and places are not taken up: the cell's program
+        has halted with the arm, and the stop holds the payload it had."""
         b = self.binding
+        held = self.stopped or (self.settings.known_payload and self._payload_override is not None)
+        if not held and reference.payload is not self._payload:
+            # the plan picks or places something: a known payload is the model from here; an
+            # estimated one restarts from what the plan says (and the collision rule's wrist
+            # baseline with it), not blaming the change on a collision
+            changed = self._payload is not None and not np.array_equal(reference.payload, self._payload)
+            if changed or (self._payload is None and self.settings.known_payload):
+                b.set_payload(reference.payload)
+            self._payload = reference.payload
         self._stepped = True
         b.load(state, reference)
-        if self.settings.known_payload and self._payload_override is None and reference.payload is not self._payload:
-            if self._payload is None or not np.array_equal(reference.payload, self._payload):
-                b.set_payload(reference.payload)
-            self._payload = reference.payload
-        elif not self.settings.known_payload and reference.payload is not self._payload:
-            # the plan picks or places something: the estimator restarts from what it says
-            # (and the collision rule's wrist baseline with it), not blaming the change on a collision
-            if self._payload is not None and not np.array_equal(reference.payload, self._payload):
-                b.set_payload(reference.payload)
-            self._payload = reference.payload
         b.step(t, state.t)
         self._info = None
         return b.tau.copy()

@@ -20,7 +20,7 @@ import numpy as np
 
 from forgepath.control.cell.signals import CONTACT_SIZE, pack_contact, reference_fields
 from forgepath.control.hybrid import step_status
-from forgepath.control.hybrid.controller_library import info_type, settings_type
+from forgepath.control.hybrid.controller_library import info_fields, info_type, settings_type
 from forgepath.control.registry import ControllerOptionError
 
 
@@ -82,6 +82,7 @@ class ControllerBinding:
         self.info_address = lib.fp_controller_last_info(self.address)
         raw = (ctypes.c_char * ctypes.sizeof(info_struct)).from_address(self.info_address)
         self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
+        self._stopping = [name for name, _, _, _ in info_fields(n)].index("stopping")  # one of those ints
         self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_struct.normal_force.offset)
         self.info_record = np.frombuffer(raw, dtype=np.dtype(info_struct), count=1)  # the same bytes, by field
 
@@ -103,6 +104,11 @@ class ControllerBinding:
 
     def request_stop(self) -> None:
         self.lib.fp_controller_request_stop(self.address)
+
+    @property
+    def stopping(self) -> bool:
+        """The last step was in the protective stop (fp_step_info's latched ``stopping``)."""
+        return bool(self.info_ints[self._stopping])
 
     def step(self, t: float, t_measured: float | None = None) -> int:
         """fp_controller_step_measured on the buffers, the measurement sampled at `t_measured`

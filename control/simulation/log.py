@@ -72,6 +72,8 @@ class SimulationLog:
             ``unplanned_contact_geoms``).
         steps_in_c: how many of the rows the controller's C step took from C, without Python
             (control/simulation/loop.py); 0 for a controller written in Python.
+        program_halted_at: time (s) of the first pick, place or pour of the plan the cell did
+            not make because a protective stop had halted its program; None if none was skipped.
     """
 
     arrays: Mapping[str, np.ndarray]
@@ -84,6 +86,7 @@ class SimulationLog:
     faults: tuple = ()
     geom_bodies: tuple[str, ...] = ()
     steps_in_c: int = 0
+    program_halted_at: float | None = None
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key in self.arrays:

@@ -1,7 +1,8 @@
 """The closed loop: a controller drives the simulated cell, every control period.
 
     for each control step k (t = k * control_dt):
-        payload body <- payload_schedule(t)                  (pick, place, pour; payload faults)
+        payload body <- payload_schedule(t)                  (pick, place, pour; payload faults;
+                                                              held once the controller has stopped)
         cell faults at t (surfaces moved, removed, stiffer; obstacles)      (FaultInjector)
         sensors at t (mj_forward, with the torque still held from step k-1)
         measurement = delay(sensor faults(noise(encoders, wrist F/T)))
@@ -14,6 +15,11 @@ for what needs Python: progress reports, payload changes, faults, and a controll
 Python. The hybrid controller's C step is called from C on the steps whose reference is a row
 of the plan's control grid and whose segment and payload are the last step's, so most of a
 run goes without Python.
+
+The payload schedule is the cell's program. A protective stop halts it, as a cell's program
+halts with its robot: once the controller says it has stopped (its ``stopped`` attribute), the
+picks, places and pours after that are not made, what the tongs hold stays held (a payload drop
+or slip still happens), and the log's ``program_halted_at`` is the first one skipped.
 
 Reading the sensors after mj_forward (rather than what the last mj_step left) makes the wrist
 F/T reading at t that of the state at t under the torque actually acting at t, as a real sensor
@@ -56,7 +62,9 @@ ReferenceSource = Callable[[float], Reference]
 
 
 class Controller(Protocol):
-    """What the loop needs from a controller (``reset`` and ``last_info`` are optional)."""
+    """What the loop needs from a controller. Optional: ``reset()``, ``last_info`` (a dict),
+    ``request_stop()`` (the cell's safety input, for a ``StopRequest``) and ``stopped`` (bool:
+    in a protective stop, which halts the cell's program)."""
 
     def compute(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
         """Joint torques (n,), N m, joint side."""
@@ -214,20 +222,23 @@ def run(
 
     physics_times = np.arange(steps * sub) * settings.physics_dt
     if payload_schedule is None:
-        payloads = np.zeros((len(physics_times), PAYLOAD_SIZE))
+        program = np.zeros((len(physics_times), PAYLOAD_SIZE))
     else:
-        payloads = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
+        program = np.asarray(payload_schedule(physics_times), dtype=float).reshape(len(physics_times), PAYLOAD_SIZE)
     injector = FaultInjector(faults, cell, settings.seed, steps, dt)
     faulty = bool(injector)
     stop_requests = injector.stop_requests()
     if stop_requests.any() and not hasattr(controller, "request_stop"):
         raise ValueError(f"a stop_request needs a controller with a protective stop input (request_stop()); "
                          f"{type(controller).__name__} has none")  # fmt: skip
-    payloads = injector.true_payloads(physics_times, payloads) if faulty else payloads  # what is really carried
+    payloads = injector.true_payloads(physics_times, program) if faulty else program.copy()  # what is really carried
     # the physics steps at which the payload changes: set_payload (a comparison of 10 numbers
     # and, on a change, mj_setConst) runs only there
     payload_changes = np.ones(len(payloads), dtype=bool)
     payload_changes[1:] = np.any(payloads[1:] != payloads[:-1], axis=1)
+    # and where it may change once a protective stop has halted the program (a drop, a slip)
+    may_change = payload_changes | injector.payload_fault_starts(physics_times) if faulty else payload_changes
+    halted_at = None  # s: the first pick, place or pour step the halted program did not make
 
     first = reference(0.0)
     q0 = np.asarray(first.q if initial_q is None else initial_q, dtype=float)
@@ -250,6 +261,14 @@ def run(
                            "segment", "step_us"))  # fmt: skip
 
     def carry(row: int) -> None:  # the payload of physics step `row`, and the log's mass from now on
+        nonlocal halted_at
+        if payload_changes[row] and halted_at is None and row > 0 and getattr(controller, "stopped", False):
+            # the cell's program halts with the arm's protective stop: the tongs neither close
+            # nor open nor does the pour go on from here (what is carried stays; faults still act)
+            halted_at = float(physics_times[row])
+            held = np.repeat(program[row - 1 : row], len(program) - row, axis=0)
+            payloads[row:] = injector.true_payloads(physics_times[row:], held) if faulty else held
+            payload_changes[row:] = np.any(payloads[row:] != payloads[row - 1 : -1], axis=1)
         if payload_changes[row]:
             cell.set_payload(payloads[row])
             loop.payload_mass = cell.payload[0]
@@ -312,9 +331,9 @@ def run(
     hooks = np.zeros(steps, dtype=np.uint8)
     if progress is not None:
         hooks[::report_every] |= HOOK_BEFORE
-    hooks[payload_changes[::sub]] |= HOOK_BEFORE
+    hooks[may_change[::sub]] |= HOOK_BEFORE
     if sub > 1:
-        hooks[payload_changes.reshape(steps, sub)[:, 1:].any(axis=1)] |= HOOK_PAYLOAD
+        hooks[may_change.reshape(steps, sub)[:, 1:].any(axis=1)] |= HOOK_PAYLOAD
     fault_cell, fault_sensed = injector.python_steps()
     hooks[fault_cell | stop_requests] |= HOOK_BEFORE
     hooks[fault_sensed] |= HOOK_SENSED
@@ -370,4 +389,5 @@ def run(
         wall_time_s=wall,
         diverged_at=diverged_at,
         steps_in_c=steps_in_c,
+        program_halted_at=halted_at,
     )

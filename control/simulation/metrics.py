@@ -220,6 +220,8 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
             the steps the loop runs in C), microseconds.
         realtime_factor: simulated time / wall time.
         simulated_s: simulated time; diverged: 1 if the simulation blew up, else 0.
+        program_halted_at_s: only when a protective stop halted the cell's program, the time
+            of the first pick, place or pour it did not make.
         faults: only for a run with injected faults, the list of :func:`fault_report` (not a
             number: the one entry that is not).
         max_obstacle_force_N: only with unplanned obstacles, the largest contact force on them.
@@ -262,6 +264,8 @@ def compute_metrics(log: SimulationLog, robot: Robot, segments: Sequence[Segment
     stop = protective_stop_report(log)
     if stop is not None:
         metrics["protective_stop"] = stop
+    if log.program_halted_at is not None:  # the stop halted the cell's program (loop.py)
+        metrics["program_halted_at_s"] = float(log.program_halted_at)
     if log.faults:
         metrics["faults"] = fault_report(log)
         if "obstacle_force_n" in log:
