@@ -87,6 +87,8 @@ class Plan:
         stops: where a protective stop from the free motion takes the arm
             (``control.hybrid.stop_envelope.StopEnvelope``: the least clearance while braking,
             the joint range margin, the braking distances), None when planned without checking.
+        collisions_allowed: planned with ``allow_collisions`` (for inspection): ``simulate``
+            then runs stops that a controller's own stop limits would break, too.
     """
 
     scenario: Scenario
@@ -96,6 +98,7 @@ class Plan:
     clearance: ClearanceReport | None = None
     approaches: tuple[ApproachReport, ...] = ()
     stops: StopEnvelope | None = None  # built here, by the face: planning knows no stop
+    collisions_allowed: bool = False
 
     @property
     def robot(self) -> fr.Robot:
@@ -692,7 +695,7 @@ def plan(
     if progress is not None:
         progress(total, total, "planned")
     return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports),
-                stops=stops)  # fmt: skip
+                stops=stops, collisions_allowed=allow_collisions)  # fmt: skip
 
 
 def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_collisions: bool):
@@ -708,14 +711,18 @@ def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_
         _log.warning("%s: protective stops not checked: %s", scenario.name, exc)
         return None
     planner.seconds["stops"] = stops.seconds
-    problems = stops.problems()
-    if problems and not allow_collisions:
-        at = stops.time if stops.min_clearance < stops.required else stops.overrun_time
-        segment = next((s for s in task.segments if s.t_start <= at <= s.t_end), task.segments[-1])
-        hint = ("; slow the segment down (its speed) or give the arm more room "
-                "(forgepath plan --allow-collisions writes the plan for inspection)")  # fmt: skip
-        raise scenario.error_at(segment.index, "; ".join(problems) + hint)
+    if stops.problems() and not allow_collisions:
+        raise stop_refusal(scenario, task, stops, "(forgepath plan --allow-collisions writes the plan for inspection)")
     return stops
+
+
+def stop_refusal(scenario: Scenario, task: CellTask, stops: "StopEnvelope", hint: str) -> ScenarioError:
+    """The ScenarioError for `stops` that break the clearance or a joint range, at the segment
+    where the worst one starts, with what to do and `hint`."""
+    at = stops.time if stops.min_clearance < stops.required else stops.overrun_time
+    segment = next((s for s in task.segments if s.t_start <= at <= s.t_end), task.segments[-1])
+    advice = f"; slow the segment down (its speed) or give the arm more room {hint}"
+    return scenario.error_at(segment.index, "; ".join(stops.problems()) + advice)
 
 
 __all__ = ["Plan", "SegmentTiming", "ScenarioError", "plan", "cartesian_path", "cell_task"]

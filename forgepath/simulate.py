@@ -34,7 +34,7 @@ from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
 from .controllers import build_controller
-from .planner import Plan
+from .planner import Plan, stop_refusal
 from .planner import plan as make_plan
 from .scenario import Scenario, load_scenario
 from .scenario.schema import FaultSpec
@@ -92,6 +92,30 @@ def _stiff_surface_step(plan: Plan, settings: dict, cell: dict) -> None:
         settings["physics_dt"], cell["surface_frequency_hz"] = step
         logger.info("surface '%s' (%.3g N/m): physics step %.3g us, so that its plate stays below %g kg",
                     name, surface.stiffness, step[0] * 1e6, PLATE_MASS_MAX)  # fmt: skip
+
+
+def _stops_of(plan: Plan, controller: Any) -> Plan:
+    """The plan, its protective stops checked again with `controller`'s own stop limits where
+    they differ from those `plan` checked (``--set controller.fallback.stop_acceleration_fraction``:
+    a gentler stop brakes farther). A ScenarioError where one would then break the clearance or a
+    joint range, unless the plan was made with ``allow_collisions``."""
+    fallback = getattr(getattr(controller, "settings", None), "fallback", None)
+    if plan.stops is None or fallback is None:  # not checked, or a controller without the C step's stop
+        return plan
+    from forgepath.control.hybrid.fallback import stop_limits
+    from forgepath.control.hybrid.stop_envelope import check_stop_envelope
+    from forgepath.planning.collision.task import task_checker
+
+    if np.array_equal(stop_limits(plan.robot, fallback)[1], plan.stops.stop_acceleration):
+        return plan
+    stops = check_stop_envelope(plan.task, task_checker(plan.task), controller.binding.lib, fallback)
+    if stops.problems() and not plan.collisions_allowed:
+        hint = (f"(the controller's stop_acceleration_fraction {fallback.stop_acceleration_fraction:g} "
+                f"brakes farther than the plan's check; --set controller.fallback.stop_acceleration_fraction)")  # fmt: skip
+        raise stop_refusal(plan.scenario, plan.task, stops, hint)
+    logger.info("%s: protective stops checked again with the controller's stop limits: %d stops, least clearance %.1f mm",
+                plan.scenario.name, stops.stops, stops.min_clearance * 1e3)  # fmt: skip
+    return replace(plan, stops=stops)
 
 
 def _reference(task: CellTask, control_dt: float):
@@ -209,6 +233,7 @@ def simulate(
     cell_options = CellOptions(**cell_overrides)
     if isinstance(controller, str):  # a factory gets the whole Plan (its CellTask attributes and more)
         controller = build_controller(plan, controller, controller_options)
+        plan = _stops_of(plan, controller)
     elif controller_options:
         raise TypeError(
             f"unknown options {', '.join(sorted(controller_options))}: controller options go to a named "

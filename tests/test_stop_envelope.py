@@ -135,3 +135,41 @@ def test_press_tending_timed_without_jerk_limits_is_refused_for_a_stop_that_hits
     at = plan.stops.time + 0.01  # MuJoCo's tool body is the planner's tool and preform together
     res = fp.simulate(None, plan=plan, duration=at + 0.6, faults=[F.StopRequest(at=at)])
     assert any("obstacle_ram" in c["bodies"] for c in res.metrics.get("unplanned_contacts", []))
+
+
+@pytest.fixture(scope="module")
+def billet_allowed():
+    return fp.plan("scenarios/billet_transfer.yaml", allow_collisions=True)
+
+
+def test_a_gentler_stop_than_the_plans_check_is_checked_again_and_refused(billet_allowed):
+    # billet transfer keeps 10.07 mm while braking at the default fraction 0.5; braking at
+    # 0.35, a stop 0.29 s into the first move runs the wrist into the furnace's side wall
+    plan = fp.plan("scenarios/billet_transfer.yaml")
+    assert not plan.stops.problems()
+    gentle = {"fallback": {"stop_acceleration_fraction": 0.35}}
+    with pytest.raises(ScenarioError, match=r"segments\[0\].*furnace_side_wall_right collide.*"
+                                            r"stop_acceleration_fraction 0\.35"):  # fmt: skip
+        fp.simulate(None, plan=plan, duration=0.01, **gentle)
+    # MuJoCo, a plan allowed to collide: that stop hits the wall; at the plan's fraction it does not
+    at = 0.29
+    for options, hits in ((gentle, True), ({}, False)):
+        res = fp.simulate(None, plan=billet_allowed, duration=at + 1.0, faults=[F.StopRequest(at=at)], **options)
+        walls = [
+            c for c in res.metrics.get("unplanned_contacts", ()) if "obstacle_furnace_side_wall_right" in c["bodies"]
+        ]
+        assert bool(walls) == hits, (options, res.metrics.get("unplanned_contacts"))
+        assert not hits or walls[0]["peak_force_N"] > 1e3
+    assert res.plan.stops is billet_allowed.stops  # the default limits: not checked again
+
+
+def test_a_firmer_stop_is_checked_again_with_its_own_limits(billet_allowed):
+    firm = fp.simulate(None, plan=billet_allowed, duration=0.01, fallback={"stop_acceleration_fraction": 0.8})
+    plan_stops, stops = billet_allowed.stops, firm.plan.stops
+    ratio = stops.stop_acceleration / plan_stops.stop_acceleration
+    assert ratio == pytest.approx(np.full(len(ratio), 0.8 / 0.5))
+    assert stops.stops == plan_stops.stops and stops.braking_time < plan_stops.braking_time
+    # the farthest braking joint (J1, 43 deg) brakes shorter; a joint caught decelerating harder
+    # than either limit (J2) need not
+    assert stops.braking_distance.max() < 0.9 * plan_stops.braking_distance.max()
+    assert not stops.problems()

@@ -17,7 +17,9 @@ carried there.
 
 Not covered: stops in a contact segment, whose retraction (along the normal, off the surface,
 a few mm) comes first and whose braking from the pressing speed is short; the tracking error
-of the stop (millimetres); stop limits other than the defaults (``FallbackSettings()``).
+of the stop (millimetres). The stop's limits are those of `settings` (the controller's
+``HybridSettings.fallback``; ``forgepath.simulate`` checks again with a controller's own when they
+differ from the plan's).
 """
 
 from __future__ import annotations
@@ -86,6 +88,8 @@ class StopEnvelope:
             it by that much), at the stop starting at ``overrun_time`` (s), on ``overrun_joint``
             (0-based).
         braking_distance: rad per joint, the longest braking; braking_time: s, the longest.
+        stop_acceleration: rad/s^2 per joint, the stop's acceleration limit braked with
+            (``fallback.stop_limits`` of the settings checked).
         seconds: wall time of the check.
     """
 
@@ -101,6 +105,7 @@ class StopEnvelope:
     overrun_joint: int
     braking_distance: np.ndarray
     braking_time: float
+    stop_acceleration: np.ndarray = field(repr=False)
     seconds: float
 
     @property
@@ -139,7 +144,9 @@ class StopEnvelope:
                 "closest_pair": [self.body_a, self.body_b] if self.body_a else None,
                 "joint_range_margin_deg": float(np.degrees(-self.joint_overrun)) if self.stops else None,
                 "braking_distance_deg": np.degrees(self.braking_distance).round(3).tolist(),
-                "braking_time_s": self.braking_time, "problems": self.problems(), "seconds": self.seconds}  # fmt: skip
+                "braking_time_s": self.braking_time,
+                "stop_acceleration_deg_s2": np.degrees(self.stop_acceleration).round(3).tolist(),
+                "problems": self.problems(), "seconds": self.seconds}  # fmt: skip
 
 
 def check_stop_envelope(task, checker, library=None, settings: FallbackSettings | None = None,
@@ -205,4 +212,4 @@ def check_stop_envelope(task, checker, library=None, settings: FallbackSettings 
                 closest = (found.min_clearance, segment.name, found.body_a, found.body_b)
     times, clearances = (np.array(column, dtype=float) for column in zip(*checked)) if checked else (np.zeros(0),) * 2
     return StopEnvelope(stops, times, clearances, *closest[1:], checker.required_clearance, overrun, overrun_time,
-                        overrun_joint, distance, longest, time.perf_counter() - tic)  # fmt: skip
+                        overrun_joint, distance, longest, limits[1], time.perf_counter() - tic)  # fmt: skip
