@@ -284,8 +284,7 @@ class HybridController:
         In a protective stop the plan's picks and places are not taken up: the cell's program
         has halted with the arm, and the stop holds the payload it had."""
         b = self.binding
-        held = self.stopped or (self.settings.known_payload and self._payload_override is not None)
-        if not held and reference.payload is not self._payload:
+        if reference.payload is not self._payload and not self._payload_held():
             # the plan picks or places something: a known payload is the model from here; an
             # estimated one restarts from what the plan says (and the collision rule's wrist
             # baseline with it), not blaming the change on a collision
@@ -298,6 +297,11 @@ class HybridController:
         b.step(t, state.t)
         self._info = None
         return b.tau.copy()
+
+    def _payload_held(self) -> bool:
+        """The plan's payload is not taken up: in the stop (the cell's program has halted), or a
+        payload set by ``set_payload`` replaces the plan's."""
+        return self.stopped or (self.settings.known_payload and self._payload_override is not None)
 
     def c_step(self):
         """The C step's binding (control/hybrid/controller_binding.ControllerBinding), for a loop
