@@ -476,7 +476,8 @@ class _Planner:
         tic = time.perf_counter()
         try:
             _, pieces = collision_free_move(self.robot, q_start, self.q.copy(), self.checker.is_valid, p0, p1,
-                                            jerk_limited=self.jerk_limited, reach=self.checker.model.reach,
+                                            jerk_limited=self.jerk_limited, tool_speed_cap=_move_cap(self.scenario.segments[i]),
+                                            reach=self.checker.model.reach,
                                             clearance_margin=self.checker.required_clearance)  # fmt: skip
         except (MotionError, TimeParametrizationError) as exc:
             _log.info("%s: segment %d: no collision-free re-plan (%s)", self.scenario.name, i, exc)
@@ -498,7 +499,7 @@ class _Planner:
         self.seconds["ik"] += time.perf_counter() - tic
         tic = time.perf_counter()
         p0, p1 = self.payloads(i)
-        piece = move(self.robot, self.q, goal, p0, p1)
+        piece = move(self.robot, self.q, goal, p0, p1, tool_speed_cap=_move_cap(segment))
         self.seconds["ruckig"] += time.perf_counter() - tic
         self.pieces.append(piece)
         self.q = goal
@@ -696,6 +697,11 @@ def plan(
         progress(total, total, "planned")
     return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports),
                 stops=stops, collisions_allowed=allow_collisions)  # fmt: skip
+
+
+def _move_cap(segment: sc.Move) -> ToolSpeedCap | None:
+    """A move's tool speed caps (m/s, rad/s), None without: only the joint limits bound it."""
+    return None if segment.speed is None else ToolSpeedCap(float(segment.speed.linear), float(segment.speed.angular))
 
 
 def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_collisions: bool):

@@ -130,6 +130,49 @@ def test_time_optimal_plan_is_within_two_percent_of_toppra():
                 assert plan.trajectory.pieces[k].duration <= 1.02 * stats.reference_duration
 
 
+MOVE = """
+version: 1
+name: capped_move
+robot: smec6
+start:
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
+obstacles:
+  pillar: {type: box, size: [0.2 m, 0.2 m, 2.0 m], pose: {position: [0.75 m, 0.75 m, 1.0 m], rpy: [0 deg, 0 deg, 0 deg]}}
+segments:
+  - {type: move, name: swing, to: {joints: [90 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}%s}
+"""
+
+
+def _tcp_speeds(plan) -> tuple[np.ndarray, np.ndarray]:
+    """The TCP's linear and angular speeds (m/s, rad/s) at 2 ms, by numeric Pinocchio."""
+    t = np.arange(0.0, plan.trajectory.duration, 2e-3)
+    q, qd, _ = plan.trajectory.sample(t)
+    data = plan.robot.model.createData()
+    speeds = []
+    for a, b in zip(q, qd):
+        pin.forwardKinematics(plan.robot.model, data, a, b)
+        v = pin.getFrameVelocity(plan.robot.model, data, plan.robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        speeds.append((np.linalg.norm(v.linear), np.linalg.norm(v.angular)))
+    return tuple(np.array(speeds).T)
+
+
+@pytest.mark.parametrize("obstacle", [False, True])
+def test_a_moves_tool_speed_caps_are_kept(obstacle):
+    """A move's `speed` caps its tool speeds, as a path segment's do; a move re-planned around
+    an obstacle (OMPL) too. Before, a move's caps were read and ignored (3.7 m/s for 0.5 m/s)."""
+    from forgepath.scenario import parse_scenario
+
+    text = MOVE if obstacle else MOVE.replace("obstacles:\n  pillar", "#")
+    free = fp.plan(parse_scenario(text % "", "move.yaml"), allow_collisions=True)  # its stops may hit the pillar
+    capped = fp.plan(parse_scenario(text % ", speed: {linear: 0.5 m/s, angular: 30 deg/s}", "move.yaml"))
+    assert ("replan" in capped.stage_seconds) == ("replan" in free.stage_seconds) == obstacle
+    linear, angular = _tcp_speeds(capped)
+    assert linear.max() <= 0.5 * (1 + 1e-6) and angular.max() <= np.radians(30.0) * (1 + 1e-6)
+    assert max(linear.max() / 0.5, angular.max() / np.radians(30.0)) > 0.98  # at the caps, not far below
+    assert _tcp_speeds(free)[0].max() > 1.5  # uncapped, the swing is much faster
+    assert capped.summary()["within_limits"]
+
+
 def test_unreachable_pose_is_a_scenario_error_naming_file_and_line(tmp_path):
     text = (Path(__file__).parent.parent / "scenarios" / "deburr_casting.yaml").read_text()
     text = text.replace("to: [1.25 m, -0.20 m, 0.60 m]", "to: [2.95 m, -0.20 m, 0.60 m]")

@@ -178,3 +178,39 @@ def test_a_ruckig_piece_without_its_inputs_does_not_pickle():
     rebuild, (state, duration) = piece.__reduce__()
     with pytest.raises(ValueError, match="another Ruckig version"):
         rebuild(state, duration + 1e-12)
+
+
+def _numeric_tool_speeds(robot, q, qd):
+    """Tool point speeds (m/s, rad/s) by numeric Pinocchio: the tool frame's velocity,
+    LOCAL_WORLD_ALIGNED, at each sample."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    linear, angular = [], []
+    for a, b in zip(q, qd):
+        pin.forwardKinematics(robot.model, data, a, b)
+        v = pin.getFrameVelocity(robot.model, data, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        linear.append(np.linalg.norm(v.linear))
+        angular.append(np.linalg.norm(v.angular))
+    return np.array(linear), np.array(angular)
+
+
+@pytest.mark.parametrize("cap", [(0.5, np.inf), (np.inf, 0.4), (1.0, 0.9)])
+def test_a_move_keeps_its_tool_speed_caps_by_running_the_same_path_slower(smec6, cap):
+    """A move capped at the tool is the fast move's joint path, slowed uniformly: its peak tool
+    speeds at the caps (within CAP_MARGIN), by numeric Pinocchio at 2 001 samples."""
+    from forgepath.planning.timing.constraints import ToolSpeedCap
+
+    fast = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG)
+    capped = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG, tool_speed_cap=ToolSpeedCap(*cap))
+    fast_speeds = _numeric_tool_speeds(smec6, *dense(fast, 2001)[1:3])
+    t, q, qd, _ = dense(capped, 2001)
+    speeds = _numeric_tool_speeds(smec6, q, qd)
+    ratio = max(float(s.max()) / c for s, c in zip(speeds, cap))
+    assert 1.0 - 3 * RM.CAP_MARGIN < ratio <= 1.0 + 1e-6, ratio
+    assert max(float(s.max()) / c for s, c in zip(fast_speeds, cap)) > 1.5  # the fast move broke the cap
+    # the same path, slower: every sample of the capped move on the fast one's path
+    k = capped.duration / fast.duration
+    q_fast, _, _ = fast.sample(t / k)
+    np.testing.assert_allclose(q, q_fast, atol=1e-7)
+    np.testing.assert_allclose(q[-1], STRETCHED_GOAL, atol=1e-9)

@@ -47,6 +47,7 @@ import numpy as np
 
 import forgepath.robots as fr
 from forgepath.planning.ik.joint_path import JointPath
+from forgepath.planning.timing.constraints import ToolSpeedCap
 from forgepath.planning.timing.jerk import JerkRetimingError, jerk_limited_piece
 from forgepath.planning.timing.ruckig_moves import MotionError
 from forgepath.planning.timing.topp import TimeParametrizationError, parametrize_path
@@ -310,11 +311,13 @@ def time_collision_free_path(
     payload_end: fr.Payload | np.ndarray | None = None,
     *,
     jerk_limited: bool = True,
+    tool_speed_cap: ToolSpeedCap | None = None,
 ) -> list[PathPiece]:
     """Rest-to-rest timing of the joint path, one piece per run between stops, as
     ``forgepath.plan`` times a path segment: TOPP-RA (``parametrize_path``, every Table 1
-    limit kept at dense samples) and, with `jerk_limited`, ``jerk_limited_piece`` warm-started
-    from it. The payload changes linearly along s from start to end.
+    limit kept at dense samples, and the tool speed caps) and, with `jerk_limited`,
+    ``jerk_limited_piece`` warm-started from it. The payload changes linearly along s from
+    start to end.
 
     Raises:
         TimeParametrizationError: no timing within the limits.
@@ -332,10 +335,11 @@ def time_collision_free_path(
         )
         p0, p1 = start + f0 * (end - start), start + f1 * (end - start)
         toppra_path = run.as_toppra_path()
-        piece = parametrize_path(toppra_path, robot, p0, p1)
+        piece = parametrize_path(toppra_path, robot, p0, p1, tool_speed_cap=tool_speed_cap)
         if jerk_limited:
             try:
-                piece = jerk_limited_piece(toppra_path, robot, payload_start=p0, payload_end=p1, warm_start=piece)
+                piece = jerk_limited_piece(toppra_path, robot, payload_start=p0, payload_end=p1,
+                                           tool_speed_cap=tool_speed_cap, warm_start=piece)  # fmt: skip
             except JerkRetimingError as exc:
                 raise TimeParametrizationError(f"jerk-limited re-timing failed: {exc}") from None
         pieces.append(piece)
@@ -351,9 +355,12 @@ def collision_free_move(
     payload_end: fr.Payload | np.ndarray | None = None,
     *,
     jerk_limited: bool = True,
+    tool_speed_cap: ToolSpeedCap | None = None,
     **planning,
 ) -> tuple[CollisionFreePath, list[PathPiece]]:
     """`plan_collision_free_move` (keyword arguments `planning`) then `time_collision_free_path`:
     the pieces of a collision-free move, at rest at both ends, for a ``Trajectory``."""
     path = plan_collision_free_move(robot, q_start, q_goal, is_valid, **planning)
-    return path, time_collision_free_path(robot, path, payload_start, payload_end, jerk_limited=jerk_limited)
+    pieces = time_collision_free_path(robot, path, payload_start, payload_end, jerk_limited=jerk_limited,
+                                      tool_speed_cap=tool_speed_cap)  # fmt: skip
+    return path, pieces

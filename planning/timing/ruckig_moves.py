@@ -23,12 +23,18 @@ import numpy as np
 import ruckig
 
 import forgepath.robots as fr
+from forgepath.planning.timing.constraints import ToolSpeedCap, tool_speeds
 from forgepath.planning.timing.inverse_dynamics import InverseDynamics, payload_parameters
 from forgepath.planning.timing.motion_limits import MotionLimits, default_motion_limits
 from forgepath.planning.timing.trajectory import RuckigInput, RuckigPiece, Trajectory
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
 logger = logging.getLogger(__name__)
+
+
+CAP_ATTEMPTS = 4  # slow-downs of a move for its tool speed caps (the first one nearly always suffices)
+CAP_SAMPLES = 2000  # samples of a move for its peak tool speeds
+CAP_MARGIN = 1e-3  # below the caps by this share: the peak can fall between two samples
 
 
 class MotionError(RuntimeError):
@@ -226,10 +232,18 @@ def move(
     payload_end: fr.Payload | np.ndarray | None = None,
     limits: MotionLimits | None = None,
     fit: TorqueFit = TorqueFit(),
+    tool_speed_cap: ToolSpeedCap | None = None,
 ) -> RuckigPiece:
     """Time-optimal jerk-limited move in joint space from `start` to `goal` (joint positions in
     rad, or JointStates; arrays mean at rest), within `limits` (default:
-    default_motion_limits), the joint range, and Table 1 torque with the payload."""
+    default_motion_limits), the joint range, and Table 1 torque with the payload; with
+    `tool_speed_cap`, also within the tool's speed caps (m/s, rad/s).
+
+    A move from rest to rest is slowed for the caps by lowering the limits it was timed with
+    (after the torque fit) by k, k^2 and k^3 (velocity, acceleration, jerk): the time-optimal
+    move within those is the same joint path run 1/k times slower, so its peak tool speeds are
+    k times the fast one's.
+    """
     start, goal = _state(start), _state(goal)
     p0 = payload_parameters(payload_start)
     p1 = p0 if payload_end is None else payload_parameters(payload_end)
@@ -242,7 +256,27 @@ def move(
         return inp
 
     piece = _fit_torque(robot, build, _limits(robot, limits, p0), p0, p1, fit)
-    return RuckigPiece(piece.trajectory, piece.limits, p0, p1, kind="move", inputs=piece.inputs)
+    if tool_speed_cap is not None and tool_speed_cap.is_capped:
+        for _ in range(CAP_ATTEMPTS):
+            k = _tool_speed_scale(robot, piece, tool_speed_cap)
+            if k >= 1.0:
+                break
+            # the limits the torque fit left, scaled: slower, the torques only fall
+            piece = _fit_torque(robot, build, piece.limits.scaled(k, k**2, k**3), p0, p1, fit)
+        else:
+            if _tool_speed_scale(robot, piece, tool_speed_cap) < 1.0:
+                raise MotionError(f"no move within the tool speed caps {tool_speed_cap.linear:g} m/s, "
+                                  f"{tool_speed_cap.angular:g} rad/s after {CAP_ATTEMPTS} slow-downs")  # fmt: skip
+    return RuckigPiece(piece.trajectory, piece.limits, p0, p1, tool_speed_cap=tool_speed_cap, kind="move",
+                       inputs=piece.inputs)  # fmt: skip
+
+
+def _tool_speed_scale(robot: fr.Robot, piece: RuckigPiece, cap: ToolSpeedCap) -> float:
+    """1 when the move keeps `cap` at CAP_SAMPLES samples, else the factor (< 1) to slow it by."""
+    q, qd, _ = piece.sample(np.linspace(0.0, piece.duration, CAP_SAMPLES))
+    linear, angular = tool_speeds(robot, q, qd, cap.tcp)
+    ratio = max(float(linear.max()) / cap.linear, float(angular.max()) / cap.angular)
+    return 1.0 if ratio <= 1.0 - CAP_MARGIN else (1.0 - CAP_MARGIN) / ratio
 
 
 def stop(
