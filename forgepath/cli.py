@@ -120,7 +120,8 @@ def _plan(args: argparse.Namespace, scenario, jerk_limited: bool = True):
     bar = PlanProgress(f"planning {loaded.name}", enabled=not args.quiet)
     try:
         return plan(loaded, jerk_limited=jerk_limited, progress=bar,
-                    allow_collisions=getattr(args, "allow_collisions", False))  # fmt: skip
+                    allow_collisions=getattr(args, "allow_collisions", False),
+                    slow_for_stops=getattr(args, "slow_for_stops", False))  # fmt: skip
     finally:
         bar.close()
 
@@ -295,6 +296,9 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
             room = f"the closest {1e3 * closest:.1f} mm ({where})"
         print(f"protective stops from {stops['stops_checked']} states of the free motion: {room}; braking up to "
               f"{max(stops['braking_distance_deg']):.1f} deg in {stops['braking_time_s']:.2f} s")  # fmt: skip
+    for slowed in summary["slowed_for_stops"]:
+        print(f"slowed for its protective stops: segment '{slowed['segment']}' to {slowed['linear_m_s']:.3g} m/s and "
+              f"{slowed['angular_deg_s']:.3g} deg/s")  # fmt: skip
     if not within:
         _log.error(
             "%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"]
@@ -451,6 +455,12 @@ def cmd_sweep(args: argparse.Namespace) -> ExitCode:
 # -- the parser ---------------------------------------------------------------------------------
 
 
+def _slow_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--slow-for-stops", action="store_true",
+                   help="slow a segment down until every protective stop from it keeps the clearance and the joint "
+                        "ranges, instead of refusing the plan (summary.json: slowed_for_stops)")  # fmt: skip
+
+
 def _output_options(p: argparse.ArgumentParser, required: bool = True, what: str = "output folder") -> None:
     p.add_argument("-o", "--output", required=required, metavar="FOLDER",
                    help=f"{what}: must be new or empty, unless --force (written whole, then renamed into place)")  # fmt: skip
@@ -496,6 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-jerk-limit", action="store_true", help="keep TOPP-RA's time-optimal timing, no jerk limits")
     p.add_argument("--allow-collisions", action="store_true",
                    help="write a plan that collides or breaks the clearance, for inspection (exit code 4)")  # fmt: skip
+    _slow_option(p)
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help=SET_HELP)
     p.set_defaults(func=cmd_plan)
 
@@ -508,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-jerk-limit", action="store_true", help="plan without jerk limits (as a sweep with "
                    "planning: {jerk_limited: false} does)")  # fmt: skip
+    _slow_option(p)
     p.add_argument("--video", action="store_true", help="also render video.mp4 of the run (720p, 30 fps)")
     p.add_argument(
         "--video-speed", type=float, default=1.0, metavar="X", help="video playback speed, x real time (default 1)"
@@ -528,6 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     _output_options(p, required=False, what="report folder (default out/<scenario name>)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-video", action="store_true", help="skip rendering the videos")
+    _slow_option(p)
     p.add_argument("--video-speed", type=float, default=2.0, metavar="X",
                    help="video playback speed, x real time (default 2: two videos of a whole run render in about a minute)")  # fmt: skip
     p.add_argument("--sweep", action="store_true",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,7 +32,7 @@ from forgepath.planning.task.cell_task import CellTask
 from forgepath.planning.task.force_profile import ForceHold, ForceProfile, ForceRamp
 from forgepath.planning.task.segment_contact import SegmentContact, force_extremes
 from forgepath.planning.task.surface_patch import SurfacePatch
-from forgepath.planning.timing.constraints import ToolSpeedCap
+from forgepath.planning.timing.constraints import ToolSpeedCap, tool_speeds
 from forgepath.planning.timing.impact_speed import (
     ApproachReport,
     approach_pieces,
@@ -68,6 +68,32 @@ VERIFY_SAMPLES = 20_000  # dense re-sampling of the whole trajectory for the sum
 RATIO_ROUNDING = 1e-9
 
 
+STOP_SLOWDOWN = 0.8  # each slow-down for the stops: the segment's peak tool speeds times this
+MAX_STOP_SLOWDOWNS = 8  # then refused (0.8^8: a sixth of the speed)
+
+
+@dataclass(frozen=True)
+class StopSlowdown:
+    """A segment slowed down for its protective stops (``plan(..., slow_for_stops=True)``).
+
+    Attributes:
+        index, name: the segment (its place in ``scenario.segments``).
+        linear, angular: the tool speed caps it got, m/s and rad/s: STOP_SLOWDOWN times the
+            peak tool speeds of the plan whose stops broke the clearance or a joint range there.
+        problem: what those stops did, in words.
+    """
+
+    index: int
+    name: str
+    linear: float
+    angular: float
+    problem: str
+
+    def summary(self) -> dict:
+        return {"segment": self.name, "index": self.index, "linear_m_s": self.linear,
+                "angular_deg_s": float(np.degrees(self.angular)), "problem": self.problem}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Plan:
     """A planned scenario.
@@ -89,6 +115,8 @@ class Plan:
             the joint range margin, the braking distances), None when planned without checking.
         collisions_allowed: planned with ``allow_collisions`` (for inspection): ``simulate``
             then runs stops that a controller's own stop limits would break, too.
+        slowed: the segments ``slow_for_stops`` slowed down so that their protective stops
+            keep their room, in the order it did (``StopSlowdown``: the tool speed caps set).
     """
 
     scenario: Scenario
@@ -99,6 +127,7 @@ class Plan:
     approaches: tuple[ApproachReport, ...] = ()
     stops: StopEnvelope | None = None  # built here, by the face: planning knows no stop
     collisions_allowed: bool = False
+    slowed: tuple[StopSlowdown, ...] = ()
 
     @property
     def robot(self) -> fr.Robot:
@@ -145,6 +174,7 @@ class Plan:
             "segments": [self._segment_summary(s) for s in self.segments],
             "collision": self._collision_summary(),
             "protective_stops": None if self.stops is None else self.stops.summary(),
+            "slowed_for_stops": [s.summary() for s in self.slowed],
             "approaches": [a.summary() for a in self.approaches],
             "planning_seconds": self.stage_seconds,
         }
@@ -632,6 +662,7 @@ def plan(
     progress: Progress | None = None,
     check_collisions: bool = True,
     allow_collisions: bool = False,
+    slow_for_stops: bool = False,
 ) -> Plan:
     """Plan a scenario: one joint trajectory through all its segments within the limits.
 
@@ -651,6 +682,10 @@ def plan(
         allow_collisions: return the plan even when a segment collides or comes closer than
             the scenario's clearance (``plan.clearance.violations()`` says where), or a stop
             would (``plan.stops.problems()``), for inspection.
+        slow_for_stops: where a protective stop would break the clearance or a joint range,
+            cap that segment's tool speeds at STOP_SLOWDOWN of its peak ones and plan again,
+            up to MAX_STOP_SLOWDOWNS times (``plan.slowed`` says which and to what; the
+            scenario file is not changed).
 
     Raises:
         ScenarioError: naming the file, the segment's YAML line and the reason when a segment
@@ -658,10 +693,34 @@ def plan(
             or a payload is too heavy to hold; or when a segment collides or comes closer than
             the scenario's ``clearance`` (naming the segment, the time, the two bodies and the
             penetration or the clearance), or a protective stop there would, or would brake a
-            joint past its range, unless `allow_collisions`.
+            joint past its range, unless `allow_collisions` (or, for the stops, unless
+            `slow_for_stops` finds speeds at which they do not).
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    slowed: list[StopSlowdown] = []
+    while True:
+        planned = _plan_once(scenario, jerk_limited, progress, check_collisions, allow_collisions)
+        stops = planned.stops
+        if stops is None or allow_collisions or not stops.problems():
+            return replace(planned, slowed=tuple(slowed))
+        slowdown = _stop_slowdown(planned) if slow_for_stops and len(slowed) < MAX_STOP_SLOWDOWNS else None
+        if slowdown is None:
+            if slowed:
+                hint = f"(slowed {len(slowed)} times for its stops, to {_caps(slowed[-1])}, and still)"
+            else:
+                hint = ("(forgepath plan --allow-collisions writes the plan for inspection; --slow-for-stops slows "
+                        "the segment until its stops keep their room)")  # fmt: skip
+            raise stop_refusal(scenario, planned.task, stops, hint)
+        _log.warning("%s: segment %d (%s) slowed to %s: %s", scenario.name, slowdown.index, slowdown.name,
+                     _caps(slowdown), slowdown.problem)  # fmt: skip
+        slowed.append(slowdown)
+        scenario = _with_speed_caps(scenario, slowdown)
+
+
+def _plan_once(scenario: Scenario, jerk_limited: bool, progress: Progress | None, check_collisions: bool,
+               allow_collisions: bool) -> Plan:  # fmt: skip
+    """One planning pass (``plan``); its stops' problems are left to the caller."""
     planner = _Planner(scenario, jerk_limited, check_collisions, allow_collisions)
     _check_payloads_holdable(planner)
     total = len(scenario.segments) + 1  # + the dense verification at the end
@@ -690,9 +749,7 @@ def plan(
         values = np.concatenate([d for _, d in samples]) if samples else np.zeros(0)
         clearance = ClearanceReport(tuple(planner.clearances), planner.checker.required_clearance, times, values,
                                     planner.seconds["collision"])  # fmt: skip
-    stops = None
-    if planner.checker is not None:
-        stops = _check_stops(scenario, task, planner, allow_collisions)
+    stops = None if planner.checker is None else _check_stops(scenario, task, planner)
     if progress is not None:
         progress(total, total, "planned")
     return Plan(scenario, task, report, planner.seconds, clearance, approaches=tuple(planner.approach_reports),
@@ -704,10 +761,9 @@ def _move_cap(segment: sc.Move) -> ToolSpeedCap | None:
     return None if segment.speed is None else ToolSpeedCap(float(segment.speed.linear), float(segment.speed.angular))
 
 
-def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_collisions: bool):
-    """The protective stops from the plan's free motion (control/hybrid/stop_envelope.py): a
-    ScenarioError at the segment where one would break the clearance or a joint range, unless
-    collisions are allowed; None, with a warning, without the C compiler the braking needs."""
+def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner"):
+    """The protective stops from the plan's free motion (control/hybrid/stop_envelope.py); None,
+    with a warning, without the C compiler the braking needs."""
     from forgepath.control.hybrid.controller_library import NoCompilerError
     from forgepath.control.hybrid.stop_envelope import check_stop_envelope
 
@@ -717,16 +773,48 @@ def _check_stops(scenario: Scenario, task: CellTask, planner: "_Planner", allow_
         _log.warning("%s: protective stops not checked: %s", scenario.name, exc)
         return None
     planner.seconds["stops"] = stops.seconds
-    if stops.problems() and not allow_collisions:
-        raise stop_refusal(scenario, task, stops, "(forgepath plan --allow-collisions writes the plan for inspection)")
     return stops
+
+
+def _worst_stop_segment(task: CellTask, stops: "StopEnvelope") -> SegmentTiming:
+    """The segment where the stop that breaks the clearance (else a joint range) starts."""
+    at = stops.time if stops.min_clearance < stops.required else stops.overrun_time
+    return next((s for s in task.segments if s.t_start <= at <= s.t_end), task.segments[-1])
+
+
+def _stop_slowdown(planned: Plan) -> StopSlowdown | None:
+    """STOP_SLOWDOWN of the peak tool speeds of the segment whose stops break the clearance or a
+    joint range; None for a segment without speed caps to lower, or one already at rest."""
+    timing = _worst_stop_segment(planned.task, planned.stops)
+    segment = planned.scenario.segments[timing.index]
+    if "speed" not in type(segment).model_fields:
+        return None
+    t = np.linspace(timing.t_start, timing.t_end, max(2, int(np.ceil((timing.t_end - timing.t_start) / 1e-3)) + 1))
+    q, qd, _ = planned.trajectory.sample(t)
+    linear, angular = (float(v.max()) for v in tool_speeds(planned.robot, q, qd))
+    if linear <= 0.0 and angular <= 0.0:
+        return None
+    return StopSlowdown(timing.index, timing.name, STOP_SLOWDOWN * linear, STOP_SLOWDOWN * angular,
+                        "; ".join(planned.stops.problems()))  # fmt: skip
+
+
+def _with_speed_caps(scenario: Scenario, slowdown: StopSlowdown) -> Scenario:
+    """The scenario with segment `slowdown.index`'s tool speed caps set to the slowdown's (its
+    file, lines and every other value kept)."""
+    caps = sc.SpeedLimits(linear=f"{slowdown.linear!r} m/s", angular=f"{slowdown.angular!r} rad/s")
+    segments = list(scenario.segments)
+    segments[slowdown.index] = segments[slowdown.index].model_copy(update={"speed": caps})
+    return scenario.model_copy(update={"segments": tuple(segments)})
+
+
+def _caps(slowdown: StopSlowdown) -> str:
+    return f"{slowdown.linear:.3g} m/s and {np.degrees(slowdown.angular):.3g} deg/s"
 
 
 def stop_refusal(scenario: Scenario, task: CellTask, stops: "StopEnvelope", hint: str) -> ScenarioError:
     """The ScenarioError for `stops` that break the clearance or a joint range, at the segment
     where the worst one starts, with what to do and `hint`."""
-    at = stops.time if stops.min_clearance < stops.required else stops.overrun_time
-    segment = next((s for s in task.segments if s.t_start <= at <= s.t_end), task.segments[-1])
+    segment = _worst_stop_segment(task, stops)
     advice = f"; slow the segment down (its speed) or give the arm more room {hint}"
     return scenario.error_at(segment.index, "; ".join(stops.problems()) + advice)
 

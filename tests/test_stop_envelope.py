@@ -5,7 +5,10 @@ MuJoCo by asking the simulated controller for that very stop."""
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pinocchio as pin
@@ -173,3 +176,54 @@ def test_a_firmer_stop_is_checked_again_with_its_own_limits(billet_allowed):
     # than either limit (J2) need not
     assert stops.braking_distance.max() < 0.9 * plan_stops.braking_distance.max()
     assert not stops.problems()
+
+
+def _peak_tool_speed(plan, segment) -> float:
+    """m/s, the segment's peak TCP speed by numeric Pinocchio at 1 ms."""
+    t = np.arange(segment.t_start, segment.t_end, 1e-3)
+    q, qd, _ = plan.trajectory.sample(t)
+    data = plan.robot.model.createData()
+    peak = 0.0
+    for a, b in zip(q, qd):
+        pin.forwardKinematics(plan.robot.model, data, a, b)
+        v = pin.getFrameVelocity(plan.robot.model, data, plan.robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        peak = max(peak, float(np.linalg.norm(v.linear)))
+    return peak
+
+
+def test_press_tending_without_jerk_limits_is_slowed_until_no_stop_hits_the_ram():
+    fast = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, allow_collisions=True)
+    plan = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, slow_for_stops=True)
+    assert [s.name for s in plan.slowed] == ["over_chute"], plan.slowed
+    assert "preform and obstacle ram collide" in plan.slowed[0].problem
+    assert not plan.stops.problems() and plan.summary()["within_limits"]
+    assert plan.summary()["slowed_for_stops"][0]["segment"] == "over_chute"
+    chute = next(s for s in plan.segments if s.name == "over_chute")
+    fast_chute = next(s for s in fast.segments if s.name == "over_chute")
+    peak = _peak_tool_speed(plan, chute)
+    assert peak <= plan.slowed[0].linear * (1 + 1e-6)
+    assert plan.slowed[0].linear == pytest.approx(0.8 * _peak_tool_speed(fast, fast_chute), rel=2e-3)
+    # MuJoCo: stops asked for every 10 ms of the slowed move's last 40 % (where the fast one's hit)
+    starts = np.arange(chute.t_start + 0.6 * (chute.t_end - chute.t_start), chute.t_end, 0.01)
+    for at in starts:
+        res = fp.simulate(None, plan=plan, duration=float(at) + 0.6, faults=[F.StopRequest(at=float(at))])
+        assert not any("obstacle_ram" in c["bodies"] for c in res.metrics.get("unplanned_contacts", [])), at
+
+
+def test_a_swing_short_of_its_joint_stop_is_slowed_until_its_stops_stay_in_range(tmp_path):
+    path = tmp_path / "short_of_the_stop.yaml"
+    path.write_text(SWING.format(end=184.0))
+    out = tmp_path / "plan"
+    done = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(path), "-o", str(out), "--slow-for-stops",
+                           "-q"], capture_output=True, text=True)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "slowed for its protective stops: segment 'swing' to" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["slowed_for_stops"]) >= 2 and summary["protective_stops"]["joint_range_margin_deg"] > 0
+    plan = fp.plan(path, slow_for_stops=True)
+    assert len(plan.slowed) == len(summary["slowed_for_stops"]) and plan.stops.joint_overrun < 0
+    # MuJoCo: the stop that came closest to the range's end stays inside it
+    res = fp.simulate(None, plan=plan, duration=plan.stops.overrun_time + 1.5,
+                      faults=[F.StopRequest(at=plan.stops.overrun_time)])  # fmt: skip
+    assert res.log["q"][:, 0].max() < plan.robot.limits.position_max[0]
+    assert not any("joint limit" in p for p in safety_problems(res))
