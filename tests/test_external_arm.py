@@ -97,15 +97,21 @@ def test_the_ur10_cell_has_the_tool_and_the_scenarios_solids(plan):
     assert m.geom("tool_shape0").size[:2] == pytest.approx([0.035, 0.055])
 
 
+def _until_deburring(plan) -> float:
+    """s: the approach (gentle: 100 mm/s), the descent and the loading, then 1 s of deburring."""
+    return next(s for s in plan.segments if s.name == "deburr").t_start + 1.0
+
+
 @pytest.fixture(scope="module")
 def runs(plan):
-    return {c: fp.simulate(None, controller=c, plan=plan, duration=3.0) for c in ("hybrid", "pid", "ctc")}
+    duration = _until_deburring(plan)
+    return {c: fp.simulate(None, controller=c, plan=plan, duration=duration) for c in ("hybrid", "pid", "ctc")}
 
 
 def test_the_ur10_scenario_simulates_with_the_hybrid_controller(runs):
     m, log = runs["hybrid"].metrics, runs["hybrid"].log
     assert m["diverged"] == 0 and m["nan_hold_s"] == 0.0
-    assert log.duration == pytest.approx(3.0)
+    assert log.duration == pytest.approx(_until_deburring(runs["hybrid"].plan), abs=1e-3)
     assert log["in_contact"][log["contact_ref"]].mean() > 0.95  # pressing the plate from load_force on
     assert m["rms_force_error_N"] < 5.0 and m["rms_position_error_mm"] < 2.0
     assert m["unplanned_contact_peak_force_N"] == 0.0 and "unplanned_contacts" not in m
