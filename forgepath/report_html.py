@@ -244,12 +244,35 @@ def _plan_section(folder: Path, plan: Any) -> str:
                             f"<td class=\"num\">{_e(_format('t', seg.get('t_end_s'), 3))}</td>"
                             f"<td>{_e(limits or '-')}</td></tr>")  # fmt: skip
             parts.append("<table>\n" + "\n".join(rows) + "\n</table>")
+        parts.extend(_stops_paragraphs(summary))
     plots = _pngs(plan_dir, PLAN_PLOTS)
     if plots:
         parts.append(_grid([_figure(folder, plan_dir / name, caption) for name, caption in plots], 2))
     elif not isinstance(summary, dict):
         parts.append('<p class="missing">no plan folder</p>')
     return "\n".join(parts)
+
+
+def _stops_paragraphs(summary: dict) -> list[str]:
+    """Where a protective stop from the plan takes the arm, and the segments slowed for it."""
+    parts = []
+    stops = summary.get("protective_stops")
+    if isinstance(stops, dict):
+        closest, margin = stops.get("min_clearance_m"), stops.get("joint_range_margin_deg")
+        room = ("no braking comes near the cell" if closest is None else
+                f"the closest {closest * 1e3:.1f} mm ({' / '.join(stops.get('closest_pair') or ())} "
+                f"at {_format('t', stops.get('t_s'), 2)} s)")  # fmt: skip
+        within = f", at least {margin:.0f} deg inside every joint range" if margin is not None else ""
+        problems = stops.get("problems") or []
+        verdict = (f'<span class="bad">{_e("; ".join(problems))}</span>' if problems
+                   else '<span class="good">clear</span>')  # fmt: skip
+        parts.append(f"<p>Protective stops from {_e(stops.get('stops_checked'))} states of the free motion: "
+                     f"{_e(room)}{_e(within)}; {verdict}.</p>")  # fmt: skip
+    for slowed in summary.get("slowed_for_stops") or ():
+        parts.append(f"<p>Segment {_e(slowed.get('segment'))} slowed to {_e(_format('v', slowed.get('linear_m_s'), 3))} "
+                     f"m/s and {_e(_format('w', slowed.get('angular_deg_s'), 0))} deg/s for its protective stops "
+                     f"(at its speed: {_e(slowed.get('problem'))}).</p>")  # fmt: skip
+    return parts
 
 
 def _percent(rate: Any) -> str:

@@ -92,6 +92,10 @@ def report(tmp_path_factory) -> Path:
         "segments": [{"name": "approach", "type": "move", "t_start_s": 0.0, "t_end_s": 1.2,
                       "limits_reached": {"velocity": ["joint1"]}},
                      {"name": "descend <fast>", "type": "line", "t_start_s": 1.2, "t_end_s": 2.0, "limits_reached": {}}],
+        "protective_stops": {"stops_checked": 281, "min_clearance_m": 0.01007, "closest_pair": ["tool", "obstacle <wall>"],
+                             "t_s": 0.29, "joint_range_margin_deg": 35.2, "problems": []},
+        "slowed_for_stops": [{"segment": "approach", "linear_m_s": 5.41, "angular_deg_s": 387.2,
+                              "problem": "a protective stop at t = 0.290 s would make tool and obstacle <ram> collide"}],
     }  # fmt: skip
     (folder / "plan" / "summary.json").write_text(json.dumps(summary))
     comparison = {}
@@ -140,6 +144,12 @@ def test_the_page_is_static_relative_and_escaped(report):
     )
     assert "&lt;script&gt;alert(&quot;x&quot;)&lt;/script&gt; &amp; &quot;quotes&quot;" in page
     assert "descend &lt;fast&gt;" in page
+    assert (
+        "Protective stops from 281 states of the free motion: the closest 10.1 mm (tool / obstacle &lt;wall&gt; "
+        'at 0.29 s), at least 35 deg inside every joint range; <span class="good">clear</span>'
+    ) in page
+    assert "Segment approach slowed to 5.410 m/s and 387 deg/s for its protective stops" in page
+    assert "obstacle &lt;ram&gt; collide" in page
     # the metrics table: one column per controller, units stated
     table = page.split("<h2>Metrics</h2>", 1)[1].split("</table>", 1)[0]
     assert '<th class="num">hybrid</th><th class="num">pid</th>' in table
