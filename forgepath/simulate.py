@@ -110,8 +110,8 @@ def _stops_of(plan: Plan, controller: Any) -> Plan:
         return plan
     stops = check_stop_envelope(plan.task, task_checker(plan.task), controller.binding.lib, fallback)
     if stops.problems() and not plan.collisions_allowed:
-        hint = (f"(the controller's stop_acceleration_fraction {fallback.stop_acceleration_fraction:g} "
-                f"brakes farther than the plan's check; --set controller.fallback.stop_acceleration_fraction)")  # fmt: skip
+        hint = (f"(braking with the controller's stop_acceleration_fraction {fallback.stop_acceleration_fraction:g}, "
+                "not the plan check's default; --set controller.fallback.stop_acceleration_fraction)")  # fmt: skip
         raise stop_refusal(plan.scenario, plan.task, stops, hint)
     logger.info("%s: protective stops checked again with the controller's stop limits: %d stops, least clearance %.1f mm",
                 plan.scenario.name, stops.stops, stops.min_clearance * 1e3)  # fmt: skip

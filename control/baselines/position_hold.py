@@ -1,8 +1,8 @@
 """The protective stop of the baselines, which have no braking profile of their own: from the
 step after the request the reference is the position measured there, at rest, with the payload
 carried then, and each joint's loop brakes as hard as its gains and torque limits let it (an
-industrial joint controller's "hold position"); held until reset. The step's info names it as the C step's does (value: the
-fastest joint's speed then, rad/s; index: that joint)."""
+industrial joint controller's "hold position"); held until reset. The step's info names it as
+the C step's does (value: the fastest joint's speed then, rad/s; index: that joint)."""
 
 from __future__ import annotations
 
