@@ -264,8 +264,15 @@ def test_a_stop_on_an_estimate_with_a_negative_inertia_stays_stable():
     # it, comes out with Izz = -0.09 kg m^2 about the TCP. The tool-collision rule stops the
     # arm while loading the force. Compensating that estimate at the commanded acceleration,
     # the stop spun joint 6 to 245 rad/s within 14 ms and threw the arm into the plate and the
-    # stand (0.6 m, 1351 joint limit violations); as a point mass, it brakes and rests
-    ur10 = fp.plan("scenarios/ur10_deburr.yaml", jerk_limited=False)
+    # stand (0.6 m, 1351 joint limit violations); as a point mass, it brakes and rests.
+    # The approach at the speed that case had (its move's caps lifted: before the planner kept
+    # a move's caps, it ran at full speed, 0.23 s; capped, 2.9 s, the drift's stop comes later
+    # and elsewhere: bench/RESULTS.md, session 23)
+    from forgepath.overrides import with_values
+
+    fast = {"segments.approach.speed.linear": "10 m/s", "segments.approach.speed.angular": "3000 deg/s"}
+    ur10 = fp.plan(with_values("scenarios/ur10_deburr.yaml", fast).scenario, jerk_limited=False)
+    assert ur10.segments[0].t_end < 0.3
     log = _run(ur10, 2.4, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)]).log
     event, k = _event(log)
     assert event == EVENTS["collision"] and 1.5 < log["t"][k] < 1.7
