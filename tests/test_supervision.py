@@ -282,6 +282,27 @@ def test_a_stop_on_an_estimate_with_a_negative_inertia_stays_stable():
     _at_rest(log, log["t"][k] + 0.5, ur10)
 
 
+def test_a_stop_on_an_estimate_centred_metres_away_holds_the_plans_payload_instead():
+    # ur10_deburr as shipped (its approach capped at 100 mm/s), the reading drifting at 100 N/s
+    # from 0.2 s: the estimate, fitting it, put its 2 kg 9.8 m above the tool (19 kg m of first
+    # moment). The model_error stop at 2.09 s compensated that as a point mass: joints 2-5 at
+    # their torque limits from its first step, joint 6 at 48 rad/s, the tool 1.7 kN on the plate,
+    # never at rest. An estimate centred beyond PAYLOAD_COM_RADIUS_MAX (1 m) is not compensated:
+    # the plan's payload is
+    ur10 = fp.plan("scenarios/ur10_deburr.yaml", jerk_limited=False)
+    res = _run(ur10, 5.0, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["model_error"] and 1.9 < log["t"][k] < 2.3
+    estimate = res.controller.payload_estimate
+    assert np.linalg.norm(estimate[1:4]) / estimate[0] > 1.0  # the case the rule is for
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    assert np.abs(log["tau_cmd"][k:]).max(axis=0)[1] < 0.5 * ur10.robot.limits.torque_max[1]  # joint 2 not at its limit
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.1, np.max(travel)
+    _at_rest(log, log["t"][k] + 2.0, ur10)
+
+
 def test_a_reading_that_drifts_beyond_what_the_model_error_may_carry_stops_the_arm(billet_plans):
     # billet transfer, a bias drifting at 500 N/s from 0.2 s: the slow observer takes up what
     # the model (the reading in it) does not explain of the joint torques, so the collision

@@ -13,6 +13,8 @@
  * that compensates the reading takes it live again, then holds it: a pick, a place or a
  * ladle filling changes what the sensor reads of the payload, and the arm's jolt settles. */
 #define PAYLOAD_SETTLE_TIME 0.1
+/* m from the TCP: an estimated payload's centre beyond it is no payload a tool carries. */
+#define PAYLOAD_COM_RADIUS_MAX 1.0
 /* Time constants (1 / sqrt(stop_kp)) the stop's tracking takes to settle after its profile. */
 #define STOP_SETTLE_TIME_CONSTANTS 5.0
 
@@ -153,6 +155,17 @@ static void payload_wrench(fp_controller *c, const double *q, const double *qd, 
     }
 }
 
+/* An estimate the stop may compensate (as a point mass): a positive mass whose centre lies within
+ * PAYLOAD_COM_RADIUS_MAX of the TCP; else the plan's payload (the last set). Fitting a reading
+ * that drifted at 100 N/s from 0.2 s, a UR10's estimate put its 2 kg 9.8 m above the tool (a
+ * first moment of 19 kg m): compensated, the model_error stop at 2.09 s saturated joints 2-5
+ * from its first step, spun joint 6 to 48 rad/s and pressed the tool 1.7 kN into the plate. */
+static int estimate_plausible(const fp_controller *c)
+{
+    const double *p = c->estimate;
+    return p[0] > 1e-9 && sqrt(p[1] * p[1] + p[2] * p[2] + p[3] * p[3]) <= PAYLOAD_COM_RADIUS_MAX * p[0];
+}
+
 static const double *stop_wrench(fp_controller *c, const double *q, const double *qd, const double *wrench,
                                  const double *acceleration, double model[6])
 {
@@ -160,7 +173,7 @@ static const double *stop_wrench(fp_controller *c, const double *q, const double
     if (wrench != NULL && stop_reads_wrench(c)) {
         return wrench;
     }
-    if (payload_known(c) && !c->s.known_payload) {
+    if (payload_known(c) && !c->s.known_payload && estimate_plausible(c)) {
         fpc_point_mass(c->estimate, estimate);
         payload_wrench(c, q, qd, acceleration, estimate, model);
     } else {
