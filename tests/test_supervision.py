@@ -168,9 +168,9 @@ def test_a_pick_that_comes_due_during_a_stop_does_not_hand_the_stop_a_drifting_r
     # into the furnace's back wall (1967 N). Since, the stop halts the cell's program, so the
     # pick is not made and the controller not told of it (tests/test_program_halt.py); a pick
     # the cell tells it of in a stop is the ladle's case below
-    # (the model-error rule, which holds the payload's model, is off: this is the stop of any
-    # event that believes the reading)
-    off = {"supervision": {"model_error_fraction": 0.0}}
+    # (the model-error and payload-mismatch rules, which hold the payload's model, are off: this
+    # is the stop of any event that believes the reading)
+    off = {"supervision": {"model_error_fraction": 0.0, "payload_mismatch_time": 0.0}}
     log = _run(billet_plans[True], 3.2, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.18)], **off).log
     event, k = _event(log)
     assert event == EVENTS["tracking"] and 1.3 < log["t"][k] < 1.4
@@ -187,7 +187,7 @@ def test_a_stop_before_the_warm_up_holds_the_reading_it_had_when_the_arm_came_to
     # arm (0.07 rad/s 1.4 s later, never at rest); its joint torques held once the arm has
     # settled, the arm rests. The plan opens the tongs at 2.28 s: the stop takes the reading
     # live again for 0.1 s (the billet leaves it), drift and all, and rests again
-    off = {"supervision": {"model_error_fraction": 0.0}}  # (as above)
+    off = {"supervision": {"model_error_fraction": 0.0, "payload_mismatch_time": 0.0}}  # (as above)
     log = _run(billet_plans[False], 3.0, [F.FTBiasDrift(rate=(0, 0, 2e3, 0, 0, 0), at=0.5)], **off).log
     event, k = _event(log)
     assert event == EVENTS["tracking"] and 1.5 < log["t"][k] < 1.7
@@ -273,7 +273,9 @@ def test_a_stop_on_an_estimate_with_a_negative_inertia_stays_stable():
     fast = {"segments.approach.speed.linear": "10 m/s", "segments.approach.speed.angular": "3000 deg/s"}
     ur10 = fp.plan(with_values("scenarios/ur10_deburr.yaml", fast).scenario, jerk_limited=False)
     assert ur10.segments[0].t_end < 0.3
-    log = _run(ur10, 2.4, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)]).log
+    # (payload_mismatch, which names the drift at 0.7 s and holds the model, off)
+    log = _run(ur10, 2.4, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)],
+               supervision={"payload_mismatch_time": 0.0}).log  # fmt: skip
     event, k = _event(log)
     assert event == EVENTS["collision"] and 1.5 < log["t"][k] < 1.7
     travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
@@ -290,7 +292,8 @@ def test_a_stop_on_an_estimate_centred_metres_away_holds_the_plans_payload_inste
     # never at rest. An estimate centred beyond PAYLOAD_COM_RADIUS_MAX (1 m) is not compensated:
     # the plan's payload is
     ur10 = fp.plan("scenarios/ur10_deburr.yaml", jerk_limited=False)
-    res = _run(ur10, 5.0, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)])
+    off = {"supervision": {"payload_mismatch_time": 0.0}}  # (which names the drift at 0.7 s)
+    res = _run(ur10, 5.0, [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=0.2)], **off)
     log = res.log
     event, k = _event(log)
     assert event == EVENTS["model_error"] and 1.9 < log["t"][k] < 2.3
@@ -303,12 +306,57 @@ def test_a_stop_on_an_estimate_centred_metres_away_holds_the_plans_payload_inste
     _at_rest(log, log["t"][k] + 2.0, ur10)
 
 
+@pytest.mark.parametrize("kept", [0.0, 0.5])
+def test_a_payload_dropped_in_free_motion_stops_the_arm(billet_plans, kept):
+    # billet transfer carries 20 kg from 1.40 s. Dropped at 1.8 s (or half of it broken off),
+    # nothing else saw it: the arm takes the reading as it is and tracked on within 0.9 mm, the
+    # estimator rejected every observation from then on (its estimate stuck at 16 kg), and the
+    # run ended clean. The reading is now off the payload learnt by what was lost: m g
+    at, plan = 1.8, billet_plans[True]
+    res = _run(plan, 3.2, [F.PayloadDrop(at=at, fraction_kept=kept)])
+    log = res.log
+    event, k = _event(log)
+    assert event == EVENTS["payload_mismatch"] and at < log["t"][k] <= at + 0.35, (event, log["t"][k])
+    assert log["event_value"][k] == pytest.approx((1.0 - kept) * 20.0 * 9.81, rel=0.1)
+    _at_rest(log, log["t"][k] + 0.6, plan)
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    assert any("payload_mismatch" in p for p in safety_problems(res))
+
+
+@pytest.mark.parametrize("rate", [200.0, 2e3])
+def test_a_reading_drifting_off_the_payload_learnt_is_a_payload_mismatch(billet_plans, rate):
+    # billet transfer, a bias drifting along the sensor's z from 0.2 s: by the end of the
+    # estimate's warm-up the reading is off what it learnt. At 200 N/s nothing saw it before
+    # (0.52 of the model error's bound at the end, 0.8 kN of false reading); at 2 kN/s
+    # model_error stopped the arm at 0.99 s. Held on the payload's model, the arm rests at once
+    log = _run(billet_plans[True], 2.0, [F.FTBiasDrift(rate=(0, 0, rate, 0, 0, 0), at=0.2)]).log
+    event, k = _event(log)
+    assert event == EVENTS["payload_mismatch"] and log["t"][k] < 0.8, (event, log["t"][k])
+    travel = np.linalg.norm(log["tool_pos"][k:] - log["tool_pos"][k], axis=1)
+    assert np.max(travel) < 0.005, np.max(travel)
+    assert not np.any(log["unplanned_contact_force_n"] > 0)
+    _at_rest(log, log["t"][k] + 0.5, billet_plans[True])
+
+
+def test_picks_places_and_pours_are_no_payload_mismatch(billet_plans):
+    # the estimator restarts at each payload the plan sets (a pick, a place, a pour's every
+    # step), so what the plan carries is never a mismatch; with the rule's time at 10 ms (20x
+    # shorter), with F/T noise of 1 N and the links' model 20 % off, none is raised
+    ladle = fp.plan("scenarios/ladle_pouring.yaml")
+    for plan in (billet_plans[True], ladle):
+        for options in ({"noise_wrench": 1.0}, {"model_mass_scale": 1.2}):
+            res = _run(plan, plan.trajectory.duration, supervision={"payload_mismatch_time": 0.01}, **options)
+            assert _event(res.log)[0] is None, (plan.scenario.name, options, res.metrics.get("protective_stop"))
+
+
 def test_a_reading_that_drifts_beyond_what_the_model_error_may_carry_stops_the_arm(billet_plans):
     # billet transfer, a bias drifting at 500 N/s from 0.2 s: the slow observer takes up what
     # the model (the reading in it) does not explain of the joint torques, so the collision
     # residual stays small, and the arm keeps its path: 1.8 kN of false reading by the end and
-    # no event at all. The observer near its bound names it
-    log = _run(billet_plans[True], 4.5, [F.FTBiasDrift(rate=(0, 0, 500.0, 0, 0, 0), at=0.2)]).log
+    # no event at all. The observer near its bound names it (payload_mismatch, which names such
+    # a drift first, off)
+    log = _run(billet_plans[True], 4.5, [F.FTBiasDrift(rate=(0, 0, 500.0, 0, 0, 0), at=0.2)],
+               supervision={"payload_mismatch_time": 0.0}).log  # fmt: skip
     event, k = _event(log)
     assert event == EVENTS["model_error"] and 0 <= log["event_index"][k] < 6 and log["t"][k] < 3.75
     assert abs(log["event_value"][k]) > log["event_threshold"][k] > 0.0
@@ -564,9 +612,10 @@ POST = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(
         ([F.SurfaceRemoved(surface="workpiece", at=T)], "surface_missing", T + 2.5, {}),
         ([], "force_limit", T, {"supervision": {"force_limit": 100.0}}),
         ([], "tracking", 1.0, {"supervision": {"tracking_error_max": 1e-5}}),
+        ([F.PayloadDrop(at=1.0)], "payload_mismatch", 1.3, {}),
     ],
     ids=["encoder_jump", "ft_nonfinite", "ft_zero", "ft_freeze", "tool_collision", "link_collision",
-         "surface_missing", "force_limit", "tracking"],
+         "surface_missing", "force_limit", "tracking", "payload_drop"],
 )  # fmt: skip
 def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, faults, kind, duration, options):
     # the logged inputs of the simulated run replayed into the exported C controller's API

@@ -122,6 +122,10 @@ class SupervisionSettings:
             of the bound at most (ur10_deburr with its links' model 20 % heavier).
         model_error_time: s, for this long (a link that hits something is the collision
             rule's, within 2 ms; the observer's estimate takes up the hit too).
+        payload_mismatch_time: s, in free motion with the payload estimated, the estimator
+            rejecting every observation (a force residual beyond its ``outlier_force``) for
+            this long: the reading no longer fits the payload it had learnt (a payload dropped
+            or broken off, a sensor offset that jumped). 0: off.
         collision_retract_angle: rad, after a link collision (the joint-torque residual rule)
             the stop gives way by this much in joint space along the external joint torque,
             each joint's share scaled by its Table 1 torque (a reflex, as industrial arms
@@ -153,6 +157,7 @@ class SupervisionSettings:
     collision_retract_angle: float = 0.05
     model_error_fraction: float = 0.9
     model_error_time: float = 0.1
+    payload_mismatch_time: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -422,6 +427,7 @@ def c_settings(controller: HybridController):
         collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
         collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
         model_error_fraction=v.model_error_fraction, model_error_time=v.model_error_time,
+        payload_mismatch_time=v.payload_mismatch_time,
         contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
         force_error_fraction=v.force_error_fraction, force_error_floor=v.force_error_floor,
         force_error_time=v.force_error_time,

@@ -136,6 +136,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("collision_retract_angle", "double", 1, "rad, a link collision's give-way along the external joint torque"),
         ("model_error_fraction", "double", 1, "the observer's model error beyond this share of observer_bound on a joint (0: off)"),
         ("model_error_time", "double", 1, "s, for this long: model_error"),
+        ("payload_mismatch_time", "double", 1, "s of the payload estimator's observations rejected in a row: payload_mismatch (0: off)"),
     ]  # fmt: skip
 
 
@@ -356,6 +357,8 @@ typedef struct fp_controller {{
     int estimator_has_filter, estimator_has_last_t, estimator_has_update;
     double estimator_last_t, estimator_last_update, accepted_time;
     long rejected;
+    int rejecting; /* the estimator's last observation was rejected, as every one since rejected_since (s) */
+    double rejected_since, rejected_force; /* s; N, the last rejected observation's force residual */
     /* disturbance observer */
     double disturbance[FP_NQ], observer_q0[FP_NQ], observer_v0[FP_NQ], observer_wrench0[6], observer_previous_t;
     int observer_has_previous;

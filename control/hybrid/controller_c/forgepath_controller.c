@@ -127,6 +127,7 @@ const char *fp_settings_problem(const fp_settings *s)
             AS_TEXT(FP_MAX_RETRACT_ANGLE) " rad (the retraction is a joint step from the Jacobian at the stop)");
     REQUIRE(s->model_error_fraction >= 0.0 && s->model_error_time >= 0.0,
             "model_error_fraction and model_error_time must be >= 0");
+    REQUIRE(s->payload_mismatch_time >= 0.0, "payload_mismatch_time must be >= 0");
 #undef REQUIRE
     return NULL;
 }
@@ -189,6 +190,7 @@ int fp_controller_set_payload(fp_controller *c, const double payload[10])
      * pushed the tongs 0.23 m on into the furnace's back wall (1967 N). */
     memcpy(c->estimate, payload, sizeof c->estimate);
     memcpy(c->covariance, c->s.estimator_prior_covariance, sizeof c->covariance);
+    c->rejecting = 0;
     if (!c->stopping) {
         c->accepted_time = 0.0;
     }
@@ -585,6 +587,8 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
         /* (not from the step an event is raised on: the estimate the stop compensates does
          * not learn the readings of a fault) */
         fpc_estimator_observe(c, t, c->regressor, c->wrench_tool);
+    } else {
+        c->rejecting = 0; /* payload_mismatch counts observations in a row */
     }
 
     /* the observer's interval is the measurements': a sample delivered again (a delay line

@@ -124,8 +124,14 @@ void fpc_estimator_observe(fp_controller *c, double t, const double *regressor, 
     if (c->accepted_time >= c->s.estimator_warmup_time &&
         sqrt(dot3(residual, residual)) * c->s.estimator_force_noise > c->s.estimator_outlier_force) {
         c->rejected += 1;
+        if (!c->rejecting) {
+            c->rejecting = 1;
+            c->rejected_since = t;
+        }
+        c->rejected_force = sqrt(dot3(residual, residual)) * c->s.estimator_force_noise;
         return;
     }
+    c->rejecting = 0;
     memcpy(c->estimate, estimate, sizeof c->estimate);
     memcpy(c->covariance, covariance, sizeof c->covariance);
     c->accepted_time += elapsed;

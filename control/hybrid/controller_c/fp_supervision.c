@@ -113,13 +113,15 @@ static int payload_known(const fp_controller *c)
  * and the joint torque residual's, whose model holds the reading, so that it fires when the
  * reading does not explain the torques (an arm that hit something, or a reading that drifts:
  * at 20 kN/s from 0.2 s, compensated, it drove the tool 0.76 m on and 21 kN into the press),
- * and model_error's (the same, of what the slow observer has taken up). Then the prior's
- * model. */
+ * and model_error's (the same, of what the slow observer has taken up), and payload_mismatch's
+ * (the reading off the payload learnt: a payload lost, whose model the hold then carries
+ * a little too much of, or a reading that drifts or jumped, which would drive the arm). Then
+ * the prior's model. */
 static int reading_disbelieved(const fp_controller *c)
 {
     int kind = c->info.event;
     return kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
-           kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR ||
+           kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR || kind == FP_EVENT_PAYLOAD_MISMATCH || kind == FP_EVENT_PAYLOAD_MISMATCH ||
            (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
 }
 
@@ -555,6 +557,15 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
         c->collision_count = beyond ? c->collision_count + 1 : 0;
         if (c->collision_count >= (index < 0 ? c->s.force_limit_steps : c->s.collision_steps)) {
             fpc_raise_event(c, t, FP_EVENT_COLLISION, index, value, threshold);
+            return;
+        }
+        /* the payload estimator rejecting every observation for payload_mismatch_time: the
+         * reading stays off the payload it had learnt by more than outlier_force, which no
+         * motion explains (a payload dropped or broken off, a sensor offset that jumped). The
+         * arm itself tracks on (it takes the reading as it is), so nothing else saw a 20 kg
+         * billet dropped in the carry: the estimate stayed at 16 kg, the run ended clean */
+        if (c->s.payload_mismatch_time > 0.0 && c->rejecting && t - c->rejected_since >= c->s.payload_mismatch_time) {
+            fpc_raise_event(c, t, FP_EVENT_PAYLOAD_MISMATCH, -1, c->rejected_force, c->s.estimator_outlier_force);
             return;
         }
         if (!beyond) {
