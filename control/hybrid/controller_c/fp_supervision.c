@@ -121,7 +121,7 @@ static int reading_disbelieved(const fp_controller *c)
 {
     int kind = c->info.event;
     return kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
-           kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR || kind == FP_EVENT_PAYLOAD_MISMATCH || kind == FP_EVENT_PAYLOAD_MISMATCH ||
+           kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR || kind == FP_EVENT_PAYLOAD_MISMATCH ||
            (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
 }
 
