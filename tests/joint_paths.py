@@ -71,6 +71,19 @@ def tool_rotation(robot: fr.Robot, q: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def numeric_tool_speeds(robot: fr.Robot, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool frame speeds at each sample (m/s, rad/s) by numeric Pinocchio: the norms of the
+    frame velocity's halves, LOCAL_WORLD_ALIGNED (not planning's tool_speeds)."""
+    data = robot.model.createData()
+    linear, angular = [], []
+    for a, b in zip(q, qd):
+        pin.forwardKinematics(robot.model, data, a, b)
+        v = pin.getFrameVelocity(robot.model, data, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        linear.append(np.linalg.norm(v.linear))
+        angular.append(np.linalg.norm(v.angular))
+    return np.array(linear), np.array(angular)
+
+
 def finite_difference_tool_tangent(robot: fr.Robot, path, step: float = 1e-5) -> ToolTangent:
     """|dp/ds| and |omega_s| from forward kinematics by central differences in s."""
     lo, hi = path.path_interval

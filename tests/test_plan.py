@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from joint_paths import numeric_tool_speeds
 
 import forgepath as fp
 from forgepath.planner import cartesian_path
@@ -147,13 +148,7 @@ def _tcp_speeds(plan) -> tuple[np.ndarray, np.ndarray]:
     """The TCP's linear and angular speeds (m/s, rad/s) at 2 ms, by numeric Pinocchio."""
     t = np.arange(0.0, plan.trajectory.duration, 2e-3)
     q, qd, _ = plan.trajectory.sample(t)
-    data = plan.robot.model.createData()
-    speeds = []
-    for a, b in zip(q, qd):
-        pin.forwardKinematics(plan.robot.model, data, a, b)
-        v = pin.getFrameVelocity(plan.robot.model, data, plan.robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        speeds.append((np.linalg.norm(v.linear), np.linalg.norm(v.angular)))
-    return tuple(np.array(speeds).T)
+    return numeric_tool_speeds(plan.robot, q, qd)
 
 
 @pytest.mark.parametrize("obstacle", [False, True])

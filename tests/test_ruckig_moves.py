@@ -10,7 +10,7 @@ import pytest
 import ruckig
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from joint_paths import PAYLOAD_20KG, independent_usage
+from joint_paths import PAYLOAD_20KG, independent_usage, numeric_tool_speeds
 
 from forgepath.planning.timing import motion_limits as ML
 from forgepath.planning.timing import ruckig_moves as RM
@@ -180,21 +180,6 @@ def test_a_ruckig_piece_without_its_inputs_does_not_pickle():
         rebuild(state, duration + 1e-12)
 
 
-def _numeric_tool_speeds(robot, q, qd):
-    """Tool point speeds (m/s, rad/s) by numeric Pinocchio: the tool frame's velocity,
-    LOCAL_WORLD_ALIGNED, at each sample."""
-    import pinocchio as pin
-
-    data = robot.model.createData()
-    linear, angular = [], []
-    for a, b in zip(q, qd):
-        pin.forwardKinematics(robot.model, data, a, b)
-        v = pin.getFrameVelocity(robot.model, data, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        linear.append(np.linalg.norm(v.linear))
-        angular.append(np.linalg.norm(v.angular))
-    return np.array(linear), np.array(angular)
-
-
 @pytest.mark.parametrize("cap", [(0.5, np.inf), (np.inf, 0.4), (1.0, 0.9)])
 def test_a_move_keeps_its_tool_speed_caps_by_running_the_same_path_slower(smec6, cap):
     """A move capped at the tool is the fast move's joint path, slowed uniformly: its peak tool
@@ -203,9 +188,9 @@ def test_a_move_keeps_its_tool_speed_caps_by_running_the_same_path_slower(smec6,
 
     fast = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG)
     capped = RM.move(smec6, STRETCHED_START, STRETCHED_GOAL, PAYLOAD_20KG, tool_speed_cap=ToolSpeedCap(*cap))
-    fast_speeds = _numeric_tool_speeds(smec6, *dense(fast, 2001)[1:3])
+    fast_speeds = numeric_tool_speeds(smec6, *dense(fast, 2001)[1:3])
     t, q, qd, _ = dense(capped, 2001)
-    speeds = _numeric_tool_speeds(smec6, q, qd)
+    speeds = numeric_tool_speeds(smec6, q, qd)
     ratio = max(float(s.max()) / c for s, c in zip(speeds, cap))
     assert 1.0 - 3 * RM.CAP_MARGIN < ratio <= 1.0 + 1e-6, ratio
     assert max(float(s.max()) / c for s, c in zip(fast_speeds, cap)) > 1.5  # the fast move broke the cap

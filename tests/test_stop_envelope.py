@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
+from joint_paths import numeric_tool_speeds
 
 import forgepath as fp
 from forgepath.control import faults as F
@@ -182,13 +183,7 @@ def _peak_tool_speed(plan, segment) -> float:
     """m/s, the segment's peak TCP speed by numeric Pinocchio at 1 ms."""
     t = np.arange(segment.t_start, segment.t_end, 1e-3)
     q, qd, _ = plan.trajectory.sample(t)
-    data = plan.robot.model.createData()
-    peak = 0.0
-    for a, b in zip(q, qd):
-        pin.forwardKinematics(plan.robot.model, data, a, b)
-        v = pin.getFrameVelocity(plan.robot.model, data, plan.robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
-        peak = max(peak, float(np.linalg.norm(v.linear)))
-    return peak
+    return float(numeric_tool_speeds(plan.robot, q, qd)[0].max())
 
 
 def test_press_tending_without_jerk_limits_is_slowed_until_no_stop_hits_the_ram():
