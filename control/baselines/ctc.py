@@ -13,7 +13,7 @@ from __future__ import annotations
 import casadi
 import numpy as np
 
-from forgepath.control.baselines.position_hold import PositionHold
+from forgepath.control.baselines.position_hold import HoldsPositionOnStop, PositionHold
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.compiled_function import bind_buffers, compiled
 from forgepath.control.hybrid.gains import JointPdGains
@@ -32,7 +32,7 @@ def computed_torque_function(robot: Robot) -> casadi.Function:
     return casadi.Function("computed_torque", [q, v, a, payload], [tau], ["q", "v", "a", "payload"], ["tau"])
 
 
-class ComputedTorque:
+class ComputedTorque(HoldsPositionOnStop):
     """Joint-space computed torque (state: only the buffers of the compiled model).
 
     Args:
@@ -57,15 +57,6 @@ class ComputedTorque:
         self._buffer, self._trigger = bind_buffers(self.function, self._inputs, [self._tau])
         self.hold = PositionHold()
         self.last_info: dict = {}
-
-    def request_stop(self) -> None:
-        """The cell's protective stop: hold the position of the next step (position_hold.py)."""
-        self.hold.request()
-
-    @property
-    def stopped(self) -> bool:
-        """In the requested stop (position_hold.py): the cell's program halts with it."""
-        return self.hold.engaged
 
     def reset(self) -> None:
         self.hold.reset()

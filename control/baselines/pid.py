@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from forgepath.control.baselines.position_hold import PositionHold
+from forgepath.control.baselines.position_hold import HoldsPositionOnStop, PositionHold
 from forgepath.control.cell.signals import Measurement, Reference
 from forgepath.control.hybrid.gains import PidGains
 from forgepath.control.registry import MODEL_OPTIONS, ControllerOptionError, pop_model_errors
@@ -30,7 +30,7 @@ def default_pid_gains(robot: Robot, q: np.ndarray, bandwidth: float = 20.0) -> P
     return PidGains.from_inertia(inertia, bandwidth=bandwidth)
 
 
-class JointPid:
+class JointPid(HoldsPositionOnStop):
     """Independent joint PID with anti-windup (state: the integrals and the last time).
 
     Args:
@@ -51,15 +51,6 @@ class JointPid:
             self.integral_max = np.where(self.ki > 0, self.torque_max / self.ki, 0.0)
         self.hold = PositionHold()
         self.reset()
-
-    def request_stop(self) -> None:
-        """The cell's protective stop: hold the position of the next step (position_hold.py)."""
-        self.hold.request()
-
-    @property
-    def stopped(self) -> bool:
-        """In the requested stop (position_hold.py): the cell's program halts with it."""
-        return self.hold.engaged
 
     def reset(self) -> None:
         self.hold.reset()

@@ -53,3 +53,19 @@ class PositionHold:
             return {}
         return {"event": STOP_REQUESTED, "event_index": self.fastest, "event_t": self.since,
                 "event_value": self.speed, "event_threshold": 0.0, "stopping": 1}  # fmt: skip
+
+
+class HoldsPositionOnStop:
+    """The stop input of a baseline controller (PID, CTC): it keeps a PositionHold in ``hold``,
+    asks it for the reference of each step and resets it with the controller."""
+
+    hold: PositionHold
+
+    def request_stop(self) -> None:
+        """The cell's protective stop: hold the position of the next step."""
+        self.hold.request()
+
+    @property
+    def stopped(self) -> bool:
+        """In the requested stop: the cell's program halts with it."""
+        return self.hold.engaged
