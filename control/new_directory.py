@@ -16,6 +16,8 @@ process in another pid namespace that wrote to it lately is left alone).
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import logging
 import os
 import re
@@ -97,6 +99,41 @@ def staging_directory(destination: Path) -> Path:
     os.umask(umask)
     staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
     return staging
+
+
+_AT_FDCWD = -100  # <fcntl.h>: paths relative to the working directory
+_RENAME_EXCHANGE = 2  # <linux/fs.h>: swap the two names atomically (Linux 3.15+, glibc 2.28+)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names `a` and `b` in one step (renameat2 RENAME_EXCHANGE); False where the C
+    library or the file system cannot (then nothing was done)."""
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (AttributeError, OSError):
+        return False
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(a), None, str(b))
+
+
+def replace_directory(staging: Path, destination: Path) -> None:
+    """Put the complete folder `staging` in the place of the folder `destination` and remove the
+    old one. Where the file system can, the two are exchanged in one step, so `destination` is
+    always whole, the old or the new; the old then waits under the staging name, where a kill
+    during its removal leaves it to the orphan rule. Elsewhere (some network file systems) the
+    old is first renamed aside to a staging name of its own, microseconds before the new takes
+    its place."""
+    if _exchange(staging, destination):
+        shutil.rmtree(staging, ignore_errors=True)
+        return
+    aside = staging_directory(destination)
+    os.replace(destination, aside)  # onto the empty folder
+    os.replace(staging, destination)
+    shutil.rmtree(aside, ignore_errors=True)
 
 
 @contextmanager

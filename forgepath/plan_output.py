@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.new_directory import staging_directory
+from forgepath.control.new_directory import replace_directory, staging_directory
 from forgepath.planning.collision.task import task_obstacles
 from forgepath.planning.ik.tool_kinematics import ToolKinematics
 from forgepath.planning.timing.constraints import tool_speeds
@@ -34,10 +34,7 @@ def atomic_directory(destination: Path):
     try:
         yield work
         if destination.exists():
-            old = destination.with_name(f".{destination.name}.old-{os.getpid()}")
-            os.replace(destination, old)
-            os.replace(work, destination)
-            shutil.rmtree(old, ignore_errors=True)
+            replace_directory(work, destination)
         else:
             os.replace(work, destination)
     finally:
