@@ -700,7 +700,8 @@ def plan(
         scenario = load_scenario(scenario)
     slowed: list[StopSlowdown] = []
     while True:
-        planned = _plan_once(scenario, jerk_limited, progress, check_collisions, allow_collisions)
+        planned = _plan_once(scenario, jerk_limited, _pass_progress(progress, slowed), check_collisions,
+                             allow_collisions)  # fmt: skip
         stops = planned.stops
         if stops is None or allow_collisions or not stops.problems():
             return replace(planned, slowed=tuple(slowed))
@@ -716,6 +717,14 @@ def plan(
                      _caps(slowdown), slowdown.problem)  # fmt: skip
         slowed.append(slowdown)
         scenario = _with_speed_caps(scenario, slowdown)
+
+
+def _pass_progress(progress: Progress | None, slowed: list[StopSlowdown]) -> Progress | None:
+    """`progress` of a pass after a slow-down: its label says which pass and what was slowed."""
+    if progress is None or not slowed:
+        return progress
+    note = f"pass {len(slowed) + 1}, {slowed[-1].name} slowed for its stops"
+    return lambda done, total, what: progress(done, total, f"{what} ({note})")
 
 
 def _plan_once(scenario: Scenario, jerk_limited: bool, progress: Progress | None, check_collisions: bool,

@@ -188,8 +188,13 @@ def _peak_tool_speed(plan, segment) -> float:
 
 def test_press_tending_without_jerk_limits_is_slowed_until_no_stop_hits_the_ram():
     fast = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, allow_collisions=True)
-    plan = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, slow_for_stops=True)
+    labels: list[str] = []
+    plan = fp.plan("scenarios/press_tending.yaml", jerk_limited=False, slow_for_stops=True,
+                   progress=lambda done, total, what: labels.append(what))  # fmt: skip
     assert [s.name for s in plan.slowed] == ["over_chute"], plan.slowed
+    # the second pass's progress says it is one, and why
+    second = labels[labels.index("planned") + 1 :]
+    assert second and all(label.endswith("(pass 2, over_chute slowed for its stops)") for label in second), labels
     assert "preform and obstacle ram collide" in plan.slowed[0].problem
     assert not plan.stops.problems() and plan.summary()["within_limits"]
     assert plan.summary()["slowed_for_stops"][0]["segment"] == "over_chute"
