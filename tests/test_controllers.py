@@ -96,6 +96,16 @@ def test_reference_generator_agrees_with_numeric_pinocchio_and_the_scenario(plan
     np.testing.assert_array_equal(on.joint_and_tool(), np.concatenate(fields))
     changed = dataclasses.replace(on, twist=np.full(6, np.nan))
     assert changed.packed is None and np.isnan(changed.joint_and_tool()[3 * len(on.q) + 12 :][:6]).all()
+    # and so is a contact's: on the grid the chunk's row, the same numbers its fields pack to
+    on_grid = round((load.t_start + 0.25) / 0.001) * 0.001
+    pressing = reference(on_grid).contact
+    unpacked = ReferenceGenerator(plan, period=None)(on_grid).contact
+    assert pressing.packed is not None and unpacked.packed is None
+    np.testing.assert_array_equal(pressing.pack(), unpacked.pack())
+    np.testing.assert_array_equal(unpacked.pack()[:7], [0.0, 0.0, 1.0, *unpacked.point, 1e5])
+    assert tuple(unpacked.pack()[7:]) == (unpacked.force, unpacked.force_rate, unpacked.force_accel)
+    changed = dataclasses.replace(pressing, force=0.0)
+    assert changed.packed is None and changed.pack()[7] == 0.0
 
 
 def test_free_space_tracking_error_decays_as_eq_13_14(plan):

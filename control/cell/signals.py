@@ -50,6 +50,9 @@ class ContactReference:
         stiffness: environment stiffness k_e the controller assumes, N/m.
         force: desired normal force magnitude the tool exerts on the surface, N (>= 0).
         force_rate, force_accel: its first and second time derivatives, N/s, N/s^2.
+        packed: these fields as ``pack_contact`` gives them, or None: packed when asked. Not
+            an argument, as ``Reference.packed``: a generator that has them in a table sets its
+            row (``with_packed``).
     """
 
     normal: np.ndarray
@@ -58,6 +61,19 @@ class ContactReference:
     force: float
     force_rate: float = 0.0
     force_accel: float = 0.0
+    packed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def with_packed(self, packed: np.ndarray) -> ContactReference:
+        """This contact, its ``packed`` vector set to `packed` (its fields' values, by the
+        caller's construction)."""
+        object.__setattr__(self, "packed", packed)
+        return self
+
+    def pack(self) -> np.ndarray:
+        """Its fields as one vector (CONTACT_SIZE,) in fp_reference's order (``pack_contact``)."""
+        if self.packed is not None:
+            return self.packed
+        return pack_contact(self.normal, self.point, self.stiffness, self.force, self.force_rate, self.force_accel)
 
 
 # fp_reference, what the C step gets of the plan at one instant (world frame): its fields as

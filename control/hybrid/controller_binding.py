@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from forgepath.control.cell.signals import CONTACT_SIZE, pack_contact, reference_fields
+from forgepath.control.cell.signals import CONTACT_SIZE, reference_fields
 from forgepath.control.hybrid import step_status
 from forgepath.control.hybrid.controller_library import info_fields, info_type, settings_type
 from forgepath.control.registry import ControllerOptionError
@@ -122,7 +122,7 @@ class ControllerBinding:
         block = self._upcoming.get(segment)
         if block is None:
             c = None if self.upcoming_contact is None else self.upcoming_contact(segment)
-            block = (_NO_CONTACT, 0) if c is None else (_contact_block(c), 1)
+            block = (_NO_CONTACT, 0) if c is None else (c.pack(), 1)
             self._upcoming[segment] = block
         return block
 
@@ -137,7 +137,7 @@ class ControllerBinding:
             )
             flags = (0, flag)
         else:
-            np.concatenate((state.q, state.qd, state.wrench, r.joint_and_tool(), _contact_block(contact), _NO_CONTACT),
+            np.concatenate((state.q, state.qd, state.wrench, r.joint_and_tool(), contact.pack(), _NO_CONTACT),
                            out=self.inputs)  # fmt: skip
             flags = (1, 0)
         if flags != self._flags:
@@ -190,12 +190,6 @@ class ControllerBinding:
 
 
 _NO_CONTACT = np.zeros(CONTACT_SIZE)
-
-
-def _contact_block(contact) -> np.ndarray:
-    """A ContactReference as the doubles of fp_reference's contact fields."""
-    return pack_contact(contact.normal, contact.point, contact.stiffness, contact.force, contact.force_rate,
-                        contact.force_accel)  # fmt: skip
 
 
 def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:

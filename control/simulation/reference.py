@@ -216,6 +216,7 @@ class ReferenceGenerator:
             normal, point = self._surface_arrays[index]
             contact[rows] = pack_contact(normal, point, float(surface.stiffness), f.force, f.rate, f.accel)
             pressing[rows] = True
+        contact.setflags(write=False)  # its rows are the references' ContactReference.packed
         scenario_index = np.array([s.index for s in self.plan.segments], dtype=np.int64)[segment]
         same = same_payload.copy()
         same[1:] &= segment[1:] == segment[:-1]
@@ -250,7 +251,7 @@ class ReferenceGenerator:
                 if reference is None:
                     rows = (*(x[offset] for x in self._chunk[:3]), self._payload_rows[offset],
                             *(x[offset] for x in self._chunk[4:]))  # fmt: skip
-                    reference = self._chunk_references[offset] = self._build(t, rows, self.rows.packed[offset])
+                    reference = self._chunk_references[offset] = self._build(t, rows, offset)
                 return reference
         clamped = min(max(t, 0.0), self.duration)
         rows = self._chunk_rows(clamped)
@@ -259,11 +260,14 @@ class ReferenceGenerator:
             rows = (q, qd, qdd, payload, *self._tool_motion(q, qd, qdd))
         return self._build(t, rows)
 
-    def _build(self, t: float, rows: tuple[np.ndarray, ...], packed: np.ndarray | None = None) -> Reference:
-        """The reference at time t (s, unclamped) from its joint and tool rows (and their
-        ``packed`` vector, if built)."""
+    def _build(self, t: float, rows: tuple[np.ndarray, ...], grid_row: int | None = None) -> Reference:
+        """The reference at time t (s, unclamped) from its joint and tool rows; at row
+        `grid_row` of the loaded chunk, with that row's packed vectors."""
         q, qd, qdd, payload, position, rotation, twist, accel = rows
         segment = self.segment_at(t)
+        contact = self.contact_at(t)
+        if contact is not None and grid_row is not None:
+            contact.with_packed(self.rows.contact[grid_row])
         reference = Reference(
             t=t,
             q=q,
@@ -273,11 +277,11 @@ class ReferenceGenerator:
             rotation=rotation,
             twist=twist,
             accel=accel,
-            contact=self.contact_at(t),
+            contact=contact,
             payload=payload,
             segment=self.plan.segments[segment].index,
         )
-        return reference if packed is None else reference.with_packed(packed)
+        return reference if grid_row is None else reference.with_packed(self.rows.packed[grid_row])
 
 
 def upcoming_contacts(plan, reference: ReferenceGenerator | None = None) -> dict[int, ContactReference]:
