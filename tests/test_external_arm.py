@@ -17,6 +17,7 @@ import pytest
 import forgepath as fp
 import forgepath.robots as fr
 from forgepath.cli import _metrics_table
+from forgepath.simulate import safety_problems
 from forgepath.robots.loader import resolve_package_uri
 from forgepath.robots.mjcf import COLLISION_GROUP, ROBOT_COLLISION_BIT
 
@@ -115,6 +116,19 @@ def test_the_ur10_scenario_simulates_with_the_hybrid_controller(runs):
     assert log["in_contact"][log["contact_ref"]].mean() > 0.95  # pressing the plate from load_force on
     assert m["rms_force_error_N"] < 5.0 and m["rms_position_error_mm"] < 2.0
     assert m["unplanned_contact_peak_force_N"] == 0.0 and "unplanned_contacts" not in m
+
+
+def test_the_ur10_with_its_links_model_20_percent_heavy_presses_the_plate_without_a_stop(plan):
+    # The UR10 has no joint friction: what its observer learned before the touch is the model's
+    # error, which stays when the tool is pressed on (fp_force_gains.c, release_normal_disturbance).
+    # Dropped, the arm lifted off the plate by the weight no longer compensated and stopped on
+    # tracking at 4.775 s (0.02 m).
+    assert not np.any(plan.robot.friction_coulomb)
+    result = fp.simulate(None, plan=plan, duration=_until_deburring(plan), model_mass_scale=1.2)
+    m, log = result.metrics, result.log
+    assert safety_problems(result) == [] and not np.any(log["stopping"])
+    assert log["in_contact"][log["contact_ref"]].mean() > 0.95
+    assert m["rms_force_error_N"] < 5.0 and m["max_position_error_mm"] < 5.0
 
 
 def test_the_ur10_scenario_simulates_with_pid_and_ctc_and_compares(runs):
