@@ -17,9 +17,9 @@ import pytest
 import forgepath as fp
 import forgepath.robots as fr
 from forgepath.cli import _metrics_table
-from forgepath.simulate import safety_problems
 from forgepath.robots.loader import resolve_package_uri
 from forgepath.robots.mjcf import COLLISION_GROUP, ROBOT_COLLISION_BIT
+from forgepath.simulate import safety_problems
 
 UR10_URI = "package://example-robot-data/robots/ur_description/urdf/ur10_robot.urdf"
 SCENARIO = __import__("pathlib").Path(__file__).parent.parent / "scenarios" / "ur10_deburr.yaml"

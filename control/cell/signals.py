@@ -13,6 +13,7 @@ accelerations are LOCAL_WORLD_ALIGNED (at the TCP, world axes), as the robot's J
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -39,8 +40,26 @@ class Measurement:
     wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
+_Row = TypeVar("_Row", bound="_PackedRow")
+
+
+class _PackedRow:
+    """A frozen value that may carry its fields packed as the C step reads them (``packed``,
+    not an argument): a generator that has them in a table sets its row (``with_packed``), and
+    a value made anew (also by ``dataclasses.replace``) never keeps one that no longer matches
+    its fields."""
+
+    packed: np.ndarray | None
+
+    def with_packed(self: _Row, packed: np.ndarray) -> _Row:
+        """This value, its ``packed`` vector set to `packed` (its fields' values, by the
+        caller's construction)."""
+        object.__setattr__(self, "packed", packed)
+        return self
+
+
 @dataclass(frozen=True)
-class ContactReference:
+class ContactReference(_PackedRow):
     """Desired contact with a surface, for hybrid force control (paper eq. 16-19).
 
     Attributes:
@@ -50,9 +69,8 @@ class ContactReference:
         stiffness: environment stiffness k_e the controller assumes, N/m.
         force: desired normal force magnitude the tool exerts on the surface, N (>= 0).
         force_rate, force_accel: its first and second time derivatives, N/s, N/s^2.
-        packed: these fields as ``pack_contact`` gives them, or None: packed when asked. Not
-            an argument, as ``Reference.packed``: a generator that has them in a table sets its
-            row (``with_packed``).
+        packed: these fields as ``pack_contact`` gives them, or None: packed when asked
+            (``_PackedRow``).
     """
 
     normal: np.ndarray
@@ -62,12 +80,6 @@ class ContactReference:
     force_rate: float = 0.0
     force_accel: float = 0.0
     packed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
-
-    def with_packed(self, packed: np.ndarray) -> ContactReference:
-        """This contact, its ``packed`` vector set to `packed` (its fields' values, by the
-        caller's construction)."""
-        object.__setattr__(self, "packed", packed)
-        return self
 
     def pack(self) -> np.ndarray:
         """Its fields as one vector (CONTACT_SIZE,) in fp_reference's order (``pack_contact``)."""
@@ -163,7 +175,7 @@ def pack_joint_and_tool(q, qd, qdd, position, rotation, twist, accel) -> np.ndar
 
 
 @dataclass(frozen=True)
-class Reference:
+class Reference(_PackedRow):
     """What the plan wants at one instant.
 
     Attributes:
@@ -179,9 +191,7 @@ class Reference:
             controller does not rely on it (the scenario says when it may).
         segment: index of the scenario segment being executed.
         packed: the joint and tool values as one vector, in the order of ``joint_and_tool``,
-            or None: built when asked. Not an argument: a reference generator that has them
-            in one table sets its row (``with_packed``), and a reference made anew (also by
-            ``dataclasses.replace``) never keeps one that no longer matches its fields.
+            or None: built when asked (``_PackedRow``).
 
     The arrays may be read-only views into the reference generator's tables: copy before
     editing.
@@ -199,12 +209,6 @@ class Reference:
     payload: np.ndarray = field(default_factory=lambda: np.zeros(10))
     segment: int = 0
     packed: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
-
-    def with_packed(self, packed: np.ndarray) -> Reference:
-        """This reference, its ``packed`` vector set to `packed` (its fields' values, by the
-        caller's construction)."""
-        object.__setattr__(self, "packed", packed)
-        return self
 
     def joint_and_tool(self) -> np.ndarray:
         """[q, qd, qdd, position, rotation (row by row), twist, accel] as one vector (3 n + 24,)."""
