@@ -122,11 +122,11 @@ void fpc_schedule_force_gains(fp_controller *c, const double *q, const double *q
  * speeds), and the arm has now stopped along the normal. Its part that pushes along the
  * normal (the wrench w with J^T w = d_hat, least squares) is dropped: left in, it would press
  * the tool on for the observer's filter time (57 N at 1e7 N/m on the deburring path). What
- * remains of a model error along the normal the force error's integral takes over. Only as
- * much is dropped as the joints' friction can hold, a force f along the normal with
- * |f (J^T n)_k| within joint k's Coulomb torque for every k: the rest is a model error that
- * stays (a UR10, frictionless, its links' model 20 % heavy, lifted off the plate by the
- * weight it no longer compensated, 10 mm within 0.3 s, and stopped on tracking). */
+ * remains of a model error along the normal the force error's integral takes over. Only what
+ * friction can be is taken for friction: each joint's estimate within its Coulomb torque
+ * (the model's). Beyond that it is a model error, which stays: a UR10, frictionless, its
+ * links' model 20 % heavy, lifted off the plate by the weight it no longer compensated, 10 mm
+ * within 0.3 s, and stopped on tracking. */
 void fpc_release_normal_disturbance(fp_controller *c, const double *q, const double *qd, const double *wrench)
 {
     double A[36], b[6], w[6], along;
@@ -136,7 +136,8 @@ void fpc_release_normal_disturbance(fp_controller *c, const double *q, const dou
     for (i = 0; i < 6; ++i) {
         b[i] = 0.0;
         for (k = 0; k < N; ++k) {
-            b[i] += J[i + 6 * k] * c->disturbance[k];
+            double friction = c->s.friction_coulomb[k];
+            b[i] += J[i + 6 * k] * clamp(c->disturbance[k], -friction, friction);
         }
         for (j = 0; j < 6; ++j) {
             double sum = (i == j) ? 1e-9 : 0.0;
@@ -150,12 +151,6 @@ void fpc_release_normal_disturbance(fp_controller *c, const double *q, const dou
         return;
     }
     along = dot3(n, w);
-    for (k = 0; k < N; ++k) {
-        double lever = fabs(J[6 * k] * n[0] + J[1 + 6 * k] * n[1] + J[2 + 6 * k] * n[2]); /* (J^T n)_k, m */
-        if (lever * fabs(along) > c->s.friction_coulomb[k]) {
-            along = copysign(c->s.friction_coulomb[k] / lever, along);
-        }
-    }
     for (k = 0; k < N; ++k) {
         c->disturbance[k] -= along * (J[6 * k] * n[0] + J[1 + 6 * k] * n[1] + J[2 + 6 * k] * n[2]);
     }
