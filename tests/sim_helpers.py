@@ -97,6 +97,23 @@ def deburr_text(stiffness: float, impact_force: float | None = None, spindle_mas
     return text.replace("stiffness: 1e5 N/m", f"stiffness: {stiffness:g} N/m")
 
 
+def swing_text(end_deg: float = 90.0, speed: str | None = None, obstacles: str = "", name: str = "swing") -> str:
+    """smec6 at home, one move turning J1 from 0 to `end_deg`: at full speed, or within `speed`
+    (a YAML mapping, ``"{linear: 0.5 m/s, angular: 30 deg/s}"``); `obstacles`, the YAML of the
+    ``obstacles:`` section's entries (each on one line, indented by two)."""
+    cell = f"obstacles:\n{obstacles}\n" if obstacles else ""
+    caps = "" if speed is None else f", speed: {speed}"
+    return f"""
+version: 1
+name: {name}
+robot: smec6
+start:
+  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
+{cell}segments:
+  - {{type: move, name: swing, to: {{joints: [{end_deg} deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}}{caps}}}
+"""
+
+
 def deburr_plan_with(stiffness: float, impact_force: float | None = None, jerk_limited: bool = True,
                      spindle_mass: float | None = None):  # fmt: skip
     """The plan of ``deburr_text(stiffness, impact_force, spindle_mass)``."""

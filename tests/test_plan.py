@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from joint_paths import numeric_tool_speeds
+from sim_helpers import swing_text
 
 import forgepath as fp
 from forgepath.planner import cartesian_path
@@ -131,17 +132,7 @@ def test_time_optimal_plan_is_within_two_percent_of_toppra():
                 assert plan.trajectory.pieces[k].duration <= 1.02 * stats.reference_duration
 
 
-MOVE = """
-version: 1
-name: capped_move
-robot: smec6
-start:
-  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
-obstacles:
-  pillar: {type: box, size: [0.2 m, 0.2 m, 2.0 m], pose: {position: [0.75 m, 0.75 m, 1.0 m], rpy: [0 deg, 0 deg, 0 deg]}}
-segments:
-  - {type: move, name: swing, to: {joints: [90 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}%s}
-"""
+PILLAR = "  pillar: {type: box, size: [0.2 m, 0.2 m, 2.0 m], pose: {position: [0.75 m, 0.75 m, 1.0 m], rpy: [0 deg, 0 deg, 0 deg]}}"
 
 
 def _tcp_speeds(plan) -> tuple[np.ndarray, np.ndarray]:
@@ -157,9 +148,11 @@ def test_a_moves_tool_speed_caps_are_kept(obstacle):
     an obstacle (OMPL) too. Before, a move's caps were read and ignored (3.7 m/s for 0.5 m/s)."""
     from forgepath.scenario import parse_scenario
 
-    text = MOVE if obstacle else MOVE.replace("obstacles:\n  pillar", "#")
-    free = fp.plan(parse_scenario(text % "", "move.yaml"), allow_collisions=True)  # its stops may hit the pillar
-    capped = fp.plan(parse_scenario(text % ", speed: {linear: 0.5 m/s, angular: 30 deg/s}", "move.yaml"))
+    cell = PILLAR if obstacle else ""
+    free = fp.plan(parse_scenario(swing_text(obstacles=cell, name="capped_move"), "move.yaml"),
+                   allow_collisions=True)  # its stops may hit the pillar  # fmt: skip
+    capped = fp.plan(parse_scenario(swing_text(speed="{linear: 0.5 m/s, angular: 30 deg/s}", obstacles=cell,
+                                               name="capped_move"), "move.yaml"))  # fmt: skip
     assert ("replan" in capped.stage_seconds) == ("replan" in free.stage_seconds) == obstacle
     linear, angular = _tcp_speeds(capped)
     assert linear.max() <= 0.5 * (1 + 1e-6) and angular.max() <= np.radians(30.0) * (1 + 1e-6)

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from joint_paths import numeric_tool_speeds
+from sim_helpers import swing_text
 
 import forgepath as fp
 from forgepath.control import faults as F
@@ -24,21 +25,11 @@ from forgepath.planning.collision.task import task_checker
 from forgepath.scenario import ScenarioError, parse_scenario
 from forgepath.simulate import safety_problems
 
-SWING = """
-version: 1
-name: swing
-robot: smec6
-start:
-  joints: [0 deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]
-segments:
-  - {{type: move, name: swing, to: {{joints: [{end} deg, 0 deg, 0 deg, 0 deg, 90 deg, 0 deg]}}}}
-"""
-
 
 def _swing(end_deg: float, post_deg: float | None = None, name: str = "swing.yaml"):
     """J1 swings from 0 to `end_deg` at full speed; with `post_deg`, a 30 mm sphere sits where the
     TCP would be at J1 = post_deg (past the end: the plan never goes there)."""
-    text = SWING.format(end=end_deg)
+    text = swing_text(end_deg)
     if post_deg is not None:
         robot = fp.plan(parse_scenario(text, name), check_collisions=False).robot
         data = robot.model.createData()
@@ -212,7 +203,7 @@ def test_press_tending_without_jerk_limits_is_slowed_until_no_stop_hits_the_ram(
 
 def test_a_swing_short_of_its_joint_stop_is_slowed_until_its_stops_stay_in_range(tmp_path):
     path = tmp_path / "short_of_the_stop.yaml"
-    path.write_text(SWING.format(end=184.0))
+    path.write_text(swing_text(184.0))
     out = tmp_path / "plan"
     done = subprocess.run([sys.executable, "-m", "forgepath", "plan", str(path), "-o", str(out), "--slow-for-stops",
                            "-q"], capture_output=True, text=True)  # fmt: skip
