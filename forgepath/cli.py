@@ -296,9 +296,8 @@ def cmd_plan(args: argparse.Namespace) -> ExitCode:
             room = f"the closest {1e3 * closest:.1f} mm ({where})"
         print(f"protective stops from {stops['stops_checked']} states of the free motion: {room}; braking up to "
               f"{max(stops['braking_distance_deg']):.1f} deg in {stops['braking_time_s']:.2f} s")  # fmt: skip
-    for slowed in summary["slowed_for_stops"]:
-        print(f"slowed for its protective stops: segment '{slowed['segment']}' to {slowed['linear_m_s']:.3g} m/s and "
-              f"{slowed['angular_deg_s']:.3g} deg/s")  # fmt: skip
+    for slowed in result.slowed:
+        print(f"slowed for its protective stops: segment '{slowed.name}' to {slowed.caps}")
     if not within:
         _log.error(
             "%s: the plan goes beyond the limits (summary.json says where); written for inspection", summary["scenario"]

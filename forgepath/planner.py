@@ -89,6 +89,11 @@ class StopSlowdown:
     angular: float
     problem: str
 
+    @property
+    def caps(self) -> str:
+        """The caps in words: ``"2.1 m/s and 96 deg/s"``."""
+        return f"{self.linear:.3g} m/s and {np.degrees(self.angular):.3g} deg/s"
+
     def summary(self) -> dict:
         return {"segment": self.name, "index": self.index, "linear_m_s": self.linear,
                 "angular_deg_s": float(np.degrees(self.angular)), "problem": self.problem}  # fmt: skip
@@ -708,13 +713,13 @@ def plan(
         slowdown = _stop_slowdown(planned) if slow_for_stops and len(slowed) < MAX_STOP_SLOWDOWNS else None
         if slowdown is None:
             if slowed:
-                hint = f"(slowed {len(slowed)} times for its stops, to {_caps(slowed[-1])}, and still)"
+                hint = f"(slowed {len(slowed)} times for its stops, to {slowed[-1].caps}, and still)"
             else:
                 hint = ("(forgepath plan --allow-collisions writes the plan for inspection; --slow-for-stops slows "
                         "the segment until its stops keep their room)")  # fmt: skip
             raise stop_refusal(scenario, planned.task, stops, hint)
         _log.warning("%s: segment %d (%s) slowed to %s: %s", scenario.name, slowdown.index, slowdown.name,
-                     _caps(slowdown), slowdown.problem)  # fmt: skip
+                     slowdown.caps, slowdown.problem)  # fmt: skip
         slowed.append(slowdown)
         scenario = _with_speed_caps(scenario, slowdown)
 
@@ -814,10 +819,6 @@ def _with_speed_caps(scenario: Scenario, slowdown: StopSlowdown) -> Scenario:
     segments = list(scenario.segments)
     segments[slowdown.index] = segments[slowdown.index].model_copy(update={"speed": caps})
     return scenario.model_copy(update={"segments": tuple(segments)})
-
-
-def _caps(slowdown: StopSlowdown) -> str:
-    return f"{slowdown.linear:.3g} m/s and {np.degrees(slowdown.angular):.3g} deg/s"
 
 
 def stop_refusal(scenario: Scenario, task: CellTask, stops: "StopEnvelope", hint: str) -> ScenarioError:
