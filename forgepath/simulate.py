@@ -181,7 +181,7 @@ def _faults(faults: Any, scenario: Scenario, robot: Robot) -> list:
 
 
 def simulate(
-    scenario: Scenario | str | Path | None,
+    scenario: Scenario | Plan | str | Path | None,
     controller: str | Any = "hybrid",
     seed: int = 0,
     plan: Plan | None = None,
@@ -193,7 +193,8 @@ def simulate(
     """Plan `scenario` (unless `plan` is given) and run `controller` on it in MuJoCo.
 
     Args:
-        scenario: a Scenario, a scenario file, or None when `plan` is given.
+        scenario: a Scenario, a scenario file, a Plan (``fp.simulate(plan)``: the same as
+            ``plan=plan``), or None when `plan` is given.
         controller: a registered name ("hybrid", "pid", "ctc", see
             ``forgepath.control.registry``) or a controller object
             (``compute(t, measurement, reference) -> tau``).
@@ -214,10 +215,17 @@ def simulate(
 
     Raises:
         KeyError: `controller` is a name no controller is registered under.
-        TypeError: controller options were given with a controller object.
+        TypeError: controller options were given with a controller object, or `scenario` is
+            none of the types above.
         ValueError: `plan` is of another scenario than `scenario`, or a fault mapping is invalid.
         ScenarioError: a fault names an unknown surface or joint (with the scenario's line).
     """
+    if isinstance(scenario, Plan):
+        if plan is not None:
+            raise ValueError("give the plan once: as the first argument or as plan=, not both")
+        scenario, plan = None, scenario
+    if scenario is not None and not isinstance(scenario, (Scenario, str, Path)):
+        raise TypeError(f"scenario: a Scenario, a Plan or a scenario file's path, not {type(scenario).__name__}")
     if plan is None:
         if scenario is None:
             raise ValueError("give a scenario or a plan")
