@@ -20,7 +20,7 @@ from forgepath.control import registry
 from forgepath.control.cell.cell import build_cell
 from forgepath.control.simulation.log import SimulationLog
 from forgepath.control.simulation.loop import SimulationSettings, run
-from forgepath.control.simulation.metrics import compute_metrics
+from forgepath.control.simulation.metrics import compute_metrics, force_overshoot_pct
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -296,6 +296,24 @@ def test_metrics_count_tangential_error_in_contact_and_the_overshoot(plan):
     assert metrics["joint_limit_violations"] == 0 and metrics["torque_saturation_s"] == 0.0
 
 
+def test_a_force_coming_down_to_a_lower_setpoint_is_no_overshoot_and_one_past_it_is():
+    """150 -> 60 N between two segments: the force's way down (150 N against 60 N) is lag,
+    not the 60 % the old rule read; above the 60 N once it has reached it counts."""
+    k = np.arange(100)
+    reference = np.where((k >= 30) & (k < 60), 60.0, 150.0)
+    force = reference.copy()
+    force[30:40] = 150.0 - 9.0 * (k[30:40] - 30)  # lags the step down: 150 ... 69 N, 60 N at 40
+    force[50] = 60.0 + 6.0  # past the lower setpoint: 4 % of the phase's 150 N
+    force[70] = 150.0 + 3.0  # past the upper one: 2 %
+    log = SimulationLog({"t": k * 1e-3, "contact_ref": np.ones(100, dtype=bool), "force_n_ref": reference,
+                         "force_n": force}, control_dt=1e-3)  # fmt: skip
+    assert force_overshoot_pct(log) == pytest.approx(4.0)
+    force[50] = 60.0
+    assert force_overshoot_pct(log) == pytest.approx(2.0)
+    force[36] = 60.0 - 1.0  # reached (from above) before the lag's end: 150 - 9*7 = 87 N past it is over
+    assert force_overshoot_pct(log) == pytest.approx(100.0 * (150.0 - 9.0 * 7 - 60.0) / 150.0)
+
+
 # --- public API ----------------------------------------------------------------------------
 
 
@@ -314,6 +332,15 @@ def test_simulate_runs_a_controller_object_and_passes_overrides(plan):
         np.testing.assert_array_equal(value, again.log[key], err_msg=key)
     with pytest.raises(TypeError, match="gain"):
         fp.simulate(None, controller=JointPDGravity(plan.robot), plan=plan, duration=0.1, gain=3.0)
+
+
+def test_simulate_takes_a_plan_as_its_first_argument_and_names_a_wrong_one(plan):
+    result = fp.simulate(plan, controller=JointPDGravity(plan.robot), duration=0.05)
+    assert result.plan is plan and len(result.log) == 50
+    with pytest.raises(ValueError, match="give the plan once"):
+        fp.simulate(plan, plan=plan, duration=0.05)
+    with pytest.raises(TypeError, match="not Robot"):
+        fp.simulate(plan.robot, duration=0.05)
 
 
 def test_the_path_error_plot_draws_what_the_metrics_count_and_apart_what_they_leave_out(plan):

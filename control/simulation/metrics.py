@@ -74,15 +74,30 @@ def _contact_runs(mask: np.ndarray) -> list[slice]:
     return [slice(a, b) for a, b in zip(edges[::2], edges[1::2])]
 
 
+def _lagging_a_fall(force: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Steps where the force is still coming down to a reference that fell (a step or ramp
+    down): from a fall with the force above the reference until the force first reaches it."""
+    lagging = np.zeros(len(force), dtype=bool)
+    active = False
+    for k in range(1, len(force)):
+        if reference[k] < reference[k - 1] and force[k] > reference[k]:
+            active = True
+        elif force[k] <= reference[k]:
+            active = False
+        lagging[k] = active
+    return lagging
+
+
 def force_overshoot_pct(log: SimulationLog) -> float:
     """Largest force above the setpoint, as % of the setpoint, over the contact phases.
 
     For each contiguous phase with a contact reference: max(force_n - force_n_ref) from the
     phase start (impact, loading) until the setpoint last stands at its largest value,
     relative to that value (the level the force is brought to, e.g. 150 N after a 0 -> 150 N
-    ramp). The unloading ramp at the end is left out: a force lagging a falling setpoint is a
-    tracking error (rms_force_error_N), not an overshoot. 0 if the force never exceeds the
-    setpoint; NaN without contact phases.
+    ramp). A force lagging a falling setpoint is a tracking error (rms_force_error_N), not an
+    overshoot: the unloading ramp at the end is left out, and so is, after a step or ramp down
+    within the phase (150 -> 60 N between two segments), the force's way down until it first
+    reaches the setpoint. 0 if the force never exceeds the setpoint; NaN without contact phases.
     """
     worst = float("nan")
     for run in _contact_runs(log["contact_ref"]):
@@ -90,10 +105,10 @@ def force_overshoot_pct(log: SimulationLog) -> float:
         setpoint = float(np.max(reference))
         if setpoint <= 0.0:
             continue
-        last_at_setpoint = run.start + int(np.flatnonzero(reference >= setpoint * (1.0 - 1e-9))[-1])
-        loaded = slice(run.start, last_at_setpoint + 1)
-        above = float(np.max(log["force_n"][loaded] - log["force_n_ref"][loaded]))
-        pct = 100.0 * max(above, 0.0) / setpoint
+        loaded = slice(0, int(np.flatnonzero(reference >= setpoint * (1.0 - 1e-9))[-1]) + 1)
+        force, reference = log["force_n"][run][loaded], reference[loaded]
+        excess = np.where(_lagging_a_fall(force, reference), 0.0, force - reference)
+        pct = 100.0 * max(float(np.max(excess)), 0.0) / setpoint
         worst = pct if np.isnan(worst) else max(worst, pct)
     return worst
 
