@@ -24,7 +24,7 @@ plan = fp.plan(scenario, jerk_limited=False)  # TOPP-RA's time-optimal timing: p
 fig = Figure(figsize=(9, 4), constrained_layout=True)
 ax = fig.subplots()
 for controller in ("hybrid", "pid"):
-    result = fp.simulate(None, controller=controller, plan=plan, duration=duration, model_mass_scale=1.2)
+    result = fp.simulate(plan, controller=controller, duration=duration, model_mass_scale=1.2)
     m = result.metrics
     print(f"{controller:>6}: RMS position error {m['rms_position_error_mm']:.3f} mm, "
           f"RMS force error {m['rms_force_error_N']:.2f} N, real time x{m['realtime_factor']:.1f}")  # fmt: skip

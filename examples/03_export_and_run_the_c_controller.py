@@ -15,7 +15,7 @@ scenario = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "scenarios" / "bil
 output = Path(sys.argv[2]) if len(sys.argv) > 2 else Path("build") / "example_controller"
 
 plan = fp.plan(scenario, jerk_limited=False)
-exported = fp.export_c(None, output, plan=plan)  # the folder must be new or empty
+exported = fp.export_c(plan, output)  # the folder must be new or empty
 print(
     f"exported to {exported.directory}: "
     + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in exported.source_bytes().items())

@@ -46,7 +46,7 @@ def main() -> None:
 
     changed = fp.with_values(scenario, values)
     plan = fp.plan(changed.scenario, jerk_limited=sweep.jerk_limited)
-    again = fp.simulate(None, controller=worst["controller"], seed=worst["noise_seed"], plan=plan,
+    again = fp.simulate(plan, controller=worst["controller"], seed=worst["noise_seed"],
                         duration=sweep.duration, **changed.simulate_keywords())  # fmt: skip
     same = again.metrics["rms_force_error_N"] == worst["metrics"]["rms_force_error_N"]
     print(f"again, alone: RMS force error {again.metrics['rms_force_error_N']:.3f} N (the same: {same})")

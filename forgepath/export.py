@@ -17,13 +17,12 @@ from typing import Any
 from forgepath.control.export_c.export import ExportedController, export_controller
 
 from .controllers import build_controller
-from .planner import Plan, Progress
-from .planner import plan as make_plan
-from .scenario import Scenario, load_scenario
+from .planner import Plan, Progress, plan_given
+from .scenario import Scenario
 
 
 def export_c(
-    scenario: Scenario | str | Path | None,
+    scenario: Scenario | Plan | str | Path | None,
     directory: str | Path,
     plan: Plan | None = None,
     control_dt: float = 0.001,
@@ -33,7 +32,8 @@ def export_c(
     """Plan `scenario` (unless `plan` is given) and write its hybrid controller as C99 sources.
 
     Args:
-        scenario: a Scenario, a scenario file, or None when `plan` is given.
+        scenario: a Scenario, a scenario file, a Plan (the same as ``plan=``), or None when
+            `plan` is given.
         directory: the folder to create (must not exist or be empty); written atomically.
         plan: a plan of the scenario, to skip planning.
         control_dt: s, the control period the embedded reference is sampled at.
@@ -43,13 +43,11 @@ def export_c(
 
     Raises:
         FileExistsError: `directory` exists and is not empty.
+        ValueError, TypeError: no plan, two, or a `scenario` of none of the types above.
         ScenarioError: the scenario file is invalid, or presses deeper than the controller's
             ``approach.max_depth`` (option ``approach={"max_depth": ...}``, m).
     """
-    if plan is None:
-        if scenario is None:
-            raise ValueError("give a scenario or a plan")
-        plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario), progress=progress)
+    plan = plan_given(scenario, plan, progress)
     controller = build_controller(plan, "hybrid", controller_options)
     return export_controller(controller, plan.task, directory, control_period=control_dt)
 

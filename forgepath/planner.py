@@ -724,6 +724,34 @@ def plan(
         scenario = _with_speed_caps(scenario, slowdown)
 
 
+def plan_given(
+    scenario: Scenario | Plan | str | Path | None, plan_: Plan | None = None, progress: Progress | None = None
+) -> Plan:
+    """The plan an API call runs: `plan_` itself, a Plan given as `scenario`
+    (``fp.simulate(plan)``), or `scenario` planned with the defaults.
+
+    Raises:
+        ValueError: neither is given, the plan is given twice, or `plan_` is of another
+            scenario than `scenario`.
+        TypeError: `scenario` is no Scenario, Plan or path.
+    """
+    if isinstance(scenario, Plan):
+        if plan_ is not None:
+            raise ValueError("give the plan once: as the first argument or as plan=, not both")
+        return scenario
+    if scenario is not None and not isinstance(scenario, (Scenario, str, Path)):
+        raise TypeError(f"scenario: a Scenario, a Plan or a scenario file's path, not {type(scenario).__name__}")
+    if plan_ is None:
+        if scenario is None:
+            raise ValueError("give a scenario or a plan")
+        return plan(scenario, progress=progress)
+    if scenario is not None:
+        name = scenario.name if isinstance(scenario, Scenario) else load_scenario(scenario).name
+        if name != plan_.scenario.name:
+            raise ValueError(f"plan is of scenario '{plan_.scenario.name}', not '{name}'")
+    return plan_
+
+
 def _pass_progress(progress: Progress | None, slowed: list[StopSlowdown]) -> Progress | None:
     """`progress` of a pass after a slow-down: its label says which pass and what was slowed."""
     if progress is None or not slowed:

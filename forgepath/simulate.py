@@ -34,9 +34,8 @@ from forgepath.planning.task.cell_task import CellTask
 from forgepath.robots import Robot
 
 from .controllers import build_controller
-from .planner import Plan, stop_refusal
-from .planner import plan as make_plan
-from .scenario import Scenario, load_scenario
+from .planner import Plan, plan_given, stop_refusal
+from .scenario import Scenario
 from .scenario.schema import FaultSpec
 
 logger = logging.getLogger(__name__)
@@ -220,20 +219,7 @@ def simulate(
         ValueError: `plan` is of another scenario than `scenario`, or a fault mapping is invalid.
         ScenarioError: a fault names an unknown surface or joint (with the scenario's line).
     """
-    if isinstance(scenario, Plan):
-        if plan is not None:
-            raise ValueError("give the plan once: as the first argument or as plan=, not both")
-        scenario, plan = None, scenario
-    if scenario is not None and not isinstance(scenario, (Scenario, str, Path)):
-        raise TypeError(f"scenario: a Scenario, a Plan or a scenario file's path, not {type(scenario).__name__}")
-    if plan is None:
-        if scenario is None:
-            raise ValueError("give a scenario or a plan")
-        plan = make_plan(scenario if isinstance(scenario, Scenario) else load_scenario(scenario))
-    elif scenario is not None:
-        name = scenario.name if isinstance(scenario, Scenario) else load_scenario(scenario).name
-        if name != plan.scenario.name:
-            raise ValueError(f"plan is of scenario '{plan.scenario.name}', not '{name}'")
+    plan = plan_given(scenario, plan)
 
     settings_overrides, cell_overrides, controller_options = _split_overrides(overrides)
     _stiff_surface_step(plan, settings_overrides, cell_overrides)

@@ -341,6 +341,8 @@ def test_simulate_takes_a_plan_as_its_first_argument_and_names_a_wrong_one(plan)
         fp.simulate(plan, plan=plan, duration=0.05)
     with pytest.raises(TypeError, match="not Robot"):
         fp.simulate(plan.robot, duration=0.05)
+    with pytest.raises(ValueError, match="plan is of scenario 'deburr_casting', not 'billet_transfer'"):
+        fp.export_c("scenarios/billet_transfer.yaml", "unused", plan=plan)
 
 
 def test_the_path_error_plot_draws_what_the_metrics_count_and_apart_what_they_leave_out(plan):
