@@ -148,7 +148,8 @@ def test_the_payloads_own_reading_is_what_the_sensor_gives_of_the_payload_at_res
 def test_the_payloads_own_reading_in_motion_is_what_numeric_pinocchio_gives(robot):
     """The same wrench at a joint velocity and acceleration (the stop asks for it at the
     acceleration it commands): the payload's body regressor at the tool frame's velocity and
-    spatial acceleration (gravity added), from numeric Pinocchio's kinematics."""
+    spatial acceleration (gravity added), from numeric Pinocchio's kinematics; and the TCP
+    Jacobian, as numeric Pinocchio gives it."""
     from forgepath.control.cell.contact_force import tool_measurement_function
 
     measure = tool_measurement_function(robot)
@@ -166,6 +167,9 @@ def test_the_payloads_own_reading_in_motion_is_what_numeric_pinocchio_gives(robo
     out = measure(q=q, v=v, a=np.zeros(robot.nq), a_filtered=a, wrench_sensor=np.zeros(6), payload=PAYLOAD)
     tolerance = 1e-9 * np.abs(expected).max()
     np.testing.assert_allclose((out["payload_regressor_sensor"] @ PAYLOAD).full().ravel(), expected, atol=tolerance)
+    # the TCP Jacobian the supervision's implied force takes (LOCAL_WORLD_ALIGNED)
+    jacobian = pin.computeFrameJacobian(model, data, q, robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(out["jacobian"].full(), jacobian, atol=1e-12 * np.abs(jacobian).max())
 
 
 def test_the_observers_two_readings_are_the_models_error_with_either(robot):

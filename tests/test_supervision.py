@@ -364,17 +364,55 @@ def test_a_reading_that_drifts_beyond_what_the_model_error_may_carry_stops_the_a
     assert _between(log, log["t"][k] + 0.5, 4.5) < 1e-2
 
 
-def test_a_tool_pressing_on_a_drifting_reading_is_stopped_and_lifted_off(plan):
+@pytest.mark.parametrize("implied_force, kind, by", [(True, "implied_force", 3.0), (False, "model_error", 7.5)])
+def test_a_tool_pressing_on_a_drifting_reading_is_stopped_and_lifted_off(plan, implied_force, kind, by):
     # deburring, a bias drifting at 300 N/s from 2.5 s: the force loop holds the reading at
-    # 150 N while the true force grows (1.5 kN, with force_limit reading 150 N). Nothing
-    # stopped it within 8 s; model_error does. The stop retracts from as deep below the
-    # planned surface as the tool is: retract_distance alone left it 9 mm in, pressing
-    log = _run(plan, 8.0, [F.FTBiasDrift(rate=(0, 0, 300.0, 0, 0, 0), at=2.5)]).log
+    # 150 N while the true force grows (1.5 kN, with force_limit reading 150 N). The joints
+    # see it (implied_force) within 0.4 s; without that rule, model_error within 5 s. The stop
+    # retracts from as deep below the planned surface as the tool is: retract_distance alone
+    # left it 9 mm in, pressing
+    options = {} if implied_force else {"supervision": {"implied_force_filter_time": 0.0}}
+    log = _run(plan, 8.0, [F.FTBiasDrift(rate=(0, 0, 300.0, 0, 0, 0), at=2.5)], **options).log
     event, k = _event(log)
-    assert event == EVENTS["model_error"] and log["t"][k] < 7.5
+    assert event == EVENTS[kind] and log["t"][k] < by
     after = log["t"] > log["t"][k] + 0.5
     assert np.max(log["force_n"][after]) == 0.0
     _at_rest(log, log["t"][k] + 0.5, plan)
+
+
+def test_a_reading_drifting_while_pressing_is_named_as_the_joints_see_the_force_limit_passed(plan):
+    """Deburring, a bias drifting at 20 N/s from 4.0 s: the reading holds 150 N while the
+    surface takes 20 N/s more. implied_force names it as the true force (MuJoCo's) passes
+    force_limit (225 N), and its value is the force the joint torques imply as numeric
+    Pinocchio's TCP Jacobian gives it from the logged d_hat: the reading less d_hat's
+    force along the normal, (J^T n).d_hat / |J^T n|^2, since 0.3 s into the press, low-passed
+    over 0.05 s."""
+    import pinocchio as pin
+
+    log = _run(plan, 8.5, [F.FTBiasDrift(rate=(0, 0, 20.0, 0, 0, 0), at=4.0)]).log
+    event, k = _event(log)
+    assert event == EVENTS["implied_force"] and log["event_threshold"][k] == 225.0
+    assert 225.0 <= log["force_n"][k] < 235.0  # the true force, as the limit passed
+    info, robot = log.controller_info, plan.robot
+    data = robot.model.createData()
+    pressing = np.flatnonzero((info["phase"] == 2) & log["contact_ref"])
+    pressing = pressing[pressing <= k]
+    gaps = np.flatnonzero(np.diff(pressing) != 1)
+    start = pressing[gaps[-1] + 1] if gaps.size else pressing[0]  # this press (the touch may bounce)
+    assert pressing[-1] == k and log["t"][start] < 2.5
+    along = np.empty(k + 1 - start)
+    for j, i in enumerate(range(start, k + 1)):
+        J = pin.computeFrameJacobian(robot.model, data, log["q_meas"][i], robot.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        g = J[:3].T @ log["contact_normal_ref"][i]
+        along[j] = g @ info["disturbance"][i] / (g @ g)
+    t = log["t"][start : k + 1]
+    base = int(np.flatnonzero(t - t[0] >= 0.3 - 1e-9)[0])
+    implied = info["normal_force"][start : k + 1] - (along - along[base])
+    lowpass = implied[base]
+    for value in implied[base + 1 :]:
+        lowpass += 1e-3 / (0.05 + 1e-3) * (value - lowpass)
+    assert log["event_value"][k] == pytest.approx(lowpass, rel=2e-3)
+    assert np.all(info["normal_force"][start + base : k + 1] < 225.0)  # the reading never passed it
 
 
 def test_force_limit_stops_and_relieves_the_force(plan):

@@ -37,7 +37,8 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
     exert on the tool, payload removed, N (3,); the payload wrench regressor at a_filtered in
     the sensor frame (6, 10): times a payload, the reading that payload alone gives. The
     protective stop asks for it at the acceleration it commands, and compensates it instead of
-    the reading (the step itself leaves it out)."""
+    the reading (the step itself leaves it out); the TCP Jacobian (6, n), LOCAL_WORLD_ALIGNED,
+    column-major in C (the supervision's force along the normal from joint torques)."""
     n = robot.nq
     q, v, a = casadi.SX.sym("q", n), casadi.SX.sym("v", n), casadi.SX.sym("a", n)
     a_filtered = casadi.SX.sym("a_filtered", n)
@@ -61,6 +62,7 @@ def tool_measurement_function(robot: Robot) -> casadi.Function:
         "wrench_in_tool": terms.wrench_tool,
         "contact_force": terms.tool_rotation @ contact[:3],
         "payload_regressor_sensor": tool_to_sensor @ Phi_filtered,
+        "jacobian": terms.jacobian,
     }
     return casadi.Function("tool_measurement", [q, v, a, a_filtered, wrench, payload], list(outputs.values()),
                            ["q", "v", "a", "a_filtered", "wrench_sensor", "payload"], list(outputs))  # fmt: skip

@@ -122,6 +122,11 @@ class SupervisionSettings:
             of the bound at most (ur10_deburr with its links' model 20 % heavier).
         model_error_time: s, for this long (a link that hits something is the collision
             rule's, within 2 ms; the observer's estimate takes up the hit too).
+        implied_force_filter_time: s, pressing, the low-pass on the contact force the joint
+            torques imply: the reading less what the disturbance observer took up along the
+            normal (its estimate's force there, (J^T n).d_hat / |J^T n|^2) since the press
+            settled. Beyond ``force_limit``, the reading disagrees with the joints and the tool
+            presses harder than read (an F/T bias drifting): event ``implied_force``. 0: off.
         payload_mismatch_time: s, in free motion with the payload estimated, the estimator
             rejecting every observation (a force residual beyond its ``outlier_force``) for
             this long: the reading no longer fits the payload it had learnt (a payload dropped
@@ -158,6 +163,7 @@ class SupervisionSettings:
     model_error_fraction: float = 0.9
     model_error_time: float = 0.1
     payload_mismatch_time: float = 0.2
+    implied_force_filter_time: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -427,7 +433,7 @@ def c_settings(controller: HybridController):
         collision_residual_factor=v.collision_residual_factor, collision_filter_time=v.collision_filter_time,
         collision_force=v.collision_force, collision_force_filter_time=v.collision_force_filter_time,
         model_error_fraction=v.model_error_fraction, model_error_time=v.model_error_time,
-        payload_mismatch_time=v.payload_mismatch_time,
+        payload_mismatch_time=v.payload_mismatch_time, implied_force_filter_time=v.implied_force_filter_time,
         contact_side_force=v.contact_side_force, reference_jump_accel=v.reference_jump_accel,
         force_error_fraction=v.force_error_fraction, force_error_floor=v.force_error_floor,
         force_error_time=v.force_error_time,

@@ -191,7 +191,8 @@ def event_unit(kind: str, index: int) -> str:
         return "N" if index < 3 else "N m"
     return {"force_limit": "N", "tracking": "m", "qp_failures": "failed solves", "ft_frozen": "steps", "ft_dropout": "steps",
             "ft_nonfinite": "steps", "encoder_jump": "rad", "surface_missing": "m", "force_tracking": "N",
-            "model_error": "N m", "stop_requested": "rad/s", "payload_mismatch": "N"}.get(kind, "")  # fmt: skip
+            "model_error": "N m", "stop_requested": "rad/s", "payload_mismatch": "N",
+            "implied_force": "N"}.get(kind, "")  # fmt: skip
 
 
 def protective_stop_report(log: SimulationLog) -> dict | None:

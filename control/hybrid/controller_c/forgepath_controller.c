@@ -128,6 +128,7 @@ const char *fp_settings_problem(const fp_settings *s)
     REQUIRE(s->model_error_fraction >= 0.0 && s->model_error_time >= 0.0,
             "model_error_fraction and model_error_time must be >= 0");
     REQUIRE(s->payload_mismatch_time >= 0.0, "payload_mismatch_time must be >= 0");
+    REQUIRE(s->implied_force_filter_time >= 0.0, "implied_force_filter_time must be >= 0");
 #undef REQUIRE
     return NULL;
 }
@@ -562,6 +563,7 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     res[4] = c->wrench_tool;
     res[5] = c->contact_force;
     res[6] = NULL; /* the payload's own wrench: the stop's, at its commanded acceleration */
+    res[7] = c->tool_jacobian;
     call(c, fp_tool_measurement, arg, res);
 
     contact.normal = r->normal;

@@ -88,7 +88,8 @@ enum fp_event {
     FP_EVENT_FT_DROPOUT = 11,   /* pressing, the F/T reading all zeros after a load for ft_frozen_steps steps (a zero-filled frame) */
     FP_EVENT_MODEL_ERROR = 12,  /* the observer's model error beyond model_error_fraction of its bound, N m (index: joint) */
     FP_EVENT_STOP_REQUESTED = 13, /* the cell asked for a protective stop (fp_controller_request_stop); the fastest joint's speed, rad/s (index: joint) */
-    FP_EVENT_PAYLOAD_MISMATCH = 14 /* free motion, the reading no payload model explains for payload_mismatch_time: its force residual, N */
+    FP_EVENT_PAYLOAD_MISMATCH = 14, /* free motion, the reading no payload model explains for payload_mismatch_time: its force residual, N */
+    FP_EVENT_IMPLIED_FORCE = 15 /* pressing, the contact force the joint torques imply beyond force_limit, the reading within it (it drifted), N */
 };
 
 /* fp_step_info.qp_status when the QP's bounds crossed (l > u): nothing was solved. */

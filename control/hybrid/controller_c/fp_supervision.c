@@ -122,6 +122,7 @@ static int reading_disbelieved(const fp_controller *c)
     int kind = c->info.event;
     return kind == FP_EVENT_FT_FROZEN || kind == FP_EVENT_FT_DROPOUT || kind == FP_EVENT_FT_NONFINITE ||
            kind == FP_EVENT_FT_RANGE || kind == FP_EVENT_MODEL_ERROR || kind == FP_EVENT_PAYLOAD_MISMATCH ||
+           kind == FP_EVENT_IMPLIED_FORCE ||
            (kind == FP_EVENT_COLLISION && c->info.event_index >= 0);
 }
 
@@ -191,7 +192,7 @@ static const double *stop_wrench(fp_controller *c, const double *q, const double
 static int retract_is_reflex(const fp_controller *c)
 {
     return c->info.event == FP_EVENT_COLLISION || c->info.event == FP_EVENT_FORCE_LIMIT ||
-           c->info.event == FP_EVENT_SURFACE_MISSING;
+           c->info.event == FP_EVENT_IMPLIED_FORCE || c->info.event == FP_EVENT_SURFACE_MISSING;
 }
 
 /* How long the retraction takes: a reflex, retract_time. After any other event (a sensor
@@ -407,6 +408,56 @@ remember:
  * average where the tool pressed with 10 N), so the signed error's mean says little there. */
 #define FORCE_ERROR_FILTER_TIME 0.02
 
+/* The implied force's baseline is taken this long after pressing starts: the observer's
+ * estimate along the normal moves with the touch's transient until then. */
+#define IMPLIED_FORCE_SETTLE_TIME 0.3
+
+/* The force along the normal `n` that the observer's model-error estimate d_hat stands for
+ * at the TCP, least squares: (J^T n).d_hat / |J^T n|^2, N (0 where no joint moves the TCP
+ * along n). */
+static double observer_force_along(const fp_controller *c, const double *n)
+{
+    double along = 0.0, norm = 0.0;
+    int k;
+    for (k = 0; k < N; ++k) {
+        const double *column = c->tool_jacobian + 6 * k;
+        double g = column[0] * n[0] + column[1] * n[1] + column[2] * n[2];
+        along += g * c->disturbance[k];
+        norm += g * g;
+    }
+    return norm > 1e-12 ? along / norm : 0.0;
+}
+
+/* Pressing, the contact force the joint torques imply: the reading less what the observer
+ * took up along the normal since the press settled (the observer's model error in the
+ * reading's place: a bias in the reading enters the dynamics through J^T w, and d_hat takes
+ * up its opposite). Low-passed, beyond force_limit: an F/T bias drifting at 20 N/s from 4.0 s
+ * into the deburring's 150 N had the tool press 564 N by 25 s with nothing but the free
+ * motion's payload_mismatch to name it; at 100 N/s 1.55 kN, model_error at 18 s. The joints'
+ * own model errors change it by at most 21 N while the deburring presses (its links' model
+ * x0.8-x1.2, the surface's stiffness x0.5-x2), well within force_limit's margin. */
+static int implied_force_beyond(fp_controller *c, double t, double pressing)
+{
+    double along = observer_force_along(c, c->p.normal), implied, k;
+    if (!c->implied_force_active) {
+        c->implied_force_active = 1;
+        c->has_implied_force_base = 0;
+        c->implied_force_since = t;
+    }
+    if (!c->has_implied_force_base) {
+        if (t - c->implied_force_since < IMPLIED_FORCE_SETTLE_TIME) {
+            return 0;
+        }
+        c->has_implied_force_base = 1;
+        c->implied_force_base = along;
+        c->implied_force_lowpass = pressing;
+    }
+    implied = pressing - (along - c->implied_force_base);
+    k = c->period / (c->s.implied_force_filter_time + c->period);
+    c->implied_force_lowpass += k * (implied - c->implied_force_lowpass);
+    return c->implied_force_lowpass > c->s.force_limit;
+}
+
 /* Force limit, force tracking, collision and tracking rules (after the tool measurement and
  * the switch). */
 void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, const switch_output *s)
@@ -491,6 +542,15 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
             fpc_raise_event(c, t, FP_EVENT_FORCE_LIMIT, -1, pressing, c->s.force_limit);
             return;
         }
+        if (c->phase == 2 && r->in_contact && s->has_command && !s->approach && c->s.observer_enabled &&
+            c->s.implied_force_filter_time > 0.0) {
+            if (implied_force_beyond(c, t, pressing)) {
+                fpc_raise_event(c, t, FP_EVENT_IMPLIED_FORCE, -1, c->implied_force_lowpass, c->s.force_limit);
+                return;
+            }
+        } else {
+            c->implied_force_active = 0; /* (a search within the contact starts it again) */
+        }
         /* the force loop holds the plan's force: the reading's error against the plan's force
          * (not the command, which each touch hands over from the reading anew), its size
          * low-passed, beyond a share of it for force_error_time means it does not, or that
@@ -526,6 +586,7 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
         int beyond = 0, index = 0;
         double value = 0.0, threshold = 0.0, change[3], k;
         c->force_error_active = 0;
+        c->implied_force_active = 0;
         for (i = 0; i < N; ++i) {
             double residual = c->fast_disturbance[i] - c->disturbance[i];
             double limit = c->s.collision_torque_floor[i] + c->s.collision_residual_factor * fabs(c->disturbance[i]);
