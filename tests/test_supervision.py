@@ -651,9 +651,10 @@ POST = F.UnplannedObstacle(name="post", shape="sphere", size=(0.03,), position=(
         ([], "force_limit", T, {"supervision": {"force_limit": 100.0}}),
         ([], "tracking", 1.0, {"supervision": {"tracking_error_max": 1e-5}}),
         ([F.PayloadDrop(at=1.0)], "payload_mismatch", 1.3, {}),
+        ([F.FTBiasDrift(rate=(0, 0, 300.0, 0, 0, 0), at=T)], "implied_force", T + 0.5, {}),
     ],
     ids=["encoder_jump", "ft_nonfinite", "ft_zero", "ft_freeze", "tool_collision", "link_collision",
-         "surface_missing", "force_limit", "tracking", "payload_drop"],
+         "surface_missing", "force_limit", "tracking", "payload_drop", "implied_force"],
 )  # fmt: skip
 def test_exported_library_gives_the_same_event_at_the_same_step(plan, tmp_path, faults, kind, duration, options):
     # the logged inputs of the simulated run replayed into the exported C controller's API
