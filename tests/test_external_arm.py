@@ -131,6 +131,28 @@ def test_the_ur10_with_its_links_model_20_percent_heavy_presses_the_plate_withou
     assert m["rms_force_error_N"] < 5.0 and m["max_position_error_mm"] < 5.0
 
 
+@pytest.mark.parametrize("rate", [20.0, -20.0])
+def test_a_reading_drifting_along_the_plates_normal_is_named_before_the_ur10_presses_past_or_lifts_off(plan, rate):
+    """A bias drifting along the plate's normal (sensor y) from 5.0 s, while deburring. Read low
+    (+20 N/s), the tool presses harder than read: implied_force above, at force_limit (75 N).
+    Read high (-20 N/s), it presses less: implied_force below (2 x 50 - 75 = 25 N), before the
+    lift-off, after which the dynamics would go on compensating 50 N that is not there: the
+    UR10's wrist swung the tool 23 mm in 70 ms, and its stop struck the plate with 333 N."""
+    from forgepath.control import faults as F
+    from forgepath.control.hybrid.step_status import EVENT_KINDS
+
+    drift = F.FTBiasDrift(rate=(0.0, rate, 0.0, 0.0, 0.0, 0.0), at=5.0)
+    log = fp.simulate(plan, duration=7.6, faults=[drift]).log
+    k = np.flatnonzero(log["event"] > 0)[0]
+    assert EVENT_KINDS[int(log["event"][k])] == "implied_force"
+    assert log["event_index"][k] == (-1 if rate > 0 else 0)
+    assert log["event_threshold"][k] == (75.0 if rate > 0 else 25.0)
+    assert 5.5 < log["t"][k] < 6.6
+    true_force = log["force_n"][k]
+    assert (75.0 <= true_force < 80.0) if rate > 0 else (20.0 < true_force <= 25.0)
+    assert np.max(log["force_n"][k:]) <= max(true_force, 51.0)  # the stop lifts the tool off, no strike
+
+
 def test_the_ur10_scenario_simulates_with_pid_and_ctc_and_compares(runs):
     for name in ("pid", "ctc"):
         m = runs[name].metrics

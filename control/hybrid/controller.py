@@ -125,8 +125,9 @@ class SupervisionSettings:
         implied_force_filter_time: s, pressing, the low-pass on the contact force the joint
             torques imply: the reading less what the disturbance observer took up along the
             normal (its estimate's force there, (J^T n).d_hat / |J^T n|^2) since the press
-            settled. Beyond ``force_limit``, the reading disagrees with the joints and the tool
-            presses harder than read (an F/T bias drifting): event ``implied_force``. 0: off.
+            settled. Beyond ``force_limit``, or as far below the plan's force as that is above
+            it with the reading not, the reading disagrees with the joints: the tool presses
+            harder, or less, than read (an F/T bias drifting): event ``implied_force``. 0: off.
         payload_mismatch_time: s, in free motion with the payload estimated, the estimator
             rejecting every observation (a force residual beyond its ``outlier_force``) for
             this long: the reading no longer fits the payload it had learnt (a payload dropped

@@ -137,7 +137,7 @@ def settings_fields(n: int, constants: int) -> list[tuple[str, str, int, str]]:
         ("model_error_fraction", "double", 1, "the observer's model error beyond this share of observer_bound on a joint (0: off)"),
         ("model_error_time", "double", 1, "s, for this long: model_error"),
         ("payload_mismatch_time", "double", 1, "s of the payload estimator's observations rejected in a row: payload_mismatch (0: off)"),
-        ("implied_force_filter_time", "double", 1, "s, low-pass of the force the joints imply while pressing, against force_limit: implied_force (0: off)"),
+        ("implied_force_filter_time", "double", 1, "s, low-pass of the force the joints imply while pressing: beyond force_limit, or as far below the plan's force, implied_force (0: off)"),
     ]  # fmt: skip
 
 
@@ -383,7 +383,7 @@ typedef struct fp_controller {{
     double model_error_since; /* s, since when no joint's model error is beyond its limit */
     double tool_jacobian[6 * FP_NQ]; /* the TCP's, LOCAL_WORLD_ALIGNED, column-major, from fp_tool_measurement */
     int implied_force_active, has_implied_force_base; /* pressing; its baseline taken */
-    double implied_force_since, implied_force_base, implied_force_lowpass; /* s, pressing since; N, the observer's force along the normal then; N, the force the joints imply, low-passed */
+    double implied_force_since, implied_force_base, implied_force_lowpass, implied_reading_lowpass; /* s, pressing since; N, the observer's force along the normal then; N, the force the joints imply, and the reading, low-passed */
     int zero_dropout, has_reference_accel, side_count, has_force_baseline, has_last_wrench, has_last_q, frozen_count, invalid_count, collision_count, force_count, switch_target, force_error_active;
     /* the QP, its last solution, the last two accepted ones ([0] the older) */
     fp_qp_parameters p;

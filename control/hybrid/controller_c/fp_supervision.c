@@ -431,14 +431,18 @@ static double observer_force_along(const fp_controller *c, const double *n)
 /* Pressing, the contact force the joint torques imply: the reading less what the observer
  * took up along the normal since the press settled (the observer's model error in the
  * reading's place: a bias in the reading enters the dynamics through J^T w, and d_hat takes
- * up its opposite). Low-passed, beyond force_limit: an F/T bias drifting at 20 N/s from 4.0 s
- * into the deburring's 150 N had the tool press 564 N by 25 s with nothing but the free
- * motion's payload_mismatch to name it; at 100 N/s 1.55 kN, model_error at 18 s. The joints'
- * own model errors change it by at most 21 N while the deburring presses (its links' model
- * x0.8-x1.2, the surface's stiffness x0.5-x2), well within force_limit's margin. */
-static int implied_force_beyond(fp_controller *c, double t, double pressing)
+ * up its opposite), low-passed. Beyond force_limit (1): an F/T bias drifting at 20 N/s from
+ * 4.0 s into the deburring's 150 N had the tool press 564 N by 25 s with nothing but the
+ * free motion's payload_mismatch to name it; at 100 N/s 1.55 kN, model_error at 18 s. As far
+ * below the plan's force as force_limit is above it, the reading (low-passed too) not (-1):
+ * a bias the other way lifts the tool off while the dynamics go on compensating the force
+ * read, which a light wrist cannot take: the UR10's swung 23 mm in 70 ms, and its stop
+ * struck the plate with 333 N. The joints' own model errors move the implied force by at
+ * most 21 N while the deburring presses (its links' model x0.8-x1.2, the surface's stiffness
+ * x0.5-x2), well within force_limit's margin. */
+static int implied_force_side(fp_controller *c, double t, double pressing, double planned)
 {
-    double along = observer_force_along(c, c->p.normal), implied, k;
+    double along = observer_force_along(c, c->p.normal), implied, k, below;
     if (!c->implied_force_active) {
         c->implied_force_active = 1;
         c->has_implied_force_base = 0;
@@ -451,11 +455,17 @@ static int implied_force_beyond(fp_controller *c, double t, double pressing)
         c->has_implied_force_base = 1;
         c->implied_force_base = along;
         c->implied_force_lowpass = pressing;
+        c->implied_reading_lowpass = pressing;
     }
     implied = pressing - (along - c->implied_force_base);
     k = c->period / (c->s.implied_force_filter_time + c->period);
     c->implied_force_lowpass += k * (implied - c->implied_force_lowpass);
-    return c->implied_force_lowpass > c->s.force_limit;
+    c->implied_reading_lowpass += k * (pressing - c->implied_reading_lowpass);
+    below = 2.0 * planned - c->s.force_limit;
+    if (c->implied_force_lowpass > c->s.force_limit) {
+        return 1;
+    }
+    return c->implied_force_lowpass < below && c->implied_reading_lowpass >= below ? -1 : 0;
 }
 
 /* Force limit, force tracking, collision and tracking rules (after the tool measurement and
@@ -544,8 +554,10 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
         }
         if (c->phase == 2 && r->in_contact && s->has_command && !s->approach && c->s.observer_enabled &&
             c->s.implied_force_filter_time > 0.0) {
-            if (implied_force_beyond(c, t, pressing)) {
-                fpc_raise_event(c, t, FP_EVENT_IMPLIED_FORCE, -1, c->implied_force_lowpass, c->s.force_limit);
+            int side = implied_force_side(c, t, pressing, r->force);
+            if (side != 0) {
+                fpc_raise_event(c, t, FP_EVENT_IMPLIED_FORCE, side > 0 ? -1 : 0, c->implied_force_lowpass,
+                                side > 0 ? c->s.force_limit : 2.0 * r->force - c->s.force_limit);
                 return;
             }
         } else {
