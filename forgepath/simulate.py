@@ -216,7 +216,8 @@ def simulate(
         KeyError: `controller` is a name no controller is registered under.
         TypeError: controller options were given with a controller object, or `scenario` is
             none of the types above.
-        ValueError: `plan` is of another scenario than `scenario`, or a fault mapping is invalid.
+        ValueError: no plan, the plan given twice, `plan` of another scenario than `scenario`,
+            or an invalid fault mapping.
         ScenarioError: a fault names an unknown surface or joint (with the scenario's line).
     """
     plan = plan_given(scenario, plan)
