@@ -67,6 +67,8 @@ def faults_to_try(plan) -> dict[str, list]:
         "F/T dropout (zero) 100 ms": [F.FTDropout(at=T, duration=0.1, value="zero")],
         "F/T freeze 0.5 s": [F.FTFreeze(at=T, duration=0.5)],
         "F/T drift 20 N/s z": [F.FTBiasDrift(rate=(0, 0, 20.0, 0, 0, 0), at=T)],
+        "F/T drift 100 N/s z": [F.FTBiasDrift(rate=(0, 0, 100.0, 0, 0, 0), at=T)],
+        "F/T drift -100 N/s z": [F.FTBiasDrift(rate=(0, 0, -100.0, 0, 0, 0), at=T)],
         "encoder burst 1 mrad 0.2 s": [F.EncoderNoiseBurst(std=1e-3, at=T, duration=0.2)],
         "encoder jump J2 2 mrad": [F.EncoderJump(joint=1, offset=2e-3, at=T)],
         "extra delay 5 samples": [F.ExtraDelay(samples=5, at=T)],
