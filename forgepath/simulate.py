@@ -271,6 +271,15 @@ def safety_problems(result: SimulationResult) -> list[str]:
         if stop["kind"] == "stop_requested":
             problems.append(f"protective stop (stop_requested) at t = {stop['t']:.3f} s: asked for by the cell, "
                             f"joint {stop['index'] + 1} at {stop['value']:.3g} rad/s")  # fmt: skip
+        elif stop["kind"] == "implied_force":
+            side = (
+                "beyond the force limit"
+                if stop["index"] < 0
+                else "as far below the plan's force as the limit is above it"
+            )
+            problems.append(f"protective stop (implied_force) at t = {stop['t']:.3f} s: the joint torques imply "
+                            f"{stop['value']:.4g} N pressed, {side} ({stop['threshold']:.4g} N), where the F/T "
+                            "reading is not: the reading is off (a bias drifting)")  # fmt: skip
         else:
             problems.append(f"protective stop ({stop['kind']}) at t = {stop['t']:.3f} s: {stop['value']:.4g}{unit} "
                             f"(threshold {stop['threshold']:.4g}{unit})")  # fmt: skip

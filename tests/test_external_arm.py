@@ -142,7 +142,8 @@ def test_a_reading_drifting_along_the_plates_normal_is_named_before_the_ur10_pre
     from forgepath.control.hybrid.step_status import EVENT_KINDS
 
     drift = F.FTBiasDrift(rate=(0.0, rate, 0.0, 0.0, 0.0, 0.0), at=5.0)
-    log = fp.simulate(plan, duration=7.6, faults=[drift]).log
+    result = fp.simulate(plan, duration=7.6, faults=[drift])
+    log = result.log
     k = np.flatnonzero(log["event"] > 0)[0]
     assert EVENT_KINDS[int(log["event"][k])] == "implied_force"
     assert log["event_index"][k] == (-1 if rate > 0 else 0)
@@ -151,6 +152,11 @@ def test_a_reading_drifting_along_the_plates_normal_is_named_before_the_ur10_pre
     true_force = log["force_n"][k]
     assert (75.0 <= true_force < 80.0) if rate > 0 else (20.0 < true_force <= 25.0)
     assert np.max(log["force_n"][k:]) <= max(true_force, 51.0)  # the stop lifts the tool off, no strike
+    (problem,) = safety_problems(result)  # what the CLI prints, and exits 4 with
+    side = (
+        "beyond the force limit (75 N)" if rate > 0 else "as far below the plan's force as the limit is above it (25 N)"
+    )
+    assert problem.startswith("protective stop (implied_force) at t = ") and side in problem
 
 
 def test_the_ur10_scenario_simulates_with_pid_and_ctc_and_compares(runs):
