@@ -119,18 +119,31 @@ def cartesian_path_figure(result: SimulationResult, label: str) -> Figure:
     return fig
 
 
-def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:
-    log = result.log
+def normal_force_figure(result: SimulationResult, label: str) -> Figure:
+    """The normal contact force, N: desired and actual (the surface's, MuJoCo's); for a
+    controller that reports them, the F/T reading it pressed with and the force the joint
+    torques imply (the implied_force rule's), and its protective stop."""
+    log, info = result.log, result.log.controller_info
     fig = Figure(figsize=(10, 3.5), layout="constrained")
     ax = fig.subplots()
     ax.plot(log["t"], log["force_n_ref"], "k--", lw=1, label="desired")
     ax.plot(log["t"], log["force_n"], "C0", lw=1, label="actual")
+    if "implied_force" in info and "phase" in info:
+        read = np.where(np.asarray(info["phase"]) == 2, info["normal_force"], np.nan)
+        ax.plot(log["t"], read, "C1", lw=0.8, label="read (F/T, payload removed)")
+        ax.plot(log["t"], info["implied_force"], "C2", lw=0.8, label="implied by the joint torques")
+    if (stop := result.metrics.get("protective_stop")) is not None:
+        ax.axvline(stop["t"], color="C3", lw=0.8, ls=":", label=f"protective stop ({stop['kind']})")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("normal force [N]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle(f"{label}: normal contact force")
-    fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_normal_force(path: Path, result: SimulationResult, label: str) -> None:
+    normal_force_figure(result, label).savefig(path, dpi=110)
 
 
 LOG_CSV_KEYS = ("q", "qd", "tau", "tool_pos", "tool_pos_ref", "force_n", "force_n_ref", "in_contact")

@@ -389,7 +389,8 @@ def test_a_reading_drifting_while_pressing_is_named_as_the_joints_see_the_force_
     over 0.05 s."""
     import pinocchio as pin
 
-    log = _run(plan, 8.5, [F.FTBiasDrift(rate=(0, 0, 20.0, 0, 0, 0), at=4.0)]).log
+    result = _run(plan, 8.5, [F.FTBiasDrift(rate=(0, 0, 20.0, 0, 0, 0), at=4.0)])
+    log = result.log
     event, k = _event(log)
     assert event == EVENTS["implied_force"] and log["event_threshold"][k] == 225.0
     assert 225.0 <= log["force_n"][k] < 235.0  # the true force, as the limit passed
@@ -413,6 +414,14 @@ def test_a_reading_drifting_while_pressing_is_named_as_the_joints_see_the_force_
         lowpass += 1e-3 / (0.05 + 1e-3) * (value - lowpass)
     assert log["event_value"][k] == pytest.approx(lowpass, rel=2e-3)
     assert np.all(info["normal_force"][start + base : k + 1] < 225.0)  # the reading never passed it
+    # the step reports it (NaN before the press settles, and in the stop), and the force plot draws it
+    assert info["implied_force"][k - 1] == pytest.approx(lowpass, rel=2e-3)
+    assert np.isnan(info["implied_force"][start + base - 1]) and np.isnan(info["implied_force"][k + 1 :]).all()
+    from forgepath.simulation_output import normal_force_figure
+
+    lines = {line.get_label(): line for line in normal_force_figure(result, "test").axes[0].lines}
+    np.testing.assert_array_equal(lines["implied by the joint torques"].get_ydata(), info["implied_force"])
+    assert lines["protective stop (implied_force)"].get_xdata()[0] == pytest.approx(log["t"][k])
 
 
 def test_force_limit_stops_and_relieves_the_force(plan):

@@ -342,7 +342,7 @@ class HybridController:
     @property
     def payload_estimate(self) -> np.ndarray:
         """The payload the last step compensated the wrench with (10, tool frame)."""
-        return self.binding.info_doubles[5:15].copy()
+        return self.binding.info_record["payload"][0].copy()
 
     def qp_solution(self) -> tuple[np.ndarray, np.ndarray]:
         """(qdd, tau) of the last step's QP solution (NaN when it was refused)."""

@@ -83,7 +83,6 @@ class ControllerBinding:
         raw = (ctypes.c_char * ctypes.sizeof(info_struct)).from_address(self.info_address)
         self.info_ints = np.frombuffer(raw, dtype=np.int32, count=7)
         self._stopping = [name for name, _, _, _ in info_fields(n)].index("stopping")  # one of those ints
-        self.info_doubles = np.frombuffer(raw, dtype=np.float64, offset=info_struct.normal_force.offset)
         self.info_record = np.frombuffer(raw, dtype=np.dtype(info_struct), count=1)  # the same bytes, by field
 
     def init(self, settings: ctypes.Structure) -> None:
@@ -112,7 +111,7 @@ class ControllerBinding:
 
     def step(self, t: float, t_measured: float | None = None) -> int:
         """fp_controller_step_measured on the buffers, the measurement sampled at `t_measured`
-        (s; None: at t). What it did: info_ints, info_doubles, views of the controller's
+        (s; None: at t). What it did: info_ints and info_record, views of the controller's
         fp_step_info. Returns the status."""
         a = self._arguments
         return self._step(a[0], ctypes.c_double(t), ctypes.c_double(t if t_measured is None else t_measured),
@@ -208,6 +207,7 @@ def info_columns(records: np.ndarray) -> dict[str, np.ndarray]:
         "normal_force": records["normal_force"],
         "contact_force": records["contact_force"],
         "force_command": records["force_command"],
+        "implied_force": records["implied_force"],
         "payload_mass": records["payload"][:, 0],
         "disturbance": records["disturbance"],
         "compensated_wrench": records["compensated_wrench"],

@@ -154,6 +154,8 @@ def info_fields(n: int) -> list[tuple[str, str, int, str]]:
         ("event_index", "int", 1, "its joint or wrench component (-1: none)"),
         ("normal_force", "double", 1, "payload-compensated normal force measured, N"),
         ("force_command", "double", 1, "normal force commanded, N (0 outside force control)"),
+        ("implied_force", "double", 1, "pressing, the contact force the joint torques imply, low-passed, N (supervision's "
+                                       "implied_force; NaN before the press settles, outside it and in a stop)"),
         ("contact_force", "double", 3, "payload-compensated contact force on the tool, N, world"),
         ("payload", "double", 10, "payload the step compensated the wrench with (estimate), tool frame"),
         ("disturbance", "double", n, "model error the observer compensates, N m"),

@@ -675,6 +675,9 @@ int fp_controller_step_measured(fp_controller *c, double t, double t_measured, c
     c->info.stopping = c->stopping;
     c->info.normal_force = s.has_command ? s.measured : 0.0;
     c->info.force_command = (s.has_command && !s.approach) ? s.force : 0.0;
+    c->info.implied_force = (!c->stopping && c->implied_force_active && c->has_implied_force_base)
+                                ? c->implied_force_lowpass
+                                : NAN;
     memcpy(c->info.contact_force, c->contact_force, sizeof c->info.contact_force);
     memcpy(c->info.disturbance, c->disturbance, sizeof c->info.disturbance);
     memcpy(c->info.friction_feedforward, c->friction_feedforward, sizeof c->info.friction_feedforward);
