@@ -152,7 +152,7 @@ void fpc_release_normal_disturbance(fp_controller *c, const double *q, const dou
     }
     along = dot3(n, w);
     for (k = 0; k < N; ++k) {
-        c->disturbance[k] -= along * (J[6 * k] * n[0] + J[1 + 6 * k] * n[1] + J[2 + 6 * k] * n[2]);
+        c->disturbance[k] -= along * dot3(J + 6 * k, n); /* (J^T n)_k */
     }
 }
 

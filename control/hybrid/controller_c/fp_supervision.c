@@ -420,8 +420,7 @@ static double observer_force_along(const fp_controller *c, const double *n)
     double along = 0.0, norm = 0.0;
     int k;
     for (k = 0; k < N; ++k) {
-        const double *column = c->tool_jacobian + 6 * k;
-        double g = column[0] * n[0] + column[1] * n[1] + column[2] * n[2];
+        double g = dot3(c->tool_jacobian + 6 * k, n); /* (J^T n)_k: column k's linear rows */
         along += g * c->disturbance[k];
         norm += g * g;
     }
@@ -440,9 +439,9 @@ static double observer_force_along(const fp_controller *c, const double *n)
  * struck the plate with 333 N. The joints' own model errors move the implied force by at
  * most 21 N while the deburring presses (its links' model x0.8-x1.2, the surface's stiffness
  * x0.5-x2), well within force_limit's margin. */
-static int implied_force_side(fp_controller *c, double t, double pressing, double planned)
+static int implied_force_side(fp_controller *c, double t, double pressing, double below)
 {
-    double along = observer_force_along(c, c->p.normal), implied, k, below;
+    double along = observer_force_along(c, c->p.normal), implied, k;
     if (!c->implied_force_active) {
         c->implied_force_active = 1;
         c->has_implied_force_base = 0;
@@ -461,7 +460,6 @@ static int implied_force_side(fp_controller *c, double t, double pressing, doubl
     k = c->period / (c->s.implied_force_filter_time + c->period);
     c->implied_force_lowpass += k * (implied - c->implied_force_lowpass);
     c->implied_reading_lowpass += k * (pressing - c->implied_reading_lowpass);
-    below = 2.0 * planned - c->s.force_limit;
     if (c->implied_force_lowpass > c->s.force_limit) {
         return 1;
     }
@@ -554,10 +552,11 @@ void fpc_supervise_motion(fp_controller *c, double t, const fp_reference *r, con
         }
         if (c->phase == 2 && r->in_contact && s->has_command && !s->approach && c->s.observer_enabled &&
             c->s.implied_force_filter_time > 0.0) {
-            int side = implied_force_side(c, t, pressing, r->force);
+            double below = 2.0 * r->force - c->s.force_limit; /* as far below the plan's force as the limit is above */
+            int side = implied_force_side(c, t, pressing, below);
             if (side != 0) {
                 fpc_raise_event(c, t, FP_EVENT_IMPLIED_FORCE, side > 0 ? -1 : 0, c->implied_force_lowpass,
-                                side > 0 ? c->s.force_limit : 2.0 * r->force - c->s.force_limit);
+                                side > 0 ? c->s.force_limit : below);
                 return;
             }
         } else {
